@@ -1,0 +1,542 @@
+"""Case files: read, validate and resolve a run's settings into a :class:`Case`.
+
+A case is a TOML file with the sections ``[material]``, ``[tapping]``,
+``[layer]``, ``[loading]`` (required: ``strain`` and ``q`` or ``omega``),
+``[experiment]``, ``[initial]``, ``[transport]``, ``[numerics]`` and
+``[output]``; the keys, defaults and ranges are in
+:mod:`shearband.case_schema`.  Everything is checked before anything runs:
+each problem is one :class:`~shearband.errors.InputError` whose text is
+``"<file>: <section>.<key>: <what is wrong>"``.
+
+``--set section.key=VALUE`` overrides (:func:`parse_override`) are applied
+before validation; a problem in an overridden value names ``--set`` as its
+source.  A file with a ``[sweep]`` section (dotted keys mapped to lists of
+values) is a parameter sweep: :func:`load_sweep` expands it into validated
+cases, :func:`load_case` refuses it.
+
+Setting ``loading.q`` (by ``--set``, :meth:`Case.updated` or a sweep) drops a
+``loading.omega`` and the ``[experiment]`` section, and setting
+``loading.omega`` drops ``loading.q``: the two are alternatives, so the new
+one replaces the old.  Both written in the same file is an error.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import re
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from .case_schema import (
+    ExperimentSpec, InitialSpec, LayerSpec, LoadingSpec, NumericsSpec, OutputSpec, TransportSpec,
+    DEFAULT_STEPPER, KNOWN_STEPPERS, MATERIAL_KEYS, REQUIRED, SCHEMA, TAPPING_KEYS,
+    check_dotted, clean_name, describe, one_line, parse_value, show,
+    unknown_key_message, unknown_section_message,
+)
+from .errors import InputError, ParameterError
+from .params import Parameters, make_parameters
+
+__all__ = [
+    "KNOWN_STEPPERS", "CHI_FLOOR", "MAX_SWEEP_POINTS", "LayerSpec", "LoadingSpec",
+    "ExperimentSpec", "InitialSpec", "TransportSpec", "NumericsSpec", "OutputSpec", "Case",
+    "load_case", "case_from_dict", "parse_override", "apply_changes", "initial_profile",
+    "cell_centers", "load_sweep", "expand_sweep",
+]
+
+#: ``initial_profile`` never returns a compactivity below this.
+CHI_FLOOR = 1e-3
+#: A sweep may not expand to more points than this.
+MAX_SWEEP_POINTS = 10_000
+#: Source named by errors in ``--set`` overrides.
+SET_SOURCE = "--set"
+
+
+@dataclass(frozen=True)
+class Case:
+    """A validated, fully resolved case.
+
+    ``raw`` is the resolved case as a plain JSON-ready dict (defaults filled
+    in, ``loading.q`` resolved, material and tapping values resolved, plus
+    ``loading.q_source`` and, with omega, ``experiment.tau``).  ``data`` is
+    the input as given (after overrides), which :meth:`updated` edits.
+    """
+
+    params: Parameters
+    layer: LayerSpec
+    loading: LoadingSpec
+    initial: InitialSpec
+    transport: TransportSpec
+    numerics: NumericsSpec
+    output: OutputSpec
+    source: str
+    raw: dict = field(compare=False, repr=False)
+    experiment: ExperimentSpec | None = None
+    data: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def is_uniform(self) -> bool:
+        """No seed and no noise: the initial layer is uniform."""
+        return self.initial.perturbation == 0.0 and self.initial.noise == 0.0
+
+    @property
+    def effective_cells(self) -> int:
+        """Cells actually integrated: 1 for a uniform unresolved layer, else N."""
+        return 1 if self.is_uniform and not self.layer.resolve else self.layer.cells
+
+    @property
+    def q_source(self) -> str:
+        """``"q"`` if q_b was given, ``"omega"`` if converted from omega."""
+        return self.loading.q_source
+
+    @property
+    def tau(self) -> float | None:
+        """The experiment's time unit (s) when q came from omega, else None."""
+        return self.experiment.tau if self.experiment is not None else None
+
+    def cell_centers(self) -> np.ndarray:
+        """Centres of the N cells of the layer."""
+        return cell_centers(self.layer.width, self.layer.cells)
+
+    def fingerprint(self) -> str:
+        """sha256 (hex) of the canonical JSON of :attr:`raw`."""
+        text = json.dumps(self.raw, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+    def updated(self, changes: Mapping[str, Any]) -> "Case":
+        """A re-validated copy with dotted keys changed (None removes a key)."""
+        data = apply_changes(self.data, changes)
+        try:
+            return _validate(data, self.source)
+        except InputError as err:
+            raise _locate(err, self.source, frozenset(changes), f"{self.source} (updated)") from None
+
+
+def cell_centers(width: float, cells: int) -> np.ndarray:
+    """Cell centres ``y_j = (j + 1/2) L / N`` of a uniform grid on [0, L]."""
+    return (np.arange(cells) + 0.5) * (width / cells)
+
+
+def _profile(initial: InitialSpec, y: np.ndarray) -> np.ndarray:
+    y = np.asarray(y, dtype=float)
+    chi = initial.chi + initial.perturbation * np.exp(
+        -((y - initial.center) ** 2) / (2.0 * initial.width**2))
+    if initial.noise > 0.0:
+        rng = np.random.default_rng(initial.seed)
+        chi = chi + initial.noise * rng.uniform(-1.0, 1.0, size=y.shape)
+    return np.maximum(chi, CHI_FLOOR)
+
+
+def initial_profile(case: Case, y: np.ndarray) -> np.ndarray:
+    """chi_0(y) = chi + dchi exp(-(y-y_c)^2 / 2w^2) + noise * U[-1, 1].
+
+    The noise comes from ``np.random.default_rng(seed)`` (one draw per entry
+    of ``y``, so it depends on the grid); the result is clipped to at least
+    :data:`CHI_FLOOR`.
+    """
+    return _profile(case.initial, y)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _read(path: str | Path) -> dict:
+    """Parse a TOML case file; one InputError for unreadable or bad syntax."""
+    source = str(path)
+    try:
+        data = Path(path).read_bytes()
+    except OSError as err:
+        raise InputError(f"cannot read case file: {one_line(err.strerror or str(err))}",
+                         source=source) from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise InputError(f"cannot read case file: not UTF-8 text (bad byte at offset {err.start})",
+                         source=source) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        message = one_line(str(err))
+        if not re.search(r"\bline \d+", message):
+            message += f" (line {max(1, len(text.splitlines()))})"
+        raise InputError(f"TOML syntax error: {message}", source=source) from None
+
+
+def parse_override(text: str) -> tuple[str, str, object]:
+    """Parse ``section.key=VALUE`` into ``(section, key, value)``.
+
+    VALUE is read as a TOML value (``1e-3``, ``"rigid"``, ``true``,
+    ``[1, 2]``); a bare word that is no TOML value is taken as a string.
+    """
+    if "=" not in text:
+        raise InputError(f"expected section.key=VALUE, got {show(text)}", source=SET_SOURCE)
+    left, _, right = text.partition("=")
+    dotted = left.strip()
+    section, dot, key = dotted.partition(".")
+    section, key = section.strip(), key.strip()
+    if not dot or not section or not key:
+        raise InputError(f"expected section.key=VALUE (e.g. loading.q=1e-3), got {show(text)}",
+                         source=SET_SOURCE)
+    value_text = right.strip()
+    if not value_text:
+        raise InputError("missing value after '='", key=f"{clean_name(section)}.{clean_name(key)}",
+                         source=SET_SOURCE)
+    return section, key, parse_value(value_text)
+
+
+def _flatten(table: Mapping, prefix: str = "") -> dict[str, Any]:
+    """A [sweep] table with nested tables flattened to dotted keys."""
+    flat: dict[str, Any] = {}
+    for key, value in table.items():
+        if isinstance(value, Mapping):
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def apply_changes(data: Mapping, changes: Mapping[str, Any]) -> dict:
+    """A copy of case ``data`` with dotted keys set (None removes a key).
+
+    Setting ``loading.q`` removes ``loading.omega`` and ``[experiment]``
+    (unless also set); setting ``loading.omega`` removes ``loading.q``.
+    """
+    out = copy.deepcopy(dict(data))
+    if isinstance(out.get("sweep"), Mapping):
+        out["sweep"] = _flatten(out["sweep"])
+    keys = set(changes)
+    loading = out.get("loading")
+    if changes.get("loading.q") is not None:
+        if isinstance(loading, dict) and "loading.omega" not in keys:
+            loading.pop("omega", None)
+        if not any(k.startswith("experiment.") for k in keys):
+            out.pop("experiment", None)
+    if changes.get("loading.omega") is not None and isinstance(loading, dict) \
+            and "loading.q" not in keys:
+        loading.pop("q", None)
+    for dotted, value in changes.items():
+        section, dot, key = dotted.partition(".")
+        if not dot or not section or not key:
+            raise InputError("expected a dotted name section.key", key=clean_name(dotted))
+        table = out.setdefault(section, {})
+        if not isinstance(table, dict):
+            raise InputError(f"cannot set {clean_name(key)!r}: [{clean_name(section)}] is "
+                             f"{describe(table)}, not a table", key=clean_name(section))
+        if value is None:
+            table.pop(key, None)
+        else:
+            table[key] = value
+    return out
+
+
+def _overridden(data: Mapping, overrides: Iterable[str]) -> tuple[dict, frozenset[str]]:
+    changes: dict[str, Any] = {}
+    for text in overrides:
+        section, key, value = parse_override(text)
+        changes[f"{section}.{key}"] = value
+    try:
+        return apply_changes(data, changes), frozenset(changes)
+    except InputError as err:
+        raise _locate(err, SET_SOURCE, frozenset(), SET_SOURCE) from None
+
+
+def _locate(err: InputError, source: str, changed: frozenset[str], changed_source: str) -> InputError:
+    """``err`` attributed to ``changed_source`` if its key was changed, else ``source``."""
+    key = err.key or ""
+    hit = key in changed or any(c.startswith(key + ".") for c in changed if key)
+    return type(err)(err.message, key=err.key, source=changed_source if hit else source)
+
+
+def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:
+    """Read, override (``--set`` strings) and validate the case file ``path``."""
+    source = str(path)
+    data, changed = _overridden(_read(path), overrides)
+    if "sweep" in data:
+        raise _locate(InputError("this case defines a [sweep]; run it with `shearband sweep`",
+                                 key="sweep"), source, changed, SET_SOURCE)
+    try:
+        return _validate(data, source)
+    except InputError as err:
+        raise _locate(err, source, changed, SET_SOURCE) from None
+
+
+def case_from_dict(data: Mapping, source: str = "<dict>") -> Case:
+    """Validate a case given as a dict of sections (as parsed from TOML)."""
+    if isinstance(data, Mapping) and "sweep" in data:
+        raise InputError("this case defines a [sweep]; expand it with expand_sweep",
+                         key="sweep", source=source)
+    try:
+        return _validate(data, source)
+    except InputError as err:
+        raise _locate(err, source, frozenset(), source) from None
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _sections(data: Any) -> dict[str, dict[str, Any]]:
+    """Structure check: known sections holding tables of known keys."""
+    if not isinstance(data, Mapping):
+        raise InputError(f"a case must be a table of sections, got {describe(data)}")
+    for name, table in data.items():
+        if name == "sweep":
+            raise InputError("a [sweep] is not allowed here", key="sweep")
+        if name not in SCHEMA:
+            raise InputError(unknown_section_message(name), key=clean_name(name))
+        if not isinstance(table, Mapping):
+            raise InputError(f"must be a section [{name}], got {describe(table)}", key=name)
+        for key in table:
+            if key not in SCHEMA[name]:
+                raise InputError(unknown_key_message(name, key),
+                                 key=f"{name}.{clean_name(key)}")
+    if "loading" not in data:
+        raise InputError("missing required section [loading] (it needs strain and q or omega)",
+                         key="loading")
+    values: dict[str, dict[str, Any]] = {}
+    for name, fields in SCHEMA.items():
+        given = data.get(name, {})
+        values[name] = {}
+        for key, spec in fields.items():
+            dotted = f"{name}.{key}"
+            if key in given:
+                value = spec.coerce(given[key], dotted)
+                spec.check_range(value, dotted)
+            elif spec.default is REQUIRED:
+                raise InputError("missing required key", key=dotted)
+            else:
+                value = spec.default
+            values[name][key] = value
+    return values
+
+
+def _parameters(values: dict[str, dict[str, Any]]) -> Parameters:
+    overrides = {k: values["material"][k] for k in MATERIAL_KEYS if values["material"][k] is not None}
+    overrides.update({k: values["tapping"][k] for k in TAPPING_KEYS if values["tapping"][k] is not None})
+    try:
+        return make_parameters(values["material"]["preset"], values["tapping"]["preset"], overrides)
+    except ParameterError as err:
+        name = err.key or ""
+        if name in ("material", "tapping"):
+            key = f"{name}.preset"
+        elif name in TAPPING_KEYS:
+            key = f"tapping.{name}"
+        else:
+            key = f"material.{name}"
+        raise ParameterError(err.message, key=key) from None
+
+
+def _loading(values: dict[str, dict[str, Any]], given: Mapping, params: Parameters
+             ) -> tuple[LoadingSpec, ExperimentSpec | None]:
+    lv = values["loading"]
+    q, omega = lv["q"], lv["omega"]
+    experiment_given = dict(given.get("experiment", {}))
+    if q is not None and omega is not None:
+        raise InputError("give either loading.q or loading.omega, not both", key="loading.q")
+    if q is None and omega is None:
+        raise InputError("missing: give loading.q (nominal rate q_b) or loading.omega "
+                         "(rotation rate, rad/s)", key="loading.q")
+    experiment = None
+    if omega is None:
+        if experiment_given:
+            first = next(iter(experiment_given))
+            raise InputError("[experiment] keys only apply with loading.omega (they convert a "
+                             "rotation rate to q); remove them or give omega instead of q",
+                             key=f"experiment.{first}")
+        if not q < params.q0:
+            raise InputError(f"must be < q0 = {params.q0:g}, got {show(q)}", key="loading.q")
+        source = "q"
+    else:
+        experiment = ExperimentSpec(**values["experiment"])
+        q = experiment.q_from_omega(omega)
+        if not 0.0 < q < params.q0:
+            raise InputError(f"gives q = tau*cell_radius*omega/band_height = {q:.4g} "
+                             f"(tau = {experiment.tau:.4g} s), which must be in (0, q0 = "
+                             f"{params.q0:g})", key="loading.omega")
+        source = "omega"
+    loading = LoadingSpec(q=q, mode=lv["mode"], mu=lv["mu"], s_initial=lv["s_initial"],
+                          strain=lv["strain"], omega=omega, q_source=source)
+    return loading, experiment
+
+
+def _initial(values: dict[str, dict[str, Any]], layer: LayerSpec) -> InitialSpec:
+    initial = InitialSpec(**values["initial"])
+    if not initial.chi + initial.perturbation < 1.0:
+        raise InputError(f"chi + perturbation = {initial.chi + initial.perturbation:g} must be < 1",
+                         key="initial.perturbation")
+    if not initial.chi + initial.perturbation + initial.noise < 1.0:
+        raise InputError(f"chi + perturbation + noise = "
+                         f"{initial.chi + initial.perturbation + initial.noise:g} must be < 1",
+                         key="initial.noise")
+    if not initial.center <= layer.width:
+        raise InputError(f"must lie in the layer, 0 <= center <= layer.width = {layer.width:g}, "
+                         f"got {show(initial.center)}", key="initial.center")
+    return initial
+
+
+def _numerics(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> NumericsSpec:
+    nv = dict(values["numerics"])
+    backend, stepper = nv["backend"], nv["stepper"]
+    if backend == "fipy" and stepper not in (None, "backward_euler"):
+        raise InputError(f"the fipy backend supports only stepper = 'backward_euler', "
+                         f"got {show(stepper)}", key="numerics.stepper")
+    nv["stepper"] = stepper or DEFAULT_STEPPER[backend]
+    if nv["stepper"] == "scipy_bdf" and loading.rigid:
+        raise InputError("stepper 'scipy_bdf' does not support loading.mode = 'rigid' "
+                         "(use bdf2 or backward_euler)", key="numerics.stepper")
+    if nv["dt"] is not None and nv["dt_initial"] is not None:
+        raise InputError("contradicts numerics.dt (a fixed step is not adapted): give only one",
+                         key="numerics.dt_initial")
+    if nv["dt_max"] is not None and nv["dt_max"] < nv["dt_min"]:
+        raise InputError(f"must be >= numerics.dt_min = {nv['dt_min']:g}, got {show(nv['dt_max'])}",
+                         key="numerics.dt_max")
+    if nv["dt_initial"] is not None:
+        if nv["dt_initial"] < nv["dt_min"]:
+            raise InputError(f"must be >= numerics.dt_min = {nv['dt_min']:g}, "
+                             f"got {show(nv['dt_initial'])}", key="numerics.dt_initial")
+        if nv["dt_max"] is not None and nv["dt_initial"] > nv["dt_max"]:
+            raise InputError(f"must be <= numerics.dt_max = {nv['dt_max']:g}, "
+                             f"got {show(nv['dt_initial'])}", key="numerics.dt_initial")
+    return NumericsSpec(**nv)
+
+
+def _output(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> OutputSpec:
+    ov = values["output"]
+    every = ov["every"] if ov["every"] is not None else loading.strain / 50.0
+    if every > loading.strain:
+        raise InputError(f"must be <= loading.strain = {loading.strain:g}, got {show(every)}",
+                         key="output.every")
+    checkpoint_every = ov["checkpoint_every"] if ov["checkpoint_every"] is not None else every
+    return OutputSpec(every=every, checkpoint_every=checkpoint_every,
+                      checkpoint_wall=ov["checkpoint_wall"])
+
+
+def _check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,
+                 initial: InitialSpec) -> None:
+    """Rigid loading needs q_b below the layer's maximum plastic rate."""
+    if not loading.rigid:
+        return
+    chi0 = _profile(initial, cell_centers(layer.width, layer.cells))
+    max_rate = 2.0 * params.eps0 * params.C0 * float(np.mean(2.0 * np.exp(-1.0 / chi0)))
+    if loading.q >= max_rate:
+        raise InputError(
+            f"rigid loading cannot carry q = {loading.q:.4g}: the initial layer is too compact, "
+            f"its maximum average plastic rate 2*eps0*C0*mean(Lambda(chi_0)) is {max_rate:.4g} "
+            f"at any stress (raise initial.chi, lower the rate or use mode = 'elastic')",
+            key="loading.mode")
+
+
+def _validate(data: Any, source: str = "<dict>") -> Case:
+    """Check and resolve a case dict; raises InputError (source set by caller)."""
+    values = _sections(data)
+    params = _parameters(values)
+    layer = LayerSpec(**values["layer"])
+    loading, experiment = _loading(values, data, params)
+    initial = _initial(values, layer)
+    transport = TransportSpec(**values["transport"])
+    numerics = _numerics(values, loading)
+    output = _output(values, loading)
+    _check_rigid(loading, params, layer, initial)
+    raw: dict[str, Any] = {
+        "material": {"preset": params.material,
+                     **{k: getattr(params, k) for k in MATERIAL_KEYS},
+                     "misalignment": params.misalignment},
+        "tapping": {"preset": params.tapping, "rho": params.rho, "theta": params.theta},
+        "layer": asdict(layer),
+        "loading": asdict(loading),
+        "initial": asdict(initial),
+        "transport": asdict(transport),
+        "numerics": asdict(numerics),
+        "output": asdict(output),
+    }
+    if experiment is not None:
+        raw["experiment"] = {**asdict(experiment), "tau": experiment.tau}
+    return Case(params=params, layer=layer, loading=loading, initial=initial,
+                transport=transport, numerics=numerics, output=output, source=source,
+                raw=raw, experiment=experiment, data=copy.deepcopy(dict(data)))
+
+
+# --------------------------------------------------------------------------- sweeps
+
+
+def _label_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    return clean_name(value)
+
+
+def _expand(data: Mapping, source: str, changed: frozenset[str]) -> list[tuple[str, Case]]:
+    if not isinstance(data, Mapping):
+        raise InputError(f"a case must be a table of sections, got {describe(data)}",
+                         source=source)
+    located = lambda err: _locate(err, source, changed, SET_SOURCE)  # noqa: E731
+    table = data.get("sweep")
+    if table is None:
+        raise located(InputError("no [sweep] section (use `shearband run` for a single case)",
+                                 key="sweep"))
+    if not isinstance(table, Mapping):
+        raise located(InputError(f"must be a section [sweep], got {describe(table)}", key="sweep"))
+    axes = _flatten(table)
+    if not axes:
+        raise located(InputError("is empty: give dotted keys with lists of values", key="sweep"))
+    count = 1
+    for dotted, options in axes.items():
+        where = f"sweep.{clean_name(dotted)}"
+        try:
+            check_dotted(dotted, "sweep.")
+        except InputError as err:
+            raise located(err) from None
+        if not isinstance(options, list) or not options:
+            raise located(InputError(f"must be a non-empty list of values, got {describe(options)}",
+                                     key=where))
+        labels = [_label_value(v) for v in options]
+        for value, label in zip(options, labels):
+            if isinstance(value, (list, Mapping)):
+                raise located(InputError(f"values must be single values, got {describe(value)}",
+                                         key=where))
+            if labels.count(label) > 1:
+                raise located(InputError(f"value {label} is listed twice", key=where))
+        if dotted in changed:
+            raise InputError(f"{dotted} is swept; override {where} instead", key=dotted,
+                             source=SET_SOURCE)
+        count *= len(options)
+    if count > MAX_SWEEP_POINTS:
+        raise located(InputError(f"expands to {count} points (at most {MAX_SWEEP_POINTS})",
+                                 key="sweep"))
+    base = {k: v for k, v in data.items() if k != "sweep"}
+    points: list[tuple[str, Case]] = []
+    for combo in itertools.product(*axes.values()):
+        changes = dict(zip(axes, combo))
+        label = ",".join(f"{k}={_label_value(v)}" for k, v in changes.items())
+        try:
+            case = _validate(apply_changes(base, changes), source)
+        except InputError as err:
+            key = f"sweep.{err.key}" if err.key in changes else err.key
+            err = type(err)(f"at sweep point {label}: {err.message}", key=key)
+            raise located(err) from None
+        points.append((label, case))
+    return points
+
+
+def load_sweep(path: str | Path, overrides: Iterable[str] = ()) -> list[tuple[str, Case]]:
+    """Read a case file with a ``[sweep]`` and return ``(label, case)`` per point.
+
+    The sweep is the product of the listed values (first key slowest); labels
+    read like ``loading.q=0.0001,initial.chi=0.1``.
+    """
+    data, changed = _overridden(_read(path), overrides)
+    return _expand(data, str(path), changed)
+
+
+def expand_sweep(case: Mapping | str | Path) -> list[tuple[str, Case]]:
+    """Expand a sweep given as a case dict (source ``<dict>``) or a file path."""
+    if isinstance(case, (str, Path)):
+        return load_sweep(case)
+    return _expand(case, "<dict>", frozenset())

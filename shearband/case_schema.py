@@ -1,0 +1,404 @@
+"""Schema of a case file: its sections, keys, types, defaults and ranges.
+
+Each key of a case file is described by a :class:`Field`.  A field checks the
+*type* of a value (:meth:`Field.coerce`: ints are fine where floats are
+expected, booleans never count as numbers, lists and tables are not scalars,
+``inf``/``nan`` are refused) and its *range* (:meth:`Field.check_range`).
+Rules that involve more than one key (``q < q0``, ``center <= width``,
+rigid loading of a too compact layer, ...) live in :mod:`shearband.case`.
+
+Every problem is raised as one :class:`~shearband.errors.InputError` whose key
+is the dotted name ``section.key``; the caller adds the source (file or
+``--set``).  Messages are always a single line.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from .errors import InputError
+from .params import MATERIALS, PARAMETER_NAMES, TAPPING
+
+#: Time steppers a case may name in ``numerics.stepper``.
+KNOWN_STEPPERS: tuple[str, ...] = (
+    "backward_euler", "bdf2", "crank_nicolson", "scipy_bdf", "forward_euler", "rk23",
+)
+#: Solver back ends (``numerics.backend``).
+BACKENDS: tuple[str, ...] = ("native", "fipy")
+#: Loading modes (``loading.mode``).
+MODES: tuple[str, ...] = ("elastic", "rigid")
+#: Table I entries that ``[material]`` may override.
+MATERIAL_KEYS: tuple[str, ...] = tuple(n for n in PARAMETER_NAMES if n not in ("rho", "theta"))
+#: Table I entries that ``[tapping]`` may override.
+TAPPING_KEYS: tuple[str, ...] = ("rho", "theta")
+#: The stepper used when ``numerics.stepper`` is absent (per back end).
+DEFAULT_STEPPER: dict[str, str] = {"native": "bdf2", "fipy": "backward_euler"}
+
+
+class _Required:
+    """Marker default of a key that must be given."""
+
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+REQUIRED: Any = _Required()
+
+
+def one_line(text: str) -> str:
+    """``text`` with line breaks replaced, so an error stays on one line."""
+    return " ".join(str(text).splitlines()) if ("\n" in str(text) or "\r" in str(text)) else str(text)
+
+
+def clean_name(name: object) -> str:
+    """A section or key name safe to print (escapes non-printable characters)."""
+    text = str(name)
+    return text if text.isprintable() else repr(text)[1:-1]
+
+
+def show(value: Any, limit: int = 60) -> str:
+    """A short one-line rendering of a value, TOML-like (``true``, ``'abc'``)."""
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, float):
+        text = repr(value)
+    else:
+        text = repr(value)
+    text = one_line(text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def describe(value: Any) -> str:
+    """What kind of value this is, for 'must be a number, got ...' messages."""
+    if isinstance(value, bool):
+        return f"a boolean ({show(value)})"
+    if isinstance(value, int):
+        return f"an integer ({show(value)})"
+    if isinstance(value, float):
+        return f"a float ({show(value)})"
+    if isinstance(value, str):
+        return f"a string ({show(value)})"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, Mapping):
+        return "a table"
+    return f"a {type(value).__name__} ({show(value)})"
+
+
+def suggest(name: str, candidates: list[str] | tuple[str, ...]) -> str | None:
+    """The nearest of ``candidates`` to ``name`` (``difflib``), if any is close."""
+    matches = difflib.get_close_matches(str(name), list(candidates), n=1, cutoff=0.6)
+    return matches[0] if matches else None
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key of a section: its type, default and allowed range.
+
+    ``kind`` is ``"float"``, ``"int"``, ``"bool"`` or ``"str"``.  ``default``
+    is the value used when the key is absent: ``None`` means "no value" (the
+    key is optional and resolved elsewhere), :data:`REQUIRED` that the key
+    must be given.  ``gt``/``ge``/``lt``/``le`` are bounds; ``choices`` the
+    allowed strings.
+    """
+
+    kind: str
+    default: Any = None
+    choices: tuple[str, ...] = ()
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    help: str = ""
+
+    def coerce(self, value: Any, key: str) -> Any:
+        """``value`` checked for type (ints become floats for float keys)."""
+        if isinstance(value, (list, Mapping)):
+            raise InputError(f"must be a single value, got {describe(value)}", key=key)
+        if self.kind == "float":
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InputError(f"must be a number, got {describe(value)}", key=key)
+            try:
+                number = float(value)
+            except OverflowError:
+                number = math.inf
+            if not math.isfinite(number):
+                raise InputError(f"must be a finite number, got {show(value)}", key=key)
+            return number
+        if self.kind == "int":
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise InputError(f"must be an integer, got {describe(value)}", key=key)
+            return int(value)
+        if self.kind == "bool":
+            if not isinstance(value, bool):
+                raise InputError(f"must be true or false, got {describe(value)}", key=key)
+            return value
+        if not isinstance(value, str):
+            raise InputError(f"must be a string, got {describe(value)}", key=key)
+        if self.choices and value not in self.choices:
+            options = ", ".join(repr(c) for c in self.choices)
+            near = suggest(value, self.choices)
+            hint = f" (did you mean {near!r}?)" if near else ""
+            raise InputError(f"must be one of {options}, got {show(value)}{hint}", key=key)
+        return value
+
+    def check_range(self, value: Any, key: str) -> None:
+        """Raise if a (coerced, not None) numeric ``value`` is out of range."""
+        if value is None or self.kind not in ("float", "int"):
+            return
+        for bound, ok, sign in (
+            (self.gt, lambda v, b: v > b, ">"),
+            (self.ge, lambda v, b: v >= b, ">="),
+            (self.lt, lambda v, b: v < b, "<"),
+            (self.le, lambda v, b: v <= b, "<="),
+        ):
+            if bound is not None and not ok(value, bound):
+                raise InputError(f"must be {sign} {bound:g}, got {show(value)}", key=key)
+
+
+def _f(default: Any = None, **kw: Any) -> Field:
+    return Field("float", default, **kw)
+
+
+def _i(default: Any = None, **kw: Any) -> Field:
+    return Field("int", default, **kw)
+
+
+#: Sections and keys of a case file, in the order they are checked.
+SCHEMA: dict[str, dict[str, Field]] = {
+    "material": {
+        "preset": Field("str", "sand", choices=tuple(MATERIALS), help="Table I material"),
+        **{name: _f(None, help=f"override Table I {name}") for name in MATERIAL_KEYS},
+    },
+    "tapping": {
+        "preset": Field("str", "off", choices=tuple(TAPPING), help="tapping state"),
+        "rho": _f(None, help="tapping strength override"),
+        "theta": _f(None, help="tapping compactivity override"),
+    },
+    "layer": {
+        "width": _f(100.0, gt=0.0, help="layer width L, grain diameters"),
+        "cells": _i(400, ge=3, help="number of cells N"),
+        "resolve": Field("bool", False, help="integrate a uniform layer on all cells"),
+    },
+    "loading": {
+        "q": _f(None, gt=0.0, help="nominal strain rate q_b (0 < q < q0)"),
+        "omega": _f(None, gt=0.0, help="rotation rate, rad/s (instead of q)"),
+        "mode": Field("str", "elastic", choices=MODES, help="wall drive"),
+        "mu": _f(300.0, gt=0.0, help="elastic modulus of the drive"),
+        "s_initial": _f(0.0, ge=0.0, help="initial stress"),
+        "strain": _f(REQUIRED, gt=0.0, help="nominal strain q_b*t to run to"),
+    },
+    "experiment": {
+        "grain_size": _f(350e-6, gt=0.0, help="m"),
+        "grain_density": _f(1600.0, gt=0.0, help="kg/m^3"),
+        "pressure": _f(7e3, gt=0.0, help="Pa"),
+        "cell_radius": _f(9.5e-3, gt=0.0, help="m"),
+        "band_height": _f(1e-3, gt=0.0, help="m"),
+    },
+    "initial": {
+        "chi": _f(0.1, gt=0.0, lt=1.0, help="initial compactivity chi_i"),
+        "perturbation": _f(0.0, ge=0.0, help="Gaussian seed amplitude dchi"),
+        "center": _f(0.0, ge=0.0, help="seed centre y_c (0 <= y_c <= layer.width)"),
+        "width": _f(2.0, gt=0.0, help="seed width w"),
+        "noise": _f(0.0, ge=0.0, help="random perturbation amplitude"),
+        "seed": _i(0, ge=0, help="random seed of the noise"),
+    },
+    "transport": {
+        "c0": _f(1.0, gt=0.0, help="diffusion prefactor"),
+        "ell": _f(1.0, gt=0.0, help="diffusion length, grain diameters"),
+    },
+    "numerics": {
+        "backend": Field("str", "native", choices=BACKENDS),
+        "stepper": Field("str", None, choices=KNOWN_STEPPERS),
+        "rtol": _f(1e-4, gt=0.0, lt=1.0),
+        "atol": _f(1e-8, gt=0.0),
+        "dt": _f(None, gt=0.0, help="fixed step (no adaptation)"),
+        "dt_initial": _f(None, gt=0.0),
+        "dt_min": _f(1e-12, gt=0.0),
+        "dt_max": _f(None, gt=0.0),
+        "newton_tol": _f(1e-10, gt=0.0),
+        "max_newton": _i(12, ge=1),
+        "max_sweeps": _i(50, ge=1, help="fipy only"),
+        "sweep_tol": _f(1e-8, gt=0.0, help="fipy only"),
+        "max_retries": _i(20, ge=0),
+    },
+    "output": {
+        "every": _f(None, gt=0.0, help="strain between frames (default strain/50)"),
+        "checkpoint_every": _f(None, gt=0.0, help="strain between checkpoints (default every)"),
+        "checkpoint_wall": _f(600.0, gt=0.0, help="seconds between checkpoints"),
+    },
+}
+
+#: Every valid dotted key ``section.key``.
+DOTTED_KEYS: tuple[str, ...] = tuple(f"{s}.{k}" for s, keys in SCHEMA.items() for k in keys)
+
+
+def unknown_section_message(name: str, extra: tuple[str, ...] = ()) -> str:
+    """'unknown section ...' with the nearest valid section suggested."""
+    known = list(SCHEMA) + list(extra)
+    near = suggest(name, known)
+    hint = f"did you mean {near!r}?" if near else f"valid sections: {', '.join(known)}"
+    return f"unknown section {clean_name(name)!r} ({hint})"
+
+
+def unknown_key_message(section: str, key: str) -> str:
+    """'unknown key ...' with the nearest key of ``section`` suggested.
+
+    A key that exists in another section (``theta`` in ``[material]``) is
+    pointed to that section instead.
+    """
+    keys = list(SCHEMA[section])
+    near = suggest(key, keys)
+    homes = [s for s, fields in SCHEMA.items() if key in fields and s != section]
+    if homes:
+        hint = f"it belongs in [{homes[0]}]"
+    elif near:
+        hint = f"did you mean {near!r}?"
+    else:
+        hint = f"valid keys of [{section}]: {', '.join(keys)}"
+    return f"unknown key {clean_name(key)!r} ({hint})"
+
+
+def check_dotted(dotted: str, key_prefix: str = "") -> tuple[str, str]:
+    """Split a dotted ``section.key`` naming a schema key, or raise."""
+    section, dot, key = dotted.partition(".")
+    where = key_prefix + clean_name(dotted)
+    if not dot or not section or not key:
+        raise InputError("expected a dotted name section.key", key=where)
+    if section not in SCHEMA:
+        raise InputError(unknown_section_message(section), key=where)
+    if key not in SCHEMA[section]:
+        raise InputError(unknown_key_message(section, key), key=where)
+    return section, key
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: a TOML value if ``text`` is one, else the bare string."""
+    try:
+        parsed = tomllib.loads(f"v = {text}")
+    except tomllib.TOMLDecodeError:
+        return text
+    if set(parsed) != {"v"}:
+        return text
+    return parsed["v"]
+
+
+# --------------------------------------------------------------------------- resolved sections
+
+
+@dataclass(frozen=True)
+class LayerSpec:
+    """The layer: width ``L`` (grain diameters), ``cells`` N, ``resolve``.
+
+    A uniform layer (no seed, no noise) is integrated as one cell unless
+    ``resolve`` is true (see :attr:`Case.effective_cells`).
+    """
+
+    width: float
+    cells: int
+    resolve: bool
+
+
+@dataclass(frozen=True)
+class LoadingSpec:
+    """The drive: nominal rate ``q`` (= q_b, always resolved), ``mode``
+    (``"elastic"`` or ``"rigid"``), modulus ``mu``, initial stress
+    ``s_initial``, final nominal ``strain``; ``omega`` (rad/s) when the rate
+    came from the experiment's rotation rate, and ``q_source`` (``"q"`` or
+    ``"omega"``)."""
+
+    q: float
+    mode: str
+    mu: float
+    s_initial: float
+    strain: float
+    omega: float | None = None
+    q_source: str = "q"
+
+    @property
+    def rigid(self) -> bool:
+        return self.mode == "rigid"
+
+    @property
+    def duration(self) -> float:
+        """Run time in units of tau: ``strain / q``."""
+        return self.strain / self.q
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """Physical numbers converting a rotation rate to ``q`` (SI units)."""
+
+    grain_size: float
+    grain_density: float
+    pressure: float
+    cell_radius: float
+    band_height: float
+
+    @property
+    def tau(self) -> float:
+        """Time unit ``tau = grain_size * sqrt(grain_density / pressure)``, s."""
+        return self.grain_size * math.sqrt(self.grain_density / self.pressure)
+
+    def q_from_omega(self, omega: float) -> float:
+        """``q = tau * cell_radius * omega / band_height``."""
+        return self.tau * self.cell_radius * omega / self.band_height
+
+
+@dataclass(frozen=True)
+class InitialSpec:
+    """Initial profile: ``chi`` + Gaussian seed (``perturbation``, ``center``,
+    ``width``) + uniform noise of amplitude ``noise`` drawn with ``seed``."""
+
+    chi: float
+    perturbation: float
+    center: float
+    width: float
+    noise: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class TransportSpec:
+    """Diffusion of chi: prefactor ``c0`` and length ``ell``."""
+
+    c0: float
+    ell: float
+
+
+@dataclass(frozen=True)
+class NumericsSpec:
+    """Solver settings; ``stepper`` is resolved (never None).  Times are in
+    units of tau; ``dt`` set means a fixed step."""
+
+    backend: str
+    stepper: str
+    rtol: float
+    atol: float
+    dt: float | None
+    dt_initial: float | None
+    dt_min: float
+    dt_max: float | None
+    newton_tol: float
+    max_newton: int
+    max_sweeps: int
+    sweep_tol: float
+    max_retries: int
+
+    @property
+    def adaptive(self) -> bool:
+        """Whether the step size is adapted (no fixed ``dt``)."""
+        return self.dt is None
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """Output cadence: ``every`` and ``checkpoint_every`` in nominal strain,
+    ``checkpoint_wall`` in wall-clock seconds."""
+
+    every: float
+    checkpoint_every: float
+    checkpoint_wall: float

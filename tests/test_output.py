@@ -1,0 +1,311 @@
+"""Tests of shearband.output: atomic writes, VTU/PVD series, history.csv."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import meshio
+import numpy as np
+import pytest
+import pyvista as pv
+
+from shearband import output
+from shearband.output import (
+    FieldWriter,
+    HistoryWriter,
+    atomic_write_json,
+    atomic_write_text,
+    read_history,
+)
+
+N = 7
+Y_FACES = np.linspace(0.0, 2.0, N + 1)
+
+
+def frame_data(k: int) -> dict[str, np.ndarray]:
+    """Distinct, non-round arrays for frame ``k``."""
+    cells = np.arange(N, dtype=np.float64)
+    return {"chi": 0.1 + cells / 3.0 + k * 1e-3, "q": np.sqrt(cells + 2.0 + k)}
+
+
+def frame_scalars(k: int) -> tuple[float, float, float]:
+    return 0.1 * k + 1.0 / 3.0, 0.01 * k + 1e-17, 1.0 + k / 7.0
+
+
+def write_frames(writer: FieldWriter, count: int, start: int = 0) -> None:
+    for k in range(start, start + count):
+        writer.write_frame(k, *frame_scalars(k), frame_data(k))
+
+
+def listing(directory: Path) -> list[str]:
+    return sorted(os.listdir(directory))
+
+
+def test_frames_read_back_with_meshio(tmp_path: Path) -> None:
+    writer = FieldWriter(tmp_path, Y_FACES)
+    write_frames(writer, 3)
+    assert writer.n_frames == 3
+    assert listing(tmp_path / "frames") == [f"frame_{k:05d}.vtu" for k in range(3)]
+    for k in range(3):
+        mesh = meshio.read(tmp_path / "frames" / f"frame_{k:05d}.vtu")
+        assert mesh.points.shape == (N + 1, 3)
+        np.testing.assert_array_equal(mesh.points[:, 1], Y_FACES)
+        np.testing.assert_array_equal(mesh.points[:, [0, 2]], 0.0)
+        assert len(mesh.cells) == 1 and mesh.cells[0].type == "line"
+        assert len(mesh.cells[0].data) == N
+        np.testing.assert_array_equal(mesh.cells[0].data[:, 1] - mesh.cells[0].data[:, 0], 1)
+        for name, values in frame_data(k).items():
+            assert mesh.cell_data[name][0].dtype == np.float64
+            np.testing.assert_array_equal(mesh.cell_data[name][0], values)
+        time, strain, stress = frame_scalars(k)
+        assert mesh.field_data["time"].tolist() == [time]
+        assert mesh.field_data["strain"].tolist() == [strain]
+        assert mesh.field_data["stress"].tolist() == [stress]
+
+
+def test_pvd_series_read_back_with_pyvista(tmp_path: Path) -> None:
+    writer = FieldWriter(tmp_path, Y_FACES)
+    write_frames(writer, 3)
+    times = [frame_scalars(k)[0] for k in range(3)]
+    reader = pv.get_reader(tmp_path / "fields.pvd")
+    assert list(reader.time_values) == times
+    for k in (2, 0, 1):
+        reader.set_active_time_value(times[k])
+        data = reader.read()
+        if isinstance(data, pv.MultiBlock):
+            assert data.n_blocks == 1
+            data = data[0]
+        assert data.n_cells == N
+        np.testing.assert_array_equal(data.cell_data["chi"], frame_data(k)["chi"])
+        np.testing.assert_array_equal(data.cell_data["q"], frame_data(k)["q"])
+        assert data.field_data["time"][0] == times[k]
+        assert data.field_data["stress"][0] == frame_scalars(k)[2]
+    single = pv.read(tmp_path / "frames" / "frame_00001.vtu")
+    assert single.field_data["strain"][0] == frame_scalars(1)[1]
+
+
+def test_pvd_timestep_round_trips_exactly(tmp_path: Path) -> None:
+    writer = FieldWriter(tmp_path, Y_FACES)
+    awkward = [0.1 + 0.2, 1e-300, 123456.789012345678]
+    for k, t in enumerate(awkward):
+        writer.write_frame(k, t, 0.0, 0.0, frame_data(k))
+    reopened = FieldWriter.reopen(tmp_path, Y_FACES, 3)
+    assert [t for _, t, _ in reopened.frames] == awkward
+    assert f'timestep="{awkward[0]!r}"' in (tmp_path / "fields.pvd").read_text()
+
+
+@pytest.mark.parametrize("bad", ["cell", "time", "strain", "stress"])
+def test_non_finite_refused_and_nothing_written(tmp_path: Path, bad: str) -> None:
+    writer = FieldWriter(tmp_path, Y_FACES)
+    write_frames(writer, 1)
+    pvd_before = (tmp_path / "fields.pvd").read_bytes()
+    files_before = listing(tmp_path / "frames")
+    scalars = dict(zip(("time", "strain", "stress"), frame_scalars(1)))
+    data = frame_data(1)
+    if bad == "cell":
+        data["q"][3] = np.nan
+    else:
+        scalars[bad] = float("inf")
+    name = "'q'" if bad == "cell" else bad
+    with pytest.raises(ValueError, match=name):
+        writer.write_frame(1, scalars["time"], scalars["strain"], scalars["stress"], data)
+    assert (tmp_path / "fields.pvd").read_bytes() == pvd_before
+    assert listing(tmp_path / "frames") == files_before
+    assert writer.n_frames == 1
+
+
+def test_wrong_shape_refused(tmp_path: Path) -> None:
+    writer = FieldWriter(tmp_path, Y_FACES)
+    with pytest.raises(ValueError, match="chi"):
+        writer.write_frame(0, 0.0, 0.0, 0.0, {"chi": np.zeros(N + 1)})
+    assert writer.n_frames == 0
+
+
+def test_non_consecutive_index_refused(tmp_path: Path) -> None:
+    writer = FieldWriter(tmp_path, Y_FACES)
+    with pytest.raises(ValueError, match="index"):
+        writer.write_frame(1, 0.0, 0.0, 0.0, frame_data(0))
+    write_frames(writer, 2)
+    for index in (0, 1, 3):
+        with pytest.raises(ValueError, match="index"):
+            writer.write_frame(index, 9.0, 0.0, 0.0, frame_data(0))
+    assert writer.n_frames == 2
+    assert listing(tmp_path / "frames") == ["frame_00000.vtu", "frame_00001.vtu"]
+
+
+@pytest.mark.parametrize("failing_call", [1, 2])
+def test_failed_replace_leaves_old_files_and_no_temp(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, failing_call: int
+) -> None:
+    """Fail the vtu rename (call 1) or the pvd rename (call 2) of a new frame."""
+    writer = FieldWriter(tmp_path, Y_FACES)
+    write_frames(writer, 2)
+    pvd_before = (tmp_path / "fields.pvd").read_bytes()
+    real_replace = os.replace
+    calls = []
+
+    def flaky_replace(src, dst):
+        calls.append(dst)
+        if len(calls) == failing_call:
+            raise OSError("disk went away")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", flaky_replace)
+    with pytest.raises(OSError, match="disk went away"):
+        writer.write_frame(2, *frame_scalars(2), frame_data(2))
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert len(calls) == failing_call
+    assert (tmp_path / "fields.pvd").read_bytes() == pvd_before
+    assert listing(tmp_path / "frames") == ["frame_00000.vtu", "frame_00001.vtu"]
+    assert listing(tmp_path) == ["fields.pvd", "frames"]
+    assert writer.n_frames == 2
+    write_frames(writer, 1, start=2)
+    assert len(pv.get_reader(tmp_path / "fields.pvd").time_values) == 3
+
+
+def test_failed_meshio_write_leaves_no_temp(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    writer = FieldWriter(tmp_path, Y_FACES)
+    write_frames(writer, 1)
+    pvd_before = (tmp_path / "fields.pvd").read_bytes()
+
+    def broken_write(path, *args, **kwargs):
+        Path(path).write_bytes(b"<?xml half a file")
+        raise RuntimeError("killed mid-write")
+
+    monkeypatch.setattr(output.meshio, "write", broken_write)
+    with pytest.raises(RuntimeError, match="mid-write"):
+        writer.write_frame(1, *frame_scalars(1), frame_data(1))
+    assert listing(tmp_path / "frames") == ["frame_00000.vtu"]
+    assert (tmp_path / "fields.pvd").read_bytes() == pvd_before
+
+
+def test_reopen_and_truncate(tmp_path: Path) -> None:
+    writer = FieldWriter(tmp_path, Y_FACES)
+    write_frames(writer, 5)
+    frames = tmp_path / "frames"
+    (frames / ".frame_00005.abc123.tmp.vtu").write_text("half")
+    (frames / "frame_00009.vtu").write_text("stray")
+    (tmp_path / ".fields.pvd.xyz.tmp").write_text("half")
+    (frames / "notes.txt").write_text("keep me")
+
+    reopened = FieldWriter.reopen(tmp_path, Y_FACES, 3)
+    assert reopened.n_frames == 3
+    assert listing(frames) == ["frame_00000.vtu", "frame_00001.vtu", "frame_00002.vtu", "notes.txt"]
+    assert listing(tmp_path) == ["fields.pvd", "frames"]
+    reader = pv.get_reader(tmp_path / "fields.pvd")
+    assert list(reader.time_values) == [frame_scalars(k)[0] for k in range(3)]
+
+    new_data = {"chi": np.full(N, 0.25), "q": np.full(N, 4.0)}
+    reopened.write_frame(3, 42.0, 0.5, 0.75, new_data)
+    assert reopened.n_frames == 4
+    mesh = meshio.read(frames / "frame_00003.vtu")
+    np.testing.assert_array_equal(mesh.cell_data["chi"][0], new_data["chi"])
+    assert mesh.field_data["time"].tolist() == [42.0]
+    assert pv.get_reader(tmp_path / "fields.pvd").time_values[-1] == 42.0
+
+    reopened.truncate(1)
+    assert reopened.n_frames == 1
+    assert listing(frames) == ["frame_00000.vtu", "notes.txt"]
+    assert len(pv.get_reader(tmp_path / "fields.pvd").time_values) == 1
+    with pytest.raises(ValueError):
+        reopened.truncate(2)
+
+
+def test_reopen_needs_enough_frames(tmp_path: Path) -> None:
+    writer = FieldWriter(tmp_path, Y_FACES)
+    write_frames(writer, 2)
+    with pytest.raises(ValueError, match="lists 2 frames"):
+        FieldWriter.reopen(tmp_path, Y_FACES, 3)
+    (tmp_path / "frames" / "frame_00001.vtu").unlink()
+    with pytest.raises(ValueError, match="missing"):
+        FieldWriter.reopen(tmp_path, Y_FACES, 2)
+
+
+def test_new_writer_starts_empty_series(tmp_path: Path) -> None:
+    write_frames(FieldWriter(tmp_path, Y_FACES), 2)
+    writer = FieldWriter(tmp_path, Y_FACES)
+    assert writer.n_frames == 0
+    assert listing(tmp_path / "frames") == []
+    assert "<DataSet" not in (tmp_path / "fields.pvd").read_text()
+
+
+COLUMNS = ["frame", "time", "stress"]
+
+
+def test_history_append_and_reopen_exact(tmp_path: Path) -> None:
+    path = tmp_path / "history.csv"
+    history = HistoryWriter(path, COLUMNS)
+    assert path.read_text() == "frame,time,stress\n"
+    rows = [{"frame": k, "time": 0.1 * k + 0.2, "stress": 1.0 / (k + 3)} for k in range(4)]
+    for row in rows:
+        history.append(row)
+        assert path.read_text().endswith("\n")
+    expected = ["frame,time,stress"] + [
+        f"{r['frame']},{r['time']!r},{r['stress']!r}" for r in rows
+    ]
+    assert path.read_text() == "\n".join(expected) + "\n"
+    assert history.rows == rows
+
+    (tmp_path / ".history.csv.k3j2.tmp").write_text("frame,ti")
+    reopened = HistoryWriter.reopen(path, COLUMNS, 2)
+    assert listing(tmp_path) == ["history.csv"]
+    assert path.read_text() == "\n".join(expected[:3]) + "\n"
+    assert reopened.rows == rows[:2]
+    assert isinstance(reopened.rows[1]["frame"], int)
+    reopened.append({"frame": np.int64(7), "time": np.float64(1e-310), "stress": 2})
+    assert path.read_text().splitlines()[-1] == "7,1e-310,2"
+
+    data = read_history(path)
+    assert list(data) == COLUMNS
+    np.testing.assert_array_equal(data["time"], [rows[0]["time"], rows[1]["time"], 1e-310])
+    np.testing.assert_array_equal(data["frame"], [0.0, 1.0, 7.0])
+    with pytest.raises(ValueError, match="rows"):
+        HistoryWriter.reopen(path, COLUMNS, 4)
+    with pytest.raises(ValueError, match="header"):
+        HistoryWriter.reopen(path, ["frame", "time"], 1)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -np.inf])
+def test_history_refuses_non_finite(tmp_path: Path, value: float) -> None:
+    path = tmp_path / "history.csv"
+    history = HistoryWriter(path, COLUMNS)
+    history.append({"frame": 0, "time": 0.0, "stress": 1.5})
+    before = path.read_bytes()
+    with pytest.raises(ValueError, match="stress"):
+        history.append({"frame": 1, "time": 0.5, "stress": value})
+    assert path.read_bytes() == before
+    assert len(history.rows) == 1
+
+
+def test_history_missing_or_unknown_column(tmp_path: Path) -> None:
+    path = tmp_path / "history.csv"
+    history = HistoryWriter(path, COLUMNS)
+    with pytest.raises(KeyError, match="stress"):
+        history.append({"frame": 0, "time": 0.0})
+    with pytest.raises(KeyError, match="extra"):
+        history.append({"frame": 0, "time": 0.0, "stress": 1.0, "extra": 2.0})
+    assert path.read_text() == "frame,time,stress\n"
+    assert listing(tmp_path) == ["history.csv"]
+
+
+def test_atomic_write_json_and_text(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "state.json"
+    atomic_write_json(path, {"b": 1.5, "a": [1, 2]})
+    assert path.read_text() == '{\n  "b": 1.5,\n  "a": [\n    1,\n    2\n  ]\n}\n'
+    assert json.loads(path.read_text()) == {"b": 1.5, "a": [1, 2]}
+    before = path.read_bytes()
+    with pytest.raises(ValueError, match="NaN"):
+        atomic_write_json(path, {"x": float("nan")})
+    assert path.read_bytes() == before
+
+    def failing_fsync(fd):
+        raise OSError("no space")
+
+    monkeypatch.setattr(os, "fsync", failing_fsync)
+    with pytest.raises(OSError, match="no space"):
+        atomic_write_text(path, "new content")
+    assert path.read_bytes() == before
+    assert listing(tmp_path) == ["state.json"]
