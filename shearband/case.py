@@ -25,7 +25,6 @@ import copy
 import hashlib
 import itertools
 import json
-import math
 import re
 import tomllib
 from dataclasses import asdict, dataclass, field
@@ -35,9 +34,9 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from .case_schema import (
-    ExperimentSpec, InitialSpec, LayerSpec, LoadingSpec, NumericsSpec, OutputSpec, TransportSpec,
     DEFAULT_STEPPER, KNOWN_STEPPERS, MATERIAL_KEYS, REQUIRED, SCHEMA, TAPPING_KEYS,
-    check_dotted, clean_name, describe, one_line, parse_value, show,
+    ExperimentSpec, InitialSpec, LayerSpec, LoadingSpec, NumericsSpec, OutputSpec,
+    TransportSpec, check_dotted, clean_name, describe, one_line, parse_value, show,
     unknown_key_message, unknown_section_message,
 )
 from .errors import InputError, ParameterError
@@ -258,7 +257,7 @@ def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:
     source = str(path)
     data, changed = _overridden(_read(path), overrides)
     if "sweep" in data:
-        raise _locate(InputError("this case defines a [sweep]; run it with `shearband sweep`",
+        raise _locate(InputError("this case defines a [sweep]: use `shearband sweep` to run it",
                                  key="sweep"), source, changed, SET_SOURCE)
     try:
         return _validate(data, source)
@@ -422,7 +421,9 @@ def _check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,
     if not loading.rigid:
         return
     chi0 = _profile(initial, cell_centers(layer.width, layer.cells))
-    max_rate = 2.0 * params.eps0 * params.C0 * float(np.mean(2.0 * np.exp(-1.0 / chi0)))
+    with np.errstate(under="ignore"):
+        lam = 2.0 * np.exp(-1.0 / chi0)
+    max_rate = 2.0 * params.eps0 * params.C0 * float(np.mean(lam))
     if loading.q >= max_rate:
         raise InputError(
             f"rigid loading cannot carry q = {loading.q:.4g}: the initial layer is too compact, "

@@ -15,9 +15,12 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 import tomllib
 from dataclasses import dataclass
 from typing import Any, Mapping
+
+import numpy as np
 
 from .errors import InputError
 from .params import MATERIALS, PARAMETER_NAMES, TAPPING
@@ -71,10 +74,15 @@ def show(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def _is_bool(value: Any) -> bool:
+    """True for Python and numpy booleans (which must not count as numbers)."""
+    return isinstance(value, (bool, np.bool_))
+
+
 def describe(value: Any) -> str:
     """What kind of value this is, for 'must be a number, got ...' messages."""
-    if isinstance(value, bool):
-        return f"a boolean ({show(value)})"
+    if _is_bool(value):
+        return f"a boolean ({show(bool(value))})"
     if isinstance(value, int):
         return f"an integer ({show(value)})"
     if isinstance(value, float):
@@ -119,7 +127,7 @@ class Field:
         if isinstance(value, (list, Mapping)):
             raise InputError(f"must be a single value, got {describe(value)}", key=key)
         if self.kind == "float":
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
+            if _is_bool(value) or not isinstance(value, numbers.Real):
                 raise InputError(f"must be a number, got {describe(value)}", key=key)
             try:
                 number = float(value)
@@ -129,13 +137,13 @@ class Field:
                 raise InputError(f"must be a finite number, got {show(value)}", key=key)
             return number
         if self.kind == "int":
-            if isinstance(value, bool) or not isinstance(value, int):
+            if _is_bool(value) or not isinstance(value, numbers.Integral):
                 raise InputError(f"must be an integer, got {describe(value)}", key=key)
             return int(value)
         if self.kind == "bool":
-            if not isinstance(value, bool):
+            if not _is_bool(value):
                 raise InputError(f"must be true or false, got {describe(value)}", key=key)
-            return value
+            return bool(value)
         if not isinstance(value, str):
             raise InputError(f"must be a string, got {describe(value)}", key=key)
         if self.choices and value not in self.choices:
@@ -253,7 +261,9 @@ def unknown_key_message(section: str, key: str) -> str:
     keys = list(SCHEMA[section])
     near = suggest(key, keys)
     homes = [s for s, fields in SCHEMA.items() if key in fields and s != section]
-    if homes:
+    if key in SCHEMA:
+        hint = f"[{key}] is a section: start it with a [{key}] header"
+    elif homes:
         hint = f"it belongs in [{homes[0]}]"
     elif near:
         hint = f"did you mean {near!r}?"

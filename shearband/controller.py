@@ -1,0 +1,121 @@
+"""Step-size control: carry a state to a target time, step by step.
+
+The controller owns the loop of attempts; a stepper (``shearband.steppers``)
+only attempts one step.  An attempt that fails (non-finite values, chi <= 0,
+Newton not converging) or whose error norm exceeds 1 is rejected and retried
+with a smaller step; a run stops with a named :class:`SolverStopped` when the
+step would fall below ``dt_min`` or the retries run out.  Target times are
+hit exactly.  After every accepted step ``on_step(state)`` is called: that is
+where progress, interrupts and wall-clock checkpoints hook in.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from .errors import SolverStopped, StepFailed
+from .steppers import Stepper
+
+
+@dataclass
+class SolverState:
+    """Everything needed to continue a run exactly."""
+
+    t: float
+    u: np.ndarray
+    dt: float
+    history: dict[str, Any]
+    steps: int = 0
+    rejected: int = 0
+    newton_iterations: int = 0
+
+    def stats(self) -> dict[str, int]:
+        return {"steps": self.steps, "rejected_steps": self.rejected,
+                "newton_iterations": self.newton_iterations}
+
+
+@dataclass
+class StepControl:
+    """Settings of the adaptive loop (``dt_fixed`` switches adaptivity off)."""
+
+    dt_min: float = 1e-12
+    dt_max: float = np.inf
+    dt_fixed: float | None = None
+    max_retries: int = 20
+    safety: float = 0.9
+    grow: float = 4.0
+    shrink: float = 0.2
+    explicit_blowup: float = 1e4
+
+
+@dataclass
+class Controller:
+    stepper: Stepper
+    control: StepControl = field(default_factory=StepControl)
+
+    def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState:
+        return SolverState(t=t, u=u.copy(), dt=dt, history=self.stepper.start(t, u))
+
+    def _factor(self, error: float) -> float:
+        c = self.control
+        if error == 0.0:
+            return c.grow
+        return min(c.grow, max(c.shrink, c.safety * error ** (-1.0 / (self.stepper.order + 1))))
+
+    def advance_to(
+        self, state: SolverState, t_end: float, on_step: Callable[[SolverState], None] | None = None
+    ) -> SolverState:
+        """Advance ``state`` in place to exactly ``t_end``."""
+        c = self.control
+        retries = 0
+        while state.t < t_end:
+            remaining = t_end - state.t
+            wanted = c.dt_fixed if c.dt_fixed is not None else min(state.dt, c.dt_max)
+            last = wanted >= remaining * (1.0 - 1e-12) or remaining - wanted < 1e-3 * wanted
+            dt = remaining if last else wanted
+            try:
+                result = self.stepper.attempt(state.t, state.u, dt, state.history)
+                self.stepper.model.check(result.u)
+                if c.dt_fixed is not None and not self.stepper.implicit and result.error > c.explicit_blowup:
+                    raise StepFailed(
+                        f"explicit step unstable: local error {result.error:.3g} x tolerance"
+                    )
+            except StepFailed as failure:
+                state.rejected += 1
+                retries += 1
+                if c.dt_fixed is not None:
+                    raise SolverStopped(
+                        "step failed", f"{failure.reason} at t = {state.t:.6g} with fixed dt = {dt:.3g}"
+                    ) from None
+                self._retry(state, dt * 0.25, retries, failure.reason)
+                continue
+            state.newton_iterations += result.newton_iterations
+            if c.dt_fixed is None and result.error > 1.0:
+                state.rejected += 1
+                retries += 1
+                self._retry(state, dt * self._factor(result.error), retries,
+                            f"local error {result.error:.3g} x tolerance")
+                continue
+            retries = 0
+            state.t = t_end if last else state.t + dt
+            state.u = result.u
+            state.history = result.history
+            state.steps += 1
+            if c.dt_fixed is None:
+                proposal = dt * self._factor(result.error)
+                state.dt = max(proposal, state.dt) if last else proposal
+            if on_step is not None:
+                on_step(state)
+        return state
+
+    def _retry(self, state: SolverState, dt: float, retries: int, reason: str) -> None:
+        c = self.control
+        if dt < c.dt_min:
+            raise SolverStopped("step size below dt_min",
+                                f"{reason} at t = {state.t:.6g}, dt would be {dt:.3g} < {c.dt_min:.3g}")
+        if retries > c.max_retries:
+            raise SolverStopped("too many rejected steps",
+                                f"{retries} in a row at t = {state.t:.6g}: {reason}")
+        state.dt = dt

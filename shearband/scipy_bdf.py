@@ -1,0 +1,84 @@
+"""scipy's variable-order BDF on the method-of-lines system, as an integrator.
+
+``du/dt = M^-1 F(u, t)`` with the analytic Jacobian in sparse form
+(tridiagonal plus a dense row and column; SuperLU keeps that structure).
+Only elastic loading: scipy's BDF has no mass matrix for the algebraic
+stress row of rigid loading.
+
+scipy keeps its own step history (Nordsieck array, order), so this
+integrator restarts at every output frame: an uninterrupted run and a run
+resumed from a frame checkpoint take the same steps.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from scipy.integrate import BDF
+
+from .controller import SolverState, StepControl
+from .errors import SolverStopped, StepFailed
+from .layer import LayerModel
+from .steppers import Tolerances
+
+
+class ScipyBDF:
+    """Adapter with the :class:`~shearband.controller.Controller` interface."""
+
+    name = "scipy_bdf"
+    implicit = True
+    exact_midsegment_restart = False
+
+    def __init__(self, model: LayerModel, tol: Tolerances, control: StepControl):
+        if model.mode != "elastic":
+            raise ValueError("scipy_bdf supports elastic loading only")
+        self.model = model
+        self.tol = tol
+        self.control = control
+        self.inv_mass = 1.0 / model.mass
+
+    def _fun(self, t: float, u: np.ndarray) -> np.ndarray:
+        return self.model.rate(u, t) * self.inv_mass
+
+    def _jac(self, t: float, u: np.ndarray):
+        _, jac = self.model.rate_and_jacobian(u, t)
+        sparse = jac.to_sparse()
+        sparse.data *= self.inv_mass[sparse.indices]
+        return sparse
+
+    def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState:
+        return SolverState(t=t, u=u.copy(), dt=dt, history={})
+
+    def advance_to(
+        self, state: SolverState, t_end: float, on_step: Callable[[SolverState], None] | None = None
+    ) -> SolverState:
+        c = self.control
+        first = min(state.dt, t_end - state.t)
+        retries = 0
+        while state.t < t_end:
+            solver = BDF(
+                self._fun, state.t, state.u, t_end, rtol=self.tol.rtol, atol=self.tol.atol,
+                jac=self._jac, first_step=first,
+                max_step=c.dt_max if np.isfinite(c.dt_max) else np.inf,
+            )
+            try:
+                while solver.status == "running":
+                    message = solver.step()
+                    if solver.status == "failed":
+                        raise StepFailed(f"scipy BDF: {message}")
+                    self.model.check(solver.y)
+                    state.t = t_end if solver.status == "finished" else float(solver.t)
+                    state.u = solver.y.copy()
+                    state.steps += 1
+                    state.dt = float(solver.step_size) if solver.step_size else state.dt
+                    if on_step is not None:
+                        on_step(state)
+                    retries = 0
+            except StepFailed as failure:
+                state.rejected += 1
+                retries += 1
+                first = 0.25 * max(state.dt, c.dt_min)
+                if retries > c.max_retries or first < c.dt_min:
+                    raise SolverStopped("step failed", f"{failure.reason} at t = {state.t:.6g}") from None
+            state.newton_iterations += int(solver.nlu)
+        return state
