@@ -51,8 +51,8 @@ def _rates(args: argparse.Namespace) -> list[float]:
             raise InputError("expects QMIN QMAX N (two numbers and an integer)", key="--q-range") from None
         if count < 1 or not 0.0 < qmin <= qmax:
             raise InputError("needs 0 < QMIN <= QMAX and N >= 1", key="--q-range")
-        return list(np.geomspace(qmin, qmax, count))
-    return list(args.q) if args.q else list(np.geomspace(1e-7, 0.5, 61))
+        return [float(v) for v in np.geomspace(qmin, qmax, count)]
+    return [float(v) for v in (args.q if args.q else np.geomspace(1e-7, 0.5, 61))]
 
 
 def homogeneous(args: argparse.Namespace) -> int:
@@ -72,6 +72,9 @@ def homogeneous(args: argparse.Namespace) -> int:
     lines = ["q,chi_ss,s_over_p,gamma,v_over_v0"]
     for states in steady_states(q, p):
         stable = [st for st in states if st.stable]
+        if not stable:
+            raise InputError(f"no homogeneous steady state carries q = {q[len(lines) - 1]!r} "
+                             f"with these parameters", key="--q")
         chosen = stable[-1]
         if len(states) > 1:
             listed = ", ".join(f"{st.chi_ss:.6g}{'' if st.stable else ' (unstable)'}" for st in states)

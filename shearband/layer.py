@@ -127,6 +127,18 @@ class LayerModel:
             raise StepFailed("non-finite values")
         if np.any(u[:-1] <= 0.0):
             raise StepFailed("compactivity left chi > 0")
+        if self.mode == "rigid":
+            self.rigid_capacity(u[:-1])
+
+    def rigid_capacity(self, chi: np.ndarray) -> float:
+        """The largest ``<q>`` any stress gives, ``2 eps0 C0 <Lambda>``; StepFailed if <= q_b."""
+        p = self.params
+        q_cap = 2.0 * p.eps0 * p.C0 * float(np.mean(stz_density(chi)))
+        if self.q_b >= q_cap:
+            raise StepFailed(
+                f"rigid loading cannot carry q_b = {self.q_b:.4g}: the layer's rate saturates at {q_cap:.4g}"
+            )
+        return q_cap
 
     # -- the pieces of F ---------------------------------------------------
     def _source(self, s: float, chi: np.ndarray):
@@ -226,11 +238,7 @@ class LayerModel:
         saturates at ``2 eps0 C0 <Lambda>``.
         """
         p = self.params
-        q_cap = 2.0 * p.eps0 * p.C0 * float(np.mean(stz_density(chi)))
-        if self.q_b >= q_cap:
-            raise StepFailed(
-                f"rigid loading cannot carry q_b = {self.q_b:.4g}: the layer's rate saturates at {q_cap:.4g}"
-            )
+        self.rigid_capacity(chi)
         lo, hi = 0.0, max(4.0 * p.s0, 2.0 * abs(s_guess))
         while float(np.mean(local_state(hi, chi, p).q)) < self.q_b:
             lo, hi = hi, 2.0 * hi

@@ -66,7 +66,7 @@ def _m_of(
         return m, phi, dm_dt, dm_du
     r = p.rho / (2.0 * p.C0)
     b = 1.0 + u * t + r
-    root = np.sqrt(b * b - 4.0 * u * t)
+    root = np.sqrt((1.0 - u * t + r) ** 2 + 4.0 * r * u * t)  # = sqrt(b^2 - 4uT), no cancellation
     den = b + root
     m = 2.0 * t / den
     with np.errstate(divide="ignore"):

@@ -1,0 +1,95 @@
+"""Band observables under refinement, in space and in tolerance.
+
+    python postprocess/refinement_study.py --out DIR
+
+For the localizing sand case, the band width W, band chi and stress at the
+strains 0.01, 0.02, 0.05 are measured
+
+* as N doubles from 100 to 6400 at a tight tolerance (rtol 1e-7), and
+* as rtol tightens from 1e-2 to 1e-7 at N = 6400,
+
+each against the finest run (N = 12800, rtol 1e-8).  Prints both tables, the
+observed orders ``log2(e_N / e_2N)``, the coarsest N and loosest rtol that
+give the band width to 1 %, and writes ``DIR/refinement.csv`` and
+``DIR/refinement.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from study import STRAINS, measure, variant  # noqa: E402
+
+CELLS = [100, 200, 400, 800, 1600, 3200, 6400]
+RTOLS = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
+
+
+def rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a / b - 1.0)))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    best = measure(variant({"layer.cells": 12800, "numerics.rtol": 1e-8, "numerics.atol": 1e-12}))
+    print(f"finest: N=12800 rtol=1e-8, W at strains {STRAINS} = {np.round(best.band_width, 5)}")
+    rows = []
+    for kind, values in (("cells", CELLS), ("rtol", RTOLS)):
+        for value in values:
+            changes = ({"layer.cells": value, "numerics.rtol": 1e-7, "numerics.atol": 1e-11} if kind == "cells"
+                       else {"layer.cells": 6400, "numerics.rtol": value, "numerics.atol": value * 1e-4})
+            run = measure(variant(changes))
+            row = {"refined": kind, "cells": run.cells, "rtol": run.rtol,
+                   "band_width_error": rel(run.band_width, best.band_width),
+                   "band_chi_error": float(np.max(np.abs(run.band_chi - best.band_chi))),
+                   "stress_error": rel(run.stress, best.stress), "wall_time": run.wall_time,
+                   **{f"W_{e}": w for e, w in zip(STRAINS, run.band_width)}}
+            rows.append(row)
+            print(f"{kind:5s} N={run.cells:5d} rtol={run.rtol:.0e}  W={np.round(run.band_width, 4)}  "
+                  f"dW/W={row['band_width_error']:.2e}  d(band chi)={row['band_chi_error']:.2e}  "
+                  f"ds/s={row['stress_error']:.2e}  {run.wall_time:.2f} s", flush=True)
+    space = [r for r in rows if r["refined"] == "cells"]
+    err = np.array([r["band_width_error"] for r in space])
+    orders = np.log2(err[:-1] / err[1:])
+    print("observed orders of the band width in N:", np.round(orders, 2))
+    fit = np.polyfit(np.log(CELLS), np.log(err), 1)[0]
+    print(f"fitted slope of log(error) against log(N): {fit:.2f}")
+    for kind in ("cells", "rtol"):
+        ok = [r for r in rows if r["refined"] == kind and r["band_width_error"] <= 0.01]
+        if ok:
+            pick = ok[0]
+            print(f"band width to 1 %: first {kind} value that reaches it: N={pick['cells']}, rtol={pick['rtol']:.0e}")
+    with open(args.out / "refinement.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    for key, label in (("band_width_error", "band width (rel.)"), ("band_chi_error", "band chi (abs.)"),
+                       ("stress_error", "stress (rel.)")):
+        a.loglog(CELLS, [max(r[key], 1e-16) for r in space], "o-", label=label)
+        b.loglog(RTOLS, [max(r[key], 1e-16) for r in rows if r["refined"] == "rtol"], "o-", label=label)
+    a.loglog(CELLS, err[0] * (np.array(CELLS) / CELLS[0]) ** -2.0, "k:", label="slope -2")
+    a.set_xlabel("cells N (rtol 1e-7)")
+    b.set_xlabel("rtol (N = 6400)")
+    for ax in (a, b):
+        ax.set_ylabel("max error at strains 0.01, 0.02, 0.05")
+        ax.axhline(0.01, color="grey", lw=0.8, ls="--")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(args.out / "refinement.png", dpi=150)
+
+
+if __name__ == "__main__":
+    main()

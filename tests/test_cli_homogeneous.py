@@ -1,0 +1,182 @@
+"""Tests of ``shearband homogeneous`` (shearband.cli): CSV output and input errors."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shearband.cli import main
+from shearband.homogeneous import steady_state, steady_states
+from shearband.params import make_parameters
+
+HEADER = "q,chi_ss,s_over_p,gamma,v_over_v0"
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    code = main(["homogeneous", *argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def parse(text: str) -> tuple[str, np.ndarray]:
+    lines = text.splitlines()
+    rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    return lines[0], rows
+
+
+def api_rows(qs, material: str, tapping: str, **overrides: float) -> np.ndarray:
+    """The rows the Python API gives for the same rates (``steady_states`` on the whole list,
+    most dilated stable state)."""
+    p = make_parameters(material, tapping, overrides)
+    out = []
+    for states in steady_states([float(q) for q in qs], p):
+        st = [s for s in states if s.stable][-1]
+        out.append([st.q, st.chi_ss, st.s_over_p, st.gamma, st.v_over_v0])
+    return np.array(out)
+
+
+def api_row(q: float, material: str, tapping: str, **overrides: float) -> list[float]:
+    """One rate through ``steady_state``."""
+    st = steady_state(q, make_parameters(material, tapping, overrides))
+    return [st.q, st.chi_ss, st.s_over_p, st.gamma, st.v_over_v0]
+
+
+@pytest.mark.parametrize("material", ["sand", "glass"])
+@pytest.mark.parametrize("tapping", ["off", "on"])
+def test_q_list_matches_api(capsys, material, tapping):
+    """--q prints the exact header and one row per rate, equal to the digit to the Python API
+    (``steady_states`` over the same rates; ``steady_state`` one rate at a time agrees to 1e-11,
+    the root refinement stopping at a slightly different iterate)."""
+    qs = ["1e-6", "3.5e-3", "0.2"]
+    code, out, err = run(capsys, "--material", material, "--tapping", tapping, "--q", *qs)
+    assert code == 0 and err == ""
+    header, rows = parse(out)
+    assert header == HEADER
+    assert rows.shape == (3, 5)
+    np.testing.assert_array_equal(rows, api_rows(qs, material, tapping))
+    for row, q in zip(rows, qs):
+        np.testing.assert_allclose(row, api_row(float(q), material, tapping), rtol=1e-11)
+
+
+def test_q_range_rows(capsys):
+    """--q-range QMIN QMAX N gives N log-spaced rows from QMIN to QMAX."""
+    code, out, err = run(capsys, "--material", "glass", "--tapping", "on", "--q-range", "1e-5", "1e-1", "7")
+    assert code == 0 and err == ""
+    header, rows = parse(out)
+    assert header == HEADER and rows.shape == (7, 5)
+    np.testing.assert_allclose(rows[:, 0], np.geomspace(1e-5, 1e-1, 7), rtol=1e-15)
+    np.testing.assert_array_equal(rows, api_rows(np.geomspace(1e-5, 1e-1, 7), "glass", "on"))
+    assert np.all(np.diff(rows[:, 1]) > 0.0)
+
+
+def test_single_rate_range(capsys):
+    """--q-range with N = 1 gives one row at QMIN."""
+    code, out, _ = run(capsys, "--q-range", "0.01", "0.01", "1")
+    assert code == 0
+    _, rows = parse(out)
+    assert rows.shape == (1, 5) and rows[0, 0] == 0.01
+
+
+def test_set_overrides(capsys):
+    """--set NAME=VALUE changes the parameters the rows are computed with."""
+    code, out, _ = run(capsys, "--q", "1e-3", "--set", "xi0=0.6", "--set", "beta=10")
+    assert code == 0
+    _, rows = parse(out)
+    np.testing.assert_array_equal(rows, api_rows([1e-3], "sand", "off", xi0=0.6, beta=10.0))
+    assert abs(rows[0, 1] - api_row(1e-3, "sand", "off")[1]) > 1e-3
+
+
+def test_out_writes_file(capsys, tmp_path: Path):
+    """--out writes the same CSV to the file and nothing to stdout."""
+    target = tmp_path / "curve.csv"
+    code, out, err = run(capsys, "--material", "sand", "--tapping", "on", "--q", "1e-4", "0.05", "--out", str(target))
+    assert code == 0 and out == "" and err == ""
+    text = target.read_text()
+    assert text.endswith("\n")
+    code, out2, _ = run(capsys, "--material", "sand", "--tapping", "on", "--q", "1e-4", "0.05")
+    assert text == out2
+    assert parse(text)[0] == HEADER
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--material", "rock"],
+        ["--tapping", "maybe"],
+        ["--q", "0"],
+        ["--q", "-1e-3"],
+        ["--q", "-0.001"],
+        ["--q", "2"],
+        ["--q", "5"],
+        ["--q", "1e-3", "nan"],
+        ["--q", "abc"],
+        ["--set", "theta"],
+        ["--set", "=0.1"],
+        ["--set", "temperature=0.1"],
+        ["--set", "theta=abc"],
+        ["--set", "theta=0.35"],
+        ["--set", "q0=1", "--q", "1.5"],
+        ["--q-range", "1e-3", "1e-1", "0"],
+        ["--q-range", "1e-3", "1e-1", "-3"],
+        ["--q-range", "1e-3", "1e-1", "2.5"],
+        ["--q-range", "0", "1e-1", "3"],
+        ["--q-range", "1e-1", "1e-3", "3"],
+        ["--q-range", "1e-3", "3", "3"],
+        ["--q", "1e-3", "--q-range", "1e-3", "1e-1", "3"],
+        ["--bogus"],
+    ],
+)
+def test_bad_input_is_one_line_exit_2(capsys, argv):
+    """Bad input: exit code 2, exactly one line on stderr (no traceback), no CSV on stdout."""
+    code, out, err = run(capsys, *argv)
+    assert code == 2
+    assert out == ""
+    assert err.endswith("\n") and err.count("\n") == 1, err
+    assert "Traceback" not in err
+    assert err.startswith("shearband: error: ")
+
+
+def test_rate_error_shows_plain_number(capsys):
+    """A rate out of range from --q-range is quoted as a plain number (as typed), not as
+    ``np.float64(3.0)``."""
+    code, _, err = run(capsys, "--q-range", "1e-3", "3", "3")
+    assert code == 2
+    assert "np.float64" not in err and "3.0" in err
+
+
+def test_no_steady_state_is_one_line_error(capsys):
+    """A rate the layer cannot carry at any chi <= chihat(q) (here eps0 = 0.01 makes the
+    saturated rate 2 eps0 C0 Lambda smaller than q = 0.01) has no homogeneous steady state:
+    the CLI says so on one stderr line with exit code 2, not with a traceback."""
+    assert steady_states(0.01, make_parameters("sand", "off", eps0=0.01)) == [[]]
+    code, out, err = run(capsys, "--set", "eps0=0.01", "--q", "1e-4", "0.01")
+    assert code == 2
+    assert out == ""
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "0.01" in err
+
+
+def test_bad_set_names_the_parameter(capsys):
+    """A --set error names the offending parameter."""
+    for argv, name in ((["--set", "temperature=0.1"], "temperature"), (["--set", "theta=abc"], "theta"),
+                       (["--set", "eps0=-1"], "eps0")):
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and name in err and "--set" in err
+
+
+def test_console_script(tmp_path: Path):
+    """The installed console script runs, writes the CSV, and fails with exit 2 and one line."""
+    script = Path(sys.executable).with_name("shearband")
+    assert script.exists()
+    target = tmp_path / "glass.csv"
+    done = subprocess.run([str(script), "homogeneous", "--material", "glass", "--q", "1e-3", "--out", str(target)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert target.read_text().splitlines()[0] == HEADER
+    np.testing.assert_array_equal(parse(target.read_text())[1], api_rows([1e-3], "glass", "off"))
+    bad = subprocess.run([str(script), "homogeneous", "--q", "0"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stdout == ""
+    assert bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
