@@ -1,0 +1,238 @@
+"""The FiPy backend: the compactivity equation written with FiPy terms.
+
+This is the reference implementation of the layer's time step, solved by
+FiPy (https://www.ctcms.nist.gov/fipy/) instead of the native Newton
+iteration.  The equation on ``0 <= y <= L`` with no-flux walls is::
+
+    c0 dchi/dt = S(s, chi) + d/dy( D dchi/dy ),      D = ell^2 |q(s, chi)|
+
+with the stress uniform across the layer:
+
+    elastic:  ds/dt = mu (q_b - <q(s, chi)>)
+    rigid:    <q(s, chi)> = q_b
+
+In FiPy terms, one backward-Euler step of the chi equation reads::
+
+    TransientTerm(coeff=c0) == DiffusionTerm(coeff=D_face)
+                               + ImplicitSourceTerm(coeff=S_imp) + S_exp
+
+* ``D_face`` (a FaceVariable) is ``ell^2`` times the arithmetic mean of the
+  two neighbouring cells' ``|q|`` on interior faces and 0 on the walls (FiPy's
+  default no-flux condition ignores it there anyway); a constant
+  ``model.diffusivity`` replaces it when set.
+* The source is linearized about the current sweep iterate ``chi_k``,
+  ``S(chi) ~ S(chi_k) + S'(chi_k) (chi - chi_k)``: the non-positive part of
+  the slope is implicit, ``S_imp = min(S', 0)``, the rest explicit,
+  ``S_exp = S(chi_k) - S_imp chi_k`` (plus the manufactured forcing when the
+  model has one).  At a converged sweep ``S_imp chi + S_exp = S(chi)``.
+
+A step sweeps: set the coefficients from ``(chi_k, s_k)``, let FiPy build
+and solve the linear system (``eq.sweep``), then put the stress back at the
+new ``chi`` (the scalar backward-Euler stress equation, or the stress that
+carries ``q_b``).  Once the sweeps have converged, the step solves the same
+backward-Euler equations ``M (u1 - u0) = dt F(u1, t + dt)`` as the native
+:class:`~shearband.steppers.BackwardEuler`, and the error estimate
+``dt/2 (f1 - f0)`` and the history are the same, so the two backends are
+interchangeable under :class:`~shearband.controller.Controller`.
+
+FiPy is imported only here, so a run with the native backend never loads it.
+The linear solver is the SciPy suite's sparse LU (no PETSc, Trilinos or
+pysparse needed).
+"""
+from __future__ import annotations
+
+import os
+
+os.environ["FIPY_SOLVERS"] = "scipy"  # before fipy is imported: SciPy suite only
+
+import numpy as np  # noqa: E402
+from fipy import CellVariable, DiffusionTerm, FaceVariable, Grid1D, ImplicitSourceTerm, TransientTerm  # noqa: E402
+from fipy.solvers.scipy import LinearLUSolver  # noqa: E402
+
+from .errors import StepFailed  # noqa: E402
+from .layer import LayerModel  # noqa: E402
+from .rheology import local_state  # noqa: E402
+from .source import chi_source  # noqa: E402
+from .steppers import Stepper, StepResult, Tolerances  # noqa: E402
+
+#: Relative tolerance (on ||b||) of FiPy's LU solve with iterative refinement:
+#: far below any sweep tolerance, so the linear solve never limits agreement.
+LINEAR_TOLERANCE = 1e-13
+#: Newton iterations allowed for the scalar elastic stress equation.
+MAX_STRESS_ITERATIONS = 100
+
+
+class FipyStepper(Stepper):
+    """Backward Euler with FiPy: ``eq.sweep`` on chi, the stress solved between sweeps.
+
+    Parameters
+    ----------
+    model : LayerModel
+        The layer (parameters, grid, loading, switches, forcing).
+    tol : Tolerances
+        ``newton_tol`` bounds the change of ``u`` between converged sweeps,
+        as it bounds the native Newton increment; ``rtol``, ``atol`` weight
+        the error estimate.
+    max_sweeps : int
+        Sweeps allowed per step before it fails (the controller retries smaller).
+    sweep_tol : float
+        Bound on the sweep residual: FiPy's ``L chi_k - b`` before the solve,
+        scaled by ``dt / (c0 V)`` to a defect in chi, relative to
+        ``|chi_k| + atol`` (max norm).
+    """
+
+    name = "backward_euler"  # FiPy's TransientTerm is implicit Euler
+    order = 1
+    implicit = True
+
+    def __init__(self, model: LayerModel, tol: Tolerances, max_sweeps: int = 50, sweep_tol: float = 1e-8):
+        super().__init__(model, tol)
+        if model.mode == "rigid" and model.forcing is not None:
+            raise NotImplementedError("the fipy backend does not support forcing with rigid loading")
+        self.max_sweeps = int(max_sweeps)
+        self.sweep_tol = float(sweep_tol)
+        self.sweeps = 0  # total sweeps over the run (for timing)
+
+        self.mesh = Grid1D(nx=model.grid.cells, dx=model.grid.dy)
+        self.chi = CellVariable(mesh=self.mesh, name="chi", value=1.0, hasOld=True)
+        self.d_face = FaceVariable(mesh=self.mesh, name="D_face", value=0.0)
+        self.s_imp = CellVariable(mesh=self.mesh, name="S_imp", value=0.0)
+        self.s_exp = CellVariable(mesh=self.mesh, name="S_exp", value=0.0)
+
+        self.equation = (
+            TransientTerm(coeff=model.c0, var=self.chi)
+            == DiffusionTerm(coeff=self.d_face, var=self.chi)
+            + ImplicitSourceTerm(coeff=self.s_imp, var=self.chi)
+            + self.s_exp
+        )
+        self.solver = LinearLUSolver(tolerance=LINEAR_TOLERANCE, criterion="RHS", iterations=10)
+
+        self._cell_volumes = np.asarray(self.mesh.cellVolumes)
+        self._dt = 1.0
+
+    # -- coefficients of the FiPy equation ----------------------------------
+    def _update_coefficients(self, chi_k: np.ndarray, s_k: float, f_chi: np.ndarray | None) -> None:
+        """Set ``D_face``, ``S_imp`` and ``S_exp`` from the sweep iterate ``(chi_k, s_k)``."""
+        m = self.model
+        src = chi_source(s_k, chi_k, m.params)
+        if m.source_on:
+            value, slope = src.value, src.d_chi
+        else:
+            value, slope = np.zeros_like(chi_k), np.zeros_like(chi_k)
+        s_imp = np.minimum(slope, 0.0)
+        s_exp = value - s_imp * chi_k
+        if f_chi is not None:
+            s_exp = s_exp + f_chi
+
+        d_face = np.zeros(chi_k.size + 1)  # faces 0..N; 0 and N are the walls
+        if m.diffusivity is not None:
+            d_face[1:-1] = m.diffusivity
+        else:
+            aq = np.abs(src.local.q)
+            d_face[1:-1] = 0.5 * m.ell**2 * (aq[:-1] + aq[1:])
+
+        self.s_imp.setValue(s_imp)
+        self.s_exp.setValue(s_exp)
+        self.d_face.setValue(d_face)
+
+    def _sweep_residual(self, var, matrix, rhs) -> float:
+        """FiPy's residual ``L x - b`` (before the solve) as a relative defect in chi.
+
+        Row i of the system is ``V_i [c0 (x_i - x_old,i)/dt - S_i - div_i]``
+        (up to sign), so ``dt / (c0 V_i)`` times it is the backward-Euler
+        defect of ``chi_i``; it is measured relative to ``|x_i| + atol``.
+        """
+        x = np.asarray(var).ravel()
+        r = np.asarray(matrix * x - rhs).ravel()
+        defect = np.abs(r) * self._dt / (self.model.c0 * self._cell_volumes)
+        return float(np.max(defect / (np.abs(x) + self.tol.atol)))
+
+    # -- the stress between sweeps ------------------------------------------
+    def _stress(self, chi: np.ndarray, s_old: float, s_k: float, dt: float, f_s: float) -> float:
+        """The stress at ``chi``: backward-Euler elastic equation, or the rigid constraint."""
+        m = self.model
+        if m.mode == "rigid":
+            return m.carried_stress(chi, s_k)
+        return self._elastic_stress(chi, s_old, s_k, dt, f_s)
+
+    def _elastic_stress(self, chi: np.ndarray, s_old: float, s: float, dt: float, f_s: float) -> float:
+        """Solve ``g(s) = s - s_old - dt (mu (q_b - <q(s, chi)>) + f_s) = 0``.
+
+        ``g' = 1 + dt mu <dq/ds> >= 1``: g is increasing, so Newton is
+        safeguarded by the bracket of the signs seen so far (bisection when a
+        Newton step leaves it).
+        """
+        m = self.model
+        lo, hi = -np.inf, np.inf
+        for _ in range(MAX_STRESS_ITERATIONS):
+            st = local_state(s, chi, m.params)
+            g = s - s_old - dt * (m.mu * (m.q_b - float(np.mean(st.q))) + f_s)
+            if g == 0.0:
+                return s
+            if g < 0.0:
+                lo = s
+            else:
+                hi = s
+            roundoff = 4.0 * np.spacing(max(abs(s), self.tol.atol))
+            if hi - lo <= roundoff:
+                return s
+            s_new = s - g / (1.0 + dt * m.mu * float(np.mean(st.dq_ds)))
+            if not np.isfinite(s_new):
+                raise StepFailed("non-finite stress in the FiPy stress update")
+            if abs(s_new - s) <= roundoff:
+                return s_new
+            if not lo < s_new < hi:  # g' >= 1, so this needs both sides of the root seen
+                s_new = 0.5 * (lo + hi)
+            s = s_new
+        raise StepFailed(f"FiPy stress update did not converge in {MAX_STRESS_ITERATIONS} iterations")
+
+    # -- one step ------------------------------------------------------------
+    def attempt(self, t, u0, dt, history):
+        """One backward-Euler step by sweeps, from the native stepper's first guess.
+
+        Sweep k sets the coefficients at ``(chi_k, s_k)`` (so ``S_imp chi_k +
+        S_exp = S(chi_k)``: the residual FiPy reports before its solve is the
+        nonlinear backward-Euler residual of ``chi_k``), solves for
+        ``chi_{k+1}``, then puts the stress ``s_{k+1}`` at ``chi_{k+1}``.
+        Converged when that residual is below ``sweep_tol`` and the sweep
+        changed every unknown by at most ``newton_tol (|u| + atol)``.
+        """
+        m = self.model
+        t1 = t + dt
+        f_chi, f_s = (None, 0.0)
+        if m.forcing is not None:
+            f_chi, f_s = m.forcing(t1)
+            f_chi, f_s = np.asarray(f_chi, dtype=float), float(f_s)
+        chi_old, s_old = m.split(u0)
+
+        guess = self.guess(u0, dt, history)
+        self.chi.setValue(chi_old)
+        self.chi.updateOld()  # TransientTerm uses chi.old = chi(t)
+        self.chi.setValue(guess[:-1])
+        chi_k, s_k = guess[:-1].copy(), float(guess[-1])
+        self._dt = dt
+
+        for sweep in range(1, self.max_sweeps + 1):
+            self._update_coefficients(chi_k, s_k, f_chi)
+            residual = self.equation.sweep(var=self.chi, dt=dt, solver=self.solver,
+                                           residualFn=self._sweep_residual)
+            self.sweeps += 1
+            chi_new = np.array(self.chi.value, dtype=float)
+            m.check(np.append(chi_new, s_k))
+            s_new = self._stress(chi_new, s_old, s_k, dt, f_s)
+            u_new = np.append(chi_new, s_new)
+            m.check(u_new)
+            change = np.abs(u_new - np.append(chi_k, s_k)) / (np.abs(u_new) + self.tol.atol)
+            chi_k, s_k = chi_new, s_new
+            if residual <= self.sweep_tol and float(np.max(change)) <= self.tol.newton_tol:
+                break
+        else:
+            raise StepFailed(
+                f"FiPy sweeps did not converge in {self.max_sweeps} sweeps "
+                f"(residual {residual:.3g}, change {float(np.max(change)):.3g})"
+            )
+
+        u1 = np.append(chi_k, s_k)
+        f1 = m.rate(u1, t1)
+        e = 0.5 * dt * (self.f_of(f1) - self.f_of(history["F"]))
+        return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt}, sweep)
