@@ -52,7 +52,7 @@ class BorderedMatrix:
         y[:n] = self.diag * xc + self.column * xs
         y[1:n] += self.lower[1:] * xc[:-1]
         y[: n - 1] += self.upper[:-1] * xc[1:]
-        y[n] = self.row @ xc + self.corner * xs
+        y[n] = np.sum(self.row * xc) + self.corner * xs
         return y
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
@@ -65,8 +65,9 @@ class BorderedMatrix:
         both = solve_banded((1, 1), bands, np.column_stack([rhs[:n], self.column]),
                             overwrite_ab=True, overwrite_b=True, check_finite=False)
         x1, x2 = both[:, 0], both[:, 1]
-        schur = self.corner - self.row @ x2
-        z = (rhs[n] - self.row @ x1) / schur
+        # Elementwise sums, not BLAS dots: threaded dots cost milliseconds on long vectors.
+        r1, r2 = np.sum(self.row[:, None] * both, axis=0)
+        z = (rhs[n] - r1) / (self.corner - r2)
         out = np.empty(n + 1)
         out[:n] = x1 - x2 * z
         out[n] = z
