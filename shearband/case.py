@@ -104,8 +104,15 @@ class Case:
         return cell_centers(self.layer.width, self.layer.cells)
 
     def fingerprint(self) -> str:
-        """sha256 (hex) of the canonical JSON of :attr:`raw`."""
-        text = json.dumps(self.raw, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        """sha256 (hex) of the canonical JSON of :attr:`raw`.
+
+        The checkpoint intervals are left out: they change when the run is
+        saved, not what it computes, so a resume may change them.
+        """
+        raw = copy.deepcopy(self.raw)
+        for key in ("checkpoint_every", "checkpoint_wall"):
+            raw.get("output", {}).pop(key, None)
+        text = json.dumps(raw, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
     def updated(self, changes: Mapping[str, Any]) -> "Case":

@@ -2,12 +2,16 @@
 
 ``checkpoint.npz`` holds the solver state (time, unknowns, next step size,
 the stepper's history arrays, counters), the number of frames already
-written, and the case fingerprint, so that a resume with a changed case is
-refused.  It is written atomically: a kill leaves the previous checkpoint.
+written, the model's evaluation counters, the wall time spent so far and the
+case fingerprint, so that a resume with a changed case is refused.  Floats
+are stored as float64, so a resumed run continues bit for bit.  The file is
+written atomically: a kill leaves the previous checkpoint.
 """
 from __future__ import annotations
 
 import io
+import zipfile
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -17,34 +21,74 @@ from .controller import SolverState
 from .output import atomic_write_bytes
 
 FILENAME = "checkpoint.npz"
+VERSION = 1
+
+
+@dataclass
+class Checkpoint:
+    """The contents of ``checkpoint.npz``."""
+
+    state: SolverState
+    n_frames: int
+    fingerprint: str
+    wall_time: float
+    evaluations: dict[str, int] = field(default_factory=dict)
 
 
 def save_checkpoint(out_dir: Path, state: SolverState, n_frames: int, fingerprint: str,
-                    wall_time: float) -> None:
+                    wall_time: float, evaluations: dict[str, int] | None = None) -> None:
+    """Write ``out_dir/checkpoint.npz`` atomically.
+
+    ``evaluations`` are counters of the model (``rate_evaluations``, ...)
+    restored on resume so that the run statistics add up.
+    """
+    evaluations = dict(evaluations or {})
     arrays: dict[str, Any] = {
+        "version": np.int64(VERSION),
         "t": np.float64(state.t),
-        "u": state.u,
+        "u": np.asarray(state.u, dtype=np.float64),
         "dt": np.float64(state.dt),
-        "counters": np.array([state.steps, state.rejected, state.newton_iterations, n_frames], dtype=np.int64),
+        "counters": np.array([state.steps, state.rejected, state.newton_iterations, n_frames],
+                             dtype=np.int64),
         "wall_time": np.float64(wall_time),
         "fingerprint": np.array(fingerprint),
+        "evaluation_names": np.array(list(evaluations), dtype=str),
+        "evaluation_counts": np.array(list(evaluations.values()), dtype=np.int64),
     }
     for key, value in state.history.items():
-        arrays[f"history_{key}"] = np.asarray(value)
+        value = np.asarray(value)
+        if value.dtype.kind not in "biuf":
+            raise TypeError(f"stepper history {key!r} is not numeric ({value.dtype})")
+        arrays[f"history_{key}"] = value
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
     atomic_write_bytes(out_dir / FILENAME, buffer.getvalue())
 
 
+def read_checkpoint(out_dir: Path) -> Checkpoint:
+    """Read ``out_dir/checkpoint.npz``; ``ValueError`` if it is not a valid checkpoint."""
+    path = Path(out_dir) / FILENAME
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            history: dict[str, Any] = {}
+            for key in data.files:
+                if key.startswith("history_"):
+                    value = data[key]
+                    history[key[len("history_"):]] = float(value) if value.ndim == 0 else value.copy()
+            steps, rejected, newton, n_frames = (int(x) for x in data["counters"])
+            state = SolverState(t=float(data["t"]), u=data["u"].copy(), dt=float(data["dt"]),
+                                history=history, steps=steps, rejected=rejected, newton_iterations=newton)
+            evaluations: dict[str, int] = {}
+            if "evaluation_names" in data.files:
+                evaluations = {str(k): int(v) for k, v in
+                               zip(data["evaluation_names"], data["evaluation_counts"], strict=True)}
+            return Checkpoint(state, n_frames, str(data["fingerprint"]), float(data["wall_time"]),
+                              evaluations)
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{path} is not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+
+
 def load_checkpoint(out_dir: Path) -> tuple[SolverState, int, str, float]:
     """The state, frames written, case fingerprint and wall time spent so far."""
-    with np.load(out_dir / FILENAME, allow_pickle=False) as data:
-        history: dict[str, Any] = {}
-        for key in data.files:
-            if key.startswith("history_"):
-                value = data[key]
-                history[key[len("history_"):]] = float(value) if value.ndim == 0 else value.copy()
-        steps, rejected, newton, n_frames = (int(x) for x in data["counters"])
-        state = SolverState(t=float(data["t"]), u=data["u"].copy(), dt=float(data["dt"]),
-                            history=history, steps=steps, rejected=rejected, newton_iterations=newton)
-        return state, n_frames, str(data["fingerprint"]), float(data["wall_time"])
+    ck = read_checkpoint(out_dir)
+    return ck.state, ck.n_frames, ck.fingerprint, ck.wall_time

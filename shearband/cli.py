@@ -172,6 +172,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ShearbandError as err:
         print(f"shearband: error: {err}", file=sys.stderr)
         return err.exit_code
+    except OSError as err:
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"shearband: error: {where}{err.strerror or err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("shearband: interrupted", file=sys.stderr)
         return 130

@@ -1,0 +1,320 @@
+"""Tests of ``shearband run`` and ``shearband check``: the files a run writes,
+refusing to overwrite, and bad input (one line on stderr, exit code 2, no
+traceback, no output directory)."""
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import meshio
+import numpy as np
+import pytest
+
+from shearband.case import load_case
+from shearband.checkpoint import read_checkpoint
+from shearband.cli import main
+from shearband.simulation import frame_strains
+
+COLUMNS = ["frame", "time", "strain", "stress", "band_width", "band_center", "band_chi",
+           "mean_chi", "dilation", "steps"]
+
+CASE = """\
+[layer]
+width = 20.0
+cells = 40
+
+[loading]
+q = 1e-3
+strain = 0.02
+
+[initial]
+chi = 0.1
+perturbation = 0.1
+center = 10.0
+
+[output]
+every = 0.002
+"""
+N_FRAMES = len(frame_strains(0.02, 0.002))  # 11
+
+
+def write_case(directory: Path, text: str = CASE, name: str = "case.toml") -> Path:
+    path = directory / name
+    path.write_text(text)
+    return path
+
+
+def cli(*args: str | Path) -> subprocess.CompletedProcess:
+    """``shearband ARGS`` in a fresh interpreter (to see stderr and the exit code)."""
+    return subprocess.run([sys.executable, "-m", "shearband", *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+def tree(directory: Path) -> dict[str, str]:
+    """Relative path -> sha256 of every file below ``directory``."""
+    return {str(p.relative_to(directory)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def pvd_files(out: Path) -> list[str]:
+    root = ET.parse(out / "fields.pvd").getroot()
+    return [d.get("file") for d in root.find("Collection").findall("DataSet")]
+
+
+def history_rows(out: Path) -> list[list[str]]:
+    with open(out / "history.csv", newline="") as handle:
+        return list(csv.reader(handle))
+
+
+def assert_one_line_error(stderr: str, *words: str) -> None:
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    assert "Traceback" not in stderr
+    for word in words:
+        assert word in lines[0], (word, stderr)
+
+
+@pytest.fixture(autouse=True)
+def no_fsync(monkeypatch):
+    """In-process runs skip fsync (durability, not atomicity): it dominates their time."""
+    monkeypatch.setattr(os, "fsync", lambda fd: None)
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> tuple[Path, Path]:
+    """A case file and the directory of its finished run (in-process CLI)."""
+    base = tmp_path_factory.mktemp("finished")
+    case = write_case(base)
+    out = base / "out"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(os, "fsync", lambda fd: None)
+        assert main(["run", str(case), "--out", str(out), "--quiet"]) == 0
+    return case, out
+
+
+# --- what a run writes ---------------------------------------------------------------
+def test_run_writes_the_expected_files(finished) -> None:
+    _, out = finished
+    assert sorted(os.listdir(out)) == ["checkpoint.npz", "fields.pvd", "frames", "history.csv",
+                                       "summary.json"]
+    names = [f"frame_{k:05d}.vtu" for k in range(N_FRAMES)]
+    assert sorted(os.listdir(out / "frames")) == names
+    assert pvd_files(out) == [f"frames/{n}" for n in names]
+
+
+def test_history_has_one_row_per_frame(finished) -> None:
+    _, out = finished
+    rows = history_rows(out)
+    assert rows[0] == COLUMNS
+    body = rows[1:]
+    assert len(body) == N_FRAMES
+    assert [int(r[0]) for r in body] == list(range(N_FRAMES))
+    strains = [float(r[2]) for r in body]
+    np.testing.assert_allclose(strains, frame_strains(0.02, 0.002), rtol=1e-12, atol=1e-15)
+    assert float(body[0][1]) == 0.0 and int(body[0][-1]) == 0
+    steps = [int(r[-1]) for r in body]
+    assert steps == sorted(steps) and steps[-1] > 0
+    assert (out / "history.csv").read_text().endswith("\n")
+    assert all(np.isfinite(float(v)) for r in body for v in r)
+
+
+def test_frames_hold_the_fields_of_the_history(finished) -> None:
+    _, out = finished
+    rows = history_rows(out)[1:]
+    last = meshio.read(out / "frames" / f"frame_{N_FRAMES - 1:05d}.vtu")
+    chi = last.cell_data["chi"][0]
+    assert chi.shape == (40,)
+    assert float(last.field_data["strain"][0]) == float(rows[-1][2])
+    assert float(last.field_data["stress"][0]) == float(rows[-1][3])
+    assert abs(float(np.mean(chi)) - float(rows[-1][7])) < 1e-12
+
+
+def test_summary_says_finished_with_case_observables_and_statistics(finished) -> None:
+    case_path, out = finished
+    summary = json.loads((out / "summary.json").read_text())
+    case = load_case(case_path)
+    assert summary["status"] == "finished"
+    assert summary["case"] == json.loads(json.dumps(case.raw))
+    assert summary["fingerprint"] == case.fingerprint()
+    last = dict(zip(COLUMNS, history_rows(out)[-1]))
+    final = summary["final"]
+    for key in ("time", "strain", "stress", "band_width", "band_center", "band_chi", "mean_chi",
+                "dilation"):
+        assert final[key] == pytest.approx(float(last[key]), rel=1e-12, abs=1e-15), key
+    run = summary["run"]
+    assert run["frames"] == N_FRAMES
+    assert run["steps"] == int(last["steps"]) > 0
+    assert run["rejected_steps"] >= 0 and run["newton_iterations"] >= run["steps"]
+    assert run["rate_evaluations"] > 0 and run["wall_time_s"] > 0.0
+    checkpoint = read_checkpoint(out)
+    assert checkpoint.n_frames == N_FRAMES
+    assert checkpoint.state.t == final["time"]
+    assert checkpoint.state.steps == run["steps"]
+
+
+def test_resuming_a_finished_run_says_so_and_changes_nothing(finished, capsys) -> None:
+    case, out = finished
+    before = tree(out)
+    capsys.readouterr()
+    assert main(["run", str(case), "--out", str(out), "--resume"]) == 0
+    assert "already finished" in capsys.readouterr().err
+    assert tree(out) == before
+
+
+def test_finished_run_without_summary_gets_one_on_resume(tmp_path: Path, capsys) -> None:
+    """A kill between the final checkpoint and the summary: --resume writes the summary."""
+    case = write_case(tmp_path)
+    out = tmp_path / "out"
+    assert main(["run", str(case), "--out", str(out), "--quiet"]) == 0
+    expected = json.loads((out / "summary.json").read_text())
+    (out / "summary.json").unlink()
+    assert main(["run", str(case), "--out", str(out), "--resume"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "finished"
+    assert summary["final"] == expected["final"]
+
+
+def test_no_progress_bar_and_no_output_when_not_a_tty(tmp_path: Path) -> None:
+    case = write_case(tmp_path)
+    result = cli("run", case, "--out", tmp_path / "out", "--set", "output.every=0.01")
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == "" and result.stdout == ""
+
+
+# --- existing directories ------------------------------------------------------------
+def test_existing_directory_is_refused_and_untouched(finished) -> None:
+    case, out = finished
+    before = tree(out)
+    result = cli("run", case, "--out", out)
+    assert result.returncode == 2
+    assert_one_line_error(result.stderr, str(out), "--force")
+    assert tree(out) == before
+
+
+def test_force_replaces_a_previous_run(tmp_path: Path) -> None:
+    case = write_case(tmp_path)
+    out = tmp_path / "out"
+    assert main(["run", str(case), "--out", str(out), "--quiet",
+                 "--set", "output.every=0.001"]) == 0
+    assert len(os.listdir(out / "frames")) == 21
+    assert main(["run", str(case), "--out", str(out), "--quiet", "--force"]) == 0
+    assert len(os.listdir(out / "frames")) == N_FRAMES
+    assert len(history_rows(out)) == N_FRAMES + 1
+    assert json.loads((out / "summary.json").read_text())["case"]["output"]["every"] == 0.002
+
+
+def test_force_does_not_delete_a_directory_that_is_no_run(tmp_path: Path, capsys) -> None:
+    case = write_case(tmp_path)
+    out = tmp_path / "precious"
+    out.mkdir()
+    (out / "thesis.tex").write_text("years of work")
+    assert main(["run", str(case), "--out", str(out), "--force"]) == 2
+    assert_one_line_error(capsys.readouterr().err, str(out))
+    assert os.listdir(out) == ["thesis.tex"]
+
+
+def test_empty_existing_directory_is_used(tmp_path: Path) -> None:
+    case = write_case(tmp_path)
+    out = tmp_path / "empty"
+    out.mkdir()
+    assert main(["run", str(case), "--out", str(out), "--quiet"]) == 0
+    assert (out / "summary.json").is_file()
+
+
+def test_output_path_that_is_a_file_is_refused(tmp_path: Path, capsys) -> None:
+    case = write_case(tmp_path)
+    target = tmp_path / "file"
+    target.write_text("x")
+    assert main(["run", str(case), "--out", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert_one_line_error(err, str(target))
+    assert target.read_text() == "x"
+
+
+# --- check and bad input -------------------------------------------------------------
+def test_check_accepts_a_good_case(tmp_path: Path, capsys) -> None:
+    case = write_case(tmp_path)
+    assert main(["check", str(case)]) == 0
+    assert "ok" in capsys.readouterr().out
+
+
+def test_check_refuses_a_bad_case(tmp_path: Path, capsys) -> None:
+    case = write_case(tmp_path, CASE.replace("cells = 40", "cells = 2"))
+    assert main(["check", str(case)]) == 2
+    assert_one_line_error(capsys.readouterr().err, str(case), "layer.cells")
+
+
+def test_bad_case_in_a_fresh_process_is_one_line_exit_2_no_directory(tmp_path: Path) -> None:
+    case = write_case(tmp_path, CASE.replace("cells = 40", "cels = 40"))
+    out = tmp_path / "out"
+    result = cli("run", case, "--out", out)
+    assert result.returncode == 2
+    assert_one_line_error(result.stderr, str(case), "layer.cels")
+    assert not out.exists()
+
+
+BAD_CASES = {
+    "unknown_key": (CASE.replace("cells = 40", "cels = 40"), "layer.cels"),
+    "wrong_type": (CASE.replace("q = 1e-3", 'q = "fast"'), "loading.q"),
+    "out_of_range": (CASE.replace("chi = 0.1", "chi = 1.5"), "initial.chi"),
+    "missing_required": (CASE.replace("strain = 0.02", ""), "loading.strain"),
+    "bad_stepper": (CASE + '\n[numerics]\nstepper = "rk45"\n', "numerics.stepper"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_CASES))
+def test_bad_case_is_one_line_exit_2_no_directory(tmp_path: Path, name: str, capsys) -> None:
+    """In-process: an exception escaping ``main`` (a traceback) would fail the test."""
+    text, key = BAD_CASES[name]
+    case = write_case(tmp_path, text, name=f"{name}.toml")
+    out = tmp_path / "out"
+    assert main(["run", str(case), "--out", str(out)]) == 2
+    assert_one_line_error(capsys.readouterr().err, str(case), key)
+    assert not out.exists()
+
+
+def test_toml_syntax_error_names_the_file(tmp_path: Path) -> None:
+    case = write_case(tmp_path, CASE.replace("q = 1e-3", "q = = 1e-3"))
+    out = tmp_path / "out"
+    result = cli("run", case, "--out", out)
+    assert result.returncode == 2
+    assert_one_line_error(result.stderr, str(case))
+    assert not out.exists()
+
+
+def test_missing_case_file(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    missing = tmp_path / "nope.toml"
+    assert main(["run", str(missing), "--out", str(out)]) == 2
+    assert_one_line_error(capsys.readouterr().err, str(missing))
+    assert not out.exists()
+
+
+def test_bad_override_names_set_and_key(tmp_path: Path, capsys) -> None:
+    case = write_case(tmp_path)
+    out = tmp_path / "out"
+    assert main(["run", str(case), "--out", str(out), "--set", "numerics.rtol=-1"]) == 2
+    assert_one_line_error(capsys.readouterr().err, "--set", "numerics.rtol")
+    assert not out.exists()
+
+
+def test_bad_input_with_force_keeps_the_old_directory(finished, capsys) -> None:
+    case, out = finished
+    before = tree(out)
+    assert main(["run", str(case), "--out", str(out), "--force", "--set", "layer.cells=1"]) == 2
+    assert_one_line_error(capsys.readouterr().err, "layer.cells")
+    assert tree(out) == before
+
+
+def test_output_directory_that_cannot_be_created(tmp_path: Path, capsys) -> None:
+    case = write_case(tmp_path)
+    (tmp_path / "file").write_text("x")
+    out = tmp_path / "file" / "out"
+    assert main(["run", str(case), "--out", str(out)]) == 2
+    assert_one_line_error(capsys.readouterr().err, str(out), "cannot create")
