@@ -130,13 +130,14 @@ class LayerModel:
         if self.mode == "rigid":
             self.rigid_capacity(u[:-1])
 
-    def rigid_capacity(self, chi: np.ndarray) -> float:
-        """The largest ``<q>`` any stress gives, ``2 eps0 C0 <Lambda>``; StepFailed if <= q_b."""
+    def rigid_capacity(self, chi: np.ndarray, target: float | None = None) -> float:
+        """The largest ``<q>`` any stress gives, ``2 eps0 C0 <Lambda>``; StepFailed if <= the target."""
         p = self.params
+        target = self.q_b if target is None else target
         q_cap = 2.0 * p.eps0 * p.C0 * float(np.mean(stz_density(chi)))
-        if self.q_b >= q_cap:
+        if target >= q_cap:
             raise StepFailed(
-                f"rigid loading cannot carry q_b = {self.q_b:.4g}: the layer's rate saturates at {q_cap:.4g}"
+                f"rigid loading cannot carry q_b = {target:.4g}: the layer's rate saturates at {q_cap:.4g}"
             )
         return q_cap
 
@@ -231,21 +232,25 @@ class LayerModel:
         return out, BorderedMatrix(lower, diag, upper, column, row, corner)
 
     # -- rigid loading: the stress that carries q_b -------------------------
-    def carried_stress(self, chi: np.ndarray, s_guess: float) -> float:
-        """Solve ``<q(s, chi)> = q_b`` for s (rigid loading).
+    def carried_stress(self, chi: np.ndarray, s_guess: float, target: float | None = None) -> float:
+        """Solve ``<q(s, chi)> = target`` (default q_b) for s (rigid loading).
 
-        Raises :class:`StepFailed` when no stress can carry q_b: ``<q>``
-        saturates at ``2 eps0 C0 <Lambda>``.
+        ``<q>`` rises monotonically with s; safeguarded Newton inside a
+        bracket, to a few ulps.  Raises :class:`StepFailed` when no stress
+        can carry the target: ``<q>`` saturates at ``2 eps0 C0 <Lambda>``.
         """
         p = self.params
-        self.rigid_capacity(chi)
+        target = self.q_b if target is None else target
+        self.rigid_capacity(chi, target)
         lo, hi = 0.0, max(4.0 * p.s0, 2.0 * abs(s_guess))
-        while float(np.mean(local_state(hi, chi, p).q)) < self.q_b:
+        while float(np.mean(local_state(hi, chi, p).q)) < target:
             lo, hi = hi, 2.0 * hi
-        s = min(max(s_guess, lo), hi)
+        s = s_guess if lo < s_guess < hi else 0.5 * (lo + hi)
         for _ in range(200):
             st = local_state(s, chi, p)
-            f = float(np.mean(st.q)) - self.q_b
+            f = float(np.mean(st.q)) - target
+            if f == 0.0:
+                return s
             if f < 0.0:
                 lo = s
             else:
@@ -254,7 +259,7 @@ class LayerModel:
             s_new = s - f / slope if slope > 0.0 else 0.5 * (lo + hi)
             if not lo < s_new < hi:
                 s_new = 0.5 * (lo + hi)
-            if abs(s_new - s) <= 4.0 * np.spacing(s) or f == 0.0:
+            if abs(s_new - s) <= 2.0 * np.spacing(s):
                 return s_new
             s = s_new
         return s

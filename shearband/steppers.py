@@ -118,13 +118,18 @@ class Stepper:
         raise StepFailed(f"Newton did not converge in {self.tol.max_newton} iterations")
 
     def guess(self, u0: np.ndarray, dt: float, history: dict[str, Any]) -> np.ndarray:
-        """Newton's first iterate: extrapolation from the last two states, else Euler."""
+        """Newton's first iterate: extrapolation from the last two states, else ``u0``.
+
+        Without history the iterate is ``u0`` itself, not the explicit Euler
+        predictor ``u0 + dt f0``: beyond the explicit stability limit (the
+        reason to step implicitly) that predictor is wild (e.g. a stress of
+        -12 for s = 0.45 at 100x the limit) and Newton, started there,
+        diverges although it converges from ``u0`` in a few iterations.
+        """
         if "u_prev" in history:
             g = u0 + (dt / history["dt_prev"]) * (u0 - history["u_prev"])
-        else:
-            g = u0 + dt * self.f_of(history["F"])
-        if np.all(np.isfinite(g)) and np.all(g[:-1] > 0.0):
-            return g
+            if np.all(np.isfinite(g)) and np.all(g[:-1] > 0.0):
+                return g
         return u0.copy()
 
     def hermite_predictor(self, u0: np.ndarray, dt: float, history: dict[str, Any]) -> np.ndarray:
@@ -207,18 +212,26 @@ class _Explicit(Stepper):
 
     implicit = False
 
-    def consistent(self, u: np.ndarray) -> np.ndarray:
-        if self.model.mode == "rigid":
-            u = u.copy()
-            u[-1] = self.model.carried_stress(u[:-1], u[-1])
+    def consistent(self, u: np.ndarray, t: float) -> np.ndarray:
+        """``u`` with the stress that solves the algebraic row at time ``t`` (rigid loading).
+
+        The row is ``q_b + f_s(t) - <q(s, chi)> = 0``: with a forcing
+        (manufactured solutions) the stress carries ``q_b + f_s``.
+        """
+        m = self.model
+        if m.mode != "rigid":
+            return u
+        u = u.copy()
+        target = m.q_b + (float(m.forcing(t)[1]) if m.forcing is not None else 0.0)
+        u[-1] = m.carried_stress(u[:-1], u[-1], target)
         return u
 
     def start(self, t, u):
-        return {"F": self.model.rate(self.consistent(u), t)}
+        return {"F": self.model.rate(self.consistent(u, t), t)}
 
     def stage(self, t: float, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.model.check(u)
-        u = self.consistent(u)
+        u = self.consistent(u, t)
         return u, self.f_of(self.model.rate(u, t))
 
 
