@@ -395,6 +395,9 @@ def _numerics(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> Numeri
     if nv["stepper"] == "scipy_bdf" and loading.rigid:
         raise InputError("stepper 'scipy_bdf' does not support loading.mode = 'rigid' "
                          "(use bdf2 or backward_euler)", key="numerics.stepper")
+    if nv["stepper"] == "scipy_bdf" and nv["dt"] is not None:
+        raise InputError("stepper 'scipy_bdf' chooses its own steps: a fixed numerics.dt does not apply "
+                         "(use numerics.dt_initial, or another stepper)", key="numerics.dt")
     if nv["dt"] is not None and nv["dt_initial"] is not None:
         raise InputError("contradicts numerics.dt (a fixed step is not adapted): give only one",
                          key="numerics.dt_initial")

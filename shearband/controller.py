@@ -60,9 +60,10 @@ class Controller:
 
     def _factor(self, error: float) -> float:
         c = self.control
+        grow = min(c.grow, self.stepper.max_step_ratio)
         if error == 0.0:
-            return c.grow
-        return min(c.grow, max(c.shrink, c.safety * error ** (-1.0 / (self.stepper.order + 1))))
+            return grow
+        return min(grow, max(c.shrink, c.safety * error ** (-1.0 / (self.stepper.order + 1))))
 
     def advance_to(
         self, state: SolverState, t_end: float, on_step: Callable[[SolverState], None] | None = None

@@ -1,8 +1,7 @@
 """The FiPy backend: the compactivity equation written with FiPy terms.
 
 This is the reference implementation of the layer's time step, solved by
-FiPy (https://www.ctcms.nist.gov/fipy/) instead of the native Newton
-iteration.  The equation on ``0 <= y <= L`` with no-flux walls is::
+FiPy instead of the native Newton iteration.  The equation on ``0 <= y <= L`` with no-flux walls is::
 
     c0 dchi/dt = S(s, chi) + d/dy( D dchi/dy ),      D = ell^2 |q(s, chi)|
 
@@ -52,7 +51,6 @@ from fipy.solvers.scipy import LinearLUSolver  # noqa: E402
 from .errors import StepFailed  # noqa: E402
 from .layer import LayerModel  # noqa: E402
 from .rheology import local_state  # noqa: E402
-from .source import chi_source  # noqa: E402
 from .steppers import Stepper, StepResult, Tolerances  # noqa: E402
 
 #: Relative tolerance (on ||b||) of FiPy's LU solve with iterative refinement:
@@ -114,22 +112,14 @@ class FipyStepper(Stepper):
     def _update_coefficients(self, chi_k: np.ndarray, s_k: float, f_chi: np.ndarray | None) -> None:
         """Set ``D_face``, ``S_imp`` and ``S_exp`` from the sweep iterate ``(chi_k, s_k)``."""
         m = self.model
-        src = chi_source(s_k, chi_k, m.params)
-        if m.source_on:
-            value, slope = src.value, src.d_chi
-        else:
-            value, slope = np.zeros_like(chi_k), np.zeros_like(chi_k)
-        s_imp = np.minimum(slope, 0.0)
-        s_exp = value - s_imp * chi_k
+        src = m.source_terms(s_k, chi_k)
+        s_imp = np.minimum(src.d_chi, 0.0)
+        s_exp = src.value - s_imp * chi_k
         if f_chi is not None:
             s_exp = s_exp + f_chi
 
         d_face = np.zeros(chi_k.size + 1)  # faces 0..N; 0 and N are the walls
-        if m.diffusivity is not None:
-            d_face[1:-1] = m.diffusivity
-        else:
-            aq = np.abs(src.local.q)
-            d_face[1:-1] = 0.5 * m.ell**2 * (aq[:-1] + aq[1:])
+        d_face[1:-1] = m.face_diffusivity(np.abs(src.local.q))
 
         self.s_imp.setValue(s_imp)
         self.s_exp.setValue(s_exp)

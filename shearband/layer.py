@@ -142,20 +142,24 @@ class LayerModel:
         return q_cap
 
     # -- the pieces of F ---------------------------------------------------
-    def _source(self, s: float, chi: np.ndarray):
+    def source_terms(self, s: float, chi: np.ndarray) -> SourceTerms:
+        """The noise-coupling source and its derivatives (zero when ``source`` is off)."""
         src = chi_source(s, chi, self.params)
         if self.source_on:
             return src
         zero = np.zeros_like(chi)
         return SourceTerms(zero, zero, zero, src.chihat, src.local)
 
+    def face_diffusivity(self, aq: np.ndarray) -> np.ndarray:
+        """``D`` on the N-1 interior faces: the mean of the neighbours' ``ell^2 |q|``."""
+        if self.diffusivity is not None:
+            return np.full(aq.size - 1, self.diffusivity)
+        return 0.5 * self.ell**2 * (aq[:-1] + aq[1:])
+
     def _diffusion(self, chi: np.ndarray, aq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Face diffusivities, face differences, and the divergence per cell."""
         inv_dy2 = 1.0 / self.grid.dy**2
-        if self.diffusivity is not None:
-            d_face = np.full(chi.size - 1, self.diffusivity)
-        else:
-            d_face = 0.5 * self.ell**2 * (aq[:-1] + aq[1:])
+        d_face = self.face_diffusivity(aq)
         grad = np.diff(chi)
         flux = d_face * grad
         div = np.zeros_like(chi)
@@ -167,7 +171,7 @@ class LayerModel:
         """``F(u, t)``: the right-hand side of ``M du/dt = F``."""
         self.rate_evaluations += 1
         chi, s = self.split(u)
-        src = self._source(s, chi)
+        src = self.source_terms(s, chi)
         _, _, div = self._diffusion(chi, np.abs(src.local.q))
         out = np.empty(self.size)
         out[:-1] = src.value + div
@@ -197,7 +201,7 @@ class LayerModel:
         self.jacobian_evaluations += 1
         chi, s = self.split(u)
         n = chi.size
-        src = self._source(s, chi)
+        src = self.source_terms(s, chi)
         st = src.local
         aq = np.abs(st.q)
         d_face, grad, div = self._diffusion(chi, aq)

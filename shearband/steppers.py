@@ -71,6 +71,8 @@ class Stepper:
     name: ClassVar[str] = ""
     order: ClassVar[int] = 1
     implicit: ClassVar[bool] = True
+    #: largest ratio of consecutive steps the scheme tolerates
+    max_step_ratio: ClassVar[float] = np.inf
 
     def __init__(self, model: LayerModel, tol: Tolerances):
         self.model = model
@@ -164,11 +166,13 @@ class BDF2(Stepper):
         u1 - (1+omega)^2/(1+2 omega) u0 + omega^2/(1+2 omega) u_prev
             = dt (1+omega)/(1+2 omega) M^-1 F(u1)
 
-    The first step (no ``u_prev``) is backward Euler.
+    The first step (no ``u_prev``) is backward Euler.  Variable-step BDF2
+    is zero-stable only for step ratios below ``1 + sqrt(2)``.
     """
 
     name = "bdf2"
     order = 2
+    max_step_ratio = 2.4
 
     def attempt(self, t, u0, dt, history):
         if "u_prev" not in history:

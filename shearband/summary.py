@@ -30,6 +30,8 @@ def summary(case: Case, sim: Simulation, state: SolverState, status: dict[str, A
     width = frame.observables["band_width"]
     band_rate = case.loading.q * case.layer.width / width if width > 0.0 else float("nan")
     stats = state.stats()
+    if case.numerics.stepper == "scipy_bdf":
+        stats["newton_iterations_counts"] = "LU factorizations (scipy does not report iterations)"
     model = sim.model
     return {
         **status,

@@ -35,13 +35,13 @@ SHORT = ["loading.strain=0.01", "output.every=0.005"]
 #: case name -> (observable of the last frame, value measured in the short mode).
 #: Band widths are participation widths W in grain diameters (L = 100).
 PINNED: dict[str, tuple[str, float]] = {
-    "experiment_units": ("band_width", 6.397851488702533),
-    "glass_localizing": ("band_width", 3.9918466712725755),
-    "sand_localizing": ("band_width", 6.401427414836732),
-    "sand_rigid": ("band_width", 6.825786008363045),
-    "sand_tapping": ("band_width", 6.035509806594289),
-    "sand_uniform": ("mean_chi", 0.13910028973986585),
-    "sand_wall_band": ("band_width", 3.368486767264537),
+    "experiment_units": ("band_width", 6.397962636358057),
+    "glass_localizing": ("band_width", 3.9918520725325135),
+    "sand_localizing": ("band_width", 6.401538231343916),
+    "sand_rigid": ("band_width", 6.825440003963241),
+    "sand_tapping": ("band_width", 6.0358139562844935),
+    "sand_uniform": ("mean_chi", 0.13910372865778586),
+    "sand_wall_band": ("band_width", 3.368989674669043),
 }
 
 RTOL = 1e-6
