@@ -25,6 +25,7 @@ from .errors import SolverStopped, StepFailed
 from .layer import Forcing, Grid, LayerModel
 from .observables import band_observables, dilation
 from .steppers import Tolerances, make_stepper
+from .volume import volume
 
 
 class Integrator(Protocol):
@@ -82,7 +83,7 @@ class Simulation:
         self.integrator = self._integrator()
         self.strains = frame_strains(ld.strain, case.output.every)
         self.times = [e / ld.q for e in self.strains]
-        self.v_initial = self.model.fields(self.initial_u())["v"]
+        self.v_initial = volume(initial_profile(case, self.grid.centres), case.params)
 
     def _integrator(self) -> Integrator:
         n = self.case.numerics

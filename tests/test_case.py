@@ -603,3 +603,11 @@ def test_numpy_scalars_in_dicts() -> None:
 def test_key_in_other_section_hint(tmp_path: Path) -> None:
     msg = str(error_of(write(tmp_path, OK_LOADING + "[material]\ntheta = 0.1\n")))
     assert "belongs in [tapping]" in msg
+
+
+def test_known_steppers_are_the_registered_ones():
+    """The case schema accepts exactly the steppers the solver registers (plus scipy's integrator)."""
+    from shearband.case import KNOWN_STEPPERS
+    from shearband.steppers import STEPPERS
+
+    assert set(KNOWN_STEPPERS) == set(STEPPERS) | {"scipy_bdf"}
