@@ -160,7 +160,7 @@ class BackwardEuler(Stepper):
 
 
 @register
-class BDF2(Stepper):
+class BDF2(BackwardEuler):
     """Variable-step BDF2, ``omega = dt / dt_prev``::
 
         u1 - (1+omega)^2/(1+2 omega) u0 + omega^2/(1+2 omega) u_prev
@@ -176,7 +176,7 @@ class BDF2(Stepper):
 
     def attempt(self, t, u0, dt, history):
         if "u_prev" not in history:
-            return BackwardEuler.attempt(self, t, u0, dt, history)  # type: ignore[arg-type]
+            return super().attempt(t, u0, dt, history)
         m = self.model
         w = dt / history["dt_prev"]
         c0 = (1.0 + w) ** 2 / (1.0 + 2.0 * w)
