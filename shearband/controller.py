@@ -74,8 +74,12 @@ class Controller:
         while state.t < t_end:
             remaining = t_end - state.t
             wanted = c.dt_fixed if c.dt_fixed is not None else min(state.dt, c.dt_max)
-            last = wanted >= remaining * (1.0 - 1e-12) or remaining - wanted < 1e-3 * wanted
-            dt = remaining if last else wanted
+            last = wanted >= remaining * (1.0 - 1e-12)
+            # Adaptive: two equal steps rather than a full one and a sliver, so
+            # the last step before a target is at least half the wanted one and
+            # the step ratio stays bounded (BDF2 needs that).
+            split = c.dt_fixed is None and remaining < 2.0 * wanted
+            dt = remaining if last else (0.5 * remaining if split else wanted)
             try:
                 result = self.stepper.attempt(state.t, state.u, dt, state.history)
                 self.stepper.model.check(result.u)
@@ -106,7 +110,9 @@ class Controller:
             state.steps += 1
             if c.dt_fixed is None:
                 proposal = dt * self._factor(result.error)
-                state.dt = max(proposal, state.dt) if last else proposal
+                if last:  # the step was cut to hit t_end: resume the wanted one, within the ratio bound
+                    proposal = min(max(proposal, state.dt), dt * self.stepper.max_step_ratio)
+                state.dt = proposal
             if on_step is not None:
                 on_step(state)
         return state

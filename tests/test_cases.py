@@ -35,13 +35,13 @@ SHORT = ["loading.strain=0.01", "output.every=0.005"]
 #: case name -> (observable of the last frame, value measured in the short mode).
 #: Band widths are participation widths W in grain diameters (L = 100).
 PINNED: dict[str, tuple[str, float]] = {
-    "experiment_units": ("band_width", 6.397962636358057),
+    "experiment_units": ("band_width", 6.398117667192023),
     "glass_localizing": ("band_width", 3.9918520725325135),
-    "sand_localizing": ("band_width", 6.401538231343916),
-    "sand_rigid": ("band_width", 6.825440003963241),
-    "sand_tapping": ("band_width", 6.0358139562844935),
-    "sand_uniform": ("mean_chi", 0.13910372865778586),
-    "sand_wall_band": ("band_width", 3.368989674669043),
+    "sand_localizing": ("band_width", 6.401702605398138),
+    "sand_rigid": ("band_width", 6.8257873552389485),
+    "sand_tapping": ("band_width", 6.035857949333753),
+    "sand_uniform": ("mean_chi", 0.13910572683976113),
+    "sand_wall_band": ("band_width", 3.3690121862221774),
 }
 
 RTOL = 1e-6

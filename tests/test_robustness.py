@@ -266,7 +266,7 @@ def test_sigkill_after_a_checkpoint_between_frames_resumes_exactly(tmp_path: Pat
     assert_same_run(out, big_ref)
 
 
-@pytest.mark.parametrize("evaluations", [5, 23, 61, 97])
+@pytest.mark.parametrize("evaluations", [5, 23, 61, 99])
 def test_crash_mid_step_with_wall_checkpoints_resumes_exactly(
         tmp_path: Path, small_ref: Path, monkeypatch, evaluations: int) -> None:
     """Die inside the k-th Jacobian evaluation: the checkpoint of the last step resumes exactly."""
