@@ -1,8 +1,8 @@
 """A case, set up for solving: model, initial state, integrator, frames.
 
 This module turns a validated :class:`~shearband.case.Case` into the pieces
-of a run and drives the frame loop; writing files is left to trackers
-(:mod:`shearband.trackers`), so tests and studies can run a case in memory::
+of a run and drives the frame loop; writing files is left to
+:mod:`shearband.run`, so tests and studies can run a case in memory::
 
     sim = Simulation(case)
     frames = sim.run_in_memory()
