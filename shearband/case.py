@@ -41,6 +41,7 @@ from .case_schema import (
 )
 from .errors import InputError, ParameterError
 from .params import Parameters, make_parameters
+from .rheology import max_plastic_rate
 
 __all__ = [
     "KNOWN_STEPPERS", "CHI_FLOOR", "MAX_SWEEP_POINTS", "LayerSpec", "LoadingSpec",
@@ -432,8 +433,7 @@ def _check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,
         return
     chi0 = _profile(initial, cell_centers(layer.width, layer.cells))
     with np.errstate(under="ignore"):
-        lam = 2.0 * np.exp(-1.0 / chi0)
-    max_rate = 2.0 * params.eps0 * params.C0 * float(np.mean(lam))
+        max_rate = float(np.mean(max_plastic_rate(chi0, params)))
     if loading.q >= max_rate:
         raise InputError(
             f"rigid loading cannot carry q = {loading.q:.4g}: the initial layer is too compact, "

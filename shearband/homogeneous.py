@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import Parameters
-from .rheology import local_state, stz_density, yield_stress
+from .rheology import local_state, max_plastic_rate, yield_stress
 from .source import steady_balance
 from .vft import chihat
 from .volume import volume
@@ -38,7 +38,7 @@ def stress_for_rate(q: np.ndarray, chi: np.ndarray, p: Parameters) -> np.ndarray
     """
     q, chi = np.broadcast_arrays(np.asarray(q, float), np.asarray(chi, float))
     q, chi = q.copy(), chi.copy()
-    q_max = 2.0 * p.eps0 * p.C0 * stz_density(chi)
+    q_max = max_plastic_rate(chi, p)
     reachable = q < q_max
     lo = yield_stress(chi, p) if p.rho == 0.0 else np.zeros_like(chi)
     hi = np.maximum(2.0 * lo, p.s0)

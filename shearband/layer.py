@@ -31,7 +31,7 @@ import numpy as np
 from .bordered import BorderedMatrix
 from .errors import StepFailed
 from .params import Parameters
-from .rheology import local_state, stz_density
+from .rheology import local_state, max_plastic_rate
 from .source import SourceTerms, chi_source
 from .volume import misalignment_bias, volume
 
@@ -132,9 +132,8 @@ class LayerModel:
 
     def rigid_capacity(self, chi: np.ndarray, target: float | None = None) -> float:
         """The largest ``<q>`` any stress gives, ``2 eps0 C0 <Lambda>``; StepFailed if <= the target."""
-        p = self.params
         target = self.q_b if target is None else target
-        q_cap = 2.0 * p.eps0 * p.C0 * float(np.mean(stz_density(chi)))
+        q_cap = float(np.mean(max_plastic_rate(chi, self.params)))
         if target >= q_cap:
             raise StepFailed(
                 f"rigid loading cannot carry q_b = {target:.4g}: the layer's rate saturates at {q_cap:.4g}"

@@ -36,6 +36,11 @@ def stz_density(chi: ArrayLike) -> np.ndarray:
     return 2.0 * np.exp(-1.0 / np.asarray(chi, dtype=float))
 
 
+def max_plastic_rate(chi: ArrayLike, p: Parameters) -> np.ndarray:
+    """``2 eps0 C0 Lambda``: the rate ``eq:q_s`` saturates at as ``T - m -> 1`` (s -> inf)."""
+    return 2.0 * p.eps0 * p.C0 * stz_density(chi)
+
+
 def orientation_drive(s: ArrayLike, chi: ArrayLike, p: Parameters) -> np.ndarray:
     """``T = tanh(eps0 s / (epsZ chi))`` (``eq:Ts`` with v0/vZ = eps0/epsZ)."""
     return np.tanh(p.eps0 * np.asarray(s, dtype=float) / (p.epsZ * np.asarray(chi, dtype=float)))

@@ -13,15 +13,12 @@
 from __future__ import annotations
 
 import contextlib
-import csv
-import hashlib
 import json
 import os
 import signal
 import subprocess
 import sys
 import time
-import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Iterator
 
@@ -34,6 +31,8 @@ from shearband.checkpoint import read_checkpoint
 from shearband.cli import main
 from shearband.layer import LayerModel
 from shearband.simulation import frame_strains
+
+from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 
 #: ~40 frames of a localizing layer of 200 cells (a second or two in a subprocess).
 BIG = """\
@@ -55,24 +54,6 @@ every = 0.005
 """
 BIG_FRAMES = len(frame_strains(0.2, 0.005))  # 41
 
-#: 11 frames of 40 cells, for in-process runs.
-SMALL = """\
-[layer]
-width = 20.0
-cells = 40
-
-[loading]
-q = 1e-3
-strain = 0.02
-
-[initial]
-chi = 0.1
-perturbation = 0.1
-center = 10.0
-
-[output]
-every = 0.002
-"""
 SMALL_FRAMES = len(frame_strains(0.02, 0.002))  # 11
 #: A checkpoint after every accepted step (checkpoint_wall must be > 0).
 WALL = "checkpoint_wall = 1e-9\ncheckpoint_every = 1.0\n"
@@ -83,17 +64,6 @@ class Killed(BaseException):
 
 
 # --- helpers -----------------------------------------------------------------------
-def write_case(directory: Path, text: str, name: str = "case.toml") -> Path:
-    path = directory / name
-    path.write_text(text)
-    return path
-
-
-def cli(*args: str | Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "shearband", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
-
-
 @contextlib.contextmanager
 def spawn(case: Path, out: Path) -> Iterator[subprocess.Popen]:
     """``shearband run CASE --out OUT`` in the background; killed if the test leaves it running."""
@@ -122,21 +92,6 @@ def wait_for_rows(proc: subprocess.Popen, out: Path, rows: int, timeout: float =
         time.sleep(0.005)
 
 
-def pvd_entries(out: Path) -> list[tuple[float, str]]:
-    root = ET.parse(out / "fields.pvd").getroot()
-    return [(float(d.get("timestep")), d.get("file")) for d in root.find("Collection").findall("DataSet")]
-
-
-def history(out: Path) -> list[list[str]]:
-    with open(out / "history.csv", newline="") as handle:
-        return list(csv.reader(handle))
-
-
-def tree(directory: Path) -> dict[str, str]:
-    return {str(p.relative_to(directory)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(directory.rglob("*")) if p.is_file()}
-
-
 def assert_consistent(out: Path, n_frames: int | None = None) -> int:
     """The pvd lists frames 0..n-1, each complete and finite; history has whole rows."""
     entries = pvd_entries(out)
@@ -149,7 +104,7 @@ def assert_consistent(out: Path, n_frames: int | None = None) -> int:
             assert np.all(np.isfinite(array[0]))
     text = (out / "history.csv").read_text()
     assert text.endswith("\n")
-    rows = history(out)
+    rows = history_rows(out)
     assert all(len(row) == len(rows[0]) for row in rows)
     assert all(np.isfinite(float(v)) for row in rows[1:] for v in row)
     assert [int(row[0]) for row in rows[1:]] == list(range(len(rows) - 1))
@@ -164,7 +119,7 @@ def assert_same_run(out: Path, ref: Path) -> None:
     assert pvd_entries(out) == pvd_entries(ref)
     assert sorted(os.listdir(out / "frames")) == sorted(os.listdir(ref / "frames"))
     assert_consistent(out)
-    a, b = history(out), history(ref)
+    a, b = history_rows(out), history_rows(ref)
     assert a[0] == b[0] and len(a) == len(b)
     ha, hb = np.array(a[1:], dtype=float), np.array(b[1:], dtype=float)
     np.testing.assert_allclose(ha, hb, rtol=1e-12, atol=1e-12)

@@ -3,13 +3,8 @@ refusing to overwrite, and bad input (one line on stderr, exit code 2, no
 traceback, no output directory)."""
 from __future__ import annotations
 
-import csv
-import hashlib
 import json
 import os
-import subprocess
-import sys
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import meshio
@@ -21,55 +16,17 @@ from shearband.checkpoint import read_checkpoint
 from shearband.cli import main
 from shearband.simulation import frame_strains
 
+from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
+
 COLUMNS = ["frame", "time", "strain", "stress", "band_width", "band_center", "band_chi",
            "mean_chi", "dilation", "steps"]
 
-CASE = """\
-[layer]
-width = 20.0
-cells = 40
-
-[loading]
-q = 1e-3
-strain = 0.02
-
-[initial]
-chi = 0.1
-perturbation = 0.1
-center = 10.0
-
-[output]
-every = 0.002
-"""
+CASE = SMALL
 N_FRAMES = len(frame_strains(0.02, 0.002))  # 11
 
 
-def write_case(directory: Path, text: str = CASE, name: str = "case.toml") -> Path:
-    path = directory / name
-    path.write_text(text)
-    return path
-
-
-def cli(*args: str | Path) -> subprocess.CompletedProcess:
-    """``shearband ARGS`` in a fresh interpreter (to see stderr and the exit code)."""
-    return subprocess.run([sys.executable, "-m", "shearband", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
-
-
-def tree(directory: Path) -> dict[str, str]:
-    """Relative path -> sha256 of every file below ``directory``."""
-    return {str(p.relative_to(directory)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(directory.rglob("*")) if p.is_file()}
-
-
 def pvd_files(out: Path) -> list[str]:
-    root = ET.parse(out / "fields.pvd").getroot()
-    return [d.get("file") for d in root.find("Collection").findall("DataSet")]
-
-
-def history_rows(out: Path) -> list[list[str]]:
-    with open(out / "history.csv", newline="") as handle:
-        return list(csv.reader(handle))
+    return [name for _, name in pvd_entries(out)]
 
 
 def assert_one_line_error(stderr: str, *words: str) -> None:

@@ -1,0 +1,57 @@
+"""Shared pieces of the run tests: a small case, the CLI in a fresh process, file readers."""
+from __future__ import annotations
+
+import csv
+import hashlib
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+#: 11 frames of a localizing layer of 40 cells.
+SMALL = """\
+[layer]
+width = 20.0
+cells = 40
+
+[loading]
+q = 1e-3
+strain = 0.02
+
+[initial]
+chi = 0.1
+perturbation = 0.1
+center = 10.0
+
+[output]
+every = 0.002
+"""
+
+
+def write_case(directory: Path, text: str = SMALL, name: str = "case.toml") -> Path:
+    path = directory / name
+    path.write_text(text)
+    return path
+
+
+def cli(*args: str | Path) -> subprocess.CompletedProcess:
+    """``shearband ARGS`` in a fresh interpreter (to see stderr and the exit code)."""
+    return subprocess.run([sys.executable, "-m", "shearband", *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+def tree(directory: Path) -> dict[str, str]:
+    """Relative path -> sha256 of every file below ``directory``."""
+    return {str(p.relative_to(directory)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def pvd_entries(out: Path) -> list[tuple[float, str]]:
+    """(timestep, file) of every frame listed in ``fields.pvd``."""
+    root = ET.parse(out / "fields.pvd").getroot()
+    return [(float(d.get("timestep")), d.get("file")) for d in root.find("Collection").findall("DataSet")]
+
+
+def history_rows(out: Path) -> list[list[str]]:
+    with open(out / "history.csv", newline="") as handle:
+        return list(csv.reader(handle))
