@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from shearband.homogeneous import steady_state
-from shearband.output import read_history
-from shearband.params import make_parameters
+from shearband.physics.homogeneous import steady_state
+from shearband.io.output import read_history
+from shearband.physics.params import make_parameters
 
 
 def load(point: Path) -> tuple[dict, dict[str, np.ndarray]]:

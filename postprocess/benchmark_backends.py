@@ -85,7 +85,7 @@ class Timing:
 
 
 def make_case(backend: str, stepper: str, cells: int, strain: float):
-    from shearband.case import load_case
+    from shearband.io.case import load_case
 
     return load_case(CASE, [f"layer.cells={cells}", f"loading.strain={strain}", f"output.every={strain}",
                             f"numerics.backend={backend}", f"numerics.stepper={stepper}"])
@@ -93,7 +93,7 @@ def make_case(backend: str, stepper: str, cells: int, strain: float):
 
 def time_once(backend: str, stepper: str, cells: int, strain: float) -> tuple[float, int, int, int]:
     """Wall time of one run and its accepted steps, rejected steps and iterations."""
-    from shearband.simulation import Simulation
+    from shearband.run.simulation import Simulation
 
     sim = Simulation(make_case(backend, stepper, cells, strain))
     start = time.perf_counter()

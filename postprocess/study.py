@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from shearband.case import Case, load_case
-from shearband.simulation import Simulation
+from shearband.io.case import Case, load_case
+from shearband.run.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE = ROOT / "cases" / "sand_localizing.toml"

@@ -57,8 +57,8 @@ def _rates(args: argparse.Namespace) -> list[float]:
 
 def homogeneous(args: argparse.Namespace) -> int:
     """``shearband homogeneous``: the paper's steady state, one CSV row per q."""
-    from .homogeneous import steady_states
-    from .params import make_parameters
+    from .physics.homogeneous import steady_states
+    from .physics.params import make_parameters
 
     overrides = dict(_parse_parameter(item) for item in args.set)
     try:
@@ -88,7 +88,7 @@ def homogeneous(args: argparse.Namespace) -> int:
         )
     text = "\n".join(lines) + "\n"
     if args.out:
-        from .output import atomic_write_text
+        from .io.output import atomic_write_text
 
         atomic_write_text(Path(args.out), text)
     else:
@@ -142,14 +142,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .run import run_case_file
+    from .run.directory import run_case_file
 
     return run_case_file(args.case, Path(args.out), args.set, force=args.force,
                          resume=args.resume, quiet=args.quiet)
 
 
 def _check(args: argparse.Namespace) -> int:
-    from .case import load_case
+    from .io.case import load_case
 
     case = load_case(args.case, args.set)
     print(f"{args.case}: ok (q_b = {case.loading.q!r}, {case.layer.cells} cells, "
@@ -158,7 +158,7 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .run import run_sweep_file
+    from .run.directory import run_sweep_file
 
     return run_sweep_file(args.case, Path(args.out), args.set, force=args.force, workers=args.workers)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shearband.params import make_parameters
+from shearband.physics.params import make_parameters
 
 #: The paper's four scenes: (material, tapping).
 SCENES = [("sand", "off"), ("sand", "on"), ("glass", "off"), ("glass", "on")]

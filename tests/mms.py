@@ -40,12 +40,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shearband.controller import Controller, StepControl
-from shearband.layer import Grid, LayerModel
-from shearband.params import Parameters
-from shearband.rheology import local_state
-from shearband.source import chi_source
-from shearband.steppers import Tolerances, make_stepper
+from shearband.solvers.controller import Controller, StepControl
+from shearband.model.layer import Grid, LayerModel
+from shearband.physics.params import Parameters
+from shearband.physics.rheology import local_state
+from shearband.physics.source import chi_source
+from shearband.solvers.steppers import Tolerances, make_stepper
 
 #: 6th-order central first derivative: offsets 1..3 and their weights.
 _FD6 = ((1, 3.0 / 4.0), (2, -3.0 / 20.0), (3, 1.0 / 60.0))

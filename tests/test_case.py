@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from shearband.case import (
+from shearband.io.case import (
     KNOWN_STEPPERS, Case, apply_changes, case_from_dict, expand_sweep, initial_profile,
     load_case, load_sweep, parse_override,
 )
@@ -607,7 +607,7 @@ def test_key_in_other_section_hint(tmp_path: Path) -> None:
 
 def test_known_steppers_are_the_registered_ones():
     """The case schema accepts exactly the steppers the solver registers (plus scipy's integrator)."""
-    from shearband.case import KNOWN_STEPPERS
-    from shearband.steppers import STEPPERS
+    from shearband.io.case import KNOWN_STEPPERS
+    from shearband.solvers.steppers import STEPPERS
 
     assert set(KNOWN_STEPPERS) == set(STEPPERS) | {"scipy_bdf"}

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import pytest
 
-from shearband.case import load_case
+from shearband.io.case import load_case
 from shearband.cli import main
-from shearband.simulation import Simulation
+from shearband.run.simulation import Simulation
 
 CASES_DIR = Path(__file__).resolve().parent.parent / "cases"
 CASE_FILES = sorted(CASES_DIR.glob("*.toml"))

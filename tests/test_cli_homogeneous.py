@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from shearband.cli import main
-from shearband.homogeneous import steady_state, steady_states
-from shearband.params import make_parameters
+from shearband.physics.homogeneous import steady_state, steady_states
+from shearband.physics.params import make_parameters
 
 HEADER = "q,chi_ss,s_over_p,gamma,v_over_v0"
 

@@ -20,14 +20,14 @@ import sys
 import numpy as np
 import pytest
 
-from shearband.case import case_from_dict
+from shearband.io.case import case_from_dict
 from shearband.errors import SolverStopped, StepFailed
-from shearband.fipy_backend import FipyStepper
-from shearband.homogeneous import steady_state
-from shearband.layer import Grid, LayerModel
-from shearband.params import make_parameters
-from shearband.simulation import Simulation
-from shearband.steppers import BackwardEuler, Tolerances
+from shearband.solvers.fipy import FipyStepper
+from shearband.physics.homogeneous import steady_state
+from shearband.model.layer import Grid, LayerModel
+from shearband.physics.params import make_parameters
+from shearband.run.simulation import Simulation
+from shearband.solvers.steppers import BackwardEuler, Tolerances
 
 #: Relative agreement asked of FiPy against native backward Euler (see module docstring).
 AGREEMENT = 1e-8
@@ -179,8 +179,8 @@ def test_fixed_step_too_large_stops_the_run():
 def test_native_backend_does_not_import_fipy():
     code = (
         "import sys\n"
-        "from shearband.case import case_from_dict\n"
-        "from shearband.simulation import Simulation\n"
+        "from shearband.io.case import case_from_dict\n"
+        "from shearband.run.simulation import Simulation\n"
         "case = case_from_dict({'loading': {'q': 1e-3, 'strain': 0.001}, 'layer': {'width': 20.0, 'cells': 20},\n"
         "    'initial': {'chi': 0.1, 'perturbation': 0.1, 'center': 10.0}})\n"
         "Simulation(case).run_in_memory()\n"

@@ -11,11 +11,11 @@ import pytest
 
 from conftest import SCENES
 from shearband import cli
-from shearband.homogeneous import steady_state, steady_states, stress_for_rate
-from shearband.params import make_parameters
-from shearband.rheology import local_state, plastic_rate
-from shearband.source import steady_balance
-from shearband.vft import chihat
+from shearband.physics.homogeneous import steady_state, steady_states, stress_for_rate
+from shearband.physics.params import make_parameters
+from shearband.physics.rheology import local_state, plastic_rate
+from shearband.physics.source import steady_balance
+from shearband.physics.vft import chihat
 
 #: The rate range of the paper's figures.
 Q_RANGE = np.geomspace(1e-7, 0.5, 200)
@@ -177,7 +177,7 @@ def test_solution_satisfies_q_s2(curves, material, tapping):
 def test_solution_satisfies_X_ss2(curves, material, tapping):
     """chi_ss = (Gamma chihat + (xi + rho) theta)/(Gamma + xi + rho) (eq:X_ss2) to 1e-12,
     with Gamma and xi recomputed from (s/p, chi_ss) and chihat from q; V/V0 is eq:V4 of chi_ss."""
-    from shearband.volume import volume
+    from shearband.physics.volume import volume
 
     p, states = curves[material, tapping]
     for q, st in zip(Q_RANGE, states):

@@ -17,9 +17,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shearband.case import case_from_dict
-from shearband.homogeneous import steady_state
-from shearband.simulation import Simulation
+from shearband.io.case import case_from_dict
+from shearband.physics.homogeneous import steady_state
+from shearband.run.simulation import Simulation
 
 #: The paper's four scenes: (material, tapping).
 SCENES = [("sand", "off"), ("sand", "on"), ("glass", "off"), ("glass", "on")]

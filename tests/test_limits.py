@@ -33,16 +33,16 @@ from scipy.special import erf
 
 from conftest import SCENES
 from mms import native, observed_order, run_controller
-from shearband.case import case_from_dict
-from shearband.controller import StepControl
-from shearband.homogeneous import steady_state
-from shearband.layer import Grid, LayerModel
-from shearband.params import make_parameters
-from shearband.rheology import local_state
-from shearband.scipy_bdf import ScipyBDF
-from shearband.simulation import Simulation
-from shearband.source import chi_source
-from shearband.steppers import STEPPERS, Tolerances
+from shearband.io.case import case_from_dict
+from shearband.solvers.controller import StepControl
+from shearband.physics.homogeneous import steady_state
+from shearband.model.layer import Grid, LayerModel
+from shearband.physics.params import make_parameters
+from shearband.physics.rheology import local_state
+from shearband.solvers.scipy_bdf import ScipyBDF
+from shearband.run.simulation import Simulation
+from shearband.physics.source import chi_source
+from shearband.solvers.steppers import STEPPERS, Tolerances
 
 
 # --------------------------------------------------------------------------- pure diffusion

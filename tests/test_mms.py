@@ -23,11 +23,11 @@ from mms import (
     Field, exact_mean_rate, flux_divergence, forced_model, native, observed_order,
     run_controller,
 )
-from shearband.controller import StepControl
-from shearband.params import make_parameters
-from shearband.rheology import local_state
-from shearband.scipy_bdf import ScipyBDF
-from shearband.steppers import STEPPERS, Tolerances
+from shearband.solvers.controller import StepControl
+from shearband.physics.params import make_parameters
+from shearband.physics.rheology import local_state
+from shearband.solvers.scipy_bdf import ScipyBDF
+from shearband.solvers.steppers import STEPPERS, Tolerances
 
 PARAMS = make_parameters("sand", "on")
 FIELD = Field()

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import pyvista as pv
 
-from shearband import output
-from shearband.output import (
+from shearband.io import output
+from shearband.io.output import (
     FieldWriter,
     HistoryWriter,
     atomic_write_json,

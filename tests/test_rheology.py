@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from shearband.errors import ParameterError
-from shearband.params import PARAMETER_NAMES, Parameters, make_parameters
-from shearband.rheology import (
+from shearband.physics.params import PARAMETER_NAMES, Parameters, make_parameters
+from shearband.physics.rheology import (
     frictional_noise,
     local_state,
     mechanical_noise,
@@ -24,9 +24,9 @@ from shearband.rheology import (
     stz_density,
     yield_stress,
 )
-from shearband.source import chi_source
-from shearband.vft import chihat, chihat_flow, dchihat_dq, vft_rate
-from shearband.volume import misalignment_bias, volume
+from shearband.physics.source import chi_source
+from shearband.physics.vft import chihat, chihat_flow, dchihat_dq, vft_rate
+from shearband.physics.volume import misalignment_bias, volume
 
 REL_STEP = 1e-6
 RTOL = 1e-6

@@ -26,11 +26,11 @@ import meshio
 import numpy as np
 import pytest
 
-from shearband import output
-from shearband.checkpoint import read_checkpoint
+from shearband.io import output
+from shearband.io.checkpoint import read_checkpoint
 from shearband.cli import main
-from shearband.layer import LayerModel
-from shearband.simulation import frame_strains
+from shearband.model.layer import LayerModel
+from shearband.run.simulation import frame_strains
 
 from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 

@@ -11,10 +11,10 @@ import meshio
 import numpy as np
 import pytest
 
-from shearband.case import load_case
-from shearband.checkpoint import read_checkpoint
+from shearband.io.case import load_case
+from shearband.io.checkpoint import read_checkpoint
 from shearband.cli import main
-from shearband.simulation import frame_strains
+from shearband.run.simulation import frame_strains
 
 from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 

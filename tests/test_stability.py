@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 from mms import native, run_controller
-from shearband.case import case_from_dict
+from shearband.io.case import case_from_dict
 from shearband.errors import SolverStopped, StepFailed
-from shearband.homogeneous import steady_state
-from shearband.layer import Grid, LayerModel
-from shearband.params import make_parameters
-from shearband.rheology import local_state
-from shearband.simulation import Simulation
+from shearband.physics.homogeneous import steady_state
+from shearband.model.layer import Grid, LayerModel
+from shearband.physics.params import make_parameters
+from shearband.physics.rheology import local_state
+from shearband.run.simulation import Simulation
 
 TAPPED = make_parameters("sand", "on")
 SAND = make_parameters("sand", "off")

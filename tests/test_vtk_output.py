@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 import pyvista
 
-from shearband.case import case_from_dict
-from shearband.run import run_case
-from shearband.simulation import Simulation
+from shearband.io.case import case_from_dict
+from shearband.run.directory import run_case
+from shearband.run.simulation import Simulation
 
 CELLS = 40
 WIDTH = 20.0

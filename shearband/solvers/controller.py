@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import SolverStopped, StepFailed
+from ..errors import SolverStopped, StepFailed
 from .steppers import Stepper
 
 

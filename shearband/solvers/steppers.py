@@ -28,8 +28,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .errors import StepFailed
-from .layer import LayerModel
+from ..errors import StepFailed
+from ..model.layer import LayerModel
 
 
 @dataclass

@@ -31,12 +31,12 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from .case import Case, load_case, load_sweep
-from .case_schema import one_line
-from .checkpoint import FILENAME as CHECKPOINT, read_checkpoint, save_checkpoint
-from .controller import SolverState
-from .errors import InputError, SolverStopped
-from .output import FieldWriter, HistoryWriter, atomic_write_json
+from ..io.case import Case, load_case, load_sweep
+from ..io.schema import one_line
+from ..io.checkpoint import FILENAME as CHECKPOINT, read_checkpoint, save_checkpoint
+from ..solvers.controller import SolverState
+from ..errors import InputError, SolverStopped
+from ..io.output import FieldWriter, HistoryWriter, atomic_write_json
 from .simulation import Frame, Simulation
 from .summary import summary
 

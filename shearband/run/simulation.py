@@ -19,13 +19,13 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from .case import Case, initial_profile
-from .controller import Controller, SolverState, StepControl
-from .errors import SolverStopped, StepFailed
-from .layer import Forcing, Grid, LayerModel
-from .observables import band_observables, dilation
-from .steppers import Tolerances, make_stepper
-from .volume import volume
+from ..io.case import Case, initial_profile
+from ..solvers.controller import Controller, SolverState, StepControl
+from ..errors import SolverStopped, StepFailed
+from ..model.layer import Forcing, Grid, LayerModel
+from ..physics.observables import band_observables, dilation
+from ..solvers.steppers import Tolerances, make_stepper
+from ..physics.volume import volume
 
 
 class Integrator(Protocol):
@@ -88,12 +88,12 @@ class Simulation:
     def _integrator(self) -> Integrator:
         n = self.case.numerics
         if n.backend == "fipy":
-            from .fipy_backend import FipyStepper
+            from ..solvers.fipy import FipyStepper
 
             return Controller(FipyStepper(self.model, tolerances(self.case), n.max_sweeps, n.sweep_tol),
                               step_control(self.case))
         if n.stepper == "scipy_bdf":
-            from .scipy_bdf import ScipyBDF
+            from ..solvers.scipy_bdf import ScipyBDF
 
             return ScipyBDF(self.model, tolerances(self.case), step_control(self.case))
         return Controller(make_stepper(n.stepper, self.model, tolerances(self.case)), step_control(self.case))

@@ -33,15 +33,15 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .case_schema import (
+from .schema import (
     DEFAULT_STEPPER, KNOWN_STEPPERS, MATERIAL_KEYS, REQUIRED, SCHEMA, TAPPING_KEYS,
     ExperimentSpec, InitialSpec, LayerSpec, LoadingSpec, NumericsSpec, OutputSpec,
     TransportSpec, check_dotted, clean_name, describe, one_line, parse_value, show,
     unknown_key_message, unknown_section_message,
 )
-from .errors import InputError, ParameterError
-from .params import Parameters, make_parameters
-from .rheology import max_plastic_rate
+from ..errors import InputError, ParameterError
+from ..physics.params import Parameters, make_parameters
+from ..physics.rheology import max_plastic_rate
 
 __all__ = [
     "KNOWN_STEPPERS", "CHI_FLOOR", "MAX_SWEEP_POINTS", "LayerSpec", "LoadingSpec",

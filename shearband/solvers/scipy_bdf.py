@@ -17,8 +17,8 @@ import numpy as np
 from scipy.integrate import BDF
 
 from .controller import SolverState, StepControl
-from .errors import SolverStopped, StepFailed
-from .layer import LayerModel
+from ..errors import SolverStopped, StepFailed
+from ..model.layer import LayerModel
 from .steppers import Tolerances
 
 

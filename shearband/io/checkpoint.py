@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .controller import SolverState
+from ..solvers.controller import SolverState
 from .output import atomic_write_bytes
 
 FILENAME = "checkpoint.npz"

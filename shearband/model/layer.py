@@ -29,11 +29,11 @@ from typing import Callable
 import numpy as np
 
 from .bordered import BorderedMatrix
-from .errors import StepFailed
-from .params import Parameters
-from .rheology import local_state, max_plastic_rate
-from .source import SourceTerms, chi_source
-from .volume import misalignment_bias, volume
+from ..errors import StepFailed
+from ..physics.params import Parameters
+from ..physics.rheology import local_state, max_plastic_rate
+from ..physics.source import SourceTerms, chi_source
+from ..physics.volume import misalignment_bias, volume
 
 Forcing = Callable[[float], tuple[np.ndarray, float]]
 

@@ -22,8 +22,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import InputError
-from .params import MATERIALS, PARAMETER_NAMES, TAPPING
+from ..errors import InputError
+from ..physics.params import MATERIALS, PARAMETER_NAMES, TAPPING
 
 #: Time steppers a case may name in ``numerics.stepper``.
 KNOWN_STEPPERS: tuple[str, ...] = (

@@ -8,9 +8,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .case import Case
-from .controller import SolverState
-from .homogeneous import steady_state
+from ..io.case import Case
+from ..solvers.controller import SolverState
+from ..physics.homogeneous import steady_state
 from .simulation import Simulation
 
 

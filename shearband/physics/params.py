@@ -19,7 +19,7 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Mapping
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 #: Table I, shared by both materials.
 _COMMON: dict[str, float] = {

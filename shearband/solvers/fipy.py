@@ -48,9 +48,9 @@ import numpy as np  # noqa: E402
 from fipy import CellVariable, DiffusionTerm, FaceVariable, Grid1D, ImplicitSourceTerm, TransientTerm  # noqa: E402
 from fipy.solvers.scipy import LinearLUSolver  # noqa: E402
 
-from .errors import StepFailed  # noqa: E402
-from .layer import LayerModel  # noqa: E402
-from .rheology import local_state  # noqa: E402
+from ..errors import StepFailed  # noqa: E402
+from ..model.layer import LayerModel  # noqa: E402
+from ..physics.rheology import local_state  # noqa: E402
 from .steppers import Stepper, StepResult, Tolerances  # noqa: E402
 
 #: Relative tolerance (on ||b||) of FiPy's LU solve with iterative refinement:
