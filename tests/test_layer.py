@@ -81,7 +81,7 @@ def test_uniform_layer_reaches_the_homogeneous_steady_state_with_fipy(material, 
     (chi = 0.25, s = 0.4) with rtol = 1e-3, ~35 steps instead of ~360 from
     chi = 0.1.  Two scenes cover frictional noise on/off and tapping on/off.
     """
-    pytest.importorskip("shearband.fipy_backend")
+    import shearband.solvers.fipy  # noqa: F401  (a hard dependency: no skip)
     case = uniform_case(material, tapping, resolve=True, cells=4, initial=(0.25, 0.4),
                         numerics={"backend": "fipy", "rtol": 1e-3})
     sim, frames = run(case)
@@ -150,7 +150,7 @@ def test_fipy_and_native_backward_euler_agree_on_the_same_mesh():
     Measured: 1.3e-11 (chi) and 5e-12 (s).  A different face average or
     source would differ by ~1e-3.
     """
-    pytest.importorskip("shearband.fipy_backend")
+    import shearband.solvers.fipy  # noqa: F401  (a hard dependency: no skip)
     runs = {}
     for backend in ("native", "fipy"):
         case = seeded_case(50.0, cells=50, backend=backend, stepper="backward_euler", dt=1.0)

@@ -424,7 +424,7 @@ def test_native_and_fipy_backward_euler_agree(mode, chi):
     to ~ the tolerances: 1e-9 relative in chi and s (measured 6e-13 and
     2e-14).
     """
-    pytest.importorskip("shearband.fipy_backend")
+    import shearband.solvers.fipy  # noqa: F401  (a hard dependency: no skip)
     strain = 0.008 if mode == "elastic" else 0.002
     results = {}
     for backend in ("native", "fipy"):

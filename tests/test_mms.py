@@ -37,7 +37,7 @@ SPACE_T = 2.0
 
 def fipy_stepper(model, tol: Tolerances, max_sweeps: int = 100, sweep_tol: float = 1e-11):
     """The FiPy backend's stepper, or skip the test when the backend is not there."""
-    backend = pytest.importorskip("shearband.fipy_backend")
+    from shearband.solvers import fipy as backend
     return backend.FipyStepper(model, tol, max_sweeps, sweep_tol)
 
 

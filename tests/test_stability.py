@@ -225,7 +225,7 @@ def test_fipy_sweeps_fail_at_too_large_a_step():
     failed attempt is rejected, the controller retries at a quarter of the
     step, and the run completes.
     """
-    fipy = pytest.importorskip("shearband.fipy_backend")
+    from shearband.solvers import fipy
     with pytest.raises(SolverStopped) as stop:
         Simulation(fipy_flow_case(dt=10.0)).run_in_memory()
     assert stop.value.reason == "step failed"
