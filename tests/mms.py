@@ -41,11 +41,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from shearband.solvers.controller import Controller, StepControl
-from shearband.model.layer import Grid, LayerModel
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
 from shearband.physics.params import Parameters
 from shearband.physics.rheology import local_state
 from shearband.physics.source import chi_source
-from shearband.solvers.steppers import Tolerances, make_stepper
+from shearband.model.loading import make_loading
+from shearband.solvers.base import Tolerances
+from shearband.solvers.registry import one_step_schemes
 
 #: 6th-order central first derivative: offsets 1..3 and their weights.
 _FD6 = ((1, 3.0 / 4.0), (2, -3.0 / 20.0), (3, 1.0 / 60.0))
@@ -128,7 +131,7 @@ def pde_forcing(model: LayerModel, f: Field, dt: float | None = None):
         source = src.value if model.source_on else 0.0
         f_chi = model.c0 * chi_t - source - flux_divergence(model, f, y, t)
         gap = model.q_b - exact_mean_rate(p, f, t)
-        f_s = s_t - model.mu * gap if model.mode == "elastic" else -gap
+        f_s = model.loading.mass * s_t - model.loading.scale * gap
         cache[t] = (f_chi, float(f_s))
         return cache[t]
 
@@ -137,7 +140,7 @@ def pde_forcing(model: LayerModel, f: Field, dt: float | None = None):
 
 def semidiscrete_forcing(model: LayerModel, f: Field):
     """``M du*/dt - F_0(u*(t), t)``: the grid values of ``f`` solve the semi-discrete system exactly."""
-    bare = LayerModel(model.params, model.grid, model.q_b, model.mode, model.mu, model.c0,
+    bare = LayerModel(model.params, model.grid, model.loading, model.c0,
                       model.ell, source=model.source_on, diffusivity=model.diffusivity)
     y = model.grid.centres
 
@@ -158,7 +161,7 @@ def forced_model(params: Parameters, f: Field, cells: int, *, q_b: float = 0.02,
     ``kind`` is ``"pde"`` (continuous MMS, :func:`pde_forcing`) or
     ``"semidiscrete"`` (:func:`semidiscrete_forcing`).
     """
-    model = LayerModel(params, Grid(f.width, cells), q_b, mode, mu, c0, ell)
+    model = LayerModel(params, Grid(f.width, cells), make_loading(mode, q_b, mu), c0, ell)
     if kind == "pde":
         model.forcing = pde_forcing(model, f, dt)
     elif kind == "semidiscrete":
@@ -184,8 +187,8 @@ def run_controller(stepper, u0: np.ndarray, t_end: float, *, dt: float | None = 
 def native(model: LayerModel, name: str, rtol: float = 1e-4, atol: float = 1e-12,
            newton_tol: float = 1e-13, max_newton: int = 20):
     """A registered native stepper with tight Newton settings."""
-    return make_stepper(name, model, Tolerances(rtol=rtol, atol=atol, newton_tol=newton_tol,
-                                                max_newton=max_newton))
+    return one_step_schemes()[name](model, Tolerances(rtol=rtol, atol=atol, newton_tol=newton_tol,
+                                                      max_newton=max_newton))
 
 
 def observed_order(h, err) -> float:

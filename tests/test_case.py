@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from shearband.io.case import (
-    KNOWN_STEPPERS, Case, apply_changes, case_from_dict, expand_sweep, initial_profile,
+    Case, apply_changes, case_from_dict, expand_sweep, initial_profile,
     load_case, load_sweep, parse_override,
 )
 from shearband.errors import InputError
@@ -584,11 +584,6 @@ def test_mutated_cases(tmp_path: Path, mutations: list[tuple]) -> None:
     assert not must_fail, f"should have failed: {must_fail}"
 
 
-def test_known_steppers_exported() -> None:
-    assert KNOWN_STEPPERS == ("backward_euler", "bdf2", "crank_nicolson", "scipy_bdf",
-                              "forward_euler", "rk23")
-
-
 def test_numpy_scalars_in_dicts() -> None:
     case = case_from_dict({"loading": {"q": np.float64(1e-3), "strain": 1.0},
                            "layer": {"cells": np.int64(16), "resolve": np.bool_(True)}})
@@ -605,9 +600,18 @@ def test_key_in_other_section_hint(tmp_path: Path) -> None:
     assert "belongs in [tapping]" in msg
 
 
-def test_known_steppers_are_the_registered_ones():
-    """The case schema accepts exactly the steppers the solver registers (plus scipy's integrator)."""
-    from shearband.io.case import KNOWN_STEPPERS
-    from shearband.solvers.steppers import STEPPERS
+def test_every_registered_integrator_is_a_valid_stepper_and_no_other():
+    """Each registered (backend, stepper) validates and resolves to itself; an unregistered name is refused."""
+    from shearband.solvers import registry
 
-    assert set(KNOWN_STEPPERS) == set(STEPPERS) | {"scipy_bdf"}
+    for (backend, name), entry in registry.REGISTRY.items():
+        mode = entry.loadings[0]
+        case = case_from_dict({"loading": {"q": 1e-3, "strain": 1.0, "mode": mode},
+                               "numerics": {"backend": backend, "stepper": name}})
+        assert (case.numerics.backend, case.numerics.stepper) == (backend, name)
+    with pytest.raises(InputError) as info:
+        case_from_dict({"loading": {"q": 1e-3, "strain": 1.0}, "numerics": {"stepper": "rk45"}})
+    assert "numerics.stepper" in str(info.value)
+    for backend in registry.backends():
+        case = case_from_dict({"loading": {"q": 1e-3, "strain": 1.0}, "numerics": {"backend": backend}})
+        assert registry.entry(backend, case.numerics.stepper).default

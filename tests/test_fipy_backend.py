@@ -24,10 +24,13 @@ from shearband.io.case import case_from_dict
 from shearband.errors import SolverStopped, StepFailed
 from shearband.solvers.fipy import FipyStepper
 from shearband.physics.homogeneous import steady_state
-from shearband.model.layer import Grid, LayerModel
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
+from shearband.model.loading import ElasticLoading, RigidLoading
 from shearband.physics.params import make_parameters
 from shearband.run.simulation import Simulation
-from shearband.solvers.steppers import BackwardEuler, Tolerances
+from shearband.solvers.base import Tolerances
+from shearband.solvers.implicit import BackwardEuler
 
 #: Relative agreement asked of FiPy against native backward Euler (see module docstring).
 AGREEMENT = 1e-8
@@ -80,26 +83,34 @@ def localized_state(grid: Grid) -> np.ndarray:
     return np.append(chi, 0.46)
 
 
-def smooth_forcing(grid: Grid):
+def smooth_forcing(grid: Grid, f_s: float = 2e-2):
     def forcing(t):
-        return 1e-3 * (1.0 + t) * np.cos(np.pi * grid.centres / grid.width), 2e-2
+        return 1e-3 * (1.0 + t) * np.cos(np.pi * grid.centres / grid.width), f_s
     return forcing
 
 
 @pytest.mark.parametrize(
-    "source, diffusivity, forced",
-    [(True, None, False), (False, None, False), (False, 0.3, False), (True, 0.3, False), (True, None, True)],
-    ids=["full", "no-source", "linear-diffusion", "constant-D", "forced"],
+    "source, diffusivity, forced, rigid",
+    [(True, None, False, False), (False, None, False, False), (False, 0.3, False, False),
+     (True, 0.3, False, False), (True, None, True, False), (True, None, True, True)],
+    ids=["full", "no-source", "linear-diffusion", "constant-D", "forced", "forced-rigid"],
 )
-def test_one_step_equals_native_backward_euler(source, diffusivity, forced):
-    """One step from a banded state: u1, the error estimate and the history agree."""
+def test_one_step_equals_native_backward_euler(source, diffusivity, forced, rigid):
+    """One step from a banded state: u1, the error estimate and the history agree.
+
+    Both backends put the stress back through the one stress row of the
+    loading, so rigid loading with a forcing of that row is the same step too.
+    """
     p = make_parameters("sand", "off")
     grid = Grid(20.0, 40)
-    forcing = smooth_forcing(grid) if forced else None
-    model = LayerModel(p, grid, Q_B, "elastic", 300.0, forcing=forcing, source=source,
-                       diffusivity=diffusivity)
+    # the rigid row's forcing shifts the carried rate: keep it below the layer's capacity
+    forcing = smooth_forcing(grid, 0.2 * Q_B if rigid else 2e-2) if forced else None
+    loading = RigidLoading(Q_B) if rigid else ElasticLoading(Q_B, 300.0)
+    model = LayerModel(p, grid, loading, forcing=forcing, source=source, diffusivity=diffusivity)
     tol = Tolerances(newton_tol=1e-12)
     u0, dt = localized_state(grid), 0.2
+    if rigid:
+        u0[-1] = model.stress_of_step(u0[:-1], u0[-1], u0[-1], 1.0, 0.0)
     native, fipy = BackwardEuler(model, tol), FipyStepper(model, tol)
     history = native.start(0.0, u0)
     a = native.attempt(0.0, u0, dt, history)
@@ -110,13 +121,6 @@ def test_one_step_equals_native_backward_euler(source, diffusivity, forced):
     np.testing.assert_allclose(b.history["F"], a.history["F"], rtol=1e-6, atol=1e-12)
     assert b.history["dt_prev"] == dt and b.history["u_prev"] is u0
     assert b.newton_iterations >= 2
-
-
-def test_rigid_loading_with_forcing_is_refused():
-    grid = Grid(20.0, 10)
-    model = LayerModel(make_parameters("sand", "off"), grid, Q_B, "rigid", forcing=smooth_forcing(grid))
-    with pytest.raises(NotImplementedError, match="rigid"):
-        FipyStepper(model, Tolerances())
 
 
 # --- the homogeneous steady state ----------------------------------------------------

@@ -36,13 +36,16 @@ from mms import native, observed_order, run_controller
 from shearband.io.case import case_from_dict
 from shearband.solvers.controller import StepControl
 from shearband.physics.homogeneous import steady_state
-from shearband.model.layer import Grid, LayerModel
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
+from shearband.model.loading import ElasticLoading, RigidLoading
 from shearband.physics.params import make_parameters
 from shearband.physics.rheology import local_state
 from shearband.solvers.scipy_bdf import ScipyBDF
 from shearband.run.simulation import Simulation
 from shearband.physics.source import chi_source
-from shearband.solvers.steppers import STEPPERS, Tolerances
+from shearband.solvers.base import Tolerances
+from shearband.solvers.registry import one_step_schemes
 
 
 # --------------------------------------------------------------------------- pure diffusion
@@ -85,7 +88,7 @@ def test_pure_diffusion_is_second_order(exact, t_end):
     h, errs = [], []
     for n in (16, 32, 64, 128):
         grid = Grid(DIFF_L, n)
-        model = LayerModel(p, grid, 0.02, "elastic", mu=300.0, c0=DIFF_C0, source=False, diffusivity=DIFF_D)
+        model = LayerModel(p, grid, ElasticLoading(0.02, 300.0), c0=DIFF_C0, source=False, diffusivity=DIFF_D)
         integrator = ScipyBDF(model, Tolerances(rtol=1e-12, atol=1e-14), StepControl())
         state = integrator.initial_state(0.0, np.append(exact(grid.centres, 0.0), 0.55), 1e-6)
         integrator.advance_to(state, t_end)
@@ -105,7 +108,7 @@ SAND = make_parameters("sand", "off")
 
 
 def growth_model(q_b: float) -> LayerModel:
-    return LayerModel(SAND, Grid(GROWTH_L, GROWTH_N), q_b, "rigid", ell=GROWTH_ELL)
+    return LayerModel(SAND, Grid(GROWTH_L, GROWTH_N), RigidLoading(q_b), ell=GROWTH_ELL)
 
 
 def mode_amplitude(model: LayerModel, u: np.ndarray, k: float) -> float:
@@ -231,7 +234,7 @@ def test_transient_compact_state_localizes(j):
     k = j * np.pi / GROWTH_L
     k2 = discrete_k2(model, k)
     u0 = np.append(np.full(GROWTH_N, 0.15) + 1e-6 * np.cos(k * model.grid.centres), 0.5)
-    u0[-1] = model.carried_stress(u0[:-1], 0.5)
+    u0[-1] = model.loading.carried_stress(u0[:-1], model.params, 0.5)
     times, amps = [0.0], [mode_amplitude(model, u0, k)]
     rates = [growth_rate(model, u0[-1], float(u0[:-1].mean()), k2)]
 
@@ -289,7 +292,7 @@ def test_uniform_layer_reaches_homogeneous_steady_state(material, tapping, mode,
     assert abs(last.stress / ss.s_over_p - 1.0) < 1e-8
     u_ss = np.append(np.full(sim.grid.cells, ss.chi_ss), ss.s_over_p)
     rate = sim.model.rate(u_ss, 0.0)
-    assert np.max(np.abs(rate[:-1])) < 1e-14 and abs(rate[-1]) < 1e-14 * max(sim.model.mu, 1.0)
+    assert np.max(np.abs(rate[:-1])) < 1e-14 and abs(rate[-1]) < 1e-14 * max(sim.model.loading.scale, 1.0)
 
 
 # --------------------------------------------------------------------------- conservation
@@ -319,7 +322,7 @@ def record_run(sim: Simulation) -> np.ndarray:
     return np.array(rows)
 
 
-@pytest.mark.parametrize("stepper", sorted(STEPPERS))
+@pytest.mark.parametrize("stepper", sorted(one_step_schemes()))
 def test_rigid_loading_imposes_the_rate_at_every_step(stepper):
     """Rigid loading: ``<q> = q_b`` after every accepted step, to rounding.
 
@@ -449,19 +452,18 @@ def test_carried_stress_keeps_an_exact_root():
     the guess s* is the root to the last bit).  An iterate landing exactly
     on the root must be returned, not replaced by a bracket midpoint.
     """
-    model = LayerModel(SAND, Grid(10.0, 8), 1.0, "rigid")
     chi = np.full(8, 0.2)
-    model.q_b = float(np.mean(local_state(0.5, chi, SAND).q))
-    s = model.carried_stress(chi, 0.5)
-    assert abs(float(np.mean(local_state(s, chi, SAND).q)) / model.q_b - 1.0) < 1e-14
+    loading = RigidLoading(float(np.mean(local_state(0.5, chi, SAND).q)))
+    s = loading.carried_stress(chi, SAND, 0.5)
+    assert abs(float(np.mean(local_state(s, chi, SAND).q)) / loading.q_b - 1.0) < 1e-14
 
 
 def test_carried_stress_hits_the_target_to_rounding():
     """From guesses far from the root, ``<q(s, chi)>`` equals the target to 1e-13 for a banded profile."""
     y = Grid(20.0, 40).centres
     chi = 0.1 + 0.15 * np.exp(-((y - 10.0) ** 2) / 8.0)
-    model = LayerModel(SAND, Grid(20.0, 40), 1e-3, "rigid")
+    loading = RigidLoading(1e-3)
     for guess in (0.0, 0.3, 0.6, 5.0):
         for target in (1e-4, 1e-3, 5e-3):
-            s = model.carried_stress(chi, guess, target)
+            s = loading.carried_stress(chi, SAND, guess, target - loading.q_b)
             assert abs(float(np.mean(local_state(s, chi, SAND).q)) / target - 1.0) < 1e-13

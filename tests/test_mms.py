@@ -27,7 +27,10 @@ from shearband.solvers.controller import StepControl
 from shearband.physics.params import make_parameters
 from shearband.physics.rheology import local_state
 from shearband.solvers.scipy_bdf import ScipyBDF
-from shearband.solvers.steppers import STEPPERS, Tolerances
+from shearband.solvers.base import Tolerances
+from shearband.solvers.registry import one_step_schemes
+
+STEPPERS = one_step_schemes()
 
 PARAMS = make_parameters("sand", "on")
 FIELD = Field()

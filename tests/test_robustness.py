@@ -30,6 +30,7 @@ from shearband.io import output
 from shearband.io.checkpoint import read_checkpoint
 from shearband.cli import main
 from shearband.model.layer import LayerModel
+from shearband.run import simulation
 from shearband.run.simulation import frame_strains
 
 from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
@@ -358,17 +359,17 @@ def test_non_finite_fields_stop_the_run_and_keep_the_last_good_frame(
         tmp_path: Path, monkeypatch, capsys) -> None:
     """A state the model accepts whose fields are not finite: no frame, no NaN written."""
     case, out = write_case(tmp_path, SMALL), tmp_path / "out"
-    original = LayerModel.fields
+    original = simulation.cell_fields
 
-    def fields(self, u):
-        result = original(self, u)
+    def fields(model, u):
+        result = original(model, u)
         if fields.calls >= 5:
             result["q"] = np.full_like(result["q"], np.nan)
         fields.calls += 1
         return result
 
     fields.calls = 0
-    monkeypatch.setattr(LayerModel, "fields", fields)
+    monkeypatch.setattr(simulation, "cell_fields", fields)
     assert main(["run", str(case), "--out", str(out), "--quiet"]) == 3
     assert "non-finite" in capsys.readouterr().err
     summary = json.loads((out / "summary.json").read_text())

@@ -18,7 +18,9 @@ from mms import native, run_controller
 from shearband.io.case import case_from_dict
 from shearband.errors import SolverStopped, StepFailed
 from shearband.physics.homogeneous import steady_state
-from shearband.model.layer import Grid, LayerModel
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
+from shearband.model.loading import RigidLoading
 from shearband.physics.params import make_parameters
 from shearband.physics.rheology import local_state
 from shearband.run.simulation import Simulation
@@ -40,9 +42,9 @@ def diffusion_exact(y, t):
 
 
 def diffusion_model() -> tuple[LayerModel, np.ndarray]:
-    model = LayerModel(TAPPED, DIFF_GRID, 0.02, "rigid", source=False, diffusivity=DIFF_D)
+    model = LayerModel(TAPPED, DIFF_GRID, RigidLoading(0.02), source=False, diffusivity=DIFF_D)
     chi = diffusion_exact(DIFF_GRID.centres, 0.0)
-    return model, np.append(chi, model.carried_stress(chi, 0.55))
+    return model, np.append(chi, model.loading.carried_stress(chi, model.params, 0.55))
 
 
 @pytest.mark.parametrize("factor", [0.8, 1.2])
@@ -296,10 +298,10 @@ def test_crank_nicolson_rings_at_a_sharp_band_edge(problem):
     """
     grid, chi0 = band_edge()
     if problem == "full":
-        model = LayerModel(SAND, grid, 1e-3, "rigid", ell=4.0)
+        model = LayerModel(SAND, grid, RigidLoading(1e-3), ell=4.0)
     else:
-        model = LayerModel(SAND, grid, 1e-3, "rigid", source=False, diffusivity=0.05)
-    u0 = np.append(chi0, model.carried_stress(chi0, 0.6))
+        model = LayerModel(SAND, grid, RigidLoading(1e-3), source=False, diffusivity=0.05)
+    u0 = np.append(chi0, model.loading.carried_stress(chi0, model.params, 0.6))
     if problem == "full":
         q_max = float(np.max(np.abs(local_state(u0[-1], chi0, SAND).q)))
         limit = grid.dy**2 / (2.0 * model.ell**2 * q_max)

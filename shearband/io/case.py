@@ -42,6 +42,7 @@ from .schema import (
 from ..errors import InputError, ParameterError
 from ..physics.params import Parameters, make_parameters
 from ..physics.rheology import max_plastic_rate
+from ..solvers import registry
 
 __all__ = [
     "KNOWN_STEPPERS", "CHI_FLOOR", "MAX_SWEEP_POINTS", "LayerSpec", "LoadingSpec",
@@ -389,15 +390,19 @@ def _initial(values: dict[str, dict[str, Any]], layer: LayerSpec) -> InitialSpec
 def _numerics(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> NumericsSpec:
     nv = dict(values["numerics"])
     backend, stepper = nv["backend"], nv["stepper"]
-    if backend == "fipy" and stepper not in (None, "backward_euler"):
-        raise InputError(f"the fipy backend supports only stepper = 'backward_euler', "
+    if stepper is not None and stepper not in registry.steppers(backend):
+        raise InputError(f"the {backend} backend supports stepper = "
+                         f"{', '.join(repr(s) for s in registry.steppers(backend))}, "
                          f"got {show(stepper)}", key="numerics.stepper")
     nv["stepper"] = stepper or DEFAULT_STEPPER[backend]
-    if nv["stepper"] == "scipy_bdf" and loading.rigid:
-        raise InputError("stepper 'scipy_bdf' does not support loading.mode = 'rigid' "
-                         "(use bdf2 or backward_euler)", key="numerics.stepper")
-    if nv["stepper"] == "scipy_bdf" and nv["dt"] is not None:
-        raise InputError("stepper 'scipy_bdf' chooses its own steps: a fixed numerics.dt does not apply "
+    scheme = registry.entry(backend, nv["stepper"])
+    if loading.mode not in scheme.loadings:
+        others = [s for s in registry.steppers(backend)
+                  if loading.mode in registry.entry(backend, s).loadings]
+        raise InputError(f"stepper {scheme.name!r} does not support loading.mode = {loading.mode!r} "
+                         f"(use {' or '.join(others[:2])})", key="numerics.stepper")
+    if not scheme.fixed_step and nv["dt"] is not None:
+        raise InputError(f"stepper {scheme.name!r} chooses its own steps: a fixed numerics.dt does not apply "
                          "(use numerics.dt_initial, or another stepper)", key="numerics.dt")
     if nv["dt"] is not None and nv["dt_initial"] is not None:
         raise InputError("contradicts numerics.dt (a fixed step is not adapted): give only one",

@@ -23,22 +23,22 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import InputError
+from ..model.loading import LOADINGS
 from ..physics.params import MATERIALS, PARAMETER_NAMES, TAPPING
+from ..solvers import registry
 
-#: Time steppers a case may name in ``numerics.stepper``.
-KNOWN_STEPPERS: tuple[str, ...] = (
-    "backward_euler", "bdf2", "crank_nicolson", "scipy_bdf", "forward_euler", "rk23",
-)
+#: Time steppers a case may name in ``numerics.stepper`` (any backend).
+KNOWN_STEPPERS: tuple[str, ...] = registry.steppers()
 #: Solver back ends (``numerics.backend``).
-BACKENDS: tuple[str, ...] = ("native", "fipy")
+BACKENDS: tuple[str, ...] = registry.backends()
 #: Loading modes (``loading.mode``).
-MODES: tuple[str, ...] = ("elastic", "rigid")
+MODES: tuple[str, ...] = tuple(LOADINGS)
 #: Table I entries that ``[material]`` may override.
 MATERIAL_KEYS: tuple[str, ...] = tuple(n for n in PARAMETER_NAMES if n not in ("rho", "theta"))
 #: Table I entries that ``[tapping]`` may override.
 TAPPING_KEYS: tuple[str, ...] = ("rho", "theta")
 #: The stepper used when ``numerics.stepper`` is absent (per back end).
-DEFAULT_STEPPER: dict[str, str] = {"native": "bdf2", "fipy": "backward_euler"}
+DEFAULT_STEPPER: dict[str, str] = {b: registry.default_stepper(b) for b in BACKENDS}
 
 
 class _Required:
@@ -120,7 +120,6 @@ class Field:
     ge: float | None = None
     lt: float | None = None
     le: float | None = None
-    help: str = ""
 
     def coerce(self, value: Any, key: str) -> Any:
         """``value`` checked for type (ints become floats for float keys)."""
@@ -178,70 +177,68 @@ def _i(default: Any = None, **kw: Any) -> Field:
 #: Sections and keys of a case file, in the order they are checked.
 SCHEMA: dict[str, dict[str, Field]] = {
     "material": {
-        "preset": Field("str", "sand", choices=tuple(MATERIALS), help="Table I material"),
-        **{name: _f(None, help=f"override Table I {name}") for name in MATERIAL_KEYS},
+        "preset": Field("str", "sand", choices=tuple(MATERIALS)),  # Table I material
+        **{name: _f(None) for name in MATERIAL_KEYS},  # override Table I entries
     },
     "tapping": {
-        "preset": Field("str", "off", choices=tuple(TAPPING), help="tapping state"),
-        "rho": _f(None, help="tapping strength override"),
-        "theta": _f(None, help="tapping compactivity override"),
+        "preset": Field("str", "off", choices=tuple(TAPPING)),  # tapping state
+        "rho": _f(None),  # tapping strength override
+        "theta": _f(None),  # tapping compactivity override
     },
     "layer": {
-        "width": _f(100.0, gt=0.0, help="layer width L, grain diameters"),
-        "cells": _i(400, ge=3, help="number of cells N"),
-        "resolve": Field("bool", False, help="integrate a uniform layer on all cells"),
+        "width": _f(100.0, gt=0.0),  # layer width L, grain diameters
+        "cells": _i(400, ge=3),  # number of cells N
+        "resolve": Field("bool", False),  # integrate a uniform layer on all cells
     },
     "loading": {
-        "q": _f(None, gt=0.0, help="nominal strain rate q_b (0 < q < q0)"),
-        "omega": _f(None, gt=0.0, help="rotation rate, rad/s (instead of q)"),
-        "mode": Field("str", "elastic", choices=MODES, help="wall drive"),
-        "mu": _f(300.0, gt=0.0, help="elastic modulus of the drive"),
-        "s_initial": _f(0.0, ge=0.0, help="initial stress"),
-        "strain": _f(REQUIRED, gt=0.0, help="nominal strain q_b*t to run to"),
+        "q": _f(None, gt=0.0),  # nominal strain rate q_b (0 < q < q0)
+        "omega": _f(None, gt=0.0),  # rotation rate, rad/s (instead of q)
+        "mode": Field("str", "elastic", choices=MODES),  # wall drive
+        "mu": _f(300.0, gt=0.0),  # elastic modulus of the drive
+        "s_initial": _f(0.0, ge=0.0),  # initial stress
+        "strain": _f(REQUIRED, gt=0.0),  # nominal strain q_b*t to run to
     },
     "experiment": {
-        "grain_size": _f(350e-6, gt=0.0, help="m"),
-        "grain_density": _f(1600.0, gt=0.0, help="kg/m^3"),
-        "pressure": _f(7e3, gt=0.0, help="Pa"),
-        "cell_radius": _f(9.5e-3, gt=0.0, help="m"),
-        "band_height": _f(1e-3, gt=0.0, help="m"),
+        "grain_size": _f(350e-6, gt=0.0),  # m
+        "grain_density": _f(1600.0, gt=0.0),  # kg/m^3
+        "pressure": _f(7e3, gt=0.0),  # Pa
+        "cell_radius": _f(9.5e-3, gt=0.0),  # m
+        "band_height": _f(1e-3, gt=0.0),  # m
     },
     "initial": {
-        "chi": _f(0.1, gt=0.0, lt=1.0, help="initial compactivity chi_i"),
-        "perturbation": _f(0.0, ge=0.0, help="Gaussian seed amplitude dchi"),
-        "center": _f(0.0, ge=0.0, help="seed centre y_c (0 <= y_c <= layer.width)"),
-        "width": _f(2.0, gt=0.0, help="seed width w"),
-        "noise": _f(0.0, ge=0.0, help="random perturbation amplitude"),
-        "seed": _i(0, ge=0, help="random seed of the noise"),
+        "chi": _f(0.1, gt=0.0, lt=1.0),  # initial compactivity chi_i
+        "perturbation": _f(0.0, ge=0.0),  # Gaussian seed amplitude dchi
+        "center": _f(0.0, ge=0.0),  # seed centre y_c (0 <= y_c <= layer.width)
+        "width": _f(2.0, gt=0.0),  # seed width w
+        "noise": _f(0.0, ge=0.0),  # random perturbation amplitude
+        "seed": _i(0, ge=0),  # random seed of the noise
     },
     "transport": {
-        "c0": _f(1.0, gt=0.0, help="diffusion prefactor"),
-        "ell": _f(1.0, gt=0.0, help="diffusion length, grain diameters"),
+        "c0": _f(1.0, gt=0.0),  # diffusion prefactor
+        "ell": _f(1.0, gt=0.0),  # diffusion length, grain diameters
     },
     "numerics": {
         "backend": Field("str", "native", choices=BACKENDS),
         "stepper": Field("str", None, choices=KNOWN_STEPPERS),
         "rtol": _f(1e-4, gt=0.0, lt=1.0),
         "atol": _f(1e-8, gt=0.0),
-        "dt": _f(None, gt=0.0, help="fixed step (no adaptation)"),
+        "dt": _f(None, gt=0.0),  # fixed step (no adaptation)
         "dt_initial": _f(None, gt=0.0),
         "dt_min": _f(1e-12, gt=0.0),
         "dt_max": _f(None, gt=0.0),
         "newton_tol": _f(1e-10, gt=0.0),
         "max_newton": _i(12, ge=1),
-        "max_sweeps": _i(50, ge=1, help="fipy only"),
-        "sweep_tol": _f(1e-8, gt=0.0, help="fipy only"),
+        "max_sweeps": _i(50, ge=1),  # fipy only
+        "sweep_tol": _f(1e-8, gt=0.0),  # fipy only
         "max_retries": _i(20, ge=0),
     },
     "output": {
-        "every": _f(None, gt=0.0, help="strain between frames (default strain/50)"),
-        "checkpoint_every": _f(None, gt=0.0, help="strain between checkpoints (default every)"),
-        "checkpoint_wall": _f(600.0, gt=0.0, help="seconds between checkpoints"),
+        "every": _f(None, gt=0.0),  # strain between frames (default strain/50)
+        "checkpoint_every": _f(None, gt=0.0),  # strain between checkpoints (default every)
+        "checkpoint_wall": _f(600.0, gt=0.0),  # seconds between checkpoints
     },
 }
 
-#: Every valid dotted key ``section.key``.
-DOTTED_KEYS: tuple[str, ...] = tuple(f"{s}.{k}" for s, keys in SCHEMA.items() for k in keys)
 
 
 def unknown_section_message(name: str, extra: tuple[str, ...] = ()) -> str:
@@ -331,11 +328,6 @@ class LoadingSpec:
     @property
     def rigid(self) -> bool:
         return self.mode == "rigid"
-
-    @property
-    def duration(self) -> float:
-        """Run time in units of tau: ``strain / q``."""
-        return self.strain / self.q
 
 
 @dataclass(frozen=True)

@@ -15,24 +15,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import Any, Callable
 
 import numpy as np
 
 from ..io.case import Case, initial_profile
-from ..solvers.controller import Controller, SolverState, StepControl
 from ..errors import SolverStopped, StepFailed
-from ..model.layer import Forcing, Grid, LayerModel
+from ..model.grid import Grid
+from ..model.layer import Forcing, LayerModel
+from ..model.loading import make_loading
 from ..physics.observables import band_observables, dilation
-from ..solvers.steppers import Tolerances, make_stepper
-from ..physics.volume import volume
-
-
-class Integrator(Protocol):
-    def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState: ...
-
-    def advance_to(self, state: SolverState, t_end: float,
-                   on_step: Callable[[SolverState], None] | None = None) -> SolverState: ...
+from ..physics.rheology import local_state
+from ..physics.volume import misalignment_bias, volume
+from ..solvers.controller import SolverState, StepControl
+from ..solvers.registry import Integrator, Options, make_integrator
 
 
 @dataclass
@@ -58,9 +54,10 @@ def frame_strains(strain: float, every: float) -> list[float]:
     return values
 
 
-def tolerances(case: Case) -> Tolerances:
+def options(case: Case) -> Options:
     n = case.numerics
-    return Tolerances(rtol=n.rtol, atol=n.atol, newton_tol=n.newton_tol, max_newton=n.max_newton)
+    return Options(rtol=n.rtol, atol=n.atol, newton_tol=n.newton_tol, max_newton=n.max_newton,
+                   max_sweeps=n.max_sweeps, sweep_tol=n.sweep_tol)
 
 
 def step_control(case: Case) -> StepControl:
@@ -79,24 +76,14 @@ class Simulation:
         self.output_grid = Grid(case.layer.width, case.layer.cells)
         self.zero_d = cells == 1 and case.layer.cells > 1
         ld, tr = case.loading, case.transport
-        self.model = LayerModel(case.params, self.grid, ld.q, ld.mode, ld.mu, tr.c0, tr.ell, forcing)
-        self.integrator = self._integrator()
+        self.model = LayerModel(case.params, self.grid, make_loading(ld.mode, ld.q, ld.mu),
+                                tr.c0, tr.ell, forcing)
+        n = case.numerics
+        self.integrator: Integrator = make_integrator(n.backend, n.stepper, self.model, options(case),
+                                                      step_control(case))
         self.strains = frame_strains(ld.strain, case.output.every)
         self.times = [e / ld.q for e in self.strains]
         self.v_initial = volume(initial_profile(case, self.grid.centres), case.params)
-
-    def _integrator(self) -> Integrator:
-        n = self.case.numerics
-        if n.backend == "fipy":
-            from ..solvers.fipy import FipyStepper
-
-            return Controller(FipyStepper(self.model, tolerances(self.case), n.max_sweeps, n.sweep_tol),
-                              step_control(self.case))
-        if n.stepper == "scipy_bdf":
-            from ..solvers.scipy_bdf import ScipyBDF
-
-            return ScipyBDF(self.model, tolerances(self.case), step_control(self.case))
-        return Controller(make_stepper(n.stepper, self.model, tolerances(self.case)), step_control(self.case))
 
     @property
     def exact_restart_anywhere(self) -> bool:
@@ -106,9 +93,9 @@ class Simulation:
     def initial_u(self) -> np.ndarray:
         chi = initial_profile(self.case, self.grid.centres)
         u = np.append(chi, self.case.loading.s_initial)
-        if self.model.mode == "rigid":
+        if not self.model.differential[-1]:  # rigid: the stress that carries q_b
             try:
-                u[-1] = self.model.carried_stress(chi, max(u[-1], self.case.params.s0))
+                u[-1] = self.model.stress_of_step(chi, u[-1], max(u[-1], self.case.params.s0), 1.0, 0.0)
             except StepFailed as failure:
                 raise SolverStopped("no stress carries q_b", failure.reason) from None
         return u
@@ -124,7 +111,7 @@ class Simulation:
 
     def frame(self, index: int, state: SolverState) -> Frame:
         """The frame of ``state``, on the output grid."""
-        fields = self.model.fields(state.u)
+        fields = cell_fields(self.model, state.u)
         if self.zero_d:
             fields = {k: np.full(self.output_grid.cells, v[0]) for k, v in fields.items()}
         v0 = self.v_initial if not self.zero_d else np.full(self.output_grid.cells, self.v_initial[0])
@@ -163,7 +150,23 @@ class Simulation:
                 "tapping": p.tapped,
                 "misalignment_volume": p.misalignment,
             },
-            "loading": self.model.mode,
+            "loading": self.model.loading.name,
             "backend": self.case.numerics.backend,
             "stepper": self.case.numerics.stepper,
         }
+
+
+def cell_fields(model: LayerModel, u: np.ndarray) -> dict[str, np.ndarray]:
+    """Cell arrays of a frame: chi, q, log10_q, v, eta, m, Lambda."""
+    chi, s = model.split(u)
+    p = model.params
+    st = local_state(s, chi, p)
+    return {
+        "chi": chi.copy(),
+        "q": st.q,
+        "log10_q": np.log10(np.maximum(np.abs(st.q), 1e-30)),
+        "v": volume(chi, p),
+        "eta": misalignment_bias(chi, p) if p.misalignment else np.zeros_like(chi),
+        "m": st.m,
+        "Lambda": st.lam,
+    }

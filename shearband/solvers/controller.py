@@ -1,6 +1,6 @@
 """Step-size control: carry a state to a target time, step by step.
 
-The controller owns the loop of attempts; a stepper (``shearband.steppers``)
+The controller owns the loop of attempts; a stepper (``shearband.solvers.base``)
 only attempts one step.  An attempt that fails (non-finite values, chi <= 0,
 Newton not converging) or whose error norm exceeds 1 is rejected and retried
 with a smaller step; a run stops with a named :class:`SolverStopped` when the
@@ -16,7 +16,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import SolverStopped, StepFailed
-from .steppers import Stepper
+from .base import Stepper
 
 
 @dataclass

@@ -30,7 +30,7 @@ and solve the linear system (``eq.sweep``), then put the stress back at the
 new ``chi`` (the scalar backward-Euler stress equation, or the stress that
 carries ``q_b``).  Once the sweeps have converged, the step solves the same
 backward-Euler equations ``M (u1 - u0) = dt F(u1, t + dt)`` as the native
-:class:`~shearband.steppers.BackwardEuler`, and the error estimate
+:class:`~shearband.solvers.implicit.BackwardEuler`, and the error estimate
 ``dt/2 (f1 - f0)`` and the history are the same, so the two backends are
 interchangeable under :class:`~shearband.controller.Controller`.
 
@@ -40,24 +40,17 @@ pysparse needed).
 """
 from __future__ import annotations
 
-import os
+import numpy as np
+from fipy import CellVariable, DiffusionTerm, FaceVariable, Grid1D, ImplicitSourceTerm, TransientTerm
+from fipy.solvers.scipy import LinearLUSolver
 
-os.environ["FIPY_SOLVERS"] = "scipy"  # before fipy is imported: SciPy suite only
-
-import numpy as np  # noqa: E402
-from fipy import CellVariable, DiffusionTerm, FaceVariable, Grid1D, ImplicitSourceTerm, TransientTerm  # noqa: E402
-from fipy.solvers.scipy import LinearLUSolver  # noqa: E402
-
-from ..errors import StepFailed  # noqa: E402
-from ..model.layer import LayerModel  # noqa: E402
-from ..physics.rheology import local_state  # noqa: E402
-from .steppers import Stepper, StepResult, Tolerances  # noqa: E402
+from ..errors import StepFailed
+from ..model.layer import LayerModel
+from .base import Stepper, StepResult, Tolerances
 
 #: Relative tolerance (on ||b||) of FiPy's LU solve with iterative refinement:
 #: far below any sweep tolerance, so the linear solve never limits agreement.
 LINEAR_TOLERANCE = 1e-13
-#: Newton iterations allowed for the scalar elastic stress equation.
-MAX_STRESS_ITERATIONS = 100
 
 
 class FipyStepper(Stepper):
@@ -85,8 +78,6 @@ class FipyStepper(Stepper):
 
     def __init__(self, model: LayerModel, tol: Tolerances, max_sweeps: int = 50, sweep_tol: float = 1e-8):
         super().__init__(model, tol)
-        if model.mode == "rigid" and model.forcing is not None:
-            raise NotImplementedError("the fipy backend does not support forcing with rigid loading")
         self.max_sweeps = int(max_sweeps)
         self.sweep_tol = float(sweep_tol)
         self.sweeps = 0  # total sweeps over the run (for timing)
@@ -137,45 +128,6 @@ class FipyStepper(Stepper):
         defect = np.abs(r) * self._dt / (self.model.c0 * self._cell_volumes)
         return float(np.max(defect / (np.abs(x) + self.tol.atol)))
 
-    # -- the stress between sweeps ------------------------------------------
-    def _stress(self, chi: np.ndarray, s_old: float, s_k: float, dt: float, f_s: float) -> float:
-        """The stress at ``chi``: backward-Euler elastic equation, or the rigid constraint."""
-        m = self.model
-        if m.mode == "rigid":
-            return m.carried_stress(chi, s_k)
-        return self._elastic_stress(chi, s_old, s_k, dt, f_s)
-
-    def _elastic_stress(self, chi: np.ndarray, s_old: float, s: float, dt: float, f_s: float) -> float:
-        """Solve ``g(s) = s - s_old - dt (mu (q_b - <q(s, chi)>) + f_s) = 0``.
-
-        ``g' = 1 + dt mu <dq/ds> >= 1``: g is increasing, so Newton is
-        safeguarded by the bracket of the signs seen so far (bisection when a
-        Newton step leaves it).
-        """
-        m = self.model
-        lo, hi = -np.inf, np.inf
-        for _ in range(MAX_STRESS_ITERATIONS):
-            st = local_state(s, chi, m.params)
-            g = s - s_old - dt * (m.mu * (m.q_b - float(np.mean(st.q))) + f_s)
-            if g == 0.0:
-                return s
-            if g < 0.0:
-                lo = s
-            else:
-                hi = s
-            roundoff = 4.0 * np.spacing(max(abs(s), self.tol.atol))
-            if hi - lo <= roundoff:
-                return s
-            s_new = s - g / (1.0 + dt * m.mu * float(np.mean(st.dq_ds)))
-            if not np.isfinite(s_new):
-                raise StepFailed("non-finite stress in the FiPy stress update")
-            if abs(s_new - s) <= roundoff:
-                return s_new
-            if not lo < s_new < hi:  # g' >= 1, so this needs both sides of the root seen
-                s_new = 0.5 * (lo + hi)
-            s = s_new
-        raise StepFailed(f"FiPy stress update did not converge in {MAX_STRESS_ITERATIONS} iterations")
-
     # -- one step ------------------------------------------------------------
     def attempt(self, t, u0, dt, history):
         """One backward-Euler step by sweeps, from the native stepper's first guess.
@@ -189,10 +141,9 @@ class FipyStepper(Stepper):
         """
         m = self.model
         t1 = t + dt
-        f_chi, f_s = (None, 0.0)
+        f_chi = None
         if m.forcing is not None:
-            f_chi, f_s = m.forcing(t1)
-            f_chi, f_s = np.asarray(f_chi, dtype=float), float(f_s)
+            f_chi = np.asarray(m.forcing(t1)[0], dtype=float)
         chi_old, s_old = m.split(u0)
 
         guess = self.guess(u0, dt, history)
@@ -209,7 +160,7 @@ class FipyStepper(Stepper):
             self.sweeps += 1
             chi_new = np.array(self.chi.value, dtype=float)
             m.check(np.append(chi_new, s_k))
-            s_new = self._stress(chi_new, s_old, s_k, dt, f_s)
+            s_new = m.stress_of_step(chi_new, s_old, s_k, dt, t1)
             u_new = np.append(chi_new, s_new)
             m.check(u_new)
             change = np.abs(u_new - np.append(chi_k, s_k)) / (np.abs(u_new) + self.tol.atol)

@@ -19,7 +19,7 @@ from scipy.integrate import BDF
 from .controller import SolverState, StepControl
 from ..errors import SolverStopped, StepFailed
 from ..model.layer import LayerModel
-from .steppers import Tolerances
+from .base import Tolerances
 
 
 class ScipyBDF:
@@ -30,7 +30,7 @@ class ScipyBDF:
     exact_midsegment_restart = False
 
     def __init__(self, model: LayerModel, tol: Tolerances, control: StepControl):
-        if model.mode != "elastic":
+        if not model.differential[-1]:
             raise ValueError("scipy_bdf supports elastic loading only")
         self.model = model
         self.tol = tol

@@ -1,0 +1,84 @@
+"""Implicit one-step schemes: backward Euler, BDF2, Crank-Nicolson.
+
+Each step solves ``M u1 - r - h F(u1, t1) = 0`` by Newton's method on the
+bordered Jacobian (:meth:`~shearband.solvers.base.Stepper.newton`).
+
+=================  =====  ===============================================
+name               order  scheme and error estimate
+=================  =====  ===============================================
+backward_euler     1      M(u1 - u0) = dt F(u1);  e = dt/2 (f1 - f0)
+bdf2               2      variable-step BDF2 (BE for the first step);
+                          e = 2/5 (u1 - u_pred), Hermite predictor
+crank_nicolson     2      M(u1 - u0) = dt/2 (F(u1) + F(u0)); e = 1/5 (u1 - u_pred)
+=================  =====  ===============================================
+"""
+from __future__ import annotations
+
+from .base import Stepper, StepResult
+from .registry import register
+
+
+@register("native")
+class BackwardEuler(Stepper):
+    """``M (u1 - u0) = dt F(u1, t + dt)``; error ``dt/2 (f1 - f0)``."""
+
+    name = "backward_euler"
+    order = 1
+
+    def attempt(self, t, u0, dt, history):
+        m = self.model
+        u1, f1, its = self.newton(self.guess(u0, dt, history), m.mass * u0, dt, t + dt)
+        e = 0.5 * dt * (self.f_of(f1) - self.f_of(history["F"]))
+        return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt}, its)
+
+
+@register("native", default=True)
+class BDF2(BackwardEuler):
+    """Variable-step BDF2, ``omega = dt / dt_prev``::
+
+        u1 - (1+omega)^2/(1+2 omega) u0 + omega^2/(1+2 omega) u_prev
+            = dt (1+omega)/(1+2 omega) M^-1 F(u1)
+
+    The first step (no ``u_prev``) is backward Euler.  Variable-step BDF2
+    is zero-stable only for step ratios below ``1 + sqrt(2)``.
+    """
+
+    name = "bdf2"
+    order = 2
+    max_step_ratio = 2.4
+
+    def attempt(self, t, u0, dt, history):
+        if "u_prev" not in history:
+            return super().attempt(t, u0, dt, history)
+        m = self.model
+        w = dt / history["dt_prev"]
+        c0 = (1.0 + w) ** 2 / (1.0 + 2.0 * w)
+        c1 = w * w / (1.0 + 2.0 * w)
+        h = dt * (1.0 + w) / (1.0 + 2.0 * w)
+        r = m.mass * (c0 * u0 - c1 * history["u_prev"])
+        u1, f1, its = self.newton(self.guess(u0, dt, history), r, h, t + dt)
+        e = 0.4 * (u1 - self.hermite_predictor(u0, dt, history))
+        return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt}, its)
+
+
+@register("native")
+class CrankNicolson(Stepper):
+    """The trapezoidal rule ``M (u1 - u0) = dt/2 (F(u1) + F(u0))``.
+
+    A-stable but not L-stable: stiff components are not damped, so a sharp
+    band edge can ring.  ``bdf2`` (L-stable) is the default for that reason.
+    """
+
+    name = "crank_nicolson"
+    order = 2
+
+    def attempt(self, t, u0, dt, history):
+        m = self.model
+        f0 = history["F"]
+        r = m.mass * u0 + 0.5 * dt * f0
+        u1, f1, its = self.newton(self.guess(u0, dt, history), r, 0.5 * dt, t + dt)
+        if "u_prev" in history:
+            e = 0.2 * (u1 - self.hermite_predictor(u0, dt, history))
+        else:
+            e = 0.5 * dt * (self.f_of(f1) - self.f_of(f0))
+        return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt}, its)
