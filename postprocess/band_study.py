@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from shearband.physics.homogeneous import steady_state
-from shearband.io.output import read_history
+from shearband.io.history import read_history
 from shearband.physics.params import make_parameters
 
 

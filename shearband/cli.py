@@ -88,7 +88,7 @@ def homogeneous(args: argparse.Namespace) -> int:
         )
     text = "\n".join(lines) + "\n"
     if args.out:
-        from .io.output import atomic_write_text
+        from .io.atomic import atomic_write_text
 
         atomic_write_text(Path(args.out), text)
     else:

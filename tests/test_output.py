@@ -1,4 +1,4 @@
-"""Tests of shearband.output: atomic writes, VTU/PVD series, history.csv."""
+"""Tests of shearband.io (atomic, vtk, history): atomic writes, VTU/PVD series, history.csv."""
 from __future__ import annotations
 
 import json
@@ -10,14 +10,10 @@ import numpy as np
 import pytest
 import pyvista as pv
 
-from shearband.io import output
-from shearband.io.output import (
-    FieldWriter,
-    HistoryWriter,
-    atomic_write_json,
-    atomic_write_text,
-    read_history,
-)
+from shearband.io import vtk
+from shearband.io.atomic import atomic_write_json, atomic_write_text
+from shearband.io.history import HistoryWriter, read_history
+from shearband.io.vtk import FieldWriter
 
 N = 7
 Y_FACES = np.linspace(0.0, 2.0, N + 1)
@@ -175,7 +171,7 @@ def test_failed_meshio_write_leaves_no_temp(
         Path(path).write_bytes(b"<?xml half a file")
         raise RuntimeError("killed mid-write")
 
-    monkeypatch.setattr(output.meshio, "write", broken_write)
+    monkeypatch.setattr(vtk.meshio, "write", broken_write)
     with pytest.raises(RuntimeError, match="mid-write"):
         writer.write_frame(1, *frame_scalars(1), frame_data(1))
     assert listing(tmp_path / "frames") == ["frame_00000.vtu"]

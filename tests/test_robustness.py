@@ -26,7 +26,7 @@ import meshio
 import numpy as np
 import pytest
 
-from shearband.io import output
+from shearband.io import atomic
 from shearband.io.checkpoint import read_checkpoint
 from shearband.cli import main
 from shearband.model.layer import LayerModel
@@ -428,16 +428,16 @@ def test_unreadable_checkpoint_is_refused(tmp_path: Path, capsys) -> None:
 
 # --- a crash inside a file write ---------------------------------------------------------
 def _count_writes(case: Path, out: Path, monkeypatch) -> int:
-    original = output._write_and_replace
+    original = atomic.write_and_replace
     calls = {"n": 0}
 
     def counting(tmp, data, target):
         calls["n"] += 1
         return original(tmp, data, target)
 
-    monkeypatch.setattr(output, "_write_and_replace", counting)
+    monkeypatch.setattr(atomic, "write_and_replace", counting)
     assert main(["run", str(case), "--out", str(out), "--quiet"]) == 0
-    monkeypatch.setattr(output, "_write_and_replace", original)
+    monkeypatch.setattr(atomic, "write_and_replace", original)
     return calls["n"]
 
 
@@ -449,7 +449,7 @@ def test_crash_inside_any_write_leaves_a_resumable_directory(
     case, out = write_case(tmp_path, SMALL), tmp_path / "out"
     if at < 0:
         at += _count_writes(case, tmp_path / "count", monkeypatch) + 1
-    original = output._write_and_replace
+    original = atomic.write_and_replace
     calls = {"n": 0}
 
     def dying(tmp, data, target):
@@ -460,10 +460,10 @@ def test_crash_inside_any_write_leaves_a_resumable_directory(
             raise Killed
         return original(tmp, data, target)
 
-    monkeypatch.setattr(output, "_write_and_replace", dying)
+    monkeypatch.setattr(atomic, "write_and_replace", dying)
     with pytest.raises(Killed):
         main(["run", str(case), "--out", str(out), "--quiet"])
-    monkeypatch.setattr(output, "_write_and_replace", original)
+    monkeypatch.setattr(atomic, "write_and_replace", original)
 
     if at == 1:  # died writing the first checkpoint: nothing to resume, but no --force needed
         assert main(["run", str(case), "--out", str(out), "--resume"]) == 2

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..solvers.controller import SolverState
-from .output import atomic_write_bytes
+from .atomic import atomic_write_bytes
 
 FILENAME = "checkpoint.npz"
 VERSION = 1

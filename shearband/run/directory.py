@@ -36,7 +36,9 @@ from ..io.schema import one_line
 from ..io.checkpoint import FILENAME as CHECKPOINT, read_checkpoint, save_checkpoint
 from ..solvers.controller import SolverState
 from ..errors import InputError, SolverStopped
-from ..io.output import FieldWriter, HistoryWriter, atomic_write_json
+from ..io.atomic import atomic_write_json
+from ..io.history import HistoryWriter
+from ..io.vtk import FieldWriter
 from .simulation import Frame, Simulation
 from .summary import summary
 

@@ -1,11 +1,8 @@
-"""Crash-safe output: atomic file writes, the VTU/PVD time series, history.csv.
+"""The VTU/PVD time series of a run's cell fields (what ParaView opens).
 
-A run may be killed at any instant, so no file is ever written in place:
-every file is written to a temporary file in the same directory, flushed,
-``fsync``-ed and then moved onto its target with :func:`os.replace`.  A
-reader therefore sees either the old or the new content, never a mix.  The
-frame index ``fields.pvd`` is rewritten only after its new frame is complete,
-so it only ever lists complete frames.
+Frames go to ``frames/frame_NNNNN.vtu``; ``fields.pvd`` lists the complete
+ones.  The index is rewritten only after its new frame is complete, so it
+only ever lists complete frames.
 
 Library notes
 -------------
@@ -17,11 +14,6 @@ Library notes
 """
 from __future__ import annotations
 
-import contextlib
-import csv
-import functools
-import io
-import json
 import math
 import os
 import re
@@ -29,10 +21,11 @@ import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import meshio
 import numpy as np
+
+from . import atomic
 
 PVD_NAME = "fields.pvd"
 FRAMES_DIR = "frames"
@@ -41,76 +34,6 @@ _FRAME_RE = re.compile(r"^frame_(\d{5,})\.vtu$")
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-]*$")
 
 
-# --- atomic writes -----------------------------------------------------------
-@functools.lru_cache(maxsize=1)
-def _file_mode() -> int:
-    """Permission bits of a newly created regular file under the umask."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def _fsync_dir(directory: Path) -> None:
-    """Make a rename in ``directory`` durable (best effort, POSIX only)."""
-    with contextlib.suppress(OSError):
-        fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
-def _remove_temp_files(target: Path) -> None:
-    """Delete temporary files that :func:`atomic_write_bytes` left for ``target``."""
-    for entry in os.listdir(target.parent):
-        if entry.startswith(f".{target.name}.") and entry.endswith(".tmp"):
-            (target.parent / entry).unlink(missing_ok=True)
-
-
-def _write_and_replace(tmp: Path, data: bytes, target: Path) -> None:
-    """Write ``data`` to ``tmp``, fsync it and move it onto ``target``."""
-    with open(tmp, "wb") as handle:
-        handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.chmod(tmp, _file_mode())
-    os.replace(tmp, target)
-    _fsync_dir(target.parent)
-
-
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` (whose directory must exist) atomically."""
-    target = Path(path)
-    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        _write_and_replace(Path(tmp_name), data, target)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
-    atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
-    """Write ``obj`` as indented JSON to ``path`` atomically.
-
-    Raises
-    ------
-    ValueError
-        If ``obj`` holds a NaN or an infinity (JSON has no such numbers).
-    """
-    try:
-        text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False)
-    except ValueError as exc:
-        raise ValueError(f"cannot write {path}: a value is NaN or infinite ({exc})") from exc
-    atomic_write_text(path, text + "\n")
-
-
-# --- VTU frames and the PVD collection ---------------------------------------
 def _field_data_xml(values: Mapping[str, float]) -> bytes:
     lines = ["<FieldData>"]
     for name, value in values.items():
@@ -279,7 +202,7 @@ class FieldWriter:
         tmp = Path(tmp_name)
         try:
             meshio.write(tmp, mesh, file_format="vtu", binary=True, compression="zlib")
-            _write_and_replace(tmp, _insert_field_data(tmp.read_bytes(), fields), target)
+            atomic.write_and_replace(tmp, _insert_field_data(tmp.read_bytes(), fields), target)
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
@@ -294,7 +217,7 @@ class FieldWriter:
         for _, time, name in frames:
             lines.append(f'<DataSet timestep="{time!r}" group="" part="0" file="{name}"/>')
         lines += ["</Collection>", "</VTKFile>", ""]
-        atomic_write_text(self.pvd_path, "\n".join(lines))
+        atomic.atomic_write_text(self.pvd_path, "\n".join(lines))
 
     def _read_pvd(self) -> list[tuple[int, float, str]]:
         try:
@@ -325,125 +248,4 @@ class FieldWriter:
             is_temp = entry.startswith(".") and entry.endswith((".tmp", ".tmp.vtu"))
             if (is_frame or is_temp) and entry not in listed:
                 (self.frames_dir / entry).unlink(missing_ok=True)
-        _remove_temp_files(self.pvd_path)
-
-
-# --- history.csv -------------------------------------------------------------
-def _format_value(column: str, value: float | int) -> str:
-    if isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"history column {column!r}: a boolean is not a number")
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    number = float(value)
-    if not math.isfinite(number):
-        raise ValueError(f"history column {column!r} is not finite ({value!r})")
-    return repr(number)
-
-
-def _parse_value(text: str) -> float | int:
-    try:
-        return int(text)
-    except ValueError:
-        return float(text)
-
-
-class HistoryWriter:
-    """Write ``history.csv``: one row per saved frame, rewritten atomically.
-
-    Parameters
-    ----------
-    path : Path
-        The CSV file; a new writer replaces it by a file with only the header.
-    columns : list of str
-        Column names, in order.
-    """
-
-    def __init__(self, path: Path, columns: list[str]):
-        self._setup(path, columns)
-        self._rows: list[dict[str, float | int]] = []
-        self._lines: list[list[str]] = []
-        self._write()
-
-    def _setup(self, path: Path, columns: list[str]) -> None:
-        if not columns or len(set(columns)) != len(columns):
-            raise ValueError("history columns must be a non-empty list of distinct names")
-        self.path = Path(path)
-        self.columns = list(columns)
-
-    @classmethod
-    def reopen(cls, path: Path, columns: list[str], n_rows: int) -> HistoryWriter:
-        """Continue ``path`` after its first ``n_rows`` rows, dropping later ones.
-
-        Raises ``ValueError`` if the header differs from ``columns`` or the
-        file has fewer rows.
-        """
-        self = cls.__new__(cls)
-        self._setup(path, columns)
-        if n_rows < 0:
-            raise ValueError(f"n_rows must be >= 0, got {n_rows}")
-        records: list[list[str]] = []
-        if self.path.exists():
-            with open(self.path, newline="", encoding="utf-8") as handle:
-                records = list(csv.reader(handle))
-            if not records or records[0] != self.columns:
-                raise ValueError(f"{self.path}: header does not match columns {self.columns}")
-            records = records[1:]
-        if len(records) < n_rows:
-            raise ValueError(f"{self.path} has {len(records)} rows, need {n_rows}")
-        self._lines = records[:n_rows]
-        try:
-            self._rows = [
-                {c: _parse_value(v) for c, v in zip(self.columns, line, strict=True)}
-                for line in self._lines
-            ]
-        except ValueError as exc:
-            raise ValueError(f"{self.path}: malformed row ({exc})") from exc
-        self._write()
-        _remove_temp_files(self.path)
-        return self
-
-    @property
-    def rows(self) -> list[dict[str, float | int]]:
-        """The rows written so far, as dicts of numbers."""
-        return [dict(row) for row in self._rows]
-
-    def append(self, row: dict[str, float | int]) -> None:
-        """Append one row and rewrite the file.
-
-        Raises ``KeyError`` if a column is missing or unknown, ``ValueError``
-        if a value is not finite (the file is then unchanged).
-        """
-        unknown = set(row) - set(self.columns)
-        if unknown:
-            raise KeyError(f"unknown history columns: {sorted(unknown)}")
-        missing = [c for c in self.columns if c not in row]
-        if missing:
-            raise KeyError(f"history row lacks columns: {missing}")
-        line = [_format_value(c, row[c]) for c in self.columns]
-        record = {c: _parse_value(v) for c, v in zip(self.columns, line)}
-        self._write(self._lines + [line])
-        self._lines.append(line)
-        self._rows.append(record)
-
-    def _write(self, lines: list[list[str]] | None = None) -> None:
-        buffer = io.StringIO()
-        writer = csv.writer(buffer, lineterminator="\n")
-        writer.writerow(self.columns)
-        writer.writerows(self._lines if lines is None else lines)
-        atomic_write_text(self.path, buffer.getvalue())
-
-
-def read_history(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
-    """Read ``history.csv`` into a dict of float64 arrays, one per column."""
-    with open(path, newline="", encoding="utf-8") as handle:
-        records = list(csv.reader(handle))
-    if not records:
-        raise ValueError(f"{path} is empty (no header)")
-    header, body = records[0], records[1:]
-    for number, line in enumerate(body, start=2):
-        if len(line) != len(header):
-            raise ValueError(f"{path}: line {number} has {len(line)} fields, not {len(header)}")
-    return {
-        name: np.array([float(line[k]) for line in body], dtype=np.float64)
-        for k, name in enumerate(header)
-    }
+        atomic.remove_temp_files(self.pvd_path)
