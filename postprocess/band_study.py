@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from shearband.physics.homogeneous import steady_state
 from shearband.io.history import read_history
+from shearband.physics.homogeneous import steady_state
 from shearband.physics.params import make_parameters
 
 

@@ -40,14 +40,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shearband.solvers.controller import Controller, StepControl
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
+from shearband.model.loading import make_loading
 from shearband.physics.params import Parameters
 from shearband.physics.rheology import local_state
 from shearband.physics.source import chi_source
-from shearband.model.loading import make_loading
 from shearband.solvers.base import Tolerances
+from shearband.solvers.controller import Controller, StepControl
 from shearband.solvers.registry import one_step_schemes
 
 #: 6th-order central first derivative: offsets 1..3 and their weights.

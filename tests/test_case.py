@@ -12,11 +12,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from shearband.io.case import (
-    Case, apply_changes, case_from_dict, expand_sweep, initial_profile,
-    load_case, load_sweep, parse_override,
-)
 from shearband.errors import InputError
+from shearband.io.case import (
+    Case,
+    apply_changes,
+    case_from_dict,
+    load_case,
+    parse_override,
+)
+from shearband.io.sweep import expand_sweep, load_sweep
+from shearband.model.initial import initial_profile
 
 MINIMAL = """\
 [loading]
@@ -390,18 +395,18 @@ def test_initial_profile() -> None:
                            "initial": {"chi": 0.1, "perturbation": 0.1, "center": 20.0,
                                        "width": 2.0}})
     y = np.linspace(0.0, 100.0, 1001)
-    chi = initial_profile(case, y)
+    chi = initial_profile(case.initial, y)
     assert chi[200] == pytest.approx(0.2)
     assert chi[0] == pytest.approx(0.1) and chi[-1] == pytest.approx(0.1)
     # one width from the centre: exp(-1/2)
     assert chi[220] == pytest.approx(0.1 + 0.1 * math.exp(-0.5))
     noisy = case.updated({"initial.noise": 0.05, "initial.seed": 3})
-    n1, n2 = initial_profile(noisy, y), initial_profile(noisy, y)
+    n1, n2 = initial_profile(noisy.initial, y), initial_profile(noisy.initial, y)
     assert np.array_equal(n1, n2) and not np.array_equal(n1, chi)
     assert np.all(np.abs(n1 - chi) <= 0.05 + 1e-15)
-    other = initial_profile(noisy.updated({"initial.seed": 4}), y)
+    other = initial_profile(noisy.updated({"initial.seed": 4}).initial, y)
     assert not np.array_equal(n1, other)
-    clipped = initial_profile(case.updated({"initial.chi": 0.01, "initial.noise": 0.5}), y)
+    clipped = initial_profile(case.updated({"initial.chi": 0.01, "initial.noise": 0.5}).initial, y)
     assert np.all(clipped > 0.0)
 
 

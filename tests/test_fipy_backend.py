@@ -20,16 +20,16 @@ import sys
 import numpy as np
 import pytest
 
-from shearband.io.case import case_from_dict
 from shearband.errors import SolverStopped, StepFailed
-from shearband.solvers.fipy import FipyStepper
-from shearband.physics.homogeneous import steady_state
+from shearband.io.case import case_from_dict
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
 from shearband.model.loading import ElasticLoading, RigidLoading
+from shearband.physics.homogeneous import steady_state
 from shearband.physics.params import make_parameters
 from shearband.run.simulation import Simulation
 from shearband.solvers.base import Tolerances
+from shearband.solvers.fipy import FipyStepper
 from shearband.solvers.implicit import BackwardEuler
 
 #: Relative agreement asked of FiPy against native backward Euler (see module docstring).

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import SCENES
+
 from shearband import cli
 from shearband.physics.homogeneous import steady_state, steady_states, stress_for_rate
 from shearband.physics.params import make_parameters

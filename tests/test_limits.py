@@ -29,24 +29,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
-from scipy.special import erf
-
 from conftest import SCENES
 from mms import native, observed_order, run_controller
+from scipy.special import erf
+
 from shearband.io.case import case_from_dict
-from shearband.solvers.controller import StepControl
-from shearband.physics.homogeneous import steady_state
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
 from shearband.model.loading import ElasticLoading, RigidLoading
+from shearband.physics.homogeneous import steady_state
 from shearband.physics.params import make_parameters
 from shearband.physics.rheology import local_state
-from shearband.solvers.scipy_bdf import ScipyBDF
-from shearband.run.simulation import Simulation
 from shearband.physics.source import chi_source
+from shearband.run.simulation import Simulation
 from shearband.solvers.base import Tolerances
+from shearband.solvers.controller import StepControl
 from shearband.solvers.registry import one_step_schemes
-
+from shearband.solvers.scipy_bdf import ScipyBDF
 
 # --------------------------------------------------------------------------- pure diffusion
 DIFF_L, DIFF_D, DIFF_C0 = 10.0, 0.5, 2.0

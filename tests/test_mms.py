@@ -17,18 +17,23 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.integrate import quad
-
 from mms import (
-    Field, exact_mean_rate, flux_divergence, forced_model, native, observed_order,
+    Field,
+    exact_mean_rate,
+    flux_divergence,
+    forced_model,
+    native,
+    observed_order,
     run_controller,
 )
-from shearband.solvers.controller import StepControl
+from scipy.integrate import quad
+
 from shearband.physics.params import make_parameters
 from shearband.physics.rheology import local_state
-from shearband.solvers.scipy_bdf import ScipyBDF
 from shearband.solvers.base import Tolerances
+from shearband.solvers.controller import StepControl
 from shearband.solvers.registry import one_step_schemes
+from shearband.solvers.scipy_bdf import ScipyBDF
 
 STEPPERS = one_step_schemes()
 

@@ -8,7 +8,6 @@ parameters.
 """
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 

@@ -25,15 +25,14 @@ from typing import Iterator
 import meshio
 import numpy as np
 import pytest
+from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 
+from shearband.cli import main
 from shearband.io import atomic
 from shearband.io.checkpoint import read_checkpoint
-from shearband.cli import main
 from shearband.model.layer import LayerModel
 from shearband.run import simulation
 from shearband.run.simulation import frame_strains
-
-from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 
 #: ~40 frames of a localizing layer of 200 cells (a second or two in a subprocess).
 BIG = """\

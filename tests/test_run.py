@@ -10,13 +10,12 @@ from pathlib import Path
 import meshio
 import numpy as np
 import pytest
+from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 
+from shearband.cli import main
 from shearband.io.case import load_case
 from shearband.io.checkpoint import read_checkpoint
-from shearband.cli import main
 from shearband.run.simulation import frame_strains
-
-from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 
 COLUMNS = ["frame", "time", "strain", "stress", "band_width", "band_center", "band_chi",
            "mean_chi", "dilation", "steps"]

@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from mms import native, run_controller
-from shearband.io.case import case_from_dict
+
 from shearband.errors import SolverStopped, StepFailed
-from shearband.physics.homogeneous import steady_state
+from shearband.io.case import case_from_dict
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
 from shearband.model.loading import RigidLoading
+from shearband.physics.homogeneous import steady_state
 from shearband.physics.params import make_parameters
 from shearband.physics.rheology import local_state
 from shearband.run.simulation import Simulation

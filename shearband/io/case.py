@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import copy
 import hashlib
-import itertools
 import json
 import re
 import tomllib
@@ -33,28 +32,41 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .schema import (
-    DEFAULT_STEPPER, KNOWN_STEPPERS, MATERIAL_KEYS, REQUIRED, SCHEMA, TAPPING_KEYS,
-    ExperimentSpec, InitialSpec, LayerSpec, LoadingSpec, NumericsSpec, OutputSpec,
-    TransportSpec, check_dotted, clean_name, describe, one_line, parse_value, show,
-    unknown_key_message, unknown_section_message,
-)
 from ..errors import InputError, ParameterError
+from ..model.grid import Grid
+from ..model.initial import initial_profile
 from ..physics.params import Parameters, make_parameters
 from ..physics.rheology import max_plastic_rate
 from ..solvers import registry
+from .schema import (
+    DEFAULT_STEPPER,
+    KNOWN_STEPPERS,
+    MATERIAL_KEYS,
+    REQUIRED,
+    SCHEMA,
+    TAPPING_KEYS,
+    ExperimentSpec,
+    InitialSpec,
+    LayerSpec,
+    LoadingSpec,
+    NumericsSpec,
+    OutputSpec,
+    TransportSpec,
+    clean_name,
+    describe,
+    one_line,
+    parse_value,
+    show,
+    unknown_key_message,
+    unknown_section_message,
+)
 
 __all__ = [
-    "KNOWN_STEPPERS", "CHI_FLOOR", "MAX_SWEEP_POINTS", "LayerSpec", "LoadingSpec",
+    "KNOWN_STEPPERS", "LayerSpec", "LoadingSpec",
     "ExperimentSpec", "InitialSpec", "TransportSpec", "NumericsSpec", "OutputSpec", "Case",
-    "load_case", "case_from_dict", "parse_override", "apply_changes", "initial_profile",
-    "cell_centers", "load_sweep", "expand_sweep",
+    "load_case", "case_from_dict", "parse_override", "apply_changes",
 ]
 
-#: ``initial_profile`` never returns a compactivity below this.
-CHI_FLOOR = 1e-3
-#: A sweep may not expand to more points than this.
-MAX_SWEEP_POINTS = 10_000
 #: Source named by errors in ``--set`` overrides.
 SET_SOURCE = "--set"
 
@@ -101,10 +113,6 @@ class Case:
         """The experiment's time unit (s) when q came from omega, else None."""
         return self.experiment.tau if self.experiment is not None else None
 
-    def cell_centers(self) -> np.ndarray:
-        """Centres of the N cells of the layer."""
-        return cell_centers(self.layer.width, self.layer.cells)
-
     def fingerprint(self) -> str:
         """sha256 (hex) of the canonical JSON of :attr:`raw`.
 
@@ -124,31 +132,6 @@ class Case:
             return _validate(data, self.source)
         except InputError as err:
             raise _locate(err, self.source, frozenset(changes), f"{self.source} (updated)") from None
-
-
-def cell_centers(width: float, cells: int) -> np.ndarray:
-    """Cell centres ``y_j = (j + 1/2) L / N`` of a uniform grid on [0, L]."""
-    return (np.arange(cells) + 0.5) * (width / cells)
-
-
-def _profile(initial: InitialSpec, y: np.ndarray) -> np.ndarray:
-    y = np.asarray(y, dtype=float)
-    chi = initial.chi + initial.perturbation * np.exp(
-        -((y - initial.center) ** 2) / (2.0 * initial.width**2))
-    if initial.noise > 0.0:
-        rng = np.random.default_rng(initial.seed)
-        chi = chi + initial.noise * rng.uniform(-1.0, 1.0, size=y.shape)
-    return np.maximum(chi, CHI_FLOOR)
-
-
-def initial_profile(case: Case, y: np.ndarray) -> np.ndarray:
-    """chi_0(y) = chi + dchi exp(-(y-y_c)^2 / 2w^2) + noise * U[-1, 1].
-
-    The noise comes from ``np.random.default_rng(seed)`` (one draw per entry
-    of ``y``, so it depends on the grid); the result is clipped to at least
-    :data:`CHI_FLOOR`.
-    """
-    return _profile(case.initial, y)
 
 
 # --------------------------------------------------------------------------- reading
@@ -436,7 +419,7 @@ def _check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,
     """Rigid loading needs q_b below the layer's maximum plastic rate."""
     if not loading.rigid:
         return
-    chi0 = _profile(initial, cell_centers(layer.width, layer.cells))
+    chi0 = initial_profile(initial, Grid(layer.width, layer.cells).centres)
     with np.errstate(under="ignore"):
         max_rate = float(np.mean(max_plastic_rate(chi0, params)))
     if loading.q >= max_rate:
@@ -475,84 +458,3 @@ def _validate(data: Any, source: str = "<dict>") -> Case:
     return Case(params=params, layer=layer, loading=loading, initial=initial,
                 transport=transport, numerics=numerics, output=output, source=source,
                 raw=raw, experiment=experiment, data=copy.deepcopy(dict(data)))
-
-
-# --------------------------------------------------------------------------- sweeps
-
-
-def _label_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    return clean_name(value)
-
-
-def _expand(data: Mapping, source: str, changed: frozenset[str]) -> list[tuple[str, Case]]:
-    if not isinstance(data, Mapping):
-        raise InputError(f"a case must be a table of sections, got {describe(data)}",
-                         source=source)
-    located = lambda err: _locate(err, source, changed, SET_SOURCE)  # noqa: E731
-    table = data.get("sweep")
-    if table is None:
-        raise located(InputError("no [sweep] section (use `shearband run` for a single case)",
-                                 key="sweep"))
-    if not isinstance(table, Mapping):
-        raise located(InputError(f"must be a section [sweep], got {describe(table)}", key="sweep"))
-    axes = _flatten(table)
-    if not axes:
-        raise located(InputError("is empty: give dotted keys with lists of values", key="sweep"))
-    count = 1
-    for dotted, options in axes.items():
-        where = f"sweep.{clean_name(dotted)}"
-        try:
-            check_dotted(dotted, "sweep.")
-        except InputError as err:
-            raise located(err) from None
-        if not isinstance(options, list) or not options:
-            raise located(InputError(f"must be a non-empty list of values, got {describe(options)}",
-                                     key=where))
-        labels = [_label_value(v) for v in options]
-        for value, label in zip(options, labels):
-            if isinstance(value, (list, Mapping)):
-                raise located(InputError(f"values must be single values, got {describe(value)}",
-                                         key=where))
-            if labels.count(label) > 1:
-                raise located(InputError(f"value {label} is listed twice", key=where))
-        if dotted in changed:
-            raise InputError(f"{dotted} is swept; override {where} instead", key=dotted,
-                             source=SET_SOURCE)
-        count *= len(options)
-    if count > MAX_SWEEP_POINTS:
-        raise located(InputError(f"expands to {count} points (at most {MAX_SWEEP_POINTS})",
-                                 key="sweep"))
-    base = {k: v for k, v in data.items() if k != "sweep"}
-    points: list[tuple[str, Case]] = []
-    for combo in itertools.product(*axes.values()):
-        changes = dict(zip(axes, combo))
-        label = ",".join(f"{k}={_label_value(v)}" for k, v in changes.items())
-        try:
-            case = _validate(apply_changes(base, changes), source)
-        except InputError as err:
-            key = f"sweep.{err.key}" if err.key in changes else err.key
-            err = type(err)(f"at sweep point {label}: {err.message}", key=key)
-            raise located(err) from None
-        points.append((label, case))
-    return points
-
-
-def load_sweep(path: str | Path, overrides: Iterable[str] = ()) -> list[tuple[str, Case]]:
-    """Read a case file with a ``[sweep]`` and return ``(label, case)`` per point.
-
-    The sweep is the product of the listed values (first key slowest); labels
-    read like ``loading.q=0.0001,initial.chi=0.1``.
-    """
-    data, changed = _overridden(_read(path), overrides)
-    return _expand(data, str(path), changed)
-
-
-def expand_sweep(case: Mapping | str | Path) -> list[tuple[str, Case]]:
-    """Expand a sweep given as a case dict (source ``<dict>``) or a file path."""
-    if isinstance(case, (str, Path)):
-        return load_sweep(case)
-    return _expand(case, "<dict>", frozenset())

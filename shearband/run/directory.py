@@ -31,14 +31,16 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from ..io.case import Case, load_case, load_sweep
-from ..io.schema import one_line
-from ..io.checkpoint import FILENAME as CHECKPOINT, read_checkpoint, save_checkpoint
-from ..solvers.controller import SolverState
 from ..errors import InputError, SolverStopped
 from ..io.atomic import atomic_write_json
+from ..io.case import Case, load_case
+from ..io.checkpoint import FILENAME as CHECKPOINT
+from ..io.checkpoint import read_checkpoint, save_checkpoint
 from ..io.history import HistoryWriter
+from ..io.schema import one_line
+from ..io.sweep import load_sweep
 from ..io.vtk import FieldWriter
+from ..solvers.controller import SolverState
 from .simulation import Frame, Simulation
 from .summary import summary
 

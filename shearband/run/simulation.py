@@ -19,9 +19,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..io.case import Case, initial_profile
 from ..errors import SolverStopped, StepFailed
+from ..io.case import Case
 from ..model.grid import Grid
+from ..model.initial import initial_profile
 from ..model.layer import Forcing, LayerModel
 from ..model.loading import make_loading
 from ..physics.observables import band_observables, dilation
@@ -83,7 +84,8 @@ class Simulation:
                                                       step_control(case))
         self.strains = frame_strains(ld.strain, case.output.every)
         self.times = [e / ld.q for e in self.strains]
-        self.v_initial = volume(initial_profile(case, self.grid.centres), case.params)
+        self.chi_initial = initial_profile(case.initial, self.grid.centres)
+        self.v_initial = volume(self.chi_initial, case.params)
 
     @property
     def exact_restart_anywhere(self) -> bool:
@@ -91,7 +93,7 @@ class Simulation:
         return getattr(self.integrator, "exact_midsegment_restart", True)
 
     def initial_u(self) -> np.ndarray:
-        chi = initial_profile(self.case, self.grid.centres)
+        chi = self.chi_initial.copy()
         u = np.append(chi, self.case.loading.s_initial)
         if not self.model.differential[-1]:  # rigid: the stress that carries q_b
             try:

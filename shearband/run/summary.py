@@ -9,8 +9,8 @@ import math
 from typing import Any
 
 from ..io.case import Case
-from ..solvers.controller import SolverState
 from ..physics.homogeneous import steady_state
+from ..solvers.controller import SolverState
 from .simulation import Simulation
 
 

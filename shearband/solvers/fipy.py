@@ -41,7 +41,14 @@ pysparse needed).
 from __future__ import annotations
 
 import numpy as np
-from fipy import CellVariable, DiffusionTerm, FaceVariable, Grid1D, ImplicitSourceTerm, TransientTerm
+from fipy import (
+    CellVariable,
+    DiffusionTerm,
+    FaceVariable,
+    Grid1D,
+    ImplicitSourceTerm,
+    TransientTerm,
+)
 from fipy.solvers.scipy import LinearLUSolver
 
 from ..errors import StepFailed

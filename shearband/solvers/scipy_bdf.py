@@ -16,10 +16,10 @@ from typing import Callable
 import numpy as np
 from scipy.integrate import BDF
 
-from .controller import SolverState, StepControl
 from ..errors import SolverStopped, StepFailed
 from ..model.layer import LayerModel
 from .base import Tolerances
+from .controller import SolverState, StepControl
 
 
 class ScipyBDF:
