@@ -13,19 +13,17 @@ is the dotted name ``section.key``; the caller adds the source (file or
 """
 from __future__ import annotations
 
-import difflib
 import math
 import numbers
 import tomllib
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-import numpy as np
-
 from ..errors import InputError
 from ..model.loading import LOADINGS
 from ..physics.params import MATERIALS, PARAMETER_NAMES, TAPPING
 from ..solvers import registry
+from .messages import clean_name, describe, is_bool, show, suggest
 
 #: Time steppers a case may name in ``numerics.stepper`` (any backend).
 KNOWN_STEPPERS: tuple[str, ...] = registry.steppers()
@@ -49,57 +47,6 @@ class _Required:
 
 
 REQUIRED: Any = _Required()
-
-
-def one_line(text: str) -> str:
-    """``text`` with line breaks replaced, so an error stays on one line."""
-    return " ".join(str(text).splitlines()) if ("\n" in str(text) or "\r" in str(text)) else str(text)
-
-
-def clean_name(name: object) -> str:
-    """A section or key name safe to print (escapes non-printable characters)."""
-    text = str(name)
-    return text if text.isprintable() else repr(text)[1:-1]
-
-
-def show(value: Any, limit: int = 60) -> str:
-    """A short one-line rendering of a value, TOML-like (``true``, ``'abc'``)."""
-    if isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, float):
-        text = repr(value)
-    else:
-        text = repr(value)
-    text = one_line(text)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _is_bool(value: Any) -> bool:
-    """True for Python and numpy booleans (which must not count as numbers)."""
-    return isinstance(value, (bool, np.bool_))
-
-
-def describe(value: Any) -> str:
-    """What kind of value this is, for 'must be a number, got ...' messages."""
-    if _is_bool(value):
-        return f"a boolean ({show(bool(value))})"
-    if isinstance(value, int):
-        return f"an integer ({show(value)})"
-    if isinstance(value, float):
-        return f"a float ({show(value)})"
-    if isinstance(value, str):
-        return f"a string ({show(value)})"
-    if isinstance(value, list):
-        return "a list"
-    if isinstance(value, Mapping):
-        return "a table"
-    return f"a {type(value).__name__} ({show(value)})"
-
-
-def suggest(name: str, candidates: list[str] | tuple[str, ...]) -> str | None:
-    """The nearest of ``candidates`` to ``name`` (``difflib``), if any is close."""
-    matches = difflib.get_close_matches(str(name), list(candidates), n=1, cutoff=0.6)
-    return matches[0] if matches else None
 
 
 @dataclass(frozen=True)
@@ -126,7 +73,7 @@ class Field:
         if isinstance(value, (list, Mapping)):
             raise InputError(f"must be a single value, got {describe(value)}", key=key)
         if self.kind == "float":
-            if _is_bool(value) or not isinstance(value, numbers.Real):
+            if is_bool(value) or not isinstance(value, numbers.Real):
                 raise InputError(f"must be a number, got {describe(value)}", key=key)
             try:
                 number = float(value)
@@ -136,11 +83,11 @@ class Field:
                 raise InputError(f"must be a finite number, got {show(value)}", key=key)
             return number
         if self.kind == "int":
-            if _is_bool(value) or not isinstance(value, numbers.Integral):
+            if is_bool(value) or not isinstance(value, numbers.Integral):
                 raise InputError(f"must be an integer, got {describe(value)}", key=key)
             return int(value)
         if self.kind == "bool":
-            if not _is_bool(value):
+            if not is_bool(value):
                 raise InputError(f"must be true or false, got {describe(value)}", key=key)
             return bool(value)
         if not isinstance(value, str):
@@ -291,116 +238,3 @@ def parse_value(text: str) -> Any:
     if set(parsed) != {"v"}:
         return text
     return parsed["v"]
-
-
-# --------------------------------------------------------------------------- resolved sections
-
-
-@dataclass(frozen=True)
-class LayerSpec:
-    """The layer: width ``L`` (grain diameters), ``cells`` N, ``resolve``.
-
-    A uniform layer (no seed, no noise) is integrated as one cell unless
-    ``resolve`` is true (see :attr:`Case.effective_cells`).
-    """
-
-    width: float
-    cells: int
-    resolve: bool
-
-
-@dataclass(frozen=True)
-class LoadingSpec:
-    """The drive: nominal rate ``q`` (= q_b, always resolved), ``mode``
-    (``"elastic"`` or ``"rigid"``), modulus ``mu``, initial stress
-    ``s_initial``, final nominal ``strain``; ``omega`` (rad/s) when the rate
-    came from the experiment's rotation rate, and ``q_source`` (``"q"`` or
-    ``"omega"``)."""
-
-    q: float
-    mode: str
-    mu: float
-    s_initial: float
-    strain: float
-    omega: float | None = None
-    q_source: str = "q"
-
-    @property
-    def rigid(self) -> bool:
-        return self.mode == "rigid"
-
-
-@dataclass(frozen=True)
-class ExperimentSpec:
-    """Physical numbers converting a rotation rate to ``q`` (SI units)."""
-
-    grain_size: float
-    grain_density: float
-    pressure: float
-    cell_radius: float
-    band_height: float
-
-    @property
-    def tau(self) -> float:
-        """Time unit ``tau = grain_size * sqrt(grain_density / pressure)``, s."""
-        return self.grain_size * math.sqrt(self.grain_density / self.pressure)
-
-    def q_from_omega(self, omega: float) -> float:
-        """``q = tau * cell_radius * omega / band_height``."""
-        return self.tau * self.cell_radius * omega / self.band_height
-
-
-@dataclass(frozen=True)
-class InitialSpec:
-    """Initial profile: ``chi`` + Gaussian seed (``perturbation``, ``center``,
-    ``width``) + uniform noise of amplitude ``noise`` drawn with ``seed``."""
-
-    chi: float
-    perturbation: float
-    center: float
-    width: float
-    noise: float
-    seed: int
-
-
-@dataclass(frozen=True)
-class TransportSpec:
-    """Diffusion of chi: prefactor ``c0`` and length ``ell``."""
-
-    c0: float
-    ell: float
-
-
-@dataclass(frozen=True)
-class NumericsSpec:
-    """Solver settings; ``stepper`` is resolved (never None).  Times are in
-    units of tau; ``dt`` set means a fixed step."""
-
-    backend: str
-    stepper: str
-    rtol: float
-    atol: float
-    dt: float | None
-    dt_initial: float | None
-    dt_min: float
-    dt_max: float | None
-    newton_tol: float
-    max_newton: int
-    max_sweeps: int
-    sweep_tol: float
-    max_retries: int
-
-    @property
-    def adaptive(self) -> bool:
-        """Whether the step size is adapted (no fixed ``dt``)."""
-        return self.dt is None
-
-
-@dataclass(frozen=True)
-class OutputSpec:
-    """Output cadence: ``every`` and ``checkpoint_every`` in nominal strain,
-    ``checkpoint_wall`` in wall-clock seconds."""
-
-    every: float
-    checkpoint_every: float
-    checkpoint_wall: float

@@ -11,17 +11,10 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from ..errors import InputError
-from .case import (
-    SET_SOURCE,
-    Case,
-    _flatten,
-    _locate,
-    _overridden,
-    _read,
-    _validate,
-    apply_changes,
-)
-from .schema import check_dotted, clean_name, describe
+from .case import Case, _validate
+from .reading import SET_SOURCE, apply_changes, flatten, locate, overridden, read_toml
+from .messages import clean_name, describe
+from .schema import check_dotted
 
 #: A sweep may not expand to more points than this.
 MAX_SWEEP_POINTS = 10_000
@@ -39,14 +32,14 @@ def _expand(data: Mapping, source: str, changed: frozenset[str]) -> list[tuple[s
     if not isinstance(data, Mapping):
         raise InputError(f"a case must be a table of sections, got {describe(data)}",
                          source=source)
-    located = lambda err: _locate(err, source, changed, SET_SOURCE)  # noqa: E731
+    located = lambda err: locate(err, source, changed, SET_SOURCE)  # noqa: E731
     table = data.get("sweep")
     if table is None:
         raise located(InputError("no [sweep] section (use `shearband run` for a single case)",
                                  key="sweep"))
     if not isinstance(table, Mapping):
         raise located(InputError(f"must be a section [sweep], got {describe(table)}", key="sweep"))
-    axes = _flatten(table)
+    axes = flatten(table)
     if not axes:
         raise located(InputError("is empty: give dotted keys with lists of values", key="sweep"))
     count = 1
@@ -94,7 +87,7 @@ def load_sweep(path: str | Path, overrides: Iterable[str] = ()) -> list[tuple[st
     The sweep is the product of the listed values (first key slowest); labels
     read like ``loading.q=0.0001,initial.chi=0.1``.
     """
-    data, changed = _overridden(_read(path), overrides)
+    data, changed = overridden(read_toml(path), overrides)
     return _expand(data, str(path), changed)
 
 

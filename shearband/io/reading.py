@@ -1,0 +1,127 @@
+"""Reading case input: TOML files, ``--set`` overrides, and which of them an error names.
+
+``--set section.key=VALUE`` overrides (:func:`parse_override`) are applied
+before validation; a problem in an overridden value names ``--set`` as its
+source (:func:`locate`).
+"""
+from __future__ import annotations
+
+import copy
+import re
+import tomllib
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from ..errors import InputError
+from .messages import clean_name, describe, one_line, show
+from .schema import parse_value
+
+#: Source named by errors in ``--set`` overrides.
+SET_SOURCE = "--set"
+
+
+def read_toml(path: str | Path) -> dict:
+    """Parse a TOML case file; one InputError for unreadable or bad syntax."""
+    source = str(path)
+    try:
+        data = Path(path).read_bytes()
+    except OSError as err:
+        raise InputError(f"cannot read case file: {one_line(err.strerror or str(err))}",
+                         source=source) from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise InputError(f"cannot read case file: not UTF-8 text (bad byte at offset {err.start})",
+                         source=source) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        message = one_line(str(err))
+        if not re.search(r"\bline \d+", message):
+            message += f" (line {max(1, len(text.splitlines()))})"
+        raise InputError(f"TOML syntax error: {message}", source=source) from None
+
+
+def parse_override(text: str) -> tuple[str, str, object]:
+    """Parse ``section.key=VALUE`` into ``(section, key, value)``.
+
+    VALUE is read as a TOML value (``1e-3``, ``"rigid"``, ``true``,
+    ``[1, 2]``); a bare word that is no TOML value is taken as a string.
+    """
+    if "=" not in text:
+        raise InputError(f"expected section.key=VALUE, got {show(text)}", source=SET_SOURCE)
+    left, _, right = text.partition("=")
+    dotted = left.strip()
+    section, dot, key = dotted.partition(".")
+    section, key = section.strip(), key.strip()
+    if not dot or not section or not key:
+        raise InputError(f"expected section.key=VALUE (e.g. loading.q=1e-3), got {show(text)}",
+                         source=SET_SOURCE)
+    value_text = right.strip()
+    if not value_text:
+        raise InputError("missing value after '='", key=f"{clean_name(section)}.{clean_name(key)}",
+                         source=SET_SOURCE)
+    return section, key, parse_value(value_text)
+
+
+def flatten(table: Mapping, prefix: str = "") -> dict[str, Any]:
+    """A [sweep] table with nested tables flattened to dotted keys."""
+    flat: dict[str, Any] = {}
+    for key, value in table.items():
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def apply_changes(data: Mapping, changes: Mapping[str, Any]) -> dict:
+    """A copy of case ``data`` with dotted keys set (None removes a key).
+
+    Setting ``loading.q`` removes ``loading.omega`` and ``[experiment]``
+    (unless also set); setting ``loading.omega`` removes ``loading.q``.
+    """
+    out = copy.deepcopy(dict(data))
+    if isinstance(out.get("sweep"), Mapping):
+        out["sweep"] = flatten(out["sweep"])
+    keys = set(changes)
+    loading = out.get("loading")
+    if changes.get("loading.q") is not None:
+        if isinstance(loading, dict) and "loading.omega" not in keys:
+            loading.pop("omega", None)
+        if not any(k.startswith("experiment.") for k in keys):
+            out.pop("experiment", None)
+    if changes.get("loading.omega") is not None and isinstance(loading, dict) \
+            and "loading.q" not in keys:
+        loading.pop("q", None)
+    for dotted, value in changes.items():
+        section, dot, key = dotted.partition(".")
+        if not dot or not section or not key:
+            raise InputError("expected a dotted name section.key", key=clean_name(dotted))
+        table = out.setdefault(section, {})
+        if not isinstance(table, dict):
+            raise InputError(f"cannot set {clean_name(key)!r}: [{clean_name(section)}] is "
+                             f"{describe(table)}, not a table", key=clean_name(section))
+        if value is None:
+            table.pop(key, None)
+        else:
+            table[key] = value
+    return out
+
+
+def overridden(data: Mapping, overrides: Iterable[str]) -> tuple[dict, frozenset[str]]:
+    changes: dict[str, Any] = {}
+    for text in overrides:
+        section, key, value = parse_override(text)
+        changes[f"{section}.{key}"] = value
+    try:
+        return apply_changes(data, changes), frozenset(changes)
+    except InputError as err:
+        raise locate(err, SET_SOURCE, frozenset(), SET_SOURCE) from None
+
+
+def locate(err: InputError, source: str, changed: frozenset[str], changed_source: str) -> InputError:
+    """``err`` attributed to ``changed_source`` if its key was changed, else ``source``."""
+    key = err.key or ""
+    hit = key in changed or any(c.startswith(key + ".") for c in changed if key)
+    return type(err)(err.message, key=err.key, source=changed_source if hit else source)

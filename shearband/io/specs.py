@@ -1,0 +1,115 @@
+"""The resolved sections of a validated case, as frozen dataclasses."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class LayerSpec:
+    """The layer: width ``L`` (grain diameters), ``cells`` N, ``resolve``.
+
+    A uniform layer (no seed, no noise) is integrated as one cell unless
+    ``resolve`` is true (see :attr:`Case.effective_cells`).
+    """
+
+    width: float
+    cells: int
+    resolve: bool
+
+
+@dataclass(frozen=True)
+class LoadingSpec:
+    """The drive: nominal rate ``q`` (= q_b, always resolved), ``mode``
+    (``"elastic"`` or ``"rigid"``), modulus ``mu``, initial stress
+    ``s_initial``, final nominal ``strain``; ``omega`` (rad/s) when the rate
+    came from the experiment's rotation rate, and ``q_source`` (``"q"`` or
+    ``"omega"``)."""
+
+    q: float
+    mode: str
+    mu: float
+    s_initial: float
+    strain: float
+    omega: float | None = None
+    q_source: str = "q"
+
+    @property
+    def rigid(self) -> bool:
+        return self.mode == "rigid"
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """Physical numbers converting a rotation rate to ``q`` (SI units)."""
+
+    grain_size: float
+    grain_density: float
+    pressure: float
+    cell_radius: float
+    band_height: float
+
+    @property
+    def tau(self) -> float:
+        """Time unit ``tau = grain_size * sqrt(grain_density / pressure)``, s."""
+        return self.grain_size * math.sqrt(self.grain_density / self.pressure)
+
+    def q_from_omega(self, omega: float) -> float:
+        """``q = tau * cell_radius * omega / band_height``."""
+        return self.tau * self.cell_radius * omega / self.band_height
+
+
+@dataclass(frozen=True)
+class InitialSpec:
+    """Initial profile: ``chi`` + Gaussian seed (``perturbation``, ``center``,
+    ``width``) + uniform noise of amplitude ``noise`` drawn with ``seed``."""
+
+    chi: float
+    perturbation: float
+    center: float
+    width: float
+    noise: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class TransportSpec:
+    """Diffusion of chi: prefactor ``c0`` and length ``ell``."""
+
+    c0: float
+    ell: float
+
+
+@dataclass(frozen=True)
+class NumericsSpec:
+    """Solver settings; ``stepper`` is resolved (never None).  Times are in
+    units of tau; ``dt`` set means a fixed step."""
+
+    backend: str
+    stepper: str
+    rtol: float
+    atol: float
+    dt: float | None
+    dt_initial: float | None
+    dt_min: float
+    dt_max: float | None
+    newton_tol: float
+    max_newton: int
+    max_sweeps: int
+    sweep_tol: float
+    max_retries: int
+
+    @property
+    def adaptive(self) -> bool:
+        """Whether the step size is adapted (no fixed ``dt``)."""
+        return self.dt is None
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """Output cadence: ``every`` and ``checkpoint_every`` in nominal strain,
+    ``checkpoint_wall`` in wall-clock seconds."""
+
+    every: float
+    checkpoint_every: float
+    checkpoint_wall: float
