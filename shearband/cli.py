@@ -158,7 +158,7 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .run.directory import run_sweep_file
+    from .run.sweep import run_sweep_file
 
     return run_sweep_file(args.case, Path(args.out), args.set, force=args.force, workers=args.workers)
 

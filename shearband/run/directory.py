@@ -37,8 +37,7 @@ from ..io.case import Case, load_case
 from ..io.checkpoint import FILENAME as CHECKPOINT
 from ..io.checkpoint import read_checkpoint, save_checkpoint
 from ..io.history import HistoryWriter
-from ..io.schema import one_line
-from ..io.sweep import load_sweep
+from ..io.messages import one_line
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
 from .simulation import Frame, Simulation
@@ -321,38 +320,3 @@ def run_case_file(path: str, out_dir: Path, overrides: list[str], *, force: bool
     """``shearband run``: load and validate, then run."""
     case = load_case(path, overrides)
     return run_case(case, out_dir, force=force, resume=resume, quiet=quiet)
-
-
-def _run_point(args: tuple[Case, Path, bool]) -> int:
-    case, out_dir, force = args
-    return run_case(case, out_dir, force=force, quiet=True)
-
-
-def run_sweep_file(path: str, out_dir: Path, overrides: list[str], *, force: bool = False,
-                   workers: int = 1) -> int:
-    """``shearband sweep``: every point into ``out_dir/<label>``; the worst exit code."""
-    points = load_sweep(path, overrides)
-    if workers < 1:
-        raise InputError("must be >= 1", key="--workers")
-    jobs = [(case, out_dir / _safe(label), force) for label, case in points]
-    for _, directory, _ in jobs:
-        _prepare_directory(directory, force, resume=False)
-    from tqdm import tqdm
-
-    bar = dict(total=len(jobs), disable=not sys.stderr.isatty(), unit="case")
-    codes: list[int] = []
-    if workers == 1:
-        for job in tqdm(jobs, **bar):
-            codes.append(_run_point(job))
-            if codes[-1] >= 128:  # interrupted: leave the remaining points
-                return codes[-1]
-    else:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            codes = list(tqdm(pool.map(_run_point, jobs), **bar))
-    return max(codes, default=0)
-
-
-def _safe(label: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "._=-," else "_" for ch in label)
