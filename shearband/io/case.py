@@ -302,8 +302,12 @@ def _output(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> OutputSp
         raise InputError(f"must be <= loading.strain = {loading.strain:g}, got {show(every)}",
                          key="output.every")
     checkpoint_every = ov["checkpoint_every"] if ov["checkpoint_every"] is not None else every
+    strains = tuple(sorted(set(ov["strains"])))
+    if strains and strains[-1] > loading.strain:
+        raise InputError(f"must be <= loading.strain = {loading.strain:g}, got {show(strains[-1])}",
+                         key="output.strains")
     return OutputSpec(every=every, checkpoint_every=checkpoint_every,
-                      checkpoint_wall=ov["checkpoint_wall"])
+                      checkpoint_wall=ov["checkpoint_wall"], strains=strains)
 
 
 def _check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,

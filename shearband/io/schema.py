@@ -53,7 +53,8 @@ REQUIRED: Any = _Required()
 class Field:
     """One key of a section: its type, default and allowed range.
 
-    ``kind`` is ``"float"``, ``"int"``, ``"bool"`` or ``"str"``.  ``default``
+    ``kind`` is ``"float"``, ``"int"``, ``"bool"``, ``"str"`` or ``"floats"``
+    (a list of numbers, each checked like a ``"float"``).  ``default``
     is the value used when the key is absent: ``None`` means "no value" (the
     key is optional and resolved elsewhere), :data:`REQUIRED` that the key
     must be given.  ``gt``/``ge``/``lt``/``le`` are bounds; ``choices`` the
@@ -70,6 +71,11 @@ class Field:
 
     def coerce(self, value: Any, key: str) -> Any:
         """``value`` checked for type (ints become floats for float keys)."""
+        if self.kind == "floats":
+            if not isinstance(value, list):
+                raise InputError(f"must be a list of numbers, got {describe(value)}", key=key)
+            item = Field("float", gt=self.gt, ge=self.ge, lt=self.lt, le=self.le)
+            return tuple(item.coerce(v, key) for v in value)
         if isinstance(value, (list, Mapping)):
             raise InputError(f"must be a single value, got {describe(value)}", key=key)
         if self.kind == "float":
@@ -101,7 +107,11 @@ class Field:
 
     def check_range(self, value: Any, key: str) -> None:
         """Raise if a (coerced, not None) numeric ``value`` is out of range."""
-        if value is None or self.kind not in ("float", "int"):
+        if value is None or self.kind not in ("float", "int", "floats"):
+            return
+        if self.kind == "floats":
+            for v in value:
+                Field("float", gt=self.gt, ge=self.ge, lt=self.lt, le=self.le).check_range(v, key)
             return
         for bound, ok, sign in (
             (self.gt, lambda v, b: v > b, ">"),
@@ -183,6 +193,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "every": _f(None, gt=0.0),  # strain between frames (default strain/50)
         "checkpoint_every": _f(None, gt=0.0),  # strain between checkpoints (default every)
         "checkpoint_wall": _f(600.0, gt=0.0),  # seconds between checkpoints
+        "strains": Field("floats", (), gt=0.0),  # extra frames at exactly these strains  # seconds between checkpoints
     },
 }
 

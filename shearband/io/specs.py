@@ -108,8 +108,10 @@ class NumericsSpec:
 @dataclass(frozen=True)
 class OutputSpec:
     """Output cadence: ``every`` and ``checkpoint_every`` in nominal strain,
-    ``checkpoint_wall`` in wall-clock seconds."""
+    ``checkpoint_wall`` in wall-clock seconds; ``strains``: extra frames at
+    exactly these nominal strains (sorted, each in (0, strain])."""
 
     every: float
     checkpoint_every: float
     checkpoint_wall: float
+    strains: tuple[float, ...] = ()

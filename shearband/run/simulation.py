@@ -44,15 +44,24 @@ class Frame:
     observables: dict[str, float]
 
 
-def frame_strains(strain: float, every: float) -> list[float]:
-    """Nominal strains of the frames: 0, every, 2 every, ..., and the final strain."""
+def frame_strains(strain: float, every: float, extra: tuple[float, ...] = ()) -> list[float]:
+    """Nominal strains of the frames: 0, every, 2 every, ..., the final strain, and ``extra``.
+
+    An extra strain within ``1e-9 every`` of a regular one is that frame.
+    """
     count = int(math.floor(strain / every * (1.0 + 1e-12)))
     values = [k * every for k in range(count + 1)]
     if strain - values[-1] > 1e-9 * every:
         values.append(strain)
     else:
         values[-1] = strain
-    return values
+    for e in extra:
+        k = min(range(len(values)), key=lambda i: abs(values[i] - e))
+        if k > 0 and abs(values[k] - e) <= 1e-9 * every:
+            values[k] = e
+        else:
+            values.append(e)
+    return sorted(values)
 
 
 def options(case: Case) -> Options:
@@ -82,7 +91,7 @@ class Simulation:
         n = case.numerics
         self.integrator: Integrator = make_integrator(n.backend, n.stepper, self.model, options(case),
                                                       step_control(case))
-        self.strains = frame_strains(ld.strain, case.output.every)
+        self.strains = frame_strains(ld.strain, case.output.every, case.output.strains)
         self.times = [e / ld.q for e in self.strains]
         self.chi_initial = initial_profile(case.initial, self.grid.centres)
         self.v_initial = volume(self.chi_initial, case.params)
