@@ -34,3 +34,11 @@ def band_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray) -
 def dilation(v: np.ndarray, v_initial: np.ndarray, dy: float) -> float:
     """Change of layer thickness ``sum (v - v0) dy`` (grain diameters)."""
     return float(np.sum(v - v_initial) * dy)
+
+
+def frame_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray, v: np.ndarray,
+                      v_initial: np.ndarray, stress: float) -> dict[str, float]:
+    """Every observable of one frame, in the order of the history columns."""
+    obs = band_observables(y, dy, chi, q)
+    obs["dilation"] = dilation(v, v_initial, dy)
+    return obs

@@ -25,7 +25,7 @@ from ..model.grid import Grid
 from ..model.initial import initial_profile
 from ..model.layer import Forcing, LayerModel
 from ..model.loading import make_loading
-from ..physics.observables import band_observables, dilation
+from ..physics.observables import frame_observables
 from ..physics.rheology import local_state
 from ..physics.volume import misalignment_bias, volume
 from ..solvers.controller import SolverState, StepControl
@@ -127,11 +127,11 @@ class Simulation:
             fields = {k: np.full(self.output_grid.cells, v[0]) for k, v in fields.items()}
         v0 = self.v_initial if not self.zero_d else np.full(self.output_grid.cells, self.v_initial[0])
         g = self.output_grid
-        obs = band_observables(g.centres, g.dy, fields["chi"], fields["q"])
-        obs["dilation"] = dilation(fields["v"], v0, g.dy)
+        stress = float(state.u[-1])
+        obs = frame_observables(g.centres, g.dy, fields["chi"], fields["q"], fields["v"], v0, stress)
         obs["steps"] = state.steps
         strain = state.t * self.case.loading.q
-        return Frame(index, state.t, strain, float(state.u[-1]), fields, obs)
+        return Frame(index, state.t, strain, stress, fields, obs)
 
     def advance(self, state: SolverState, index: int,
                 on_step: Callable[[SolverState], None] | None = None) -> SolverState:

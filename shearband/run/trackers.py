@@ -1,0 +1,142 @@
+"""Trackers: what the run loop does besides stepping, each on its own schedule.
+
+The loop (:meth:`shearband.run.simulation.Simulation.run`) advances the
+state frame by frame and calls every tracker:
+
+* ``start(sim, state, first)`` once, before the first step (``first`` is the
+  index of the first frame still to be made: 0, or the frame a resume
+  continues from);
+* ``step(state)`` after every accepted step (progress, interrupts,
+  wall-clock checkpoints, events between frames);
+* ``frame(frame, state)`` after frame ``frame.index`` is computed (files,
+  history rows, frame-scheduled checkpoints);
+* ``finish(state, status)`` once at the end, however the run ended.
+
+A tracker may raise :class:`~shearband.errors.SolverStopped` or
+:class:`Interrupted` from ``step`` or ``frame`` to end the run.  A tracker
+whose state must survive a resume exposes it as ``state_arrays()`` (numeric
+arrays and floats, stored in the checkpoint) and takes it back in
+``restore(arrays)``.  ``summary()`` returns the tracker's section of
+``summary.json`` (or None).
+"""
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any, Iterator
+
+import numpy as np
+
+from ..solvers.controller import SolverState
+
+if TYPE_CHECKING:
+    from .simulation import Frame, Simulation
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived: the run stops after the current step."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+class Tracker:
+    """Base class: every hook does nothing."""
+
+    #: key of the tracker's section in ``summary.json`` and its checkpoint arrays
+    name: str = ""
+
+    def start(self, sim: "Simulation", state: SolverState, first: int) -> None:
+        """Called once before the first step."""
+
+    def step(self, state: SolverState) -> None:
+        """Called after every accepted step."""
+
+    def frame(self, frame: "Frame", state: SolverState) -> None:
+        """Called after frame ``frame.index`` has been computed."""
+
+    def finish(self, state: SolverState, status: dict[str, Any]) -> None:
+        """Called once when the run ends, however it ended."""
+
+    def state_arrays(self) -> dict[str, np.ndarray | float]:
+        """What a resume needs to continue this tracker exactly."""
+        return {}
+
+    def restore(self, arrays: dict[str, Any]) -> None:
+        """Take back what :meth:`state_arrays` returned."""
+
+    def summary(self) -> dict[str, Any] | None:
+        """This tracker's section of ``summary.json`` (None: no section)."""
+        return None
+
+
+class FrameCollector(Tracker):
+    """Keeps every frame in memory (``frames``): a run without files."""
+
+    def __init__(self) -> None:
+        self.frames: list[Frame] = []
+
+    def frame(self, frame, state):
+        self.frames.append(frame)
+
+
+class Progress(Tracker):
+    """A tqdm bar over nominal strain (only when enabled, e.g. on a terminal)."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self.bar = None
+
+    def start(self, sim, state, first):
+        if self.enabled:
+            from tqdm import tqdm
+
+            self.q_b = sim.case.loading.q
+            self.bar = tqdm(total=sim.case.loading.strain, initial=state.t * self.q_b, unit="strain",
+                            bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} strain [{elapsed}<{remaining}]")
+
+    def step(self, state):
+        if self.bar is not None:
+            self.bar.n = min(state.t * self.q_b, self.bar.total)
+            self.bar.set_postfix(steps=state.steps, refresh=False)
+            self.bar.refresh() if self.bar.n >= self.bar.total else self.bar.update(0)
+
+    def finish(self, state, status):
+        if self.bar is not None:
+            self.bar.close()
+
+
+class InterruptFlag(Tracker):
+    """Turns SIGINT/SIGTERM into :class:`Interrupted` at the next step or frame.
+
+    The handlers are installed by :meth:`installed` (main thread only) and
+    set a flag; the run then stops between steps, never inside one.
+    """
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    @contextmanager
+    def installed(self) -> Iterator["InterruptFlag"]:
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+
+        def handler(signum, _frame):
+            self.signum = signum
+
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield self
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise Interrupted(self.signum)
+
+    def step(self, state):
+        self.check()
