@@ -147,7 +147,7 @@ def test_steady_homogeneous_flow_is_stable_and_matches_jacobian_eigenvalues(stea
     1e-9 relative).  Sign found: dS/dchi|_s = -0.238 < 0 at the steady
     state (it is negative at every steady state of the four scenes for
     q = 1e-5..0.1), so every mode decays: the steady state is linearly
-    stable, as the rate strengthening of MODEL.md implies.
+    stable, as rate strengthening implies (docs/model.md, "Why bands are transient").
     """
     model, u, ss = steady_flow
     f, jac = model.rate_and_jacobian(u, 0.0)
