@@ -1,44 +1,198 @@
-"""Band observables of one frame, from the cell values of chi and q.
+"""Band observables of one state, from the cell values of chi and q (docs/model.md, "Band observables").
 
-With weights ``|q|`` on cells of width dy::
+Cells ``j`` have centres ``y_j`` and width ``dy``; ``q_max, q_min`` are the
+extremes of ``|q|`` over the layer.
 
-    W          = (sum |q| dy)^2 / sum q^2 dy        participation width (W = L for uniform flow)
-    band_center = sum y |q| / sum |q|
-    band_chi    = sum chi |q| / sum |q|
-    dilation    = sum (v(y, t) - v(y, 0)) dy         change of layer thickness, grain diameters
+* **Band region**: the cells with ``|q| >= h = q_min + (q_max - q_min)/2``
+  (half maximum).  Each edge of the region lies where the straight line
+  between the two cell centres that straddle ``h`` reaches ``h``; an edge in
+  the outermost cell is the wall.  ``band_width`` is the region's length.
+  Two or more separate bands: ``band_width`` is their total length,
+  ``band_center`` the midpoint of the piece that holds ``q_max`` (the first
+  such piece), and the means below are over all cells of the region.
+* **A band exists** while ``band_contrast = q_max / q_min >= 2``.
+  ``q_min = 0 < q_max`` (a layer jammed outside its band) gives
+  ``band_contrast = CONTRAST_UNBOUNDED`` (1e300, a finite stand-in for inf:
+  history.csv holds finite numbers only); nothing flowing (``q_max = 0``)
+  gives ``band_contrast = 1`` (uniform: every cell at rest).
+* **No band**: while the layer flows the region is the whole layer
+  (``band_width = L``, ``band_center = L/2``, means over the layer); while
+  nothing flows it is empty (``band_width = 0``, ``band_center = L/2``,
+  ``band_rate = 0``, ``band_flow_fraction = 0``, ``band_chi`` and ``band_v``
+  the layer means).
 
-A frame in which no cell flows (q = 0 everywhere, e.g. before yield) has no
-band: ``W = 0``, the centre at L/2 and ``band_chi`` the layer mean.
+Other measures::
+
+    participation_width = (sum |q| dy)^2 / sum q^2 dy      (0 when nothing flows)
+    band_flow_fraction  = sum_region |q| / sum |q|
+    band_rate, band_chi, band_v = means of |q|, chi, V/V0 over the region's cells
+    dilation            = sum (v - v_initial) dy             grain diameters
+
+The homogeneous theory at the band's rate (``eq:X_ss2``, ``eq:q_s2``,
+``eq:V4``): ``hom_chi_qband, hom_s_qband, hom_v_qband``; ``0.0`` stands for
+"no value" when ``band_rate`` is outside ``(0, q0)`` or no stable steady state
+exists there (every defined value is positive).
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
+from .homogeneous import steady_state
+from .params import Parameters
 
-def band_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray) -> dict[str, float]:
-    """``band_width``, ``band_center``, ``band_chi`` and ``mean_chi``."""
-    w = np.abs(q)
-    total = float(np.sum(w))
-    mean_chi = float(np.mean(chi))
-    if total == 0.0 or not np.isfinite(total):
-        return {"band_width": 0.0, "band_center": 0.5 * dy * y.size,
-                "band_chi": mean_chi, "mean_chi": mean_chi}
-    return {
-        "band_width": float(total**2 * dy / np.sum(w * w)),
-        "band_center": float(np.sum(y * w) / total),
-        "band_chi": float(np.sum(chi * w) / total),
-        "mean_chi": mean_chi,
-    }
+#: band_contrast when q_min = 0 < q_max (a finite stand-in for infinity).
+CONTRAST_UNBOUNDED = 1e300
+#: A band exists while band_contrast >= this.
+BAND_CONTRAST = 2.0
+#: hom_*_qband when the theory has no value at band_rate.
+NO_THEORY = 0.0
+
+
+@dataclass(frozen=True)
+class BandRegion:
+    """The half-maximum region of one |q| profile.
+
+    ``intervals`` are the region's pieces ``(left, right)`` in y; ``inside``
+    marks its cells; ``peak`` is the index of the piece holding q_max.
+    """
+
+    q_min: float
+    q_max: float
+    contrast: float
+    exists: bool
+    inside: np.ndarray
+    intervals: tuple[tuple[float, float], ...]
+    peak: int
+
+    @property
+    def width(self) -> float:
+        return float(sum(b - a for a, b in self.intervals))
+
+    @property
+    def center(self) -> float:
+        a, b = self.intervals[self.peak]
+        return 0.5 * (a + b)
+
+
+def contrast(q_min: float, q_max: float) -> float:
+    """``q_max / q_min``; ``CONTRAST_UNBOUNDED`` if ``q_min = 0 < q_max``; 1 if nothing flows."""
+    if q_max <= 0.0:
+        return 1.0
+    if q_min <= 0.0:
+        return CONTRAST_UNBOUNDED
+    return min(q_max / q_min, CONTRAST_UNBOUNDED)
+
+
+def band_margin(q_min: float, q_max: float) -> float:
+    """``1 - 2 q_min / q_max``: >= 0 exactly where a band exists, in [-1, 1].
+
+    Finite also where ``q_min = 0`` (margin 1), and -1 when nothing flows;
+    run events interpolate it linearly between steps.
+    """
+    if q_max <= 0.0:
+        return -1.0
+    return 1.0 - 2.0 * q_min / q_max
+
+
+def _edge(y0: float, q0: float, y1: float, q1: float, h: float) -> float:
+    """Where the line from (y0, q0) to (y1, q1) reaches h (q0 and q1 on either side)."""
+    return y0 + (h - q0) / (q1 - q0) * (y1 - y0)
+
+
+def half_maximum_region(y: np.ndarray, dy: float, q: np.ndarray) -> BandRegion:
+    """The half-maximum region of ``|q|`` on cells centred at ``y`` (width ``dy``)."""
+    a = np.abs(np.asarray(q, dtype=float))
+    n = a.size
+    length = dy * n
+    q_min, q_max = float(a.min()), float(a.max())
+    c = contrast(q_min, q_max)
+    exists = q_max > 0.0 and c >= BAND_CONTRAST
+    if q_max <= 0.0:
+        return BandRegion(q_min, q_max, c, False, np.zeros(n, bool), ((0.5 * length, 0.5 * length),), 0)
+    if not exists:
+        return BandRegion(q_min, q_max, c, False, np.ones(n, bool), ((0.0, length),), 0)
+    h = q_min + 0.5 * (q_max - q_min)
+    inside = a >= h
+    starts = np.flatnonzero(inside & ~np.r_[False, inside[:-1]])
+    ends = np.flatnonzero(inside & ~np.r_[inside[1:], False])
+    intervals = []
+    for i, j in zip(starts, ends):
+        left = 0.0 if i == 0 else _edge(y[i - 1], a[i - 1], y[i], a[i], h)
+        right = length if j == n - 1 else _edge(y[j], a[j], y[j + 1], a[j + 1], h)
+        intervals.append((float(left), float(right)))
+    top = int(np.argmax(a))
+    peak = int(np.flatnonzero((starts <= top) & (ends >= top))[0])
+    return BandRegion(q_min, q_max, c, True, inside, tuple(intervals), peak)
+
+
+def participation_width(q: np.ndarray, dy: float) -> float:
+    """``(sum |q| dy)^2 / sum q^2 dy``: L for uniform flow, 0 when nothing flows."""
+    a = np.abs(q)
+    total = float(np.sum(a))
+    if total == 0.0:
+        return 0.0
+    return float(total**2 * dy / np.sum(a * a))
 
 
 def dilation(v: np.ndarray, v_initial: np.ndarray, dy: float) -> float:
-    """Change of layer thickness ``sum (v - v0) dy`` (grain diameters)."""
+    """Change of layer thickness ``sum (v - v_initial) dy`` (grain diameters)."""
     return float(np.sum(v - v_initial) * dy)
 
 
+def band_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray,
+                     v: np.ndarray) -> dict[str, float]:
+    """The band's measures of one state (no theory): see the module docstring."""
+    region = half_maximum_region(y, dy, q)
+    a = np.abs(q)
+    total = float(np.sum(a))
+    cells = region.inside
+    if cells.any():
+        rate, band_chi, band_v = (float(np.mean(x[cells])) for x in (a, chi, v))
+        fraction = float(np.sum(a[cells]) / total)
+    else:
+        rate, band_chi, band_v, fraction = 0.0, float(np.mean(chi)), float(np.mean(v)), 0.0
+    return {
+        "band_width": region.width,
+        "participation_width": participation_width(q, dy),
+        "band_contrast": region.contrast,
+        "band_flow_fraction": fraction,
+        "band_rate": rate,
+        "band_center": region.center,
+        "band_chi": band_chi,
+        "band_v": band_v,
+        "mean_chi": float(np.mean(chi)),
+    }
+
+
+def theory_at(q: float, params: Parameters) -> tuple[float, float, float] | None:
+    """``(chi_ss, s/p, V/V0)`` of the stable homogeneous steady state at ``q``, or None.
+
+    None when ``q`` is outside ``(0, q0)`` or no stable steady state exists.
+    """
+    if not (math.isfinite(q) and 0.0 < q < params.q0):
+        return None
+    try:
+        st = steady_state(float(q), params)
+    except (ValueError, FloatingPointError):
+        return None
+    values = (st.chi_ss, st.s_over_p, st.v_over_v0)
+    return values if all(math.isfinite(x) for x in values) else None
+
+
 def frame_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray, v: np.ndarray,
-                      v_initial: np.ndarray, stress: float) -> dict[str, float]:
-    """Every observable of one frame, in the order of the history columns."""
-    obs = band_observables(y, dy, chi, q)
+                      v_initial: np.ndarray, stress: float,
+                      params: Parameters | None = None) -> dict[str, float]:
+    """Every observable of one frame, in the order of the history columns.
+
+    ``stress`` is in the frame's own column; without ``params`` the theory
+    columns hold ``NO_THEORY``.
+    """
+    obs = band_observables(y, dy, chi, q, v)
     obs["dilation"] = dilation(v, v_initial, dy)
+    theory = theory_at(obs["band_rate"], params) if params is not None else None
+    chi_ss, s_ss, v_ss = theory if theory is not None else (NO_THEORY,) * 3
+    obs["hom_chi_qband"], obs["hom_s_qband"], obs["hom_v_qband"] = chi_ss, s_ss, v_ss
     return obs

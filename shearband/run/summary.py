@@ -1,51 +1,99 @@
 """``summary.json``: the resolved case, how the run ended, and what it found.
 
-The band that emerged is set beside the homogeneous theory at the imposed
-rate ``q_b`` and at the band's own rate ``q_b L / W``.
+Besides the case and the run's counters it holds:
+
+* ``final``: the last frame's observables (docs/model.md, "Band observables");
+* every analysis tracker's section (``band``: :class:`~shearband.run.band.BandTracker`);
+* ``homogeneous_theory``: the paper's steady state (chi_ss, s/p, V/V0) at the
+  imposed rate ``q_b`` and at the final ``band_rate``, and
+  ``dilation_uniform_at_q_b = L (V/V0(q_b) - <V_initial/V0>)``, the dilation of
+  a layer that ends in uniform steady flow at ``q_b``;
+* ``band_vs_theory``: at the band's narrowest instant and at the final frame,
+  the band's chi, the stress and the band's V/V0 beside the theory at that
+  instant's ``band_rate``, and the layer's dilation beside
+  ``dilation_uniform_at_q_b``.
+
+A theory value the steady state does not have (``band_rate`` outside
+``(0, q0)``, or no stable steady state) is null.
 """
 from __future__ import annotations
 
-import math
 from typing import Any
 
+import numpy as np
+
+from .. import __version__
 from ..io.case import Case
-from ..physics.homogeneous import steady_state
+from ..physics.observables import theory_at
 from ..solvers.controller import SolverState
 from .simulation import Simulation
 
 
 def _theory(q: float, case: Case) -> dict[str, float] | None:
-    if not 0.0 < q < case.params.q0 or not math.isfinite(q):
+    values = theory_at(q, case.params)
+    if values is None:
         return None
-    try:
-        st = steady_state(q, case.params)
-    except ValueError:
+    return {"q": float(q), "chi_ss": values[0], "s_over_p": values[1], "v_over_v0": values[2]}
+
+
+def _versus(measured: dict[str, Any] | None, case: Case, uniform_dilation: float | None,
+            strain: float | None) -> dict[str, Any] | None:
+    """The band's state beside the theory at its own rate."""
+    if measured is None or measured.get("band_rate") is None:
         return None
-    return {"q": st.q, "chi_ss": st.chi_ss, "s_over_p": st.s_over_p, "v_over_v0": st.v_over_v0}
+    theory = _theory(measured["band_rate"], case) or {}
+    return {
+        "strain": strain,
+        "band_width": measured.get("band_width"),
+        "band_rate": measured["band_rate"],
+        "band_chi": measured.get("band_chi"),
+        "chi_ss_at_band_rate": theory.get("chi_ss"),
+        "stress": measured.get("stress"),
+        "s_over_p_at_band_rate": theory.get("s_over_p"),
+        "band_v": measured.get("band_v"),
+        "v_over_v0_at_band_rate": theory.get("v_over_v0"),
+        "dilation": measured.get("dilation"),
+        "dilation_uniform_at_q_b": uniform_dilation,
+    }
 
 
 def summary(case: Case, sim: Simulation, state: SolverState, status: dict[str, Any],
-            wall_time: float, n_frames: int) -> dict[str, Any]:
+            wall_time: float, n_frames: int,
+            sections: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The contents of ``summary.json``; ``sections``: {tracker name: its summary()}."""
+    sections = dict(sections or {})
     frame = sim.frame(n_frames, state)
-    width = frame.observables["band_width"]
-    band_rate = case.loading.q * case.layer.width / width if width > 0.0 else float("nan")
+    final = {"time": frame.time, "strain": frame.strain, "stress": frame.stress,
+             **{k: v for k, v in frame.observables.items() if k != "steps"}}
+    at_q_b = _theory(case.loading.q, case)
+    uniform_dilation = (case.layer.width * (at_q_b["v_over_v0"] - float(np.mean(sim.v_initial)))
+                        if at_q_b is not None else None)
+    band = sections.get("band")
+    narrowest = band.get("narrowest") if isinstance(band, dict) else None
     stats = state.stats()
     if case.numerics.stepper == "scipy_bdf":
         stats["newton_iterations_counts"] = "LU factorizations (scipy does not report iterations)"
     model = sim.model
     return {
         **status,
+        "version": __version__,
         "case_file": case.source,
         "fingerprint": case.fingerprint(),
         "case": case.raw,
         "q_b": case.loading.q,
         "q_source": case.q_source,
         "model": sim.describe(),
-        "final": {"time": frame.time, "strain": frame.strain, "stress": frame.stress,
-                  **{k: v for k, v in frame.observables.items() if k != "steps"}},
+        "final": final,
+        **sections,
         "homogeneous_theory": {
-            "at_q_b": _theory(case.loading.q, case),
-            "at_band_rate": _theory(band_rate, case),
+            "at_q_b": at_q_b,
+            "at_band_rate": _theory(final["band_rate"], case),
+            "dilation_uniform_at_q_b": uniform_dilation,
+        },
+        "band_vs_theory": {
+            "narrowest": _versus(narrowest, case, uniform_dilation,
+                                 band.get("narrowest_band_strain") if narrowest else None),
+            "final": _versus(final, case, uniform_dilation, final["strain"]),
         },
         "run": {
             "backend": case.numerics.backend,

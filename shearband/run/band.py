@@ -1,0 +1,188 @@
+"""The band's life over a whole run, watched on every accepted step.
+
+:class:`BandTracker` evaluates the state after every accepted step (not only
+on frames) and reports, for ``summary.json["band"]`` (docs/model.md, "Band
+observables", "Whole run"):
+
+* ``peak_stress`` and ``peak_stress_strain``: the largest stress of any
+  accepted step (and of the initial state) and its strain;
+* ``band_start_strain``: the first strain at which a band exists
+  (``band_contrast >= 2``); ``band_end_strain``: the first strain after the
+  start at which it no longer exists (None if it lives to the end);
+  ``band_lifetime_strain`` their difference (None while it lives);
+  ``band_episodes``: how many times a band appeared;
+* ``narrowest_band_width`` (and ``/L``) and ``narrowest_band_strain``, over
+  the steps on which a band exists, with the band's measures at that step
+  (``narrowest``: band_rate, band_chi, band_v, stress, dilation).
+
+Crossings are interpolated linearly between the two steps that straddle
+them, in the band margin ``1 - 2 q_min/q_max`` (zero where the contrast is
+2, finite also where ``q_min = 0``; see
+:func:`shearband.physics.observables.band_margin`); the peak and the
+narrowest band are the extreme accepted steps.  A zero-D run (one cell) has
+no band: its crossings stay None.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..physics.observables import band_margin, band_observables, dilation, half_maximum_region
+from ..physics.rheology import local_state
+from ..physics.volume import volume
+from ..solvers.controller import SolverState
+from .trackers import Tracker
+
+if TYPE_CHECKING:
+    from .simulation import Simulation
+
+#: the band's measures kept at its narrowest instant
+NARROWEST_KEYS = ("band_width", "band_rate", "band_chi", "band_v", "stress", "dilation")
+
+
+@dataclass
+class Sample:
+    """What the events need of one accepted step."""
+
+    strain: float
+    stress: float
+    margin: float  # >= 0 iff a band exists
+    width: float   # band_width
+
+
+@dataclass
+class BandEvents:
+    """Event detection over a sequence of samples (pure: no model, no files)."""
+
+    peak_stress: float = -math.inf
+    peak_stress_strain: float = math.nan
+    band_start_strain: float = math.nan
+    band_end_strain: float = math.nan
+    episodes: int = 0
+    narrowest_width: float = math.inf
+    narrowest_strain: float = math.nan
+    narrowest: dict[str, float] = field(default_factory=lambda: {k: math.nan for k in NARROWEST_KEYS})
+    last_strain: float = math.nan
+    last_margin: float = math.nan
+
+    def add(self, sample: Sample) -> bool:
+        """Take one sample; returns whether it is the narrowest band so far."""
+        if sample.stress > self.peak_stress:
+            self.peak_stress, self.peak_stress_strain = sample.stress, sample.strain
+        exists = sample.margin >= 0.0
+        was = self.last_margin >= 0.0 if math.isfinite(self.last_margin) else False
+        if exists and not was:
+            self.episodes += 1
+            if math.isnan(self.band_start_strain):
+                self.band_start_strain = self._crossing(sample)
+        elif was and not exists and math.isnan(self.band_end_strain):
+            self.band_end_strain = self._crossing(sample)
+        narrower = exists and sample.width < self.narrowest_width
+        if narrower:
+            self.narrowest_width, self.narrowest_strain = sample.width, sample.strain
+        self.last_strain, self.last_margin = sample.strain, sample.margin
+        return narrower
+
+    def _crossing(self, sample: Sample) -> float:
+        """Where the margin passes 0 on the line from the previous sample to ``sample``."""
+        if not math.isfinite(self.last_margin):  # the first sample
+            return sample.strain
+        m0, m1 = self.last_margin, sample.margin
+        if m1 == m0:
+            return sample.strain
+        return self.last_strain + (0.0 - m0) / (m1 - m0) * (sample.strain - self.last_strain)
+
+    # -- resume ---------------------------------------------------------------
+    _SCALARS = ("peak_stress", "peak_stress_strain", "band_start_strain", "band_end_strain",
+                "narrowest_width", "narrowest_strain", "last_strain", "last_margin")
+
+    def arrays(self) -> dict[str, np.ndarray | float]:
+        out: dict[str, np.ndarray | float] = {k: float(getattr(self, k)) for k in self._SCALARS}
+        out["episodes"] = float(self.episodes)
+        out["narrowest"] = np.array([self.narrowest[k] for k in NARROWEST_KEYS], dtype=float)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, Any]) -> "BandEvents":
+        self = cls()
+        for k in cls._SCALARS:
+            setattr(self, k, float(arrays[k]))
+        self.episodes = int(float(arrays["episodes"]))
+        values = np.asarray(arrays["narrowest"], dtype=float).reshape(-1)
+        self.narrowest = dict(zip(NARROWEST_KEYS, (float(x) for x in values)))
+        return self
+
+    def report(self, length: float) -> dict[str, Any]:
+        """The section of ``summary.json`` (None for what never happened)."""
+        opt = lambda x: None if not math.isfinite(x) else float(x)  # noqa: E731
+        start, end = opt(self.band_start_strain), opt(self.band_end_strain)
+        width = opt(self.narrowest_width)
+        return {
+            "peak_stress": opt(self.peak_stress),
+            "peak_stress_strain": opt(self.peak_stress_strain),
+            "band_start_strain": start,
+            "band_end_strain": end,
+            "band_lifetime_strain": end - start if start is not None and end is not None else None,
+            "band_episodes": self.episodes,
+            "narrowest_band_width": width,
+            "narrowest_band_width_over_L": width / length if width is not None else None,
+            "narrowest_band_strain": opt(self.narrowest_strain),
+            "narrowest": {k: opt(v) for k, v in self.narrowest.items()} if width is not None else None,
+        }
+
+
+class BandTracker(Tracker):
+    """Band events of a run, from every accepted step (see the module docstring)."""
+
+    name = "band"
+
+    def __init__(self) -> None:
+        self.events = BandEvents()
+        self._restored = False
+
+    def start(self, sim: "Simulation", state: SolverState, first: int) -> None:
+        self.params = sim.case.params
+        self.q_b = sim.case.loading.q
+        self.grid = sim.grid
+        self.length = sim.case.layer.width
+        self.zero_d = sim.grid.cells == 1
+        self.v_initial = sim.v_initial
+        if first == 0 and not self._restored:
+            self.events = BandEvents()
+        if not (first > 0 and self._restored):
+            self.step(state)
+
+    def _sample(self, state: SolverState) -> tuple[Sample, np.ndarray, np.ndarray, float]:
+        chi, s = state.u[:-1], float(state.u[-1])
+        q = local_state(s, chi, self.params).q
+        strain = state.t * self.q_b
+        if self.zero_d:  # one cell: uniform, never a band
+            return Sample(strain, s, -1.0, self.length if q[0] != 0.0 else 0.0), chi, q, s
+        g = self.grid
+        region = half_maximum_region(g.centres, g.dy, q)
+        return Sample(strain, s, band_margin(region.q_min, region.q_max), region.width), chi, q, s
+
+    def step(self, state: SolverState) -> None:
+        sample, chi, q, s = self._sample(state)
+        if self.events.add(sample):
+            g = self.grid
+            v = volume(chi, self.params)
+            obs = band_observables(g.centres, g.dy, chi, q, v)
+            obs["stress"] = s
+            obs["dilation"] = dilation(v, self.v_initial, g.dy)
+            self.events.narrowest = {k: float(obs[k]) for k in NARROWEST_KEYS}
+
+    def state_arrays(self) -> dict[str, np.ndarray | float]:
+        return self.events.arrays()
+
+    def restore(self, arrays: dict[str, Any]) -> None:
+        self.events = BandEvents.from_arrays(arrays)
+        self._restored = True
+
+    def summary(self) -> dict[str, Any]:
+        report = self.events.report(self.length)
+        report["dimension"] = "0D" if self.zero_d else "1D"
+        return report

@@ -1,0 +1,209 @@
+"""Band observables on hand-made profiles whose answers are known by hand.
+
+Cells of width dy = 1 (centres 0.5, 1.5, ...) unless stated.  Expected
+values are worked out in each docstring from the definitions in
+docs/model.md ("Band observables").
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from shearband.physics.homogeneous import steady_state
+from shearband.physics.observables import (CONTRAST_UNBOUNDED, NO_THEORY, band_margin,
+                                           band_observables, frame_observables,
+                                           half_maximum_region)
+from shearband.physics.params import make_parameters
+
+SAND = make_parameters("sand", "off")
+
+
+def cells(n: int, dy: float = 1.0) -> np.ndarray:
+    return (np.arange(n) + 0.5) * dy
+
+
+def observe(q, chi=None, v=None, dy: float = 1.0):
+    q = np.asarray(q, dtype=float)
+    chi = np.linspace(0.1, 0.3, q.size) if chi is None else np.asarray(chi, float)
+    v = np.linspace(0.8, 0.9, q.size) if v is None else np.asarray(v, float)
+    return band_observables(cells(q.size, dy), dy, chi, q, v)
+
+
+def test_top_hat():
+    """q = 1e-2 on cells 5..9 of 20, 1e-4 elsewhere.
+
+    The half-maximum level (1e-2 + 1e-4)/2 lies midway between the centres
+    on either side of each jump, i.e. on the faces y = 5 and y = 10:
+    width 5, centre 7.5, contrast 100.  Inside: rate 1e-2, chi and v the
+    means of cells 5..9; flow fraction 5e-2 / (5e-2 + 15e-4).
+    """
+    q = np.full(20, 1e-4)
+    q[5:10] = 1e-2
+    chi = np.linspace(0.1, 0.3, 20)
+    v = np.linspace(0.8, 0.9, 20)
+    obs = observe(q, chi, v)
+    assert obs["band_width"] == pytest.approx(5.0, rel=1e-14)
+    assert obs["band_center"] == pytest.approx(7.5, rel=1e-14)
+    assert obs["band_contrast"] == pytest.approx(100.0, rel=1e-14)
+    assert obs["band_rate"] == pytest.approx(1e-2, rel=1e-14)
+    assert obs["band_chi"] == pytest.approx(chi[5:10].mean(), rel=1e-14)
+    assert obs["band_v"] == pytest.approx(v[5:10].mean(), rel=1e-14)
+    assert obs["band_flow_fraction"] == pytest.approx(5e-2 / (5e-2 + 15e-4), rel=1e-14)
+    assert obs["mean_chi"] == pytest.approx(chi.mean(), rel=1e-14)
+    # participation width (sum q)^2 / sum q^2 with dy = 1
+    assert obs["participation_width"] == pytest.approx((5e-2 + 15e-4) ** 2 / (5e-4 + 15e-8), rel=1e-12)
+
+
+def test_linear_ramp_edges_are_interpolated():
+    """q = [1, 1, 1, 1.5, 4, 6, 6, 6, 4, 1.5, 1, 1]: level h = 1 + 5/2 = 3.5.
+
+    Left edge between y = 3.5 (q = 1.5) and y = 4.5 (q = 4):
+    3.5 + (3.5 - 1.5)/(4 - 1.5) = 4.3.  Right edge between y = 8.5 (q = 4)
+    and y = 9.5 (q = 1.5): 8.5 + (3.5 - 4)/(1.5 - 4) = 8.7.  Width 4.4,
+    centre 6.5; the region holds cells 4..8, rate (4 + 6 + 6 + 6 + 4)/5.
+    """
+    q = [1, 1, 1, 1.5, 4, 6, 6, 6, 4, 1.5, 1, 1]
+    region = half_maximum_region(cells(12), 1.0, np.array(q, float))
+    assert region.intervals[0] == pytest.approx((4.3, 8.7), rel=1e-14)
+    obs = observe(q)
+    assert obs["band_width"] == pytest.approx(4.4, rel=1e-13)
+    assert obs["band_center"] == pytest.approx(6.5, rel=1e-14)
+    assert obs["band_rate"] == pytest.approx(26.0 / 5.0, rel=1e-14)
+
+
+def test_band_at_the_wall():
+    """q = 1 on cells 0..2 of 10, 0.01 elsewhere: the region reaches the wall y = 0.
+
+    Left edge: the wall; right edge the face y = 3.  Width 3, centre 1.5.
+    The mirror profile gives the mirror band (edges 7 and 10).
+    """
+    q = np.full(10, 0.01)
+    q[:3] = 1.0
+    obs = observe(q)
+    assert obs["band_width"] == pytest.approx(3.0, rel=1e-14)
+    assert obs["band_center"] == pytest.approx(1.5, rel=1e-14)
+    mirror = observe(q[::-1])
+    assert mirror["band_width"] == pytest.approx(3.0, rel=1e-14)
+    assert mirror["band_center"] == pytest.approx(8.5, rel=1e-14)
+
+
+def test_jammed_bulk_has_unbounded_contrast():
+    """q = 0 outside the band (rho = 0 below yield): contrast is the finite stand-in for inf."""
+    q = np.zeros(10)
+    q[4:6] = 1e-3
+    obs = observe(q)
+    assert obs["band_contrast"] == CONTRAST_UNBOUNDED
+    assert math.isfinite(obs["band_contrast"])
+    assert obs["band_width"] == pytest.approx(2.0)
+    assert obs["band_flow_fraction"] == 1.0
+    assert band_margin(0.0, 1e-3) == 1.0
+
+
+@pytest.mark.parametrize("q", [np.full(16, 3e-3), np.linspace(1.0, 1.9, 16)], ids=["uniform", "contrast-1.9"])
+def test_flow_without_a_band_fills_the_layer(q):
+    """Uniform flow (contrast 1) or contrast 1.9 < 2: no band, width = L = 16, centre L/2."""
+    obs = observe(q)
+    assert obs["band_contrast"] == pytest.approx(q.max() / q.min())
+    assert obs["band_width"] == 16.0
+    assert obs["band_center"] == 8.0
+    assert obs["band_flow_fraction"] == 1.0
+    assert obs["band_rate"] == pytest.approx(q.mean())
+    assert band_margin(q.min(), q.max()) < 0.0
+
+
+def test_contrast_two_is_a_band():
+    """Contrast exactly 2 is a band (>= 2); the margin is zero there."""
+    q = np.full(10, 1.0)
+    q[4:6] = 2.0
+    assert observe(q)["band_width"] == pytest.approx(2.0)
+    assert band_margin(1.0, 2.0) == 0.0
+
+
+def test_nothing_flowing():
+    """q = 0 everywhere: width 0, participation 0, rate 0, contrast 1, centre L/2."""
+    chi = np.linspace(0.1, 0.2, 8)
+    v = np.linspace(0.8, 0.85, 8)
+    obs = observe(np.zeros(8), chi, v, dy=0.5)
+    assert obs["band_width"] == 0.0 and obs["participation_width"] == 0.0
+    assert obs["band_rate"] == 0.0 and obs["band_flow_fraction"] == 0.0
+    assert obs["band_contrast"] == 1.0
+    assert obs["band_center"] == 2.0
+    assert obs["band_chi"] == pytest.approx(chi.mean()) and obs["band_v"] == pytest.approx(v.mean())
+    assert band_margin(0.0, 0.0) == -1.0
+
+
+def test_two_bands():
+    """Bands on cells 2..3 (q = 1) and 10..12 (q = 0.8), background 0.01 on 16 cells.
+
+    Level 0.505.  First piece: faces 2 and 4 (midway, since the jump is
+    symmetric about the level up to the background: edges interpolated as
+    2 - (...)); computed: left 1.5 + (0.505 - 0.01)/(0.99) = 2.0, right
+    3.5 + (0.505 - 1)/(0.01 - 1) = 4.0.  Second: left 9.5 + 0.495/0.79,
+    right 12.5 + (0.505 - 0.8)/(0.01 - 0.8).  Width: the sum; centre: the
+    first piece's midpoint 3.0 (it holds q_max).
+    """
+    q = np.full(16, 0.01)
+    q[2:4] = 1.0
+    q[10:13] = 0.8
+    obs = observe(q)
+    second = (12.5 + 0.295 / 0.79) - (9.5 + 0.495 / 0.79)
+    assert obs["band_width"] == pytest.approx(2.0 + second, rel=1e-13)
+    assert obs["band_center"] == pytest.approx(3.0, rel=1e-14)
+    assert obs["band_rate"] == pytest.approx((2 * 1.0 + 3 * 0.8) / 5, rel=1e-14)
+
+
+def test_gaussian_width_converges_at_second_order():
+    """A Gaussian q = exp(-(y - L/2)^2 / 2 w^2) on L = 20, w = 1.5, N = 20 .. 320.
+
+    Exact half-maximum width (background exp(-(L/2)^2/2w^2) ~ 2e-10 is
+    negligible): 2 sqrt(2 ln 2) w.  Linear interpolation of the edges and
+    the sampled maximum are both O(dy^2).  Where an edge falls relative to
+    the cell centres changes with N, so the pairwise orders scatter (2.41,
+    1.75, 2.02, 2.08, 2.30 measured; fitted 2.07); the least-squares order over N = 20 .. 640
+    is 2 +- 0.1 and err / dy^2 stays within a factor 3.
+    """
+    length, w = 20.0, 1.5
+    exact = 2.0 * math.sqrt(2.0 * math.log(2.0)) * w
+    h, err = [], []
+    for n in (20, 40, 80, 160, 320, 640):
+        dy = length / n
+        y = cells(n, dy)
+        q = np.exp(-((y - length / 2) ** 2) / (2 * w * w))
+        width = band_observables(y, dy, np.full(n, 0.2), q, np.ones(n))["band_width"]
+        h.append(dy)
+        err.append(abs(width - exact))
+    order = np.polyfit(np.log(h), np.log(err), 1)[0]
+    print(f"pairwise orders {np.diff(np.log(err)) / np.diff(np.log(h))}, fitted {order:.3f}")
+    assert abs(order - 2.0) < 0.1, order
+    scaled = np.array(err) / np.array(h) ** 2
+    assert scaled.max() / scaled.min() < 3.0, scaled
+
+
+def test_frame_observables_theory_at_the_band_rate():
+    """hom_*_qband is the steady state at band_rate, NO_THEORY where there is none.
+
+    A top-hat of rate 1e-2 (inside (0, q0)): the sand steady state at 1e-2.
+    Nothing flowing (band_rate = 0) and a band faster than q0 = 2: NO_THEORY.
+    Every value is finite (history.csv takes only finite numbers), the keys
+    come in the documented order, and dilation is sum (v - v_initial) dy.
+    """
+    n, dy = 20, 0.5
+    y = cells(n, dy)
+    q = np.full(n, 1e-4)
+    q[8:12] = 1e-2
+    chi = np.full(n, 0.2)
+    v, v0 = np.full(n, 0.9), np.full(n, 0.85)
+    obs = frame_observables(y, dy, chi, q, v, v0, 0.5, SAND)
+    assert list(obs) == ["band_width", "participation_width", "band_contrast", "band_flow_fraction",
+                         "band_rate", "band_center", "band_chi", "band_v", "mean_chi", "dilation",
+                         "hom_chi_qband", "hom_s_qband", "hom_v_qband"]
+    ss = steady_state(1e-2, SAND)
+    assert (obs["hom_chi_qband"], obs["hom_s_qband"], obs["hom_v_qband"]) == pytest.approx(
+        (ss.chi_ss, ss.s_over_p, ss.v_over_v0), rel=1e-12)
+    assert obs["dilation"] == pytest.approx(0.05 * n * dy, rel=1e-12)
+    assert all(math.isfinite(x) for x in obs.values())
+    for q_none in (np.zeros(n), np.full(n, 3.0)):
+        obs = frame_observables(y, dy, chi, q_none, v, v0, 0.5, SAND)
+        assert obs["hom_chi_qband"] == obs["hom_s_qband"] == obs["hom_v_qband"] == NO_THEORY

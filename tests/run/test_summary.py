@@ -1,0 +1,73 @@
+"""summary.json: the band section, the theory at q_b and at the band's rate, band against theory."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from shearband import __version__
+from shearband.io.case import case_from_dict
+from shearband.physics.homogeneous import steady_state
+from shearband.run.band import BandTracker
+from shearband.run.simulation import Simulation
+from shearband.run.summary import summary
+
+
+def localizing():
+    return case_from_dict({
+        "layer": {"width": 20.0, "cells": 40},
+        "loading": {"q": 1e-3, "strain": 0.02},
+        "initial": {"chi": 0.1, "perturbation": 0.1, "center": 10.0},
+        "output": {"every": 0.005},
+    })
+
+
+@pytest.fixture(scope="module")
+def ran():
+    case = localizing()
+    sim = Simulation(case)
+    tracker = BandTracker()
+    state = sim.initial_state()
+    tracker.start(sim, state, 0)
+    for index in range(1, len(sim.times)):
+        sim.advance(state, index, tracker.step)
+    return case, sim, state, tracker
+
+
+def test_summary_sets_the_band_beside_the_theory(ran):
+    """Every theory value is the steady state at the rate it names; the JSON is strict."""
+    case, sim, state, tracker = ran
+    out = summary(case, sim, state, {"status": "finished"}, 1.0, len(sim.times),
+                  sections={"band": tracker.summary()})
+    json.dumps(out, allow_nan=False)  # what atomic_write_json demands
+    assert out["version"] == __version__
+    assert out["band"] == tracker.summary()
+    p = case.params
+    at_q_b = steady_state(1e-3, p)
+    theory = out["homogeneous_theory"]
+    assert theory["at_q_b"]["chi_ss"] == pytest.approx(at_q_b.chi_ss, rel=1e-12)
+    expected = case.layer.width * (at_q_b.v_over_v0 - np.mean(sim.v_initial))
+    assert theory["dilation_uniform_at_q_b"] == pytest.approx(expected, rel=1e-12)
+    final = out["final"]
+    assert theory["at_band_rate"]["chi_ss"] == pytest.approx(
+        steady_state(final["band_rate"], p).chi_ss, rel=1e-12)
+    assert final["hom_chi_qband"] == pytest.approx(theory["at_band_rate"]["chi_ss"], rel=1e-12)
+    narrow = out["band_vs_theory"]["narrowest"]
+    band = out["band"]["narrowest"]
+    assert narrow["band_chi"] == band["band_chi"] and narrow["strain"] == out["band"]["narrowest_band_strain"]
+    at_rate = steady_state(band["band_rate"], p)
+    assert narrow["chi_ss_at_band_rate"] == pytest.approx(at_rate.chi_ss, rel=1e-12)
+    assert narrow["s_over_p_at_band_rate"] == pytest.approx(at_rate.s_over_p, rel=1e-12)
+    assert narrow["v_over_v0_at_band_rate"] == pytest.approx(at_rate.v_over_v0, rel=1e-12)
+    assert out["band_vs_theory"]["final"]["band_chi"] == final["band_chi"]
+
+
+def test_summary_without_sections(ran):
+    """The old call (no trackers) still works: no band section, no narrowest comparison."""
+    case, sim, state, _ = ran
+    out = summary(case, sim, state, {"status": "finished"}, 1.0, len(sim.times))
+    json.dumps(out, allow_nan=False)
+    assert "band" not in out
+    assert out["band_vs_theory"]["narrowest"] is None
+    assert out["band_vs_theory"]["final"] is not None
