@@ -33,14 +33,18 @@ class Checkpoint:
     fingerprint: str
     wall_time: float
     evaluations: dict[str, int] = field(default_factory=dict)
+    #: state of the run's trackers (``name.key`` -> number or array)
+    trackers: dict[str, Any] = field(default_factory=dict)
 
 
 def save_checkpoint(out_dir: Path, state: SolverState, n_frames: int, fingerprint: str,
-                    wall_time: float, evaluations: dict[str, int] | None = None) -> None:
+                    wall_time: float, evaluations: dict[str, int] | None = None,
+                    trackers: dict[str, Any] | None = None) -> None:
     """Write ``out_dir/checkpoint.npz`` atomically.
 
     ``evaluations`` are counters of the model (``rate_evaluations``, ...)
-    restored on resume so that the run statistics add up.
+    restored on resume so that the run statistics add up; ``trackers`` the
+    numeric state of the run's trackers.
     """
     evaluations = dict(evaluations or {})
     arrays: dict[str, Any] = {
@@ -55,11 +59,12 @@ def save_checkpoint(out_dir: Path, state: SolverState, n_frames: int, fingerprin
         "evaluation_names": np.array(list(evaluations), dtype=str),
         "evaluation_counts": np.array(list(evaluations.values()), dtype=np.int64),
     }
-    for key, value in state.history.items():
-        value = np.asarray(value)
-        if value.dtype.kind not in "biuf":
-            raise TypeError(f"stepper history {key!r} is not numeric ({value.dtype})")
-        arrays[f"history_{key}"] = value
+    for prefix, entries in (("history_", state.history), ("tracker_", trackers or {})):
+        for key, value in entries.items():
+            value = np.asarray(value)
+            if value.dtype.kind not in "biuf":
+                raise TypeError(f"{prefix[:-1]} entry {key!r} is not numeric ({value.dtype})")
+            arrays[f"{prefix}{key}"] = value
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
     atomic_write_bytes(out_dir / FILENAME, buffer.getvalue())
@@ -71,10 +76,12 @@ def read_checkpoint(out_dir: Path) -> Checkpoint:
     try:
         with np.load(path, allow_pickle=False) as data:
             history: dict[str, Any] = {}
+            trackers: dict[str, Any] = {}
             for key in data.files:
-                if key.startswith("history_"):
-                    value = data[key]
-                    history[key[len("history_"):]] = float(value) if value.ndim == 0 else value.copy()
+                for prefix, entries in (("history_", history), ("tracker_", trackers)):
+                    if key.startswith(prefix):
+                        value = data[key]
+                        entries[key[len(prefix):]] = float(value) if value.ndim == 0 else value.copy()
             steps, rejected, newton, n_frames = (int(x) for x in data["counters"])
             state = SolverState(t=float(data["t"]), u=data["u"].copy(), dt=float(data["dt"]),
                                 history=history, steps=steps, rejected=rejected, newton_iterations=newton)
@@ -83,12 +90,6 @@ def read_checkpoint(out_dir: Path) -> Checkpoint:
                 evaluations = {str(k): int(v) for k, v in
                                zip(data["evaluation_names"], data["evaluation_counts"], strict=True)}
             return Checkpoint(state, n_frames, str(data["fingerprint"]), float(data["wall_time"]),
-                              evaluations)
+                              evaluations, trackers)
     except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path} is not a readable checkpoint ({type(exc).__name__}: {exc})") from None
-
-
-def load_checkpoint(out_dir: Path) -> tuple[SolverState, int, str, float]:
-    """The state, frames written, case fingerprint and wall time spent so far."""
-    ck = read_checkpoint(out_dir)
-    return ck.state, ck.n_frames, ck.fingerprint, ck.wall_time

@@ -1,8 +1,10 @@
 """A case, set up for solving: model, initial state, integrator, frames.
 
-This module turns a validated :class:`~shearband.case.Case` into the pieces
-of a run and drives the frame loop; writing files is left to
-:mod:`shearband.run`, so tests and studies can run a case in memory::
+This module turns a validated :class:`~shearband.io.case.Case` into the pieces
+of a run and drives the one frame loop, :meth:`Simulation.run`; what happens
+besides stepping (files, checkpoints, progress, band events) is done by
+trackers (:mod:`shearband.run.trackers`), so tests and studies can run a case
+in memory::
 
     sim = Simulation(case)
     frames = sim.run_in_memory()
@@ -15,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -30,6 +32,7 @@ from ..physics.rheology import local_state
 from ..physics.volume import misalignment_bias, volume
 from ..solvers.controller import SolverState, StepControl
 from ..solvers.registry import Integrator, Options, make_integrator
+from .trackers import FrameCollector, Interrupted, StepCallback, Tracker
 
 
 @dataclass
@@ -42,6 +45,12 @@ class Frame:
     stress: float
     fields: dict[str, np.ndarray]
     observables: dict[str, float]
+
+    def is_finite(self) -> bool:
+        """Whether every number of the frame is finite (nothing else may reach the files)."""
+        numbers = [self.time, self.strain, self.stress, *self.observables.values()]
+        return all(math.isfinite(float(x)) for x in numbers) and all(
+            bool(np.all(np.isfinite(v))) for v in self.fields.values())
 
 
 def frame_strains(strain: float, every: float, extra: tuple[float, ...] = ()) -> list[float]:
@@ -128,7 +137,8 @@ class Simulation:
         v0 = self.v_initial if not self.zero_d else np.full(self.output_grid.cells, self.v_initial[0])
         g = self.output_grid
         stress = float(state.u[-1])
-        obs = frame_observables(g.centres, g.dy, fields["chi"], fields["q"], fields["v"], v0, stress)
+        obs = frame_observables(g.centres, g.dy, fields["chi"], fields["q"], fields["v"], v0, stress,
+                                self.case.params)
         obs["steps"] = state.steps
         strain = state.t * self.case.loading.q
         return Frame(index, state.t, strain, stress, fields, obs)
@@ -138,15 +148,60 @@ class Simulation:
         """Carry ``state`` to the time of frame ``index``."""
         return self.integrator.advance_to(state, self.times[index], on_step)
 
+    def run(self, trackers: Sequence[Tracker], state: SolverState | None = None,
+            first: int = 0) -> tuple[SolverState, dict[str, Any]]:
+        """The run loop: frames ``first ..`` from ``state`` (default: the initial state).
+
+        Every tracker sees every accepted step and every frame
+        (:mod:`shearband.run.trackers`).  Returns the final state and how the
+        run ended: ``{"status": "finished"}``, ``"stopped"`` (with ``reason``
+        and ``detail``; the stop is kept as :attr:`stop`) or ``"interrupted"``
+        (with the signal).  A frame with non-finite values is not passed on:
+        the run stops and :attr:`bad_frame` is set, so that what is kept is
+        the last good frame's state.
+        """
+        state = self.initial_state() if state is None else state
+        self.bad_frame, self.stop = False, None
+        status: dict[str, Any] = {"status": "finished"}
+
+        def on_step(st: SolverState) -> None:
+            for tracker in trackers:
+                tracker.step(st)
+
+        try:
+            for tracker in trackers:
+                tracker.start(self, state, first)
+            for index in range(first, len(self.times)):
+                self.advance(state, index, on_step)
+                frame = self.frame(index, state)
+                if not frame.is_finite():
+                    self.bad_frame = True
+                    raise SolverStopped("non-finite values", f"in the fields of frame {index} "
+                                        f"at t = {state.t:.6g}")
+                for tracker in trackers:
+                    tracker.frame(frame, state)
+        except SolverStopped as stop:
+            self.stop = stop
+            status = {"status": "stopped", "reason": stop.reason, "detail": stop.detail}
+        except Interrupted as intr:
+            status = {"status": "interrupted", "reason": str(intr), "signal": intr.signum}
+        finally:
+            self.final_state = state
+        for tracker in trackers:
+            tracker.finish(state, status)
+        return state, status
+
     def run_in_memory(self, on_step: Callable[[SolverState], None] | None = None) -> list[Frame]:
-        """Run the whole case and return its frames (no files written)."""
-        state = self.initial_state()
-        frames = [self.frame(0, state)]
-        for index in range(1, len(self.times)):
-            self.advance(state, index, on_step)
-            frames.append(self.frame(index, state))
-        self.final_state = state
-        return frames
+        """Run the whole case and return its frames (no files written).
+
+        Raises the :class:`SolverStopped` that stopped the run, if one did.
+        """
+        frames = FrameCollector()
+        trackers: list[Tracker] = [frames] if on_step is None else [frames, StepCallback(on_step)]
+        _, status = self.run(trackers)
+        if self.stop is not None:
+            raise self.stop
+        return frames.frames
 
     def describe(self) -> dict[str, Any]:
         """Which model and terms this scene runs."""

@@ -82,6 +82,16 @@ class FrameCollector(Tracker):
         self.frames.append(frame)
 
 
+class StepCallback(Tracker):
+    """Calls ``callback(state)`` after every accepted step."""
+
+    def __init__(self, callback):
+        self.callback = callback
+
+    def step(self, state):
+        self.callback(state)
+
+
 class Progress(Tracker):
     """A tqdm bar over nominal strain (only when enabled, e.g. on a terminal)."""
 
@@ -138,5 +148,12 @@ class InterruptFlag(Tracker):
         if self.signum is not None:
             raise Interrupted(self.signum)
 
+    def start(self, sim, state, first):
+        self.last = len(sim.times) - 1
+
     def step(self, state):
         self.check()
+
+    def frame(self, frame, state):
+        if frame.index < self.last:  # a signal during the last frame lets the run finish
+            self.check()
