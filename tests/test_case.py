@@ -1,4 +1,4 @@
-"""Tests of case files: loading, defaults, overrides, validation, sweeps."""
+"""Tests of case files: loading, defaults, overrides, validation (sweeps: tests/io/test_sweep_expansion.py)."""
 from __future__ import annotations
 
 import json
@@ -20,7 +20,6 @@ from shearband.io.case import (
     load_case,
     parse_override,
 )
-from shearband.io.sweep import expand_sweep, load_sweep
 from shearband.model.initial import initial_profile
 
 MINIMAL = """\
@@ -415,50 +414,6 @@ def test_case_from_dict_same_validation() -> None:
         case_from_dict({"loading": {"q": 1e-3, "strain": 1.0}, "layer": {"cells": 2}})
     assert str(info.value) == "<dict>: layer.cells: must be >= 3, got 2"
     assert isinstance(case_from_dict({"loading": {"q": 1e-3, "strain": 1.0}}), Case)
-
-
-# ---------------------------------------------------------------- sweeps
-
-
-def test_sweep(tmp_path: Path) -> None:
-    text = MINIMAL + "[sweep]\n\"loading.q\" = [1e-4, 1e-3]\ninitial.chi = [0.1, 0.2, 0.25]\n"
-    path = write(tmp_path, text)
-    points = load_sweep(path)
-    assert len(points) == 6
-    assert points[0][0] == "loading.q=0.0001,initial.chi=0.1"
-    assert points[-1][0] == "loading.q=0.001,initial.chi=0.25"
-    assert points[0][1].loading.q == 1e-4 and points[-1][1].initial.chi == 0.25
-    assert len({case.fingerprint() for _, case in points}) == 6
-    assert "use `shearband sweep`" in str(error_of(path))
-    assert len(load_sweep(path, ["sweep.loading.q=[1e-4]"])) == 3
-    with pytest.raises(InputError) as info:
-        load_sweep(path, ["loading.q=2e-3"])
-    assert str(info.value).startswith("--set: loading.q")
-
-
-def test_sweep_invalid_point(tmp_path: Path) -> None:
-    path = write(tmp_path, MINIMAL + "[sweep]\n\"loading.q\" = [1e-4, 3.0]\n")
-    with pytest.raises(InputError) as info:
-        load_sweep(path)
-    message = str(info.value)
-    assert message.startswith(f"{path}: sweep.loading.q: ") and "loading.q=3.0" in message
-    for body, key in [("\"loading.qq\" = [1]", "sweep.loading.qq"),
-                      ("\"loading.q\" = []", "sweep.loading.q"),
-                      ("\"loading.q\" = 1e-3", "sweep.loading.q"),
-                      ("\"loading.q\" = [1e-3, 1e-3]", "sweep.loading.q"),
-                      ("\"nope.q\" = [1]", "sweep.nope.q")]:
-        with pytest.raises(InputError) as info:
-            load_sweep(write(tmp_path, MINIMAL + "[sweep]\n" + body + "\n", "s.toml"))
-        assert key in str(info.value)
-    with pytest.raises(InputError):
-        load_sweep(write(tmp_path, MINIMAL, "plain.toml"))
-
-
-def test_expand_sweep_dict_omega() -> None:
-    data = {"loading": {"q": 1e-3, "strain": 1.0}, "sweep": {"loading.omega": [1.0, 2.0]}}
-    points = expand_sweep(data)
-    assert [case.q_source for _, case in points] == ["omega", "omega"]
-    assert points[1][1].loading.q == pytest.approx(2 * points[0][1].loading.q)
 
 
 # ---------------------------------------------------------------- property test
