@@ -7,7 +7,8 @@
                           [--set NAME=VALUE ...] [--out FILE.csv]
     shearband run CASE.toml --out DIR [--set section.key=VALUE ...] [--force | --resume]
     shearband check CASE.toml [--set section.key=VALUE ...]
-    shearband sweep SWEEP.toml --out DIR [--set ...] [--workers N] [--force]
+    shearband sweep SWEEP.toml --out DIR [--set ...] [--workers N] [--force | --resume]
+                    [--scheduler ADDRESS|local]
 
 Errors in the input are one line on stderr and exit code 2; a run that stops
 early exits with code 3 (see :mod:`shearband.errors`).
@@ -134,9 +135,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     sweep = commands.add_parser("sweep", help="run every point of a sweep file")
     _add_case_options(sweep)
-    sweep.add_argument("--out", required=True, metavar="DIR")
-    sweep.add_argument("--workers", type=int, default=1)
-    sweep.add_argument("--force", action="store_true")
+    sweep.add_argument("--out", required=True, metavar="DIR", help="one run directory per point, sweep.csv")
+    sweep.add_argument("--workers", type=int, default=1, metavar="N",
+                       help="points run at once (capped at the cores available)")
+    sweep_mode = sweep.add_mutually_exclusive_group()
+    sweep_mode.add_argument("--force", action="store_true",
+                            help="rerun every point, replacing its directory when it starts")
+    sweep_mode.add_argument("--resume", action="store_true",
+                            help="skip finished points, continue interrupted ones")
+    sweep.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the points on a Dask cluster ('local': a LocalCluster of N workers)")
     sweep.set_defaults(handler=_sweep)
     return parser
 
@@ -160,7 +168,8 @@ def _check(args: argparse.Namespace) -> int:
 def _sweep(args: argparse.Namespace) -> int:
     from .run.sweep import run_sweep_file
 
-    return run_sweep_file(args.case, Path(args.out), args.set, force=args.force, workers=args.workers)
+    return run_sweep_file(args.case, Path(args.out), args.set, force=args.force, resume=args.resume,
+                          workers=args.workers, scheduler=args.scheduler)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
