@@ -414,35 +414,6 @@ def test_elastic_plastic_strain_trapezoid_bdf2(rtol):
     assert estimate < 3e-3 * target
 
 
-# --------------------------------------------------------------------------- backends agree
-@pytest.mark.parametrize("mode,chi", [("elastic", 0.1), ("rigid", 0.2)])
-def test_native_and_fipy_backward_euler_agree(mode, chi):
-    """Native backward Euler and FiPy on the same mesh and the same steps agree to solver tolerance.
-
-    Problem: the band case (chi = 0.1 and a seed: a band forms; for rigid
-    loading chi = 0.2 with the seed), fixed dt = 0.5 for strain 0.005 (10
-    steps; rigid: strain 0.002, 4 steps), newton_tol = sweep_tol = 1e-12.
-    Both solve the same backward-Euler equations, so the results must agree
-    to ~ the tolerances: 1e-9 relative in chi and s (measured 6e-13 and
-    2e-14).
-    """
-    import shearband.solvers.fipy  # noqa: F401  (a hard dependency: no skip)
-    strain = 0.008 if mode == "elastic" else 0.002
-    results = {}
-    for backend in ("native", "fipy"):
-        data = band_case(mode, "backward_euler", strain=strain, dt=0.5, newton_tol=1e-12,
-                         sweep_tol=1e-12).data
-        data["numerics"]["backend"] = backend
-        data["initial"]["chi"] = chi
-        sim = Simulation(case_from_dict(data))
-        results[backend] = sim.run_in_memory()[-1]
-        assert sim.final_state.steps == round(strain / 1e-3 / 0.5)
-    a, b = results["native"], results["fipy"]
-    assert np.max(np.abs(a.fields["chi"] / b.fields["chi"] - 1.0)) < 1e-9
-    assert abs(a.stress / b.stress - 1.0) < 1e-9
-    assert np.ptp(a.fields["chi"]) > 0.05  # a real band, not a uniform layer
-
-
 # --------------------------------------------------------------------------- rigid stress solve
 def test_carried_stress_keeps_an_exact_root():
     """``carried_stress`` must return a stress that carries q_b, also when its guess already does.

@@ -1,14 +1,10 @@
-"""Tests of the 1D layer as a whole: uniform flow, localization, backends, model description.
+"""Tests of the 1D layer as a whole: localization and the model description.
 
-* A uniform layer (no seed) must end on the homogeneous steady state of the
-  physics core (``shearband.homogeneous.steady_state``), whether it is solved
-  as one cell (the 0D path), on a grid (``layer.resolve = true``) or by the
-  FiPy backend: at a steady uniform state diffusion vanishes and the layer's
-  equations reduce to eq:X_ss2 with ``<q> = q(s, chi) = q_b``.
+(The uniform limit is tested in ``test_limits.py``, the backends against each
+other in ``tests/solvers/test_fipy.py``.)
+
 * A compact layer with a weak spot localizes there: a narrow band
   (``W/L < 0.3``) centred on the seed, also when the seed sits on a wall.
-* FiPy and the native backward Euler solve the same discrete equations, so
-  with the same fixed steps on the same mesh they give the same chi(y) and s.
 * ``Simulation.describe()`` (the ``model`` entry of summary.json) names the
   terms a case runs.
 """
@@ -18,7 +14,6 @@ import numpy as np
 import pytest
 
 from shearband.io.case import case_from_dict
-from shearband.physics.homogeneous import steady_state
 from shearband.run.simulation import Simulation
 
 #: The paper's four scenes: (material, tapping).
@@ -34,59 +29,6 @@ DY = WIDTH / CELLS
 def run(case):
     sim = Simulation(case)
     return sim, sim.run_in_memory()
-
-
-# --- a uniform layer ends on the homogeneous steady state ------------------------------
-def uniform_case(material, tapping, *, resolve, cells=CELLS, strain=30.0, initial=None, numerics=None):
-    return case_from_dict({
-        "material": {"preset": material},
-        "tapping": {"preset": tapping},
-        "layer": {"width": WIDTH, "cells": cells, "resolve": resolve},
-        "loading": {"q": Q_B, "strain": strain, **({"s_initial": initial[1]} if initial else {})},
-        "initial": {"chi": initial[0] if initial else 0.1},
-        "numerics": numerics or {},
-        "output": {"every": strain / 3},
-    })
-
-
-def assert_at_steady_state(case, frame):
-    ss = steady_state(Q_B, case.params)
-    np.testing.assert_allclose(frame.fields["chi"], ss.chi_ss, rtol=1e-8, atol=0.0)
-    assert frame.stress == pytest.approx(ss.s_over_p, rel=1e-8)
-
-
-@pytest.mark.parametrize("resolve, solved", [(False, 1), (True, 16)], ids=["0D", "grid"])
-@pytest.mark.parametrize("material, tapping", SCENES, ids=SCENE_IDS)
-def test_uniform_layer_reaches_the_homogeneous_steady_state(material, tapping, resolve, solved):
-    """From chi = 0.1 and s = 0, the native default stepper reaches chi_ss and s/p to 1e-8 by strain 30.
-
-    Measured (bdf2, rtol 1e-4): at strain 30 every scene on both paths is
-    within 1.2e-10 of the theory; at strain 10 only within 8.6e-9, too close
-    to 1e-8 to test there (the steps grow to hundreds of tau and the last
-    approach is not monotone).
-    """
-    case = uniform_case(material, tapping, resolve=resolve, cells=16 if resolve else CELLS)
-    sim, frames = run(case)
-    assert sim.grid.cells == solved
-    assert frames[0].fields["chi"].size == case.layer.cells  # 0D frames are broadcast to the cells
-    assert frames[0].stress == 0.0 and frames[0].fields["chi"][0] == 0.1  # started far away
-    assert_at_steady_state(case, frames[-1])
-
-
-@pytest.mark.parametrize("material, tapping", [("sand", "off"), ("glass", "on")], ids=["sand-off", "glass-on"])
-def test_uniform_layer_reaches_the_homogeneous_steady_state_with_fipy(material, tapping):
-    """The FiPy backend on a 4-cell grid reaches chi_ss and s/p to 1e-8 by strain 30.
-
-    Kept short (FiPy costs ~10 ms a sweep): it starts nearer the steady state
-    (chi = 0.25, s = 0.4) with rtol = 1e-3, ~35 steps instead of ~360 from
-    chi = 0.1.  Two scenes cover frictional noise on/off and tapping on/off.
-    """
-    import shearband.solvers.fipy  # noqa: F401  (a hard dependency: no skip)
-    case = uniform_case(material, tapping, resolve=True, cells=4, initial=(0.25, 0.4),
-                        numerics={"backend": "fipy", "rtol": 1e-3})
-    sim, frames = run(case)
-    assert sim.grid.cells == 4 and case.numerics.backend == "fipy"
-    assert_at_steady_state(case, frames[-1])
 
 
 # --- a seeded layer localizes at the seed -----------------------------------------------
@@ -140,30 +82,6 @@ def test_wall_band_is_the_mirror_of_the_other_wall():
 
 
 # --- FiPy and native backward Euler agree ------------------------------------------------
-def test_fipy_and_native_backward_euler_agree_on_the_same_mesh():
-    """Same mesh (50 cells), same fixed dt = 1 tau: chi(y) and s agree to 1e-8 at strains 0-0.02.
-
-    Both backends solve ``M (u1 - u0) = dt F(u1)`` with the same source and
-    arithmetic-mean face diffusivity, each until its increment is below
-    ``newton_tol = 1e-10`` relative; backward Euler damps differences rather
-    than amplifying them, so over 20 steps they can differ by ~20 x 1e-10.
-    Measured: 1.3e-11 (chi) and 5e-12 (s).  A different face average or
-    source would differ by ~1e-3.
-    """
-    import shearband.solvers.fipy  # noqa: F401  (a hard dependency: no skip)
-    runs = {}
-    for backend in ("native", "fipy"):
-        case = seeded_case(50.0, cells=50, backend=backend, stepper="backward_euler", dt=1.0)
-        runs[backend] = run(case)[1]
-    native, fipy = runs["native"], runs["fipy"]
-    assert [f.strain for f in native] == pytest.approx([0.0, 0.005, 0.01, 0.015, 0.02])
-    assert native[-1].observables["steps"] == fipy[-1].observables["steps"] == 20
-    for a, b in zip(native, fipy):
-        np.testing.assert_allclose(b.fields["chi"], a.fields["chi"], rtol=1e-8, atol=0.0)
-        assert b.stress == pytest.approx(a.stress, rel=1e-8, abs=1e-300)
-    assert native[-1].observables["band_width"] / WIDTH < 0.3  # a band had formed
-
-
 # --- the model description ----------------------------------------------------------------
 def describe(material="sand", tapping="off", perturbation=0.1, resolve=False):
     case = case_from_dict({
