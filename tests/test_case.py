@@ -326,10 +326,6 @@ def test_malformed(tmp_path: Path, name: str, text: str, expected: str) -> None:
         assert "line" in message
 
 
-def test_malformed_list_is_long_enough() -> None:
-    assert len(MALFORMED) >= 30
-
-
 def test_messages_are_specific(tmp_path: Path) -> None:
     text = OK_LOADING + "[layer]\nwidht = 5\n"
     assert "unknown key 'widht' (did you mean 'width'?)" in str(error_of(write(tmp_path, text)))

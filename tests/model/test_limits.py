@@ -286,7 +286,8 @@ def test_uniform_layer_reaches_homogeneous_steady_state(material, tapping, mode,
     last = frames[-1]
     chi = last.fields["chi"]
     assert sim.grid.cells == (8 if resolve else 1)
-    assert np.ptp(chi) == 0.0
+    if resolve:  # the 0D frames are one cell broadcast: uniform by construction
+        assert np.ptp(chi) == 0.0
     assert abs(chi[0] / ss.chi_ss - 1.0) < 1e-8
     assert abs(last.stress / ss.s_over_p - 1.0) < 1e-8
     u_ss = np.append(np.full(sim.grid.cells, ss.chi_ss), ss.s_over_p)

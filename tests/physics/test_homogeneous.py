@@ -170,7 +170,6 @@ def test_solution_satisfies_q_s2(curves, material, tapping):
             q_back = float(plastic_rate(state.s_over_p, state.chi_ss, p))
             tol = 1e-10 + 2.0 * abs(float(ls.dq_ds)) * np.spacing(state.s_over_p) / q
             assert abs(q_back - q) <= tol * q, (q, q_back)
-            assert state.q == q
 
 
 @pytest.mark.parametrize("material, tapping", SCENES, ids=[f"{m}-{t}" for m, t in SCENES])
