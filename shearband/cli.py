@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from . import __version__
 from .errors import InputError, ShearbandError
 
 
@@ -107,6 +108,7 @@ def _add_case_options(sub: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="shearband", description="Shear localization in granular fault gouge.")
+    parser.add_argument("--version", action="version", version=f"shearband {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     hom = commands.add_parser("homogeneous", help="homogeneous steady state against rate (CSV)")
