@@ -276,7 +276,8 @@ class _Backend:
         try:
             if address == "local":
                 self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                            processes=True, dashboard_address=None)
+                                            processes=True, dashboard_address=None,
+                                            silence_logs=logging.CRITICAL)
                 self.client = Client(self.cluster, timeout=CONNECT_TIMEOUT_S)
             else:
                 self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
@@ -292,7 +293,7 @@ class _Backend:
         return self.client is None  # one point per process at a time: stderr is ours
 
     def new_executor(self) -> Executor:
-        if self.executor is not None:  # a broken pool is replaced
+        if self.executor is not None and self.client is None:  # a broken pool is replaced
             self.executor.shutdown(wait=False, cancel_futures=True)
         if self.client is not None:
             self.executor = self.client.get_executor(pure=False)
@@ -306,10 +307,13 @@ class _Backend:
         return self.executor
 
     def stop(self) -> None:
-        """Cancel queued points and end the workers (SIGTERM, then SIGKILL after the grace)."""
+        """Cancel queued points and end our worker processes (SIGTERM, SIGKILL after the grace)."""
         if self.executor is not None:
-            self.executor.shutdown(wait=False, cancel_futures=True)
-        if self.client is None:
+            if self.client is not None:
+                self.executor.shutdown(wait=False)  # a ClientExecutor cancels its futures
+            else:
+                self.executor.shutdown(wait=False, cancel_futures=True)
+        if self.client is None or self.cluster is not None:
             children = multiprocessing.active_children()
             for child in children:
                 child.terminate()
@@ -496,11 +500,14 @@ def _loop(plan: SweepPlan, out_dir: Path, names: list[str], actions: list[str], 
         bar.close()
         if "signum" in stop or running:
             backend.stop()
-            for future, index in running.items():
-                outcome = future.result() if future.done() and not future.cancelled() \
-                    and future.exception() is None else None
-                table.record(index, outcome or {"code": 128 + stop.get("signum", signal.SIGTERM),
-                                                "status": None, "reason": "interrupted"})
+            for index in running.values():  # what the point's own files say
+                point = plan.points[index]
+                summary = _read_json(out_dir / names[index] / "summary.json") or {}
+                done = summary.get("status") == "finished" and \
+                    summary.get("fingerprint") == point.case.fingerprint()
+                table.record(index, {"code": 0, "status": None, "reason": ""} if done else {
+                    "code": 128 + stop.get("signum", signal.SIGTERM), "status": "interrupted",
+                    "reason": str(summary.get("reason", ""))})
 
 
 def run_sweep_file(path: str, out_dir: Path, overrides: list[str], *, force: bool = False,
