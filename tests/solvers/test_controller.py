@@ -1,0 +1,205 @@
+"""The step controller: target times, rejections, stops, and the step-ratio bound.
+
+Problems (``shearband.solvers.controller.Controller.advance_to``), with a
+scripted stepper whose "error norm" of each attempt is given in advance
+(its state is ``u = t``, so every accepted step is visible):
+
+* targets are hit exactly (``state.t == t_end`` bit for bit) whatever the
+  step sizes, and the accepted steps add up to the target;
+* an attempt with error > 1 is rejected and retried with
+  ``dt * max(shrink, safety * err^(-1/(order+1)))``; a failed attempt
+  (StepFailed) is retried with dt / 4;
+* the run stops with ``SolverStopped("step size below dt_min")`` or
+  ``SolverStopped("too many rejected steps")``;
+* consecutive accepted steps never grow by more than ``max_step_ratio``
+  (BDF2: 2.4), also across targets where the last step is cut short;
+  checked with the scripted stepper and with the real BDF2 on a small layer.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from shearband.errors import SolverStopped, StepFailed
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
+from shearband.model.loading import ElasticLoading
+from shearband.physics.params import make_parameters
+from shearband.solvers.base import Stepper, StepResult, Tolerances
+from shearband.solvers.controller import Controller, StepControl
+from shearband.solvers.implicit import BDF2
+
+
+class _NoModel:
+    """The controller only asks the model to check a state."""
+
+    def __init__(self) -> None:
+        self.checked = 0
+
+    def check(self, u: np.ndarray) -> None:
+        self.checked += 1
+
+
+class ScriptedStepper(Stepper):
+    """A stepper whose attempts return scripted error norms (a number, or an exception to raise).
+
+    After the script runs out every attempt returns ``default``.  ``u`` is
+    the time itself, so ``u`` of the last accepted step equals ``state.t``
+    up to rounding.  It subclasses :class:`Stepper` only to inherit the
+    class attributes the controller reads; no model or numerics are used.
+    """
+
+    name = "scripted"
+    implicit = True
+
+    def __init__(self, errors: list[Any] = (), default: float = 0.5, order: int = 1,
+                 max_step_ratio: float = np.inf):
+        super().__init__(_NoModel(), Tolerances())
+        self.script = list(errors)
+        self.default = default
+        self.order = order
+        self.max_step_ratio = max_step_ratio
+        self.attempts: list[tuple[float, float]] = []
+
+    def start(self, t: float, u: np.ndarray) -> dict[str, Any]:
+        return {}
+
+    def attempt(self, t: float, u0: np.ndarray, dt: float, history: dict[str, Any]) -> StepResult:
+        self.attempts.append((t, dt))
+        err = self.script.pop(0) if self.script else self.default
+        if isinstance(err, Exception):
+            raise err
+        return StepResult(u0 + dt, float(err), {}, 0)
+
+
+def run(stepper: ScriptedStepper, targets: list[float], dt0: float = 0.01, **control):
+    ctl = Controller(stepper, StepControl(**control))
+    state = ctl.initial_state(0.0, np.zeros(1), dt0)
+    accepted: list[float] = []
+    last_t = [0.0]
+
+    def on_step(st):
+        accepted.append(st.t - last_t[0])
+        last_t[0] = st.t
+
+    for t_end in targets:
+        ctl.advance_to(state, t_end, on_step)
+        assert state.t == t_end  # exactly, not approximately
+    return state, accepted
+
+
+@pytest.mark.parametrize("default", [0.0, 0.3, 0.7])
+def test_targets_are_hit_exactly(default):
+    """Awkward targets (0.1, 0.3, 1/3, 1, 7.77) are reached bit for bit, the steps adding up to them."""
+    targets = [0.1, 0.3, 1.0 / 3.0, 1.0, 7.77]
+    stepper = ScriptedStepper(default=default)
+    state, accepted = run(stepper, targets)
+    assert state.u[0] == pytest.approx(7.77, rel=1e-12)
+    assert sum(accepted) == pytest.approx(7.77, rel=1e-12)
+    assert state.steps == len(accepted) == stepper.model.checked
+    assert state.rejected == 0
+
+
+def test_error_above_one_is_rejected_and_retried_smaller():
+    """Error 4 (order 1): rejected, retried with dt * 0.9 * 4^(-1/2) = 0.45 dt, then accepted."""
+    stepper = ScriptedStepper([4.0, 0.5], default=0.5)
+    ctl = Controller(stepper, StepControl())
+    state = ctl.initial_state(0.0, np.zeros(1), 0.01)
+    ctl.advance_to(state, 1.0)
+    (t0, dt0), (t1, dt1) = stepper.attempts[:2]
+    assert t0 == t1 == 0.0  # the retry starts from the same time
+    assert dt1 == pytest.approx(0.45 * dt0, rel=1e-14)
+    assert state.rejected == 1
+    assert state.u[0] == pytest.approx(1.0, rel=1e-12)  # the rejected step left no trace
+
+
+def test_huge_error_shrinks_by_at_most_the_shrink_factor():
+    """Error 1e6 would ask for dt * 1e-3; the controller shrinks by the floor 0.2 instead."""
+    stepper = ScriptedStepper([1e6], default=0.5)
+    state, _ = run(stepper, [1.0])
+    assert stepper.attempts[1][1] == pytest.approx(0.2 * stepper.attempts[0][1], rel=1e-14)
+
+
+def test_failed_attempt_is_retried_with_a_quarter_step():
+    """A StepFailed (e.g. Newton not converging) rejects the attempt and retries with dt / 4."""
+    stepper = ScriptedStepper([StepFailed("Newton did not converge"), 0.5])
+    state, _ = run(stepper, [1.0])
+    assert stepper.attempts[1][1] == pytest.approx(0.25 * stepper.attempts[0][1], rel=1e-14)
+    assert state.rejected == 1
+
+
+def test_stops_when_the_step_falls_below_dt_min():
+    """Error 100 on every attempt: dt shrinks by 0.2 each time until it would drop below dt_min."""
+    stepper = ScriptedStepper(default=100.0)
+    with pytest.raises(SolverStopped) as info:
+        run(stepper, [1.0], dt0=1e-3, dt_min=1e-6, max_retries=1000)
+    assert info.value.reason == "step size below dt_min"
+    assert "local error 100 x tolerance" in str(info.value)
+    smallest = min(dt for _, dt in stepper.attempts)
+    assert 1e-6 <= smallest < 5e-6  # it tried every step down to dt_min, and no smaller
+    assert info.value.exit_code == 3
+
+
+def test_stops_after_too_many_rejections():
+    """Error 1.5 on every attempt (shrink ~0.73 each): stops after max_retries + 1 rejections in a row."""
+    stepper = ScriptedStepper(default=1.5)
+    with pytest.raises(SolverStopped) as info:
+        run(stepper, [1.0], dt0=1e-3, dt_min=1e-300, max_retries=5)
+    assert info.value.reason == "too many rejected steps"
+    assert len(stepper.attempts) == 6
+    assert "6 in a row" in str(info.value)
+
+
+def test_rejections_in_a_row_are_counted_from_the_last_accepted_step():
+    """Five rejections, an accepted step, five more: never more than max_retries = 5 in a row."""
+    script = [1.5] * 5 + [0.5] + [1.5] * 5
+    stepper = ScriptedStepper(script, default=0.5)
+    state, _ = run(stepper, [1.0], dt0=1e-3, max_retries=5)
+    assert state.rejected == 10
+
+
+def test_fixed_step_failure_stops_at_once():
+    """With ``dt_fixed`` a failed attempt is not retried: SolverStopped("step failed") naming the dt."""
+    stepper = ScriptedStepper([0.5, StepFailed("non-finite values")])
+    with pytest.raises(SolverStopped) as info:
+        run(stepper, [1.0], dt_fixed=0.1)
+    assert info.value.reason == "step failed"
+    assert "non-finite values" in str(info.value) and "fixed dt = 0.1" in str(info.value)
+    assert len(stepper.attempts) == 2
+
+
+def ratios(steps: list[float]) -> np.ndarray:
+    s = np.asarray(steps)
+    return s[1:] / s[:-1]
+
+
+@pytest.mark.parametrize("targets", [[10.0], list(np.linspace(0.05, 3.0, 12))], ids=["one", "many"])
+def test_step_ratio_bound_of_a_scripted_stepper(targets):
+    """Error 0 asks for growth by ``grow = 4``; with max_step_ratio 2.4 no step grows by more than 2.4."""
+    stepper = ScriptedStepper(default=0.0, max_step_ratio=2.4)
+    _, accepted = run(stepper, targets, dt0=1e-4)
+    r = ratios(accepted)
+    assert r.max() <= 2.4 * (1 + 1e-12)
+    assert r.max() >= 2.4 * (1 - 1e-12)  # the bound is reached, so this test is not vacuous
+    unbounded, free = run(ScriptedStepper(default=0.0), targets, dt0=1e-4)
+    assert ratios(free).max() > 2.4  # without the bound the controller would grow faster
+
+
+def test_bdf2_step_ratio_bound_on_a_layer():
+    """The real BDF2 (max_step_ratio 2.4) on 12 cells, 8 frame targets: consecutive steps within 2.4."""
+    assert BDF2.max_step_ratio == 2.4
+    p = make_parameters("sand", "on")
+    grid = Grid(20.0, 12)
+    chi = 0.1 + 0.12 * np.exp(-((grid.centres - 8.0) ** 2) / 8.0)
+    model = LayerModel(p, grid, ElasticLoading(1e-3, 300.0), ell=2.0)
+    ctl = Controller(BDF2(model, Tolerances(rtol=1e-3)), StepControl())
+    state = ctl.initial_state(0.0, np.append(chi, 0.46), 1e-3)
+    times = [state.t]
+    for t_end in np.linspace(2.5, 20.0, 8):
+        ctl.advance_to(state, float(t_end), lambda st: times.append(st.t))
+        assert state.t == t_end
+    r = ratios(list(np.diff(times)))
+    assert r.size > 10
+    assert r.max() <= 2.4 * (1 + 1e-12)

@@ -1,0 +1,134 @@
+"""The integrator registry: every entry builds a working integrator; names, defaults, errors.
+
+Problems (``shearband.solvers.registry``):
+
+* every registered (backend, name), with every loading it declares, builds
+  an integrator for a small layer (12 cells, sand with tapping, the banded
+  state ``chi = 0.1 + 0.12 exp(-(y - 8)^2 / 8)`` at the stress carrying
+  ``<q> = q_b = 1e-3``) that advances it to t = 2 tau (chi and s change by
+  ~3%); the result agrees with a tight reference (bdf2 at rtol 1e-9) to
+  1e-3 relative in chi and s (measured: at most 3.1e-4, by the first-order
+  schemes and rk23 at the default rtol 1e-4);
+* each backend has exactly one default, and ``default_stepper`` names it;
+* an unknown name or backend raises KeyError naming what exists;
+* ``one_step_schemes()`` are :class:`Stepper` subclasses whose name and
+  declared order are those of their entries;
+* ``@register`` adds a new scheme under its name with its docstring's
+  first line as summary.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import shearband.solvers  # noqa: F401  (registers the native schemes)
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
+from shearband.model.loading import make_loading
+from shearband.physics.params import make_parameters
+from shearband.solvers import registry
+from shearband.solvers.base import Stepper
+from shearband.solvers.controller import Controller, StepControl
+
+PARAMS = make_parameters("sand", "on")
+GRID = Grid(20.0, 12)
+CHI = 0.1 + 0.12 * np.exp(-((GRID.centres - 8.0) ** 2) / 8.0)
+T_END = 2.0
+RIGID = make_loading("rigid", 1e-3)
+ENTRIES = [(b, n, mode) for (b, n), e in registry.REGISTRY.items() for mode in e.loadings]
+
+
+def initial_state(mode: str) -> tuple[LayerModel, np.ndarray]:
+    model = LayerModel(PARAMS, GRID, make_loading(mode, 1e-3, 300.0))
+    s = RIGID.carried_stress(CHI, PARAMS, 0.46)
+    return model, np.append(CHI, s)
+
+
+def advance(backend: str, name: str, mode: str, **options) -> np.ndarray:
+    model, u0 = initial_state(mode)
+    integrator = registry.make_integrator(backend, name, model, registry.Options(**options), StepControl())
+    state = integrator.initial_state(0.0, u0, 1e-3)
+    integrator.advance_to(state, T_END)
+    assert state.t == T_END
+    return state.u
+
+
+@pytest.fixture(scope="module")
+def references() -> dict[str, np.ndarray]:
+    return {mode: advance("native", "bdf2", mode, rtol=1e-9, atol=1e-12) for mode in ("elastic", "rigid")}
+
+
+@pytest.mark.parametrize("backend, name, mode", ENTRIES, ids=[f"{b}-{n}-{m}" for b, n, m in ENTRIES])
+def test_every_entry_advances_a_small_layer(backend, name, mode, references):
+    """The integrator of each entry carries the banded layer to t = 2 within 1e-3 of the reference."""
+    u = advance(backend, name, mode)
+    model, u0 = initial_state(mode)
+    model.check(u)
+    ref = references[mode]
+    assert np.max(np.abs(ref - u0) / np.abs(ref)) > 1e-2  # the layer did change: the check is not vacuous
+    np.testing.assert_allclose(u, ref, rtol=1e-3, atol=0.0)
+
+
+def test_each_backend_has_one_default():
+    """Exactly one default per backend; ``default_stepper`` names it; native's is bdf2 (L-stable)."""
+    assert registry.backends()[0] == "native"
+    for backend in registry.backends():
+        defaults = [e.name for e in registry.REGISTRY.values() if e.backend == backend and e.default]
+        assert defaults == [registry.default_stepper(backend)]
+        assert registry.default_stepper(backend) in registry.steppers(backend)
+    assert registry.default_stepper("native") == "bdf2"
+    assert registry.default_stepper("fipy") == "backward_euler"
+
+
+def test_unknown_stepper_or_backend_raises_key_error_naming_what_exists():
+    """``entry`` and ``make_integrator`` refuse unknown names, listing the backend's steppers."""
+    with pytest.raises(KeyError) as info:
+        registry.entry("native", "rk45")
+    message = str(info.value)
+    assert "'rk45'" in message and "'native'" in message
+    for name in registry.steppers("native"):
+        assert name in message
+    model, _ = initial_state("elastic")
+    with pytest.raises(KeyError, match="no stepper 'bdf2' for backend 'nope'"):
+        registry.make_integrator("nope", "bdf2", model, registry.Options(), StepControl())
+    assert "bdf2" not in registry.steppers("fipy")
+    with pytest.raises(KeyError, match="known: backward_euler"):
+        registry.entry("fipy", "bdf2")
+
+
+def test_one_step_schemes_are_steppers_with_their_declared_order():
+    """Each one-step scheme is a Stepper subclass; name and order match its registry entry."""
+    schemes = registry.one_step_schemes()
+    assert {"backward_euler", "bdf2", "crank_nicolson", "forward_euler", "rk23"} <= set(schemes)
+    assert "scipy_bdf" not in schemes  # it has a loop of its own
+    for name, cls in schemes.items():
+        e = registry.entry("native", name)
+        assert issubclass(cls, Stepper) and cls is not Stepper
+        assert cls.name == name and e.scheme is cls
+        assert isinstance(cls.order, int) and cls.order == e.order >= 1
+        assert e.summary and e.summary == cls.__doc__.strip().splitlines()[0]
+    assert {n: schemes[n].order for n in ("backward_euler", "bdf2", "crank_nicolson", "forward_euler", "rk23")} \
+        == {"backward_euler": 1, "bdf2": 2, "crank_nicolson": 2, "forward_euler": 1, "rk23": 3}
+
+
+def test_register_adds_a_scheme_that_builds_a_controller(monkeypatch):
+    """``@register("test")`` on a Stepper subclass makes an entry whose build drives it with a Controller."""
+    monkeypatch.setattr(registry, "REGISTRY", dict(registry.REGISTRY))
+
+    @registry.register("test", default=True)
+    class Dummy(Stepper):
+        """A scheme that exists only in this test.
+
+        More text.
+        """
+
+        name = "dummy"
+        order = 3
+
+    e = registry.entry("test", "dummy")
+    assert (e.order, e.default, e.scheme, e.summary) == (3, True, Dummy, "A scheme that exists only in this test.")
+    assert registry.steppers("test") == ("dummy",) and registry.default_stepper("test") == "dummy"
+    model, _ = initial_state("elastic")
+    built = registry.make_integrator("test", "dummy", model, registry.Options(rtol=1e-6), StepControl())
+    assert isinstance(built, Controller) and isinstance(built.stepper, Dummy)
+    assert built.stepper.model is model and built.stepper.tol.rtol == 1e-6
