@@ -53,7 +53,7 @@ import sys
 import threading
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Executor, Future, wait
-from contextlib import contextmanager, redirect_stderr
+from contextlib import contextmanager, nullcontext, redirect_stderr
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -191,6 +191,11 @@ class SweepTable:
         atomic_write_text(self.out / "sweep.csv", buffer.getvalue())
 
 
+def _reason(summary: dict[str, Any]) -> str:
+    """Why a run ended early, from its summary (``reason: detail``), or ""."""
+    return one_line(": ".join(str(summary[k]) for k in ("reason", "detail") if summary.get(k)))
+
+
 def _cell(value: Any) -> str:
     if value is None:
         return ""
@@ -210,19 +215,15 @@ def run_point(job: dict[str, Any]) -> dict[str, Any]:
 
     directory = Path(job["directory"])
     captured = io.StringIO()
+    # run_case's own lines are replaced by the sweep's one line (where stderr is ours alone)
     try:
-        if job["capture"]:  # run_case's own lines are replaced by the sweep's one line
-            with redirect_stderr(captured):
-                code = run_case(job["case"], directory, force=job["action"] == "start",
-                                resume=job["action"] == "resume", quiet=True)
-        else:
+        with redirect_stderr(captured) if job["capture"] else nullcontext():
             code = run_case(job["case"], directory, force=job["action"] == "start",
                             resume=job["action"] == "resume", quiet=True)
     except Exception as exc:  # noqa: BLE001 - any failure is this point's, not the sweep's
         return {"code": getattr(exc, "exit_code", 1), "status": "failed",
                 "reason": one_line(f"{type(exc).__name__}: {exc}")}
-    summary = _read_json(directory / "summary.json") or {}
-    reason = ": ".join(str(summary[k]) for k in ("reason", "detail") if summary.get(k))
+    reason = _reason(_read_json(directory / "summary.json") or {})
     if code != 0 and not reason:
         lines = [line for line in captured.getvalue().splitlines() if line.strip()]
         reason = one_line(lines[-1]) if lines else f"exit code {code}"
@@ -425,8 +426,11 @@ def run_sweep(plan: SweepPlan, out_dir: Path, *, force: bool = False, resume: bo
         atomic_write_json(out_dir / "points.json", _points_json(plan, names))
         table = SweepTable(plan, out_dir, names)
         for index, action in enumerate(actions):
-            if action == "done":
-                table.record(index, {"code": 0, "status": None, "reason": "", "skipped": True})
+            if action == "done":  # finished, or stopped (which would stop again)
+                summary = _read_json(out_dir / names[index] / "summary.json") or {}
+                stopped = summary.get("status") != "finished"
+                table.record(index, {"code": 3 if stopped else 0, "status": None,
+                                     "reason": _reason(summary) if stopped else ""})
         table.write()
         stop: dict[str, int] = {}
         with _stop_on_signals(stop):

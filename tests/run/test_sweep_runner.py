@@ -127,6 +127,12 @@ def test_failing_points_are_named_and_the_others_go_on(tmp_path: Path, capsys, m
     assert rows["2.0"]["status"] == "stopped" and "dt_min" in rows["2.0"]["reason"]
     assert rows["1e-11"]["status"] == "failed" and "disk on fire" in rows["1e-11"]["reason"]
     assert rows["1e-11"]["stress"] == ""  # no run: the cell stays empty
+    # --resume: the stopped point is not rerun (it would stop again) but still counts as failed
+    before = summaries(out)
+    assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "numerics.dt_min=2.0 failed" in err[0] and "disk on fire" in err[1]
+    assert summaries(out) == before
 
 
 def test_resume_reruns_only_what_is_missing(tmp_path: Path, capsys) -> None:
