@@ -154,9 +154,11 @@ class SweepTable:
         self.plan, self.out, self.names = plan, out_dir, names
         self.outcomes: dict[int, dict[str, Any]] = {}
         self.columns = [*plan.keys, *OBSERVABLES, *TRAILER]
+        self._done_rows: dict[int, list[dict[str, Any]]] = {}  # a point's files are read once
 
     def record(self, index: int, outcome: dict[str, Any]) -> None:
         self.outcomes[index] = outcome
+        self._done_rows[index] = self._rows(self.plan.points[index])
 
     def _rows(self, point: SweepPoint) -> list[dict[str, Any]]:
         directory = self.out / self.names[point.index]
@@ -186,7 +188,7 @@ class SweepTable:
         writer = csv.DictWriter(buffer, self.columns, lineterminator="\n", extrasaction="ignore")
         writer.writeheader()
         for point in self.plan.points:
-            for row in self._rows(point):
+            for row in self._done_rows.get(point.index) or self._rows(point):
                 writer.writerow({k: _cell(v) for k, v in row.items()})
         atomic_write_text(self.out / "sweep.csv", buffer.getvalue())
 
