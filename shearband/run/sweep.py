@@ -39,7 +39,10 @@ processes get SIGTERM (a running point then checkpoints and records itself
 interrupted) and are killed if still alive after :data:`GRACE_S` seconds; the
 exit code is 128 + the signal number, and ``--resume`` continues.  On a
 remote Dask scheduler queued points are cancelled but running tasks cannot
-be stopped from here.
+be stopped from here, and its workers must see ``DIR`` (a shared file system).
+A worker process that dies (killed, out of memory) fails the points it and
+its pool were running; a new pool runs the rest, and ``--resume`` continues
+the failed ones from their checkpoints.
 """
 from __future__ import annotations
 
