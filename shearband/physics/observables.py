@@ -81,9 +81,9 @@ def contrast(q_min: float, q_max: float) -> float:
     """``q_max / q_min``; ``CONTRAST_UNBOUNDED`` if ``q_min = 0 < q_max``; 1 if nothing flows."""
     if q_max <= 0.0:
         return 1.0
-    if q_min <= 0.0:
+    if q_min <= 0.0 or q_max >= q_min * CONTRAST_UNBOUNDED:
         return CONTRAST_UNBOUNDED
-    return min(q_max / q_min, CONTRAST_UNBOUNDED)
+    return q_max / q_min
 
 
 def band_margin(q_min: float, q_max: float) -> float:

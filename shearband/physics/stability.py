@@ -55,3 +55,34 @@ def path_growth(t, s, chi, params: Parameters, ell: float, c0: float, k2: float)
     sigma = growth_rate(s, chi, params, ell, c0, k2)
     steps = 0.5 * (sigma[1:] + sigma[:-1]) * np.diff(t)
     return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def cosine_modes(y: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+    """The no-flux cosine modes on cell centres ``y``: ``(k_j, basis[j, i] = cos(k_j y_i))``, j = 1..N-1."""
+    k = np.arange(1, y.size) * np.pi / length
+    return k, np.cos(k[:, None] * y[None, :])
+
+
+def discrete_k2(k: np.ndarray, dy: float) -> np.ndarray:
+    """The discrete Laplacian's eigenvalue ``2 (1 - cos(k dy)) / dy^2`` of ``cos(k y)``."""
+    return 2.0 * (1.0 - np.cos(k * dy)) / dy**2
+
+
+def linear_perturbation(t, s, chi, delta0: np.ndarray, y: np.ndarray, dy: float,
+                        params: Parameters, ell: float, c0: float) -> np.ndarray:
+    """``delta(t_n, y_i)``: a zero-mean perturbation ``delta0`` carried by the linear rates.
+
+    Along a homogeneous path ``(t, s(t), chi(t))`` each cosine mode of
+    ``delta0`` (on the cells ``y``, width ``dy``) is multiplied by
+    ``exp(int sigma_j dt)`` with the discrete ``k_j^2``; rows are the path's
+    samples.
+    """
+    length = dy * y.size
+    k, basis = cosine_modes(y, length)
+    amplitude = 2.0 / y.size * basis @ (delta0 - delta0.mean())
+    k2 = discrete_k2(k, dy)
+    slope, q = source_slope(np.asarray(s, float), np.asarray(chi, float), params)
+    sigma = (slope[:, None] - ell**2 * q[:, None] * k2[None, :]) / c0
+    t = np.asarray(t, float)
+    growth = np.vstack([np.zeros(k.size), np.cumsum(0.5 * (sigma[1:] + sigma[:-1]) * np.diff(t)[:, None], axis=0)])
+    return (amplitude[None, :] * np.exp(growth)) @ basis

@@ -1,0 +1,129 @@
+"""The deformation map: uniform flow / transient band / persistent band over (chi_i, q_b), tapping off and on.
+
+    shearband sweep cases/sweeps/deformation_map.toml --out runs/deformation_map --workers 2
+    python postprocess/deformation_map.py runs/deformation_map --out figures/deformation_map
+
+Each run (``summary.json["band"]``) is classified
+
+* **uniform**: no band ever (band_contrast < 2 on every accepted step);
+* **transient**: a band formed and ended before the final strain;
+* **persistent**: a band still existed at the final strain;
+
+and drawn at (q_b, chi_i) with the marker of its class, coloured by its
+narrowest W/L.  Beside it, the linearized prediction
+(``shearband.physics.stability.linear_perturbation``): the run's initial
+perturbation, carried along the homogeneous (0D) path of the same case by
+the linear growth rates of its cosine modes, with q evaluated by the local
+rheology at the path's stress; the prediction is "band" while that q
+profile has contrast >= 2, and is classified the same way.  The 0D paths are
+computed here from the sweep file named in ``points.json`` (one cell per
+case, seconds in all).  Writes ``deformation_map.png`` and prints both
+classifications side by side.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from sweep_data import load_sweep, setup_matplotlib
+
+from shearband.io.sweep import load_sweep_plan
+from shearband.model.initial import initial_profile
+from shearband.physics.observables import BAND_CONTRAST, contrast
+from shearband.physics.rheology import local_state
+from shearband.physics.stability import linear_perturbation
+from shearband.run.simulation import Simulation
+
+MARKERS = {"uniform": "x", "transient": "s", "persistent": "o"}
+
+
+def classify(start, end) -> str:
+    if start is None:
+        return "uniform"
+    return "transient" if end is not None else "persistent"
+
+
+def predicted(case) -> dict:
+    """The linearized prediction for ``case``: class, start and end strain."""
+    sim = Simulation(case)
+    y, dy = sim.grid.centres, sim.grid.dy
+    chi0 = initial_profile(case.initial, y)
+    uniform = Simulation(case.updated({"initial.chi": float(np.mean(chi0)), "initial.perturbation": 0.0,
+                                       "layer.resolve": False}))
+    path = [(0.0, float(uniform.initial_u()[-1]), float(np.mean(chi0)))]
+    uniform.run_in_memory(lambda st: path.append((st.t, float(st.u[-1]), float(st.u[0]))))
+    t, s, chi = map(np.array, zip(*path))
+    delta = linear_perturbation(t, s, chi, chi0, y, dy, case.params, case.transport.ell, case.transport.c0)
+    banded = []
+    for s_n, chi_n, d in zip(s, chi, delta):
+        q = np.abs(local_state(s_n, chi_n + d, case.params).q)
+        banded.append(q.max() > 0.0 and contrast(q.min(), q.max()) >= BAND_CONTRAST)
+    banded = np.array(banded)
+    strain = t * case.loading.q
+    start = float(strain[np.argmax(banded)]) if banded.any() else None
+    end = None
+    if start is not None:
+        after = np.flatnonzero(~banded & (strain > start))
+        end = float(strain[after[0]]) if after.size else None
+    return {"class": classify(start, end), "start": start, "end": end}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sweep", type=Path, help="output directory of `shearband sweep`")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs = load_sweep(args.sweep)
+    source = json.loads((args.sweep / "points.json").read_text())["source"]
+    plan = {p.label: p.case for p in load_sweep_plan(source).points}
+    labels = {p["directory"]: p["label"] for p in json.loads((args.sweep / "points.json").read_text())["points"]}
+    plt = setup_matplotlib()
+    tappings = sorted({r.tapping for r in runs})
+    fig, axes = plt.subplots(1, len(tappings), figsize=(6.2 * len(tappings), 4.8), squeeze=False)
+    widths = [r.band["narrowest_band_width_over_L"] for r in runs if r.band.get("narrowest_band_width_over_L")]
+    norm = plt.matplotlib.colors.LogNorm(vmin=min(widths), vmax=1.0)
+    print(f"{'tapping':8s} {'chi_i':>6s} {'q_b':>9s} {'run':>11s} {'start':>7s} {'end':>7s} {'min W/L':>8s}   "
+          f"{'linear':>11s} {'start':>7s} {'end':>7s}")
+    agree = total = 0
+    for ax, tapping in zip(axes[0], tappings):
+        group = sorted((r for r in runs if r.tapping == tapping), key=lambda r: (r.chi_initial, r.q_b))
+        for r in group:
+            b = r.band
+            kind = classify(b.get("band_start_strain"), b.get("band_end_strain"))
+            case = plan[labels[r.path.name]]
+            guess = predicted(case)
+            agree += guess["class"] == kind
+            total += 1
+            w = b.get("narrowest_band_width_over_L")
+            colour = plt.cm.viridis(norm(w)) if w else "gray"
+            edge = {"edgecolors": "k"} if kind != "uniform" else {}
+            ax.scatter([r.q_b], [r.chi_initial], marker=MARKERS[kind], s=110, color=colour, zorder=3, **edge)
+            ring = ({"facecolors": "none", "edgecolors": "r"} if guess["class"] != "uniform"
+                    else {"color": "r"})
+            ax.scatter([r.q_b * 1.3], [r.chi_initial], marker=MARKERS[guess["class"]], s=30, zorder=4, **ring)
+            fmt = lambda x: f"{x:7.3f}" if x is not None else "   none"  # noqa: E731
+            print(f"{tapping:8s} {r.chi_initial:6.3f} {r.q_b:9.3g} {kind:>11s} {fmt(b.get('band_start_strain'))} "
+                  f"{fmt(b.get('band_end_strain'))} {w if w else float('nan'):8.4f}   {guess['class']:>11s} "
+                  f"{fmt(guess['start'])} {fmt(guess['end'])}")
+        ax.set_xscale("log")
+        ax.set_xlabel("nominal rate q_b  (tau V / L)")
+        ax.set_ylabel("initial compactivity chi_i")
+        ax.set_title(f"sand, tapping {tapping}: runs to strain {group[0].final_strain:g}", fontsize=10)
+        for kind, marker in MARKERS.items():
+            edge = {"edgecolors": "k"} if kind != "uniform" else {}
+            ax.scatter([], [], marker=marker, color="gray", s=60, label=f"run: {kind}", **edge)
+        ax.scatter([], [], marker="o", facecolors="none", edgecolors="r", s=30,
+                   label="linear theory (small red, beside)")
+        ax.legend(fontsize=7, loc="lower left")
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=axes[0].tolist(),
+                 label="narrowest band width W/L")
+    fig.savefig(args.out / "deformation_map.png", dpi=140, bbox_inches="tight")
+    print(f"linear prediction = run class at {agree} of {total} points")
+    print(f"wrote {args.out / 'deformation_map.png'}")
+
+
+if __name__ == "__main__":
+    main()
