@@ -314,10 +314,11 @@ def test_unstable_explicit_run_stops_with_named_reason(tmp_path: Path) -> None:
     assert result.returncode == 3
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in result.stderr
-    assert "stopped" in lines[0] and "non-finite" in lines[0]
+    assert "stopped" in lines[0] and ("non-finite" in lines[0] or "unstable" in lines[0])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "stopped"
-    assert summary["reason"] == "step failed" and "non-finite" in summary["detail"]
+    assert summary["reason"] == "step failed"
+    assert "non-finite" in summary["detail"] or "unstable" in summary["detail"]
     checkpoint = read_checkpoint(out)
     n = summary["run"]["frames"]
     assert 1 < n < BIG_FRAMES

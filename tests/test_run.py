@@ -17,8 +17,10 @@ from shearband.io.case import load_case
 from shearband.io.checkpoint import read_checkpoint
 from shearband.run.simulation import frame_strains
 
-COLUMNS = ["frame", "time", "strain", "stress", "band_width", "band_center", "band_chi",
-           "mean_chi", "dilation", "steps"]
+#: The columns of history.csv, as docs/model.md "Band observables" names them.
+COLUMNS = ["frame", "time", "strain", "stress", "band_width", "participation_width", "band_contrast",
+           "band_flow_fraction", "band_rate", "band_center", "band_chi", "band_v", "mean_chi",
+           "dilation", "hom_chi_qband", "hom_s_qband", "hom_v_qband", "steps"]
 
 CASE = SMALL
 N_FRAMES = len(frame_strains(0.02, 0.002))  # 11
@@ -88,7 +90,7 @@ def test_frames_hold_the_fields_of_the_history(finished) -> None:
     assert chi.shape == (40,)
     assert float(last.field_data["strain"][0]) == float(rows[-1][2])
     assert float(last.field_data["stress"][0]) == float(rows[-1][3])
-    assert abs(float(np.mean(chi)) - float(rows[-1][7])) < 1e-12
+    assert abs(float(np.mean(chi)) - float(rows[-1][COLUMNS.index("mean_chi")])) < 1e-12
 
 
 def test_summary_says_finished_with_case_observables_and_statistics(finished) -> None:
@@ -100,8 +102,7 @@ def test_summary_says_finished_with_case_observables_and_statistics(finished) ->
     assert summary["fingerprint"] == case.fingerprint()
     last = dict(zip(COLUMNS, history_rows(out)[-1]))
     final = summary["final"]
-    for key in ("time", "strain", "stress", "band_width", "band_center", "band_chi", "mean_chi",
-                "dilation"):
+    for key in ("time", "strain", "stress", *COLUMNS[4:-1]):
         assert final[key] == pytest.approx(float(last[key]), rel=1e-12, abs=1e-15), key
     run = summary["run"]
     assert run["frames"] == N_FRAMES

@@ -30,6 +30,7 @@ from ..io.history import HistoryWriter
 from ..io.messages import one_line
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
+from .band import BandTracker
 from .files import CheckpointTracker, Clock, FieldsTracker, HistoryTracker, history_columns
 from .simulation import Simulation
 from .summary import summary
@@ -53,8 +54,8 @@ class RunDirectory:
         self.columns = history_columns(self.sim.frame(0, self.sim.initial_state()).observables)
 
     def analysis_trackers(self) -> list[Tracker]:
-        """Trackers whose results go into ``summary.json`` (none yet beyond the files)."""
-        return []
+        """Trackers whose results go into ``summary.json``: the band's life."""
+        return [BandTracker()]
 
     # -- lifecycle -----------------------------------------------------------
     def start(self) -> int:
@@ -68,7 +69,7 @@ class RunDirectory:
         analysis = self.analysis_trackers()
         checkpoints = self._checkpoints(0, analysis)
         checkpoints.sim = self.sim
-        checkpoints.save((state, self._evaluations(), {}))  # resumable from here on
+        checkpoints.save(checkpoints.point(state))  # resumable from here on
         fields = FieldWriter(self.out, self.sim.output_grid.faces)
         history = HistoryWriter(self.out / "history.csv", self.columns)
         return self._run(state, 0, analysis, fields, history, checkpoints)
@@ -133,6 +134,8 @@ class RunDirectory:
         except (OSError, ValueError, KeyError, TypeError):
             done = False
         if not done:  # killed between the last checkpoint and the summary
+            for tracker in analysis:
+                tracker.start(self.sim, state, self.last + 1)
             self._write_summary(state, {"status": "finished"}, self.last + 1, analysis)
         print(f"shearband: {self.out}: the run has already finished ({self.last + 1} frames); "
               "nothing to do", file=sys.stderr)
@@ -152,7 +155,8 @@ class RunDirectory:
                        analysis: list[Tracker]) -> None:
         status = {k: v for k, v in status.items() if k != "signal"}
         atomic_write_json(self.out / "summary.json",
-                          summary(self.case, self.sim, state, status, self.clock(), n_frames))
+                          summary(self.case, self.sim, state, status, self.clock(), n_frames,
+                                  {t.name: t.summary() for t in analysis if t.summary() is not None}))
 
 
 def _entries(directory: Path) -> list[Path]:

@@ -96,9 +96,9 @@ class CheckpointTracker(Tracker):
         self.last = len(sim.times) - 1
         self.every = sim.case.output.checkpoint_every
         self.wall_every = sim.case.output.checkpoint_wall
-        self.accepted = self.at_frame = self._point(state)
+        self.accepted = self.at_frame = self.point(state)
 
-    def _point(self, state: SolverState) -> tuple[SolverState, dict[str, int], dict[str, Any]]:
+    def point(self, state: SolverState) -> tuple[SolverState, dict[str, int], dict[str, Any]]:
         return snapshot(state), self.evaluations(), self._tracker_arrays()
 
     def _tracker_arrays(self) -> dict[str, Any]:
@@ -113,13 +113,13 @@ class CheckpointTracker(Tracker):
         return time.perf_counter() - self.last_wall >= self.wall_every
 
     def step(self, state):
-        self.accepted = self._point(state)
+        self.accepted = self.point(state)
         if self.exact and self._wall_due():
             self.save(self.accepted)
 
     def frame(self, frame, state):
         self.n_frames = frame.index + 1
-        self.accepted = self.at_frame = self._point(state)
+        self.accepted = self.at_frame = self.point(state)
         if self._due(frame.index):
             self.save(self.at_frame)
 

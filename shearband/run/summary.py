@@ -18,6 +18,8 @@ A theory value the steady state does not have (``band_rate`` outside
 """
 from __future__ import annotations
 
+import math
+
 from typing import Any
 
 import numpy as np
@@ -63,8 +65,9 @@ def summary(case: Case, sim: Simulation, state: SolverState, status: dict[str, A
     """The contents of ``summary.json``; ``sections``: {tracker name: its summary()}."""
     sections = dict(sections or {})
     frame = sim.frame(n_frames, state)
-    final = {"time": frame.time, "strain": frame.strain, "stress": frame.stress,
-             **{k: v for k, v in frame.observables.items() if k != "steps"}}
+    final: dict[str, Any] = {"time": frame.time, "strain": frame.strain, "stress": frame.stress}
+    if frame.is_finite():  # nothing non-finite reaches a file
+        final.update({k: v for k, v in frame.observables.items() if k != "steps"})
     at_q_b = _theory(case.loading.q, case)
     uniform_dilation = (case.layer.width * (at_q_b["v_over_v0"] - float(np.mean(sim.v_initial)))
                         if at_q_b is not None else None)
@@ -87,7 +90,7 @@ def summary(case: Case, sim: Simulation, state: SolverState, status: dict[str, A
         **sections,
         "homogeneous_theory": {
             "at_q_b": at_q_b,
-            "at_band_rate": _theory(final["band_rate"], case),
+            "at_band_rate": _theory(final.get("band_rate", math.nan), case),
             "dilation_uniform_at_q_b": uniform_dilation,
         },
         "band_vs_theory": {
