@@ -45,16 +45,6 @@ class BorderedMatrix:
             float(mass[-1] - factor * self.corner),
         )
 
-    def matvec(self, x: np.ndarray) -> np.ndarray:
-        n = self.diag.size
-        y = np.empty(n + 1)
-        xc, xs = x[:n], x[n]
-        y[:n] = self.diag * xc + self.column * xs
-        y[1:n] += self.lower[1:] * xc[:-1]
-        y[: n - 1] += self.upper[:-1] * xc[1:]
-        y[n] = np.sum(self.row * xc) + self.corner * xs
-        return y
-
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve ``A x = rhs`` in O(N) by banded LU and bordering."""
         n = self.diag.size

@@ -2,7 +2,7 @@
 
 Problem: for random, well-conditioned bordered matrices ``A = [[T, c], [r^T, d]]``
 of sizes N + 1 = 2 (one cell, the 0D case) to 41, ``BorderedMatrix.solve``
-must return ``numpy.linalg.solve(A, b)``, ``to_sparse`` and ``matvec`` must
+must return ``numpy.linalg.solve(A, b)``, ``to_sparse`` must
 be ``A`` and ``A x``, and ``shifted(mass, h)`` must be ``diag(mass) - h A``
 (with a zero mass in the stress row too, as for rigid loading).  The unused
 ends ``lower[0]`` and ``upper[N-1]`` hold garbage: no method may read them.
@@ -52,14 +52,11 @@ def dense(a: BorderedMatrix) -> np.ndarray:
 
 
 @pytest.mark.parametrize("n", SIZES)
-def test_to_sparse_and_matvec_are_the_dense_matrix(rng, n):
-    """``to_sparse().toarray()`` is the matrix of the definitions, and ``matvec(x) = A x``."""
+def test_to_sparse_is_the_dense_matrix(rng, n):
+    """``to_sparse().toarray()`` is the matrix of the definitions."""
     a = random_bordered(rng, n)
-    m = dense(a)
-    np.testing.assert_array_equal(a.to_sparse().toarray(), m)
+    np.testing.assert_array_equal(a.to_sparse().toarray(), dense(a))
     assert a.size == n + 1
-    x = rng.normal(size=n + 1)
-    np.testing.assert_allclose(a.matvec(x), m @ x, rtol=1e-13, atol=1e-13)
 
 
 @pytest.mark.parametrize("n", SIZES)
