@@ -3,7 +3,7 @@
 Problem: for random, well-conditioned bordered matrices ``A = [[T, c], [r^T, d]]``
 of sizes N + 1 = 2 (one cell, the 0D case) to 41, ``BorderedMatrix.solve``
 must return ``numpy.linalg.solve(A, b)``, ``to_sparse`` must
-be ``A`` and ``A x``, and ``shifted(mass, h)`` must be ``diag(mass) - h A``
+be ``A``, and ``shifted(mass, h)`` must be ``diag(mass) - h A``
 (with a zero mass in the stress row too, as for rigid loading).  The unused
 ends ``lower[0]`` and ``upper[N-1]`` hold garbage: no method may read them.
 
