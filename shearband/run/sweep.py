@@ -281,9 +281,13 @@ class _Backend:
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
         try:
             if address == "local":
-                self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                            processes=True, dashboard_address=None,
-                                            silence_logs=logging.CRITICAL)
+                import dask
+
+                # the workers' statistical profiler samples every 10 ms: not wanted here
+                with dask.config.set({"distributed.worker.profile.enabled": False}):
+                    self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                                processes=True, dashboard_address=None,
+                                                silence_logs=logging.CRITICAL)
                 self.client = Client(self.cluster, timeout=CONNECT_TIMEOUT_S)
             else:
                 self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
