@@ -191,7 +191,8 @@ def _inject_strains(point_data: dict, extract: tuple[float, ...], label: str) ->
     """Check the extract strains against the point's loading.strain and add them to output.strains."""
     if not extract:
         return point_data
-    strain = point_data.get("loading", {}).get("strain") if isinstance(point_data.get("loading"), Mapping) else None
+    loading = point_data.get("loading")
+    strain = loading.get("strain") if isinstance(loading, Mapping) else None
     if _is_number(strain):
         outside = [e for e in extract if not 0.0 < e <= strain]
         if outside:

@@ -312,7 +312,9 @@ class _Backend:
         else:
             from concurrent.futures import ProcessPoolExecutor
 
-            self.executor = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+            # spawned, not forked: a worker starts clean (no copied locks, threads or handlers)
+            context = multiprocessing.get_context("spawn")
+            self.executor = ProcessPoolExecutor(self.workers, mp_context=context,
                                                 initializer=_worker_init)
         return self.executor
 
