@@ -77,15 +77,18 @@ def _residual(q: np.ndarray, chi: np.ndarray, ch: np.ndarray, p: Parameters):
 
 def _illinois(q, ch, a, b, fa, fb, p: Parameters) -> np.ndarray:
     """Refine bracketed roots of R(chi) by the Illinois (modified regula falsi) method."""
+    converged = np.zeros(np.shape(b), bool)
     for _ in range(100):
         c = b - fb * (b - a) / (fb - fa)
         c = np.where((c > np.minimum(a, b)) & (c < np.maximum(a, b)), c, 0.5 * (a + b))
         fc, _, _ = _residual(q, c, ch, p)
         keep = np.sign(fc) == np.sign(fb)
-        fa = np.where(keep, 0.5 * fa, fb)
-        a = np.where(keep, a, b)
-        b, fb = c, fc
-        if np.all((np.abs(b - a) <= 1e-15 * np.abs(b)) | (fc == 0.0)):
+        # a converged root stays put: each result is independent of the others
+        fa = np.where(converged, fa, np.where(keep, 0.5 * fa, fb))
+        a = np.where(converged, a, np.where(keep, a, b))
+        b, fb = np.where(converged, b, c), np.where(converged, fb, fc)
+        converged |= (np.abs(b - a) <= 1e-15 * np.abs(b)) | (fb == 0.0)
+        if np.all(converged):
             break
     return b
 

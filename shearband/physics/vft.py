@@ -5,22 +5,77 @@
     1/q = (1/q0) exp[A/chihat + alpha_eff(chihat)],
     alpha_eff(chihat) = chihat1/(chihat - chihat0) exp(-3 (chihat - chihat0)/(chihatA - chihat0))
 
-so ``g(chihat) = A/chihat + alpha_eff(chihat) = ln(q0/q)``.  ``g`` falls
-monotonically from +inf (chihat -> chihat0+) to 0 (chihat -> inf), so each
-0 < q < q0 has exactly one chihat > chihat0.  :func:`chihat` inverts it by a
-safeguarded Newton iteration in ``z = ln(chihat - chihat0)``.
+so ``g(chihat) = A/chihat + alpha_eff(chihat) = L``, ``L = ln(q0/q)``.  ``g``
+falls monotonically from +inf (chihat -> chihat0+) to 0 (chihat -> inf), so
+each 0 < q < q0 has exactly one chihat > chihat0; at and past q0 there is
+none (no steady state: chihat -> inf as q -> q0-).
+
+Two ways to invert it:
+
+* :func:`chihat_exact`: a safeguarded Newton iteration in
+  ``z = ln(chihat - chihat0)`` on every call (accurate to ~1e-15);
+* :func:`chihat` and the solver-facing :func:`reciprocal_chihat_flow`: a
+  table of ``z`` against ``u = ln L = ln ln(q0/q)``, a piecewise cubic
+  Hermite interpolant (values and slopes from the Newton iteration at the
+  nodes) built once per set of VFT constants and cached.  It covers
+  ``u`` in ``[-37, ln 760]``: every floating-point q in (0, q0) for
+  ``q0 < e^15`` (the smallest positive ``L`` is ~2e-16, the largest
+  ``ln q0 + 745``).  Each of its segments is refined until the interpolant
+  is within ``1e-13`` in ``z`` (so relative ``1e-13`` in ``chihat -
+  chihat0``) of the Newton root at three points per interval.  Rates
+  outside it go to the Newton iteration.
+
+``z(u)`` is smooth with slope ``-1`` at both ends (``chihat ~ A/L`` near
+q0, ``chihat - chihat0 ~ chihat1/L`` as q -> 0); its one sharp feature is
+where ``alpha_eff`` switches on, near ``L = A/chihat0``, where the segments
+are finest.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from .params import Parameters
 
+#: Range of ``u = ln ln(q0/q)`` the table covers.
+TABLE_U_RANGE = (-37.0, float(np.log(760.0)))
+#: Number of equal segments of that range; each holds ``2^k`` intervals.
+TABLE_SEGMENTS = 64
+#: Largest absolute error in ``z`` the refinement accepts.
+TABLE_TOLERANCE = 1e-13
+_MAX_LEVEL = 14
+
+
+def vft_exponent(
+    chihat_value: np.ndarray | float, p: Parameters, derivative: bool = False
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """``g(chihat) = A/chihat + alpha_eff(chihat) = ln(q0/q)``: ``eq:vft`` in log form.
+
+    With ``derivative=True`` also returns ``dg/dchihat < 0``.
+    """
+    ch = np.asarray(chihat_value, dtype=float)
+    g, dg = _g(ch - p.chihat0, p)
+    return (g, dg) if derivative else g
+
 
 def vft_rate(chihat_value: np.ndarray | float, p: Parameters) -> np.ndarray:
     """Forward ``eq:vft``: the rate q at which chihat is the steady compactivity."""
-    ch = np.asarray(chihat_value, dtype=float)
-    return p.q0 * np.exp(-_g(ch - p.chihat0, p)[0])
+    return p.q0 * np.exp(-vft_exponent(chihat_value, p))
+
+
+def log_rate(q: np.ndarray | float, p: Parameters) -> np.ndarray:
+    """``L = ln(q0/|q|)`` without cancellation near q0 (``log1p`` of the exact ``q0 - |q|``).
+
+    Positive below q0, zero at q0, negative past it, ``+inf`` at q = 0 and
+    ``-inf`` at ``|q| = inf``; NaN stays NaN.
+    """
+    aq = np.abs(np.asarray(q, dtype=float))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        near = np.log1p((p.q0 - aq) / aq)
+        far = np.log(p.q0) - np.log(aq)
+    return np.where((aq > 0.5 * p.q0) & (aq < 2.0 * p.q0), near, far)
 
 
 def _g(x: np.ndarray, p: Parameters) -> tuple[np.ndarray, np.ndarray]:
@@ -65,44 +120,216 @@ def _invert(log_rate: np.ndarray, p: Parameters) -> np.ndarray:
     return np.exp(z)
 
 
-def chihat(q: np.ndarray | float, p: Parameters) -> np.ndarray:
-    """``chihat(q)``, the inverse of ``eq:vft``, for 0 < q < q0.
+def _exact_excess(log_rate: np.ndarray, p: Parameters) -> tuple[np.ndarray, np.ndarray]:
+    """``x = chihat - chihat0`` and ``dz/du = L / (g'(chihat) x)`` by Newton (L > 0)."""
+    x = _invert(log_rate, p)
+    _, dg = _g(x, p)
+    return x, log_rate / (dg * x)
 
-    Accurate to about 1e-15 relative in ``chihat - chihat0``; tends to
-    ``chihat0`` as q -> 0 and diverges as q -> q0.  Raises ``ValueError``
-    for q outside (0, q0).
-    """
-    q = np.asarray(q, dtype=float)
+
+def _check_range(q: np.ndarray, p: Parameters) -> None:
     bad = ~((q > 0.0) & (q < p.q0))
     if np.any(bad):
         first = q[bad].flat[0] if q.ndim else float(q)
         raise ValueError(f"chihat(q) needs 0 < q < q0 = {p.q0}, got q = {first!r}")
-    return p.chihat0 + _invert(np.log(p.q0 / q), p)
+
+
+def chihat_exact(q: np.ndarray | float, p: Parameters) -> np.ndarray:
+    """``chihat(q)`` for 0 < q < q0 by Newton's method on every call (the reference).
+
+    Accurate to about 1e-15 relative in ``chihat - chihat0``.  Raises
+    ``ValueError`` for q outside (0, q0).
+    """
+    q = np.asarray(q, dtype=float)
+    _check_range(q, p)
+    return p.chihat0 + _invert(log_rate(q, p), p)
+
+
+# --- the table -------------------------------------------------------------------
+@dataclass(frozen=True)
+class ChihatTable:
+    """Piecewise cubic Hermite table of ``z = ln(chihat - chihat0)`` against ``u = ln ln(q0/q)``.
+
+    ``TABLE_SEGMENTS`` equal segments of width ``seg_width`` from ``u_lo``;
+    segment j holds ``intervals[j]`` equal intervals whose cubic
+    coefficients (in the local variable ``s`` in [0, 1]) are rows
+    ``offsets[j] ...`` of ``coef``.
+    """
+
+    u_lo: float
+    u_hi: float
+    seg_width: float
+    intervals: np.ndarray
+    offsets: np.ndarray
+    coef: np.ndarray
+
+    @property
+    def nodes(self) -> int:
+        """Number of distinct nodes (intervals + 1)."""
+        return int(self.coef.shape[0]) + 1
+
+    def covers(self, u: np.ndarray) -> np.ndarray:
+        return (u >= self.u_lo) & (u <= self.u_hi)
+
+    def evaluate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``z(u)`` and ``dz/du`` of the interpolant for u in ``[u_lo, u_hi]``."""
+        t = (u - self.u_lo) * (1.0 / self.seg_width)
+        j = np.minimum(t.astype(np.intp), self.intervals.size - 1)
+        n = self.intervals[j]
+        r = (t - j) * n
+        i = np.minimum(r.astype(np.intp), n.astype(np.intp) - 1)
+        s = r - i
+        c = self.coef[self.offsets[j] + i]
+        c0, c1, c2, c3 = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
+        z = c0 + s * (c1 + s * (c2 + s * c3))
+        dz = (c1 + s * (2.0 * c2 + 3.0 * s * c3)) * n * (1.0 / self.seg_width)
+        return z, dz
+
+
+def _hermite(z0, z1, d0, d1) -> np.ndarray:
+    """Coefficients of the cubic in s on [0, 1] with values z0, z1 and slopes d0, d1."""
+    return np.stack([z0, d0, 3.0 * (z1 - z0) - 2.0 * d0 - d1, 2.0 * (z0 - z1) + d0 + d1], axis=-1)
+
+
+@lru_cache(maxsize=16)
+def _build_table(chihat0: float, chihat1: float, chihatA: float, A: float) -> ChihatTable:
+    """Refine every segment (doubling its intervals) until the check points pass."""
+    p = _VftConstants(chihat0, chihat1, chihatA, A)
+    u_lo, u_hi = TABLE_U_RANGE
+    width = (u_hi - u_lo) / TABLE_SEGMENTS
+    starts = u_lo + width * np.arange(TABLE_SEGMENTS)
+    level = np.full(TABLE_SEGMENTS, 2)
+    coefs: list[np.ndarray | None] = [None] * TABLE_SEGMENTS
+    todo = np.arange(TABLE_SEGMENTS)
+    checks = np.array([0.25, 0.5, 0.75])
+    while todo.size:
+        n = 2 ** level[todo]
+        # nodes and check points of every unfinished segment, in one Newton solve
+        seg = np.repeat(todo, n + 1)
+        local = np.concatenate([np.arange(k + 1) / k for k in n])
+        u_nodes = starts[seg] + width * local
+        seg_c = np.repeat(todo, n * checks.size)
+        local_c = np.concatenate([(np.arange(k)[:, None] + checks).ravel() / k for k in n])
+        u_checks = starts[seg_c] + width * local_c
+        x, dz = _exact_excess(np.exp(np.concatenate([u_nodes, u_checks])), p)
+        z = np.log(x)
+        z_nodes, dz_nodes, z_checks = z[: u_nodes.size], dz[: u_nodes.size], z[u_nodes.size:]
+        first, first_c = 0, 0
+        retry = []
+        for j, k in zip(todo, n):
+            zs, ds = z_nodes[first: first + k + 1], dz_nodes[first: first + k + 1] * (width / k)
+            c = _hermite(zs[:-1], zs[1:], ds[:-1], ds[1:])
+            s = np.tile(checks, k)
+            rows = c[np.repeat(np.arange(k), checks.size)]
+            approx = rows[:, 0] + s * (rows[:, 1] + s * (rows[:, 2] + s * rows[:, 3]))
+            err = np.max(np.abs(approx - z_checks[first_c: first_c + k * checks.size]))
+            if err > TABLE_TOLERANCE and level[j] < _MAX_LEVEL:
+                retry.append(j)
+            else:
+                coefs[j] = c
+            first += k + 1
+            first_c += k * checks.size
+        todo = np.array(retry, dtype=np.intp)
+        level[todo] += 1
+    intervals = np.array([c.shape[0] for c in coefs])
+    offsets = np.concatenate([[0], np.cumsum(intervals)[:-1]]).astype(np.intp)
+    return ChihatTable(u_lo=u_lo, u_hi=u_hi, seg_width=width, intervals=intervals.astype(float),
+                       offsets=offsets, coef=np.concatenate(coefs))
+
+
+@dataclass(frozen=True)
+class _VftConstants:
+    """The constants of ``g`` alone (what :func:`_g` and :func:`_invert` read)."""
+
+    chihat0: float
+    chihat1: float
+    chihatA: float
+    A: float
+
+
+def chihat_table(p: Parameters) -> ChihatTable:
+    """The cached table for the VFT constants of ``p`` (built on first use).
+
+    Keyed by ``(chihat0, chihat1, chihatA, A)``: ``z(u)`` does not depend on
+    q0, which enters only through ``u = ln ln(q0/q)``.
+    """
+    return _build_table(float(p.chihat0), float(p.chihat1), float(p.chihatA), float(p.A))
+
+
+def _excess(log_rate: np.ndarray, p: Parameters) -> tuple[np.ndarray, np.ndarray]:
+    """``x = chihat - chihat0`` and ``dz/du`` for finite L > 0: table, else Newton."""
+    table = chihat_table(p)
+    u = np.log(log_rate)
+    inside = table.covers(u)
+    if np.all(inside):
+        z, dz = table.evaluate(u)
+        return np.exp(z), dz
+    z, dz = table.evaluate(np.where(inside, u, table.u_lo))
+    x = np.exp(z)
+    out = ~inside
+    x[out], dz[out] = _exact_excess(log_rate[out], p)
+    return x, dz
+
+
+# --- public inversions -------------------------------------------------------------
+def chihat(q: np.ndarray | float, p: Parameters) -> np.ndarray:
+    """``chihat(q)``, the inverse of ``eq:vft``, for 0 < q < q0 (from the table).
+
+    Within 1e-13 relative of :func:`chihat_exact` in ``chihat - chihat0``;
+    tends to ``chihat0`` as q -> 0 and diverges as q -> q0.  Raises
+    ``ValueError`` for q outside (0, q0).
+    """
+    q = np.asarray(q, dtype=float)
+    _check_range(q, p)
+    x, _ = _excess(np.atleast_1d(log_rate(q, p)), p)
+    return (p.chihat0 + x).reshape(q.shape)
+
+
+def dchihat_dq(q: np.ndarray | float, p: Parameters) -> np.ndarray:
+    """``d chihat / d q = -(chihat - chihat0) (dz/du) / (q L)`` for 0 < q < q0."""
+    q = np.asarray(q, dtype=float)
+    _check_range(q, p)
+    lr = np.atleast_1d(log_rate(q, p))
+    x, dz = _excess(lr, p)
+    return (-x * dz / (lr * np.atleast_1d(q))).reshape(q.shape)
+
+
+def reciprocal_chihat_flow(q: np.ndarray, p: Parameters) -> tuple[np.ndarray, np.ndarray]:
+    """``w = 1/chihat(|q|)`` and ``dw / d ln|q|`` for a solver's cells, at any rate.
+
+    * ``0 < |q| < q0``: ``w = 1/(chihat0 + x)``, ``dw/dln q = w^2 x (dz/du) / L``
+      (``x = chihat - chihat0``, ``L = ln(q0/|q|)``, ``u = ln L``);
+    * ``|q| >= q0``: no steady state; ``w = 0`` and ``dw/dln q = 0``;
+    * ``q = 0`` (nothing flows, so ``Gamma = 0``): the limit ``w = 1/chihat0``, derivative 0.
+
+    ``w`` is continuous at q0 (``w ~ L/A`` just below it) with a kink: its
+    derivative in ln q tends to ``-1/A`` from below and is 0 above.  At
+    ``|q| = q0`` exactly the value from above (0) is returned.
+    """
+    lr = np.atleast_1d(log_rate(q, p))
+    below = (lr > 0.0) & np.isfinite(lr)
+    x, dz = _excess(np.where(below, lr, 1.0), p)
+    w = 1.0 / (p.chihat0 + x)
+    dw = w * w * x * dz / np.where(below, lr, 1.0)
+    w = np.where(below, w, np.where(lr > 0.0, 1.0 / p.chihat0, np.where(lr <= 0.0, 0.0, np.nan)))
+    dw = np.where(below, dw, np.where(np.isnan(lr), np.nan, 0.0))
+    shape = np.shape(q)
+    return w.reshape(shape), dw.reshape(shape)
 
 
 def chihat_flow(q: np.ndarray, p: Parameters) -> tuple[np.ndarray, np.ndarray]:
     """``chihat(|q|)`` and ``d chihat / d ln|q|`` for a solver's cells.
 
     Where nothing flows (q = 0) the limit ``chihat0`` and derivative 0 are
-    returned: there ``Gamma = 0``, so chihat has no effect on the source.
-    ``q >= q0`` (a compactivity far above any steady state) gives NaN, which
-    the step controller rejects.
+    returned.  At and past q0 there is no steady state: ``chihat = inf``
+    (use :func:`reciprocal_chihat_flow`, which stays finite there) and the
+    derivative is 0.
     """
-    aq = np.abs(np.asarray(q, dtype=float))
-    flowing = aq > 0.0
-    log_rate = np.log(p.q0 / np.where(flowing, aq, p.q0 * 0.5))
-    log_rate = np.where(log_rate > 0.0, log_rate, np.nan)
-    x = _invert(np.where(np.isfinite(log_rate), log_rate, 1.0), p)
-    x = np.where(np.isfinite(log_rate), x, np.nan)
-    _, dg = _g(x, p)
-    ch = np.where(flowing, p.chihat0 + x, p.chihat0)
-    dch_dlnq = np.where(flowing, -1.0 / dg, 0.0)
-    return ch, dch_dlnq
-
-
-def dchihat_dq(q: np.ndarray | float, p: Parameters) -> np.ndarray:
-    """``d chihat / d q = -1 / (q g'(chihat))`` for 0 < q < q0."""
-    q = np.asarray(q, dtype=float)
-    ch = chihat(q, p)
-    _, dg = _g(ch - p.chihat0, p)
-    return -1.0 / (q * dg)
+    lr = np.atleast_1d(log_rate(q, p))
+    below = (lr > 0.0) & np.isfinite(lr)
+    safe = np.where(below, lr, 1.0)
+    x, dz = _excess(safe, p)
+    ch = np.where(below, p.chihat0 + x, np.where(lr > 0.0, p.chihat0, np.where(lr <= 0.0, np.inf, np.nan)))
+    dch = np.where(below, -x * dz / safe, np.where(np.isnan(lr), np.nan, 0.0))
+    shape = np.shape(q)
+    return ch.reshape(shape), dch.reshape(shape)
