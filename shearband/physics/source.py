@@ -8,6 +8,17 @@ work ``s q / s0`` sets the rate) gives::
 
 Its homogeneous fixed point is ``eq:X_ss2``:
 ``chi_ss = (Gamma chihat + (xi + rho) theta) / (Gamma + xi + rho)``.
+
+Written with ``w = 1/chihat`` (``docs/model.md``, "Past q0")::
+
+    S = eps0 Lambda [Gamma (1 - chi w) - (xi + rho)(chi - theta) w] / (1 - theta w)
+
+which is the same where chihat is finite and stays finite as ``q -> q0``,
+where ``w -> 0`` and ``S -> eps0 Lambda Gamma`` (pure disordering).  A cell
+at or past q0 has no steady state: ``w = 0`` there, so ``S`` is continuous
+at q0.  Its derivatives have a finite jump there: ``dw/dln q`` tends to
+``-1/A`` from below and is 0 above (see
+:func:`~shearband.physics.vft.reciprocal_chihat_flow`).
 """
 from __future__ import annotations
 
@@ -17,12 +28,15 @@ import numpy as np
 
 from .params import Parameters
 from .rheology import LocalState, local_state
-from .vft import chihat_flow
+from .vft import reciprocal_chihat_flow
 
 
 @dataclass(frozen=True)
 class SourceTerms:
-    """The source, its derivatives, and the local state it came from."""
+    """The source, its derivatives, and the local state it came from.
+
+    ``chihat`` is ``1/w``: ``inf`` in cells at or past q0.
+    """
 
     value: np.ndarray
     d_chi: np.ndarray
@@ -37,40 +51,41 @@ def steady_balance(gamma, chihat_value, xi, chi, p: Parameters):
 
 
 def chi_source(s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> SourceTerms:
-    """Evaluate the source and its partial derivatives in chi and s.
+    """Evaluate the source and its partial derivatives in chi and s, at any rate.
 
-    With ``N = Gamma (chihat - chi) - (xi + rho)(chi - theta)`` and
-    ``D = chihat - theta``::
+    With ``N = Gamma (1 - chi w) - (xi + rho)(chi - theta) w`` and
+    ``D = 1 - theta w``::
 
         S      = eps0 Lambda N / D
-        dS/dx  = eps0 [Lambda_x N / D + Lambda (N_x D - N chihat_x) / D^2]
-        N_x    = Gamma_x (chihat - chi) + Gamma chihat_x - xi' Gamma_x (chi - theta)
-                 - [x == chi] (Gamma + xi + rho)
-        chihat_x = (d chihat / d ln q) q_x / q
+        dS/dx  = eps0 [Lambda_x N / D + Lambda (N_x D - N D_x) / D^2],     D_x = -theta w_x
+        N_x    = Gamma_x [1 - chi w - xi' (chi - theta) w]
+                 - [Gamma chi + (xi + rho)(chi - theta)] w_x
+                 - [x == chi] (Gamma + xi + rho) w
+        w_x    = (dw / d ln q) q_x / q
     """
     chi = np.asarray(chi, dtype=float)
     st = local_state(s, chi, p)
-    ch, dch_dlnq = chihat_flow(st.q, p)
-    aq = np.abs(st.q)
-    safe_q = np.where(aq > 0.0, st.q, 1.0)
-    dch_dq = np.where(aq > 0.0, dch_dlnq / safe_q, 0.0)
-    dch_dchi = dch_dq * st.dq_dchi
-    dch_ds = dch_dq * st.dq_ds
-    num = steady_balance(st.gamma, ch, st.xi, chi, p)
-    den = ch - p.theta
+    w, dw_dlnq = reciprocal_chihat_flow(st.q, p)
+    safe_q = np.where(st.q != 0.0, st.q, 1.0)
+    dw_dq = np.where(st.q != 0.0, dw_dlnq / safe_q, 0.0)
+    dw_dchi = dw_dq * st.dq_dchi
+    dw_ds = dw_dq * st.dq_ds
+    noise = st.xi + p.rho
+    num = st.gamma * (1.0 - chi * w) - noise * (chi - p.theta) * w
+    den = 1.0 - p.theta * w
     rate = p.eps0 * st.lam
     value = rate * num / den
+    dgamma_factor = 1.0 - chi * w - st.dxi_dgamma * (chi - p.theta) * w
+    dw_factor = st.gamma * chi + noise * (chi - p.theta)
     dnum_dchi = (
-        st.dgamma_dchi * (ch - chi)
-        + st.gamma * dch_dchi
-        - st.dxi_dgamma * st.dgamma_dchi * (chi - p.theta)
-        - (st.gamma + st.xi + p.rho)
+        st.dgamma_dchi * dgamma_factor - dw_factor * dw_dchi - (st.gamma + noise) * w
     )
-    dnum_ds = (
-        st.dgamma_ds * (ch - chi)
-        + st.gamma * dch_ds
-        - st.dxi_dgamma * st.dgamma_ds * (chi - p.theta)
+    dnum_ds = st.dgamma_ds * dgamma_factor - dw_factor * dw_ds
+    d_chi = (
+        p.eps0 * st.lam / chi**2 * num / den
+        + rate * (dnum_dchi * den + num * p.theta * dw_dchi) / den**2
     )
-    d_chi = p.eps0 * st.lam / chi**2 * num / den + rate * (dnum_dchi * den - num * dch_dchi) / den**2
-    d_s = rate * (dnum_ds * den - num * dch_ds) / den**2
+    d_s = rate * (dnum_ds * den + num * p.theta * dw_ds) / den**2
+    with np.errstate(divide="ignore"):
+        ch = 1.0 / w
     return SourceTerms(value=value, d_chi=d_chi, d_s=d_s, chihat=ch, local=st)
