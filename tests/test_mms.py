@@ -190,7 +190,7 @@ def test_time_order(name):
     T = 2, n = 20, 40, 80, 160 (n = 10..80 for FiPy, whose sweeps are
     costly), max error of u at T.  Expected: the stepper's ``order``
     (backward_euler 1, bdf2 2, crank_nicolson 2, forward_euler 1, rk23 3,
-    fipy 1).  Measured: 1.00, 2.03, 2.00, 1.00, 2.99, 0.99.
+    rodas4p 4, fipy 1).  Measured: 1.00, 2.03, 2.00, 1.00, 2.99, 4.01, 0.99.
 
     scipy_bdf chooses its own steps and order (1..5), so no fixed step
     exists: instead the error must fall with rtol.  For a method controlling
@@ -238,7 +238,7 @@ def test_time_order_rigid(name):
     step; explicit ones re-solve it after every stage (its forcing included).
     Expected the stepper's order; measured backward_euler 0.99, bdf2 1.89
     (pre-asymptotic: local slopes 1.80, 1.91, 1.96), crank_nicolson 2.00,
-    forward_euler 1.01, rk23 3.01.  (rk23 measured 1.0 before the explicit
+    forward_euler 1.01, rk23 3.01, rodas4p 3.97.  (rk23 measured 1.0 before the explicit
     steppers honoured the forcing and polished carried_stress's root.)
     """
     h, errs = [], []
@@ -256,7 +256,10 @@ def test_time_order_rigid(name):
 
 #: Expected slope of log(global error) against log(rtol) under adaptive control.
 PROPORTIONALITY = {"backward_euler": 0.5, "forward_euler": 0.5, "bdf2": 2.0 / 3.0,
-                   "crank_nicolson": 2.0 / 3.0, "rk23": 1.0}
+                   "crank_nicolson": 2.0 / 3.0, "rk23": 1.0, "rodas4p": 1.0}
+#: rtol ladders other than 1e-3 .. 1e-6: an order-4 scheme takes ~10 steps at 1e-3 on
+#: this mild problem, most of them the start-up from dt = 1e-4 (pre-asymptotic).
+RTOLS = {"rodas4p": [1e-6, 1e-7, 1e-8, 1e-9]}
 
 
 @pytest.mark.parametrize("name", sorted(STEPPERS))
@@ -271,8 +274,11 @@ def test_error_estimate_order(name):
     with a 2nd-order estimate (local extrapolation): dt ~ rtol^(1/3), error
     ~ rtol.  A wrong estimator constant shifts the curve; a wrong order
     changes this slope.  Measured 0.49, 0.50, 0.66, 0.66, 0.97.
+    rodas4p advances the order-4 solution with an order-3 estimate (like
+    rk23: error ~ rtol), over rtol = 1e-6 .. 1e-9 (:data:`RTOLS`): measured
+    0.95 (0.65 over 1e-3 .. 1e-6, where it takes 10 .. 21 steps).
     """
-    rtols = [1e-3, 1e-4, 1e-5, 1e-6]
+    rtols = RTOLS.get(name, [1e-3, 1e-4, 1e-5, 1e-6])
     errs = []
     for rtol in rtols:
         model = time_model()

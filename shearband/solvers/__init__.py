@@ -5,4 +5,4 @@ Importing this package registers the native one-step schemes in
 """
 from __future__ import annotations
 
-from . import explicit, implicit  # noqa: F401  (register the native schemes)
+from . import explicit, implicit, rosenbrock  # noqa: F401  (register the native schemes)

@@ -47,6 +47,11 @@ class Stepper:
     implicit: ClassVar[bool] = True
     #: largest ratio of consecutive steps the scheme tolerates
     max_step_ratio: ClassVar[float] = np.inf
+    #: the error estimate is O(dt^(estimate_order + 1)); None: ``order``
+    estimate_order: ClassVar[int | None] = None
+    #: whether the controller adds Gustafsson's predictive step limit
+    #: (:meth:`~shearband.solvers.controller.Controller.predictive_step`)
+    predictive_control: ClassVar[bool] = False
 
     def __init__(self, model: LayerModel, tol: Tolerances):
         self.model = model

@@ -19,6 +19,22 @@ from ..errors import SolverStopped, StepFailed
 from .base import Stepper
 
 
+#: What an attempted step may raise when its numbers break down (overflow, a singular
+#: Newton matrix, ...): each is a failed attempt, retried with a smaller step.
+NUMERICAL_ERRORS = (StepFailed, ArithmeticError, ValueError, np.linalg.LinAlgError)
+
+
+def numerical_failure(exc: BaseException) -> StepFailed:
+    """``exc`` as a :class:`StepFailed` with a one-line reason."""
+    if isinstance(exc, StepFailed):
+        return exc
+    args = exc.args
+    # OverflowError of a float power carries (errno, text)
+    text = args[1] if len(args) == 2 and isinstance(args[1], str) else str(exc)
+    text = " ".join(text.split()) or type(exc).__name__
+    return StepFailed(f"{type(exc).__name__} ({text[:120]})")
+
+
 @dataclass
 class SolverState:
     """Everything needed to continue a run exactly."""
@@ -58,12 +74,35 @@ class Controller:
     def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState:
         return SolverState(t=t, u=u.copy(), dt=dt, history=self.stepper.start(t, u))
 
+    def _exponent(self) -> float:
+        p = self.stepper.estimate_order
+        return 1.0 / ((self.stepper.order if p is None else p) + 1)
+
     def _factor(self, error: float) -> float:
         c = self.control
         grow = min(c.grow, self.stepper.max_step_ratio)
         if error == 0.0:
             return grow
-        return min(grow, max(c.shrink, c.safety * error ** (-1.0 / (self.stepper.order + 1))))
+        return min(grow, max(c.shrink, c.safety * error ** (-self._exponent())))
+
+    def predictive_step(self, previous: dict[str, Any], dt: float, error: float) -> float:
+        """Gustafsson's predictive limit on the next step (as in RODAS and RADAU5)::
+
+            dt_new = safety dt (dt / dt_acc) (err_acc / err)^k err^-k,   k = 1/(estimate order + 1)
+
+        with ``dt_acc``, ``err_acc`` the previous accepted step and its error
+        (kept in the history as ``accepted_dt``, ``accepted_error``, so a
+        resumed run continues exactly).  It damps the oscillation of the
+        elementary rule, which grows the step until a rejection and repeats.
+        """
+        if "accepted_dt" not in previous:
+            return np.inf
+        c = self.control
+        k = self._exponent()
+        err = max(error, 1e-10)
+        factor = c.safety * (dt / float(previous["accepted_dt"])) * (
+            float(previous["accepted_error"]) / err) ** k * err ** (-k)
+        return dt * min(c.grow, max(c.shrink, factor))
 
     def advance_to(
         self, state: SolverState, t_end: float, on_step: Callable[[SolverState], None] | None = None
@@ -87,7 +126,8 @@ class Controller:
                     raise StepFailed(
                         f"explicit step unstable: local error {result.error:.3g} x tolerance"
                     )
-            except StepFailed as failure:
+            except NUMERICAL_ERRORS as exc:  # an attempt that broke the arithmetic failed, no more
+                failure = numerical_failure(exc)
                 state.rejected += 1
                 retries += 1
                 if c.dt_fixed is not None:
@@ -104,12 +144,17 @@ class Controller:
                             f"local error {result.error:.3g} x tolerance")
                 continue
             retries = 0
+            previous = state.history
             state.t = t_end if last else state.t + dt
             state.u = result.u
             state.history = result.history
             state.steps += 1
             if c.dt_fixed is None:
                 proposal = dt * self._factor(result.error)
+                if self.stepper.predictive_control:
+                    proposal = min(proposal, self.predictive_step(previous, dt, result.error))
+                    state.history = {**result.history, "accepted_dt": dt,
+                                     "accepted_error": max(1e-2, result.error)}
                 if last:  # the step was cut to hit t_end: resume the wanted one, within the ratio bound
                     proposal = min(max(proposal, state.dt), dt * self.stepper.max_step_ratio)
                 state.dt = proposal

@@ -1,0 +1,209 @@
+"""Speed at equal accuracy: the native integrators beside scipy's BDF on the method-of-lines system.
+
+    python postprocess/benchmark_speed.py --out DIR [--quick]
+
+The localizing benchmark scene (sand, no tapping, L = 50, elastic loading
+mu = 100, s(0) = 0, q_b = 1e-3, chi = 0.08 plus a Gaussian seed 0.02 at
+y = 25 of width 2, c0 = ell = 1, a frame every strain 0.1).  Accuracy is the
+participation width ``W = (sum |q| dy)^2 / sum q^2 dy`` of each frame
+(computed here from the frame's q, so a change of the ``band_width``
+observable does not move these numbers), against a time-converged run on
+the same grid (native rodas4p at a very tight rtol).
+
+Goal 1 (N = 3200, strain 1; ``--quick``: N = 800): the default numerics and
+rodas4p at the default rtol, in this process, beside
+``scipy.integrate.solve_ivp(method="BDF")`` with a finite-difference sparse
+Jacobian (``postprocess/scipy_mol.py``) at rtol 1e-5: W at strains 0.5 and
+1.0 and the ratio of integration wall times.
+
+Goal 2 (N = 200, strain 2): whole processes, ``python -m shearband run``
+(the default numerics, and rodas4p) against ``python postprocess/scipy_mol.py``
+at rtol 1e-6 (best of 3 runs; 1 with ``--quick``); W at strains 0.1, 0.2, 0.5.
+
+Prints every number and ratio, writes ``DIR/benchmark_speed.json`` and
+``DIR/benchmark_speed.png``.  Takes about 10 minutes in full (the N = 3200
+finite-difference scipy run and the tight references dominate), about a
+minute with ``--quick``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from shearband.io.case import case_from_dict
+from shearband.run.simulation import Simulation
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scipy_mol import participation_width, solve as scipy_solve  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+#: time-converged W of the scene, measured earlier (N = 3200 and N = 200), printed for comparison
+PREVIOUS = {3200: {0.5: 12.849, 1.0: 25.59}, 200: {0.1: 6.136, 0.2: 8.594, 0.5: 13.089}}
+
+
+def scene(cells: int, strain: float, numerics: dict[str, object] | None = None) -> dict[str, dict]:
+    """The benchmark scene as a case dict (no ``[numerics]``: the defaults)."""
+    data: dict[str, dict] = {
+        "material": {"preset": "sand"}, "tapping": {"preset": "off"},
+        "layer": {"width": 50.0, "cells": cells},
+        "loading": {"q": 1e-3, "mode": "elastic", "mu": 100.0, "s_initial": 0.0, "strain": strain},
+        "initial": {"chi": 0.08, "perturbation": 0.02, "center": 25.0, "width": 2.0},
+        "transport": {"c0": 1.0, "ell": 1.0},
+        "output": {"every": 0.1},
+    }
+    if numerics:
+        data["numerics"] = dict(numerics)
+    return data
+
+
+def to_toml(data: dict[str, dict]) -> str:
+    lines = []
+    for section, table in data.items():
+        lines.append(f"[{section}]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
+
+
+def run_native(cells: int, strain: float, numerics: dict[str, object] | None = None) -> dict[str, object]:
+    """Run in this process; W per frame (participation and the ``band_width`` observable)."""
+    sim = Simulation(case_from_dict(scene(cells, strain, numerics)))
+    start = time.perf_counter()
+    frames = sim.run_in_memory()
+    wall = time.perf_counter() - start
+    dy = 50.0 / cells
+    return {"wall_time": wall, **sim.final_state.stats(),
+            "strain": [round(f.strain, 6) for f in frames],
+            "W": [participation_width(f.fields["q"], dy) for f in frames],
+            "band_width": [float(f.observables.get("band_width", np.nan)) for f in frames]}
+
+
+def at(run: dict[str, object], strain: float, key: str = "W") -> float:
+    k = int(np.argmin(np.abs(np.array(run["strain"]) - strain)))
+    return float(run[key][k])
+
+
+def scipy_run(cells: int, strain: float, rtol: float) -> dict[str, object]:
+    r = scipy_solve(cells, strain, rtol)
+    rows = np.array(r["rows"])
+    return {"wall_time": r["wall_time"], "nfev": int(r["nfev"]), "njev": int(r["njev"]),
+            "strain": [round(float(e), 6) for e in rows[:, 0]], "W": list(rows[:, 1])}
+
+
+def timed(cmd: list[str], repeats: int) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+        best = min(best, time.perf_counter() - start)
+    return float(best)
+
+
+def report(label: str, run: dict[str, object], ref: dict[str, object], strains: tuple[float, ...]) -> float:
+    """Print W and its relative error at ``strains``; return the largest error."""
+    errs = [abs(at(run, e) / at(ref, e) - 1.0) for e in strains]
+    ws = "  ".join(f"W({e:g}) = {at(run, e):8.4f} ({100 * x:.3f} %)" for e, x in zip(strains, errs))
+    print(f"  {label:34s} {run['wall_time']:8.2f} s  {ws}", flush=True)
+    return max(errs)
+
+
+def goal1(cells: int, ref_rtol: float) -> dict[str, object]:
+    strains = (0.5, 1.0)
+    print(f"goal 1: N = {cells}, strain 1", flush=True)
+    ref = run_native(cells, 1.0, {"stepper": "rodas4p", "rtol": ref_rtol, "atol": 1e-4 * ref_rtol})
+    print(f"  reference rodas4p rtol {ref_rtol:g}: {ref['wall_time']:.1f} s, W(0.5) = {at(ref, 0.5):.4f}, "
+          f"W(1.0) = {at(ref, 1.0):.4f}" + (f" (measured before: {PREVIOUS[cells]})" if cells in PREVIOUS else ""))
+    runs = {"default (bdf2, rtol 1e-4)": run_native(cells, 1.0),
+            "rodas4p, rtol 1e-4": run_native(cells, 1.0, {"stepper": "rodas4p"}),
+            "scipy solve_ivp BDF, FD Jacobian, rtol 1e-5": scipy_run(cells, 1.0, 1e-5)}
+    out: dict[str, object] = {"cells": cells, "reference": ref, "runs": runs, "errors": {}}
+    for label, run in runs.items():
+        out["errors"][label] = report(label, run, ref, strains)
+    scipy_time = runs["scipy solve_ivp BDF, FD Jacobian, rtol 1e-5"]["wall_time"]
+    for label in list(runs)[:2]:
+        print(f"  speed-up of {label} over scipy FD: {scipy_time / runs[label]['wall_time']:.1f}x "
+              f"(W within {100 * out['errors'][label]:.3f} %, target 0.3 %, 10x)")
+    return out
+
+
+def goal2(out_dir: Path, repeats: int) -> dict[str, object]:
+    cells, strain = 200, 2.0
+    strains = (0.1, 0.2, 0.5)
+    print(f"goal 2: N = {cells}, strain {strain}, whole processes", flush=True)
+    ref = run_native(cells, strain, {"stepper": "rodas4p", "rtol": 1e-10, "atol": 1e-14})
+    print(f"  reference rodas4p rtol 1e-10: " + ", ".join(f"W({e:g}) = {at(ref, e):.4f}" for e in strains)
+          + f" (measured before: {PREVIOUS[cells]})")
+    variants = {"shearband run, default (bdf2)": None, "shearband run, rodas4p": {"stepper": "rodas4p"},
+                "shearband run, rodas4p rtol 1e-3": {"stepper": "rodas4p", "rtol": 1e-3}}
+    out: dict[str, object] = {"reference": ref, "runs": {}, "errors": {}}
+    for k, (label, numerics) in enumerate(variants.items()):
+        path = out_dir / f"scene_{cells}_{k}.toml"
+        path.write_text(to_toml(scene(cells, strain, numerics)))
+        run = run_native(cells, strain, numerics)  # the same numbers the process writes
+        run["process_time"] = timed([sys.executable, "-m", "shearband", "run", str(path), "--out",
+                                     str(out_dir / f"run_{k}"), "--force", "--quiet"], repeats)
+        out["runs"][label] = run
+    sp = scipy_run(cells, strain, 1e-6)
+    sp["process_time"] = timed([sys.executable, str(ROOT / "postprocess" / "scipy_mol.py"), "--cells",
+                                str(cells), "--strain", str(strain), "--rtol", "1e-6"], repeats)
+    out["runs"]["scipy_mol.py (solve_ivp BDF, FD Jacobian, rtol 1e-6)"] = sp
+    for label, run in out["runs"].items():
+        out["errors"][label] = report(label, run, ref, strains)
+        print(f"    whole process {run['process_time']:.2f} s (integration {run['wall_time']:.2f} s)")
+    base = sp["process_time"]
+    for label in variants:
+        run = out["runs"][label]
+        print(f"  whole-process speed-up of {label} over scipy_mol.py: {base / run['process_time']:.1f}x; "
+              f"integration only: {sp['wall_time'] / run['wall_time']:.1f}x "
+              f"(W within {100 * out['errors'][label]:.3f} %, target 1 %, 10x)")
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import shearband.run.directory, shearband.solvers"], check=True)
+    print(f"  (importing the package alone takes {time.perf_counter() - start:.2f} s)")
+    return out
+
+
+def plot(g1: dict, g2: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, data, key, title in ((axes[0], g1, "wall_time", f"goal 1: N = {g1['cells']}, strain 1 (integration)"),
+                                 (axes[1], g2, "process_time", "goal 2: N = 200, strain 2 (whole process)")):
+        labels = list(data["runs"])
+        times = [data["runs"][k][key] for k in labels]
+        bars = ax.barh(range(len(labels)), times, color=["C0", "C1", "C2", "C3"][: len(labels)])
+        for b, k in zip(bars, labels):
+            ax.text(b.get_width(), b.get_y() + b.get_height() / 2,
+                    f" {b.get_width():.2f} s, W err {100 * data['errors'][k]:.2f} %", va="center", fontsize=8)
+        ax.set_yticks(range(len(labels)), [k.replace(", ", ",\n", 1) for k in labels], fontsize=7)
+        ax.set_xscale("log")
+        ax.set_xlabel("wall time [s]")
+        ax.set_title(title, fontsize=9)
+        ax.set_xlim(min(times) / 2, max(times) * 20)
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--quick", action="store_true", help="goal 1 at N = 800, one repeat")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    g1 = goal1(800 if args.quick else 3200, 1e-7 if args.quick else 1e-8)
+    g2 = goal2(args.out, 1 if args.quick else 3)
+    (args.out / "benchmark_speed.json").write_text(json.dumps({"goal1": g1, "goal2": g2}, indent=1))
+    plot(g1, g2, args.out / "benchmark_speed.png")
+    print(f"benchmark took {time.perf_counter() - start:.0f} s; wrote {args.out}/benchmark_speed.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,182 @@
+"""A Rosenbrock (linearly implicit) scheme of order 4: RODAS4P, stiffly accurate, L-stable.
+
+A Rosenbrock step needs no Newton iteration: every stage is one linear solve
+with the same matrix ``E = M/(gamma h) - J`` (``J = dF/du`` at the start
+of the step), so a step costs one Jacobian, one O(N) factorization of the
+bordered matrix (:class:`FactoredBordered`) and six solves and rate
+evaluations.  In the form of Hairer & Wanner (*Solving ODEs II*, IV.7,
+with a mass matrix, the form of their code RODAS), with ``U_1 = u0``::
+
+    E k_i = F(t + c_i h, U_i) + M sum_{j<i} (C_ij / h) k_j + h d_i dF/dt,    i = 1..6
+    U_i   = u0 + sum_{j<i} a_ij k_j   (i = 2..5),     U_6 = U_5 + k_5,     u1 = U_6 + k_6
+
+``U_5`` and ``U_6`` sit at ``t + h``; ``U_6`` is the order-3 embedded
+solution and ``u1`` the order-4 one.  The scheme is stiffly accurate
+(``u1`` is the last stage), hence L-stable and fit for the index-1 system
+of rigid loading, whose algebraic stress row (``M = 0``) is solved with the
+stages; the stress of ``u1`` is then put back on the constraint
+``<q(s, chi)> = q_b`` (linear stages meet it only to the local error).  The local error estimate is ``k_6 = u1 - U_6``: the step advances
+with the order-4 solution, so the step-size exponent is ``1/4``
+(``estimate_order`` 3), and the controller adds Gustafsson's predictive
+limit (``predictive_control``).
+
+Coefficients: RODAS4P (Steinebach 1995), the RODAS form with the order
+conditions of the Prothero-Robinson model added, which keeps order 4 on
+stiff semi-discretized PDEs.  ``dF/dt`` comes only from a manufactured
+forcing (the layer itself is autonomous): a central difference of it.
+
+The Jacobian is evaluated afresh at every step (kept only for the retries
+of a rejected step, from the same state), so a step depends on
+``(t, u0, dt)`` alone; the history holds only the controller's last
+accepted step and error, and a resumed run is exact.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.linalg.lapack import dgttrf, dgttrs
+
+from ..errors import StepFailed
+from ..model.bordered import BorderedMatrix
+from .base import Stepper, StepResult
+from .registry import register
+
+#: RODAS4P in the transformed variables: gamma, the a_ij and C_ij (row i = stage i+1),
+#: the stage times c_i and the time-derivative weights d_i.
+GAMMA = 0.25
+A = (
+    (),
+    (3.0,),
+    (1.831036793486759, 0.4955183967433795),
+    (2.304376582692669, -0.05249275245743001, -1.176798761832782),
+    (-7.170454962423024, -4.741636671481785, -16.31002631330971, -1.062004044111401),
+)
+C = (
+    (),
+    (-12.0,),
+    (-8.791795173947035, -2.207865586973518),
+    (10.81793056857153, 6.780270611428266, 19.53485944642410),
+    (34.19095006749676, 15.49671153725963, 54.74760875964130, 14.16005392148534),
+    (34.62605830930532, 15.30084976114473, 56.99955578662667, 18.40807009793095, -5.714285714285717),
+)
+TIMES = (0.0, 0.75, 0.21, 0.63, 1.0, 1.0)
+D = (0.25, -0.5, -0.023504, -0.0362, 0.0, 0.0)
+
+
+class FactoredBordered:
+    """LU factors of a tridiagonal-plus-border matrix, for many solves in O(N) each.
+
+    For ``[[T, c], [r^T, d]]`` (see :class:`~shearband.model.bordered.BorderedMatrix`):
+    ``T = LU`` (LAPACK ``dgttrf``, partial pivoting), ``x2 = T^-1 c`` and the
+    Schur complement ``sigma = d - r.x2`` once; then each solve is
+    ``x1 = T^-1 f``, ``z = (g - r.x1) / sigma``, ``x = [x1 - x2 z, z]``.
+    """
+
+    def __init__(self, a: BorderedMatrix):
+        dl, d, du, du2, ipiv, info = dgttrf(a.lower[1:], a.diag, a.upper[:-1])
+        if info != 0 or not np.all(np.isfinite(d)):
+            raise StepFailed("singular stage matrix")
+        self._lu = (dl, d, du, du2, ipiv)
+        self.row = a.row
+        self.x2 = self._tri(a.column)
+        self.sigma = float(a.corner - np.sum(self.row * self.x2))
+        if not np.isfinite(self.sigma) or self.sigma == 0.0:
+            raise StepFailed("singular stage matrix (stress row)")
+
+    def _tri(self, f: np.ndarray) -> np.ndarray:
+        x, info = dgttrs(*self._lu, f)
+        if info != 0:
+            raise StepFailed("stage solve failed")
+        return x
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        n = self.x2.size
+        x1 = self._tri(rhs[:n])
+        z = (rhs[n] - float(np.sum(self.row * x1))) / self.sigma
+        out = np.empty(n + 1)
+        out[:n] = x1 - self.x2 * z
+        out[n] = z
+        return out
+
+
+@register("native")
+class Rodas4P(Stepper):
+    """RODAS4P: Rosenbrock, order 4 (embedded 3), stiffly accurate, one factorization per step."""
+
+    name = "rodas4p"
+    order = 4
+    #: order of the local error estimate's leading term is dt^(estimate_order + 1)
+    estimate_order = 3
+    predictive_control = True
+
+    def start(self, t: float, u: np.ndarray) -> dict[str, Any]:
+        return {}
+
+    def _rate_and_jacobian(self, u0: np.ndarray, t: float) -> tuple[np.ndarray, BorderedMatrix]:
+        """``F`` and ``J`` at the step's start, kept for the retries of a rejected step.
+
+        A retry starts from the same ``(t, u0)``, so the cached pair is what a
+        new evaluation would give: results (and resumed runs) do not change.
+        """
+        cached = getattr(self, "_start", None)
+        if cached is not None and cached[0] == t and np.array_equal(cached[1], u0):
+            return cached[2], cached[3]
+        f0, jac = self.model.rate_and_jacobian(u0, t)
+        self._start = (t, u0.copy(), f0, jac)
+        return f0, jac
+
+    def _time_derivative(self, t: float, h: float) -> np.ndarray | None:
+        """``dF/dt`` at fixed u: only a forcing depends on t (central difference)."""
+        forcing = self.model.forcing
+        if forcing is None:
+            return None
+        delta = 6e-6 * max(1.0, abs(t), h)
+        hi, lo = forcing(t + delta), forcing(t - delta)
+        return np.append(hi[0] - lo[0], hi[1] - lo[1]) / (2.0 * delta)
+
+    def _stage_state(self, u: np.ndarray) -> None:
+        if not np.all(np.isfinite(u)):
+            raise StepFailed("non-finite stage values")
+        if np.any(u[:-1] <= 0.0):
+            raise StepFailed("stage left chi > 0")
+
+    def attempt(self, t, u0, dt, history):
+        try:
+            return self._attempt(t, u0, dt)
+        except (FloatingPointError, ArithmeticError) as err:  # a wild stage under np.seterr(raise)
+            raise StepFailed(f"floating-point error in a stage ({err})") from None
+
+    def _attempt(self, t: float, u0: np.ndarray, dt: float) -> StepResult:
+        m = self.model
+        h = dt
+        f0, jac = self._rate_and_jacobian(u0, t)
+        if not np.all(np.isfinite(f0)):
+            raise StepFailed("non-finite rate")
+        gh = GAMMA * h
+        lu = FactoredBordered(jac.shifted(m.mass, gh))  # gamma h E
+        ft = self._time_derivative(t, h)
+        k: list[np.ndarray] = []
+        u_stage = u0
+        for i in range(6):
+            if i == 0:
+                big_f = f0
+            else:
+                if i < 5:
+                    u_stage = u0 + sum(a * kj for a, kj in zip(A[i], k))
+                else:  # U_6 = U_5 + k_5: the embedded solution
+                    u_stage = u_stage + k[4]
+                self._stage_state(u_stage)
+                big_f = m.rate(u_stage, t + TIMES[i] * h)
+            rhs = big_f.copy()
+            if i:
+                rhs += m.mass * sum((c / h) * kj for c, kj in zip(C[i], k))
+            if ft is not None and D[i] != 0.0:
+                rhs += (h * D[i]) * ft
+            k.append(lu.solve(gh * rhs))
+        u1 = u_stage + k[5]
+        if not m.differential[-1]:
+            # Rigid loading: the linear stages meet <q> = q_b only to the local error;
+            # the stress that carries q_b at the new chi is put back (as the explicit schemes do).
+            u1[-1] = m.stress_of_step(u1[:-1], u1[-1], u1[-1], 1.0, t + h)
+        return StepResult(u1, self.error_norm(k[5], u0, u1), {}, 1)

@@ -1,0 +1,152 @@
+"""The Rosenbrock scheme rodas4p: its linear algebra, L-stability, rigid loading and exact resume.
+
+Its orders (4 in dt, elastic and rigid, and error ~ rtol under adaptive
+control) are checked with every other one-step scheme in ``tests/test_mms.py``.
+"""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from mms import native, run_controller
+
+from shearband.io.case import case_from_dict
+from shearband.io.checkpoint import read_checkpoint, save_checkpoint
+from shearband.model.bordered import BorderedMatrix
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
+from shearband.model.loading import ElasticLoading
+from shearband.physics.params import make_parameters
+from shearband.physics.rheology import local_state
+from shearband.run.simulation import Simulation
+from shearband.solvers.registry import entry
+from shearband.solvers.rosenbrock import FactoredBordered
+
+SAND = make_parameters("sand", "off")
+
+
+def scene(cells: int, strain: float, mode: str = "elastic", chi: float = 0.08, seed: float = 0.02,
+          **numerics) -> dict:
+    """The localizing benchmark scene (L = 50, seed at mid-layer), small."""
+    return {
+        "material": {"preset": "sand"}, "tapping": {"preset": "off"},
+        "layer": {"width": 50.0, "cells": cells},
+        "loading": {"q": 1e-3, "mode": mode, "mu": 100.0, "strain": strain},
+        "initial": {"chi": chi, "perturbation": seed, "center": 25.0, "width": 2.0},
+        "numerics": {"stepper": "rodas4p", **numerics},
+        "output": {"every": strain / 4},
+    }
+
+
+def test_factored_bordered_solves_like_a_dense_solve(rng):
+    """One factorization, several right-hand sides: each solve equals numpy's dense solve.
+
+    A random tridiagonal-plus-border matrix (diagonal 4 + U[0, 1], off-diagonals
+    and border U[-1, 1]), N = 30; relative difference below 1e-12 for three
+    right-hand sides.  A wrong pivot order, Schur complement or border sign
+    gives O(1) differences.
+    """
+    n = 30
+    a = BorderedMatrix(rng.uniform(-1, 1, n), 4.0 + rng.uniform(0, 1, n), rng.uniform(-1, 1, n),
+                       rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), 5.0)
+    a.lower[0] = a.upper[-1] = 0.0
+    dense = a.to_sparse().toarray()
+    lu = FactoredBordered(a)
+    for _ in range(3):
+        b = rng.normal(size=n + 1)
+        x = lu.solve(b)
+        ref = np.linalg.solve(dense, b)
+        assert np.max(np.abs(x - ref)) < 1e-12 * np.max(np.abs(ref))
+
+
+def diffusion_model() -> LayerModel:
+    """Constant diffusivity D = 1, no source, 16 cells on L = 4 (checkerboard eigenvalue -4D/dy^2 = -64)."""
+    return LayerModel(SAND, Grid(4.0, 16), ElasticLoading(1e-3, 100.0), source=False, diffusivity=1.0)
+
+
+def checkerboard(u: np.ndarray) -> float:
+    chi = u[:-1]
+    return float(abs(np.mean(chi * (-1.0) ** np.arange(chi.size))))
+
+
+def damping(dt: float) -> float:
+    """The checkerboard's amplitude after one rodas4p step of ``dt``, relative to before."""
+    model = diffusion_model()
+    u0 = np.append(0.2 + 0.01 * (-1.0) ** np.arange(16), 0.3)
+    state = run_controller(native(model, "rodas4p"), u0, dt, dt=dt)
+    assert abs(np.mean(state.u[:-1]) - np.mean(u0[:-1])) < 1e-12  # no flux through the walls
+    return checkerboard(state.u) / checkerboard(u0)
+
+
+def test_huge_steps_damp_the_stiffest_mode_like_one_over_h_lambda():
+    """L-stability: the stability function vanishes at infinity, like ``1/(h lambda)``.
+
+    Pure diffusion (constant D = 1, source off) on 16 cells,
+    chi = 0.2 + 0.01 (-1)^i: the checkerboard is an eigenvector of the
+    chi block (eigenvalue -64) and one fixed step multiplies it by
+    ``R(h lambda)``.  For a stiffly accurate (L-stable) scheme
+    ``R(z) = O(1/z)`` as ``z -> -inf``: at ``h lambda = -6400`` the mode
+    is below 1e-2, and ten times the step damps it about ten times more
+    (factor between 5 and 20).  An A-stable scheme that is not L-stable
+    tends to ``|R(inf)| > 0`` (Crank-Nicolson: 1) and gives a factor near 1.
+    """
+    r100, r1000 = damping(100.0), damping(1000.0)
+    assert r100 < 1e-2
+    assert 5.0 < r100 / r1000 < 20.0
+
+
+def test_rigid_loading_is_supported_and_holds_the_constraint():
+    """Rigid loading (the algebraic stress row) runs, and every frame carries q_b.
+
+    The registry lists rigid loading for rodas4p; the localizing scene with
+    rigid loading (chi = 0.1 with a seed 0.1, which can carry q_b) on 100
+    cells to strain 0.2: the layer average of q must
+    equal q_b at every frame to 1e-10 relative (the stages meet it only to
+    the local error, 1.4e-7 here, before the stress is put back on the
+    constraint), and the run agrees with
+    bdf2 at a tight tolerance in the final stress to 1e-5 relative.
+    """
+    assert "rigid" in entry("native", "rodas4p").loadings
+    sim = Simulation(case_from_dict(scene(100, 0.2, mode="rigid", chi=0.1, seed=0.1)))
+    frames = sim.run_in_memory()
+    for f in frames[1:]:
+        q = local_state(f.stress, f.fields["chi"], SAND).q
+        assert abs(np.mean(q) / 1e-3 - 1.0) < 1e-10
+    ref = Simulation(case_from_dict(scene(100, 0.2, mode="rigid", chi=0.1, seed=0.1, stepper="bdf2", rtol=1e-8,
+                                          atol=1e-12))).run_in_memory()
+    assert abs(frames[-1].stress / ref[-1].stress - 1.0) < 1e-5
+
+
+def test_resume_from_a_checkpoint_between_frames_is_exact(tmp_path):
+    """A run continued from a checkpoint written mid-segment ends bit for bit where the uninterrupted one does.
+
+    The localizing scene on 60 cells to strain 0.05.  The uninterrupted run
+    records its state after step 25 (between frames, the predictive
+    controller's memory in the history); that state goes through
+    ``save_checkpoint``/``read_checkpoint`` and a new Simulation (a fresh
+    stepper, no cached Jacobian) continues it to the end.  u, dt and the
+    step counts must be identical.
+    """
+    case = case_from_dict(scene(60, 0.05))
+    sim = Simulation(case)
+    taken: dict[str, object] = {}
+
+    def grab(state):
+        if state.steps == 25:
+            taken["state"] = copy.deepcopy(state)
+            taken["index"] = next(i for i, t in enumerate(sim.times) if t > state.t)
+
+    state = sim.initial_state()
+    for index in range(1, len(sim.times)):
+        sim.advance(state, index, grab)
+    mid = taken["state"]
+    assert "accepted_dt" in mid.history and mid.t not in sim.times
+    save_checkpoint(tmp_path, mid, int(taken["index"]), "fingerprint", 0.0)
+    resumed = read_checkpoint(tmp_path).state
+    other = Simulation(case)
+    for index in range(int(taken["index"]), len(other.times)):
+        other.advance(resumed, index)
+    assert np.array_equal(resumed.u, state.u)
+    assert resumed.dt == state.dt
+    assert (resumed.steps, resumed.rejected) == (state.steps, state.rejected)
