@@ -1,90 +1,67 @@
-"""The emerging band beside the homogeneous theory, across a sweep.
+"""The band against nominal strain, beside the homogeneous theory at q_b and at the band's rate.
 
-    shearband sweep cases/sweeps/sand_rate_sweep.toml --out runs/rate_sweep
-    python postprocess/band_study.py runs/rate_sweep --out figures
+    shearband sweep cases/sweeps/band_rate_tapping.toml --out runs/band_rate --workers 2
+    python postprocess/band_study.py runs/band_rate --out figures/band_rate [--tapping off]
 
-Reads only each point's ``history.csv`` and ``summary.json``.  Draws, per
-point (rate q_b, tapping state), the band width W/L and the band's chi
-against nominal strain, with the homogeneous steady state of the paper at
-the imposed rate q_b and at the band's own rate q_b L / W (``band_study.png``),
-and the layer's dilation against strain (``dilation.png``); prints a table
-of the narrowest band, its strain, and the final state against theory.
+Reads each point's ``history.csv`` and ``summary.json``.  Draws, per point
+(rate q_b; one tapping state per figure, at most six rates), the band width
+W/L and the band's chi against nominal strain, with the homogeneous steady
+state at the band's own rate (``hom_chi_qband``, dotted) and at q_b
+(dashed) (``band_study_<tapping>.png``), and the layer's dilation against
+strain with the dilation of uniform flow at q_b (``dilation_<tapping>.png``).
 """
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
-
-from shearband.io.history import read_history
-from shearband.physics.homogeneous import steady_state
-from shearband.physics.params import make_parameters
-
-
-def load(point: Path) -> tuple[dict, dict[str, np.ndarray]]:
-    return json.loads((point / "summary.json").read_text()), read_history(point / "history.csv")
-
-
-def theory_chi(q: np.ndarray, params) -> np.ndarray:
-    out = np.full(q.shape, np.nan)
-    for i, value in enumerate(q):
-        if 0.0 < value < params.q0:
-            out[i] = steady_state(float(value), params).chi_ss
-    return out
+from sweep_data import load_sweep, setup_matplotlib, theory_or_nan
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sweep", type=Path, help="output directory of `shearband sweep`")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--tapping", default="off", choices=("off", "on"))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    points = sorted(p for p in args.sweep.iterdir() if (p / "summary.json").is_file())
-    if not points:
-        raise SystemExit(f"{args.sweep}: no run directories with a summary.json")
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    runs = sorted((r for r in load_sweep(args.sweep) if r.tapping == args.tapping), key=lambda r: r.q_b)
+    if len(runs) > 6:  # keep the lines apart: every other rate
+        runs = runs[:: int(np.ceil(len(runs) / 6))]
+    plt = setup_matplotlib()
     fig, (ax_w, ax_chi) = plt.subplots(1, 2, figsize=(11, 4.2))
     fig_v, ax_v = plt.subplots(figsize=(5.5, 4.2))
-    print(f"{'point':40s} {'min W/L':>8s} {'at strain':>9s} {'final chi':>10s} {'theory chi_ss(q_b)':>18s}")
-    for point in points:
-        summary, hist = load(point)
-        case = summary["case"]
-        params = make_parameters(case["material"]["preset"], case["tapping"]["preset"],
-                                 {k: v for k, v in case["material"].items() if k not in ("preset", "misalignment")}
-                                 | {k: case["tapping"][k] for k in ("rho", "theta")})
-        width = case["layer"]["width"]
-        flowing = hist["band_width"] > 0.0
-        strain, w = hist["strain"][flowing], hist["band_width"][flowing] / width
-        label = point.name
-        (line,) = ax_w.semilogy(strain, w, label=label)
-        ax_chi.plot(strain, hist["band_chi"][flowing], color=line.get_color())
-        ax_chi.plot(strain, theory_chi(summary["q_b"] / w, params), ":", color=line.get_color())
-        ax_chi.axhline(steady_state(summary["q_b"], params).chi_ss, color=line.get_color(), lw=0.6, ls="--")
-        ax_v.plot(hist["strain"], hist["dilation"], color=line.get_color(), label=label)
-        k = int(np.argmin(w))
-        theory = summary["homogeneous_theory"]["at_q_b"]
-        print(f"{label:40s} {w[k]:8.4f} {strain[k]:9.4f} {summary['final']['band_chi']:10.5f} "
-              f"{theory['chi_ss'] if theory else float('nan'):18.5f}")
-    ax_w.set_xlabel("nominal strain")
-    ax_w.set_ylabel("band width W / L")
-    ax_w.legend(fontsize=7)
-    ax_chi.set_xlabel("nominal strain")
+    for run in runs:
+        h = run.history
+        flowing = h["band_rate"] > 0.0
+        label = run.label("q_b")
+        (line,) = ax_w.semilogy(h["strain"][flowing], h["band_width"][flowing] / run.length, label=label)
+        colour = line.get_color()
+        ax_chi.plot(h["strain"][flowing], h["band_chi"][flowing], color=colour, label=label)
+        ax_chi.plot(h["strain"], theory_or_nan(h["hom_chi_qband"]), ":", color=colour)
+        theory = run.summary["homogeneous_theory"]
+        if theory["at_q_b"]:
+            ax_chi.axhline(theory["at_q_b"]["chi_ss"], color=colour, lw=0.7, ls="--")
+        ax_v.plot(h["strain"], h["dilation"], color=colour, label=label)
+        if theory.get("dilation_uniform_at_q_b") is not None:
+            ax_v.axhline(theory["dilation_uniform_at_q_b"], color=colour, lw=0.7, ls="--")
+    ax_w.set_xlabel("nominal strain q_b t")
+    ax_w.set_ylabel("band width W / L  (1: no band)")
+    ax_w.legend(title=f"tapping {args.tapping}")
+    ax_chi.set_xlabel("nominal strain q_b t")
     ax_chi.set_ylabel("band chi")
-    ax_chi.set_title("solid: 1D band; dotted: theory at q_b L/W; dashed: theory at q_b", fontsize=9)
+    ax_chi.set_ylim(0.1, 0.6)
+    ax_chi.set_title("solid: band; dotted: theory at band_rate; dashed: theory at q_b", fontsize=9)
     fig.tight_layout()
-    fig.savefig(args.out / "band_study.png", dpi=150)
-    ax_v.set_xlabel("nominal strain")
-    ax_v.set_ylabel("dilation [grain diameters]")
-    ax_v.legend(fontsize=7)
+    fig.savefig(args.out / f"band_study_{args.tapping}.png", dpi=140)
+    ax_v.set_xlabel("nominal strain q_b t")
+    ax_v.set_ylabel("dilation  [grain diameters]")
+    ax_v.set_title("dashed: L (V/V0(q_b) - <V_initial/V0>)", fontsize=9)
+    ax_v.legend(title=f"tapping {args.tapping}")
     fig_v.tight_layout()
-    fig_v.savefig(args.out / "dilation.png", dpi=150)
+    fig_v.savefig(args.out / f"dilation_{args.tapping}.png", dpi=140)
+    print(f"wrote {args.out}/band_study_{args.tapping}.png, dilation_{args.tapping}.png")
 
 
 if __name__ == "__main__":

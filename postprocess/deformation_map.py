@@ -55,9 +55,14 @@ def predicted(case) -> dict:
     path = [(0.0, float(uniform.initial_u()[-1]), float(np.mean(chi0)))]
     uniform.run_in_memory(lambda st: path.append((st.t, float(st.u[-1]), float(st.u[0]))))
     t, s, chi = map(np.array, zip(*path))
-    delta = linear_perturbation(t, s, chi, chi0, y, dy, case.params, case.transport.ell, case.transport.c0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        delta = linear_perturbation(t, s, chi, chi0, y, dy, case.params, case.transport.ell,
+                                    case.transport.c0)
     banded = []
     for s_n, chi_n, d in zip(s, chi, delta):
+        if not np.all(np.isfinite(d)) or np.max(np.abs(d)) > 0.5 * chi_n:
+            banded.append(True)  # grown past the linear range: the theory says "localized"
+            continue
         q = np.abs(local_state(s_n, chi_n + d, case.params).q)
         banded.append(q.max() > 0.0 and contrast(q.min(), q.max()) >= BAND_CONTRAST)
     banded = np.array(banded)
@@ -117,7 +122,7 @@ def main() -> None:
             ax.scatter([], [], marker=marker, color="gray", s=60, label=f"run: {kind}", **edge)
         ax.scatter([], [], marker="o", facecolors="none", edgecolors="r", s=30,
                    label="linear theory (small red, beside)")
-        ax.legend(fontsize=7, loc="lower left")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.14), ncol=2)
     fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=axes[0].tolist(),
                  label="narrowest band width W/L")
     fig.savefig(args.out / "deformation_map.png", dpi=140, bbox_inches="tight")
