@@ -142,17 +142,19 @@ class BandTracker(Tracker):
     def __init__(self) -> None:
         self.events = BandEvents()
         self._restored = False
+        self.length: float | None = None
+        self.zero_d = False
 
     def start(self, sim: "Simulation", state: SolverState, first: int) -> None:
+        """Take the case; sample ``state`` unless a restore has already seen it."""
         self.params = sim.case.params
         self.q_b = sim.case.loading.q
         self.grid = sim.grid
         self.length = sim.case.layer.width
         self.zero_d = sim.grid.cells == 1
         self.v_initial = sim.v_initial
-        if first == 0 and not self._restored:
+        if not self._restored:
             self.events = BandEvents()
-        if not (first > 0 and self._restored):
             self.step(state)
 
     def _sample(self, state: SolverState) -> tuple[Sample, np.ndarray, np.ndarray, float]:
@@ -176,13 +178,26 @@ class BandTracker(Tracker):
             self.events.narrowest = {k: float(obs[k]) for k in NARROWEST_KEYS}
 
     def state_arrays(self) -> dict[str, np.ndarray | float]:
-        return self.events.arrays()
+        arrays = self.events.arrays()
+        arrays["length"] = math.nan if self.length is None else float(self.length)
+        arrays["zero_d"] = float(self.zero_d)
+        return arrays
 
     def restore(self, arrays: dict[str, Any]) -> None:
+        """Take back :meth:`state_arrays`; arrays without them (a checkpoint
+        written before the first step) leave the tracker to start afresh."""
+        if "last_margin" not in arrays:
+            return
         self.events = BandEvents.from_arrays(arrays)
+        length = float(arrays.get("length", math.nan))
+        self.length = length if math.isfinite(length) else self.length
+        self.zero_d = bool(float(arrays.get("zero_d", 0.0)))
         self._restored = True
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> dict[str, Any] | None:
+        """``summary.json["band"]`` (None if the tracker never saw the case)."""
+        if self.length is None:
+            return None
         report = self.events.report(self.length)
         report["dimension"] = "0D" if self.zero_d else "1D"
         return report

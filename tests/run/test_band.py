@@ -162,3 +162,19 @@ def test_zero_d_run_has_no_band():
     assert report["band_start_strain"] is None and report["narrowest_band_width"] is None
     assert report["peak_stress"] > case.loading.s_initial
     assert math.isfinite(report["peak_stress_strain"])
+
+
+def test_restore_of_nothing_starts_afresh_and_a_finished_run_reports_without_start():
+    """Empty arrays (the checkpoint before the first step) are ignored; arrays alone give the summary."""
+    sim = Simulation(small_case())
+    a = BandTracker()
+    state = sim.initial_state()
+    a.start(sim, state, 0)
+    for index in range(1, 4):
+        sim.advance(state, index, a.step)
+    fresh = BandTracker()
+    fresh.restore({})
+    assert fresh.summary() is None  # never saw the case
+    done = BandTracker()
+    done.restore(roundtrip(a.state_arrays()))
+    assert done.summary() == a.summary()
