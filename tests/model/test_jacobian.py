@@ -21,8 +21,10 @@ largest relative error over the non-zero entries is 9.8e-7 at h/u = 1e-4
 and 9.8e-9 at 1e-5 (the h^2 law, so ~1e-10 at 1e-6), and 4.5e-9 at 1e-6,
 where rounding dominates.  An entry passes when
 ``|J_fd - J| <= 1e-7 |J| + 1e-10 R_i / max(|u_j|, 1e-3)`` with
-``R_i = max_j |J_ij| max(|u_j|, 1e-3)`` the row's scale: 20x the measured
-error, while dropping any block is an O(1) error in its entries.
+``R_i = max_j |J_ij| max(|u_j|, 1e-3)`` the row's scale.  The largest
+error / tolerance measured over all switches and blocks is 0.06 (the
+forcing, whose size adds to the rounding), while dropping any block is an
+O(1) error in its entries.
 """
 from __future__ import annotations
 
