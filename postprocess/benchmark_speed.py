@@ -14,16 +14,20 @@ Goal 1 (N = 3200, strain 1; ``--quick``: N = 800): the default numerics and
 rodas4p at the default rtol, in this process, beside
 ``scipy.integrate.solve_ivp(method="BDF")`` with a finite-difference sparse
 Jacobian (``postprocess/scipy_mol.py``) at rtol 1e-5: W at strains 0.5 and
-1.0 and the ratio of integration wall times.
+1.0 and the ratio of integration wall times.  The finite-difference
+Jacobian costs N + 1 rate evaluations (the dense stress row puts every
+column in one group), so at N = 3200 the scipy run is abandoned after
+``--budget`` (15) times the slower native run and the speed-up reported as
+a lower bound, with the strain it reached.
 
 Goal 2 (N = 200, strain 2): whole processes, ``python -m shearband run``
 (the default numerics, and rodas4p) against ``python postprocess/scipy_mol.py``
 at rtol 1e-6 (best of 3 runs; 1 with ``--quick``); W at strains 0.1, 0.2, 0.5.
 
 Prints every number and ratio, writes ``DIR/benchmark_speed.json`` and
-``DIR/benchmark_speed.png``.  Takes about 10 minutes in full (the N = 3200
-finite-difference scipy run and the tight references dominate), about a
-minute with ``--quick``.
+``DIR/benchmark_speed.png``.  Takes about 10 minutes in full on an idle
+machine (the N = 3200 scipy budget and the tight reference dominate),
+3-5 minutes with ``--quick`` (goal 1 at N = 800).
 """
 from __future__ import annotations
 
@@ -88,8 +92,11 @@ def at(run: dict[str, object], strain: float, key: str = "W") -> float:
     return float(run[key][k])
 
 
-def scipy_run(cells: int, strain: float, rtol: float) -> dict[str, object]:
-    r = scipy_solve(cells, strain, rtol)
+def scipy_run(cells: int, strain: float, rtol: float, budget: float | None = None) -> dict[str, object]:
+    r = scipy_solve(cells, strain, rtol, budget=budget)
+    if not r["finished"]:
+        return {"wall_time": r["wall_time"], "finished": False, "reached_strain": r["reached_strain"],
+                "strain": [], "W": []}
     rows = np.array(r["rows"])
     return {"wall_time": r["wall_time"], "nfev": int(r["nfev"]), "njev": int(r["njev"]),
             "strain": [round(float(e), 6) for e in rows[:, 0]], "W": list(rows[:, 1])}
@@ -106,27 +113,38 @@ def timed(cmd: list[str], repeats: int) -> float:
 
 def report(label: str, run: dict[str, object], ref: dict[str, object], strains: tuple[float, ...]) -> float:
     """Print W and its relative error at ``strains``; return the largest error."""
+    if run.get("finished", True) is False:
+        print(f"  {label:34s} > {run['wall_time']:7.1f} s  abandoned at its budget, at strain "
+              f"{run['reached_strain']:.3f}", flush=True)
+        return float("nan")
     errs = [abs(at(run, e) / at(ref, e) - 1.0) for e in strains]
     ws = "  ".join(f"W({e:g}) = {at(run, e):8.4f} ({100 * x:.3f} %)" for e, x in zip(strains, errs))
     print(f"  {label:34s} {run['wall_time']:8.2f} s  {ws}", flush=True)
+    if "band_width" in run and np.all(np.isfinite([at(run, e, "band_width") for e in strains])):
+        hm = "  ".join(f"{at(run, e, 'band_width'):.4f} (ref {at(ref, e, 'band_width'):.4f})" for e in strains)
+        print(f"  {'':34s} half-maximum band_width observable at the same strains: {hm}")
     return max(errs)
 
 
-def goal1(cells: int, ref_rtol: float) -> dict[str, object]:
+def goal1(cells: int, ref_rtol: float, budget_factor: float) -> dict[str, object]:
     strains = (0.5, 1.0)
     print(f"goal 1: N = {cells}, strain 1", flush=True)
     ref = run_native(cells, 1.0, {"stepper": "rodas4p", "rtol": ref_rtol, "atol": 1e-4 * ref_rtol})
     print(f"  reference rodas4p rtol {ref_rtol:g}: {ref['wall_time']:.1f} s, W(0.5) = {at(ref, 0.5):.4f}, "
           f"W(1.0) = {at(ref, 1.0):.4f}" + (f" (measured before: {PREVIOUS[cells]})" if cells in PREVIOUS else ""))
     runs = {"default (bdf2, rtol 1e-4)": run_native(cells, 1.0),
-            "rodas4p, rtol 1e-4": run_native(cells, 1.0, {"stepper": "rodas4p"}),
-            "scipy solve_ivp BDF, FD Jacobian, rtol 1e-5": scipy_run(cells, 1.0, 1e-5)}
+            "rodas4p, rtol 1e-4": run_native(cells, 1.0, {"stepper": "rodas4p"})}
+    budget = budget_factor * max(r["wall_time"] for r in runs.values())
+    print(f"  scipy FD run: wall-clock budget {budget:.0f} s ({budget_factor:g} x the slower native run)",
+          flush=True)
+    runs["scipy solve_ivp BDF, FD Jacobian, rtol 1e-5"] = scipy_run(cells, 1.0, 1e-5, budget)
     out: dict[str, object] = {"cells": cells, "reference": ref, "runs": runs, "errors": {}}
     for label, run in runs.items():
         out["errors"][label] = report(label, run, ref, strains)
-    scipy_time = runs["scipy solve_ivp BDF, FD Jacobian, rtol 1e-5"]["wall_time"]
+    sp = runs["scipy solve_ivp BDF, FD Jacobian, rtol 1e-5"]
+    bound = "" if sp.get("finished", True) else ">= "
     for label in list(runs)[:2]:
-        print(f"  speed-up of {label} over scipy FD: {scipy_time / runs[label]['wall_time']:.1f}x "
+        print(f"  speed-up of {label} over scipy FD: {bound}{sp['wall_time'] / runs[label]['wall_time']:.1f}x "
               f"(W within {100 * out['errors'][label]:.3f} %, target 0.3 %, 10x)")
     return out
 
@@ -180,8 +198,10 @@ def plot(g1: dict, g2: dict, path: Path) -> None:
         times = [data["runs"][k][key] for k in labels]
         bars = ax.barh(range(len(labels)), times, color=["C0", "C1", "C2", "C3"][: len(labels)])
         for b, k in zip(bars, labels):
-            ax.text(b.get_width(), b.get_y() + b.get_height() / 2,
-                    f" {b.get_width():.2f} s, W err {100 * data['errors'][k]:.2f} %", va="center", fontsize=8)
+            done = data["runs"][k].get("finished", True)
+            text = (f" {b.get_width():.2f} s, W err {100 * data['errors'][k]:.3f} %" if done else
+                    f" > {b.get_width():.0f} s: abandoned at strain {data['runs'][k]['reached_strain']:.2f}")
+            ax.text(b.get_width(), b.get_y() + b.get_height() / 2, text, va="center", fontsize=8)
         ax.set_yticks(range(len(labels)), [k.replace(", ", ",\n", 1) for k in labels], fontsize=7)
         ax.set_xscale("log")
         ax.set_xlabel("wall time [s]")
@@ -195,10 +215,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--quick", action="store_true", help="goal 1 at N = 800, one repeat")
+    parser.add_argument("--budget", type=float, default=15.0,
+                        help="goal 1: abandon the scipy FD run after this many times the slower native "
+                             "run (the speed-up is then reported as a lower bound)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    g1 = goal1(800 if args.quick else 3200, 1e-7 if args.quick else 1e-8)
+    g1 = goal1(800 if args.quick else 3200, 1e-7, args.budget)
     g2 = goal2(args.out, 1 if args.quick else 3)
     (args.out / "benchmark_speed.json").write_text(json.dumps({"goal1": g1, "goal2": g2}, indent=1))
     plot(g1, g2, args.out / "benchmark_speed.png")

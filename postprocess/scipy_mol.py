@@ -42,9 +42,18 @@ def participation_width(q: np.ndarray, dy: float) -> float:
     return float((aq.sum() * dy) ** 2 / max(float((aq**2).sum()) * dy, 1e-300))
 
 
+class OverBudget(Exception):
+    """The integration ran past its wall-clock budget."""
+
+
 def solve(cells: int, strain: float, rtol: float, atol: float | None = None,
-          every: float = 0.1) -> dict[str, object]:
-    """Integrate the scene; return the wall time, counters and (strain, W, stress) per frame."""
+          every: float = 0.1, budget: float | None = None) -> dict[str, object]:
+    """Integrate the scene; return the wall time, counters and (strain, W, stress) per frame.
+
+    With ``budget`` (seconds) the integration is abandoned once it runs
+    longer: then ``finished`` is False and ``reached_strain`` says how far
+    it got (the largest time at which the rate was evaluated).
+    """
     sc = SCENE
     p = make_parameters("sand", "off")
     n = cells
@@ -53,7 +62,12 @@ def solve(cells: int, strain: float, rtol: float, atol: float | None = None,
     chi0 = sc["chi"] + sc["seed"] * np.exp(-((y - sc["center"]) ** 2) / (2.0 * sc["seed_width"] ** 2))
     u0 = np.append(chi0, 0.0)
 
+    reached = [0.0]
+
     def rate(t: float, u: np.ndarray) -> np.ndarray:
+        if budget is not None and time.perf_counter() - start > budget:
+            raise OverBudget
+        reached[0] = max(reached[0], t)
         chi, s = u[:-1], u[-1]
         src = chi_source(s, chi, p)
         q = src.local.q
@@ -73,9 +87,13 @@ def solve(cells: int, strain: float, rtol: float, atol: float | None = None,
     frames = int(round(strain / every))
     times = np.linspace(0.0, strain / sc["q_b"], frames + 1)
     start = time.perf_counter()
-    sol = solve_ivp(rate, (0.0, times[-1]), u0, method="BDF", t_eval=times, rtol=rtol,
-                    atol=atol if atol is not None else 1e-4 * rtol,
-                    jac_sparsity=sparsity.tocsc(), first_step=1e-3 * times[1])
+    try:
+        sol = solve_ivp(rate, (0.0, times[-1]), u0, method="BDF", t_eval=times, rtol=rtol,
+                        atol=atol if atol is not None else 1e-4 * rtol,
+                        jac_sparsity=sparsity.tocsc(), first_step=1e-3 * times[1])
+    except OverBudget:
+        return {"finished": False, "wall_time": time.perf_counter() - start,
+                "reached_strain": reached[0] * sc["q_b"], "rows": []}
     wall = time.perf_counter() - start
     if not sol.success:
         raise RuntimeError(f"solve_ivp failed: {sol.message}")
@@ -83,7 +101,7 @@ def solve(cells: int, strain: float, rtol: float, atol: float | None = None,
     for k, t in enumerate(sol.t):
         chi, s = sol.y[:-1, k], sol.y[-1, k]
         rows.append((t * sc["q_b"], participation_width(local_state(s, chi, p).q, dy), s))
-    return {"wall_time": wall, "nfev": sol.nfev, "njev": sol.njev, "nlu": sol.nlu, "rows": rows}
+    return {"finished": True, "wall_time": wall, "nfev": sol.nfev, "njev": sol.njev, "nlu": sol.nlu, "rows": rows}
 
 
 def main() -> None:
