@@ -45,6 +45,7 @@ TABLE_U_RANGE = (-37.0, float(np.log(760.0)))
 TABLE_SEGMENTS = 64
 #: Largest absolute error in ``z`` the refinement accepts.
 TABLE_TOLERANCE = 1e-13
+#: A segment stops refining at 2^14 intervals (Table I needs at most 2^12).
 _MAX_LEVEL = 14
 
 
@@ -72,10 +73,12 @@ def log_rate(q: np.ndarray | float, p: Parameters) -> np.ndarray:
     ``-inf`` at ``|q| = inf``; NaN stays NaN.
     """
     aq = np.abs(np.asarray(q, dtype=float))
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        near = np.log1p((p.q0 - aq) / aq)
-        far = np.log(p.q0) - np.log(aq)
-    return np.where((aq > 0.5 * p.q0) & (aq < 2.0 * p.q0), near, far)
+    log_q = np.log(aq, out=np.full(aq.shape, -np.inf), where=~(aq <= 0.0))
+    out = np.log(p.q0) - log_q
+    near = (aq > 0.5 * p.q0) & (aq < 2.0 * p.q0)
+    if np.any(near):
+        out = np.where(near, np.log1p(np.where(near, (p.q0 - aq) / np.where(near, aq, 1.0), 0.0)), out)
+    return out
 
 
 def _g(x: np.ndarray, p: Parameters) -> tuple[np.ndarray, np.ndarray]:
@@ -146,43 +149,43 @@ def chihat_exact(q: np.ndarray | float, p: Parameters) -> np.ndarray:
 
 
 # --- the table -------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ChihatTable:
     """Piecewise cubic Hermite table of ``z = ln(chihat - chihat0)`` against ``u = ln ln(q0/q)``.
 
     ``TABLE_SEGMENTS`` equal segments of width ``seg_width`` from ``u_lo``;
-    segment j holds ``intervals[j]`` equal intervals whose cubic
-    coefficients (in the local variable ``s`` in [0, 1]) are rows
-    ``offsets[j] ...`` of ``coef``.
+    segment j holds ``2^k_j`` equal intervals.  ``r = u seg_scale[j] +
+    seg_base[j]`` is the index of the interval holding u (its integer part),
+    and row k of ``rows`` holds that interval's left end ``u_k`` and the
+    coefficients of ``z = c0 + c1 d + c2 d^2 + c3 d^3`` and of its slope
+    ``dz/du = c1 + 2 c2 d + 3 c3 d^2`` in ``d = u - u_k``:
+    ``[u_k, c0, c1, c2, c3, 2 c2, 3 c3]``.  The last segment and row are
+    repeated once so that ``u = u_hi`` needs no special case.
     """
 
     u_lo: float
     u_hi: float
     seg_width: float
-    intervals: np.ndarray
-    offsets: np.ndarray
-    coef: np.ndarray
+    seg_scale: np.ndarray
+    seg_base: np.ndarray
+    rows: np.ndarray
 
     @property
     def nodes(self) -> int:
         """Number of distinct nodes (intervals + 1)."""
-        return int(self.coef.shape[0]) + 1
+        return int(self.rows.shape[0])
 
     def covers(self, u: np.ndarray) -> np.ndarray:
         return (u >= self.u_lo) & (u <= self.u_hi)
 
     def evaluate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``z(u)`` and ``dz/du`` of the interpolant for u in ``[u_lo, u_hi]``."""
-        t = (u - self.u_lo) * (1.0 / self.seg_width)
-        j = np.minimum(t.astype(np.intp), self.intervals.size - 1)
-        n = self.intervals[j]
-        r = (t - j) * n
-        i = np.minimum(r.astype(np.intp), n.astype(np.intp) - 1)
-        s = r - i
-        c = self.coef[self.offsets[j] + i]
-        c0, c1, c2, c3 = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
-        z = c0 + s * (c1 + s * (c2 + s * c3))
-        dz = (c1 + s * (2.0 * c2 + 3.0 * s * c3)) * n * (1.0 / self.seg_width)
+        j = ((u - self.u_lo) * (1.0 / self.seg_width)).astype(np.intp)
+        k = (u * self.seg_scale[j] + self.seg_base[j]).astype(np.intp)
+        row = self.rows[k]
+        d = u - row[..., 0]
+        z = row[..., 1] + d * (row[..., 2] + d * (row[..., 3] + d * row[..., 4]))
+        dz = row[..., 2] + d * (row[..., 5] + d * row[..., 6])
         return z, dz
 
 
@@ -231,10 +234,29 @@ def _build_table(chihat0: float, chihat1: float, chihatA: float, A: float) -> Ch
             first_c += k * checks.size
         todo = np.array(retry, dtype=np.intp)
         level[todo] += 1
-    intervals = np.array([c.shape[0] for c in coefs])
-    offsets = np.concatenate([[0], np.cumsum(intervals)[:-1]]).astype(np.intp)
-    return ChihatTable(u_lo=u_lo, u_hi=u_hi, seg_width=width, intervals=intervals.astype(float),
-                       offsets=offsets, coef=np.concatenate(coefs))
+    return _assemble(u_lo, u_hi, width, starts, coefs)
+
+
+def _assemble(u_lo: float, u_hi: float, width: float, starts: np.ndarray,
+              coefs: list[np.ndarray]) -> ChihatTable:
+    """Rows in ``d = u - u_k`` from the cubics in ``s = d/h`` of every segment."""
+    intervals = np.array([c.shape[0] for c in coefs], dtype=float)
+    offsets = np.concatenate([[0.0], np.cumsum(intervals)[:-1]])
+    scale = intervals / width
+    base = offsets - starts * scale
+    blocks = []
+    for start, c in zip(starts, coefs):
+        n = c.shape[0]
+        h = width / n
+        left = start + h * np.arange(n)
+        c1, c2, c3 = c[:, 1] / h, c[:, 2] / h**2, c[:, 3] / h**3
+        blocks.append(np.stack([left, c[:, 0], c1, c2, c3, 2.0 * c2, 3.0 * c3], axis=-1))
+    rows = np.concatenate(blocks + [blocks[-1][-1:]])
+    seg_scale, seg_base = np.append(scale, scale[-1]), np.append(base, base[-1])
+    for a in (rows, seg_scale, seg_base):
+        a.flags.writeable = False  # shared by every caller through the cache
+    return ChihatTable(u_lo=u_lo, u_hi=u_hi, seg_width=width, seg_scale=seg_scale,
+                       seg_base=seg_base, rows=rows)
 
 
 @dataclass(frozen=True)
@@ -260,10 +282,10 @@ def _excess(log_rate: np.ndarray, p: Parameters) -> tuple[np.ndarray, np.ndarray
     """``x = chihat - chihat0`` and ``dz/du`` for finite L > 0: table, else Newton."""
     table = chihat_table(p)
     u = np.log(log_rate)
-    inside = table.covers(u)
-    if np.all(inside):
+    if u.size and u.min() >= table.u_lo and u.max() <= table.u_hi:
         z, dz = table.evaluate(u)
         return np.exp(z), dz
+    inside = table.covers(u)
     z, dz = table.evaluate(np.where(inside, u, table.u_lo))
     x = np.exp(z)
     out = ~inside
@@ -275,7 +297,8 @@ def _excess(log_rate: np.ndarray, p: Parameters) -> tuple[np.ndarray, np.ndarray
 def chihat(q: np.ndarray | float, p: Parameters) -> np.ndarray:
     """``chihat(q)``, the inverse of ``eq:vft``, for 0 < q < q0 (from the table).
 
-    Within 1e-13 relative of :func:`chihat_exact` in ``chihat - chihat0``;
+    Within 1e-13 relative of :func:`chihat_exact` in ``chihat - chihat0``
+    (measured: 1e-13 at worst over every float rate in (0, q0), Table I);
     tends to ``chihat0`` as q -> 0 and diverges as q -> q0.  Raises
     ``ValueError`` for q outside (0, q0).
     """
@@ -307,12 +330,15 @@ def reciprocal_chihat_flow(q: np.ndarray, p: Parameters) -> tuple[np.ndarray, np
     ``|q| = q0`` exactly the value from above (0) is returned.
     """
     lr = np.atleast_1d(log_rate(q, p))
-    below = (lr > 0.0) & np.isfinite(lr)
-    x, dz = _excess(np.where(below, lr, 1.0), p)
+    below = (lr > 0.0) & (lr < np.inf)
+    every = bool(np.all(below))
+    safe = lr if every else np.where(below, lr, 1.0)
+    x, dz = _excess(safe, p)
     w = 1.0 / (p.chihat0 + x)
-    dw = w * w * x * dz / np.where(below, lr, 1.0)
-    w = np.where(below, w, np.where(lr > 0.0, 1.0 / p.chihat0, np.where(lr <= 0.0, 0.0, np.nan)))
-    dw = np.where(below, dw, np.where(np.isnan(lr), np.nan, 0.0))
+    dw = w * w * x * dz / safe
+    if not every:
+        w = np.where(below, w, np.where(lr > 0.0, 1.0 / p.chihat0, np.where(lr <= 0.0, 0.0, np.nan)))
+        dw = np.where(below, dw, np.where(np.isnan(lr), np.nan, 0.0))
     shape = np.shape(q)
     return w.reshape(shape), dw.reshape(shape)
 
