@@ -97,8 +97,8 @@ def plot(rows: list[dict[str, object]], out: Path) -> None:
             mine = [r for r in rows if r["method"] == method and r["cells"] == cells]
             if not mine:
                 continue
-            style = "k--" if method.startswith("scipy_mol") else "-"
-            ax.loglog([r["wall_time"] for r in mine], [max(r["error"], 1e-9) for r in mine], style,
+            style = "--" if method.startswith("scipy_mol") else "-"
+            ax.loglog([r["wall_time"] for r in mine], [max(r["error"], 1e-9) for r in mine], ls=style,
                       marker=marker, color="k" if method.startswith("scipy_mol") else f"C{k}",
                       label=f"{method}, N = {cells}")
             for r in mine:
