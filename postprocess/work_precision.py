@@ -84,7 +84,7 @@ def study(cells_list: list[int], strain: float, quick: bool) -> list[dict[str, o
     return rows
 
 
-def plot(rows: list[dict[str, object]], out: Path) -> None:
+def plot(rows: list[dict[str, object]], out: Path, strain: float) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -108,7 +108,7 @@ def plot(rows: list[dict[str, object]], out: Path) -> None:
     ax.axhline(0.01, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("wall time per run [s]")
     ax.set_ylabel("max relative error of W over the frames (vs time-converged, same N)")
-    ax.set_title("Localizing sand layer to strain 1.2: work against precision", fontsize=10)
+    ax.set_title(f"Localizing sand layer to strain {strain:g}: work against precision", fontsize=10)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "work_precision.png", dpi=150)
@@ -128,7 +128,7 @@ def main() -> None:
         writer = csv.DictWriter(fh, fieldnames=["method", "cells", "rtol", "error", "wall_time", "steps"])
         writer.writeheader()
         writer.writerows(rows)
-    plot(rows, args.out)
+    plot(rows, args.out, args.strain)
     for target in (0.01, 0.003):
         for n in cells:
             good = [r for r in rows if r["error"] <= target and r["cells"] == n]
