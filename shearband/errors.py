@@ -5,7 +5,15 @@
   key, so that one line on stderr says what to fix.
 * :class:`SolverStopped` (exit 3): a run could not go on (a step failed even
   after retries, the step size fell below its floor, rigid loading found no
-  stress).  What was computed up to then is kept.
+  stress, the wall-time limit was reached).  What was computed up to then is
+  kept; ``summary.json`` says ``"status": "stopped"`` and the reason.
+* :class:`OutputFailed` (exit 4): a file could not be written or read while
+  running (disk full, directory removed or made read-only).  The message
+  names the file; ``summary.json`` says ``"status": "stopped"``, ``"reason":
+  "I/O error"`` when the disk still allows writing it, and the directory
+  stays resumable from its last checkpoint once the cause is fixed.
+* Exit 2 also covers an output directory that another shearband process is
+  writing (it holds the directory's lock).
 """
 from __future__ import annotations
 
@@ -39,6 +47,18 @@ class InputError(ShearbandError):
         return f"{where}: {self.message}" if where else self.message
 
 
+class CrossKeyError(InputError):
+    """A rule between several keys is broken; ``involved`` are all the dotted keys it reads.
+
+    An error is attributed to ``--set`` when any involved key was overridden.
+    """
+
+    def __init__(self, message: str, *, key: str | None = None, involved: tuple[str, ...] = (),
+                 source: str | None = None):
+        self.involved = tuple(involved)
+        super().__init__(message, key=key, source=source)
+
+
 class ParameterError(InputError):
     """A material or tapping parameter is out of its allowed range."""
 
@@ -52,6 +72,16 @@ class SolverStopped(ShearbandError):
         self.reason = reason
         self.detail = detail
         super().__init__(f"{reason}: {detail}" if detail else reason)
+
+
+class OutputFailed(SolverStopped):
+    """An OS error while writing (or reading) a run's files; ``path`` is the user's file."""
+
+    exit_code = 4
+
+    def __init__(self, detail: str, path: str | None = None):
+        self.path = path
+        super().__init__("I/O error", detail)
 
 
 class StepFailed(Exception):

@@ -30,7 +30,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ..errors import InputError, ParameterError
+from ..errors import CrossKeyError, InputError, ParameterError
 from ..model.grid import Grid
 from ..model.initial import initial_profile
 from ..physics.params import Parameters, make_parameters
@@ -48,6 +48,8 @@ from .reading import (
 from .schema import (
     DEFAULT_STEPPER,
     KNOWN_STEPPERS,
+    MAX_FRAMES,
+    MAX_OUTPUT_VALUES,
     MATERIAL_KEYS,
     REQUIRED,
     SCHEMA,
@@ -118,12 +120,14 @@ class Case:
     def fingerprint(self) -> str:
         """sha256 (hex) of the canonical JSON of :attr:`raw`.
 
-        The checkpoint intervals are left out: they change when the run is
-        saved, not what it computes, so a resume may change them.
+        The checkpoint intervals and the wall-time limit are left out: they
+        change when the run is saved or stopped, not what it computes, so a
+        resume may change them.
         """
         raw = copy.deepcopy(self.raw)
         for key in ("checkpoint_every", "checkpoint_wall"):
             raw.get("output", {}).pop(key, None)
+        raw.get("numerics", {}).pop("max_wall", None)
         text = json.dumps(raw, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
@@ -232,15 +236,17 @@ def _loading(values: dict[str, dict[str, Any]], given: Mapping, params: Paramete
                              "rotation rate to q); remove them or give omega instead of q",
                              key=f"experiment.{first}")
         if not q < params.q0:
-            raise InputError(f"must be < q0 = {params.q0:g}, got {show(q)}", key="loading.q")
+            raise CrossKeyError(f"must be < q0 = {params.q0:g}, got {show(q)}", key="loading.q",
+                                involved=("loading.q", "material.q0", "material.preset"))
         source = "q"
     else:
         experiment = ExperimentSpec(**values["experiment"])
         q = experiment.q_from_omega(omega)
         if not 0.0 < q < params.q0:
-            raise InputError(f"gives q = tau*cell_radius*omega/band_height = {q:.4g} "
+            raise CrossKeyError(f"gives q = tau*cell_radius*omega/band_height = {q:.4g} "
                              f"(tau = {experiment.tau:.4g} s), which must be in (0, q0 = "
-                             f"{params.q0:g})", key="loading.omega")
+                             f"{params.q0:g})", key="loading.omega",
+                             involved=("loading.omega", "experiment", "material.q0", "material.preset"))
         source = "omega"
     loading = LoadingSpec(q=q, mode=lv["mode"], mu=lv["mu"], s_initial=lv["s_initial"],
                           strain=lv["strain"], omega=omega, q_source=source)
@@ -250,15 +256,17 @@ def _loading(values: dict[str, dict[str, Any]], given: Mapping, params: Paramete
 def _initial(values: dict[str, dict[str, Any]], layer: LayerSpec) -> InitialSpec:
     initial = InitialSpec(**values["initial"])
     if not initial.chi + initial.perturbation < 1.0:
-        raise InputError(f"chi + perturbation = {initial.chi + initial.perturbation:g} must be < 1",
-                         key="initial.perturbation")
+        raise CrossKeyError(f"chi + perturbation = {initial.chi + initial.perturbation:g} must be < 1",
+                         key="initial.perturbation", involved=("initial.chi", "initial.perturbation"))
     if not initial.chi + initial.perturbation + initial.noise < 1.0:
-        raise InputError(f"chi + perturbation + noise = "
+        raise CrossKeyError(f"chi + perturbation + noise = "
                          f"{initial.chi + initial.perturbation + initial.noise:g} must be < 1",
-                         key="initial.noise")
+                         key="initial.noise",
+                         involved=("initial.chi", "initial.perturbation", "initial.noise"))
     if not initial.center <= layer.width:
-        raise InputError(f"must lie in the layer, 0 <= center <= layer.width = {layer.width:g}, "
-                         f"got {show(initial.center)}", key="initial.center")
+        raise CrossKeyError(f"must lie in the layer, 0 <= center <= layer.width = {layer.width:g}, "
+                         f"got {show(initial.center)}", key="initial.center",
+                           involved=("initial.center", "layer.width"))
     return initial
 
 
@@ -274,24 +282,28 @@ def _numerics(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> Numeri
     if loading.mode not in scheme.loadings:
         others = [s for s in registry.steppers(backend)
                   if loading.mode in registry.entry(backend, s).loadings]
-        raise InputError(f"stepper {scheme.name!r} does not support loading.mode = {loading.mode!r} "
-                         f"(use {' or '.join(others[:2])})", key="numerics.stepper")
+        raise CrossKeyError(f"stepper {scheme.name!r} does not support loading.mode = {loading.mode!r} "
+                         f"(use {' or '.join(others[:2])})", key="numerics.stepper",
+                           involved=("numerics.stepper", "numerics.backend", "loading.mode"))
     if not scheme.fixed_step and nv["dt"] is not None:
-        raise InputError(f"stepper {scheme.name!r} chooses its own steps: a fixed numerics.dt does not apply "
-                         "(use numerics.dt_initial, or another stepper)", key="numerics.dt")
+        raise CrossKeyError(f"stepper {scheme.name!r} chooses its own steps: a fixed numerics.dt does not apply "
+                         "(use numerics.dt_initial, or another stepper)", key="numerics.dt",
+                           involved=("numerics.dt", "numerics.stepper", "numerics.backend"))
     if nv["dt"] is not None and nv["dt_initial"] is not None:
-        raise InputError("contradicts numerics.dt (a fixed step is not adapted): give only one",
-                         key="numerics.dt_initial")
+        raise CrossKeyError("contradicts numerics.dt (a fixed step is not adapted): give only one",
+                         key="numerics.dt_initial", involved=("numerics.dt_initial", "numerics.dt"))
     if nv["dt_max"] is not None and nv["dt_max"] < nv["dt_min"]:
-        raise InputError(f"must be >= numerics.dt_min = {nv['dt_min']:g}, got {show(nv['dt_max'])}",
-                         key="numerics.dt_max")
+        raise CrossKeyError(f"must be >= numerics.dt_min = {nv['dt_min']:g}, got {show(nv['dt_max'])}",
+                         key="numerics.dt_max", involved=("numerics.dt_max", "numerics.dt_min"))
     if nv["dt_initial"] is not None:
         if nv["dt_initial"] < nv["dt_min"]:
-            raise InputError(f"must be >= numerics.dt_min = {nv['dt_min']:g}, "
-                             f"got {show(nv['dt_initial'])}", key="numerics.dt_initial")
+            raise CrossKeyError(f"must be >= numerics.dt_min = {nv['dt_min']:g}, "
+                             f"got {show(nv['dt_initial'])}", key="numerics.dt_initial",
+                             involved=("numerics.dt_initial", "numerics.dt_min"))
         if nv["dt_max"] is not None and nv["dt_initial"] > nv["dt_max"]:
-            raise InputError(f"must be <= numerics.dt_max = {nv['dt_max']:g}, "
-                             f"got {show(nv['dt_initial'])}", key="numerics.dt_initial")
+            raise CrossKeyError(f"must be <= numerics.dt_max = {nv['dt_max']:g}, "
+                             f"got {show(nv['dt_initial'])}", key="numerics.dt_initial",
+                             involved=("numerics.dt_initial", "numerics.dt_max"))
     return NumericsSpec(**nv)
 
 
@@ -299,15 +311,34 @@ def _output(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> OutputSp
     ov = values["output"]
     every = ov["every"] if ov["every"] is not None else loading.strain / 50.0
     if every > loading.strain:
-        raise InputError(f"must be <= loading.strain = {loading.strain:g}, got {show(every)}",
-                         key="output.every")
+        raise CrossKeyError(f"must be <= loading.strain = {loading.strain:g}, got {show(every)}",
+                         key="output.every", involved=("output.every", "loading.strain"))
     checkpoint_every = ov["checkpoint_every"] if ov["checkpoint_every"] is not None else every
     strains = tuple(sorted(set(ov["strains"])))
     if strains and strains[-1] > loading.strain:
-        raise InputError(f"must be <= loading.strain = {loading.strain:g}, got {show(strains[-1])}",
-                         key="output.strains")
+        raise CrossKeyError(f"must be <= loading.strain = {loading.strain:g}, got {show(strains[-1])}",
+                         key="output.strains", involved=("output.strains", "loading.strain"))
+    frames = frame_count(loading.strain, every, len(strains))
+    if frames > MAX_FRAMES:
+        raise CrossKeyError(f"loading.strain / output.every = {loading.strain / every:.3g} frames is more than "
+                            f"a run may write ({MAX_FRAMES:.0e}); raise output.every",
+                            key="output.every", involved=("output.every", "loading.strain", "output.strains"))
     return OutputSpec(every=every, checkpoint_every=checkpoint_every,
                       checkpoint_wall=ov["checkpoint_wall"], strains=strains)
+
+
+def frame_count(strain: float, every: float, extra: int = 0) -> int:
+    """An upper bound of the frames of a run (without building their list)."""
+    return int(min(strain / every, 1e18)) + 2 + extra
+
+
+def _check_size(layer: LayerSpec, output: OutputSpec, loading: LoadingSpec) -> None:
+    """Refuse a run whose frames would hold more cell values than :data:`MAX_OUTPUT_VALUES`."""
+    values = layer.cells * frame_count(loading.strain, output.every, len(output.strains))
+    if values > MAX_OUTPUT_VALUES:
+        raise CrossKeyError(f"layer.cells x frames = {values:.3g} cell values is more than a run may "
+                            f"write ({MAX_OUTPUT_VALUES:.0e}); lower layer.cells or raise output.every",
+                            key="layer.cells", involved=("layer.cells", "output.every", "loading.strain"))
 
 
 def _check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,
@@ -319,11 +350,12 @@ def _check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,
     with np.errstate(under="ignore"):
         max_rate = float(np.mean(max_plastic_rate(chi0, params)))
     if loading.q >= max_rate:
-        raise InputError(
+        raise CrossKeyError(
             f"rigid loading cannot carry q = {loading.q:.4g}: the initial layer is too compact, "
             f"its maximum average plastic rate 2*eps0*C0*mean(Lambda(chi_0)) is {max_rate:.4g} "
             f"at any stress (raise initial.chi, lower the rate or use mode = 'elastic')",
-            key="loading.mode")
+            key="loading.mode", involved=("loading.mode", "loading.q", "loading.omega", "initial.chi",
+                                          "initial.perturbation", "initial.noise"))
 
 
 def _validate(data: Any, source: str = "<dict>") -> Case:
@@ -336,6 +368,7 @@ def _validate(data: Any, source: str = "<dict>") -> Case:
     transport = TransportSpec(**values["transport"])
     numerics = _numerics(values, loading)
     output = _output(values, loading)
+    _check_size(layer, output, loading)
     _check_rigid(loading, params, layer, initial)
     raw: dict[str, Any] = {
         "material": {"preset": params.material,

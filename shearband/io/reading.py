@@ -14,7 +14,7 @@ from typing import Any, Iterable, Mapping
 
 from ..errors import InputError
 from .messages import clean_name, describe, one_line, show
-from .schema import parse_value
+from .schema import MAX_NESTING, parse_value
 
 #: Source named by errors in ``--set`` overrides.
 SET_SOURCE = "--set"
@@ -34,12 +34,43 @@ def read_toml(path: str | Path) -> dict:
         raise InputError(f"cannot read case file: not UTF-8 text (bad byte at offset {err.start})",
                          source=source) from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
+    except RecursionError:
+        raise InputError(f"tables or arrays nest deeper than {MAX_NESTING} levels",
+                         source=source) from None
     except tomllib.TOMLDecodeError as err:
         message = one_line(str(err))
         if not re.search(r"\bline \d+", message):
             message += f" (line {max(1, len(text.splitlines()))})"
         raise InputError(f"TOML syntax error: {message}", source=source) from None
+    check_nesting(data, source)
+    return data
+
+
+def nesting_depth(value: Any) -> int:
+    """How deep tables and arrays nest in ``value`` (a scalar: 0), without recursion."""
+    deepest = 0
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, Mapping):
+            children = item.values()
+        elif isinstance(item, list):
+            children = item
+        else:
+            continue
+        deepest = max(deepest, depth + 1)
+        if deepest > MAX_NESTING + 1:
+            break
+        stack.extend((child, depth + 1) for child in children)
+    return deepest
+
+
+def check_nesting(data: Any, source: str, key: str | None = None, top: int = 0) -> None:
+    """Refuse input whose tables and arrays nest deeper than :data:`MAX_NESTING` levels."""
+    if nesting_depth(data) > MAX_NESTING + top:
+        raise InputError(f"tables or arrays nest deeper than {MAX_NESTING} levels", key=key,
+                         source=source)
 
 
 def parse_override(text: str) -> tuple[str, str, object]:
@@ -61,7 +92,9 @@ def parse_override(text: str) -> tuple[str, str, object]:
     if not value_text:
         raise InputError("missing value after '='", key=f"{clean_name(section)}.{clean_name(key)}",
                          source=SET_SOURCE)
-    return section, key, parse_value(value_text)
+    value = parse_value(value_text)
+    check_nesting(value, SET_SOURCE, f"{clean_name(section)}.{clean_name(key)}")
+    return section, key, value
 
 
 def flatten(table: Mapping, prefix: str = "") -> dict[str, Any]:
@@ -120,8 +153,26 @@ def overridden(data: Mapping, overrides: Iterable[str]) -> tuple[dict, frozenset
         raise locate(err, SET_SOURCE, frozenset(), SET_SOURCE) from None
 
 
+def _changes(key: str, changed: frozenset[str]) -> bool:
+    return bool(key) and (key in changed or any(c.startswith(key + ".") for c in changed))
+
+
 def locate(err: InputError, source: str, changed: frozenset[str], changed_source: str) -> InputError:
-    """``err`` attributed to ``changed_source`` if its key was changed, else ``source``."""
+    """``err`` attributed to ``changed_source`` if its key was changed, else ``source``.
+
+    A rule between keys (:class:`~shearband.errors.CrossKeyError`) is
+    attributed to ``changed_source`` when any key it involves was changed, and
+    then names that key if its own key was not changed.
+    """
+    located = type(err).__new__(type(err))
+    located.__dict__.update(err.__dict__)
     key = err.key or ""
-    hit = key in changed or any(c.startswith(key + ".") for c in changed if key)
-    return type(err)(err.message, key=err.key, source=changed_source if hit else source)
+    hit = _changes(key, changed)
+    if not hit:
+        involved = [k for k in getattr(err, "involved", ()) if _changes(k, changed)]
+        if involved:
+            hit = True
+            located.key = involved[0]
+    located.source = changed_source if hit else source
+    located.args = (str(located),)
+    return located

@@ -35,6 +35,16 @@ MODES: tuple[str, ...] = tuple(LOADINGS)
 MATERIAL_KEYS: tuple[str, ...] = tuple(n for n in PARAMETER_NAMES if n not in ("rho", "theta"))
 #: Table I entries that ``[tapping]`` may override.
 TAPPING_KEYS: tuple[str, ...] = ("rho", "theta")
+#: Most cells a layer may have (a run's arrays grow with N; beyond this they do not fit).
+MAX_CELLS = 10**6
+#: Most frames a run may write (the frame list and history are held in memory).
+MAX_FRAMES = 10**5
+#: Most cell values (frames x cells) a run may write to its frames.
+MAX_OUTPUT_VALUES = 10**9
+#: Largest initial stress s/p (the yield stress s0 is of order 1; far above it the rates overflow).
+MAX_STRESS = 1e3
+#: Deepest nesting of tables and arrays in a case file or --set value.
+MAX_NESTING = 32
 #: The stepper used when ``numerics.stepper`` is absent (per back end).
 DEFAULT_STEPPER: dict[str, str] = {b: registry.default_stepper(b) for b in BACKENDS}
 
@@ -144,7 +154,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
     },
     "layer": {
         "width": _f(100.0, gt=0.0),  # layer width L, grain diameters
-        "cells": _i(400, ge=3),  # number of cells N
+        "cells": _i(400, ge=3, le=MAX_CELLS),  # number of cells N
         "resolve": Field("bool", False),  # integrate a uniform layer on all cells
     },
     "loading": {
@@ -152,7 +162,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "omega": _f(None, gt=0.0),  # rotation rate, rad/s (instead of q)
         "mode": Field("str", "elastic", choices=MODES),  # wall drive
         "mu": _f(300.0, gt=0.0),  # elastic modulus of the drive
-        "s_initial": _f(0.0, ge=0.0),  # initial stress
+        "s_initial": _f(0.0, ge=0.0, le=MAX_STRESS),  # initial stress s/p
         "strain": _f(REQUIRED, gt=0.0),  # nominal strain q_b*t to run to
     },
     "experiment": {
@@ -187,13 +197,14 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "max_newton": _i(12, ge=1),
         "max_sweeps": _i(50, ge=1),  # fipy only
         "sweep_tol": _f(1e-8, gt=0.0),  # fipy only
-        "max_retries": _i(20, ge=0),
+        "max_retries": _i(20, ge=0, le=1000),
+        "max_wall": _f(None, gt=0.0),  # wall-clock seconds per run or resume (no limit by default)
     },
     "output": {
         "every": _f(None, gt=0.0),  # strain between frames (default strain/50)
         "checkpoint_every": _f(None, gt=0.0),  # strain between checkpoints (default every)
         "checkpoint_wall": _f(600.0, gt=0.0),  # seconds between checkpoints
-        "strains": Field("floats", (), gt=0.0),  # extra frames at exactly these strains  # seconds between checkpoints
+        "strains": Field("floats", (), gt=0.0),  # extra frames at exactly these strains
     },
 }
 
@@ -246,6 +257,8 @@ def parse_value(text: str) -> Any:
         parsed = tomllib.loads(f"v = {text}")
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise InputError(f"value nests deeper than {MAX_NESTING} levels", source="--set") from None
     if set(parsed) != {"v"}:
         return text
     return parsed["v"]

@@ -98,6 +98,8 @@ class NumericsSpec:
     max_sweeps: int
     sweep_tol: float
     max_retries: int
+    #: wall-clock seconds a run or resume may take before it stops, resumable (None: no limit)
+    max_wall: float | None = None
 
     @property
     def adaptive(self) -> bool:
