@@ -6,22 +6,27 @@
                           [--q Q [Q ...] | --q-range QMIN QMAX N]
                           [--set NAME=VALUE ...] [--out FILE.csv]
     shearband run CASE.toml --out DIR [--set section.key=VALUE ...] [--force | --resume]
+                  [--max-wall SECONDS]
     shearband check CASE.toml [--set section.key=VALUE ...]
     shearband sweep SWEEP.toml --out DIR [--set ...] [--workers N] [--force | --resume]
                     [--scheduler ADDRESS|local]
 
 Errors in the input are one line on stderr and exit code 2; a run that stops
-early exits with code 3 (see :mod:`shearband.errors`).
+early exits with code 3, an I/O error with code 4 (see :mod:`shearband.errors`).
 """
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Iterator, Sequence
+
+if TYPE_CHECKING:
+    import numpy as np
 
 from . import __version__
-from .errors import InputError, ShearbandError
+from .errors import InputError, OutputFailed, ShearbandError
+from .io.messages import one_line
 
 
 class _Parser(argparse.ArgumentParser):
@@ -42,7 +47,28 @@ def _parse_parameter(text: str) -> tuple[str, float]:
         raise InputError(f"value {value!r} is not a number", key=name, source="--set") from None
 
 
-def _rates(args: argparse.Namespace) -> list[float]:
+#: Most rates of ``--q-range`` (the rows are streamed; this bounds the time).
+MAX_RATES = 10**5
+#: Smallest rate the steady-state solve takes (below it ``4 eps0 C0 / q`` overflows).
+MIN_RATE = 1e-300
+#: Rates solved at once (memory grows with it: each rate scans a grid of compactivities).
+CHUNK = 256
+
+
+def _seconds(text: str) -> float:
+    """``--max-wall``: a positive finite number of seconds."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(f"expects a number of seconds, got {text!r}", source="--max-wall") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise InputError(f"must be a positive finite number of seconds, got {text!r}", source="--max-wall")
+    return value
+
+
+def _rates(args: argparse.Namespace) -> list[float] | "np.ndarray":
     import numpy as np
 
     if args.q_range is not None:
@@ -53,13 +79,40 @@ def _rates(args: argparse.Namespace) -> list[float]:
             raise InputError("expects QMIN QMAX N (two numbers and an integer)", key="--q-range") from None
         if count < 1 or not 0.0 < qmin <= qmax:
             raise InputError("needs 0 < QMIN <= QMAX and N >= 1", key="--q-range")
-        return [float(v) for v in np.geomspace(qmin, qmax, count)]
+        if count > MAX_RATES:
+            raise InputError(f"N = {count} rates is more than {MAX_RATES:.0e}; use fewer rates "
+                             "(or several ranges)", key="--q-range")
+        return np.geomspace(qmin, qmax, count)
     return [float(v) for v in (args.q if args.q else np.geomspace(1e-7, 0.5, 61))]
 
 
-def homogeneous(args: argparse.Namespace) -> int:
-    """``shearband homogeneous``: the paper's steady state, one CSV row per q."""
+def _rows(q, p) -> "Iterator[str]":
+    """The CSV rows of ``homogeneous``, computed a chunk of rates at a time."""
     from .physics.homogeneous import steady_states
+
+    for start in range(0, len(q), CHUNK):
+        chunk = [float(v) for v in q[start:start + CHUNK]]
+        try:
+            solved = steady_states(chunk, p)
+        except ArithmeticError as err:
+            raise InputError(f"the steady-state solve failed for q in [{chunk[0]!r}, {chunk[-1]!r}] "
+                             f"({type(err).__name__}: {one_line(str(err))})", key="--q") from None
+        for value, states in zip(chunk, solved):
+            stable = [st for st in states if st.stable]
+            if not stable:
+                raise InputError(f"no homogeneous steady state carries q = {value!r} "
+                                 f"with these parameters", key="--q")
+            chosen = stable[-1]
+            if len(states) > 1:
+                listed = ", ".join(f"{st.chi_ss:.6g}{'' if st.stable else ' (unstable)'}" for st in states)
+                print(f"shearband: q = {chosen.q:.6g} has {len(states)} steady states, chi_ss = {listed}; "
+                      f"reporting the most dilated stable one", file=sys.stderr)
+            yield ",".join(repr(v) for v in (chosen.q, chosen.chi_ss, chosen.s_over_p, chosen.gamma,
+                                             chosen.v_over_v0)) + "\n"
+
+
+def homogeneous(args: argparse.Namespace) -> int:
+    """``shearband homogeneous``: the paper's steady state, one CSV row per q (streamed)."""
     from .physics.params import make_parameters
 
     overrides = dict(_parse_parameter(item) for item in args.set)
@@ -69,32 +122,20 @@ def homogeneous(args: argparse.Namespace) -> int:
         raise err.located("--set") from None
     q = _rates(args)
     for value in q:
-        if not 0.0 < value < p.q0:
-            raise InputError(f"q = {value!r} is outside (0, q0 = {p.q0})", key="--q")
-    lines = ["q,chi_ss,s_over_p,gamma,v_over_v0"]
-    for states in steady_states(q, p):
-        stable = [st for st in states if st.stable]
-        if not stable:
-            raise InputError(f"no homogeneous steady state carries q = {q[len(lines) - 1]!r} "
-                             f"with these parameters", key="--q")
-        chosen = stable[-1]
-        if len(states) > 1:
-            listed = ", ".join(f"{st.chi_ss:.6g}{'' if st.stable else ' (unstable)'}" for st in states)
-            print(
-                f"shearband: q = {chosen.q:.6g} has {len(states)} steady states, chi_ss = {listed}; "
-                f"reporting the most dilated stable one",
-                file=sys.stderr,
-            )
-        lines.append(
-            ",".join(repr(v) for v in (chosen.q, chosen.chi_ss, chosen.s_over_p, chosen.gamma, chosen.v_over_v0))
-        )
-    text = "\n".join(lines) + "\n"
+        if not MIN_RATE <= value < p.q0:
+            raise InputError(f"q = {float(value)!r} is outside [{MIN_RATE:g}, q0 = {p.q0})", key="--q")
+    header = "q,chi_ss,s_over_p,gamma,v_over_v0\n"
     if args.out:
-        from .io.atomic import atomic_write_text
+        from .io.atomic import atomic_text_stream
 
-        atomic_write_text(Path(args.out), text)
+        with atomic_text_stream(Path(args.out)) as handle:
+            handle.write(header)
+            for row in _rows(q, p):
+                handle.write(row)
     else:
-        sys.stdout.write(text)
+        sys.stdout.write(header)
+        for row in _rows(q, p):
+            sys.stdout.write(row)
     return 0
 
 
@@ -129,6 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--force", action="store_true", help="replace an existing output directory")
     mode.add_argument("--resume", action="store_true", help="continue from the last checkpoint in DIR")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--max-wall", type=_seconds, metavar="SECONDS",
+                     help="stop (resumable, exit 3) after this much wall time (default: numerics.max_wall)")
     run.set_defaults(handler=_run)
 
     check = commands.add_parser("check", help="validate a case file without running it")
@@ -155,13 +198,18 @@ def _run(args: argparse.Namespace) -> int:
     from .run.directory import run_case_file
 
     return run_case_file(args.case, Path(args.out), args.set, force=args.force,
-                         resume=args.resume, quiet=args.quiet)
+                         resume=args.resume, quiet=args.quiet, max_wall=args.max_wall)
 
 
 def _check(args: argparse.Namespace) -> int:
     from .io.case import load_case
 
+    from .run.directory import projected_steps_warning
+
     case = load_case(args.case, args.set)
+    warning = projected_steps_warning(case)
+    if warning:
+        print(warning, file=sys.stderr)
     print(f"{args.case}: ok (q_b = {case.loading.q!r}, {case.layer.cells} cells, "
           f"backend {case.numerics.backend}, stepper {case.numerics.stepper})")
     return 0
@@ -174,19 +222,45 @@ def _sweep(args: argparse.Namespace) -> int:
                           workers=args.workers, scheduler=args.scheduler)
 
 
+def _check_out(args: argparse.Namespace) -> None:
+    """An empty ``--out`` is refused (``Path("")`` would silently be the current directory)."""
+    out = getattr(args, "out", None)
+    if out is not None and not out.strip():
+        raise InputError("is empty: give a directory (or file) name", source="--out")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit code."""
+    """Entry point of the console script; returns the exit code.
+
+    Floating-point trouble (overflow, division by zero, invalid operations)
+    raises instead of warning, so that it ends as a step failure or a one-line
+    error, never as a warning on stderr.
+    """
+    import warnings
+
+    import numpy as np
+
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
-        return int(args.handler(args))
+        with np.errstate(all="raise", under="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            args = parser.parse_args(argv)
+            _check_out(args)
+            return int(args.handler(args))
     except ShearbandError as err:
-        print(f"shearband: error: {err}", file=sys.stderr)
+        print(f"shearband: error: {one_line(str(err))}", file=sys.stderr)
         return err.exit_code
     except OSError as err:
-        where = f"{err.filename}: " if err.filename else ""
-        print(f"shearband: error: {where}{err.strerror or err}", file=sys.stderr)
-        return 1
+        from .io.atomic import user_path
+
+        where = f"{user_path(err.filename)}: " if err.filename else ""
+        print(f"shearband: error: I/O error: {where}{err.strerror or err}", file=sys.stderr)
+        return OutputFailed.exit_code
+    except (ArithmeticError, RuntimeWarning, RecursionError, MemoryError) as err:
+        text = one_line(str(err)) or type(err).__name__
+        print(f"shearband: error: numerical failure ({type(err).__name__}: {text}); "
+              "the input is outside the range the model handles", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print("shearband: interrupted", file=sys.stderr)
         return 130

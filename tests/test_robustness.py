@@ -264,7 +264,7 @@ def test_signal_ends_the_run_cleanly_and_it_resumes(tmp_path: Path, big_ref: Pat
     checkpoint = read_checkpoint(out)
     assert 0 < checkpoint.n_frames < BIG_FRAMES
     assert assert_consistent(out, checkpoint.n_frames) == summary["run"]["frames"]
-    assert not [p for p in out.rglob(".*") if p.is_file()]  # no temporary files
+    assert not [p for p in out.rglob(".*") if p.is_file() and p.name != ".shearband-run.json"]  # no temp files
 
     assert main(["run", str(case), "--out", str(out), "--resume", "--quiet"]) == 0
     assert_same_run(out, big_ref)
@@ -473,5 +473,5 @@ def test_crash_inside_any_write_leaves_a_resumable_directory(
             assert_consistent(out)
         assert main(["run", str(case), "--out", str(out), "--resume"]) == 0
     assert_same_run(out, small_ref)
-    leftovers = [p for p in out.rglob(".*") if p.is_file()]
+    leftovers = [p for p in out.rglob(".*") if p.is_file() and p.name != ".shearband-run.json"]
     assert leftovers == []

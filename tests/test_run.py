@@ -59,8 +59,8 @@ def finished(tmp_path_factory) -> tuple[Path, Path]:
 # --- what a run writes ---------------------------------------------------------------
 def test_run_writes_the_expected_files(finished) -> None:
     _, out = finished
-    assert sorted(os.listdir(out)) == ["checkpoint.npz", "fields.pvd", "frames", "history.csv",
-                                       "summary.json"]
+    assert sorted(os.listdir(out)) == [".shearband-run.json", "checkpoint.npz", "fields.pvd", "frames",
+                                       "history.csv", "summary.json"]
     names = [f"frame_{k:05d}.vtu" for k in range(N_FRAMES)]
     assert sorted(os.listdir(out / "frames")) == names
     assert pvd_files(out) == [f"frames/{n}" for n in names]

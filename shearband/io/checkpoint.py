@@ -10,6 +10,7 @@ written atomically: a kill leaves the previous checkpoint.
 from __future__ import annotations
 
 import io
+import math
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,7 +72,11 @@ def save_checkpoint(out_dir: Path, state: SolverState, n_frames: int, fingerprin
 
 
 def read_checkpoint(out_dir: Path) -> Checkpoint:
-    """Read ``out_dir/checkpoint.npz``; ``ValueError`` if it is not a valid checkpoint."""
+    """Read ``out_dir/checkpoint.npz``; ``ValueError`` if it is not a valid checkpoint.
+
+    Valid: a finite state with chi > 0, a finite time t >= 0, a positive
+    finite step size, non-negative counters, a finite stepper history.  :func:`check_fits` checks it against the run's frame times.
+    """
     path = Path(out_dir) / FILENAME
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -89,7 +94,60 @@ def read_checkpoint(out_dir: Path) -> Checkpoint:
             if "evaluation_names" in data.files:
                 evaluations = {str(k): int(v) for k, v in
                                zip(data["evaluation_names"], data["evaluation_counts"], strict=True)}
-            return Checkpoint(state, n_frames, str(data["fingerprint"]), float(data["wall_time"]),
-                              evaluations, trackers)
+            checkpoint = Checkpoint(state, n_frames, str(data["fingerprint"]), float(data["wall_time"]),
+                                    evaluations, trackers)
     except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path} is not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+    problem = _intrinsic_problem(checkpoint)
+    if problem:
+        raise ValueError(f"{path} is not a valid checkpoint: {problem}")
+    return checkpoint
+
+
+def _finite(value: Any) -> bool:
+    array = np.asarray(value)
+    return array.dtype.kind in "biu" or bool(np.all(np.isfinite(array)))
+
+
+def _intrinsic_problem(ck: Checkpoint) -> str | None:
+    """What is wrong with a checkpoint on its own (None: nothing)."""
+    st = ck.state
+    if st.u.ndim != 1 or st.u.size < 2:
+        return f"the state has shape {st.u.shape}"
+    if not np.all(np.isfinite(st.u)):
+        return "the state holds NaN or infinite values"
+    if not np.all(st.u[:-1] > 0.0):
+        return "the state has chi <= 0"
+    if not (math.isfinite(st.t) and st.t >= 0.0):
+        return f"time t = {st.t!r} is not a finite t >= 0"
+    if not (math.isfinite(st.dt) and st.dt > 0.0):
+        return f"step size dt = {st.dt!r} is not positive and finite"
+    if min(st.steps, st.rejected, st.newton_iterations, ck.n_frames) < 0 or any(
+            v < 0 for v in ck.evaluations.values()):
+        return "a counter is negative"
+    if not (math.isfinite(ck.wall_time) and ck.wall_time >= 0.0):
+        return f"wall time {ck.wall_time!r} is not a finite time >= 0"
+    for key, value in st.history.items():  # (tracker entries may hold NaN: "not yet seen")
+        if not _finite(value):
+            return f"entry {key!r} holds NaN or infinite values"
+    return None
+
+
+def check_fits(ck: Checkpoint, times: list[float]) -> None:
+    """Raise ``ValueError`` unless ``ck`` is a state of a run with frame times ``times``.
+
+    ``0 <= t <= times[-1]``; ``n_frames`` frames made means
+    ``times[n_frames - 1] <= t <= times[n_frames]``.
+    """
+    t, n = ck.state.t, ck.n_frames
+    slack = 1e-12 * max(1.0, abs(times[-1]))
+    if not 0 <= n <= len(times):
+        raise ValueError(f"it counts {n} frames; the run has {len(times)}")
+    if t > times[-1] + slack:
+        raise ValueError(f"its time t = {t:.6g} is past the run's final time {times[-1]:.6g}")
+    if n > 0 and t < times[n - 1] - slack:
+        raise ValueError(f"its time t = {t:.6g} is before frame {n - 1} (t = {times[n - 1]:.6g}) "
+                         f"that it counts as written")
+    if n < len(times) and t > times[n] + slack:
+        raise ValueError(f"its time t = {t:.6g} is past frame {n} (t = {times[n]:.6g}) "
+                         f"that it counts as not written")

@@ -16,12 +16,14 @@ cells.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..errors import SolverStopped, StepFailed
+from ..errors import OutputFailed, SolverStopped, StepFailed
+from ..io.atomic import user_path
 from ..io.case import Case
 from ..model.grid import Grid
 from ..model.initial import initial_profile
@@ -30,7 +32,7 @@ from ..model.loading import make_loading
 from ..physics.observables import frame_observables
 from ..physics.rheology import local_state
 from ..physics.volume import misalignment_bias, volume
-from ..solvers.controller import SolverState, StepControl
+from ..solvers.controller import NUMERICAL_ERRORS, SolverState, StepControl, numerical_failure
 from ..solvers.registry import Integrator, Options, make_integrator
 from .trackers import FrameCollector, Interrupted, StepCallback, Tracker
 
@@ -182,13 +184,23 @@ class Simulation:
                     tracker.frame(frame, state)
         except SolverStopped as stop:
             self.stop = stop
-            status = {"status": "stopped", "reason": stop.reason, "detail": stop.detail}
         except Interrupted as intr:
             status = {"status": "interrupted", "reason": str(intr), "signal": intr.signum}
+        except OSError as exc:  # a file of a tracker could not be written
+            self.stop = output_failure(exc)
+        except NUMERICAL_ERRORS as exc:  # outside a step attempt (frame observables, ...)
+            self.stop = SolverStopped("numerical failure", f"{numerical_failure(exc).reason} "
+                                      f"at t = {state.t:.6g}")
         finally:
             self.final_state = state
         for tracker in trackers:
-            tracker.finish(state, status)
+            try:
+                tracker.finish(state, status if self.stop is None else _stopped(self.stop))
+            except OSError as exc:  # e.g. the last checkpoint on a full disk: the earlier one stays
+                if self.stop is None or not isinstance(self.stop, OutputFailed):
+                    self.stop = output_failure(exc)
+        if self.stop is not None:
+            status = _stopped(self.stop)
         return state, status
 
     def run_in_memory(self, on_step: Callable[[SolverState], None] | None = None) -> list[Frame]:
@@ -220,6 +232,22 @@ class Simulation:
             "backend": self.case.numerics.backend,
             "stepper": self.case.numerics.stepper,
         }
+
+
+def _stopped(stop: SolverStopped) -> dict[str, Any]:
+    return {"status": "stopped", "reason": stop.reason, "detail": stop.detail}
+
+
+def output_failure(exc: OSError) -> OutputFailed:
+    """An OS error as a stop that names the user's file (never a temporary one)."""
+    what = exc.strerror or type(exc).__name__
+    if exc.filename is None:
+        return OutputFailed(what)
+    path = user_path(exc.filename)
+    parent = os.path.dirname(path)
+    if parent and not os.path.isdir(parent):  # the directory went away while the run wrote it
+        return OutputFailed(f"{parent}: {what} (the directory was removed while the run wrote it)", parent)
+    return OutputFailed(f"{path}: {what}", path)
 
 
 def cell_fields(model: LayerModel, u: np.ndarray) -> dict[str, np.ndarray]:

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any, Iterator
 
 import numpy as np
 
+from ..errors import SolverStopped
 from ..solvers.controller import SolverState
 
 if TYPE_CHECKING:
@@ -116,6 +117,38 @@ class Progress(Tracker):
     def finish(self, state, status):
         if self.bar is not None:
             self.bar.close()
+
+
+class WallTimeLimit(Tracker):
+    """Stops the run (:class:`~shearband.errors.SolverStopped` ``"wall-time limit"``) once
+    ``limit`` seconds of wall time have passed since this process started the run or resume.
+
+    The stop comes after an accepted step, so the checkpoint then written is a
+    state the run continues from (``--resume``), exactly as after a signal.
+    """
+
+    def __init__(self, limit: float, clock=None):
+        import time
+
+        self.limit = float(limit)
+        self.clock = clock or time.perf_counter
+        self.started = self.clock()
+
+    def start(self, sim, state, first):
+        self.started = self.clock()
+        self.last = len(sim.times) - 1
+
+    def _check(self, state: SolverState) -> None:
+        spent = self.clock() - self.started
+        if spent >= self.limit:
+            raise SolverStopped("wall-time limit", f"{self.limit:g} s of wall time spent, at t = {state.t:.6g}")
+
+    def step(self, state):
+        self._check(state)
+
+    def frame(self, frame, state):
+        if frame.index < self.last:  # the last frame finishes the run
+            self._check(state)
 
 
 class InterruptFlag(Tracker):
