@@ -24,9 +24,10 @@ names are decided and checked before anything is created.
 
 Modes: ``--force`` replaces a point's directory only when that point starts
 (an interrupted ``--force`` sweep keeps what it had not reached);
-``--resume`` skips points whose ``summary.json`` says finished (or stopped:
-a solver failure would stop again) with the case's fingerprint, continues
-points with a checkpoint, and starts the others.  Points run serially in this
+``--resume`` skips points whose ``summary.json`` says finished (or stopped
+for a reason that would stop it again) with the case's fingerprint, continues
+points with a checkpoint (interrupted, or stopped by a wall-time limit or an
+I/O error), and starts the others.  Points run serially in this
 process (``--workers 1``), in a pool of spawned processes (``--workers N``,
 capped at the cores available) or on a Dask cluster (``--scheduler ADDRESS``,
 or ``local`` for a ``LocalCluster`` of ``--workers`` processes): the same
@@ -228,11 +229,12 @@ def run_point(job: dict[str, Any]) -> dict[str, Any]:
     except Exception as exc:  # noqa: BLE001 - any failure is this point's, not the sweep's
         return {"code": getattr(exc, "exit_code", 1), "status": "failed",
                 "reason": one_line(f"{type(exc).__name__}: {exc}")}
-    reason = _reason(_read_json(directory / "summary.json") or {})
+    summary = _read_json(directory / "summary.json")
+    reason = _reason(summary or {})
     if code != 0 and not reason:
         lines = [line for line in captured.getvalue().splitlines() if line.strip()]
         reason = one_line(lines[-1]) if lines else f"exit code {code}"
-    return {"code": int(code), "status": None if code in (0, 3) or code >= 128 else "failed",
+    return {"code": int(code), "status": None if summary is not None else "failed",
             "reason": reason if code != 0 else ""}
 
 
@@ -396,7 +398,8 @@ def _actions(plan: SweepPlan, out_dir: Path, names: list[str], force: bool, resu
         if summary is not None and summary.get("fingerprint") != point.case.fingerprint():
             raise InputError(f"was run with another case than sweep point {point.label}; "
                              "use --force to start the sweep over", source=str(directory))
-        if summary is not None and summary.get("status") in ("finished", "stopped"):
+        status = (summary or {}).get("status")
+        if status == "finished" or (status == "stopped" and not summary.get("resumable")):
             actions.append("done")
         elif (directory / "checkpoint.npz").is_file():
             actions.append("resume")
@@ -437,7 +440,7 @@ def run_sweep(plan: SweepPlan, out_dir: Path, *, force: bool = False, resume: bo
         atomic_write_json(out_dir / "points.json", _points_json(plan, names))
         table = SweepTable(plan, out_dir, names)
         for index, action in enumerate(actions):
-            if action == "done":  # finished, or stopped (which would stop again)
+            if action == "done":  # finished, or stopped for good
                 summary = _read_json(out_dir / names[index] / "summary.json") or {}
                 stopped = summary.get("status") != "finished"
                 table.record(index, {"code": 3 if stopped else 0, "status": None,
