@@ -109,7 +109,7 @@ def main() -> None:
             ring = ({"facecolors": "none", "edgecolors": "r"} if guess["class"] != "uniform"
                     else {"color": "r"})
             ax.scatter([r.q_b * 1.3], [r.chi_initial], marker=MARKERS[guess["class"]], s=30, zorder=4, **ring)
-            fmt = lambda x: f"{x:7.3f}" if x is not None else "   none"  # noqa: E731
+            fmt = lambda x: f"{x:7.3f}" if x is not None else "   none"
             print(f"{tapping:8s} {r.chi_initial:6.3f} {r.q_b:9.3g} {kind:>11s} {fmt(b.get('band_start_strain'))} "
                   f"{fmt(b.get('band_end_strain'))} {w if w else float('nan'):8.4f}   {guess['class']:>11s} "
                   f"{fmt(guess['start'])} {fmt(guess['end'])}")

@@ -72,7 +72,7 @@ def main() -> None:
     try:
         render_pyvista(x, faces, values, title, target)
         print(f"wrote {target} (pyvista, off screen)")
-    except Exception as exc:  # no off-screen OpenGL: say which, then draw with matplotlib
+    except (ImportError, RuntimeError, OSError, ValueError) as exc:  # no off-screen OpenGL
         print(f"pyvista off-screen rendering failed ({type(exc).__name__}: {exc}); "
               "falling back to matplotlib")
         render_matplotlib(x, faces, values, title, target)

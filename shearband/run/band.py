@@ -30,7 +30,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..physics.observables import band_margin, band_observables, dilation, half_maximum_region
+from ..physics.observables import (
+    band_margin,
+    band_observables,
+    dilation,
+    half_maximum_region,
+)
 from ..physics.rheology import local_state
 from ..physics.volume import volume
 from ..solvers.controller import SolverState
@@ -106,7 +111,7 @@ class BandEvents:
         return out
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, Any]) -> "BandEvents":
+    def from_arrays(cls, arrays: dict[str, Any]) -> BandEvents:
         self = cls()
         for k in cls._SCALARS:
             setattr(self, k, float(arrays[k]))
@@ -117,7 +122,7 @@ class BandEvents:
 
     def report(self, length: float) -> dict[str, Any]:
         """The section of ``summary.json`` (None for what never happened)."""
-        opt = lambda x: None if not math.isfinite(x) else float(x)  # noqa: E731
+        opt = lambda x: None if not math.isfinite(x) else float(x)
         start, end = opt(self.band_start_strain), opt(self.band_end_strain)
         width = opt(self.narrowest_width)
         return {
@@ -145,7 +150,7 @@ class BandTracker(Tracker):
         self.length: float | None = None
         self.zero_d = False
 
-    def start(self, sim: "Simulation", state: SolverState, first: int) -> None:
+    def start(self, sim: Simulation, state: SolverState, first: int) -> None:
         """Take the case; sample ``state`` unless a restore has already seen it."""
         self.params = sim.case.params
         self.q_b = sim.case.loading.q

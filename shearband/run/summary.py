@@ -19,7 +19,6 @@ A theory value the steady state does not have (``band_rate`` outside
 from __future__ import annotations
 
 import math
-
 from typing import Any
 
 import numpy as np

@@ -12,9 +12,14 @@ import numpy as np
 import pytest
 
 from shearband.physics.homogeneous import steady_state
-from shearband.physics.observables import (CONTRAST_UNBOUNDED, NO_THEORY, band_margin,
-                                           band_observables, frame_observables,
-                                           half_maximum_region)
+from shearband.physics.observables import (
+    CONTRAST_UNBOUNDED,
+    NO_THEORY,
+    band_margin,
+    band_observables,
+    frame_observables,
+    half_maximum_region,
+)
 from shearband.physics.params import make_parameters
 
 SAND = make_parameters("sand", "off")

@@ -10,8 +10,13 @@ from shearband.model.layer import LayerModel
 from shearband.model.loading import RigidLoading
 from shearband.physics.homogeneous import steady_state
 from shearband.physics.params import make_parameters
-from shearband.physics.stability import (critical_wavenumber, growth_rate, linear_perturbation,
-                                          longest_mode_k2, path_growth)
+from shearband.physics.stability import (
+    critical_wavenumber,
+    growth_rate,
+    linear_perturbation,
+    longest_mode_k2,
+    path_growth,
+)
 
 SAND = make_parameters("sand", "off")
 L, N, ELL = 10.0, 32, 5.0

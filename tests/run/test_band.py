@@ -140,7 +140,7 @@ def test_tracker_resumed_at_a_frame_gives_the_uninterrupted_result():
             c.restore(roundtrip(b.state_arrays()))
             c.start(sim, state, index)
         second = b if index < 5 else c
-        sim.advance(state, index, lambda st: (a.step(st), second.step(st)))
+        sim.advance(state, index, lambda st, second=second: (a.step(st), second.step(st)))
     assert c.summary() == a.summary()
     assert a.summary()["band_start_strain"] is not None
 
