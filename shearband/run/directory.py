@@ -36,6 +36,7 @@ from ..io.history import HistoryWriter
 from ..io.messages import one_line
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
+from .band import BandTracker
 from .files import CheckpointTracker, Clock, FieldsTracker, HistoryTracker, history_columns
 from .ownership import RUN_FILES, RunLock, is_ours, manifest, read_manifest, remove_listed, write_manifest
 from .simulation import Simulation, output_failure
@@ -65,8 +66,8 @@ class RunDirectory:
         self.columns = history_columns(self.sim.frame(0, self.sim.initial_state()).observables)
 
     def analysis_trackers(self) -> list[Tracker]:
-        """Trackers whose results go into ``summary.json`` (none yet beyond the files)."""
-        return []
+        """Trackers whose results go into ``summary.json``: the band's life."""
+        return [BandTracker()]
 
     # -- lifecycle -----------------------------------------------------------
     def start(self) -> int:
@@ -188,7 +189,8 @@ class RunDirectory:
         status = {k: v for k, v in status.items() if k != "signal"}
         try:
             atomic_write_json(self.out / "summary.json",
-                              summary(self.case, self.sim, state, status, self.clock(), n_frames))
+                              summary(self.case, self.sim, state, status, self.clock(), n_frames,
+                                      {t.name: s for t in analysis if (s := t.summary()) is not None}))
         except OSError as exc:
             return f" ({output_failure(exc).detail}: summary.json not written)"
         return ""
