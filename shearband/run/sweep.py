@@ -181,7 +181,11 @@ class SweepTable:
             row: dict[str, Any] = {**point.values, "strain": strain}
             row.update({k: found.get(k, "") for k in HISTORY_OBSERVABLES})
             row.update({k: _dig(summary, "band", k) for k in BAND_KEYS})
-            row.update({c: _dig(summary, "homogeneous_theory", *p) for c, p in THEORY_COLUMNS.items()})
+            row.update({c: _dig(summary, "homogeneous_theory", *p) for c, p in THEORY_COLUMNS.items()
+                        if c.endswith("_qb")})
+            # the theory at the band's rate at this strain (history.csv writes 0 for "none")
+            row.update({c: found.get(c, "") if found.get(c, "") not in ("0.0", "0") else ""
+                        for c in THEORY_COLUMNS if c.endswith("_qband")})
             row.update(status=status, wall_time=_dig(summary, "run", "wall_time_s"), reason=reason,
                        directory=self.names[point.index])
             rows.append(row)
