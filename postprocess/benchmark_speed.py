@@ -25,9 +25,9 @@ Goal 2 (N = 200, strain 2): whole processes, ``python -m shearband run``
 at rtol 1e-6 (best of 3 runs; 1 with ``--quick``); W at strains 0.1, 0.2, 0.5.
 
 Prints every number and ratio, writes ``DIR/benchmark_speed.json`` and
-``DIR/benchmark_speed.png``.  Takes about 10 minutes in full on an idle
-machine (the N = 3200 scipy budget and the tight reference dominate),
-3-5 minutes with ``--quick`` (goal 1 at N = 800).
+``DIR/benchmark_speed.png``.  Took 17 minutes in full on a shared 2-core
+machine under load (the N = 3200 scipy budget, 709 s, and the tight
+reference dominate), 5 minutes with ``--quick`` (goal 1 at N = 800).
 """
 from __future__ import annotations
 

@@ -19,8 +19,8 @@ finite-difference sparse Jacobian), the reference line.  Writes
 * ``DIR/work_precision.csv``: method, cells, rtol, error (W), wall_time, steps (scipy_mol: rate evaluations);
 * ``DIR/work_precision.png``: error against wall time, points labelled by N and rtol.
 
-About 10 minutes in full (N = 200 and 800), 1-2 minutes with ``--quick``
-(N = 200, shorter ladders).
+Took 12 minutes in full (N = 200 and 800) and 3 minutes with ``--quick``
+(N = 200, shorter ladders) on a shared 2-core machine under load.
 """
 from __future__ import annotations
 
