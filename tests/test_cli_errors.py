@@ -30,8 +30,8 @@ def test_deep_nesting_in_a_file_is_refused(tmp_path: Path, capsys) -> None:
 
 @pytest.mark.parametrize("depth", [40, 500])
 def test_deep_nesting_through_set_is_refused(capsys, depth: int) -> None:
-    assert main(["check", str(CASE), "--set", "loading.x=" + "[" * depth + "]" * depth]) == 2
-    assert "--set" in one_line(capsys)
+    assert main(["check", str(CASE), "--set", "output.strains=" + "[" * depth + "]" * depth]) == 2
+    assert "--set" in (err := one_line(capsys)) and "nest deeper than" in err
 
 
 def test_cross_key_error_is_attributed_to_the_override(capsys) -> None:
@@ -91,5 +91,5 @@ def test_no_warning_reaches_stderr(tmp_path: Path, args: list[str]) -> None:
 
 def test_max_wall_must_be_positive(tmp_path: Path, capsys) -> None:
     assert main(["run", str(CASE), "--out", str(tmp_path / "o"), "--max-wall", "-1"]) == 2
-    assert "--max-wall" in one_line(capsys)
+    assert "--max-wall: must be a positive finite number of seconds" in one_line(capsys)
     assert not (tmp_path / "o").exists()

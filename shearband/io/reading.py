@@ -92,7 +92,11 @@ def parse_override(text: str) -> tuple[str, str, object]:
     if not value_text:
         raise InputError("missing value after '='", key=f"{clean_name(section)}.{clean_name(key)}",
                          source=SET_SOURCE)
-    value = parse_value(value_text)
+    dotted = f"{clean_name(section)}.{clean_name(key)}"
+    try:
+        value = parse_value(value_text)
+    except InputError as err:
+        raise InputError(err.message, key=dotted, source=SET_SOURCE) from None
     check_nesting(value, SET_SOURCE, f"{clean_name(section)}.{clean_name(key)}")
     return section, key, value
 

@@ -258,7 +258,7 @@ def parse_value(text: str) -> Any:
     except tomllib.TOMLDecodeError:
         return text
     except RecursionError:
-        raise InputError(f"value nests deeper than {MAX_NESTING} levels", source="--set") from None
+        raise InputError(f"tables or arrays nest deeper than {MAX_NESTING} levels", source="--set") from None
     if set(parsed) != {"v"}:
         return text
     return parsed["v"]

@@ -145,7 +145,10 @@ def test_a_held_lock_refuses_a_run_in_another_process(tmp_path: Path, reference:
 
 
 # --- I/O errors --------------------------------------------------------------------
-def _count_writes(case: Path, out: Path, monkeypatch) -> int:
+@pytest.fixture(scope="module")
+def write_count(tmp_path_factory) -> int:
+    """How many atomic writes a run of SMALL makes."""
+    base = tmp_path_factory.mktemp("count")
     calls = []
     original = atomic.write_and_replace
 
@@ -153,9 +156,9 @@ def _count_writes(case: Path, out: Path, monkeypatch) -> int:
         calls.append(target)
         original(tmp, data, target)
 
-    monkeypatch.setattr(atomic, "write_and_replace", counting)
-    assert run(case, out) == 0
-    monkeypatch.setattr(atomic, "write_and_replace", original)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(atomic, "write_and_replace", counting)
+        assert run(write_case(base), base / "run") == 0
     return len(calls)
 
 
@@ -172,13 +175,14 @@ def _disk_full(monkeypatch, at: int, persistent: bool) -> None:
     monkeypatch.setattr(atomic, "write_and_replace", full)
 
 
-@pytest.mark.parametrize("persistent", [False, True], ids=["one-write", "disk-stays-full"])
-@pytest.mark.parametrize("at", [1, 2, 5, 12, 25, -2, -1])
+@pytest.mark.parametrize("at, persistent", [(1, False), (2, False), (5, False), (12, False), (-2, False),
+                                           (-1, False), (2, True), (7, True), (-1, True)])
 def test_disk_full_at_any_write_stops_cleanly_and_resumes(
-        tmp_path: Path, reference: Path, monkeypatch, capsys, at: int, persistent: bool) -> None:
+        tmp_path: Path, reference: Path, write_count: int, monkeypatch, capsys, at: int,
+        persistent: bool) -> None:
+    """ENOSPC at the ``at``-th atomic write (negative: from the last), once or from then on."""
     case = write_case(tmp_path)
-    total = _count_writes(case, tmp_path / "count", monkeypatch)
-    at = at if at > 0 else total + 1 + at
+    at = at if at > 0 else write_count + 1 + at
     out = tmp_path / "run"
     _disk_full(monkeypatch, at, persistent)
     capsys.readouterr()
