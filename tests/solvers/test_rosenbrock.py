@@ -8,7 +8,6 @@ from __future__ import annotations
 import copy
 
 import numpy as np
-import pytest
 from mms import native, run_controller
 
 from shearband.io.case import case_from_dict
