@@ -32,7 +32,7 @@ class BackwardEuler(Stepper):
         return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt}, its)
 
 
-@register("native", default=True)
+@register("native")
 class BDF2(BackwardEuler):
     """Variable-step BDF2, ``omega = dt / dt_prev``::
 

@@ -100,7 +100,7 @@ class FactoredBordered:
         return out
 
 
-@register("native")
+@register("native", default=True)
 class Rodas4P(Stepper):
     """RODAS4P: Rosenbrock, order 4 (embedded 3), stiffly accurate, one factorization per step."""
 
