@@ -51,6 +51,8 @@ def _parse_parameter(text: str) -> tuple[str, float]:
 MAX_RATES = 10**5
 #: Smallest rate the steady-state solve takes (below it ``4 eps0 C0 / q`` overflows).
 MIN_RATE = 1e-300
+#: Rows of ``homogeneous`` on stdout held back until they are all known (an error prints none).
+BUFFERED = 4096
 #: Rates solved at once (memory grows with it: each rate scans a grid of compactivities).
 CHUNK = 256
 
@@ -132,10 +134,18 @@ def homogeneous(args: argparse.Namespace) -> int:
             handle.write(header)
             for row in _rows(q, p):
                 handle.write(row)
-    else:
-        sys.stdout.write(header)
+    else:  # all or nothing up to BUFFERED rows (an error leaves stdout empty), streamed beyond
+        held: list[str] | None = [header]
         for row in _rows(q, p):
-            sys.stdout.write(row)
+            if held is None:
+                sys.stdout.write(row)
+                continue
+            held.append(row)
+            if len(held) > BUFFERED:
+                sys.stdout.write("".join(held))
+                held = None
+        if held is not None:
+            sys.stdout.write("".join(held))
     return 0
 
 
@@ -203,7 +213,6 @@ def _run(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     from .io.case import load_case
-
     from .run.directory import projected_steps_warning
 
     case = load_case(args.case, args.set)

@@ -48,9 +48,9 @@ from .reading import (
 from .schema import (
     DEFAULT_STEPPER,
     KNOWN_STEPPERS,
+    MATERIAL_KEYS,
     MAX_FRAMES,
     MAX_OUTPUT_VALUES,
-    MATERIAL_KEYS,
     REQUIRED,
     SCHEMA,
     TAPPING_KEYS,

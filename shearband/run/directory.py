@@ -37,8 +37,22 @@ from ..io.messages import one_line
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
 from .band import BandTracker
-from .files import CheckpointTracker, Clock, FieldsTracker, HistoryTracker, history_columns
-from .ownership import RUN_FILES, RunLock, is_ours, manifest, read_manifest, remove_listed, write_manifest
+from .files import (
+    CheckpointTracker,
+    Clock,
+    FieldsTracker,
+    HistoryTracker,
+    history_columns,
+)
+from .ownership import (
+    RUN_FILES,
+    RunLock,
+    is_ours,
+    manifest,
+    read_manifest,
+    remove_listed,
+    write_manifest,
+)
 from .simulation import Simulation, output_failure
 from .summary import summary
 from .trackers import InterruptFlag, Progress, Tracker, WallTimeLimit

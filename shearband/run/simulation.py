@@ -32,7 +32,12 @@ from ..model.loading import make_loading
 from ..physics.observables import frame_observables
 from ..physics.rheology import local_state
 from ..physics.volume import misalignment_bias, volume
-from ..solvers.controller import NUMERICAL_ERRORS, SolverState, StepControl, numerical_failure
+from ..solvers.controller import (
+    NUMERICAL_ERRORS,
+    SolverState,
+    StepControl,
+    numerical_failure,
+)
 from ..solvers.registry import Integrator, Options, make_integrator
 from .trackers import FrameCollector, Interrupted, StepCallback, Tracker
 

@@ -90,10 +90,9 @@ def test_user_path_of_a_temporary_name(temp: str, user: str) -> None:
 def test_streamed_text_replaces_only_when_complete(tmp_path: Path) -> None:
     path = tmp_path / "rows.csv"
     path.write_text("old\n")
-    with pytest.raises(RuntimeError):
-        with atomic.atomic_text_stream(path) as handle:
-            handle.write("half")
-            raise RuntimeError("cut")
+    with pytest.raises(RuntimeError), atomic.atomic_text_stream(path) as handle:
+        handle.write("half")
+        raise RuntimeError("cut")
     assert path.read_text() == "old\n" and os.listdir(tmp_path) == ["rows.csv"]
     with atomic.atomic_text_stream(path) as handle:
         handle.write("a\n")

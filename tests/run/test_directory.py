@@ -105,7 +105,7 @@ def _wait_for_frames(out: Path, proc: subprocess.Popen, count: int = 2) -> None:
         try:
             if len(pvd_entries(out)) >= count:
                 return
-        except (OSError, AttributeError, Exception):
+        except (OSError, SyntaxError, AttributeError):  # not written yet, or mid-replace
             pass
         time.sleep(0.05)
     raise AssertionError(f"the first run made no frames (exit {proc.poll()})")
