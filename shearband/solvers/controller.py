@@ -21,7 +21,8 @@ from .base import Stepper
 
 #: What an attempted step may raise when its numbers break down (overflow, a singular
 #: Newton matrix, ...): each is a failed attempt, retried with a smaller step.
-NUMERICAL_ERRORS = (StepFailed, ArithmeticError, ValueError, np.linalg.LinAlgError)
+#: (RuntimeWarning: numpy's and scipy's warnings, raised as errors by the command line)
+NUMERICAL_ERRORS = (StepFailed, ArithmeticError, ValueError, np.linalg.LinAlgError, RuntimeWarning)
 
 
 def numerical_failure(exc: BaseException) -> StepFailed:

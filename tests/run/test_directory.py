@@ -228,7 +228,8 @@ def test_frames_removed_mid_run_names_the_directory(tmp_path: Path, monkeypatch,
 
 # --- numerical failures -------------------------------------------------------------
 @pytest.mark.parametrize("error", [np.linalg.LinAlgError("Singular matrix"), OverflowError(34, "Result too large"),
-                                   ZeroDivisionError("float division by zero"), FloatingPointError("overflow")])
+                                   ZeroDivisionError("float division by zero"), FloatingPointError("overflow"),
+                                   RuntimeWarning("overflow encountered in exp")])
 def test_numerical_errors_in_the_solver_are_step_failures(
         tmp_path: Path, monkeypatch, capsys, error: Exception) -> None:
     case = write_case(tmp_path)
