@@ -74,10 +74,15 @@ class FactoredBordered:
     """
 
     def __init__(self, a: BorderedMatrix):
-        dl, d, du, du2, ipiv, info = dgttrf(a.lower[1:], a.diag, a.upper[:-1])
+        if a.diag.size == 1:  # one cell (the 0D equations): T is a number
+            d, info = a.diag.copy(), int(a.diag[0] == 0.0)
+            self._lu = None
+        else:
+            dl, d, du, du2, ipiv, info = dgttrf(a.lower[1:], a.diag, a.upper[:-1])
+            self._lu = (dl, d, du, du2, ipiv)
         if info != 0 or not np.all(np.isfinite(d)):
             raise StepFailed("singular stage matrix")
-        self._lu = (dl, d, du, du2, ipiv)
+        self._d = d
         self.row = a.row
         self.x2 = self._tri(a.column)
         self.sigma = float(a.corner - np.sum(self.row * self.x2))
@@ -85,6 +90,8 @@ class FactoredBordered:
             raise StepFailed("singular stage matrix (stress row)")
 
     def _tri(self, f: np.ndarray) -> np.ndarray:
+        if self._lu is None:
+            return f / self._d
         x, info = dgttrs(*self._lu, f)
         if info != 0:
             raise StepFailed("stage solve failed")
