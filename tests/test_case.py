@@ -133,7 +133,7 @@ def test_defaults(tmp_path: Path) -> None:
         0.1, 0.0, 0.0, 2.0, 0.0, 0)
     assert (case.transport.c0, case.transport.ell) == (1.0, 1.0)
     n = case.numerics
-    assert (n.backend, n.stepper, n.rtol, n.atol) == ("native", "bdf2", 1e-4, 1e-8)
+    assert (n.backend, n.stepper, n.rtol, n.atol) == ("native", "rodas4p", 1e-4, 1e-8)
     assert (n.dt, n.dt_initial, n.dt_min, n.dt_max) == (None, None, 1e-12, None)
     assert (n.newton_tol, n.max_newton, n.max_sweeps, n.sweep_tol, n.max_retries) == (
         1e-10, 12, 50, 1e-8, 20)
@@ -141,7 +141,7 @@ def test_defaults(tmp_path: Path) -> None:
     assert case.output.checkpoint_every == case.output.every
     assert case.output.checkpoint_wall == 600.0
     assert case.is_uniform and case.effective_cells == 1
-    assert case.raw["numerics"]["stepper"] == "bdf2" and case.raw["loading"]["q"] == 1e-3
+    assert case.raw["numerics"]["stepper"] == "rodas4p" and case.raw["loading"]["q"] == 1e-3
     assert "experiment" not in case.raw
 
 

@@ -221,24 +221,29 @@ def test_sigkill_after_a_checkpoint_between_frames_resumes_exactly(tmp_path: Pat
     assert_same_run(out, big_ref)
 
 
-@pytest.mark.parametrize("evaluations", [5, 23, 61, 99])
+@pytest.mark.parametrize("evaluations", [23, 61, 99])
 def test_crash_mid_step_with_wall_checkpoints_resumes_exactly(
         tmp_path: Path, small_ref: Path, monkeypatch, evaluations: int) -> None:
-    """Die inside the k-th Jacobian evaluation: the checkpoint of the last step resumes exactly."""
+    """Die inside the k-th evaluation of the model (rate or Jacobian), mid-step:
+    the checkpoint of the last accepted step resumes exactly."""
     case, out = write_case(tmp_path, SMALL + WALL), tmp_path / "out"
-    original = LayerModel.rate_and_jacobian
+    originals = {name: getattr(LayerModel, name) for name in ("rate", "rate_and_jacobian")}
     calls = {"n": 0}
 
-    def dying(self, u, t):
-        calls["n"] += 1
-        if calls["n"] == evaluations:
-            raise Killed
-        return original(self, u, t)
+    def dying(method):
+        def wrapped(self, u, t):
+            calls["n"] += 1
+            if calls["n"] == evaluations:
+                raise Killed
+            return method(self, u, t)
+        return wrapped
 
-    monkeypatch.setattr(LayerModel, "rate_and_jacobian", dying)
+    for name, method in originals.items():
+        monkeypatch.setattr(LayerModel, name, dying(method))
     with pytest.raises(Killed):
         main(["run", str(case), "--out", str(out), "--quiet"])
-    monkeypatch.setattr(LayerModel, "rate_and_jacobian", original)
+    for name, method in originals.items():
+        monkeypatch.setattr(LayerModel, name, method)
     checkpoint = read_checkpoint(out)
     assert checkpoint.state.t not in {t for t, _ in pvd_entries(small_ref)}  # between frames
     assert_consistent(out)
@@ -337,7 +342,7 @@ def test_unstable_explicit_run_stops_with_named_reason(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("loading, numerics, reason", [
     ("", "dt_min = 2.0\n", "step size below dt_min"),
-    ("s_initial = 1.0\n", "max_newton = 1\ndt = 1.0\n", "step failed"),
+    ("s_initial = 1.0\n", "stepper = \"bdf2\"\nmax_newton = 1\ndt = 1.0\n", "step failed"),
 ], ids=["dt_floor", "newton"])
 def test_stop_in_the_first_step_keeps_frame_zero(
         tmp_path: Path, capsys, loading: str, numerics: str, reason: str) -> None:

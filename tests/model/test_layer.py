@@ -124,5 +124,5 @@ def test_tapping_term_follows_the_tapping_preset():
 def test_description_names_loading_backend_and_stepper():
     model = describe()
     assert model["loading"] == "elastic"
-    assert (model["backend"], model["stepper"]) == ("native", "bdf2")
+    assert (model["backend"], model["stepper"]) == ("native", "rodas4p")
     assert model["terms"]["stz_plasticity"] is True

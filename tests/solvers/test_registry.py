@@ -70,13 +70,13 @@ def test_every_entry_advances_a_small_layer(backend, name, mode, references):
 
 
 def test_each_backend_has_one_default():
-    """Exactly one default per backend; ``default_stepper`` names it; native's is bdf2 (L-stable)."""
+    """Exactly one default per backend; ``default_stepper`` names it; native's is rodas4p (L-stable, 4th order)."""
     assert registry.backends()[0] == "native"
     for backend in registry.backends():
         defaults = [e.name for e in registry.REGISTRY.values() if e.backend == backend and e.default]
         assert defaults == [registry.default_stepper(backend)]
         assert registry.default_stepper(backend) in registry.steppers(backend)
-    assert registry.default_stepper("native") == "bdf2"
+    assert registry.default_stepper("native") == "rodas4p"
     assert registry.default_stepper("fipy") == "backward_euler"
 
 
