@@ -116,9 +116,9 @@ def main() -> None:
     ax.set_xlabel("nominal rate q_b  (tau V / L)")
     ax.set_ylabel("band lifetime  (nominal strain)")
     ax.set_title(f"sand, L = {runs[0].length:g}", fontsize=10)
-    ax.legend()
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8)  # off the points
     fig.tight_layout()
-    fig.savefig(args.out / "band_lifetime_vs_rate.png", dpi=140)
+    fig.savefig(args.out / "band_lifetime_vs_rate.png", dpi=140, bbox_inches="tight")
 
     # -- band state over the homogeneous theory
     fig, (ax_chi, ax_v) = plt.subplots(1, 2, figsize=(11, 4.3))

@@ -31,6 +31,8 @@ def main() -> None:
         runs = runs[:: int(np.ceil(len(runs) / 6))]
     plt = setup_matplotlib()
     fig, (ax_w, ax_chi) = plt.subplots(1, 2, figsize=(11, 4.2))
+    chi_top = 0.6
+    off_scale: list[str] = []
     fig_v, ax_v = plt.subplots(figsize=(5.5, 4.2))
     for run in runs:
         h = run.history
@@ -39,6 +41,8 @@ def main() -> None:
         (line,) = ax_w.semilogy(h["strain"][flowing], h["band_width"][flowing] / run.length, label=label)
         colour = line.get_color()
         ax_chi.plot(h["strain"][flowing], h["band_chi"][flowing], color=colour, label=label)
+        if flowing.any() and np.nanmax(h["band_chi"][flowing]) > chi_top:
+            off_scale.append(f"{label} (up to {np.nanmax(h['band_chi'][flowing]):.2g})")
         ax_chi.plot(h["strain"], theory_or_nan(h["hom_chi_qband"]), ":", color=colour)
         theory = run.summary["homogeneous_theory"]
         if theory["at_q_b"]:
@@ -51,7 +55,10 @@ def main() -> None:
     ax_w.legend(title=f"tapping {args.tapping}")
     ax_chi.set_xlabel("nominal strain q_b t")
     ax_chi.set_ylabel("band chi")
-    ax_chi.set_ylim(0.1, 0.6)
+    ax_chi.set_ylim(0.1, chi_top)
+    if off_scale:
+        ax_chi.text(0.98, 0.97, "band chi off scale: " + "; ".join(off_scale), transform=ax_chi.transAxes,
+                    ha="right", va="top", fontsize=8)
     ax_chi.set_title("solid: band; dotted: theory at band_rate; dashed: theory at q_b", fontsize=9)
     fig.tight_layout()
     fig.savefig(args.out / f"band_study_{args.tapping}.png", dpi=140)

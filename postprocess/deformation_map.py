@@ -89,7 +89,8 @@ def main() -> None:
     tappings = sorted({r.tapping for r in runs})
     fig, axes = plt.subplots(1, len(tappings), figsize=(6.2 * len(tappings), 4.8), squeeze=False)
     widths = [r.band["narrowest_band_width_over_L"] for r in runs if r.band.get("narrowest_band_width_over_L")]
-    norm = plt.matplotlib.colors.LogNorm(vmin=min(widths), vmax=1.0)
+    # the colours span the widths that occur (no band at all is drawn grey, not as W/L = 1)
+    norm = plt.matplotlib.colors.LogNorm(vmin=min(widths), vmax=max(max(widths), 1.5 * min(widths)))
     print(f"{'tapping':8s} {'chi_i':>6s} {'q_b':>9s} {'run':>11s} {'start':>7s} {'end':>7s} {'min W/L':>8s}   "
           f"{'linear':>11s} {'start':>7s} {'end':>7s}")
     agree = total = 0

@@ -55,7 +55,12 @@ def main() -> None:
             ax.set_ylabel(name)
         row[1].set_ylim(np.log10(run.q_b) - 4.0, None)
         row[0].set_title(run.label("q_b", "tapping"), fontsize=9, loc="left")
-        row[0].legend(fontsize=7)
+        # the q panel is empty below its lines: the legend (with the chi / V/V0 theory line) goes there
+        handles, names = row[1].get_legend_handles_labels()
+        for handle, name in zip(*row[0].get_legend_handles_labels()):
+            if name.startswith("homogeneous"):
+                handles, names = handles + [handle], names + [name]
+        row[1].legend(handles, names, fontsize=7, loc="lower center", ncol=2)
     fig.tight_layout()
     fig.savefig(args.out / "profiles.png", dpi=130)
 

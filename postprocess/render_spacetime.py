@@ -33,7 +33,7 @@ def render_pyvista(x: np.ndarray, y: np.ndarray, values: np.ndarray, title: str,
     grid.cell_data[title] = values.T.ravel(order="C")  # x fastest, as VTK orders cells
     plotter = pv.Plotter(off_screen=True, window_size=(1200, 900))
     plotter.add_mesh(grid, scalars=title, cmap="magma", show_edges=False, lighting=False,
-                     scalar_bar_args={"title": title, "vertical": True})
+                     scalar_bar_args={"title": title, "vertical": True, "position_x": 0.78})
     plotter.show_bounds(xtitle="nominal strain [%]", ytitle="y [grain diameters]", show_zaxis=False, show_zlabels=False,
                         location="outer", grid=False, font_size=12)
     plotter.view_xy()
@@ -68,7 +68,7 @@ def main() -> None:
     faces = np.concatenate([[0.0], 0.5 * (y[1:] + y[:-1]), [2 * y[-1] - 0.5 * (y[-1] + y[-2])]])
     name = args.run.name.replace("=", "_").replace(",", "_")
     target = args.out / f"spacetime_{args.field}_{name}.png"
-    title = "log10 q" if args.field == "log10_q" else "chi"
+    title = "log10 q  (q in 1/tau)" if args.field == "log10_q" else "chi"
     try:
         render_pyvista(x, faces, values, title, target)
         print(f"wrote {target} (pyvista, off screen)")
