@@ -232,7 +232,7 @@ def test_frames_removed_mid_run_names_the_directory(tmp_path: Path, monkeypatch,
                                    RuntimeWarning("overflow encountered in exp")])
 def test_numerical_errors_in_the_solver_are_step_failures(
         tmp_path: Path, monkeypatch, capsys, error: Exception) -> None:
-    case = write_case(tmp_path)
+    case = write_case(tmp_path, SMALL.replace("[output]", '[numerics]\nstepper = "bdf2"\n\n[output]'))
     out = tmp_path / "run"
     original = LayerModel.rate_and_jacobian
     calls = [0]
@@ -252,8 +252,11 @@ def test_numerical_errors_in_the_solver_are_step_failures(
     assert data["status"] == "stopped" and data["resumable"] is False
 
 
-def test_tiny_rate_is_a_named_stop_not_a_traceback(tmp_path: Path) -> None:
-    result = cli("run", write_case(tmp_path), "--out", tmp_path / "run", "--quiet", "--set", "loading.q=1e-300")
+@pytest.mark.parametrize("stepper", ["bdf2", "crank_nicolson"])
+def test_tiny_rate_is_a_named_stop_not_a_traceback(tmp_path: Path, stepper: str) -> None:
+    """q = 1e-300: steps of 1e292 overflow the predictor (bdf2); the wall-time limit bounds the rest."""
+    result = cli("run", write_case(tmp_path), "--out", tmp_path / "run", "--quiet", "--set", "loading.q=1e-300",
+                 "--set", f"numerics.stepper={stepper}", "--max-wall", "20")
     assert result.returncode == 3 and result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
 
 
