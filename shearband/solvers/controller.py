@@ -120,6 +120,9 @@ class Controller:
             # the step ratio stays bounded (BDF2 needs that).
             split = c.dt_fixed is None and remaining < 2.0 * wanted
             dt = remaining if last else (0.5 * remaining if split else wanted)
+            if state.t + dt <= state.t:  # the step would not move the clock
+                raise SolverStopped("step size below the time resolution",
+                                    f"dt = {dt:.3g} at t = {state.t:.6g} does not advance time")
             try:
                 result = self.stepper.attempt(state.t, state.u, dt, state.history)
                 self.stepper.model.check(result.u)
@@ -158,6 +161,10 @@ class Controller:
                                      "accepted_error": max(1e-2, result.error)}
                 if last:  # the step was cut to hit t_end: resume the wanted one, within the ratio bound
                     proposal = min(max(proposal, state.dt), dt * self.stepper.max_step_ratio)
+                if proposal < c.dt_min:  # accepted steps that keep shrinking: stop, do not creep
+                    raise SolverStopped("step size below dt_min",
+                                        f"after an accepted step at t = {state.t:.6g}, the next would be "
+                                        f"{proposal:.3g} < {c.dt_min:.3g}")
                 state.dt = proposal
             if on_step is not None:
                 on_step(state)

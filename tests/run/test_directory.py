@@ -252,7 +252,7 @@ def test_numerical_errors_in_the_solver_are_step_failures(
     assert data["status"] == "stopped" and data["resumable"] is False
 
 
-@pytest.mark.parametrize("stepper", ["bdf2", "crank_nicolson"])
+@pytest.mark.parametrize("stepper", ["bdf2", "crank_nicolson", "rodas4p"])
 def test_tiny_rate_is_a_named_stop_not_a_traceback(tmp_path: Path, stepper: str) -> None:
     """q = 1e-300: steps of 1e292 overflow the predictor (bdf2); the wall-time limit bounds the rest."""
     result = cli("run", write_case(tmp_path), "--out", tmp_path / "run", "--quiet", "--set", "loading.q=1e-300",

@@ -142,6 +142,31 @@ def test_stops_when_the_step_falls_below_dt_min():
     assert info.value.exit_code == 3
 
 
+def test_accepted_steps_that_keep_shrinking_stop_at_dt_min():
+    """Error 0.95 on every attempt (order 1): each accepted step proposes 0.92 dt, forever smaller.
+
+    The run must stop with a named reason once a proposal falls below dt_min,
+    not creep towards the target without end.
+    """
+    stepper = ScriptedStepper(default=0.95)
+    with pytest.raises(SolverStopped) as info:
+        run(stepper, [1.0], dt0=1e-3, dt_min=1e-6)
+    assert info.value.reason == "step size below dt_min"
+    assert "after an accepted step" in info.value.detail
+    assert min(dt for _, dt in stepper.attempts) >= 1e-6
+
+
+def test_a_step_that_does_not_move_the_clock_stops_the_run():
+    """At t = 1e300 a step of 1e280 leaves t unchanged in float64: a named stop, not an endless loop."""
+    stepper = ScriptedStepper(default=0.5)
+    ctl = Controller(stepper, StepControl(dt_min=1e-300, grow=1.0))
+    state = ctl.initial_state(1e300, np.zeros(1), 1e280)
+    with pytest.raises(SolverStopped) as info:
+        ctl.advance_to(state, 2e300)
+    assert info.value.reason == "step size below the time resolution"
+    assert stepper.attempts == []
+
+
 def test_stops_after_too_many_rejections():
     """Error 1.5 on every attempt (shrink ~0.73 each): stops after max_retries + 1 rejections in a row."""
     stepper = ScriptedStepper(default=1.5)
