@@ -206,3 +206,21 @@ class BandTracker(Tracker):
         report = self.events.report(self.length)
         report["dimension"] = "0D" if self.zero_d else "1D"
         return report
+
+
+def band_life_line(band: dict[str, Any] | None, final_strain: float) -> str:
+    """The band's life at a glance, one line, from the ``band`` section of ``summary.json``."""
+    if not band or band.get("dimension") == "0D":
+        return "uniform layer (0D): no band"
+    peak = band.get("peak_stress")
+    peak_text = (f"; peak s/p = {peak:.4g} at strain {band['peak_stress_strain']:.3g}"
+                 if peak is not None else "")
+    start = band.get("band_start_strain")
+    if start is None:
+        return f"no band formed{peak_text}"
+    end = band.get("band_end_strain")
+    life = (f"until strain {end:.3g}" if end is not None
+            else f"still alive at strain {final_strain:.3g}")
+    return (f"band from strain {start:.3g} {life}; narrowest W = {band['narrowest_band_width']:.3g} "
+            f"({band['narrowest_band_width_over_L']:.3g} L) at strain {band['narrowest_band_strain']:.3g}"
+            f"{peak_text}")

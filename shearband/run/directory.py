@@ -36,7 +36,7 @@ from ..io.history import HistoryWriter
 from ..io.messages import one_line
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
-from .band import BandTracker
+from .band import BandTracker, band_life_line
 from .files import (
     CheckpointTracker,
     Clock,
@@ -171,6 +171,9 @@ class RunDirectory:
         if status["status"] == "interrupted":
             print(f"shearband: interrupted by {status['reason']}; continue with --resume", file=sys.stderr)
             return 128 + int(status["signal"])
+        if not self.quiet:  # the band's life at a glance (all of it is in summary.json)
+            band = next((t.summary() for t in analysis if t.name == "band"), None)
+            print(f"shearband: {self.out}: {band_life_line(band, state.t * self.case.loading.q)}")
         return 0
 
     def _already_finished(self, state: SolverState, analysis: list[Tracker]) -> int:

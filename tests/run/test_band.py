@@ -178,3 +178,21 @@ def test_restore_of_nothing_starts_afresh_and_a_finished_run_reports_without_sta
     done = BandTracker()
     done.restore(roundtrip(a.state_arrays()))
     assert done.summary() == a.summary()
+
+
+def test_band_life_line_reads_the_summary_section():
+    """The one-line report names start, end (or still alive), the narrowest width and the peak."""
+    from shearband.run.band import band_life_line
+
+    band = {"dimension": "1D", "peak_stress": 0.6285, "peak_stress_strain": 0.003,
+            "band_start_strain": 0.00135, "band_end_strain": 0.129, "narrowest_band_width": 2.92,
+            "narrowest_band_width_over_L": 0.0292, "narrowest_band_strain": 0.0035}
+    line = band_life_line(band, 1.0)
+    assert "from strain 0.00135 until strain 0.129" in line
+    assert "W = 2.92 (0.0292 L) at strain 0.0035" in line and "peak s/p = 0.6285" in line
+    alive = band_life_line({**band, "band_end_strain": None}, 2.0)
+    assert "still alive at strain 2" in alive
+    none = band_life_line({**band, "band_start_strain": None}, 1.0)
+    assert none.startswith("no band formed")
+    assert band_life_line({"dimension": "0D"}, 1.0).startswith("uniform layer")
+    assert "\n" not in line
