@@ -42,6 +42,7 @@ import numpy as np
 
 from shearband.io.case import case_from_dict
 from shearband.run.simulation import Simulation
+from shearband.solvers.registry import default_stepper
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from scipy_mol import participation_width, solve as scipy_solve  # noqa: E402
@@ -132,7 +133,7 @@ def goal1(cells: int, ref_rtol: float, budget_factor: float) -> dict[str, object
     ref = run_native(cells, 1.0, {"stepper": "rodas4p", "rtol": ref_rtol, "atol": 1e-4 * ref_rtol})
     print(f"  reference rodas4p rtol {ref_rtol:g}: {ref['wall_time']:.1f} s, W(0.5) = {at(ref, 0.5):.4f}, "
           f"W(1.0) = {at(ref, 1.0):.4f}" + (f" (measured before: {PREVIOUS[cells]})" if cells in PREVIOUS else ""))
-    runs = {"default (bdf2, rtol 1e-4)": run_native(cells, 1.0),
+    runs = {f"default ({default_stepper('native')}, rtol 1e-4)": run_native(cells, 1.0),
             "rodas4p, rtol 1e-4": run_native(cells, 1.0, {"stepper": "rodas4p"})}
     budget = budget_factor * max(r["wall_time"] for r in runs.values())
     print(f"  scipy FD run: wall-clock budget {budget:.0f} s ({budget_factor:g} x the slower native run)",
@@ -154,9 +155,9 @@ def goal2(out_dir: Path, repeats: int) -> dict[str, object]:
     strains = (0.1, 0.2, 0.5)
     print(f"goal 2: N = {cells}, strain {strain}, whole processes", flush=True)
     ref = run_native(cells, strain, {"stepper": "rodas4p", "rtol": 1e-10, "atol": 1e-14})
-    print(f"  reference rodas4p rtol 1e-10: " + ", ".join(f"W({e:g}) = {at(ref, e):.4f}" for e in strains)
+    print("  reference rodas4p rtol 1e-10: " + ", ".join(f"W({e:g}) = {at(ref, e):.4f}" for e in strains)
           + f" (measured before: {PREVIOUS[cells]})")
-    variants = {"shearband run, default (bdf2)": None, "shearband run, rodas4p": {"stepper": "rodas4p"},
+    variants = {f"shearband run, default ({default_stepper('native')})": None, "shearband run, rodas4p": {"stepper": "rodas4p"},
                 "shearband run, rodas4p rtol 1e-3": {"stepper": "rodas4p", "rtol": 1e-3}}
     out: dict[str, object] = {"reference": ref, "runs": {}, "errors": {}}
     for k, (label, numerics) in enumerate(variants.items()):
