@@ -4,6 +4,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..model.initial import InitialSpec  # noqa: F401  (a section of the case, defined with its profile)
+
 
 @dataclass(frozen=True)
 class LayerSpec:
@@ -57,19 +59,6 @@ class ExperimentSpec:
     def q_from_omega(self, omega: float) -> float:
         """``q = tau * cell_radius * omega / band_height``."""
         return self.tau * self.cell_radius * omega / self.band_height
-
-
-@dataclass(frozen=True)
-class InitialSpec:
-    """Initial profile: ``chi`` + Gaussian seed (``perturbation``, ``center``,
-    ``width``) + uniform noise of amplitude ``noise`` drawn with ``seed``."""
-
-    chi: float
-    perturbation: float
-    center: float
-    width: float
-    noise: float
-    seed: int
 
 
 @dataclass(frozen=True)

@@ -1,13 +1,16 @@
 """The initial compactivity profile of a layer (``docs/model.md``, "Initial state")."""
 from __future__ import annotations
 
-from typing import Protocol
+from dataclasses import dataclass
 
 import numpy as np
 
 
-class InitialSpec(Protocol):
-    """What the profile needs (the case's ``[initial]`` section)."""
+@dataclass(frozen=True)
+class InitialSpec:
+    """Initial profile: ``chi`` + Gaussian seed (``perturbation``, ``center``,
+    ``width``) + uniform noise of amplitude ``noise`` drawn with ``seed``
+    (the case's ``[initial]`` section)."""
 
     chi: float
     perturbation: float
