@@ -8,7 +8,7 @@ Runs the README's localizing sand case (``cases/sand_localizing.toml``) up to
 a nominal strain ``S`` (default 0.02: the band forms and starts to widen) at
 each N, with each back end side by side in this one process:
 
-* ``native`` with its default stepper ``bdf2`` (adaptive),
+* ``native`` with ``bdf2`` (adaptive),
 * ``native`` with ``backward_euler`` (adaptive),
 * ``fipy`` (``backward_euler``, adaptive; FiPy sweeps instead of Newton).
 
@@ -206,9 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.no_fipy:
         backends = [b for b in backends if b[0] != "fipy"]
         print("fipy: left out (--no-fipy)")
-    elif importlib.util.find_spec("shearband.fipy_backend") is None:
+    elif importlib.util.find_spec("fipy") is None:
         backends = [b for b in backends if b[0] != "fipy"]
-        print("fipy: shearband.fipy_backend is not available; skipped")
+        print("fipy: not installed; skipped")
     fipy_cells = args.fipy_cells or args.cells
     fipy_strain = args.fipy_strain or args.strain
     if any(b[0] == "fipy" for b in backends):

@@ -4,7 +4,7 @@ A case is a TOML file with the sections ``[material]``, ``[tapping]``,
 ``[layer]``, ``[loading]`` (required: ``strain`` and ``q`` or ``omega``),
 ``[experiment]``, ``[initial]``, ``[transport]``, ``[numerics]`` and
 ``[output]``; the keys, defaults and ranges are in
-:mod:`shearband.case_schema`.  Everything is checked before anything runs:
+:mod:`shearband.io.schema`.  Everything is checked before anything runs:
 each problem is one :class:`~shearband.errors.InputError` whose text is
 ``"<file>: <section>.<key>: <what is wrong>"``.
 

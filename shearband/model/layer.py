@@ -4,7 +4,7 @@ Unknowns ``u = [chi_0, ..., chi_{N-1}, s]`` on N cells of width
 ``dy = L/N`` (cell centres ``y_i = (i + 1/2) dy``).  The system is written
 as ``M du/dt = F(u, t)`` with a diagonal mass ``M``::
 
-    c0 dchi_i/dt = S(s, chi_i)                                       (source, see shearband.source)
+    c0 dchi_i/dt = S(s, chi_i)                                       (source, see shearband.physics.source)
                    + [D_{i+1/2} (chi_{i+1} - chi_i) - D_{i-1/2} (chi_i - chi_{i-1})] / dy^2
     M_s ds/dt    = scale (q_b - <q>)                                 (the loading, see shearband.model.loading)
 

@@ -1,7 +1,7 @@
 """The files of ``shearband run`` read back with meshio and pyvista.
 
 A short seeded run (40 cells, 5 frames) is written by
-``shearband.run.run_case``; every ``frames/*.vtu`` is read with meshio, the
+``shearband.run.directory.run_case``; every ``frames/*.vtu`` is read with meshio, the
 time series ``fields.pvd`` with ``pyvista.get_reader``, and both are checked
 against ``history.csv`` and against each other.
 """

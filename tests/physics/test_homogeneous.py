@@ -1,4 +1,4 @@
-"""Tests of shearband.homogeneous: the paper's steady state against rate.
+"""Tests of shearband.physics.homogeneous: the paper's steady state against rate.
 
 The limits and claims of Lieou et al. 2014 (Sec. II.B and IV) for the
 homogeneous solution of eq:X_ss2 with eq:q_s2, and the root finding that

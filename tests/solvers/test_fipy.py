@@ -1,4 +1,4 @@
-"""Tests of shearband.fipy_backend: FiPy sweeps against the native backward Euler.
+"""Tests of shearband.solvers.fipy: FiPy sweeps against the native backward Euler.
 
 Both backends solve the same backward-Euler equations
 ``M (u1 - u0) = dt F(u1, t + dt)``: the native one by Newton, the FiPy one by
