@@ -171,7 +171,7 @@ class RunDirectory:
         if status["status"] == "interrupted":
             print(f"shearband: interrupted by {status['reason']}; continue with --resume", file=sys.stderr)
             return 128 + int(status["signal"])
-        if not self.quiet:  # the band's life at a glance (all of it is in summary.json)
+        if not self.quiet and sys.stdout.isatty():  # the band's life at a glance (it is all in summary.json)
             band = next((t.summary() for t in analysis if t.name == "band"), None)
             print(f"shearband: {self.out}: {band_life_line(band, state.t * self.case.loading.q)}")
         return 0
