@@ -216,7 +216,7 @@ class RunDirectory:
 # ----------------------------------------------------------------------------- the directory
 
 
-def _entries(directory: Path) -> list[Path]:
+def own_entries(directory: Path) -> list[Path]:
     """Entries of ``directory`` other than its lock, its manifest and temporary files."""
     return [p for p in directory.iterdir() if not is_ours(p)]
 
@@ -238,7 +238,7 @@ def _check_directory(out_dir: Path, force: bool, resume: bool) -> None:
         if not (out_dir / CHECKPOINT).is_file():
             raise InputError("no checkpoint to resume from (run without --resume first)", source=str(out_dir))
         return
-    if not out_dir.exists() or not _entries(out_dir):
+    if not out_dir.exists() or not own_entries(out_dir):
         return
     if not force:
         raise InputError("output directory exists and is not empty; "
@@ -254,7 +254,7 @@ def _check_directory(out_dir: Path, force: bool, resume: bool) -> None:
 def _prepare_directory(out_dir: Path, force: bool, resume: bool) -> None:
     """With the lock held: check again, and with ``force`` delete the previous run's files."""
     _check_directory(out_dir, force, resume)
-    if resume or not _entries(out_dir):
+    if resume or not own_entries(out_dir):
         return
     listed = read_manifest(out_dir)
     assert listed is not None  # _check_directory refused the rest

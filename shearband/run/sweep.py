@@ -63,6 +63,7 @@ from ..errors import InputError
 from ..io.atomic import atomic_write_json
 from ..io.messages import one_line
 from ..io.sweep import SweepPlan, SweepPoint, load_sweep_plan
+from .ownership import is_ours
 from .sweep_table import SweepTable, _read_json, _reason, point_directories
 
 #: Seconds the workers get to checkpoint after SIGTERM before they are killed.
@@ -230,9 +231,8 @@ def _stop_on_signals(stop: dict[str, int]) -> Iterator[None]:
 
 
 def _entries(directory: Path) -> list[Path]:
-    if not directory.is_dir():
-        return []
-    return [p for p in directory.iterdir() if not (p.name.startswith(".") and p.name.endswith(".tmp"))]
+    """What a point's directory holds besides shearband's lock, manifest and temporary files."""
+    return [p for p in directory.iterdir() if not is_ours(p)] if directory.is_dir() else []
 
 
 def _actions(plan: SweepPlan, out_dir: Path, names: list[str], force: bool, resume: bool) -> list[str]:
