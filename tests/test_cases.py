@@ -1,13 +1,10 @@
 """Every case file in ``cases/`` is a tested example, run in a short mode.
 
-Each case is run in memory up to a nominal strain of 0.01 (frames every
-0.005) with everything else as in the file, and checked against something
-independent of its own digits: the same case refined in space and time
+Each case is run in memory as the file says, to its final strain, and
+checked against something independent of its own digits: the same case refined in space and time
 (twice the cells, a tenth of the step tolerance).  At every frame the band
 width, the stress and the mean compactivity of the case's own numerics must
-lie within 1 % of the refined run's: the accuracy the case files promise.
-``-m slow`` runs the same comparison over each case's whole strain.
-"""
+lie within 1 % of the refined run's: the accuracy the case files promise."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -21,8 +18,6 @@ from shearband.run.simulation import Simulation
 CASES_DIR = Path(__file__).resolve().parent.parent / "cases"
 CASE_FILES = sorted(CASES_DIR.glob("*.toml"))
 
-#: The short mode: strain 0.01 (10 tau at q_b = 1e-3), frames every 0.005.
-SHORT = ["loading.strain=0.01", "output.every=0.005"]
 
 #: The observables compared with the refined run, and the relative tolerance.
 COMPARED = ("band_width", "stress", "mean_chi")
@@ -61,14 +56,8 @@ def test_case_passes_check(path, capsys):
 
 @pytest.mark.parametrize("path", CASE_FILES, ids=[p.stem for p in CASE_FILES])
 def test_case_matches_its_refined_run(path):
-    """The short run finishes all its frames, each within 1 % of the refined run."""
-    case = load_case(path, SHORT)
-    frames = assert_close_to_refined(case)
-    assert [f.strain for f in frames] == pytest.approx([0.0, 0.005, 0.01], abs=1e-12)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("path", CASE_FILES, ids=[p.stem for p in CASE_FILES])
-def test_whole_case_matches_its_refined_run(path):
     """Over the case's whole strain, every frame within 1 % of the refined run."""
-    assert_close_to_refined(load_case(path))
+    case = load_case(path)
+    frames = assert_close_to_refined(case)
+    assert frames[-1].strain == pytest.approx(case.loading.strain, rel=1e-12)
+    assert len(frames) == len(Simulation(case).times)

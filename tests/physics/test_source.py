@@ -212,7 +212,6 @@ def test_fast_compact_layer_runs_past_q0():
     assert 0.5 < frames[-1].stress < 0.65
 
 
-@pytest.mark.slow
 def test_fast_compact_layer_runs_past_q0_refined():
     """The same at N = 800: it finishes, with the stress peak of N = 200 to 1e-4."""
     _, coarse = check_fast_run(200)
@@ -230,14 +229,6 @@ def sweep_point(q_b: float, cells: int, strain: float):
     return seen["q"]
 
 
-def test_rate_sweep_of_the_default_scene_reduced():
-    """The default scene (cases/sand_localizing.toml at N = 50, to strain 0.1) finishes at
-    q_b = 1e-6 ... 0.5 (5 points, log-spaced); the fastest points flow past q0."""
-    peaks = [sweep_point(float(q_b), 50, 0.1) for q_b in np.geomspace(1e-6, 0.5, 5)]
-    assert peaks[-1] > 1.0 and peaks[0] < 1e-3
-
-
-@pytest.mark.slow
 def test_rate_sweep_of_the_default_scene():
     """The default scene (N = 100, to strain 1) finishes at 12 rates q_b = 1e-6 ... 0.5;
     before w = 1/chihat the four fastest stopped (non-finite residual) as a cell reached q0."""
