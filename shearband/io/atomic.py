@@ -138,6 +138,32 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
         raise
 
 
+def write_at(target: Path, data: bytes, offset: int) -> None:
+    """Write ``data`` into the existing file ``target`` at byte ``offset``, truncate after it, fsync."""
+    with open(target, "r+b") as handle:
+        handle.seek(offset)
+        handle.write(data)
+        handle.truncate()
+        handle.flush()
+        os.fsync(handle.fileno())
+
+
+def durable_write_at(path: str | os.PathLike[str], data: bytes, offset: int) -> None:
+    """Overwrite the tail of an existing regular file from ``offset`` with ``data``, durably.
+
+    Not atomic: a kill in the middle leaves a torn tail.  It serves files
+    that grow by a record per frame (``history.csv``, ``fields.pvd``), whose
+    complete records before ``offset`` stay untouched, so a frame costs the
+    same however many came before; a resume rewrites such a file whole from
+    what its checkpoint counts, dropping a torn tail.
+    """
+    target = writable_target(path)
+    try:
+        write_at(target, data, offset)
+    except OSError as exc:
+        raise _named(exc, target) from None
+
+
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))

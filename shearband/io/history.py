@@ -31,7 +31,11 @@ def _parse_value(text: str) -> float | int:
 
 
 class HistoryWriter:
-    """Write ``history.csv``: one row per saved frame, rewritten atomically.
+    """Write ``history.csv``: one row per saved frame.
+
+    A new or reopened file is written whole and atomically; each row after
+    that is appended in place (:func:`~shearband.io.atomic.durable_write_at`),
+    so a row costs the same however many came before.
 
     Parameters
     ----------
@@ -104,16 +108,21 @@ class HistoryWriter:
             raise KeyError(f"history row lacks columns: {missing}")
         line = [_format_value(c, row[c]) for c in self.columns]
         record = {c: _parse_value(v) for c, v in zip(self.columns, line)}
-        self._write(self._lines + [line])
+        text = (",".join(line) + "\n").encode("utf-8")
+        atomic.durable_write_at(self.path, text, self._size)  # appended: earlier rows untouched
+        self._size += len(text)
         self._lines.append(line)
         self._rows.append(record)
 
-    def _write(self, lines: list[list[str]] | None = None) -> None:
+    def _write(self) -> None:
+        """The whole file, atomically (a new series, or a resume cutting it to its checkpoint)."""
         buffer = io.StringIO()
         writer = csv.writer(buffer, lineterminator="\n")
         writer.writerow(self.columns)
-        writer.writerows(self._lines if lines is None else lines)
-        atomic.atomic_write_text(self.path, buffer.getvalue())
+        writer.writerows(self._lines)
+        data = buffer.getvalue().encode("utf-8")
+        atomic.atomic_write_bytes(self.path, data)
+        self._size = len(data)
 
 
 def read_history(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:

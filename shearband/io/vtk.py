@@ -1,8 +1,10 @@
 """The VTU/PVD time series of a run's cell fields (what ParaView opens).
 
 Frames go to ``frames/frame_NNNNN.vtu``; ``fields.pvd`` lists the complete
-ones.  The index is rewritten only after its new frame is complete, so it
-only ever lists complete frames.
+ones.  The index is updated only after its new frame is complete, so it only
+ever lists complete frames; the update replaces its closing tags with the
+new entry and the tags, leaving the entries already on disk alone, so a
+frame costs the same however many came before.
 
 Library notes
 -------------
@@ -31,6 +33,9 @@ PVD_NAME = "fields.pvd"
 FRAMES_DIR = "frames"
 FIELD_NAMES = ("time", "strain", "stress")
 _FRAME_RE = re.compile(r"^frame_(\d{5,})\.vtu$")
+PVD_HEAD = ('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
+            "<Collection>\n")
+PVD_TAIL = "</Collection>\n</VTKFile>\n"
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-]*$")
 
 
@@ -94,10 +99,13 @@ class FieldWriter:
         self._lines = np.column_stack([first, first + 1])
 
     @classmethod
-    def reopen(cls, out_dir: Path, y_faces: np.ndarray, n_frames: int) -> FieldWriter:
+    def reopen(cls, out_dir: Path, y_faces: np.ndarray, n_frames: int,
+               times: list[float] | None = None) -> FieldWriter:
         """Continue the series in ``out_dir`` after its first ``n_frames`` frames.
 
-        The frame list is read from ``fields.pvd``, which is rewritten; later
+        The frame list is read from ``fields.pvd`` or, given the frames'
+        ``times``, made from them (so that an index torn by a kill during its
+        update does not matter); the index is rewritten whole, and later
         frames, unlisted frame files and leftover temporary files are deleted.
         Raises ``ValueError`` if ``fields.pvd`` lists fewer than ``n_frames``
         frames, is malformed, or a kept frame file is missing.
@@ -106,7 +114,11 @@ class FieldWriter:
         self._setup(out_dir, y_faces)
         if n_frames < 0:
             raise ValueError(f"n_frames must be >= 0, got {n_frames}")
-        frames = self._read_pvd() if self.pvd_path.exists() else []
+        if times is not None:
+            frames = [(k, float(times[k]), f"{FRAMES_DIR}/frame_{k:05d}.vtu")
+                      for k in range(min(n_frames, len(times)))]
+        else:
+            frames = self._read_pvd() if self.pvd_path.exists() else []
         if len(frames) < n_frames:
             raise ValueError(f"{self.pvd_path} lists {len(frames)} frames, need {n_frames}")
         for index, _, name in frames[:n_frames]:
@@ -177,11 +189,13 @@ class FieldWriter:
         mesh = meshio.Mesh(self._points, [("line", self._lines)], cell_data=arrays)
         self._write_vtu(target, mesh, fields)
         entry = (index, fields["time"], f"{FRAMES_DIR}/{target.name}")
-        try:
-            self._write_pvd(self._frames + [entry])
+        tail = (_pvd_entry(*entry[1:]) + PVD_TAIL).encode("utf-8")
+        try:  # in place of the closing tags: the entries already on disk are not rewritten
+            atomic.durable_write_at(self.pvd_path, tail, self._pvd_body)
         except BaseException:
             target.unlink(missing_ok=True)
             raise
+        self._pvd_body += len(tail) - len(PVD_TAIL)
         self._frames.append(entry)
         return target
 
@@ -207,17 +221,11 @@ class FieldWriter:
             tmp.unlink(missing_ok=True)
             raise
 
-    def _write_pvd(self, frames: list[tuple[int, float, str]] | None = None) -> None:
-        frames = self._frames if frames is None else frames
-        lines = [
-            '<?xml version="1.0"?>',
-            '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
-            "<Collection>",
-        ]
-        for _, time, name in frames:
-            lines.append(f'<DataSet timestep="{time!r}" group="" part="0" file="{name}"/>')
-        lines += ["</Collection>", "</VTKFile>", ""]
-        atomic.atomic_write_text(self.pvd_path, "\n".join(lines))
+    def _write_pvd(self) -> None:
+        """The whole index, atomically (a new series, a resume or a truncation)."""
+        body = PVD_HEAD + "".join(_pvd_entry(time, name) for _, time, name in self._frames)
+        atomic.atomic_write_text(self.pvd_path, body + PVD_TAIL)
+        self._pvd_body = len(body.encode("utf-8"))
 
     def _read_pvd(self) -> list[tuple[int, float, str]]:
         try:
@@ -249,3 +257,7 @@ class FieldWriter:
             if (is_frame or is_temp) and entry not in listed:
                 (self.frames_dir / entry).unlink(missing_ok=True)
         atomic.remove_temp_files(self.pvd_path)
+
+
+def _pvd_entry(time: float, name: str) -> str:
+    return f'<DataSet timestep="{time!r}" group="" part="0" file="{name}"/>\n'

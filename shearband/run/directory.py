@@ -131,7 +131,7 @@ class RunDirectory:
             return self._already_finished(ck.state, analysis)
         faces = self.sim.output_grid.faces
         try:
-            fields = FieldWriter.reopen(self.out, faces, ck.n_frames)
+            fields = FieldWriter.reopen(self.out, faces, ck.n_frames, self.sim.times)
             history = HistoryWriter.reopen(self.out / "history.csv", self.columns, ck.n_frames)
         except ValueError as exc:
             raise InputError(f"cannot resume: {one_line(str(exc))}", source=str(self.out)) from None

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import pyvista as pv
 
-from shearband.io import vtk
+from shearband.io import atomic, vtk
 from shearband.io.atomic import atomic_write_json, atomic_write_text
 from shearband.io.history import HistoryWriter, read_history
 from shearband.io.vtk import FieldWriter
@@ -130,34 +130,69 @@ def test_non_consecutive_index_refused(tmp_path: Path) -> None:
     assert listing(tmp_path / "frames") == ["frame_00000.vtu", "frame_00001.vtu"]
 
 
-@pytest.mark.parametrize("failing_call", [1, 2])
-def test_failed_replace_leaves_old_files_and_no_temp(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, failing_call: int
+@pytest.mark.parametrize("failing", ["vtu", "pvd"])
+def test_failed_write_leaves_old_files_and_no_temp(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, failing: str
 ) -> None:
-    """Fail the vtu rename (call 1) or the pvd rename (call 2) of a new frame."""
+    """Fail the vtu rename or the in-place update of the pvd index for a new frame."""
     writer = FieldWriter(tmp_path, Y_FACES)
     write_frames(writer, 2)
     pvd_before = (tmp_path / "fields.pvd").read_bytes()
-    real_replace = os.replace
-    calls = []
+    real_replace, real_write_at = os.replace, atomic.write_at
 
-    def flaky_replace(src, dst):
-        calls.append(dst)
-        if len(calls) == failing_call:
-            raise OSError("disk went away")
-        return real_replace(src, dst)
+    def broken(*args):
+        raise OSError("disk went away")
 
-    monkeypatch.setattr(os, "replace", flaky_replace)
+    if failing == "vtu":
+        monkeypatch.setattr(os, "replace", broken)
+    else:
+        monkeypatch.setattr(atomic, "write_at", broken)
     with pytest.raises(OSError, match="disk went away"):
         writer.write_frame(2, *frame_scalars(2), frame_data(2))
     monkeypatch.setattr(os, "replace", real_replace)
-    assert len(calls) == failing_call
+    monkeypatch.setattr(atomic, "write_at", real_write_at)
     assert (tmp_path / "fields.pvd").read_bytes() == pvd_before
     assert listing(tmp_path / "frames") == ["frame_00000.vtu", "frame_00001.vtu"]
     assert listing(tmp_path) == ["fields.pvd", "frames"]
     assert writer.n_frames == 2
     write_frames(writer, 1, start=2)
     assert len(pv.get_reader(tmp_path / "fields.pvd").time_values) == 3
+
+
+def test_a_frame_costs_the_same_however_many_came_before(tmp_path: Path, monkeypatch) -> None:
+    """After frame k the index grows by one entry, written in place: the bytes written for a
+    frame's index update do not grow with k (history rows likewise)."""
+    writer = FieldWriter(tmp_path, Y_FACES)
+    history = HistoryWriter(tmp_path / "history.csv", ["frame", "time"])
+    written: list[int] = []
+    real = atomic.write_at
+
+    def counting(target, data, offset):
+        written.append(len(data))
+        return real(target, data, offset)
+
+    monkeypatch.setattr(atomic, "write_at", counting)
+    for k in range(40):
+        writer.write_frame(k, *frame_scalars(k), frame_data(k))
+        history.append({"frame": k, "time": float(k)})
+    pvd_sizes, row_sizes = written[0::2], written[1::2]
+    assert max(pvd_sizes) - min(pvd_sizes) <= 4 and max(row_sizes) - min(row_sizes) <= 4
+    assert len(pv.get_reader(tmp_path / "fields.pvd").time_values) == 40
+    assert len(read_history(tmp_path / "history.csv")["frame"]) == 40
+
+
+def test_a_torn_index_is_rebuilt_from_the_frame_times(tmp_path: Path) -> None:
+    """A kill during the in-place update leaves a torn fields.pvd; reopening with the times rebuilds it."""
+    writer = FieldWriter(tmp_path, Y_FACES)
+    write_frames(writer, 3)
+    pvd = tmp_path / "fields.pvd"
+    pvd.write_bytes(pvd.read_bytes()[:-30])  # torn: no closing tags
+    with pytest.raises(ValueError):
+        FieldWriter.reopen(tmp_path, Y_FACES, 3)
+    times = [frame_scalars(k)[0] for k in range(3)]
+    reopened = FieldWriter.reopen(tmp_path, Y_FACES, 2, times)
+    assert reopened.n_frames == 2
+    assert [float(v) for v in pv.get_reader(pvd).time_values] == times[:2]
 
 
 def test_failed_meshio_write_leaves_no_temp(

@@ -432,6 +432,30 @@ def test_unreadable_checkpoint_is_refused(tmp_path: Path, capsys) -> None:
 
 
 # --- a crash inside a file write ---------------------------------------------------------
+@pytest.mark.parametrize("at", [1, 2, 5, 12, 21])
+def test_kill_inside_an_in_place_update_leaves_a_resumable_directory(
+        tmp_path: Path, small_ref: Path, monkeypatch, at: int) -> None:
+    """The ``at``-th in-place update (a history row or the index's new entry) is torn halfway
+    by a kill: the resume cuts both files to its checkpoint and continues exactly."""
+    case, out = write_case(tmp_path, SMALL), tmp_path / "out"
+    original = atomic.write_at
+    calls = {"n": 0}
+
+    def tearing(target, data, offset):
+        calls["n"] += 1
+        if calls["n"] == at:
+            original(target, data[: len(data) // 2], offset)
+            raise Killed
+        return original(target, data, offset)
+
+    monkeypatch.setattr(atomic, "write_at", tearing)
+    with pytest.raises(Killed):
+        main(["run", str(case), "--out", str(out), "--quiet"])
+    monkeypatch.setattr(atomic, "write_at", original)
+    assert main(["run", str(case), "--out", str(out), "--resume"]) == 0
+    assert_same_run(out, small_ref)
+
+
 def _count_writes(case: Path, out: Path, monkeypatch) -> int:
     original = atomic.write_and_replace
     calls = {"n": 0}
@@ -446,7 +470,7 @@ def _count_writes(case: Path, out: Path, monkeypatch) -> int:
     return calls["n"]
 
 
-@pytest.mark.parametrize("at", [*range(1, 11), 24, 37, -2, -1])
+@pytest.mark.parametrize("at", [*range(1, 11), 17, 24, -2, -1])
 def test_crash_inside_any_write_leaves_a_resumable_directory(
         tmp_path: Path, small_ref: Path, monkeypatch, at: int) -> None:
     """The ``at``-th atomic write dies halfway: a partial temporary file stays behind,
