@@ -1,7 +1,8 @@
 """Trackers that fill a run directory: fields, history and checkpoints.
 
-Each file is written atomically, and in an order that keeps the directory
-resumable after a kill at any instant: a checkpoint of the initial state
+Each file is written atomically (history rows and the index's new entries
+are appended in place), and in an order that keeps the directory resumable
+after a kill at any instant: a checkpoint of the initial state
 comes first, and each checkpoint is written after the frames and history rows
 it counts (a resume truncates the series to the checkpoint's frame count).
 """
