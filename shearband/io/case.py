@@ -34,7 +34,7 @@ from ..errors import CrossKeyError, InputError, ParameterError
 from ..model.grid import Grid
 from ..model.initial import initial_profile
 from ..physics.params import Parameters, make_parameters
-from ..physics.rheology import max_plastic_rate
+from ..model.loading import RigidLoading
 from ..solvers import registry
 from .messages import clean_name, describe, show
 from .reading import (
@@ -348,7 +348,7 @@ def _check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,
         return
     chi0 = initial_profile(initial, Grid(layer.width, layer.cells).centres)
     with np.errstate(under="ignore"):
-        max_rate = float(np.mean(max_plastic_rate(chi0, params)))
+        max_rate = RigidLoading(loading.q).capacity(chi0, params)
     if loading.q >= max_rate:
         raise CrossKeyError(
             f"rigid loading cannot carry q = {loading.q:.4g}: the initial layer is too compact, "

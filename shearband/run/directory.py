@@ -47,7 +47,7 @@ from .files import (
 from .ownership import (
     RUN_FILES,
     RunLock,
-    is_ours,
+    own_entries,
     manifest,
     read_manifest,
     remove_listed,
@@ -214,11 +214,6 @@ class RunDirectory:
 
 
 # ----------------------------------------------------------------------------- the directory
-
-
-def own_entries(directory: Path) -> list[Path]:
-    """Entries of ``directory`` other than its lock, its manifest and temporary files."""
-    return [p for p in directory.iterdir() if not is_ours(p)]
 
 
 def _holds_cwd(directory: Path) -> bool:

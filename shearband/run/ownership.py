@@ -137,6 +137,11 @@ def is_ours(entry: Path) -> bool:
     return name in (LOCK, MANIFEST) or (name.startswith(".") and name.endswith(".tmp"))
 
 
+def own_entries(directory: Path) -> list[Path]:
+    """Entries of ``directory`` other than its bookkeeping (none if it is not a directory)."""
+    return [p for p in directory.iterdir() if not is_ours(p)] if directory.is_dir() else []
+
+
 def listed_paths(directory: Path, manifest: dict[str, Any]) -> list[Path]:
     """The existing files that ``manifest`` lists in ``directory`` (and their temp files)."""
     names = [n for n in manifest.get("files", []) if isinstance(n, str) and _plain(n)]

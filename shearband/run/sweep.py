@@ -63,7 +63,7 @@ from ..errors import InputError
 from ..io.atomic import atomic_write_json
 from ..io.messages import one_line
 from ..io.sweep import SweepPlan, SweepPoint, load_sweep_plan
-from .ownership import is_ours
+from .ownership import own_entries
 from .sweep_table import SweepTable, _read_json, _reason, point_directories
 
 #: Seconds the workers get to checkpoint after SIGTERM before they are killed.
@@ -230,11 +230,6 @@ def _stop_on_signals(stop: dict[str, int]) -> Iterator[None]:
 # ----------------------------------------------------------------------------- the sweep
 
 
-def _entries(directory: Path) -> list[Path]:
-    """What a point's directory holds besides shearband's lock, manifest and temporary files."""
-    return [p for p in directory.iterdir() if not is_ours(p)] if directory.is_dir() else []
-
-
 def _actions(plan: SweepPlan, out_dir: Path, names: list[str], force: bool, resume: bool) -> list[str]:
     """Per point ``"done"``, ``"resume"`` or ``"start"``; raises before anything is created."""
     if out_dir.exists() and not out_dir.is_dir():
@@ -244,7 +239,7 @@ def _actions(plan: SweepPlan, out_dir: Path, names: list[str], force: bool, resu
         directory = out_dir / name
         if directory.exists() and not directory.is_dir():
             raise InputError("exists and is not a directory", source=str(directory))
-        used = bool(_entries(directory))
+        used = bool(own_entries(directory))
         if not resume:
             if used and not force:
                 raise InputError("a point's directory exists and is not empty; use --force to "
