@@ -34,7 +34,8 @@ def stress_for_rate(q: np.ndarray, chi: np.ndarray, p: Parameters) -> np.ndarray
     """The stress s > 0 at which ``q(s, chi) = q`` (NaN if q >= 2 eps0 C0 Lambda).
 
     Safeguarded Newton on the monotone ``q(s)``, bracketed between the yield
-    stress (rho = 0) or 0 (rho > 0) and a stress found by doubling.
+    stress (rho = 0) or 0 (rho > 0) and a stress found by doubling; each
+    entry stops when its Newton step is below 2 ulps.
     """
     q, chi = np.broadcast_arrays(np.asarray(q, float), np.asarray(chi, float))
     q, chi = q.copy(), chi.copy()
@@ -52,19 +53,25 @@ def stress_for_rate(q: np.ndarray, chi: np.ndarray, p: Parameters) -> np.ndarray
     with np.errstate(divide="ignore", invalid="ignore"):
         s = p.s0 / (1.0 - q / q_max)
     s = np.where((s > lo) & (s < hi), s, 0.5 * (lo + hi))
+    # Newton's step is the convergence test: once it is below 2 ulps the
+    # entry is frozen, so each root is independent of the rest of the batch,
+    # and rounding noise in f near the root cannot throw it out of its
+    # bracket into bisections.
+    done = ~reachable
     for _ in range(200):
         st = local_state(s, chi, p)
         f = st.q - q
         lo = np.where(f < 0.0, s, lo)
         hi = np.where(f > 0.0, s, hi)
         with np.errstate(divide="ignore", invalid="ignore"):
-            s_new = s - f / st.dq_ds
-        bad = ~np.isfinite(s_new) | (s_new <= lo) | (s_new >= hi)
-        s_new = np.where(bad, 0.5 * (lo + hi), s_new)
-        s_new = np.where(f == 0.0, s, s_new)
-        done = (np.abs(s_new - s) <= 2.0 * np.spacing(s)) | (f == 0.0)
-        s = s_new
-        if np.all(done | ~reachable):
+            step = f / st.dq_ds
+        s_newton = s - step
+        converged = (np.abs(step) <= 2.0 * np.spacing(s)) | (f == 0.0)
+        bad = ~np.isfinite(s_newton) | (s_newton <= lo) | (s_newton >= hi)
+        s_new = np.where(bad & ~converged, 0.5 * (lo + hi), s_newton)
+        s = np.where(done | (f == 0.0), s, s_new)
+        done |= converged
+        if np.all(done):
             break
     return np.where(reachable, s, np.nan)
 

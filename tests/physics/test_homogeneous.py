@@ -259,3 +259,17 @@ def test_stress_for_rate_inverts_q(scene, rng):
     assert np.all(np.abs(st.q - q) <= tol * q)
     assert np.all(s > 0.0)
     assert np.all(np.isnan(stress_for_rate(1.01 * q_max, chi, scene)))
+
+
+def test_stress_for_rate_does_not_depend_on_the_batch(scene, rng):
+    """Each root is the same bit for bit alone and in any batch (the frame
+    theory solves one rate at a time, a sweep table many at once)."""
+    chi = rng.uniform(0.12, 0.6, 60)
+    q_max = 2.0 * scene.eps0 * scene.C0 * 2.0 * np.exp(-1.0 / chi)
+    q = q_max * rng.uniform(1e-6, 0.999, 60)
+    batch = stress_for_rate(q, chi, scene)
+    alone = np.array([stress_for_rate(q[i:i + 1], chi[i:i + 1], scene)[0] for i in range(q.size)])
+    order = rng.permutation(q.size)
+    shuffled = stress_for_rate(q[order], chi[order], scene)
+    assert np.array_equal(batch, alone)
+    assert np.array_equal(batch[order], shuffled)
