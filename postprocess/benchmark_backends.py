@@ -8,9 +8,9 @@ Runs the README's localizing sand case (``cases/sand_localizing.toml``) up to
 a nominal strain ``S`` (default 0.02: the band forms and starts to widen) at
 each N, with each back end side by side in this one process:
 
-* ``native`` with ``bdf2`` (adaptive),
+* ``native`` with its default stepper (adaptive),
 * ``native`` with ``backward_euler`` (adaptive),
-* ``fipy`` (``backward_euler``, adaptive; FiPy sweeps instead of Newton).
+* ``fipy`` with its default stepper (adaptive; FiPy sweeps instead of Newton).
 
 Each run is ``Simulation(case).run_in_memory()`` timed with
 ``time.perf_counter`` (no files are written: the fsync of the output would
@@ -49,10 +49,14 @@ from pathlib import Path
 
 import numpy as np
 
+from shearband.solvers.registry import default_stepper
+
 ROOT = Path(__file__).resolve().parent.parent
 CASE = ROOT / "cases" / "sand_localizing.toml"
 #: (backend, stepper) in the order they are run and shown.
-BACKENDS = [("native", "bdf2"), ("native", "backward_euler"), ("fipy", "backward_euler")]
+BACKENDS = [("native", default_stepper("native")), ("native", "backward_euler"),
+            ("fipy", default_stepper("fipy"))]
+NATIVE = f"native {BACKENDS[0][1]}"
 COLUMNS = ["backend", "stepper", "cells", "steps", "wall_time", "time_per_step",
            "rejected", "iterations", "repeats", "strain"]
 
@@ -163,7 +167,7 @@ def plot(timings: list[Timing], slopes: dict[str, dict[str, float]], path: Path)
                        label=f"{label} (slope {slopes[label]['step']:.2f})")
     all_n = np.array(sorted({t.cells for t in timings}), float)
     for ax, key in ((axes[0], "wall_time"), (axes[1], "time_per_step")):
-        native = [getattr(t, key) for t in timings if t.label == "native bdf2" and t.cells == all_n[-1]]
+        native = [getattr(t, key) for t in timings if t.label == NATIVE and t.cells == all_n[-1]]
         if native:  # an O(N) guide through the largest native run
             ax.loglog(all_n, native[0] * all_n / all_n[-1], "k:", lw=1, label="O(N)")
         ax.set_xlabel("cells N")
@@ -247,12 +251,12 @@ def main(argv: list[str] | None = None) -> int:
     print("fitted slopes d log(time) / d log(N) over all N (last column: between the two largest N):")
     for label, s in slopes.items():
         print(f"  {label:23} per run {s['run']:5.2f}   per step {s['step']:5.2f}   per step, top {s['step_top']:5.2f}")
-    native = slopes.get("native bdf2")
+    native = slopes.get(NATIVE)
     code = 0
     if native is not None:
         verdict = "O(N) per step: ok" if native["step"] <= args.max_slope else \
             f"GROWS FASTER THAN O(N) (slope > {args.max_slope})"
-        print(f"native back end (bdf2): time per step ~ N^{native['step']:.2f}, time per run ~ N^{native['run']:.2f}"
+        print(f"native back end ({BACKENDS[0][1]}): time per step ~ N^{native['step']:.2f}, time per run ~ N^{native['run']:.2f}"
               f" -> {verdict}")
         code = 0 if native["step"] <= args.max_slope else 1
     print(f"wrote {csv_path} and {png_path} ({total:.0f} s of runs)")

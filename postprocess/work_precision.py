@@ -11,7 +11,7 @@ process.  The error of a run is the largest relative error of the
 participation width ``W = (sum |q| dy)^2 / sum q^2 dy`` over all frames
 against the time-converged run on the same grid (native rodas4p at rtol
 1e-9 for N <= 400, 1e-8 above), so only the time integration is measured.
-Methods: native bdf2 (the default), native rodas4p, native scipy_bdf
+Methods: native bdf2, native rodas4p (the default), native scipy_bdf
 (scipy's BDF with the analytic Jacobian) and the plain method-of-lines
 script ``postprocess/scipy_mol.py`` (``solve_ivp(method="BDF")`` with a
 finite-difference sparse Jacobian), the reference line.  Writes
