@@ -13,10 +13,13 @@ Schur complement of the corner (block elimination / bordering)::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import solve_banded
-from scipy.sparse import csc_matrix, diags
+
+if TYPE_CHECKING:
+    from scipy.sparse import csc_matrix
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,8 @@ class BorderedMatrix:
 
     def to_sparse(self) -> csc_matrix:
         """The same matrix in CSC form (for scipy's stiff integrators)."""
+        from scipy.sparse import csc_matrix, diags  # only scipy's integrators need it
+
         n = self.diag.size
         tri = diags([self.lower[1:], self.diag, self.upper[:-1]], [-1, 0, 1], shape=(n, n), format="coo")
         rows = np.concatenate([tri.row, np.arange(n), np.full(n, n), [n]])
