@@ -136,13 +136,21 @@ def _scipy_bdf(model: LayerModel, options: Options, control: StepControl) -> Int
     return ScipyBDF(model, tolerances(options), control)
 
 
-def _fipy(model: LayerModel, options: Options, control: StepControl) -> Integrator:
-    from .fipy import FipyStepper
+def _fipy(name: str) -> Callable[[LayerModel, Options, StepControl], Integrator]:
+    """The build of the FiPy stepper class ``name`` of :mod:`.fipy` (imported when built)."""
 
-    return Controller(FipyStepper(model, tolerances(options), options.max_sweeps, options.sweep_tol), control)
+    def build(model: LayerModel, options: Options, control: StepControl) -> Integrator:
+        from . import fipy
+
+        stepper = getattr(fipy, name)(model, tolerances(options), options.max_sweeps, options.sweep_tol)
+        return Controller(stepper, control)
+
+    return build
 
 
 add(Entry("native", "scipy_bdf", 5, _scipy_bdf, loadings=("elastic",), fixed_step=False,
           summary="scipy's variable-order BDF (orders 1-5) with the analytic sparse Jacobian"))
-add(Entry("fipy", "backward_euler", 1, _fipy, default=True,
+add(Entry("fipy", "backward_euler", 1, _fipy("FipyStepper"),
           summary="backward Euler written with FiPy terms, solved by sweeps"))
+add(Entry("fipy", "bdf2", 2, _fipy("FipyBDF2"), default=True,
+          summary="variable-step BDF2 written with FiPy terms, solved by sweeps (backward Euler first)"))

@@ -147,7 +147,7 @@ def test_defaults(tmp_path: Path) -> None:
 
 def test_fipy_default_stepper(tmp_path: Path) -> None:
     case = load_case(write(tmp_path, MINIMAL + '[numerics]\nbackend = "fipy"\n'))
-    assert case.numerics.stepper == "backward_euler"
+    assert case.numerics.stepper == "bdf2"
     ok = load_case(write(tmp_path, MINIMAL + '[numerics]\nbackend = "fipy"\n'
                          'stepper = "backward_euler"\n'))
     assert ok.numerics.stepper == "backward_euler"
@@ -207,7 +207,7 @@ def test_overrides_apply(tmp_path: Path) -> None:
     case = load_case(path, ["loading.q=2e-3", "numerics.backend=fipy", "layer.resolve=true",
                             'loading.mode="elastic"', "layer.cells=50"])
     assert case.loading.q == 2e-3 and case.numerics.backend == "fipy"
-    assert case.numerics.stepper == "backward_euler"
+    assert case.numerics.stepper == "bdf2"  # the fipy default
     assert case.layer.resolve is True and case.layer.cells == 50
     # omega replaces q
     assert load_case(path, ["loading.omega=1"]).q_source == "omega"
@@ -302,7 +302,7 @@ MALFORMED: list[tuple[str, str, str]] = [
      "numerics.dt_max"),
     ("scipy_bdf_rigid", "[loading]\nq = 1e-4\nstrain = 1\nmode = 'rigid'\n[initial]\nchi = 0.3\n"
      "[numerics]\nstepper = 'scipy_bdf'\n", "numerics.stepper"),
-    ("fipy_bdf2", OK_LOADING + "[numerics]\nbackend = 'fipy'\nstepper = 'bdf2'\n",
+    ("fipy_rodas4p", OK_LOADING + "[numerics]\nbackend = 'fipy'\nstepper = 'rodas4p'\n",
      "numerics.stepper"),
     ("stepper_unknown", OK_LOADING + "[numerics]\nstepper = 'rk45'\n", "numerics.stepper"),
     ("backend_unknown", OK_LOADING + "[numerics]\nbackend = 'gpu'\n", "numerics.backend"),

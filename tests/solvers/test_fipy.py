@@ -1,16 +1,19 @@
-"""Tests of shearband.solvers.fipy: FiPy sweeps against the native backward Euler.
+"""Tests of shearband.solvers.fipy: FiPy sweeps against the native backward Euler and BDF2.
 
-Both backends solve the same backward-Euler equations
-``M (u1 - u0) = dt F(u1, t + dt)``: the native one by Newton, the FiPy one by
-sweeps (FiPy's linear solve of chi with the coefficients lagged, then the
-stress).  Each stops when its increment is below ``newton_tol (|u| + atol)``
-(``newton_tol = 1e-10`` by default).  Newton converges quadratically, the
-sweeps linearly with a contraction well below 1/2 at these steps, so each
-step is solved to a few ``newton_tol``; over the <= 40 steps of a run the
-two can drift apart by at most ~ steps x newton_tol ~ 4e-9 (backward Euler
-damps rather than amplifies such perturbations).  The comparisons therefore
-ask for 1e-8 relative; a wrong face average or source linearization differs
-by ~1e-3.
+Both backends solve the same implicit equations, backward Euler
+``M (u1 - u0) = dt F(u1, t + dt)`` or variable-step BDF2
+``M (u1 - r) = h F(u1, t + dt)`` (one backward-Euler step of size ``h``
+from BDF2's combination ``r`` of ``u0`` and ``u_prev``): the native one by
+Newton, the FiPy one by sweeps (FiPy's linear solve of chi with the
+coefficients lagged, then the stress).  Each stops when its increment is
+below ``newton_tol (|u| + atol)`` (``newton_tol = 1e-10`` by default).
+Newton converges quadratically, the sweeps linearly with a contraction well
+below 1/2 at these steps, so each step is solved to a few ``newton_tol``;
+over the <= 40 steps of a run the two can drift apart by at most ~ steps x
+newton_tol ~ 4e-9 (backward Euler and BDF2 damp rather than amplify such
+perturbations).  The comparisons therefore ask for 1e-8 relative; a wrong
+face average or source linearization differs by ~1e-3, a BDF2 step with
+the wrong ``r`` or ``h`` by the time error (~1e-4 here).
 """
 from __future__ import annotations
 
@@ -19,6 +22,7 @@ import sys
 
 import numpy as np
 import pytest
+from mms import Field, forced_model, native, observed_order
 
 from shearband.errors import SolverStopped, StepFailed
 from shearband.io.case import case_from_dict
@@ -28,25 +32,27 @@ from shearband.model.loading import ElasticLoading, RigidLoading
 from shearband.physics.homogeneous import steady_state
 from shearband.physics.params import make_parameters
 from shearband.run.simulation import Simulation
+from shearband.solvers import registry
 from shearband.solvers.base import Tolerances
-from shearband.solvers.fipy import FipyStepper
+from shearband.solvers.controller import Controller, StepControl
+from shearband.solvers.fipy import FipyBDF2, FipyStepper
 from shearband.solvers.implicit import BackwardEuler
 
-#: Relative agreement asked of FiPy against native backward Euler (see module docstring).
+#: Relative agreement asked of FiPy against native backward Euler and BDF2 (see module docstring).
 AGREEMENT = 1e-8
 
 Q_B = 1e-3
 
 
-def seeded_case(backend: str, mode: str = "elastic", tapping: str = "off", **numerics):
+def seeded_case(backend: str, mode: str = "elastic", tapping: str = "off", stepper: str = "backward_euler",
+                **numerics):
     """A 20-grain layer with a weak spot in the middle: a band forms by strain 0.01."""
-    stepper = {"stepper": "backward_euler"} if backend == "native" else {}
     return case_from_dict({
         "loading": {"q": Q_B, "strain": 0.01, "mode": mode},
         "tapping": {"preset": tapping},
         "layer": {"width": 20.0, "cells": 40},
         "initial": {"chi": 0.1, "perturbation": 0.1, "center": 10.0, "width": 2.0},
-        "numerics": {"backend": backend, **stepper, **numerics},
+        "numerics": {"backend": backend, "stepper": stepper, **numerics},
         "output": {"every": 0.0025},
     })
 
@@ -74,6 +80,100 @@ def test_fipy_matches_native_backward_euler_on_a_forming_band(mode, tapping):
         assert f.time == n.time
         np.testing.assert_allclose(f.fields["chi"], n.fields["chi"], rtol=AGREEMENT, atol=0.0)
         assert f.stress == pytest.approx(n.stress, rel=AGREEMENT, abs=0.0)
+
+
+@pytest.mark.parametrize("mode", ["elastic", "rigid"])
+def test_fipy_bdf2_matches_native_bdf2_on_a_forming_band(mode):
+    """Adaptive BDF2 (default tolerances): the same accepted steps, and frames agreeing to 1e-8.
+
+    The controller chooses the steps from the error estimates, so equal step
+    sequences (each step time to 1e-8, the same rejections) mean the two
+    estimates agree as well as the states.  The run is variable-step (the
+    step ratio ranges over [0.22, 2.4] elastic, [0.79, 2.4] rigid), so BDF2's
+    ``r`` and ``h`` are not those of constant steps; measured: step times to
+    8e-10, frames to 1.2e-11.
+    """
+    steps: dict[str, list[tuple[float, float]]] = {"fipy": [], "native": []}
+    sims, frames = {}, {}
+    for backend, record in steps.items():
+        sims[backend] = Simulation(seeded_case(backend, mode, stepper="bdf2"))
+        frames[backend] = sims[backend].run_in_memory(lambda st, rec=record: rec.append((st.t, st.dt)))
+    assert isinstance(sims["fipy"].integrator.stepper, FipyBDF2)
+    f_state, n_state = sims["fipy"].final_state, sims["native"].final_state
+    assert (f_state.steps, f_state.rejected) == (n_state.steps, n_state.rejected)
+    assert len(steps["fipy"]) == len(steps["native"]) == f_state.steps > 10
+    np.testing.assert_allclose(steps["fipy"], steps["native"], rtol=AGREEMENT, atol=0.0)
+    dts = np.array(steps["native"])[:, 1]
+    assert np.max(dts[1:] / dts[:-1]) > 1.5 and np.min(dts[1:] / dts[:-1]) < 0.9  # truly variable steps
+    final = frames["fipy"][-1]
+    assert final.fields["q"].max() > 3.0 * Q_B
+    assert final.fields["chi"].max() - final.fields["chi"].min() > 0.05
+    assert len(frames["fipy"]) == len(frames["native"]) == 5
+    for f, n in zip(frames["fipy"], frames["native"]):
+        assert f.time == n.time
+        np.testing.assert_allclose(f.fields["chi"], n.fields["chi"], rtol=AGREEMENT, atol=0.0)
+        assert f.stress == pytest.approx(n.stress, rel=AGREEMENT, abs=0.0)
+
+
+# --- order in time ---------------------------------------------------------------------
+@pytest.mark.parametrize("name, low, high", [("backward_euler", 0.85, 1.15), ("bdf2", 1.8, 2.3)])
+def test_fipy_time_order_by_refinement(name, low, high):
+    """Fixed steps dt = T/n, n = 10..80, on the semi-discrete MMS: error ~ dt^order.
+
+    Problem: that of ``test_time_order`` in ``test_mms.py`` (8 cells, sand
+    with tapping, elastic mu = 10, q_b = 0.02, ell = 1, the field of
+    ``tests/mms.py`` with w = 2, T = 2; the forcing makes the grid values
+    u*(t) exact, so only the time error is left), built through the
+    registry with ``numerics.dt``.  Expected order 1 (backward_euler) and 2
+    (bdf2, its first step backward Euler, whose local error O(dt^2) does not
+    spoil the global order); measured 0.99 and 2.12 (local slopes 2.19,
+    2.14, 2.00).  Each error also equals the native scheme's at the same
+    steps (measured to 6e-9 relative).
+    """
+    field, t_end = Field(w=2.0), 2.0
+    h, errs = [], []
+    for n in (10, 20, 40, 80):
+        dt = t_end / n
+        errors = []
+        for backend in ("fipy", "native"):
+            model = forced_model(make_parameters("sand", "on"), field, 8, kind="semidiscrete", mu=10.0, ell=1.0)
+            u0 = field.state(model.grid, 0.0)
+            if backend == "fipy":
+                options = registry.Options(atol=1e-12, newton_tol=1e-12, max_sweeps=100, sweep_tol=1e-12)
+                integrator = registry.make_integrator("fipy", name, model, options, StepControl(dt_fixed=dt))
+            else:
+                integrator = Controller(native(model, name), StepControl(dt_fixed=dt))
+            state = integrator.initial_state(0.0, u0, dt)
+            integrator.advance_to(state, t_end)
+            assert state.steps == n and state.t == t_end
+            errors.append(float(np.max(np.abs(state.u - field.state(model.grid, t_end)))))
+        assert errors[0] == pytest.approx(errors[1], rel=1e-6)
+        h.append(dt)
+        errs.append(errors[0])
+    observed = observed_order(h, errs)
+    print(f"fipy {name}: time order {observed:.3f} (errors {errs[0]:.3g} .. {errs[-1]:.3g})")
+    assert low <= observed <= high, f"fipy {name}: order {observed:.3f} ({errs})"
+
+
+# --- the registry ----------------------------------------------------------------------
+def test_registry_builds_both_fipy_steppers_and_bdf2_is_the_default():
+    """``("fipy", "bdf2")`` is the FiPy default (order 2, fixed steps, both loadings); each name builds its class."""
+    assert registry.steppers("fipy") == ("backward_euler", "bdf2")
+    assert registry.default_stepper("fipy") == "bdf2"
+    for name, cls, order in (("backward_euler", FipyStepper, 1), ("bdf2", FipyBDF2, 2)):
+        e = registry.entry("fipy", name)
+        assert (e.order, e.fixed_step, e.loadings, e.default) == (order, True, ("elastic", "rigid"), name == "bdf2")
+        assert cls.name == name and cls.order == order
+        model = LayerModel(make_parameters("sand", "off"), Grid(20.0, 12), ElasticLoading(Q_B, 300.0))
+        built = registry.make_integrator("fipy", name, model, registry.Options(max_sweeps=7, sweep_tol=1e-9),
+                                         StepControl())
+        assert isinstance(built, Controller) and type(built.stepper) is cls
+        assert (built.stepper.max_sweeps, built.stepper.sweep_tol) == (7, 1e-9)
+    assert FipyBDF2.max_step_ratio == 2.4 and FipyStepper.max_step_ratio == np.inf
+    case = case_from_dict({"loading": {"q": Q_B, "strain": 0.01}, "layer": {"width": 20.0, "cells": 12},
+                           "initial": {"chi": 0.1, "perturbation": 0.1}, "numerics": {"backend": "fipy"}})
+    assert case.numerics.stepper == "bdf2"
+    assert type(Simulation(case).integrator.stepper) is FipyBDF2
 
 
 # --- one step, every switch of the model ---------------------------------------------

@@ -77,7 +77,7 @@ def test_each_backend_has_one_default():
         assert defaults == [registry.default_stepper(backend)]
         assert registry.default_stepper(backend) in registry.steppers(backend)
     assert registry.default_stepper("native") == "rodas4p"
-    assert registry.default_stepper("fipy") == "backward_euler"
+    assert registry.default_stepper("fipy") == "bdf2"
 
 
 def test_unknown_stepper_or_backend_raises_key_error_naming_what_exists():
@@ -91,9 +91,9 @@ def test_unknown_stepper_or_backend_raises_key_error_naming_what_exists():
     model, _ = initial_state("elastic")
     with pytest.raises(KeyError, match="no stepper 'bdf2' for backend 'nope'"):
         registry.make_integrator("nope", "bdf2", model, registry.Options(), StepControl())
-    assert "bdf2" not in registry.steppers("fipy")
-    with pytest.raises(KeyError, match="known: backward_euler"):
-        registry.entry("fipy", "bdf2")
+    assert "rodas4p" not in registry.steppers("fipy")
+    with pytest.raises(KeyError, match="known: backward_euler, bdf2"):
+        registry.entry("fipy", "rodas4p")
 
 
 def test_one_step_schemes_are_steppers_with_their_declared_order():
