@@ -10,8 +10,9 @@ participation width ``W = (sum |q| dy)^2 / sum q^2 dy`` of each frame
 observable does not move these numbers), against a time-converged run on
 the same grid (native rodas4p at a very tight rtol).
 
-Goal 1 (N = 3200, strain 1; ``--quick``: N = 800): the default numerics and
-rodas4p at the default rtol, in this process, beside
+Goal 1 (N = 3200, strain 1; ``--quick``: N = 800): the default numerics
+(rodas4p, rtol 1e-4) and the former default bdf2 at that rtol, in this
+process, beside
 ``scipy.integrate.solve_ivp(method="BDF")`` with a finite-difference sparse
 Jacobian (``postprocess/scipy_mol.py``) at rtol 1e-5: W at strains 0.5 and
 1.0 and the ratio of integration wall times.  The finite-difference
@@ -21,13 +22,19 @@ column in one group), so at N = 3200 the scipy run is abandoned after
 a lower bound, with the strain it reached.
 
 Goal 2 (N = 200, strain 2): whole processes, ``python -m shearband run``
-(the default numerics, and rodas4p) against ``python postprocess/scipy_mol.py``
-at rtol 1e-6 (best of 3 runs; 1 with ``--quick``); W at strains 0.1, 0.2, 0.5.
+(the default numerics, bdf2, and rodas4p at rtol 1e-3) against ``python
+postprocess/scipy_mol.py`` at rtol 1e-6 (best of 3 runs; 1 with
+``--quick``); W at strains 0.1, 0.2, 0.5.
 
-Prints every number and ratio, writes ``DIR/benchmark_speed.json`` and
-``DIR/benchmark_speed.png``.  Took 17 minutes in full on a shared 2-core
-machine under load (the N = 3200 scipy budget, 709 s, and the tight
-reference dominate), 5 minutes with ``--quick`` (goal 1 at N = 800).
+Goal 4 (linear cost): ``benchmark_scaling.py``, time per step against N up
+to 12800 and output time per frame against the frame count.  Goal 5 (FiPy
+within reach): ``benchmark_fipy.py``, each FiPy stepper's cost at 1 %
+against native's.
+
+Prints every number and ratio, then one line per goal; writes
+``DIR/benchmark_speed.json`` (all goals) and the figures
+``DIR/benchmark_speed.png`` (goals 1, 2), ``DIR/benchmark_scaling.png``
+and ``DIR/benchmark_fipy.png``.
 """
 from __future__ import annotations
 
@@ -134,7 +141,7 @@ def goal1(cells: int, ref_rtol: float, budget_factor: float) -> dict[str, object
     print(f"  reference rodas4p rtol {ref_rtol:g}: {ref['wall_time']:.1f} s, W(0.5) = {at(ref, 0.5):.4f}, "
           f"W(1.0) = {at(ref, 1.0):.4f}" + (f" (measured before: {PREVIOUS[cells]})" if cells in PREVIOUS else ""))
     runs = {f"default ({default_stepper('native')}, rtol 1e-4)": run_native(cells, 1.0),
-            "rodas4p, rtol 1e-4": run_native(cells, 1.0, {"stepper": "rodas4p"})}
+            "bdf2 (the former default), rtol 1e-4": run_native(cells, 1.0, {"stepper": "bdf2"})}
     budget = budget_factor * max(r["wall_time"] for r in runs.values())
     print(f"  scipy FD run: wall-clock budget {budget:.0f} s ({budget_factor:g} x the slower native run)",
           flush=True)
@@ -157,7 +164,8 @@ def goal2(out_dir: Path, repeats: int) -> dict[str, object]:
     ref = run_native(cells, strain, {"stepper": "rodas4p", "rtol": 1e-10, "atol": 1e-14})
     print("  reference rodas4p rtol 1e-10: " + ", ".join(f"W({e:g}) = {at(ref, e):.4f}" for e in strains)
           + f" (measured before: {PREVIOUS[cells]})")
-    variants = {f"shearband run, default ({default_stepper('native')})": None, "shearband run, rodas4p": {"stepper": "rodas4p"},
+    variants = {f"shearband run, default ({default_stepper('native')})": None,
+                "shearband run, bdf2 (the former default)": {"stepper": "bdf2"},
                 "shearband run, rodas4p rtol 1e-3": {"stepper": "rodas4p", "rtol": 1e-3}}
     out: dict[str, object] = {"reference": ref, "runs": {}, "errors": {}}
     for k, (label, numerics) in enumerate(variants.items()):
@@ -212,21 +220,58 @@ def plot(g1: dict, g2: dict, path: Path) -> None:
     fig.savefig(path, dpi=150)
 
 
+def verdicts(g1: dict, g2: dict, g4: dict, g5: dict) -> list[str]:
+    """One line per goal: the measured ratio beside its target."""
+    label1 = next(iter(g1["runs"]))
+    sp1 = g1["runs"]["scipy solve_ivp BDF, FD Jacobian, rtol 1e-5"]
+    bound = "" if sp1.get("finished", True) else ">= "
+    label2 = next(iter(g2["runs"]))
+    sp2 = g2["runs"]["scipy_mol.py (solve_ivp BDF, FD Jacobian, rtol 1e-6)"]
+    lines = [
+        f"goal 1 (N = {g1['cells']}, strain 1): {bound}{sp1['wall_time'] / g1['runs'][label1]['wall_time']:.1f}x "
+        f"scipy BDF, W within {100 * g1['errors'][label1]:.3f} % (target 10x, 0.3 %)",
+        f"goal 2 (N = 200, strain 2, whole process): {sp2['process_time'] / g2['runs'][label2]['process_time']:.1f}x "
+        f"scipy_mol.py ({sp2['wall_time'] / g2['runs'][label2]['wall_time']:.1f}x integration only), "
+        f"W within {100 * g2['errors'][label2]:.3f} % (target 10x, 1 %)",
+        f"goal 4: time per step ~ N^{g4['step']['slope']:.2f} up to N = {g4['step']['rows'][-1]['cells']}; "
+        f"output per frame, last tenth / first tenth of {g4['frame']['frames']} frames: "
+        f"{g4['frame']['ratio']:.2f} (target: slope <= 1, ratio ~ 1)",
+    ]
+    for label, ratio in g5["ratio_to_native"].items():
+        lines.append(f"goal 5: {label} at 1 % costs {ratio:.1f}x native (target <= 30x)")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--quick", action="store_true", help="goal 1 at N = 800, one repeat")
+    parser.add_argument("--quick", action="store_true",
+                        help="goal 1 at N = 800, one repeat, goal 4 to N = 3200, goal 5 one run per rtol")
     parser.add_argument("--budget", type=float, default=15.0,
                         help="goal 1: abandon the scipy FD run after this many times the slower native "
                              "run (the speed-up is then reported as a lower bound)")
     args = parser.parse_args()
+    import benchmark_fipy  # both import this module's scene
+    import benchmark_scaling
+
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     g1 = goal1(800 if args.quick else 3200, 1e-7, args.budget)
     g2 = goal2(args.out, 1 if args.quick else 3)
-    (args.out / "benchmark_speed.json").write_text(json.dumps({"goal1": g1, "goal2": g2}, indent=1))
+    print("goal 4: linear cost", flush=True)
+    g4 = benchmark_scaling.measure(args.out, args.quick)
+    print("goal 5: FiPy within reach", flush=True)
+    g5 = benchmark_fipy.measure(args.quick)
+    (args.out / "benchmark_speed.json").write_text(
+        json.dumps({"goal1": g1, "goal2": g2, "goal4": g4, "goal5": g5}, indent=1, default=str))
     plot(g1, g2, args.out / "benchmark_speed.png")
-    print(f"benchmark took {time.perf_counter() - start:.0f} s; wrote {args.out}/benchmark_speed.png")
+    benchmark_scaling.plot(g4, args.out / "benchmark_scaling.png")
+    benchmark_fipy.plot(g5, args.out / "benchmark_fipy.png")
+    print()
+    for line in verdicts(g1, g2, g4, g5):
+        print(line)
+    print(f"benchmark took {time.perf_counter() - start:.0f} s; wrote {args.out}/benchmark_speed.png, "
+          "benchmark_scaling.png, benchmark_fipy.png")
 
 
 if __name__ == "__main__":
