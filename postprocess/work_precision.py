@@ -19,8 +19,9 @@ finite-difference sparse Jacobian), the reference line.  Writes
 * ``DIR/work_precision.csv``: method, cells, rtol, error (W), wall_time, steps (scipy_mol: rate evaluations);
 * ``DIR/work_precision.png``: error against wall time, points labelled by N and rtol.
 
-Took 12 minutes in full (N = 200 and 800) and 3 minutes with ``--quick``
-(N = 200, shorter ladders) on a shared 2-core machine under load.
+Took under 5 minutes in full (N = 200 and 800; the N = 800 scipy_mol runs,
+30-40 s each, dominate) on the 2-core development machine, with another
+job running.
 """
 from __future__ import annotations
 
