@@ -12,26 +12,60 @@ with the stress uniform across the layer:
 
 In FiPy terms, one backward-Euler step of the chi equation reads::
 
-    TransientTerm(coeff=c0) == DiffusionTerm(coeff=D_face)
-                               + ImplicitSourceTerm(coeff=S_imp) + S_exp
+    TransientTerm(coeff=c0 - h S_pos) == DiffusionTerm(coeff=D_face)
+                                         + ImplicitSourceTerm(coeff=S_imp) + S_exp
 
 * ``D_face`` (a FaceVariable) is ``ell^2`` times the arithmetic mean of the
   two neighbouring cells' ``|q|`` on interior faces and 0 on the walls (FiPy's
   default no-flux condition ignores it there anyway); a constant
   ``model.diffusivity`` replaces it when set.
 * The source is linearized about the current sweep iterate ``chi_k``,
-  ``S(chi) ~ S(chi_k) + S'(chi_k) (chi - chi_k)``: the non-positive part of
-  the slope is implicit, ``S_imp = min(S', 0)``, the rest explicit,
-  ``S_exp = S(chi_k) - S_imp chi_k`` (plus the manufactured forcing when the
-  model has one).  At a converged sweep ``S_imp chi + S_exp = S(chi)``.
+  ``S(chi) ~ S(chi_k) + S'(chi_k) (chi - chi_k)``, all of the slope
+  implicit where that keeps the diagonal positive: the non-positive part as
+  ``ImplicitSourceTerm(S_imp = min(S', 0))``, the positive part ``S_pos =
+  min(max(S', 0), 0.9 c0/h)`` through the transient coefficient,
+  ``TransientTerm(coeff = c0 - h S_pos)`` (FiPy's ``ImplicitSourceTerm``
+  would treat a positive coefficient explicitly), and the rest in ``S_exp =
+  S(chi_k) - S' chi_k + S_pos chi_old`` (plus the manufactured forcing).
+  At a converged sweep the equation is the backward-Euler step of ``S(chi)``.
 
 A step sweeps: set the coefficients from ``(chi_k, s_k)``, let FiPy build
 and solve the linear system (``eq.sweep``), then put the stress back at the
 new ``chi`` (the scalar backward-Euler stress equation, or the stress that
-carries ``q_b``).  Once the sweeps have converged, the step solves the same
-backward-Euler equations ``M (u1 - u0) = dt F(u1, t + dt)`` as the native
-:class:`~shearband.solvers.implicit.BackwardEuler`, and the error estimate
-``dt/2 (f1 - f0)`` and the history are the same, so the two backends are
+carries ``q_b``): ``u_(k+1) = G(u_k)``.  The sweeps stop when
+
+* *tight*: FiPy's residual is below ``sweep_tol`` and the sweep changed
+  every unknown by at most ``newton_tol`` relative; or
+* *tolerance-relative* (as CVODE's nonlinear iteration; ``sweep_fraction >
+  0``, which the registry sets to ``SWEEP_FRACTION = 0.2`` for adaptive
+  runs; fixed steps, with no error tolerance to tie it to, stop tight
+  only): the change ``delta`` in the weighted RMS norm of the error test
+  (weights ``atol + rtol |u|``, the stress included) times the contraction
+  rate ``c`` is at most ``sweep_fraction``, i.e. the iteration error
+  ``~ c delta`` is a fifth of the local-error tolerance.  ``c =
+  delta_2 / delta_1`` at the second sweep, then ``max(0.3 c, delta_k /
+  delta_(k-1))``; at the first sweep, the rate measured in one of the
+  last ``RATE_AGE`` attempts, scaled by ``h / h_then`` (the lagged
+  coupling contracts ~ h), else 1 (so a second sweep measures it again).
+
+Without Anderson, a second sweep that changes ``u`` more than the first,
+or a later one that more than doubles the change (unless the change is
+below ``NEGLIGIBLE`` x the tolerance: rounding), fails the step
+(``StepFailed``, as ``max_sweeps`` does: the controller retries smaller).
+With ``anderson = m > 0`` the iterate is Anderson's mix of the last ``m + 1``
+sweeps, ``G(u_k) - dG gamma`` with ``gamma`` the least-squares fit of the
+weighted changes' differences (``G(u_k)`` when the mix is not ``chi > 0``).
+
+Measured on the localizing benchmark (``postprocess/benchmark_fipy.py``,
+N = 200, bdf2, rtol 1e-3), sweeps per attempt: tight 10.9 with only
+``min(S', 0)`` implicit, 8.5 with the positive slope, 6.9 with Anderson
+(m = 3); tolerance-relative 2.0 without the carried rate, 1.6 with it
+(Anderson then saves nothing), the W error unchanged (0.2-0.4 %).
+Converged, the step solves the backward-Euler equations ``M (u1 - u0) =
+dt F(u1, t + dt)`` of the native
+:class:`~shearband.solvers.implicit.BackwardEuler` (to a few ``newton_tol``
+tight, to a fraction of the error tolerance otherwise) with its error
+estimate ``dt/2 (f1 - f0)`` and history, so the two backends are
 interchangeable under :class:`~shearband.solvers.controller.Controller`.
 
 The variable-step BDF2 step (``w = dt / dt_prev``)::
@@ -69,6 +103,16 @@ from .base import Stepper, StepResult, Tolerances
 #: Relative tolerance (on ||b||) of FiPy's LU solve with iterative refinement:
 #: far below any sweep tolerance, so the linear solve never limits agreement.
 LINEAR_TOLERANCE = 1e-13
+#: Largest implicit positive source slope, as a fraction of the diagonal ``c0/h``.
+POSITIVE_SLOPE = 0.9
+#: CVODE's CRDOWN: the contraction-rate estimate falls by at most this factor per sweep.
+RATE_DOWN = 0.3
+#: Steps after which a carried contraction rate is measured again (a second sweep).
+RATE_AGE = 5
+#: The tolerance-relative stop of adaptive runs built by the registry.
+SWEEP_FRACTION = 0.2
+#: Changes below this (weighted RMS, x the error tolerance) never count as not contracting (rounding).
+NEGLIGIBLE = 1e-3
 
 
 class FipyStepper(Stepper):
@@ -79,35 +123,49 @@ class FipyStepper(Stepper):
     model : LayerModel
         The layer (parameters, grid, loading, switches, forcing).
     tol : Tolerances
-        ``newton_tol`` bounds the change of ``u`` between converged sweeps,
-        as it bounds the native Newton increment; ``rtol``, ``atol`` weight
-        the error estimate.
+        ``newton_tol`` bounds the change of ``u`` in the tight stop, as it
+        bounds the native Newton increment; ``rtol``, ``atol`` weight the
+        error estimate and the tolerance-relative stop.
     max_sweeps : int
         Sweeps allowed per step before it fails (the controller retries smaller).
     sweep_tol : float
-        Bound on the sweep residual: FiPy's ``L chi_k - b`` before the solve,
-        scaled by ``h / (c0 V)`` to a defect in chi, relative to
-        ``|chi_k| + atol`` (max norm).
+        Bound on the sweep residual of the tight stop: FiPy's ``L chi_k - b``
+        before the solve, scaled by ``h / (c0 V)`` to a defect in chi,
+        relative to ``|chi_k| + atol`` (max norm).
+    sweep_fraction : float
+        The tolerance-relative stop: estimated iteration error at most this
+        fraction of the error tolerance (weighted RMS); 0 (the default here):
+        the tight stop only.  The registry passes :data:`SWEEP_FRACTION` for
+        adaptive runs, 0 for fixed steps (no error tolerance to tie it to).
+    anderson : int
+        Depth of the Anderson acceleration of the sweeps (0: plain sweeps).
     """
 
     name = "backward_euler"  # FiPy's TransientTerm is implicit Euler
     order = 1
     implicit = True
 
-    def __init__(self, model: LayerModel, tol: Tolerances, max_sweeps: int = 50, sweep_tol: float = 1e-8):
+    def __init__(self, model: LayerModel, tol: Tolerances, max_sweeps: int = 50, sweep_tol: float = 1e-8,
+                 sweep_fraction: float = 0.0, anderson: int = 0):
         super().__init__(model, tol)
         self.max_sweeps = int(max_sweeps)
         self.sweep_tol = float(sweep_tol)
+        self.sweep_fraction = float(sweep_fraction)
+        self.anderson = int(anderson)
         self.sweeps = 0  # total sweeps over the run (for timing)
+        self.attempts = 0  # total calls of _solve
+        #: contraction rate measured in an earlier step, its h, and the steps since
+        self._rate: tuple[float, float, int] | None = None
 
         self.mesh = Grid1D(nx=model.grid.cells, dx=model.grid.dy)
         self.chi = CellVariable(mesh=self.mesh, name="chi", value=1.0, hasOld=True)
         self.d_face = FaceVariable(mesh=self.mesh, name="D_face", value=0.0)
+        self.c_t = CellVariable(mesh=self.mesh, name="c_t", value=model.c0)
         self.s_imp = CellVariable(mesh=self.mesh, name="S_imp", value=0.0)
         self.s_exp = CellVariable(mesh=self.mesh, name="S_exp", value=0.0)
 
         self.equation = (
-            TransientTerm(coeff=model.c0, var=self.chi)
+            TransientTerm(coeff=self.c_t, var=self.chi)
             == DiffusionTerm(coeff=self.d_face, var=self.chi)
             + ImplicitSourceTerm(coeff=self.s_imp, var=self.chi)
             + self.s_exp
@@ -116,20 +174,23 @@ class FipyStepper(Stepper):
 
         self._cell_volumes = np.asarray(self.mesh.cellVolumes)
         self._h = 1.0  # FiPy's dt of the current sweeps
+        self._chi_old = np.ones(model.grid.cells)
 
     # -- coefficients of the FiPy equation ----------------------------------
     def _update_coefficients(self, chi_k: np.ndarray, s_k: float, f_chi: np.ndarray | None) -> None:
-        """Set ``D_face``, ``S_imp`` and ``S_exp`` from the sweep iterate ``(chi_k, s_k)``."""
+        """Set ``D_face``, ``c_t``, ``S_imp`` and ``S_exp`` from the sweep iterate ``(chi_k, s_k)``."""
         m = self.model
         src = m.source_terms(s_k, chi_k)
         s_imp = np.minimum(src.d_chi, 0.0)
-        s_exp = src.value - s_imp * chi_k
+        s_pos = np.clip(src.d_chi, 0.0, POSITIVE_SLOPE * m.c0 / self._h)
+        s_exp = src.value - (s_imp + s_pos) * chi_k + s_pos * self._chi_old
         if f_chi is not None:
             s_exp = s_exp + f_chi
 
         d_face = np.zeros(chi_k.size + 1)  # faces 0..N; 0 and N are the walls
         d_face[1:-1] = m.face_diffusivity(np.abs(src.local.q))
 
+        self.c_t.setValue(m.c0 - self._h * s_pos)
         self.s_imp.setValue(s_imp)
         self.s_exp.setValue(s_exp)
         self.d_face.setValue(d_face)
@@ -138,9 +199,10 @@ class FipyStepper(Stepper):
         """FiPy's residual ``L x - b`` (before the solve) as a relative defect in chi.
 
         Row i of the system is ``V_i [c0 (x_i - x_old,i)/h - S_i - div_i]``
-        (up to sign; ``h`` is FiPy's ``dt``: the step, or BDF2's ``h``), so
-        ``h / (c0 V_i)`` times it is the implicit step's defect of ``chi_i``;
-        it is measured relative to ``|x_i| + atol``.
+        (up to sign, with the coefficients at ``x``; ``h`` is FiPy's ``dt``:
+        the step, or BDF2's ``h``), so ``h / (c0 V_i)`` times it is the
+        implicit step's defect of ``chi_i``; it is measured relative to
+        ``|x_i| + atol``.
         """
         x = np.asarray(var).ravel()
         r = np.asarray(matrix * x - rhs).ravel()
@@ -148,18 +210,24 @@ class FipyStepper(Stepper):
         return float(np.max(defect / (np.abs(x) + self.tol.atol)))
 
     # -- the sweeps ------------------------------------------------------------
+    def _first_rate(self, h: float) -> float:
+        """The contraction rate assumed at the first sweep: the carried one scaled by ``h``, else 1."""
+        if self._rate is None or self._rate[2] >= RATE_AGE:
+            return 1.0
+        rate, h_then, _ = self._rate
+        return min(1.0, rate * h / h_then)
+
     def _solve(self, chi_old: np.ndarray, s_old: float, h: float, t1: float,
                guess: np.ndarray) -> tuple[np.ndarray, int]:
         """Solve ``M (u - u_old) = h F(u, t1)`` by sweeps from ``guess``; return u and the sweep count.
 
         ``u_old = (chi_old, s_old)`` is ``u0`` for backward Euler and BDF2's
         combination ``r`` of ``u0`` and ``u_prev``.  Sweep k sets the
-        coefficients at ``(chi_k, s_k)`` (so ``S_imp chi_k + S_exp = S(chi_k)``:
-        the residual FiPy reports before its solve is the nonlinear residual
-        of ``chi_k``), solves for ``chi_{k+1}``, then puts the stress
-        ``s_{k+1}`` at ``chi_{k+1}``.  Converged when that residual is below
-        ``sweep_tol`` and the sweep changed every unknown by at most
-        ``newton_tol (|u| + atol)``.
+        coefficients at ``(chi_k, s_k)`` (so the residual FiPy reports
+        before its solve is the nonlinear residual of ``chi_k``), solves for
+        ``chi_{k+1}``, then puts the stress ``s_{k+1}`` at ``chi_{k+1}``:
+        ``G(u_k)``.  The next iterate is ``G(u_k)``, or its Anderson mix.
+        Stops as the module docstring says; returns ``G(u_k)``.
         """
         m = self.model
         f_chi = None
@@ -168,28 +236,72 @@ class FipyStepper(Stepper):
 
         self.chi.setValue(chi_old)
         self.chi.updateOld()  # TransientTerm uses chi.old
-        self.chi.setValue(guess[:-1])
-        chi_k, s_k = guess[:-1].copy(), float(guess[-1])
+        self._chi_old = np.array(chi_old, dtype=float)
         self._h = h
-
+        self.attempts += 1
+        if self._rate is not None:
+            self._rate = (self._rate[0], self._rate[1], self._rate[2] + 1)
+        u_k = guess.copy()
+        rate, delta_prev = self._first_rate(h), np.inf
+        d_f: list[np.ndarray] = []
+        d_g: list[np.ndarray] = []
+        previous: tuple[np.ndarray, np.ndarray] | None = None
         for sweep in range(1, self.max_sweeps + 1):
+            chi_k, s_k = u_k[:-1], float(u_k[-1])
+            self.chi.setValue(chi_k)
             self._update_coefficients(chi_k, s_k, f_chi)
             residual = self.equation.sweep(var=self.chi, dt=h, solver=self.solver,
                                            residualFn=self._sweep_residual)
             self.sweeps += 1
             chi_new = np.array(self.chi.value, dtype=float)
             m.check(np.append(chi_new, s_k))
-            s_new = m.stress_of_step(chi_new, s_old, s_k, h, t1)
-            u_new = np.append(chi_new, s_new)
-            m.check(u_new)
-            change = np.abs(u_new - np.append(chi_k, s_k)) / (np.abs(u_new) + self.tol.atol)
-            chi_k, s_k = chi_new, s_new
-            if residual <= self.sweep_tol and float(np.max(change)) <= self.tol.newton_tol:
-                return np.append(chi_k, s_k), sweep
+            g = np.append(chi_new, m.stress_of_step(chi_new, s_old, s_k, h, t1))
+            m.check(g)
+            change = float(np.max(np.abs(g - u_k) / (np.abs(g) + self.tol.atol)))
+            f = (g - u_k) / (self.tol.atol + self.tol.rtol * np.abs(g))
+            delta = float(np.sqrt(np.mean(f * f)))
+            if sweep > 1:
+                ratio = delta / delta_prev if delta_prev > 0.0 else 0.0
+                rate = ratio if sweep == 2 else max(RATE_DOWN * rate, ratio)
+                self._rate = (rate, h, 0)
+                if self.anderson == 0 and delta > NEGLIGIBLE and ratio >= (1.0 if sweep == 2 else 2.0):
+                    raise StepFailed(f"FiPy sweeps did not converge: not contracting at sweep {sweep} "
+                                     f"(change {delta:.3g} after {delta_prev:.3g})")
+            if residual <= self.sweep_tol and change <= self.tol.newton_tol:
+                return g, sweep
+            if self.sweep_fraction > 0.0 and delta * min(1.0, rate) <= self.sweep_fraction:
+                return g, sweep
+            delta_prev = delta
+            u_k = self._mix(g, f, previous, d_f, d_g)
+            previous = (g, f)
         raise StepFailed(
             f"FiPy sweeps did not converge in {self.max_sweeps} sweeps "
-            f"(residual {residual:.3g}, change {float(np.max(change)):.3g})"
+            f"(residual {residual:.3g}, change {change:.3g})"
         )
+
+    def _mix(self, g: np.ndarray, f: np.ndarray, previous: tuple[np.ndarray, np.ndarray] | None,
+             d_f: list[np.ndarray], d_g: list[np.ndarray]) -> np.ndarray:
+        """The next iterate: ``G(u_k) = g``, or with ``anderson = m`` Anderson's mix of the last m sweeps.
+
+        ``f`` is the weighted change ``(G(u_k) - u_k) / w``; ``gamma`` minimizes
+        ``|f - dF gamma|`` over the differences of the last ``m + 1`` changes,
+        and the iterate is ``g - dG gamma``.  A mix with ``chi <= 0`` (or not
+        finite) falls back to ``g``.
+        """
+        if self.anderson <= 0:
+            return g
+        if previous is not None:
+            d_g.append(g - previous[0])
+            d_f.append(f - previous[1])
+            if len(d_f) > self.anderson:
+                del d_f[0], d_g[0]
+        if not d_f:
+            return g
+        gamma = np.linalg.lstsq(np.array(d_f).T, f, rcond=None)[0]
+        mixed = g - np.array(d_g).T @ gamma
+        if np.all(np.isfinite(mixed)) and np.all(mixed[:-1] > 0.0):
+            return mixed
+        return g
 
     # -- one step ------------------------------------------------------------
     def attempt(self, t, u0, dt, history):

@@ -142,7 +142,8 @@ def _fipy(name: str) -> Callable[[LayerModel, Options, StepControl], Integrator]
     def build(model: LayerModel, options: Options, control: StepControl) -> Integrator:
         from . import fipy
 
-        stepper = getattr(fipy, name)(model, tolerances(options), options.max_sweeps, options.sweep_tol)
+        fraction = fipy.SWEEP_FRACTION if control.dt_fixed is None else 0.0  # fixed steps: tight sweeps
+        stepper = getattr(fipy, name)(model, tolerances(options), options.max_sweeps, options.sweep_tol, fraction)
         return Controller(stepper, control)
 
     return build

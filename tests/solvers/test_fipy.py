@@ -13,7 +13,10 @@ over the <= 40 steps of a run the two can drift apart by at most ~ steps x
 newton_tol ~ 4e-9 (backward Euler and BDF2 damp rather than amplify such
 perturbations).  The comparisons therefore ask for 1e-8 relative; a wrong
 face average or source linearization differs by ~1e-3, a BDF2 step with
-the wrong ``r`` or ``h`` by the time error (~1e-4 here).
+the wrong ``r`` or ``h`` by the time error (~1e-4 here).  These comparisons
+use FiPy's tight stop (fixed steps get it from the registry; adaptive runs
+set ``sweep_fraction = 0``); the default tolerance-relative stop of
+adaptive runs is tested against it at the end.
 """
 from __future__ import annotations
 
@@ -57,8 +60,10 @@ def seeded_case(backend: str, mode: str = "elastic", tapping: str = "off", stepp
     })
 
 
-def run(case):
+def run(case, tight: bool = False):
     sim = Simulation(case)
+    if tight:
+        sim.integrator.stepper.sweep_fraction = 0.0
     return sim, sim.run_in_memory()
 
 
@@ -84,7 +89,7 @@ def test_fipy_matches_native_backward_euler_on_a_forming_band(mode, tapping):
 
 @pytest.mark.parametrize("mode", ["elastic", "rigid"])
 def test_fipy_bdf2_matches_native_bdf2_on_a_forming_band(mode):
-    """Adaptive BDF2 (default tolerances): the same accepted steps, and frames agreeing to 1e-8.
+    """Adaptive BDF2 (FiPy's tight stop, newton_tol 1e-12): the same accepted steps, frames to 1e-8.
 
     The controller chooses the steps from the error estimates, so equal step
     sequences (each step time to 1e-8, the same rejections) mean the two
@@ -96,7 +101,8 @@ def test_fipy_bdf2_matches_native_bdf2_on_a_forming_band(mode):
     steps: dict[str, list[tuple[float, float]]] = {"fipy": [], "native": []}
     sims, frames = {}, {}
     for backend, record in steps.items():
-        sims[backend] = Simulation(seeded_case(backend, mode, stepper="bdf2"))
+        sims[backend] = Simulation(seeded_case(backend, mode, stepper="bdf2", newton_tol=1e-12))
+        sims[backend].integrator.stepper.sweep_fraction = 0.0  # FiPy: the tight stop (native: no such thing)
         frames[backend] = sims[backend].run_in_memory(lambda st, rec=record: rec.append((st.t, st.dt)))
     assert isinstance(sims["fipy"].integrator.stepper, FipyBDF2)
     f_state, n_state = sims["fipy"].final_state, sims["native"].final_state
@@ -141,6 +147,7 @@ def test_fipy_time_order_by_refinement(name, low, high):
             if backend == "fipy":
                 options = registry.Options(atol=1e-12, newton_tol=1e-12, max_sweeps=100, sweep_tol=1e-12)
                 integrator = registry.make_integrator("fipy", name, model, options, StepControl(dt_fixed=dt))
+                assert integrator.stepper.sweep_fraction == 0.0  # fixed steps: the tight stop
             else:
                 integrator = Controller(native(model, name), StepControl(dt_fixed=dt))
             state = integrator.initial_state(0.0, u0, dt)
@@ -211,7 +218,7 @@ def test_one_step_equals_native_backward_euler(source, diffusivity, forced, rigi
     u0, dt = localized_state(grid), 0.2
     if rigid:
         u0[-1] = model.stress_of_step(u0[:-1], u0[-1], u0[-1], 1.0, 0.0)
-    native, fipy = BackwardEuler(model, tol), FipyStepper(model, tol)
+    native, fipy = BackwardEuler(model, tol), FipyStepper(model, tol)  # sweep_fraction 0: tight
     history = native.start(0.0, u0)
     a = native.attempt(0.0, u0, dt, history)
     b = fipy.attempt(0.0, u0, dt, history)
@@ -224,8 +231,14 @@ def test_one_step_equals_native_backward_euler(source, diffusivity, forced, rigi
 
 
 # --- the homogeneous steady state ----------------------------------------------------
-def test_uniform_layer_reaches_the_homogeneous_steady_state():
-    """A resolved uniform layer at q = 1e-2 settles on steady_state(q) to 1e-8 by strain 2.5."""
+@pytest.mark.parametrize("tight", [True, False], ids=["tight", "default"])
+def test_uniform_layer_reaches_the_homogeneous_steady_state(tight):
+    """A resolved uniform layer at q = 1e-2 settles on steady_state(q) by strain 2.5.
+
+    To 1e-8 with the tight stop; with the default tolerance-relative stop
+    (rtol 1e-4) to 1e-5, a tenth of rtol (measured 2.5e-6: each step's
+    sweeps stop once the iteration error is a fraction of the tolerance).
+    """
     q = 1e-2
     case = case_from_dict({
         "loading": {"q": q, "strain": 2.5},
@@ -234,23 +247,25 @@ def test_uniform_layer_reaches_the_homogeneous_steady_state():
         "numerics": {"backend": "fipy"},
         "output": {"every": 0.5},
     })
-    sim, frames = run(case)
+    sim, frames = run(case, tight)
     assert sim.grid.cells == 10  # resolved: the FiPy grid is used, not the 0D shortcut
     ss = steady_state(q, case.params)
     chi, s = frames[-1].fields["chi"], frames[-1].stress
-    np.testing.assert_allclose(chi, ss.chi_ss, rtol=1e-8, atol=0.0)
-    assert s == pytest.approx(ss.s_over_p, rel=1e-8)
+    close = 1e-8 if tight else 0.1 * case.numerics.rtol
+    np.testing.assert_allclose(chi, ss.chi_ss, rtol=close, atol=0.0)
+    assert s == pytest.approx(ss.s_over_p, rel=close)
     # ... from far away: chi starts 6 % off and the stress at 0.
     assert abs(frames[0].fields["chi"][0] / ss.chi_ss - 1.0) > 0.05 and frames[0].stress == 0.0
 
 
 # --- too large a step ------------------------------------------------------------------
 def test_unconverged_sweeps_are_rejected_and_retried():
-    """Few sweeps and a huge first step: attempts fail, the controller shrinks dt, the run ends."""
+    """Few sweeps (tight stop) and a huge first step: attempts fail, the controller shrinks dt, the run ends."""
     case = seeded_case("fipy", dt_initial=2.0, max_sweeps=5).updated({"loading.strain": 0.002,
                                                                       "output.every": 0.002})
     sim = Simulation(case)
     stepper = sim.integrator.stepper
+    stepper.sweep_fraction = 0.0
     failures = []
     attempt = stepper.attempt
 
@@ -270,12 +285,12 @@ def test_unconverged_sweeps_are_rejected_and_retried():
 
 
 def test_fixed_step_too_large_stops_the_run():
-    """With a fixed step at which the sweeps stall, the run stops and says why."""
+    """With a fixed step at which the sweeps do not contract, the run stops at the second sweep and says why."""
     case = seeded_case("fipy", dt=25.0).updated({"loading.strain": 0.05, "output.every": 0.05})
     with pytest.raises(SolverStopped) as info:
         Simulation(case).run_in_memory()
     assert info.value.reason == "step failed"
-    assert "FiPy sweeps did not converge in 50 sweeps" in info.value.detail
+    assert "FiPy sweeps did not converge: not contracting at sweep 2" in info.value.detail
     assert "dt = 25" in info.value.detail
 
 
@@ -293,3 +308,107 @@ def test_native_backend_does_not_import_fipy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "False"]
+
+
+# --- the stop tied to the error tolerance, Anderson, the implicit positive slope ------
+def forming_band_attempts(mode: str = "elastic"):
+    """The BDF2 attempts of a tight adaptive FiPy run of the seeded band: (model, tol, [(args, sweeps)])."""
+    sim = Simulation(seeded_case("fipy", mode, stepper="bdf2"))
+    stepper = sim.integrator.stepper
+    stepper.sweep_fraction = 0.0
+    attempts = []
+    attempt = stepper.attempt
+
+    def recording_attempt(t, u0, dt, history):
+        result = attempt(t, u0, dt, history)
+        if "u_prev" in history:
+            attempts.append(((t, u0.copy(), dt, dict(history)), result.newton_iterations))
+        return result
+
+    stepper.attempt = recording_attempt
+    sim.run_in_memory()
+    return stepper.model, stepper.tol, attempts
+
+
+def hardest(attempts):
+    """The attempt that took the most tight sweeps."""
+    return max(attempts, key=lambda a: a[1])[0]
+
+
+def wrms(a: np.ndarray, b: np.ndarray, tol: Tolerances) -> float:
+    return float(np.sqrt(np.mean(((a - b) / (tol.atol + tol.rtol * np.abs(b))) ** 2)))
+
+
+@pytest.mark.parametrize("mode", ["elastic", "rigid"])
+def test_tolerance_relative_stop_is_cheaper_and_within_a_fraction_of_the_tolerance(mode):
+    """The forming band's hardest BDF2 step: the stop at 0.2 of the error tolerance against the tight one.
+
+    Fresh steppers (no carried rate), the same step: the tolerance-relative
+    stop takes at most half the sweeps, and its u1 is within
+    ``SWEEP_FRACTION`` of the tight u1 in the weighted RMS norm of the error
+    test (the iteration error it allows), its error estimate within 0.1.
+    """
+    from shearband.solvers import fipy
+    model, tol, attempts = forming_band_attempts(mode)
+    args = hardest(attempts)
+    tight = FipyBDF2(model, tol).attempt(*args)
+    loose = FipyBDF2(model, tol, sweep_fraction=fipy.SWEEP_FRACTION).attempt(*args)
+    print(f"{mode}: sweeps {tight.newton_iterations} tight, {loose.newton_iterations} tolerance-relative; "
+          f"difference {wrms(loose.u, tight.u, tol):.3g} x tolerance")
+    assert tight.newton_iterations >= 6
+    assert 2 <= loose.newton_iterations <= tight.newton_iterations // 2
+    assert wrms(loose.u, tight.u, tol) <= fipy.SWEEP_FRACTION
+    assert abs(loose.error - tight.error) <= 0.1
+
+
+def test_anderson_and_the_implicit_positive_slope_cut_the_tight_sweeps(monkeypatch):
+    """The forming band's BDF2 steps, tight stop: Anderson (depth 3) and the implicit positive source
+    slope each take fewer sweeps in all than plain Picard with only ``min(S', 0)`` implicit, to the same u1."""
+    from shearband.solvers import fipy
+    model, tol, attempts = forming_band_attempts()
+    results: dict[str, list] = {"implicit slope": [], "anderson": [], "explicit slope": []}
+    for args, _ in attempts:
+        results["implicit slope"].append(FipyBDF2(model, tol).attempt(*args))
+        results["anderson"].append(FipyBDF2(model, tol, anderson=3).attempt(*args))
+    monkeypatch.setattr(fipy, "POSITIVE_SLOPE", 0.0)
+    for args, _ in attempts:
+        results["explicit slope"].append(FipyBDF2(model, tol).attempt(*args))
+    totals = {k: sum(r.newton_iterations for r in v) for k, v in results.items()}
+    print(f"sweeps over {len(attempts)} BDF2 attempts: {totals}")
+    assert totals["explicit slope"] > totals["implicit slope"] > totals["anderson"]
+    for k in ("anderson", "explicit slope"):
+        for other, plain in zip(results[k], results["implicit slope"]):
+            np.testing.assert_allclose(other.u, plain.u, rtol=1e-9, atol=0.0)
+
+
+def test_default_adaptive_run_carries_the_rate_and_stays_accurate():
+    """Default numerics (tolerance-relative stop): fewer than 2 sweeps per attempt, some of one sweep
+    (the carried rate), and chi as close to a tight native reference (rtol 1e-7) as the tight FiPy run.
+
+    Measured: 1.57 sweeps per attempt (tight: ~8); largest chi error over the frames 4.5e-4 (tight
+    3.8e-4, both the time error of rtol 1e-4).
+    """
+    from shearband.solvers import fipy
+    counts: list[int] = []
+    sim = Simulation(seeded_case("fipy", stepper="bdf2"))
+    stepper = sim.integrator.stepper
+    assert stepper.sweep_fraction == fipy.SWEEP_FRACTION
+    solve = stepper._solve
+
+    def recording_solve(*args):
+        u, sweeps = solve(*args)
+        counts.append(sweeps)
+        return u, sweeps
+
+    stepper._solve = recording_solve
+    frames = sim.run_in_memory()
+    _, tight_frames = run(seeded_case("fipy", stepper="bdf2"), tight=True)
+    _, reference = run(seeded_case("native", stepper="bdf2", rtol=1e-7))
+
+    def error(fr) -> float:
+        return max(float(np.max(np.abs(f.fields["chi"] / r.fields["chi"] - 1.0))) for f, r in zip(fr, reference))
+
+    print(f"sweeps per attempt {np.mean(counts):.2f}; chi error {error(frames):.3g}, tight {error(tight_frames):.3g}")
+    assert np.mean(counts) < 2.0 and 1 in counts and max(counts) > 1
+    assert len(frames) == len(tight_frames) == len(reference) == 5
+    assert error(frames) <= 1.5 * error(tight_frames)
