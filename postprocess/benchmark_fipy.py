@@ -16,7 +16,9 @@ For FiPy ``bdf2``, FiPy ``backward_euler`` and the native default
 descends over :data:`RTOLS` (atol the default) until W is within 1 % at an
 rtol <= 1e-3, or a run exceeds its wall-clock budget (it is then
 abandoned).  Wall time is that of the integration
-(``Simulation.run_in_memory``), the best of ``repeats`` runs.  Reported per
+(``Simulation.run_in_memory``), the best of ``repeats`` runs; for FiPy
+the sweeps per attempt (rejected and failed attempts included) are
+reported beside the steps.  Reported per
 stepper: the cheapest run within 1 % on the issue's ladder 1e-3, 3e-4,
 1e-4, ... (rtol, wall time, error; the "1 % rtol"), and the ratio of each
 FiPy stepper's time there to the native one's.  The looser rungs 1e-2 and
@@ -100,9 +102,18 @@ def run(cells: int, numerics: dict[str, object], budget: float = np.inf) -> dict
                 "reached_strain": float(sim.final_state.t * sim.case.loading.q), **sim.final_state.stats()}
     wall = time.perf_counter() - start
     dy = scene(cells, STRAIN)["layer"]["width"] / cells
-    return {"finished": True, "wall_time": wall, **sim.final_state.stats(),
+    return {"finished": True, "wall_time": wall, **sim.final_state.stats(), **sweeps(sim),
             "strain": [round(f.strain, 6) for f in frames],
             "W": [participation_width(f.fields["q"], dy) for f in frames]}
+
+
+def sweeps(sim: Simulation) -> dict[str, object]:
+    """A FiPy stepper's sweeps and attempts (every attempt, rejected or failed ones too), else nothing."""
+    stepper = sim.integrator.stepper
+    if not hasattr(stepper, "sweeps"):
+        return {}
+    return {"sweeps": stepper.sweeps, "attempts": stepper.attempts,
+            "sweeps_per_attempt": stepper.sweeps / max(stepper.attempts, 1)}
 
 
 def w_error(r: dict[str, object]) -> float:
@@ -134,8 +145,9 @@ def ladder(label: str, numerics: dict[str, object], repeats: int, budget: float)
         runs.append(r)
         w = "  ".join(f"W({e:g}) = {at(r, e):7.4f}" for e in STRAINS) if r["finished"] else \
             f"abandoned at strain {r['reached_strain']:.3f}"
+        per = f", {r['sweeps_per_attempt']:.2f} sweeps per attempt" if "sweeps" in r else ""
         print(f"  {label:22s} rtol {rtol:7.1e}: {r['wall_time']:8.2f} s, {r['steps']:5d} steps "
-              f"({r['rejected_steps']} rejected, {r['newton_iterations']} Newton its / sweeps), "
+              f"({r['rejected_steps']} rejected, {r['newton_iterations']} Newton its / sweeps{per}), "
               f"error {100 * r['error']:.3f} %  {w}", flush=True)
         if not r["finished"] or (r["error"] <= TARGET and rtol <= LADDER_START):
             break
