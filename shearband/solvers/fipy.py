@@ -44,9 +44,10 @@ carries ``q_b``): ``u_(k+1) = G(u_k)``.  The sweeps stop when
   rate ``c`` is at most ``sweep_fraction``, i.e. the iteration error
   ``~ c delta`` is a fifth of the local-error tolerance.  ``c =
   delta_2 / delta_1`` at the second sweep, then ``max(0.3 c, delta_k /
-  delta_(k-1))``; at the first sweep, the rate measured in one of the
-  last ``RATE_AGE`` attempts, scaled by ``h / h_then`` (the lagged
-  coupling contracts ~ h), else 1 (so a second sweep measures it again).
+  delta_(k-1))``; at the first sweep, the rate measured within the last
+  ``RATE_AGE`` accepted steps (carried in the step history, so a resume
+  continues exactly), scaled by ``h / h_then`` (the lagged coupling
+  contracts ~ h), else 1 (so a second sweep measures it again).
 
 Without Anderson, a second sweep that changes ``u`` more than the first,
 or a later one that more than doubles the change (unless the change is
@@ -84,6 +85,8 @@ The linear solver is the SciPy suite's sparse LU (no PETSc, Trilinos or
 pysparse needed).
 """
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from fipy import (
@@ -154,8 +157,6 @@ class FipyStepper(Stepper):
         self.anderson = int(anderson)
         self.sweeps = 0  # total sweeps over the run (for timing)
         self.attempts = 0  # total calls of _solve
-        #: contraction rate measured in an earlier step, its h, and the steps since
-        self._rate: tuple[float, float, int] | None = None
 
         self.mesh = Grid1D(nx=model.grid.cells, dx=model.grid.dy)
         self.chi = CellVariable(mesh=self.mesh, name="chi", value=1.0, hasOld=True)
@@ -210,16 +211,21 @@ class FipyStepper(Stepper):
         return float(np.max(defect / (np.abs(x) + self.tol.atol)))
 
     # -- the sweeps ------------------------------------------------------------
-    def _first_rate(self, h: float) -> float:
+    @staticmethod
+    def _first_rate(carried: np.ndarray | None, h: float) -> float:
         """The contraction rate assumed at the first sweep: the carried one scaled by ``h``, else 1."""
-        if self._rate is None or self._rate[2] >= RATE_AGE:
+        if carried is None or carried[2] >= RATE_AGE:
             return 1.0
-        rate, h_then, _ = self._rate
-        return min(1.0, rate * h / h_then)
+        rate, h_then, _ = carried
+        return min(1.0, float(rate) * h / float(h_then))
 
-    def _solve(self, chi_old: np.ndarray, s_old: float, h: float, t1: float,
-               guess: np.ndarray) -> tuple[np.ndarray, int]:
-        """Solve ``M (u - u_old) = h F(u, t1)`` by sweeps from ``guess``; return u and the sweep count.
+    def _solve(self, chi_old: np.ndarray, s_old: float, h: float, t1: float, guess: np.ndarray,
+               carried: np.ndarray | None) -> tuple[np.ndarray, int, np.ndarray | None]:
+        """Solve ``M (u - u_old) = h F(u, t1)`` by sweeps from ``guess``.
+
+        Returns u, the sweep count and the contraction rate to carry to the
+        next step, ``[rate, h, steps since measured]`` (it travels in the
+        step's history, so a resumed run stops its sweeps as the original did).
 
         ``u_old = (chi_old, s_old)`` is ``u0`` for backward Euler and BDF2's
         combination ``r`` of ``u0`` and ``u_prev``.  Sweep k sets the
@@ -227,7 +233,8 @@ class FipyStepper(Stepper):
         before its solve is the nonlinear residual of ``chi_k``), solves for
         ``chi_{k+1}``, then puts the stress ``s_{k+1}`` at ``chi_{k+1}``:
         ``G(u_k)``.  The next iterate is ``G(u_k)``, or its Anderson mix.
-        Stops as the module docstring says; returns ``G(u_k)``.
+        Stops as the module docstring says; returns ``G(u_k)``.  ``carried``
+        is the rate from the history (None: none measured yet).
         """
         m = self.model
         f_chi = None
@@ -239,10 +246,9 @@ class FipyStepper(Stepper):
         self._chi_old = np.array(chi_old, dtype=float)
         self._h = h
         self.attempts += 1
-        if self._rate is not None:
-            self._rate = (self._rate[0], self._rate[1], self._rate[2] + 1)
+        carry = None if carried is None else np.array([carried[0], carried[1], carried[2] + 1.0])
         u_k = guess.copy()
-        rate, delta_prev = self._first_rate(h), np.inf
+        rate, delta_prev = self._first_rate(carried, h), np.inf
         d_f: list[np.ndarray] = []
         d_g: list[np.ndarray] = []
         previous: tuple[np.ndarray, np.ndarray] | None = None
@@ -263,14 +269,14 @@ class FipyStepper(Stepper):
             if sweep > 1:
                 ratio = delta / delta_prev if delta_prev > 0.0 else 0.0
                 rate = ratio if sweep == 2 else max(RATE_DOWN * rate, ratio)
-                self._rate = (rate, h, 0)
+                carry = np.array([rate, h, 0.0])
                 if self.anderson == 0 and delta > NEGLIGIBLE and ratio >= (1.0 if sweep == 2 else 2.0):
                     raise StepFailed(f"FiPy sweeps did not converge: not contracting at sweep {sweep} "
                                      f"(change {delta:.3g} after {delta_prev:.3g})")
             if residual <= self.sweep_tol and change <= self.tol.newton_tol:
-                return g, sweep
+                return g, sweep, carry
             if self.sweep_fraction > 0.0 and delta * min(1.0, rate) <= self.sweep_fraction:
-                return g, sweep
+                return g, sweep, carry
             delta_prev = delta
             u_k = self._mix(g, f, previous, d_f, d_g)
             previous = (g, f)
@@ -309,10 +315,19 @@ class FipyStepper(Stepper):
         m = self.model
         t1 = t + dt
         chi_old, s_old = m.split(u0)
-        u1, sweeps = self._solve(chi_old, s_old, dt, t1, self.guess(u0, dt, history))
+        u1, sweeps, carry = self._solve(chi_old, s_old, dt, t1, self.guess(u0, dt, history),
+                                        history.get("sweep_rate"))
         f1 = m.rate(u1, t1)
         e = 0.5 * dt * (self.f_of(f1) - self.f_of(history["F"]))
-        return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt}, sweeps)
+        return StepResult(u1, self.error_norm(e, u0, u1), self._history(f1, u0, dt, carry), sweeps)
+
+    @staticmethod
+    def _history(f1: np.ndarray, u0: np.ndarray, dt: float, carry: np.ndarray | None) -> dict[str, Any]:
+        """The step's history: the native one, plus the carried sweep contraction rate."""
+        history: dict[str, Any] = {"F": f1, "u_prev": u0, "dt_prev": dt}
+        if carry is not None:
+            history["sweep_rate"] = carry
+        return history
 
 
 class FipyBDF2(FipyStepper):
@@ -340,7 +355,8 @@ class FipyBDF2(FipyStepper):
         c1 = w * w / (1.0 + 2.0 * w)
         h = dt * (1.0 + w) / (1.0 + 2.0 * w)
         chi_r, s_r = m.split(c0 * u0 - c1 * history["u_prev"])
-        u1, sweeps = self._solve(chi_r, s_r, h, t1, self.guess(u0, dt, history))
+        u1, sweeps, carry = self._solve(chi_r, s_r, h, t1, self.guess(u0, dt, history),
+                                        history.get("sweep_rate"))
         f1 = m.rate(u1, t1)
         e = 0.4 * (u1 - self.hermite_predictor(u0, dt, history))
-        return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt}, sweeps)
+        return StepResult(u1, self.error_norm(e, u0, u1), self._history(f1, u0, dt, carry), sweeps)

@@ -396,9 +396,9 @@ def test_default_adaptive_run_carries_the_rate_and_stays_accurate():
     solve = stepper._solve
 
     def recording_solve(*args):
-        u, sweeps = solve(*args)
+        u, sweeps, carry = solve(*args)
         counts.append(sweeps)
-        return u, sweeps
+        return u, sweeps, carry
 
     stepper._solve = recording_solve
     frames = sim.run_in_memory()
@@ -412,3 +412,35 @@ def test_default_adaptive_run_carries_the_rate_and_stays_accurate():
     assert np.mean(counts) < 2.0 and 1 in counts and max(counts) > 1
     assert len(frames) == len(tight_frames) == len(reference) == 5
     assert error(frames) <= 1.5 * error(tight_frames)
+
+
+def test_resume_between_frames_is_exact_with_the_carried_sweep_rate(tmp_path):
+    """The sweeps' contraction rate travels in the step history: a state taken between frames,
+    through ``save_checkpoint``/``read_checkpoint`` and a new Simulation (a fresh FiPy stepper),
+    ends bit for bit where the uninterrupted default run does."""
+    import copy
+
+    from shearband.io.checkpoint import read_checkpoint, save_checkpoint
+
+    case = seeded_case("fipy", stepper="bdf2")
+    sim = Simulation(case)
+    taken: dict[str, object] = {}
+
+    def grab(state):
+        if state.steps == 12:
+            taken["state"] = copy.deepcopy(state)
+            taken["index"] = next(i for i, t in enumerate(sim.times) if t > state.t)
+
+    state = sim.initial_state()
+    for index in range(1, len(sim.times)):
+        state = sim.advance(state, index, grab)
+    mid = taken["state"]
+    assert "sweep_rate" in mid.history and mid.t not in sim.times
+    save_checkpoint(tmp_path, mid, int(taken["index"]), "fingerprint", 0.0)
+    resumed = read_checkpoint(tmp_path).state
+    other = Simulation(case)
+    for index in range(int(taken["index"]), len(other.times)):
+        resumed = other.advance(resumed, index)
+    assert resumed.steps > 12
+    assert np.array_equal(resumed.u, state.u)
+    assert (resumed.dt, resumed.steps, resumed.rejected) == (state.dt, state.steps, state.rejected)
