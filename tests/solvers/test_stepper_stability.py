@@ -221,11 +221,12 @@ def test_fipy_sweeps_fail_at_too_large_a_step():
     q_b = 1e-2, elastic, 20 cells).  The sweeps are a fixed-point iteration
     with the positive source slope (dS/dchi ~ +0.1) and the diffusivity
     lagged, which contracts slowly or not at all when dt dS/dchi is of order
-    one.  Expected and measured: at dt = 10 the 50 sweeps do not converge
-    (SolverStopped "step failed: FiPy sweeps did not converge"), while the
-    native Newton converges at the same step; adaptive from dt = 10 the
-    failed attempt is rejected, the controller retries at a quarter of the
-    step, and the run completes.
+    one.  Expected and measured: at a fixed dt = 10 the sweeps do not
+    converge (SolverStopped "step failed: FiPy sweeps did not converge"),
+    while the native Newton converges at the same step; adaptive from
+    dt = 10 the failed attempt (its second sweep does not contract) is
+    rejected, the controller retries at a quarter of the step, and the run
+    completes.
     """
     from shearband.solvers import fipy
     with pytest.raises(SolverStopped) as stop:
