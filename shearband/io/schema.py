@@ -197,6 +197,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "max_newton": _i(12, ge=1),
         "max_sweeps": _i(50, ge=1),  # fipy only
         "sweep_tol": _f(1e-8, gt=0.0),  # fipy only
+        # fipy only: adaptive sweeps stop at this fraction of the error tolerance; 0: at sweep_tol, newton_tol
+        "sweep_fraction": _f(0.2, ge=0.0, lt=1.0),
         "max_retries": _i(20, ge=0, le=1000),
         "max_wall": _f(None, gt=0.0),  # wall-clock seconds per run or resume (no limit by default)
     },

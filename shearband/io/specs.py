@@ -86,6 +86,7 @@ class NumericsSpec:
     max_newton: int
     max_sweeps: int
     sweep_tol: float
+    sweep_fraction: float
     max_retries: int
     #: wall-clock seconds a run or resume may take before it stops, resumable (None: no limit)
     max_wall: float | None = None

@@ -83,7 +83,7 @@ def frame_strains(strain: float, every: float, extra: tuple[float, ...] = ()) ->
 def options(case: Case) -> Options:
     n = case.numerics
     return Options(rtol=n.rtol, atol=n.atol, newton_tol=n.newton_tol, max_newton=n.max_newton,
-                   max_sweeps=n.max_sweeps, sweep_tol=n.sweep_tol)
+                   max_sweeps=n.max_sweeps, sweep_tol=n.sweep_tol, sweep_fraction=n.sweep_fraction)
 
 
 def step_control(case: Case) -> StepControl:

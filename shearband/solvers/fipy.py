@@ -37,7 +37,7 @@ carries ``q_b``): ``u_(k+1) = G(u_k)``.  The sweeps stop when
 * *tight*: FiPy's residual is below ``sweep_tol`` and the sweep changed
   every unknown by at most ``newton_tol`` relative; or
 * *tolerance-relative* (as CVODE's nonlinear iteration; ``sweep_fraction >
-  0``, which the registry sets to ``SWEEP_FRACTION = 0.2`` for adaptive
+  0``, which the registry sets to ``numerics.sweep_fraction``, 0.2 by default, for adaptive
   runs; fixed steps, with no error tolerance to tie it to, stop tight
   only): the change ``delta`` in the weighted RMS norm of the error test
   (weights ``atol + rtol |u|``, the stress included) times the contraction
@@ -112,8 +112,6 @@ POSITIVE_SLOPE = 0.9
 RATE_DOWN = 0.3
 #: Steps after which a carried contraction rate is measured again (a second sweep).
 RATE_AGE = 5
-#: The tolerance-relative stop of adaptive runs built by the registry.
-SWEEP_FRACTION = 0.2
 #: Changes below this (weighted RMS, x the error tolerance) never count as not contracting (rounding).
 NEGLIGIBLE = 1e-3
 
@@ -138,7 +136,7 @@ class FipyStepper(Stepper):
     sweep_fraction : float
         The tolerance-relative stop: estimated iteration error at most this
         fraction of the error tolerance (weighted RMS); 0 (the default here):
-        the tight stop only.  The registry passes :data:`SWEEP_FRACTION` for
+        the tight stop only.  The registry passes ``numerics.sweep_fraction`` for
         adaptive runs, 0 for fixed steps (no error tolerance to tie it to).
     anderson : int
         Depth of the Anderson acceleration of the sweeps (0: plain sweeps).

@@ -45,6 +45,8 @@ class Options:
     max_newton: int = 12
     max_sweeps: int = 50
     sweep_tol: float = 1e-8
+    #: FiPy: adaptive sweeps stop at this fraction of the error tolerance (0: tight, at sweep_tol)
+    sweep_fraction: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -142,7 +144,7 @@ def _fipy(name: str) -> Callable[[LayerModel, Options, StepControl], Integrator]
     def build(model: LayerModel, options: Options, control: StepControl) -> Integrator:
         from . import fipy
 
-        fraction = fipy.SWEEP_FRACTION if control.dt_fixed is None else 0.0  # fixed steps: tight sweeps
+        fraction = options.sweep_fraction if control.dt_fixed is None else 0.0  # fixed steps: tight sweeps
         stepper = getattr(fipy, name)(model, tolerances(options), options.max_sweeps, options.sweep_tol, fraction)
         return Controller(stepper, control)
 

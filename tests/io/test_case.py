@@ -74,6 +74,7 @@ newton_tol = 1e-11
 max_newton = 8
 max_sweeps = 30
 sweep_tol = 1e-7
+sweep_fraction = 0.1
 max_retries = 5
 
 [output]
@@ -113,6 +114,7 @@ def test_full_case_values(tmp_path: Path) -> None:
     n = case.numerics
     assert n.stepper == "crank_nicolson" and n.rtol == 1e-5 and n.dt is None and n.adaptive
     assert n.dt_initial == 1e-3 and n.dt_max == 5.0 and n.max_newton == 8 and n.max_retries == 5
+    assert (n.max_sweeps, n.sweep_tol, n.sweep_fraction) == (30, 1e-7, 0.1)
     assert case.output.every == 0.05 and case.output.checkpoint_every == 0.5
     assert case.output.checkpoint_wall == 120.0
     assert not case.is_uniform and case.effective_cells == 200
@@ -135,8 +137,8 @@ def test_defaults(tmp_path: Path) -> None:
     n = case.numerics
     assert (n.backend, n.stepper, n.rtol, n.atol) == ("native", "rodas4p", 1e-4, 1e-8)
     assert (n.dt, n.dt_initial, n.dt_min, n.dt_max) == (None, None, 1e-12, None)
-    assert (n.newton_tol, n.max_newton, n.max_sweeps, n.sweep_tol, n.max_retries) == (
-        1e-10, 12, 50, 1e-8, 20)
+    assert (n.newton_tol, n.max_newton, n.max_sweeps, n.sweep_tol, n.sweep_fraction, n.max_retries) == (
+        1e-10, 12, 50, 1e-8, 0.2, 20)
     assert case.output.every == pytest.approx(1.0 / 50)
     assert case.output.checkpoint_every == case.output.every
     assert case.output.checkpoint_wall == 600.0
@@ -429,7 +431,7 @@ KINDS: dict[str, dict[str, str]] = {
     "numerics": {"backend": "str", "stepper": "str", "rtol": "float", "atol": "float",
                  "dt": "float", "dt_min": "float", "dt_max": "float", "newton_tol": "float",
                  "max_newton": "int", "max_sweeps": "int", "sweep_tol": "float",
-                 "max_retries": "int"},
+                 "sweep_fraction": "float", "max_retries": "int"},
     "output": {"every": "float", "checkpoint_every": "float", "checkpoint_wall": "float"},
 }
 

@@ -41,6 +41,8 @@ from shearband.solvers.controller import Controller, StepControl
 from shearband.solvers.fipy import FipyBDF2, FipyStepper
 from shearband.solvers.implicit import BackwardEuler
 
+#: The default tolerance-relative stop of adaptive FiPy sweeps (``numerics.sweep_fraction``).
+SWEEP_FRACTION = registry.Options().sweep_fraction
 #: Relative agreement asked of FiPy against native backward Euler and BDF2 (see module docstring).
 AGREEMENT = 1e-8
 
@@ -172,10 +174,12 @@ def test_registry_builds_both_fipy_steppers_and_bdf2_is_the_default():
         assert (e.order, e.fixed_step, e.loadings, e.default) == (order, True, ("elastic", "rigid"), name == "bdf2")
         assert cls.name == name and cls.order == order
         model = LayerModel(make_parameters("sand", "off"), Grid(20.0, 12), ElasticLoading(Q_B, 300.0))
-        built = registry.make_integrator("fipy", name, model, registry.Options(max_sweeps=7, sweep_tol=1e-9),
-                                         StepControl())
+        options = registry.Options(max_sweeps=7, sweep_tol=1e-9, sweep_fraction=0.05)
+        built = registry.make_integrator("fipy", name, model, options, StepControl())
         assert isinstance(built, Controller) and type(built.stepper) is cls
-        assert (built.stepper.max_sweeps, built.stepper.sweep_tol) == (7, 1e-9)
+        assert (built.stepper.max_sweeps, built.stepper.sweep_tol, built.stepper.sweep_fraction) == (7, 1e-9, 0.05)
+        fixed = registry.make_integrator("fipy", name, model, options, StepControl(dt_fixed=0.1))
+        assert fixed.stepper.sweep_fraction == 0.0  # fixed steps: tight sweeps
     assert FipyBDF2.max_step_ratio == 2.4 and FipyStepper.max_step_ratio == np.inf
     case = case_from_dict({"loading": {"q": Q_B, "strain": 0.01}, "layer": {"width": 20.0, "cells": 12},
                            "initial": {"chi": 0.1, "perturbation": 0.1}, "numerics": {"backend": "fipy"}})
@@ -352,12 +356,12 @@ def test_tolerance_relative_stop_is_cheaper_and_within_a_fraction_of_the_toleran
     model, tol, attempts = forming_band_attempts(mode)
     args = hardest(attempts)
     tight = FipyBDF2(model, tol).attempt(*args)
-    loose = FipyBDF2(model, tol, sweep_fraction=fipy.SWEEP_FRACTION).attempt(*args)
+    loose = FipyBDF2(model, tol, sweep_fraction=SWEEP_FRACTION).attempt(*args)
     print(f"{mode}: sweeps {tight.newton_iterations} tight, {loose.newton_iterations} tolerance-relative; "
           f"difference {wrms(loose.u, tight.u, tol):.3g} x tolerance")
     assert tight.newton_iterations >= 6
     assert 2 <= loose.newton_iterations <= tight.newton_iterations // 2
-    assert wrms(loose.u, tight.u, tol) <= fipy.SWEEP_FRACTION
+    assert wrms(loose.u, tight.u, tol) <= SWEEP_FRACTION
     assert abs(loose.error - tight.error) <= 0.1
 
 
@@ -392,7 +396,7 @@ def test_default_adaptive_run_carries_the_rate_and_stays_accurate():
     counts: list[int] = []
     sim = Simulation(seeded_case("fipy", stepper="bdf2"))
     stepper = sim.integrator.stepper
-    assert stepper.sweep_fraction == fipy.SWEEP_FRACTION
+    assert stepper.sweep_fraction == SWEEP_FRACTION
     solve = stepper._solve
 
     def recording_solve(*args):
