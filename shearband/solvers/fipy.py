@@ -37,9 +37,9 @@ carries ``q_b``): ``u_(k+1) = G(u_k)``.  The sweeps stop when
 * *tight*: FiPy's residual is below ``sweep_tol`` and the sweep changed
   every unknown by at most ``newton_tol`` relative; or
 * *tolerance-relative* (as CVODE's nonlinear iteration; ``sweep_fraction >
-  0``, which the registry sets to ``numerics.sweep_fraction``, 0.2 by default, for adaptive
-  runs; fixed steps, with no error tolerance to tie it to, stop tight
-  only): the change ``delta`` in the weighted RMS norm of the error test
+  0``: the registry passes ``numerics.sweep_fraction``, 0.2 by default, to
+  adaptive runs; fixed steps, with no error tolerance to tie it to, stop
+  tight only): the change ``delta`` in the weighted RMS norm of the error test
   (weights ``atol + rtol |u|``, the stress included) times the contraction
   rate ``c`` is at most ``sweep_fraction``, i.e. the iteration error
   ``~ c delta`` is a fifth of the local-error tolerance.  ``c =

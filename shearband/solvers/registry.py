@@ -145,7 +145,8 @@ def _fipy(name: str) -> Callable[[LayerModel, Options, StepControl], Integrator]
         from . import fipy
 
         fraction = options.sweep_fraction if control.dt_fixed is None else 0.0  # fixed steps: tight sweeps
-        stepper = getattr(fipy, name)(model, tolerances(options), options.max_sweeps, options.sweep_tol, fraction)
+        stepper = getattr(fipy, name)(model, tolerances(options), options.max_sweeps, options.sweep_tol,
+                                      fraction)
         return Controller(stepper, control)
 
     return build
