@@ -352,7 +352,6 @@ def test_tolerance_relative_stop_is_cheaper_and_within_a_fraction_of_the_toleran
     ``SWEEP_FRACTION`` of the tight u1 in the weighted RMS norm of the error
     test (the iteration error it allows), its error estimate within 0.1.
     """
-    from shearband.solvers import fipy
     model, tol, attempts = forming_band_attempts(mode)
     args = hardest(attempts)
     tight = FipyBDF2(model, tol).attempt(*args)
@@ -392,7 +391,6 @@ def test_default_adaptive_run_carries_the_rate_and_stays_accurate():
     Measured: 1.57 sweeps per attempt (tight: ~8); largest chi error over the frames 4.5e-4 (tight
     3.8e-4, both the time error of rtol 1e-4).
     """
-    from shearband.solvers import fipy
     counts: list[int] = []
     sim = Simulation(seeded_case("fipy", stepper="bdf2"))
     stepper = sim.integrator.stepper
