@@ -33,7 +33,8 @@ class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line and exit code 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise InputError(message, source=self.prog)
+        # a subcommand names itself ("shearband run: ..."); the top level is already the prefix
+        raise InputError(message, source=self.prog if " " in self.prog else None)
 
 
 def _parse_parameter(text: str) -> tuple[str, float]:
@@ -198,6 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
                             help="rerun every point, replacing its directory when it starts")
     sweep_mode.add_argument("--resume", action="store_true",
                             help="skip finished points, continue interrupted ones")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the points on a Dask cluster ('local': a LocalCluster of N workers)")
     sweep.set_defaults(handler=_sweep)
@@ -228,7 +230,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from .run.sweep import run_sweep_file
 
     return run_sweep_file(args.case, Path(args.out), args.set, force=args.force, resume=args.resume,
-                          workers=args.workers, scheduler=args.scheduler)
+                          workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
 
 
 def _check_out(args: argparse.Namespace) -> None:

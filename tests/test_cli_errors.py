@@ -93,3 +93,13 @@ def test_max_wall_must_be_positive(tmp_path: Path, capsys) -> None:
     assert main(["run", str(CASE), "--out", str(tmp_path / "o"), "--max-wall", "-1"]) == 2
     assert "--max-wall: must be a positive finite number of seconds" in one_line(capsys)
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["frob"], "shearband: error: argument command: invalid choice"),
+    (["run", "x.toml", "--out", "y", "--bogus"], "shearband: error: unrecognized arguments: --bogus"),
+    (["run", "--out", "x"], "shearband: error: shearband run: the following arguments are required: case"),
+])
+def test_usage_errors_name_the_command_once(capsys, argv: list[str], expected: str) -> None:
+    assert main(argv) == 2
+    assert one_line(capsys).startswith(expected)

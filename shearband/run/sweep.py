@@ -273,8 +273,11 @@ def _say(message: str) -> None:
 
 
 def run_sweep(plan: SweepPlan, out_dir: Path, *, force: bool = False, resume: bool = False,
-              workers: int = 1, scheduler: str | None = None) -> int:
-    """Run every point of ``plan`` into ``out_dir``; returns the sweep's exit code."""
+              workers: int = 1, scheduler: str | None = None, quiet: bool = False) -> int:
+    """Run every point of ``plan`` into ``out_dir``; returns the sweep's exit code.
+
+    A progress bar runs on a terminal unless ``quiet``.
+    """
     out_dir = Path(out_dir)
     if workers < 1:
         raise InputError(f"must be >= 1, got {workers}", key="--workers")
@@ -300,7 +303,8 @@ def run_sweep(plan: SweepPlan, out_dir: Path, *, force: bool = False, resume: bo
         table.write()
         stop: dict[str, int] = {}
         with _stop_on_signals(stop):
-            _loop(plan, out_dir, names, actions, backend, table, stop)
+            _loop(plan, out_dir, names, actions, backend, table, stop,
+                  bar=not quiet and sys.stderr.isatty())
     finally:
         backend.close()
     table.write()
@@ -320,7 +324,7 @@ def _report(point: SweepPoint, outcome: dict[str, Any]) -> None:
 
 
 def _loop(plan: SweepPlan, out_dir: Path, names: list[str], actions: list[str], backend: _Backend,
-          table: SweepTable, stop: dict[str, int]) -> None:
+          table: SweepTable, stop: dict[str, int], bar: bool) -> None:
     from tqdm import tqdm
 
     for index, outcome in table.outcomes.items():
@@ -328,8 +332,8 @@ def _loop(plan: SweepPlan, out_dir: Path, names: list[str], actions: list[str], 
     queue = deque(i for i, a in enumerate(actions) if a != "done")
     running: dict[Future, int] = {}
     executor = backend.new_executor()
-    bar = tqdm(total=len(plan.points), initial=len(plan.points) - len(queue), unit="point",
-               disable=not sys.stderr.isatty(), file=sys.stderr)
+    progress = tqdm(total=len(plan.points), initial=len(plan.points) - len(queue), unit="point",
+                    disable=not bar, file=sys.stderr)
 
     def finish(index: int, outcome: dict[str, Any]) -> None:
         table.record(index, outcome)
@@ -337,7 +341,7 @@ def _loop(plan: SweepPlan, out_dir: Path, names: list[str], actions: list[str], 
         if outcome["code"] >= 128:  # the point itself was interrupted
             stop.setdefault("signum", outcome["code"] - 128)
         table.write()
-        bar.update(1)
+        progress.update(1)
 
     try:
         while (queue or running) and "signum" not in stop:
@@ -367,7 +371,7 @@ def _loop(plan: SweepPlan, out_dir: Path, names: list[str], actions: list[str], 
             if broken and "signum" not in stop:
                 executor = backend.new_executor()
     finally:
-        bar.close()
+        progress.close()
         if "signum" in stop or running:
             backend.stop()
             for index in running.values():  # what the point's own files say
@@ -381,7 +385,9 @@ def _loop(plan: SweepPlan, out_dir: Path, names: list[str], actions: list[str], 
 
 
 def run_sweep_file(path: str, out_dir: Path, overrides: list[str], *, force: bool = False,
-                   resume: bool = False, workers: int = 1, scheduler: str | None = None) -> int:
+                   resume: bool = False, workers: int = 1, scheduler: str | None = None,
+                   quiet: bool = False) -> int:
     """``shearband sweep``: load and validate the sweep, then run it."""
     plan = load_sweep_plan(path, overrides)
-    return run_sweep(plan, out_dir, force=force, resume=resume, workers=workers, scheduler=scheduler)
+    return run_sweep(plan, out_dir, force=force, resume=resume, workers=workers, scheduler=scheduler,
+                     quiet=quiet)
