@@ -1,12 +1,46 @@
 """Shared pieces of the run tests: a small case, the CLI in a fresh process, file readers."""
 from __future__ import annotations
 
+import copy
 import csv
 import hashlib
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
+
+def resume_between_frames(case: Any, after_steps: int, directory: Path) -> tuple[Any, Any, Any]:
+    """An uninterrupted run of ``case`` and the same run resumed from its state after ``after_steps``.
+
+    The state after step ``after_steps`` (between frames: asserted) goes
+    through ``save_checkpoint``/``read_checkpoint`` in ``directory``, and a
+    new Simulation (a fresh stepper) continues it to the end.  Returns the
+    uninterrupted final state, the state taken and the resumed final state.
+    """
+    from shearband.io.checkpoint import read_checkpoint, save_checkpoint
+    from shearband.run.simulation import Simulation
+
+    sim = Simulation(case)
+    taken: dict[str, Any] = {}
+
+    def grab(state):
+        if state.steps == after_steps:
+            taken["state"] = copy.deepcopy(state)
+            taken["index"] = next(i for i, t in enumerate(sim.times) if t > state.t)
+
+    state = sim.initial_state()
+    for index in range(1, len(sim.times)):
+        state = sim.advance(state, index, grab)
+    mid = taken["state"]
+    assert mid.t not in sim.times
+    save_checkpoint(directory, mid, int(taken["index"]), "fingerprint", 0.0)
+    resumed = read_checkpoint(directory).state
+    other = Simulation(case)
+    for index in range(int(taken["index"]), len(other.times)):
+        resumed = other.advance(resumed, index)
+    return state, mid, resumed
+
 
 #: 11 frames of a localizing layer of 40 cells.
 SMALL = """\

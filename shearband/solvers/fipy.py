@@ -102,6 +102,7 @@ from fipy.solvers.scipy import LinearLUSolver
 from ..errors import StepFailed
 from ..model.layer import LayerModel
 from .base import Stepper, StepResult, Tolerances
+from .implicit import bdf2_coefficients
 
 #: Relative tolerance (on ||b||) of FiPy's LU solve with iterative refinement:
 #: far below any sweep tolerance, so the linear solve never limits agreement.
@@ -348,10 +349,7 @@ class FipyBDF2(FipyStepper):
             return super().attempt(t, u0, dt, history)
         m = self.model
         t1 = t + dt
-        w = dt / history["dt_prev"]
-        c0 = (1.0 + w) ** 2 / (1.0 + 2.0 * w)
-        c1 = w * w / (1.0 + 2.0 * w)
-        h = dt * (1.0 + w) / (1.0 + 2.0 * w)
+        c0, c1, h = bdf2_coefficients(dt, history["dt_prev"])
         chi_r, s_r = m.split(c0 * u0 - c1 * history["u_prev"])
         u1, sweeps, carry = self._solve(chi_r, s_r, h, t1, self.guess(u0, dt, history),
                                         history.get("sweep_rate"))

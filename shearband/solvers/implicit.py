@@ -18,6 +18,16 @@ from .base import Stepper, StepResult
 from .registry import register
 
 
+def bdf2_coefficients(dt: float, dt_prev: float) -> tuple[float, float, float]:
+    """``(c0, c1, h)`` of the variable-step BDF2 step ``u1 - c0 u0 + c1 u_prev = h f(u1)``.
+
+    With ``omega = dt / dt_prev``: ``c0 = (1+omega)^2/(1+2 omega)``,
+    ``c1 = omega^2/(1+2 omega)``, ``h = dt (1+omega)/(1+2 omega)``.
+    """
+    w = dt / dt_prev
+    return (1.0 + w) ** 2 / (1.0 + 2.0 * w), w * w / (1.0 + 2.0 * w), dt * (1.0 + w) / (1.0 + 2.0 * w)
+
+
 @register("native")
 class BackwardEuler(Stepper):
     """``M (u1 - u0) = dt F(u1, t + dt)``; error ``dt/2 (f1 - f0)``."""
@@ -51,10 +61,7 @@ class BDF2(BackwardEuler):
         if "u_prev" not in history:
             return super().attempt(t, u0, dt, history)
         m = self.model
-        w = dt / history["dt_prev"]
-        c0 = (1.0 + w) ** 2 / (1.0 + 2.0 * w)
-        c1 = w * w / (1.0 + 2.0 * w)
-        h = dt * (1.0 + w) / (1.0 + 2.0 * w)
+        c0, c1, h = bdf2_coefficients(dt, history["dt_prev"])
         r = m.mass * (c0 * u0 - c1 * history["u_prev"])
         u1, f1, its = self.newton(self.guess(u0, dt, history), r, h, t + dt)
         e = 0.4 * (u1 - self.hermite_predictor(u0, dt, history))

@@ -26,6 +26,7 @@ import sys
 import numpy as np
 import pytest
 from mms import Field, forced_model, native, observed_order
+from run_helpers import resume_between_frames
 
 from shearband.errors import SolverStopped, StepFailed
 from shearband.io.case import case_from_dict
@@ -420,29 +421,8 @@ def test_resume_between_frames_is_exact_with_the_carried_sweep_rate(tmp_path):
     """The sweeps' contraction rate travels in the step history: a state taken between frames,
     through ``save_checkpoint``/``read_checkpoint`` and a new Simulation (a fresh FiPy stepper),
     ends bit for bit where the uninterrupted default run does."""
-    import copy
-
-    from shearband.io.checkpoint import read_checkpoint, save_checkpoint
-
-    case = seeded_case("fipy", stepper="bdf2")
-    sim = Simulation(case)
-    taken: dict[str, object] = {}
-
-    def grab(state):
-        if state.steps == 12:
-            taken["state"] = copy.deepcopy(state)
-            taken["index"] = next(i for i, t in enumerate(sim.times) if t > state.t)
-
-    state = sim.initial_state()
-    for index in range(1, len(sim.times)):
-        state = sim.advance(state, index, grab)
-    mid = taken["state"]
-    assert "sweep_rate" in mid.history and mid.t not in sim.times
-    save_checkpoint(tmp_path, mid, int(taken["index"]), "fingerprint", 0.0)
-    resumed = read_checkpoint(tmp_path).state
-    other = Simulation(case)
-    for index in range(int(taken["index"]), len(other.times)):
-        resumed = other.advance(resumed, index)
+    state, mid, resumed = resume_between_frames(seeded_case("fipy", stepper="bdf2"), 12, tmp_path)
+    assert "sweep_rate" in mid.history
     assert resumed.steps > 12
     assert np.array_equal(resumed.u, state.u)
     assert (resumed.dt, resumed.steps, resumed.rejected) == (state.dt, state.steps, state.rejected)

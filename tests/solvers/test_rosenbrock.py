@@ -5,13 +5,12 @@ control) are checked with every other one-step scheme in ``tests/test_mms.py``.
 """
 from __future__ import annotations
 
-import copy
 
 import numpy as np
 from mms import native, run_controller
+from run_helpers import resume_between_frames
 
 from shearband.io.case import case_from_dict
-from shearband.io.checkpoint import read_checkpoint, save_checkpoint
 from shearband.model.bordered import BorderedMatrix
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
@@ -127,25 +126,8 @@ def test_resume_from_a_checkpoint_between_frames_is_exact(tmp_path):
     stepper, no cached Jacobian) continues it to the end.  u, dt and the
     step counts must be identical.
     """
-    case = case_from_dict(scene(60, 0.05))
-    sim = Simulation(case)
-    taken: dict[str, object] = {}
-
-    def grab(state):
-        if state.steps == 25:
-            taken["state"] = copy.deepcopy(state)
-            taken["index"] = next(i for i, t in enumerate(sim.times) if t > state.t)
-
-    state = sim.initial_state()
-    for index in range(1, len(sim.times)):
-        sim.advance(state, index, grab)
-    mid = taken["state"]
-    assert "accepted_dt" in mid.history and mid.t not in sim.times
-    save_checkpoint(tmp_path, mid, int(taken["index"]), "fingerprint", 0.0)
-    resumed = read_checkpoint(tmp_path).state
-    other = Simulation(case)
-    for index in range(int(taken["index"]), len(other.times)):
-        other.advance(resumed, index)
+    state, mid, resumed = resume_between_frames(case_from_dict(scene(60, 0.05)), 25, tmp_path)
+    assert "accepted_dt" in mid.history
     assert np.array_equal(resumed.u, state.u)
     assert resumed.dt == state.dt
     assert (resumed.steps, resumed.rejected) == (state.steps, state.rejected)
