@@ -27,7 +27,8 @@ PACKAGE = ROOT / "shearband"
 #: The distribution that provides each third-party module the package imports.
 DISTRIBUTION = {"numpy": "numpy", "scipy": "scipy", "meshio": "meshio", "tqdm": "tqdm",
                 "fipy": "fipy", "distributed": "distributed", "dask": "distributed",
-                "matplotlib": "matplotlib", "pyvista": "pyvista"}
+                "matplotlib": "matplotlib", "pyvista": "pyvista", "numba": "numba", "netCDF4": "netcdf4",
+                "xarray": "xarray", "sksundae": "scikit-sundae"}
 #: Extras that install other extras of the package itself.
 COMPOSITE = {"all", "test"}
 
