@@ -26,7 +26,14 @@ command line).
   accepted step); a run written before that section existed gets them from
   its frames instead (the same event logic on the history rows, marked
   ``"from": "frames"``).
-* **Figures**: :func:`setup_matplotlib`, the one place the backend is chosen.
+  :func:`band_width_or_nan` reads a history's band width with "no band"
+  as NaN under either convention (a boolean ``band`` column and an empty
+  ``band_width``, or the older ``band_width = L`` / ``0``), so figures draw
+  gaps where no band exists.
+* **Figures**: :func:`setup_matplotlib`, the one place the backend is chosen
+  and the figures' look (fonts readable at the printed size);
+  :func:`add_format_argument` and :func:`save_figure`, the ``--format
+  png|pdf|svg`` every figure script offers.
 """
 from __future__ import annotations
 
@@ -332,6 +339,37 @@ def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarra
     return np.array(strains), y, {k: np.array(v) for k, v in fields.items()}
 
 
+def band_mask(history: dict[str, np.ndarray], length: float) -> np.ndarray:
+    """True at the history rows that have a band, under either convention of ``history.csv``.
+
+    With a ``band`` column (boolean: ``1``/``0`` or ``true``/``false``) that
+    column decides; without it (older runs) a row has no band where
+    ``band_width`` is missing (NaN), ``0`` (nothing flows, frame 0) or ``L``
+    (the whole layer flows), or where ``band_contrast`` is below 2.
+    """
+    width = np.asarray(history["band_width"], dtype=float)
+    if "band" in history:
+        flags = np.asarray(history["band"])
+        if flags.dtype.kind in ("U", "S", "O"):
+            flags = np.isin(np.char.lower(flags.astype(str)), ("1", "1.0", "true", "yes"))
+        return flags.astype(bool) & np.isfinite(width)
+    has = np.isfinite(width) & (width > 0.0) & (width < length * (1.0 - 1e-9))
+    if "band_contrast" in history:
+        has &= np.asarray(history["band_contrast"], dtype=float) >= 2.0
+    return has
+
+
+def band_width_or_nan(history: dict[str, np.ndarray], length: float, key: str = "band_width") -> np.ndarray:
+    """``history[key]`` (default the band width) with NaN at the rows without a band (:func:`band_mask`).
+
+    A line plotted through it has gaps where no band exists, not cliffs to
+    ``W = L`` or ``0``.
+    """
+    values = np.asarray(history[key], dtype=float).copy()
+    values[~band_mask(history, length)] = np.nan
+    return values
+
+
 def theory_or_nan(values: np.ndarray) -> np.ndarray:
     """A history theory column with NO_THEORY turned into NaN (for plotting)."""
     values = np.asarray(values, dtype=float)
@@ -340,11 +378,28 @@ def theory_or_nan(values: np.ndarray) -> np.ndarray:
 
 # -- figures ---------------------------------------------------------------------------------------
 
+#: file formats of ``--format``: a raster for screens and notes, two vector formats for papers
+FORMATS = ("png", "pdf", "svg")
+#: raster resolution of ``png`` figures: sharp at the printed width, small in the repository
+DPI = 150
+#: printed widths (inches) the figures are sized for, so that their fonts are read at their point size
+SINGLE_COLUMN, DOUBLE_COLUMN = 3.4, 7.0
+#: the figures' look: 9 pt text and 8 pt ticks and legends at the printed size, a light grid, no
+#: legend box over the data (legends sit outside the axes, see :func:`legend_outside`)
+PAPER_STYLE: dict[str, Any] = {
+    "font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "xtick.labelsize": 8, "ytick.labelsize": 8,
+    "legend.fontsize": 8, "legend.frameon": False, "axes.grid": True, "grid.alpha": 0.3,
+    "lines.linewidth": 1.4, "lines.markersize": 4, "figure.dpi": 100, "savefig.dpi": DPI,
+    "pdf.fonttype": 42, "svg.fonttype": "none",
+}
+
+
 def setup_matplotlib(style: bool = True):
     """``matplotlib.pyplot`` on the non-interactive Agg backend (files only, no display).
 
-    ``style``: the band figures' look (10 pt text, a light grid, 8 pt
-    legends); the benchmark and study figures keep matplotlib's defaults.
+    ``style``: the figures' look, :data:`PAPER_STYLE` (fonts of 8-9 pt at the
+    printed size, a light grid); ``False`` keeps
+    matplotlib's defaults.
     """
     import matplotlib
 
@@ -352,5 +407,41 @@ def setup_matplotlib(style: bool = True):
     import matplotlib.pyplot as plt
 
     if style:
-        plt.rcParams.update({"font.size": 10, "axes.grid": True, "grid.alpha": 0.3, "legend.fontsize": 8})
+        plt.rcParams.update(PAPER_STYLE)
     return plt
+
+
+def add_format_argument(parser: Any, default: str = "png") -> None:
+    """Add ``--format png|pdf|svg`` (the figures' file format) to an ``argparse`` parser."""
+    parser.add_argument("--format", choices=FORMATS, default=default,
+                        help=f"figure file format (default {default}; png at {DPI} dpi, pdf and svg vector)")
+
+
+def figure_path(path_stem: Path | str, fmt: str) -> Path:
+    """``path_stem`` + ``.fmt`` (a stem's own dots, as in ``tapping.preset=off``, are kept)."""
+    if fmt not in FORMATS:
+        raise ValueError(f"figure format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    return Path(f"{path_stem}.{fmt}")
+
+
+def save_figure(fig: Any, path_stem: Path | str, fmt: str = "png", dpi: int = DPI, quiet: bool = False) -> Path:
+    """Save ``fig`` as ``path_stem.fmt`` (creating its folder), print and return the path.
+
+    Saved with a tight bounding box, so a legend placed outside the axes is
+    kept; ``pdf`` and ``svg`` carry no creation date (the same figure gives
+    the same file).
+    """
+    path = figure_path(path_stem, fmt)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    metadata = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}.get(fmt)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight", pad_inches=0.03, metadata=metadata)
+    if not quiet:
+        print(f"wrote {path}")
+    return path
+
+
+def legend_outside(ax: Any, where: str = "right", **kwargs: Any) -> Any:
+    """A legend beside the axes (``right``) or below them (``below``), never over the data."""
+    if where == "below":
+        return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), **kwargs)
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kwargs)

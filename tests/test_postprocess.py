@@ -149,3 +149,44 @@ def test_benchmark_overrides(common):
     assert (case.numerics.stepper, case.numerics.rtol, case.numerics.atol) == ("bdf2", 1e-7, 1e-11)
     assert case.raw == case_from_dict(scene(3200, 1.0, numerics, every=1.0 / 1999)).raw
     assert common.benchmark_case(200, 2.0).raw == case_from_dict(scene(200, 2.0)).raw
+
+
+# -- the shared figure helpers ----------------------------------------------------------------------
+
+def test_no_band_is_nan_under_both_conventions(common):
+    """Old rows (W = L or 0 for no band) and new rows (a ``band`` column, W empty) give the same gaps."""
+    import numpy as np
+
+    length = 50.0
+    old = {"band_width": np.array([0.0, 50.0, 6.0, 4.5, 50.0]),
+           "band_contrast": np.array([1.0, 1.5, 30.0, 1.9, 1.2])}
+    new = {"band_width": np.array([np.nan, np.nan, 6.0, np.nan, np.nan]),
+           "band": np.array(["false", "false", "true", "false", "false"])}
+    numeric = {"band_width": new["band_width"], "band": np.array([0, 0, 1, 0, 0])}
+    expected = [False, False, True, False, False]
+    for history in (old, new, numeric):
+        assert common.band_mask(history, length).tolist() == expected
+        width = common.band_width_or_nan(history, length)
+        assert np.isnan(width[[0, 1, 3, 4]]).all() and width[2] == 6.0
+    assert not common.band_mask({"band_width": np.array([50.0])}, length).any()  # W = L, no contrast column
+
+
+@pytest.mark.parametrize("fmt", ["png", "pdf", "svg"])
+def test_save_figure_writes_the_format(common, tmp_path, fmt):
+    """``--format`` reaches the file: its suffix, its magic bytes; a stem's own dots are kept."""
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    common.add_format_argument(parser)
+    args = parser.parse_args(["--format", fmt])
+    plt = common.setup_matplotlib()
+    fig, ax = plt.subplots(figsize=(common.SINGLE_COLUMN, 2.4))
+    ax.plot([0, 1], [0, 1], label="a line")
+    common.legend_outside(ax)
+    path = common.save_figure(fig, tmp_path / "sub" / "kymograph_tapping.preset=off", args.format, quiet=True)
+    plt.close(fig)
+    assert path.name == f"kymograph_tapping.preset=off.{fmt}" and path.is_file()
+    magic = {"png": b"\x89PNG", "pdf": b"%PDF", "svg": b"<?xml"}[fmt]
+    assert path.read_bytes().startswith(magic)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--format", "jpg"])
