@@ -126,7 +126,7 @@ def third_party(names: set[str]) -> set[str]:
 
 
 #: Modules of the package that need an extra, with that extra: imported only when used.
-OPTIONAL_MODULES = {"shearband.solvers.fipy": "fipy"}
+OPTIONAL_MODULES = {"shearband.solvers.fipy": "fipy", "shearband.solvers.cvode": "cvode"}
 MODULES = {module_name(p): imports(p) for p in sorted(PACKAGE.rglob("*.py"))}
 
 
@@ -158,7 +158,7 @@ def test_base_install_brings_what_the_package_imports_at_module_level():
 
 
 def test_optional_modules_are_imported_only_when_used():
-    """No module imports the FiPy backend at import time (``shearband run`` of a native case needs no FiPy)."""
+    """No module imports the FiPy or CVODE steppers at import time (a rodas4p run needs neither extra)."""
     for name, (eager, _) in MODULES.items():
         assert not eager & set(OPTIONAL_MODULES), f"{name} imports {sorted(eager & set(OPTIONAL_MODULES))}"
     assert any(set(OPTIONAL_MODULES) & lazy for _, lazy in MODULES.values())
@@ -179,9 +179,10 @@ def test_every_lazy_import_is_in_an_extra():
 
 @pytest.mark.parametrize("extra, brings", [
     ("fipy", {"fipy"}), ("viz", {"matplotlib", "pyvista"}), ("dask", {"distributed"}),
+    ("cvode", {"scikit-sundae"}),
 ])
 def test_the_heavy_packages_are_extras(extra, brings):
-    """FiPy, the plotting stack and Dask are not in the base install but in their extra."""
+    """FiPy, the plotting stack, Dask and scikit-sundae are not in the base install but in their extra."""
     assert not brings & resolved()
     assert brings <= resolved(extra)
 

@@ -11,9 +11,12 @@ scheme is one class with a ``@register(backend)`` decorator::
 
 A one-step scheme (a :class:`~shearband.solvers.base.Stepper`) is driven by
 the step :class:`~shearband.solvers.controller.Controller`; an integrator
-with a loop of its own (scipy's BDF) registers a ``build`` of its own.
-Modules whose import is slow (FiPy) are imported only when built; the
-native one-step schemes register when :mod:`shearband.solvers` is imported.
+with a loop of its own (scipy's BDF, SUNDIALS CVODE) registers a ``build``
+of its own.  Modules whose import is slow or that an extra installs (FiPy,
+scikit-sundae) are imported only when built, and an entry names them in
+``requires`` so that validation refuses it in one line where they are
+missing; the native one-step schemes register when
+:mod:`shearband.solvers` is imported.
 """
 from __future__ import annotations
 
@@ -59,7 +62,10 @@ class Entry:
     requires: tuple[str, str] | None = None
 
     def missing(self) -> str | None:
-        """What is not installed for this integrator (``"FiPy: pip install 'shearband[fipy]'"``), or None."""
+        """What is not installed for this integrator, or None::
+
+            "sksundae (not installed: pip install 'shearband[cvode]')"
+        """
         if self.requires is None:
             return None
         import importlib.util
@@ -67,7 +73,7 @@ class Entry:
         module, extra = self.requires
         if importlib.util.find_spec(module) is not None:
             return None
-        return f"{module} is not installed (pip install 'shearband[{extra}]')"
+        return f"{module} (not installed: pip install 'shearband[{extra}]')"
 
 
 REGISTRY: dict[tuple[str, str], Entry] = {}
@@ -136,6 +142,12 @@ def _scipy_bdf(model: LayerModel, settings: SolverSettings) -> Integrator:
     return ScipyBDF(model, settings.tolerances, settings.control)
 
 
+def _cvode(model: LayerModel, settings: SolverSettings) -> Integrator:
+    from .cvode import Cvode
+
+    return Cvode(model, settings.tolerances, settings.control)
+
+
 def _fipy(name: str) -> Callable[[LayerModel, SolverSettings], Integrator]:
     """The build of the FiPy stepper class ``name`` of :mod:`.fipy` (imported when built).
 
@@ -154,6 +166,8 @@ def _fipy(name: str) -> Callable[[LayerModel, SolverSettings], Integrator]:
 
 add(Entry("native", "scipy_bdf", 5, _scipy_bdf, loadings=("elastic",), fixed_step=False,
           summary="scipy's variable-order BDF (orders 1-5) with the analytic sparse Jacobian"))
+add(Entry("native", "cvode", 5, _cvode, loadings=("elastic",), fixed_step=False, requires=("sksundae", "cvode"),
+          summary="SUNDIALS CVODE's BDF (orders 1-5), Newton on the exact sparse Jacobian (scikit-sundae)"))
 add(Entry("fipy", "backward_euler", 1, _fipy("FipyStepper"), requires=("fipy", "fipy"),
           summary="backward Euler written with FiPy terms, solved by sweeps"))
 add(Entry("fipy", "bdf2", 2, _fipy("FipyBDF2"), default=True, requires=("fipy", "fipy"),

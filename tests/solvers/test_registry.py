@@ -13,6 +13,8 @@ Problems (``shearband.solvers.registry``):
 * an unknown name or backend raises KeyError naming what exists;
 * ``one_step_schemes()`` are :class:`Stepper` subclasses whose name and
   declared order are those of their entries;
+* an entry that needs an extra (FiPy, scikit-sundae) says what is missing,
+  naming the module and the extra, only where the module is not found;
 * ``@register`` adds a new scheme under its name with its docstring's
   first line as summary.
 """
@@ -101,7 +103,7 @@ def test_one_step_schemes_are_steppers_with_their_declared_order():
     """Each one-step scheme is a Stepper subclass; name and order match its registry entry."""
     schemes = registry.one_step_schemes()
     assert {"backward_euler", "bdf2", "crank_nicolson", "forward_euler", "rk23"} <= set(schemes)
-    assert "scipy_bdf" not in schemes  # it has a loop of its own
+    assert "scipy_bdf" not in schemes and "cvode" not in schemes  # they have loops of their own
     for name, cls in schemes.items():
         e = registry.entry("native", name)
         assert issubclass(cls, Stepper) and cls is not Stepper
@@ -110,6 +112,22 @@ def test_one_step_schemes_are_steppers_with_their_declared_order():
         assert e.summary and e.summary == cls.__doc__.strip().splitlines()[0]
     assert {n: schemes[n].order for n in ("backward_euler", "bdf2", "crank_nicolson", "forward_euler", "rk23")} \
         == {"backward_euler": 1, "bdf2": 2, "crank_nicolson": 2, "forward_euler": 1, "rk23": 3}
+
+
+def test_missing_names_the_module_and_its_extra(monkeypatch):
+    """``Entry.missing()``: None where the module is found; else the module and ``pip install 'shearband[extra]'``."""
+    import importlib.util
+
+    needing = {name: e for name, e in registry.REGISTRY.items() if e.requires is not None}
+    assert {("native", "cvode"), ("fipy", "bdf2")} <= set(needing)
+    assert registry.entry("native", "rodas4p").missing() is None
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "sksundae" else real(name, *a))
+    message = registry.entry("native", "cvode").missing()
+    assert message is not None and "sksundae" in message and "pip install 'shearband[cvode]'" in message
+    assert registry.entry("native", "rodas4p").missing() is None
+    if real("fipy") is not None:
+        assert registry.entry("fipy", "bdf2").missing() is None
 
 
 def test_register_adds_a_scheme_that_builds_a_controller(monkeypatch):

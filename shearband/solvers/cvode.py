@@ -1,0 +1,163 @@
+"""SUNDIALS CVODE (through scikit-sundae) on the method-of-lines system, as an integrator.
+
+``du/dt = M^-1 F(u, t)`` by CVODE's variable-order BDF (orders 1-5) with
+Newton iterations on the exact Jacobian ``M^-1 dF/du``, given as a sparse
+matrix of fixed pattern (tridiagonal plus the dense stress row and column,
+the :class:`~shearband.model.bordered.BorderedMatrix` of
+:meth:`~shearband.model.layer.LayerModel.rate_and_jacobian`) and factored
+by SuperLU_MT on one thread.  CVODE keeps the Jacobian across steps and
+refreshes it when its Newton iterations slow down.  The error test is
+CVODE's, with the case's ``rtol`` and ``atol``.  CVODE's global error on
+the benchmark scene is some 100 rtol (rodas4p's about 1 rtol), so it
+needs a tighter rtol than rodas4p for the same accuracy.
+
+Only elastic loading: CVODE has no mass matrix for the algebraic stress
+row of rigid loading.  CVODE keeps its own step history (Nordsieck array,
+order) that cannot be saved, so, as :mod:`shearband.solvers.scipy_bdf`,
+this integrator restarts at every output frame: an uninterrupted run and a
+run resumed from a frame checkpoint take the same steps.
+
+A rate or Jacobian that fails (a floating-point error, chi <= 0 in a
+Newton iterate) is returned to CVODE as NaN, which fails its Newton
+iteration: CVODE retries the step smaller.  Those retries are CVODE's
+own and not counted; ``rejected`` counts the restarts below.  When CVODE itself gives up, the integrator restarts
+from the last accepted step at a quarter of its size, at most
+``max_retries`` times in a row, then stops with a named reason.
+"""
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+from scipy.sparse import csc_matrix
+from sksundae.cvode import CVODE  # type: ignore[import-untyped]
+
+from ..errors import SolverStopped, StepFailed
+from ..model.bordered import BorderedMatrix
+from ..model.layer import LayerModel
+from .base import Tolerances
+from .controller import NUMERICAL_ERRORS, SolverState, StepControl, numerical_failure
+
+#: CVODE's return status when the step reached the stop time
+_TSTOP_RETURN = 1
+
+
+def bordered_pattern(n: int) -> tuple[csc_matrix, np.ndarray]:
+    """The CSC pattern of an ``(n+1) x (n+1)`` bordered matrix and the order of its values.
+
+    :func:`bordered_values` lists the entries as ``lower[1:], diag,
+    upper[:-1], column, row, corner``; ``values[order]`` are the same
+    entries in the pattern's CSC order (by column, then row).
+    """
+    i = np.arange(n)
+    rows = np.concatenate([i[1:], i, i[:-1], i, np.full(n, n), [n]])
+    cols = np.concatenate([i[:-1], i, i[1:], np.full(n, n), i, [n]])
+    labels = np.arange(1, rows.size + 1, dtype=float)
+    pattern = csc_matrix((labels, (rows, cols)), shape=(n + 1, n + 1))
+    pattern.sort_indices()
+    order = pattern.data.astype(np.int64) - 1
+    pattern.data[:] = 1.0
+    return pattern, order
+
+
+def bordered_values(jac: BorderedMatrix) -> np.ndarray:
+    """The entries of ``jac`` in the order :func:`bordered_pattern` expects."""
+    return np.concatenate([jac.lower[1:], jac.diag, jac.upper[:-1], jac.column, jac.row, [jac.corner]])
+
+
+class Cvode:
+    """Adapter with the :class:`~shearband.solvers.controller.Controller` interface."""
+
+    name = "cvode"
+    implicit = True
+    exact_midsegment_restart = False
+
+    def __init__(self, model: LayerModel, tol: Tolerances, control: StepControl):
+        if not model.differential[-1]:
+            raise ValueError("cvode supports elastic loading only")
+        self.model = model
+        self.tol = tol
+        self.control = control
+        self.inv_mass = 1.0 / model.mass
+        n = model.grid.cells
+        self.pattern, self._order = bordered_pattern(n)
+        #: ``1/M`` of each value's row, in CSC order
+        self._row_scale = self.inv_mass[self.pattern.indices]
+        #: the first failure of a rate or Jacobian since the last accepted step (its reason)
+        self.failure: str | None = None
+
+    # -- what CVODE calls --------------------------------------------------------------
+    def _rhs(self, t: float, u: np.ndarray, out: np.ndarray) -> None:
+        try:
+            if np.any(u[:-1] <= 0.0):
+                raise StepFailed("compactivity left chi > 0")
+            out[:] = self.model.rate(u, t) * self.inv_mass
+        except NUMERICAL_ERRORS as exc:
+            self._failed(exc)
+            out[:] = np.nan
+
+    def _jac(self, t: float, u: np.ndarray, _f: np.ndarray, out: np.ndarray) -> None:
+        try:
+            _, jac = self.model.rate_and_jacobian(u, t)
+            out[:] = bordered_values(jac)[self._order] * self._row_scale
+        except NUMERICAL_ERRORS as exc:
+            self._failed(exc)
+            out[:] = np.nan
+
+    def _failed(self, exc: BaseException) -> None:
+        if self.failure is None:
+            self.failure = numerical_failure(exc).reason
+
+    def solver(self, first_step: float) -> CVODE:
+        """A CVODE solver of the model whose first step is ``first_step``."""
+        c = self.control
+        with warnings.catch_warnings():  # the pattern is for SuperLU; scikit-sundae warns jacfn replaces its own
+            warnings.filterwarnings("ignore", message="Custom sparse Jacobian", category=UserWarning)
+            return CVODE(
+                self._rhs, method="BDF", rtol=self.tol.rtol, atol=self.tol.atol, first_step=first_step,
+                max_step=c.dt_max if np.isfinite(c.dt_max) else 0.0,
+                linsolver="sparse", sparsity=self.pattern, jacfn=self._jac, nthreads=1,
+            )
+
+    # -- the integrator ----------------------------------------------------------------
+    def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState:
+        return SolverState(t=t, u=u.copy(), dt=dt, history={})
+
+    def advance_to(
+        self, state: SolverState, t_end: float, on_step: Callable[[SolverState], None] | None = None
+    ) -> SolverState:
+        c = self.control
+        first = min(state.dt, t_end - state.t)
+        retries = 0
+        while state.t < t_end:
+            solver = self.solver(first)
+            self.failure = None
+            start = solver.init_step(state.t, state.u)
+            evaluations = int(start.nfev)
+            try:
+                while state.t < t_end:
+                    result = solver.step(t_end, method="onestep", tstop=t_end)
+                    if not result.success:
+                        cause = f" after {self.failure}" if self.failure else ""
+                        raise StepFailed(f"CVODE: {result.message.rstrip('.')}{cause}")
+                    u = np.asarray(result.y, dtype=float).reshape(-1)
+                    self.model.check(u)
+                    t_new = t_end if result.status == _TSTOP_RETURN else float(np.ravel(result.t)[0])
+                    state.dt = t_new - state.t if t_new > state.t else state.dt
+                    state.t, state.u = t_new, u.copy()
+                    state.steps += 1
+                    state.newton_iterations += int(result.nfev) - evaluations
+                    evaluations = int(result.nfev)
+                    self.failure = None
+                    retries = 0
+                    if on_step is not None:
+                        on_step(state)
+            except StepFailed as failure:
+                state.rejected += 1
+                retries += 1
+                first = 0.25 * max(state.dt, c.dt_min)
+                if retries > c.max_retries or first < c.dt_min:
+                    raise SolverStopped("step failed", f"{failure.reason} at t = {state.t:.6g}") from None
+                first = min(first, t_end - state.t)
+        return state
