@@ -50,6 +50,11 @@ import numpy as np
 from shearband.case.validation import Case, load_case
 from shearband.io.history import read_history
 from shearband.io.layout import HISTORY, PVD, SUMMARY, SWEEP_POINTS
+
+try:  # the one reader of where a sweep's points are; older installs have only points.json's field
+    from shearband.io.layout import read_sweep_points
+except ImportError:  # pragma: no cover - depends on the installed package
+    read_sweep_points = None  # type: ignore[assignment]
 from shearband.physics.observables import band_margin
 from shearband.physics.params import Parameters, make_parameters
 from shearband.run.band import BandEvents, Sample
@@ -303,16 +308,70 @@ def _values_from_name(name: str) -> dict[str, Any]:
     return values
 
 
-def load_sweep(directory: Path) -> list[Run]:
-    """Every point of a sweep directory that has a summary.json."""
+def sweep_point_directories(directory: Path) -> list[tuple[Path, dict[str, Any]]]:
+    """``(run directory, swept values)`` of every point of a sweep directory, in the points' order.
+
+    Where the points are is read from ``points.json`` through
+    :func:`shearband.io.layout.read_sweep_points` (its ``directory`` field,
+    whether a point is named ``p003_q-1e-3_tapping-off`` or, in older sweeps,
+    ``loading.q=0.001,tapping.preset=off``), never rebuilt from the values.
+    Without ``points.json`` (a sweep written before it existed) the values
+    are parsed from the directory names ``key=value,key=value``.
+    """
     directory = Path(directory)
-    index = directory / SWEEP_POINTS
-    if index.is_file():
-        points = json.loads(index.read_text())["points"]
-        pairs = [(directory / p["directory"], p["values"]) for p in points]
+    if read_sweep_points is not None:
+        try:
+            points = read_sweep_points(directory)
+        except ValueError as exc:  # CorruptFile: one line naming the file
+            raise SystemExit(str(exc)) from None
+        if points is not None:
+            return [(path, dict(entry.values)) for path, entry in points.directories(directory)]
     else:
-        pairs = [(p, _values_from_name(p.name)) for p in sorted(directory.iterdir()) if p.is_dir()]
-    runs = [load_run(p, v) for p, v in pairs if (p / SUMMARY).is_file()]
+        index = directory / SWEEP_POINTS
+        if index.is_file():
+            return [(directory / p["directory"], dict(p.get("values", {})))
+                    for p in json.loads(index.read_text())["points"]]
+    return [(p, _values_from_name(p.name)) for p in sorted(directory.iterdir()) if p.is_dir()]
+
+
+def parse_point(text: str) -> dict[str, Any]:
+    """``"tapping.preset=off,loading.q=0.001"`` as swept values (numbers as floats)."""
+    values = _values_from_name(text)
+    if not values:
+        raise SystemExit(f"--point {text!r}: expected KEY=VALUE[,KEY=VALUE], e.g. tapping.preset=off")
+    return values
+
+
+def run_directory(path: Path, point: str | None = None) -> Path:
+    """A run directory: ``path`` itself, or the point ``point`` (``KEY=VALUE,...``) of the sweep ``path``.
+
+    The point is found through ``points.json`` (:func:`sweep_point_directories`):
+    its swept values must include every ``KEY=VALUE`` of ``point``, and only one may.
+    """
+    path = Path(path)
+    if point is None:
+        if not (path / SUMMARY).is_file():
+            raise SystemExit(f"{path}: no {SUMMARY} (a run directory, or a sweep with --point KEY=VALUE)")
+        return path
+    wanted = parse_point(point)
+
+    def same(a: Any, b: Any) -> bool:
+        try:
+            return math.isclose(float(a), float(b), rel_tol=1e-9)
+        except (TypeError, ValueError):
+            return str(a) == str(b)
+
+    found = [p for p, values in sweep_point_directories(path)
+             if all(k in values and same(values[k], v) for k, v in wanted.items())]
+    if len(found) != 1:
+        raise SystemExit(f"{path / SWEEP_POINTS}: {len(found)} points have {point} (expected exactly one)")
+    return found[0]
+
+
+def load_sweep(directory: Path) -> list[Run]:
+    """Every point of a sweep directory that has a summary.json (see :func:`sweep_point_directories`)."""
+    directory = Path(directory)
+    runs = [load_run(p, v) for p, v in sweep_point_directories(directory) if (p / SUMMARY).is_file()]
     if not runs:
         raise SystemExit(f"{directory}: no run directories with a summary.json")
     return runs
@@ -331,9 +390,8 @@ def read_frames(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarra
     for name in files:
         mesh = meshio.read(path / name)
         strains.append(float(np.asarray(mesh.field_data["strain"]).ravel()[0]))
-        if y is None:
-            faces = mesh.points[:, 1]
-            y = 0.5 * (faces[1:] + faces[:-1])
+        if y is None:  # cell centres, whether the layer is written as line cells or as a strip of quads
+            y = mesh.points[mesh.cells[0].data, 1].mean(axis=1)
         for key, blocks in mesh.cell_data.items():
             fields.setdefault(key, []).append(np.asarray(blocks[0], dtype=float))
     return np.array(strains), y, {k: np.array(v) for k, v in fields.items()}
@@ -445,3 +503,26 @@ def legend_outside(ax: Any, where: str = "right", **kwargs: Any) -> Any:
     if where == "below":
         return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), **kwargs)
     return ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kwargs)
+
+
+def ticks_at(axis: Any, values: Any) -> list[str]:
+    """Major ticks of a (log) ``axis`` at ``values`` only, labelled in plain numbers, no minor labels.
+
+    A log axis over 200 .. 12800 labels its minor ticks (2x10^2, 3x10^2, ...)
+    and they collide; one labelled tick per measured value does not.  Returns
+    the labels.
+    """
+    from matplotlib.ticker import NullFormatter
+
+    values = sorted({float(v) for v in values})
+    labels = [f"{v:g}" if abs(v) < 1e5 else f"{v:.0e}" for v in values]
+    axis.set_ticks(values, labels)
+    axis.set_minor_formatter(NullFormatter())
+    return labels
+
+
+def save_figure_as(fig: Any, path: Path | str, quiet: bool = False) -> Path:
+    """:func:`save_figure` to ``path`` whose suffix (``.png``, ``.pdf``, ``.svg``) is the format."""
+    path = Path(path)
+    fmt = path.suffix.lstrip(".") or "png"
+    return save_figure(fig, path.parent / path.stem, fmt, quiet=quiet)

@@ -1,36 +1,51 @@
 """Band width, band lifetime and the band's state against the rate q_b, tapping off and on.
 
     shearband sweep cases/sweeps/band_rate_tapping.toml --out runs/band_rate --workers 2
-    python postprocess/band_figures.py runs/band_rate --out figures/band_rate [--strain 0.1]
+    python postprocess/band_figures.py runs/band_rate --out figures/band_rate [--strain 0.1] [--format png]
 
-Reads each point's ``history.csv`` and ``summary.json`` (and ``points.json``
-for the extract strains).  Writes
+Reads each point's ``history.csv`` and ``summary.json`` (the points and the
+extract strains through ``points.json``).  Writes
 
-* ``band_width_vs_rate.png``: W/L (half-maximum width) against q_b at each
-  extract strain, tapping off | on; W/L = 1 where no band exists;
-* ``band_lifetime_vs_rate.png``: the band's lifetime in strain against q_b;
+* ``band_width_vs_rate``: W/L (half-maximum width) against q_b at each
+  extract strain (one colour per strain), tapping off (solid, filled) and on
+  (dashed, open) in one panel; a point without a band at a strain is no data
+  point but a cross in the strip below ("no band");
+* ``band_lifetime_vs_rate``: the band's lifetime in strain against q_b;
   a band still alive at the end is drawn open, at the strain it reached (a
   lower bound);
-* ``band_vs_theory.png``: band chi and band V/V0 at ``--strain`` over the
+* ``band_vs_theory``: band chi and band V/V0 at ``--strain`` over the
   homogeneous curves chi_ss(q), V/V0(q) (paper Figs. 1, 2), each point drawn
   at q_b (open) and at the band's own rate band_rate (filled);
 
-and prints the numbers behind them.
+and prints the numbers behind them (``nan``: no band).
 """
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
 import numpy as np
-from _common import load_sweep, setup_matplotlib
+from _common import (
+    DOUBLE_COLUMN,
+    add_format_argument,
+    band_width_or_nan,
+    legend_outside,
+    load_sweep,
+    save_figure,
+    setup_matplotlib,
+)
 
-from shearband.io.layout import SWEEP_POINTS
 from shearband.physics.homogeneous import steady_states
 
+try:
+    from shearband.io.layout import read_sweep_points
+except ImportError:  # pragma: no cover - an install without it: the extract strains from the runs
+    read_sweep_points = None  # type: ignore[assignment]
+
 TAPPING_COLOURS = {"off": "tab:blue", "on": "tab:orange"}
+#: how each tapping state is drawn in the one width panel: line style and marker face
+TAPPING_STYLES = {"off": ("-", None), "on": ("--", "white")}
 
 
 def theory_curve(params, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -43,12 +58,24 @@ def theory_curve(params, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def extract_strains(directory: Path, runs) -> list[float]:
-    index = directory / SWEEP_POINTS
-    if index.is_file():
-        strains = json.loads(index.read_text()).get("extract_strains") or []
-        if strains:
-            return [float(e) for e in strains]
+    """The sweep's extract strains (``points.json``), else 0.01, 0.03, 0.1, 0.3 and the shortest run's end."""
+    points = read_sweep_points(directory) if read_sweep_points is not None else None
+    if points is not None and points.extract_strains:
+        return list(points.extract_strains)
     return [0.01, 0.03, 0.1, 0.3, min(r.final_strain for r in runs)]
+
+
+def band_value(run, key: str, strain: float) -> float:
+    """``key`` of the band of ``run`` at the history row at ``strain``: NaN where no band exists (or no row)."""
+    k = int(np.argmin(np.abs(run.history["strain"] - strain)))
+    if abs(run.history["strain"][k] - strain) > 1e-9 * max(strain, 1e-12):
+        return math.nan
+    return float(band_width_or_nan(run.history, run.length, key)[k])
+
+
+def width_at(run, strain: float) -> float:
+    """W/L of ``run`` at ``strain``: NaN where no band exists."""
+    return band_value(run, "band_width", strain) / run.length
 
 
 def by_tapping(runs):
@@ -63,35 +90,51 @@ def main() -> None:
     parser.add_argument("sweep", type=Path, help="output directory of `shearband sweep`")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--strain", type=float, default=0.1, help="strain of the band-vs-theory figure")
+    add_format_argument(parser)
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
     runs = load_sweep(args.sweep)
     groups = by_tapping(runs)
     strains = extract_strains(args.sweep, runs)
     plt = setup_matplotlib()
 
-    # -- width against rate
-    fig, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 4.2), sharey=True, squeeze=False)
+    # -- width against rate: one panel, colour = strain, line style = tapping; "no band" in a strip below
+    fig, (ax, strip) = plt.subplots(2, 1, figsize=(DOUBLE_COLUMN * 0.72, 3.6), sharex=True, layout="constrained",
+                                    gridspec_kw={"height_ratios": [3.2, 1.0]})
     colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(strains)))
-    print("W/L (half maximum) at the extract strains; 1 = no band")
+    print("W/L (half maximum) at the extract strains; nan = no band")
     print(f"{'tapping':8s} {'q_b':>9s} " + " ".join(f"{e:>8.3g}" for e in strains) + "   status")
-    for ax, (tapping, group) in zip(axes[0], groups.items()):
+    for tapping, group in groups.items():
         q_b = np.array([r.q_b for r in group])
-        for e, colour in zip(strains, colours):
-            w = np.array([r.at_strain("band_width", e) / r.length for r in group])
-            ax.loglog(q_b, w, "o-", color=colour, label=f"strain {e:g}")
+        style, face = TAPPING_STYLES.get(tapping, (":", None))
+        for row, (e, colour) in enumerate(zip(strains, colours)):
+            w = np.array([width_at(r, e) for r in group])
+            ax.plot(q_b, w, style, marker="o", color=colour, mfc=face or colour)
+            missing = ~np.isfinite(w)
+            strip.plot(q_b[missing], np.full(missing.sum(), row + (0.18 if tapping == "on" else -0.18)),
+                       "x" if tapping == "off" else "+", color=colour, ms=5, ls="none")
         for r in group:
-            row = " ".join(f"{r.at_strain('band_width', e) / r.length:8.3f}" for e in strains)
-            print(f"{tapping:8s} {r.q_b:9.3g} {row}   {r.status}")
-        ax.set_title(f"sand, tapping {tapping}, L = {group[0].length:g}")
-        ax.set_xlabel("nominal rate q_b  (tau V / L)")
-        ax.legend(title="nominal strain")
-    axes[0][0].set_ylabel("band width W / L  (1: no band)")
-    fig.tight_layout()
-    fig.savefig(args.out / "band_width_vs_rate.png", dpi=140)
+            print(f"{tapping:8s} {r.q_b:9.3g} " + " ".join(f"{width_at(r, e):8.3f}" for e in strains)
+                  + f"   {r.status}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_ylabel("band width W / L")
+    ax.set_title(f"sand, L = {runs[0].length:g}", loc="left")
+    strip.set_yticks(range(len(strains)), [f"{e:g}" for e in strains])
+    strip.set_ylim(-0.6, len(strains) - 0.4)
+    strip.set_ylabel("no band\nat strain", fontsize=8)
+    strip.grid(axis="y", alpha=0.0)
+    strip.set_xlabel(r"nominal rate $q_b$ (1/$\tau$)")
+    keys = [ax.plot([], [], "-", color=c)[0] for c in colours]
+    names = [f"strain {e:g}" for e in strains]
+    for tapping in groups:
+        style, face = TAPPING_STYLES.get(tapping, (":", None))
+        keys.append(ax.plot([], [], style, marker="o", color="0.3", mfc=face or "0.3")[0])
+        names.append(f"tapping {tapping}" + (" (x below)" if tapping == "off" else " (+ below)"))
+    legend_outside(ax, handles=keys, labels=names)
+    save_figure(fig, args.out / "band_width_vs_rate", args.format)
 
     # -- lifetime against rate
-    fig, ax = plt.subplots(figsize=(6, 4.2))
+    fig, ax = plt.subplots(figsize=(DOUBLE_COLUMN * 0.62, 2.8), layout="constrained")
     print("\nband events (strain); events from", "every step" if "from" not in runs[0].band else "frames")
     print(f"{'tapping':8s} {'q_b':>9s} {'start':>8s} {'end':>8s} {'lifetime':>9s} {'min W/L':>8s} "
           f"{'at':>7s} {'peak s/p':>9s}")
@@ -114,15 +157,14 @@ def main() -> None:
         ax.loglog(q_b[~alive], life[~alive], "o", color=colour)
         ax.loglog(q_b[alive], life[alive], "o", mfc="white", color=colour)
     ax.plot([], [], "o", mfc="white", color="gray", label="still a band at the end (lower bound)")
-    ax.set_xlabel("nominal rate q_b  (tau V / L)")
-    ax.set_ylabel("band lifetime  (nominal strain)")
-    ax.set_title(f"sand, L = {runs[0].length:g}", fontsize=10)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8)  # off the points
-    fig.tight_layout()
-    fig.savefig(args.out / "band_lifetime_vs_rate.png", dpi=140, bbox_inches="tight")
+    ax.set_xlabel(r"nominal rate $q_b$ (1/$\tau$)")
+    ax.set_ylabel("band lifetime (nominal strain)")
+    ax.set_title(f"sand, L = {runs[0].length:g}", loc="left")
+    legend_outside(ax)
+    save_figure(fig, args.out / "band_lifetime_vs_rate", args.format)
 
     # -- band state over the homogeneous theory
-    fig, (ax_chi, ax_v) = plt.subplots(1, 2, figsize=(11, 4.3))
+    fig, (ax_chi, ax_v) = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.8), layout="constrained")
     q = np.logspace(-5, np.log10(0.5), 60)
     print(f"\nband at strain {args.strain:g} against the homogeneous theory at q_b and at band_rate")
     print(f"{'tapping':8s} {'q_b':>9s} {'band_rate':>10s} {'band_chi':>9s} {'chi_ss(q_b)':>11s} "
@@ -133,8 +175,8 @@ def main() -> None:
         ax_chi.semilogx(q, chi_curve, color=colour, lw=1.2, label=f"homogeneous theory, tapping {tapping}")
         ax_v.semilogx(q, v_curve, color=colour, lw=1.2, label=f"homogeneous theory, tapping {tapping}")
         for r in group:
-            rate = r.at_strain("band_rate", args.strain)
-            chi_b, v_b = r.at_strain("band_chi", args.strain), r.at_strain("band_v", args.strain)
+            rate = band_value(r, "band_rate", args.strain)
+            chi_b, v_b = band_value(r, "band_chi", args.strain), band_value(r, "band_v", args.strain)
             hom = r.summary["homogeneous_theory"]["at_q_b"] or {}
             chi_rate = r.at_strain("hom_chi_qband", args.strain)
             v_rate = r.at_strain("hom_v_qband", args.strain)
@@ -142,20 +184,18 @@ def main() -> None:
                   f"{chi_rate if chi_rate else math.nan:12.4f} {v_b:8.4f} {v_rate if v_rate else math.nan:8.4f}")
             for ax, value in ((ax_chi, chi_b), (ax_v, v_b)):
                 ax.plot([r.q_b], [value], "o", mfc="white", color=colour)
-                if rate > 0:
+                if rate > 0:  # False for NaN: no band
                     ax.plot([rate], [value], "o", color=colour)
                     ax.plot([r.q_b, rate], [value, value], ":", color=colour, lw=0.8)
     for ax in (ax_chi, ax_v):
         ax.plot([], [], "o", mfc="white", color="gray", label="band, drawn at q_b")
         ax.plot([], [], "o", color="gray", label="band, drawn at its own rate")
-        ax.set_xlabel("rate q  (1/tau)")
-        ax.legend(fontsize=7)
-    ax_chi.set_ylabel(f"chi  (band chi at strain {args.strain:g})")
-    ax_v.set_ylabel(f"V/V0  (band V/V0 at strain {args.strain:g})")
+        ax.set_xlabel(r"rate $q$ (1/$\tau$)")
+    legend_outside(ax_v)
+    ax_chi.set_ylabel(rf"compactivity $\chi$ (band at strain {args.strain:g})")
+    ax_v.set_ylabel(f"V/V0 (band at strain {args.strain:g})")
     ax_chi.set_ylim(0.15, 0.45)
-    fig.tight_layout()
-    fig.savefig(args.out / "band_vs_theory.png", dpi=140)
-    print(f"\nwrote {args.out}/band_width_vs_rate.png, band_lifetime_vs_rate.png, band_vs_theory.png")
+    save_figure(fig, args.out / "band_vs_theory", args.format)
 
 
 if __name__ == "__main__":

@@ -1,22 +1,62 @@
 """The band against nominal strain, beside the homogeneous theory at q_b and at the band's rate.
 
     shearband sweep cases/sweeps/band_rate_tapping.toml --out runs/band_rate --workers 2
-    python postprocess/band_study.py runs/band_rate --out figures/band_rate [--tapping off]
+    python postprocess/band_study.py runs/band_rate --out figures/band_rate [--tapping off] [--format png]
 
-Reads each point's ``history.csv`` and ``summary.json``.  Draws, per point
-(rate q_b; one tapping state per figure, at most six rates), the band width
-W/L and the band's chi against nominal strain, with the homogeneous steady
-state at the band's own rate (``hom_chi_qband``, dotted) and at q_b
-(dashed) (``band_study_<tapping>.png``), and the layer's dilation against
-strain with the dilation of uniform flow at q_b (``dilation_<tapping>.png``).
+Reads each point's ``history.csv`` and ``summary.json`` (the points through
+``points.json``).  One tapping state per figure, at most six rates q_b, one
+colour per rate (ordered by q_b, the key beside the axes):
+
+* ``band_study_<tapping>``: (a) the band width W/L and (b) the band's chi
+  against nominal strain, drawn only where a band exists (gaps where none
+  does, never W/L = 1), with the homogeneous steady state chi_ss at the
+  band's own rate (``hom_chi_qband``, dotted) and chi_ss(q_b) as a marker on
+  the right edge;
+* ``dilation_<tapping>``: the layer's dilation (grain diameters) against
+  strain, with the dilation of uniform flow at q_b as a marker on the right
+  edge.
 """
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from _common import load_sweep, setup_matplotlib, theory_or_nan
+from _common import (
+    DOUBLE_COLUMN,
+    SINGLE_COLUMN,
+    add_format_argument,
+    band_width_or_nan,
+    legend_outside,
+    load_sweep,
+    save_figure,
+    setup_matplotlib,
+    theory_or_nan,
+)
+
+#: most rates drawn in one figure (more are thinned to every k-th, keeping the ends' order)
+MAX_RATES = 6
+
+
+def pick_rates(runs: list, most: int = MAX_RATES) -> list:
+    """``runs`` sorted by q_b, thinned to at most ``most`` (every k-th, the fastest always kept)."""
+    runs = sorted(runs, key=lambda r: r.q_b)
+    if len(runs) <= most:
+        return runs
+    step = int(np.ceil((len(runs) - 1) / (most - 1)))
+    kept = runs[::step]
+    if kept[-1] is not runs[-1]:
+        kept = [*kept[: most - 1], runs[-1]]
+    return kept
+
+
+def edge_marker(ax, value: float | None, colour: Any, marker: str = "<") -> None:
+    """A marker at the right edge of ``ax`` at height ``value`` (a limit the curve tends to)."""
+    if value is None or not np.isfinite(value):
+        return
+    ax.plot([1.0], [value], marker, color=colour, transform=ax.get_yaxis_transform(), clip_on=False,
+            ms=5, zorder=5)
 
 
 def main() -> None:
@@ -24,51 +64,46 @@ def main() -> None:
     parser.add_argument("sweep", type=Path, help="output directory of `shearband sweep`")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--tapping", default="off", choices=("off", "on"))
+    add_format_argument(parser)
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
-    runs = sorted((r for r in load_sweep(args.sweep) if r.tapping == args.tapping), key=lambda r: r.q_b)
-    if len(runs) > 6:  # keep the lines apart: every other rate
-        runs = runs[:: int(np.ceil(len(runs) / 6))]
+    runs = pick_rates([r for r in load_sweep(args.sweep) if r.tapping == args.tapping])
+    if not runs:
+        raise SystemExit(f"{args.sweep}: no point with tapping {args.tapping}")
     plt = setup_matplotlib()
-    fig, (ax_w, ax_chi) = plt.subplots(1, 2, figsize=(11, 4.2))
-    chi_top = 0.6
-    off_scale: list[str] = []
-    fig_v, ax_v = plt.subplots(figsize=(5.5, 4.2))
-    for run in runs:
+    colours = plt.cm.viridis(np.linspace(0.0, 0.9, len(runs)))
+    fig, (ax_w, ax_chi) = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.7), layout="constrained")
+    fig_v, ax_v = plt.subplots(figsize=(SINGLE_COLUMN + 1.6, 2.6), layout="constrained")
+    for run, colour in zip(runs, colours):
         h = run.history
-        flowing = h["band_rate"] > 0.0
-        label = run.label("q_b")
-        (line,) = ax_w.semilogy(h["strain"][flowing], h["band_width"][flowing] / run.length, label=label)
-        colour = line.get_color()
-        ax_chi.plot(h["strain"][flowing], h["band_chi"][flowing], color=colour, label=label)
-        if flowing.any() and np.nanmax(h["band_chi"][flowing]) > chi_top:
-            off_scale.append(f"{label} (up to {np.nanmax(h['band_chi'][flowing]):.2g})")
-        ax_chi.plot(h["strain"], theory_or_nan(h["hom_chi_qband"]), ":", color=colour)
+        label = f"{run.q_b:.0e}"
+        ax_w.plot(h["strain"], band_width_or_nan(h, run.length) / run.length, color=colour, label=label)
+        ax_chi.plot(h["strain"], band_width_or_nan(h, run.length, "band_chi"), color=colour)
+        ax_chi.plot(h["strain"], theory_or_nan(band_width_or_nan(h, run.length, "hom_chi_qband")), ":",
+                    color=colour)
         theory = run.summary["homogeneous_theory"]
-        if theory["at_q_b"]:
-            ax_chi.axhline(theory["at_q_b"]["chi_ss"], color=colour, lw=0.7, ls="--")
+        edge_marker(ax_chi, (theory.get("at_q_b") or {}).get("chi_ss"), colour)
         ax_v.plot(h["strain"], h["dilation"], color=colour, label=label)
-        if theory.get("dilation_uniform_at_q_b") is not None:
-            ax_v.axhline(theory["dilation_uniform_at_q_b"], color=colour, lw=0.7, ls="--")
-    ax_w.set_xlabel("nominal strain q_b t")
-    ax_w.set_ylabel("band width W / L  (1: no band)")
-    ax_w.legend(title=f"tapping {args.tapping}")
-    ax_chi.set_xlabel("nominal strain q_b t")
-    ax_chi.set_ylabel("band chi")
-    ax_chi.set_ylim(0.1, chi_top)
-    if off_scale:
-        ax_chi.text(0.98, 0.97, "band chi off scale: " + "; ".join(off_scale), transform=ax_chi.transAxes,
-                    ha="right", va="top", fontsize=8)
-    ax_chi.set_title("solid: band; dotted: theory at band_rate; dashed: theory at q_b", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(args.out / f"band_study_{args.tapping}.png", dpi=140)
-    ax_v.set_xlabel("nominal strain q_b t")
-    ax_v.set_ylabel("dilation  [grain diameters]")
-    ax_v.set_title("dashed: L (V/V0(q_b) - <V_initial/V0>)", fontsize=9)
-    ax_v.legend(title=f"tapping {args.tapping}")
-    fig_v.tight_layout()
-    fig_v.savefig(args.out / f"dilation_{args.tapping}.png", dpi=140)
-    print(f"wrote {args.out}/band_study_{args.tapping}.png, dilation_{args.tapping}.png")
+        edge_marker(ax_v, theory.get("dilation_uniform_at_q_b"), colour)
+    for ax in (ax_w, ax_chi, ax_v):
+        ax.set_xlabel(r"nominal strain $q_b t$")
+        ax.set_xlim(left=0.0)
+    ax_w.set_yscale("log")
+    ax_w.set_ylabel("band width W / L")
+    ax_w.set_title("(a) band width (gaps: no band)", loc="left")
+    ax_chi.set_ylabel(r"compactivity $\chi$")
+    ax_chi.set_title(r"(b) band $\chi$", loc="left")
+    # the key: rates by colour, then what each line style and marker is (gray)
+    handles, labels = ax_w.get_legend_handles_labels()
+    styles = [(ax_chi.plot([], [], "-", color="0.3")[0], r"band $\chi$"),
+              (ax_chi.plot([], [], ":", color="0.3")[0], r"$\chi_{ss}$ at the band's rate"),
+              (ax_chi.plot([], [], "<", color="0.3")[0], r"$\chi_{ss}(q_b)$ (right edge)")]
+    legend_outside(ax_chi, handles=handles + [h for h, _ in styles], labels=labels + [n for _, n in styles],
+                   title=f"$q_b$ (1/$\\tau$), tapping {args.tapping}")
+    save_figure(fig, args.out / f"band_study_{args.tapping}", args.format)
+    ax_v.set_ylabel("dilation (grain diameters)")
+    ax_v.plot([], [], "<", color="0.3", label="uniform flow at $q_b$")
+    legend_outside(ax_v, title=f"$q_b$ (1/$\\tau$), tapping {args.tapping}")
+    save_figure(fig_v, args.out / f"dilation_{args.tapping}", args.format)
 
 
 if __name__ == "__main__":

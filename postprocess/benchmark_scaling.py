@@ -1,6 +1,6 @@
 """Linear cost: time per step against N, and output time per frame against the frame count.
 
-    python postprocess/benchmark_scaling.py --out DIR [--quick]
+    python postprocess/benchmark_scaling.py --out DIR [--quick] [--format png]
 
 Two measurements, both on the localizing benchmark scene,
 ``cases/benchmark_scene.toml`` (sand, L = 50, elastic mu = 100, q_b = 1e-3,
@@ -19,7 +19,7 @@ a Gaussian seed at y = 25):
   Constant cost is a ratio of about 1 (a rewrite of history.csv or the .pvd
   index at every frame would make it grow with the frame count).
 
-Writes ``DIR/benchmark_scaling.json`` and ``DIR/benchmark_scaling.png``;
+Writes ``DIR/benchmark_scaling.json`` and ``DIR/benchmark_scaling.<format>`` (``--format png|pdf|svg``);
 :func:`measure` is what ``benchmark_speed.py`` calls.
 """
 from __future__ import annotations
@@ -30,7 +30,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import benchmark_case, setup_matplotlib, slope, timed_run
+from _common import (
+    DOUBLE_COLUMN,
+    add_format_argument,
+    benchmark_case,
+    save_figure_as,
+    setup_matplotlib,
+    slope,
+    ticks_at,
+    timed_run,
+)
 
 from shearband.run import files
 from shearband.run.directory import run_case
@@ -102,28 +111,31 @@ def measure(out: Path, quick: bool = False, strain: float = 0.05, frames: int | 
 
 
 def plot(data: dict[str, object], path: Path) -> None:
-    plt = setup_matplotlib(style=False)
-    fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.0), constrained_layout=True)
+    """The two measurements side by side, saved as ``path`` (its suffix is the format)."""
+    plt = setup_matplotlib()
+    fig, axes = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.8), layout="constrained")
     rows = data["step"]["rows"]
     n = np.array([r["cells"] for r in rows], float)
     per_step = np.array([r["time_per_step"] for r in rows])
-    axes[0].loglog(n, 1e3 * per_step, "o-", label=f"native {data['step']['stepper']} "
-                   f"(slope {data['step']['slope']:.2f} over N >= 800)")
+    axes[0].loglog(n, 1e3 * per_step, "o-", label=f"native {data['step']['stepper']}\n"
+                   f"(slope {data['step']['slope']:.2f}, N >= 800)")
     axes[0].loglog(n, 1e3 * per_step[-1] * n / n[-1], "k:", lw=1, label="O(N)")
+    ticks_at(axes[0].xaxis, n)
     axes[0].set_xlabel("cells N")
-    axes[0].set_ylabel("wall time per accepted step [ms]")
-    axes[0].legend(fontsize=8)
-    axes[0].grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("wall time per accepted step (ms)")
+    axes[0].set_title("(a) per step", loc="left")
+    axes[0].grid(True, which="major", alpha=0.3)
+    axes[0].legend(loc="upper center", bbox_to_anchor=(0.5, -0.24), ncol=2)
     per_frame = 1e3 * np.array(data["frame"]["per_frame"])
-    axes[1].plot(np.arange(per_frame.size), per_frame, ",", alpha=0.5)
-    axes[1].axhline(1e3 * data["frame"]["first_tenth"], color="C1", lw=1, label="mean, first tenth")
-    axes[1].axhline(1e3 * data["frame"]["last_tenth"], color="C2", lw=1, ls="--", label="mean, last tenth")
+    axes[1].plot(np.arange(per_frame.size), per_frame, ".", ms=1.0, alpha=0.4, color="0.4", label="one frame")
+    axes[1].axhline(1e3 * data["frame"]["first_tenth"], color="C1", lw=1.2, label="mean, first tenth")
+    axes[1].axhline(1e3 * data["frame"]["last_tenth"], color="C2", lw=1.2, ls="--", label="mean, last tenth")
     axes[1].set_ylim(0, 4 * 1e3 * max(data["frame"]["first_tenth"], data["frame"]["last_tenth"]))
-    axes[1].set_xlabel("frame")
-    axes[1].set_ylabel("output wall time per frame [ms]")
-    axes[1].legend(fontsize=8)
-    fig.suptitle("linear cost: per step against N, per frame against the frame count", fontsize=10)
-    fig.savefig(path, dpi=130)
+    axes[1].set_xlabel("frame index")
+    axes[1].set_ylabel("output wall time per frame (ms)")
+    axes[1].set_title(f"(b) per frame, N = 200, {per_frame.size} frames", loc="left")
+    axes[1].legend(loc="upper center", bbox_to_anchor=(0.5, -0.24), ncol=3, markerscale=6)
+    save_figure_as(fig, path)
     plt.close(fig)
 
 
@@ -133,12 +145,12 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="N up to 3200, 500 frames")
     parser.add_argument("--strain", type=float, default=0.05)
     parser.add_argument("--frames", type=int)
+    add_format_argument(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     data = measure(args.out, args.quick, args.strain, args.frames)
     (args.out / "benchmark_scaling.json").write_text(json.dumps(data, indent=1))
-    plot(data, args.out / "benchmark_scaling.png")
-    print(f"wrote {args.out}/benchmark_scaling.png")
+    plot(data, args.out / f"benchmark_scaling.{args.format}")
 
 
 if __name__ == "__main__":

@@ -2,13 +2,17 @@
 
     shearband sweep cases/sweeps/band_life.toml --out runs/band_life
     python postprocess/profiles.py runs/band_life --out figures/band_life [--strains 0.01 0.05 0.1 0.2 0.3]
+        [--format png]
 
-Takes a sweep directory (every point) or run directories.  Reads each run's
-``frames/*.vtu``, ``history.csv`` and ``summary.json``.  Writes
-``profiles.png`` (one row per run: chi, log10 q, V/V0 against y at the
-chosen strains; the homogeneous chi_ss(q_b) and V/V0(q_b) dashed) and
-``band_history.png`` (stress and W/L against strain, one colour per run;
-the homogeneous s/p at q_b dashed).
+Takes a sweep directory (every point, found through ``points.json``) or run
+directories.  Reads each run's ``frames/*.vtu``, ``history.csv`` and
+``summary.json``.  Writes ``profiles`` (one row per run: chi, log10 q, V/V0
+against y at the chosen strains; the homogeneous chi_ss(q_b) and
+V/V0(q_b) dashed) and ``band_history`` (stress and W/L against strain, one
+colour per run).  The history holds the frames only, so the stress line is
+sampled at the frames (dots); the peak stress over every accepted step
+(``summary.json``'s ``band.peak_stress``) is drawn as a star, and may lie
+above the sampled line.
 """
 from __future__ import annotations
 
@@ -16,7 +20,17 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from _common import load_run, load_sweep, read_frames, setup_matplotlib
+from _common import (
+    DOUBLE_COLUMN,
+    add_format_argument,
+    band_width_or_nan,
+    legend_outside,
+    load_run,
+    load_sweep,
+    read_frames,
+    save_figure,
+    setup_matplotlib,
+)
 
 from shearband.io.layout import SUMMARY
 
@@ -33,11 +47,12 @@ def main() -> None:
     parser.add_argument("dirs", type=Path, nargs="+", help="a sweep directory or run directories")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--strains", type=float, nargs="+", default=[0.01, 0.05, 0.1, 0.2, 0.3])
+    add_format_argument(parser)
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
     runs = runs_of(args.dirs)
     plt = setup_matplotlib()
-    fig, axes = plt.subplots(len(runs), 3, figsize=(12, 3.3 * len(runs)), squeeze=False)
+    fig, axes = plt.subplots(len(runs), 3, figsize=(DOUBLE_COLUMN, 2.3 * len(runs)), squeeze=False,
+                             layout="constrained")
     colours = plt.cm.viridis(np.linspace(0.0, 0.9, len(args.strains)))
     for row, run in zip(axes, runs):
         strains, y, fields = read_frames(run.path)
@@ -52,33 +67,34 @@ def main() -> None:
             if key in theory:
                 ax.axhline(theory[key], color="k", ls="--", lw=0.8, label="homogeneous theory at q_b")
         row[1].axhline(np.log10(run.q_b), color="k", ls="--", lw=0.8, label="log10 q_b")
-        for ax, name in zip(row, ("chi", "log10 q  (q in 1/tau)", "V/V0")):
-            ax.set_xlabel("position y  [grain diameters]")
+        for ax, name in zip(row, (r"compactivity $\chi$", r"$\log_{10} q$ ($q$ in 1/$\tau$)", "V/V0")):
+            ax.set_xlabel("position y (grain diameters)")
             ax.set_ylabel(name)
         row[1].set_ylim(np.log10(run.q_b) - 4.0, None)
-        row[0].set_title(run.label("q_b", "tapping"), fontsize=9, loc="left")
-        # the q panel is empty below its lines: the legend (with the chi / V/V0 theory line) goes there
-        handles, names = row[1].get_legend_handles_labels()
-        for handle, name in zip(*row[0].get_legend_handles_labels()):
-            if name.startswith("homogeneous"):
-                handles, names = handles + [handle], names + [name]
-        row[1].legend(handles, names, fontsize=7, loc="lower center", ncol=2)
-    fig.tight_layout()
-    fig.savefig(args.out / "profiles.png", dpi=130)
+        row[0].set_title(run.label("q_b", "tapping"), loc="left")
+    # one key for every row, beside the first row's last panel
+    handles, names = axes[0][1].get_legend_handles_labels()
+    for handle, name in zip(*axes[0][0].get_legend_handles_labels()):
+        if name.startswith("homogeneous"):
+            handles, names = handles + [handle], names + [name]
+    legend_outside(axes[0][2], handles=handles, labels=names)
+    save_figure(fig, args.out / "profiles", args.format)
 
-    fig, (ax_s, ax_w) = plt.subplots(1, 2, figsize=(11, 4.0))
+    fig, (ax_s, ax_w) = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.7), layout="constrained")
     for run in runs:
         h = run.history
         label = run.label("q_b", "tapping")
-        (line,) = ax_s.plot(h["strain"], h["stress"], label=label)
+        (line,) = ax_s.plot(h["strain"], h["stress"], ".-", ms=2.5, label=label)
+        colour = line.get_color()
+        if run.band.get("peak_stress") is not None and run.band.get("from") != "frames":
+            ax_s.plot([run.band["peak_stress_strain"]], [run.band["peak_stress"]], "*", color=colour, ms=8,
+                      zorder=5)
         theory = run.summary["homogeneous_theory"]["at_q_b"]
         if theory:
-            ax_s.axhline(theory["s_over_p"], color=line.get_color(), ls="--", lw=0.8)
-        flowing = h["band_rate"] > 0.0
-        ax_w.semilogy(h["strain"][flowing], h["band_width"][flowing] / run.length, color=line.get_color(),
-                      label=f"{label}: half-maximum width")
-        ax_w.semilogy(h["strain"][flowing], h["participation_width"][flowing] / run.length,
-                      color=line.get_color(), ls=":", label=f"{label}: participation width")
+            ax_s.axhline(theory["s_over_p"], color=colour, ls="--", lw=0.8)
+        ax_w.plot(h["strain"], band_width_or_nan(h, run.length) / run.length, color=colour)
+        ax_w.plot(h["strain"], band_width_or_nan(h, run.length, "participation_width") / run.length,
+                  color=colour, ls=":")
         b = run.band
         print(f"{run.path.name}: peak s/p = {b['peak_stress']:.4f} at strain {b['peak_stress_strain']:.4f}; "
               f"band {b['band_start_strain']} .. {b['band_end_strain']}, narrowest W/L = "
@@ -88,15 +104,21 @@ def main() -> None:
                   f"W/L = {run.at_strain('band_width', e) / run.length:.3f}, "
                   f"participation/L = {run.at_strain('participation_width', e) / run.length:.3f}, "
                   f"contrast = {run.at_strain('band_contrast', e):.3g}")
-    ax_s.set_xlabel("nominal strain q_b t")
-    ax_s.set_ylabel("stress s/p  (dashed: homogeneous theory at q_b)")
-    ax_s.legend()
-    ax_w.set_xlabel("nominal strain q_b t")
-    ax_w.set_ylabel("band width / L")
-    ax_w.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(args.out / "band_history.png", dpi=130)
-    print(f"wrote {args.out / 'profiles.png'}, {args.out / 'band_history.png'}")
+    for ax in (ax_s, ax_w):
+        ax.set_xlabel(r"nominal strain $q_b t$")
+        ax.set_xlim(left=0.0)
+    ax_s.set_ylabel("stress s/p")
+    ax_s.set_title("(a) stress, sampled at the frames", loc="left")
+    ax_w.set_yscale("log")
+    ax_w.set_ylabel("width / L")
+    ax_w.set_title("(b) band width (gaps: no band)", loc="left")
+    handles, names = ax_s.get_legend_handles_labels()
+    for style, name in (("*", "peak over every step"), ("--", "homogeneous s/p at $q_b$"),
+                        ("-", "half-maximum width"), (":", "participation width")):
+        handles.append(ax_w.plot([], [], style, color="0.3")[0])
+        names.append(name)
+    legend_outside(ax_w, handles=handles, labels=names)
+    save_figure(fig, args.out / "band_history", args.format)
 
 
 if __name__ == "__main__":

@@ -190,3 +190,65 @@ def test_save_figure_writes_the_format(common, tmp_path, fmt):
     assert path.read_bytes().startswith(magic)
     with pytest.raises(SystemExit):
         parser.parse_args(["--format", "jpg"])
+
+
+def write_points(sweep, entries: list[tuple[str, str, dict]]) -> None:
+    """A ``points.json`` as a sweep writes it: one (directory, label, values) per point."""
+    import json
+
+    points = [{"directory": d, "index": k, "label": label, "values": values}
+              for k, (d, label, values) in enumerate(entries)]
+    (sweep / "points.json").write_text(json.dumps({"source": "s.toml", "keys": ["loading.q", "tapping.preset"],
+                                                   "extract_strains": [0.1], "points": points}))
+
+
+def test_sweep_points_are_found_through_points_json(common, tmp_path):
+    """A point's directory is the one points.json names (safe or old names), never rebuilt from values."""
+    entries = [("p000_q-1e-3_tapping-off", "loading.q=0.001,tapping.preset=off",
+                {"loading.q": 0.001, "tapping.preset": "off"}),
+               ("p001_q-1e-3_tapping-on", "loading.q=0.001,tapping.preset=on",
+                {"loading.q": 0.001, "tapping.preset": "on"})]
+    for name, _, _ in entries:
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text("{}")
+    (tmp_path / "loading.q=0.001,tapping.preset=on").mkdir()  # a decoy in the old naming: not listed
+    write_points(tmp_path, entries)
+    found = common.sweep_point_directories(tmp_path)
+    assert [(p.name, v) for p, v in found] == [(d, v) for d, _, v in entries]
+    assert common.run_directory(tmp_path, "tapping.preset=on").name == "p001_q-1e-3_tapping-on"
+    assert common.run_directory(tmp_path, "loading.q=1e-3,tapping.preset=off").name == "p000_q-1e-3_tapping-off"
+    with pytest.raises(SystemExit, match="2 points"):
+        common.run_directory(tmp_path, "loading.q=0.001")
+    with pytest.raises(SystemExit, match="0 points"):
+        common.run_directory(tmp_path, "tapping.preset=strong")
+    with pytest.raises(SystemExit, match="summary.json"):
+        common.run_directory(tmp_path)  # a sweep directory is no run without --point
+
+
+def test_old_sweeps_without_points_json_read_their_names(common, tmp_path):
+    """A sweep written before points.json existed: the values come from ``key=value,...`` names."""
+    (tmp_path / "loading.q=0.01,tapping.preset=on").mkdir()
+    [(path, values)] = common.sweep_point_directories(tmp_path)
+    assert values == {"loading.q": 0.01, "tapping.preset": "on"} and path.is_dir()
+
+
+def test_corrupt_points_json_is_one_line_naming_the_file(common, tmp_path):
+    """points.json naming a path outside the sweep is refused with the file's name."""
+    write_points(tmp_path, [("../elsewhere", "a=1", {"a": 1.0})])
+    if common.read_sweep_points is None:
+        pytest.skip("the installed package has no read_sweep_points")
+    with pytest.raises(SystemExit, match="points.json"):
+        common.sweep_point_directories(tmp_path)
+
+
+def test_ticks_at_labels_only_the_measured_values(common):
+    """One plain label per measured N on a log axis, and no minor labels to collide with them."""
+    plt = common.setup_matplotlib()
+    fig, ax = plt.subplots()
+    cells = [200, 400, 800, 1600, 3200, 6400, 12800]
+    ax.loglog(cells, cells)
+    assert common.ticks_at(ax.xaxis, cells) == ["200", "400", "800", "1600", "3200", "6400", "12800"]
+    fig.canvas.draw()
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["200", "400", "800", "1600", "3200", "6400", "12800"]
+    assert all(t.get_text() == "" for t in ax.xaxis.get_minorticklabels())
+    plt.close(fig)
