@@ -7,6 +7,15 @@ with a smaller step; a run stops with a named :class:`SolverStopped` when the
 step would fall below ``dt_min`` or the retries run out.  Target times are
 hit exactly.  After every accepted step ``on_step(state)`` is called: that is
 where progress, interrupts and wall-clock checkpoints hook in.
+
+After a rejection the step does not grow straight back into it: a rejected
+attempt of size ``dt_r`` caps the accepted steps that follow at
+``regrowth_cap dt_r``, the cap grows by ``regrowth_rate`` per accepted step
+and is lifted once it passes ``dt_r`` (:class:`StepControl`).  Without it a
+failure (chi <= 0 in a stage) is retried at dt/4, the error test lets the
+step grow x4 back to where it failed, and the pair repeats.  The cap lives in
+the history (``regrowth_cap``, ``regrowth_release``), so a resumed run
+continues exactly.
 """
 from __future__ import annotations
 
@@ -135,6 +144,7 @@ class Controller:
                         "step failed", f"{failure.reason} at t = {state.t:.6g} with fixed dt = {dt:.3g}"
                     ) from None
                 self._retry(state, dt * 0.25, retries, failure.reason)
+                self._cap_after_rejection(state, dt, failed=True)
                 continue
             state.newton_iterations += result.newton_iterations
             if c.dt_fixed is None and result.error > 1.0:
@@ -142,6 +152,7 @@ class Controller:
                 retries += 1
                 self._retry(state, dt * self._factor(result.error), retries,
                             f"local error {result.error:.3g} x tolerance")
+                self._cap_after_rejection(state, dt, failed=False)
                 continue
             retries = 0
             previous = state.history
@@ -157,6 +168,7 @@ class Controller:
                                      "accepted_error": max(1e-2, result.error)}
                 if last:  # the step was cut to hit t_end: resume the wanted one, within the ratio bound
                     proposal = min(max(proposal, state.dt), dt * self.stepper.max_step_ratio)
+                proposal = self._capped(state, previous, proposal)
                 if proposal < c.dt_min:  # accepted steps that keep shrinking: stop, do not creep
                     raise SolverStopped("step size below dt_min",
                                         f"after an accepted step at t = {state.t:.6g}, the next would be "
@@ -165,6 +177,27 @@ class Controller:
             if on_step is not None:
                 on_step(state)
         return state
+
+    def _cap_after_rejection(self, state: SolverState, dt: float, failed: bool) -> None:
+        """Record the regrowth cap of a rejected attempt of size ``dt`` in the history."""
+        c = self.control
+        if c.regrowth_cap is None or not (failed or c.cap_after_error):
+            return
+        state.history = {**state.history, "regrowth_cap": c.regrowth_cap * dt, "regrowth_release": dt}
+
+    def _capped(self, state: SolverState, previous: dict[str, Any], proposal: float) -> float:
+        """``proposal`` within the regrowth cap of ``previous``; the grown cap into ``state.history``.
+
+        The cap bounds the next step, then grows by ``regrowth_rate``; once
+        it passes the rejected step (``regrowth_release``) it is dropped.
+        """
+        if "regrowth_cap" not in previous:
+            return proposal
+        cap, release = float(previous["regrowth_cap"]), float(previous["regrowth_release"])
+        grown = cap * self.control.regrowth_rate
+        if grown <= release:
+            state.history = {**state.history, "regrowth_cap": grown, "regrowth_release": release}
+        return min(proposal, max(cap, self.control.dt_min))
 
     def _retry(self, state: SolverState, dt: float, retries: int, reason: str) -> None:
         c = self.control

@@ -1,4 +1,7 @@
-"""A Rosenbrock (linearly implicit) scheme of order 4: RODAS4P, stiffly accurate, L-stable.
+"""Rosenbrock (linearly implicit) schemes: RODAS4P (order 4, six stages) and ROS34PW2 (order 3, four).
+
+Both are stiffly accurate and L-stable; RODAS4P is described first, then
+ROS34PW2, the cheaper step for loose tolerances (:class:`Ros34PW2`).
 
 A Rosenbrock step needs no Newton iteration: every stage is one linear solve
 with the same matrix ``E = M/(gamma h) - J`` (``J = dF/du`` at the start
@@ -30,9 +33,20 @@ The Jacobian is evaluated afresh at every step (kept only for the retries
 of a rejected step, from the same state), so a step depends on
 ``(t, u0, dt)`` alone; the history holds only the controller's last
 accepted step and error, and a resumed run is exact.
+
+ROS34PW2 (Rang & Angermann 2005) is the same kind of step with four stages:
+order 3 with an embedded order-2 solution, stiffly accurate and L-stable,
+order 3 also for index-1 DAEs (the rigid stress row), and a W-method (its
+order holds with an inexact Jacobian).  A step costs one Jacobian and three
+further rate evaluations instead of five; its stage coefficients are small
+(|a_ij| <= 2.3 against 16 in RODAS4P), so the stages stray less far from
+the solution, where chi <= 0 would fail the step.  Its coefficients are
+given in the original form ``(alpha, Gamma, b, b_hat)`` and transformed once
+(:func:`transformed`).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -108,14 +122,9 @@ class FactoredBordered:
         return out
 
 
-@register("native", default=True)
-class Rodas4P(Stepper):
-    """RODAS4P: Rosenbrock, order 4 (embedded 3), stiffly accurate, one factorization per step."""
+class _Rosenbrock(Stepper):
+    """What the Rosenbrock steppers share: the cached start, dF/dt, the stage checks."""
 
-    name = "rodas4p"
-    order = 4
-    #: order of the local error estimate's leading term is dt^(estimate_order + 1)
-    estimate_order = 3
     predictive_control = True
 
     def start(self, t: float, u: np.ndarray) -> dict[str, Any]:
@@ -156,6 +165,26 @@ class Rodas4P(Stepper):
             raise StepFailed(f"floating-point error in a stage ({err})") from None
 
     def _attempt(self, t: float, u0: np.ndarray, dt: float) -> StepResult:
+        raise NotImplementedError
+
+    def _on_constraint(self, u1: np.ndarray, t1: float) -> np.ndarray:
+        """Rigid loading: the stress of ``u1`` that carries q_b at its chi (the stages meet it to the local error)."""
+        m = self.model
+        if not m.differential[-1]:
+            u1[-1] = m.stress_of_step(u1[:-1], u1[-1], u1[-1], 1.0, t1)
+        return u1
+
+
+@register("native", default=True)
+class Rodas4P(_Rosenbrock):
+    """RODAS4P: Rosenbrock, order 4 (embedded 3), stiffly accurate, one factorization per step."""
+
+    name = "rodas4p"
+    order = 4
+    #: order of the local error estimate's leading term is dt^(estimate_order + 1)
+    estimate_order = 3
+
+    def _attempt(self, t: float, u0: np.ndarray, dt: float) -> StepResult:
         m = self.model
         h = dt
         f0, jac = self._rate_and_jacobian(u0, t)
@@ -182,9 +211,89 @@ class Rodas4P(Stepper):
             if ft is not None and D[i] != 0.0:
                 rhs += (h * D[i]) * ft
             k.append(lu.solve(gh * rhs))
-        u1 = u_stage + k[5]
-        if not m.differential[-1]:
-            # Rigid loading: the linear stages meet <q> = q_b only to the local error;
-            # the stress that carries q_b at the new chi is put back (as the explicit schemes do).
-            u1[-1] = m.stress_of_step(u1[:-1], u1[-1], u1[-1], 1.0, t + h)
+        u1 = self._on_constraint(u_stage + k[5], t + h)
         return StepResult(u1, self.error_norm(k[5], u0, u1), {}, 1)
+
+
+@dataclass(frozen=True)
+class Tableau:
+    """A Rosenbrock method in the transformed variables of Hairer & Wanner (IV.7).
+
+    ``a`` and ``c`` (strictly lower, row i = stage i), the step weights ``m``
+    and the error weights ``e = m - m_hat``, ``gamma``, the stage times
+    ``alpha_i`` and the time-derivative weights ``gamma_i``.
+    """
+
+    gamma: float
+    a: np.ndarray
+    c: np.ndarray
+    m: np.ndarray
+    e: np.ndarray
+    alpha: np.ndarray
+    gamma_i: np.ndarray
+
+
+def transformed(alpha: np.ndarray, big_gamma: np.ndarray, b: np.ndarray, b_hat: np.ndarray) -> Tableau:
+    """The transformed tableau of ``(alpha_ij, gamma_ij, b, b_hat)`` (``big_gamma`` with its diagonal)::
+
+        a = alpha Gamma^-1,  C = diag(1/gamma) - Gamma^-1,  m = b Gamma^-1,  m_hat = b_hat Gamma^-1
+    """
+    inv = np.linalg.inv(big_gamma)
+    gamma = float(big_gamma[0, 0])
+    return Tableau(gamma, alpha @ inv, np.tril(np.eye(len(b)) / gamma - inv, -1), b @ inv, (b - b_hat) @ inv,
+                   alpha.sum(axis=1), big_gamma.sum(axis=1))
+
+
+_G = 0.435866521508459
+#: ROS34PW2 (Rang & Angermann 2005, Table 2.5): alpha_ij, gamma_ij (diagonal gamma), b, b_hat.
+ROS34PW2_ALPHA = np.array([[0.0, 0.0, 0.0, 0.0],
+                           [0.87173304301691801, 0.0, 0.0, 0.0],
+                           [0.84457060015369423, -0.11299064236484185, 0.0, 0.0],
+                           [0.0, 0.0, 1.0, 0.0]])
+ROS34PW2_GAMMA = np.array([[_G, 0.0, 0.0, 0.0],
+                           [-0.87173304301691801, _G, 0.0, 0.0],
+                           [-0.90338057013044082, 0.054180672388095326, _G, 0.0],
+                           [0.24212380706095346, -1.2232505839045147, 0.54526025533510214, _G]])
+ROS34PW2_B = np.array([0.24212380706095346, -1.2232505839045147, 1.5452602553351020, _G])
+ROS34PW2_B_HAT = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
+
+
+@register("native")
+class Ros34PW2(_Rosenbrock):
+    """ROS34PW2: Rosenbrock-W, order 3 (embedded 2), stiffly accurate, four stages per step."""
+
+    name = "ros34pw2"
+    order = 3
+    estimate_order = 2
+    tableau = transformed(ROS34PW2_ALPHA, ROS34PW2_GAMMA, ROS34PW2_B, ROS34PW2_B_HAT)
+
+    def _attempt(self, t: float, u0: np.ndarray, dt: float) -> StepResult:
+        """``(M/(gamma h) - J) k_i = F(t + alpha_i h, u0 + sum a_ij k_j) + M sum (C_ij/h) k_j + h gamma_i dF/dt``,
+        ``u1 = u0 + sum m_i k_i``, error ``sum e_i k_i``."""
+        m, tab = self.model, self.tableau
+        h = dt
+        f0, jac = self._rate_and_jacobian(u0, t)
+        if not np.all(np.isfinite(f0)):
+            raise StepFailed("non-finite rate")
+        gh = tab.gamma * h
+        lu = FactoredBordered(jac.shifted(m.mass, gh))  # gamma h E
+        ft = self._time_derivative(t, h)
+        k: list[np.ndarray] = []
+        for i in range(tab.m.size):
+            if i == 0:
+                big_f = f0
+            else:
+                u_stage = u0 + sum(a * kj for a, kj in zip(tab.a[i, :i], k))
+                self._stage_state(u_stage)
+                big_f = m.rate(u_stage, t + tab.alpha[i] * h)
+            rhs = big_f.copy()
+            if i:
+                rhs += m.mass * sum((c / h) * kj for c, kj in zip(tab.c[i, :i], k))
+            if ft is not None:
+                rhs += (h * tab.gamma_i[i]) * ft
+            k.append(lu.solve(gh * rhs))
+        stages = np.array(k)
+        u1 = u0 + tab.m @ stages
+        error = tab.e @ stages
+        u1 = self._on_constraint(u1, t + h)
+        return StepResult(u1, self.error_norm(error, u0, u1), {}, 1)

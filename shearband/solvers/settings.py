@@ -34,7 +34,13 @@ class StepControl:
     ``dt_min``, ``dt_max``, ``dt_fixed`` and ``max_retries`` come from the
     case; ``safety``, ``grow``, ``shrink`` (the step-size factor's bounds) and
     ``explicit_blowup`` (the local error, x tolerance, at which a fixed
-    explicit step counts as unstable) are the controller's own.
+    explicit step counts as unstable) are the controller's own, and so is the
+    regrowth cap after a rejection: once an attempt of size ``dt_r`` is
+    rejected, the accepted steps that follow are at most ``regrowth_cap dt_r``,
+    a bound that grows by ``regrowth_rate`` per accepted step and is lifted
+    once it passes ``dt_r`` (``regrowth_cap = None``: no cap).  Failed attempts
+    (chi <= 0, Newton, non-finite values) always set it; rejections by the
+    error test only if ``cap_after_error``.
     """
 
     dt_min: float = 1e-12
@@ -45,6 +51,9 @@ class StepControl:
     grow: float = 4.0
     shrink: float = 0.2
     explicit_blowup: float = 1e4
+    regrowth_cap: float | None = 0.8
+    regrowth_rate: float = 1.1
+    cap_after_error: bool = True
 
 
 @dataclass(frozen=True)

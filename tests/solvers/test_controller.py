@@ -16,7 +16,13 @@ scripted stepper whose "error norm" of each attempt is given in advance
   propagates from the first attempt;
 * consecutive accepted steps never grow by more than ``max_step_ratio``
   (BDF2: 2.4), also across targets where the last step is cut short;
-  checked with the scripted stepper and with the real BDF2 on a small layer.
+  checked with the scripted stepper and with the real BDF2 on a small layer;
+* after a rejection of size ``dt_r`` the accepted steps stay below the
+  regrowth cap ``0.8 dt_r``, then ``0.88 dt_r``, ... until it passes ``dt_r``
+  (failures always; error-test rejections unless ``cap_after_error`` is
+  off; no cap with ``regrowth_cap = None``), across targets, and a run
+  continued from a copy of its state (cap in the history) equals the
+  uninterrupted one.
 """
 from __future__ import annotations
 
@@ -263,3 +269,61 @@ def test_bdf2_step_ratio_bound_on_a_layer():
     r = ratios(list(np.diff(times)))
     assert r.size > 10
     assert r.max() <= 2.4 * (1 + 1e-12)
+
+
+def accepted_after(stepper: ScriptedStepper, **control) -> list[float]:
+    """The sizes of the first five accepted steps from dt = 0.01 with ``stepper``'s script."""
+    _, accepted = run(stepper, [10.0], dt0=0.01, **control)
+    return accepted[:5]
+
+
+def test_a_failure_caps_the_regrowth_then_releases_it():
+    """A failed attempt at dt = 0.01, then error 0 (which asks for x4 growth):
+
+    the retry is 0.0025; without the cap the next steps are 0.01 (straight
+    back into the failure) and 0.04.  With the cap (0.8, growing 1.1 a step):
+    0.008, 0.0088, 0.00968 (the cap passes 0.01 after that), then x4 again.
+    """
+    free = accepted_after(ScriptedStepper([StepFailed("stage left chi > 0")], default=0.0), regrowth_cap=None)
+    assert free[:3] == pytest.approx([0.0025, 0.01, 0.04], rel=1e-12)
+    capped = accepted_after(ScriptedStepper([StepFailed("stage left chi > 0")], default=0.0))
+    assert capped == pytest.approx([0.0025, 0.008, 0.0088, 0.00968, 0.03872], rel=1e-12)
+
+
+def test_an_error_rejection_caps_unless_told_not_to():
+    """Error 4 at dt = 0.01 (order 1): the retry is 0.0045, then error 0 asks for 0.018.
+
+    The cap (set by the error test by default) holds the next step at 0.008;
+    with ``cap_after_error = False`` only failures cap, and the step grows to 0.018.
+    """
+    capped = accepted_after(ScriptedStepper([4.0], default=0.0))
+    assert capped[:2] == pytest.approx([0.0045, 0.008], rel=1e-12)
+    free = accepted_after(ScriptedStepper([4.0], default=0.0), cap_after_error=False)
+    assert free[:2] == pytest.approx([0.0045, 0.018], rel=1e-12)
+
+
+def test_the_cap_lives_in_the_history_and_a_copy_of_the_state_continues_exactly():
+    """Targets every 0.025 after a failure at dt = 0.01, the cap growing 2 % a step: it outlives the first
+    target and is in ``state.history`` there.
+
+    A run stopped at t = 0.025 (cap active) and continued from a deep copy
+    of its state by a new controller and stepper ends where the
+    uninterrupted one does, with the same step size and counts; the cap
+    changed the run (the uncapped one takes other steps).
+    """
+    import copy
+
+    targets = [0.025 * k for k in range(1, 12)]
+    whole, _ = run(ScriptedStepper([StepFailed("non-finite values")], default=0.0), targets, regrowth_rate=1.02)
+    free, _ = run(ScriptedStepper([StepFailed("non-finite values")], default=0.0), targets, regrowth_cap=None)
+    assert free.steps != whole.steps
+    ctl = Controller(ScriptedStepper([StepFailed("non-finite values")], default=0.0), StepControl(regrowth_rate=1.02))
+    state = ctl.initial_state(0.0, np.zeros(1), 0.01)
+    ctl.advance_to(state, targets[0])
+    assert "regrowth_cap" in state.history
+    copied = copy.deepcopy(state)
+    fresh = Controller(ScriptedStepper(default=0.0), StepControl(regrowth_rate=1.02))
+    for t_end in targets[1:]:
+        fresh.advance_to(copied, t_end)
+    assert copied.t == whole.t and copied.dt == whole.dt
+    assert (copied.steps, copied.rejected) == (whole.steps, whole.rejected)

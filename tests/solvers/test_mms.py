@@ -204,7 +204,8 @@ def test_time_order(name):
     T = 2, n = 20, 40, 80, 160 (n = 10..80 for FiPy, whose sweeps are
     costly), max error of u at T.  Expected: the stepper's ``order``
     (backward_euler 1, bdf2 2, crank_nicolson 2, forward_euler 1, rk23 3,
-    rodas4p 4, fipy 1).  Measured: 1.00, 2.03, 2.00, 1.00, 2.99, 4.01, 0.99.
+    rodas4p 4, ros34pw2 3, fipy 1).  Measured: 1.00, 2.03, 2.00, 1.00, 2.99,
+    4.01, 2.98, 0.99.
 
     scipy_bdf chooses its own steps and order (1..5), so no fixed step
     exists: instead the error must fall with rtol.  For a method controlling
@@ -252,7 +253,7 @@ def test_time_order_rigid(name):
     step; explicit ones re-solve it after every stage (its forcing included).
     Expected the stepper's order; measured backward_euler 0.99, bdf2 1.89
     (pre-asymptotic: local slopes 1.80, 1.91, 1.96), crank_nicolson 2.00,
-    forward_euler 1.01, rk23 3.01, rodas4p 3.97.  (rk23 measured 1.0 before the explicit
+    forward_euler 1.01, rk23 3.01, rodas4p 3.97, ros34pw2 3.03.  (rk23 measured 1.0 before the explicit
     steppers honoured the forcing and polished carried_stress's root.)
     """
     h, errs = [], []
@@ -270,7 +271,7 @@ def test_time_order_rigid(name):
 
 #: Expected slope of log(global error) against log(rtol) under adaptive control.
 PROPORTIONALITY = {"backward_euler": 0.5, "forward_euler": 0.5, "bdf2": 2.0 / 3.0,
-                   "crank_nicolson": 2.0 / 3.0, "rk23": 1.0, "rodas4p": 1.0}
+                   "crank_nicolson": 2.0 / 3.0, "rk23": 1.0, "rodas4p": 1.0, "ros34pw2": 1.0}
 #: rtol ladders other than 1e-3 .. 1e-6: an order-4 scheme takes ~10 steps at 1e-3 on
 #: this mild problem, most of them the start-up from dt = 1e-4 (pre-asymptotic).
 RTOLS = {"rodas4p": [1e-6, 1e-7, 1e-8, 1e-9]}
@@ -290,7 +291,9 @@ def test_error_estimate_order(name):
     changes this slope.  Measured 0.49, 0.50, 0.66, 0.66, 0.97.
     rodas4p advances the order-4 solution with an order-3 estimate (like
     rk23: error ~ rtol), over rtol = 1e-6 .. 1e-9 (:data:`RTOLS`): measured
-    0.95 (0.65 over 1e-3 .. 1e-6, where it takes 10 .. 21 steps).
+    0.95 (0.65 over 1e-3 .. 1e-6, where it takes 10 .. 21 steps).  ros34pw2
+    advances its order-3 solution with an order-2 estimate: error ~ rtol,
+    measured 0.885 over 1e-3 .. 1e-6.
     """
     rtols = RTOLS.get(name, [1e-3, 1e-4, 1e-5, 1e-6])
     errs = []
@@ -306,7 +309,7 @@ def test_error_estimate_order(name):
 
 
 @pytest.mark.parametrize("mode", ["elastic", "rigid"])
-@pytest.mark.parametrize("name", ["backward_euler", "bdf2", "rodas4p", "fipy"])
+@pytest.mark.parametrize("name", ["backward_euler", "bdf2", "rodas4p", "ros34pw2", "fipy"])
 def test_time_order_with_overburden(name, mode):
     """The time study of :func:`test_time_order` under the overburden G = 0.5.
 
@@ -314,7 +317,7 @@ def test_time_order_with_overburden(name, mode):
     every implicit solve uses the chain-rule Jacobian.  Expected the stepper's
     order (fipy: 1, elastic only, n = 10..80); measured backward_euler 0.99
     (rigid 0.99), bdf2 1.98 (rigid 1.89, pre-asymptotic as without it),
-    rodas4p 3.99 (rigid 4.00), fipy 0.98.
+    rodas4p 3.99 (rigid 4.00), ros34pw2 3.03 (rigid 3.05), fipy 0.98.
     """
     if name == "fipy" and mode == "rigid":
         pytest.skip("the FiPy backend does not take a forcing with rigid loading")
