@@ -308,29 +308,50 @@ def _values_from_name(name: str) -> dict[str, Any]:
     return values
 
 
-def sweep_point_directories(directory: Path) -> list[tuple[Path, dict[str, Any]]]:
-    """``(run directory, swept values)`` of every point of a sweep directory, in the points' order.
+@dataclass(frozen=True)
+class PointsIndex:
+    """What a sweep's ``points.json`` says: its sweep file, extract strains, and (directory, label, values)."""
 
-    Where the points are is read from ``points.json`` through
-    :func:`shearband.io.layout.read_sweep_points` (its ``directory`` field,
-    whether a point is named ``p003_q-1e-3_tapping-off`` or, in older sweeps,
-    ``loading.q=0.001,tapping.preset=off``), never rebuilt from the values.
-    Without ``points.json`` (a sweep written before it existed) the values
-    are parsed from the directory names ``key=value,key=value``.
-    """
+    source: str
+    extract_strains: tuple[float, ...]
+    points: tuple[tuple[str, str, dict[str, Any]], ...]
+
+
+def sweep_points_index(directory: Path) -> PointsIndex | None:
+    """``points.json`` of a sweep directory (None if absent), through ``read_sweep_points`` where it exists."""
     directory = Path(directory)
     if read_sweep_points is not None:
         try:
             points = read_sweep_points(directory)
         except ValueError as exc:  # CorruptFile: one line naming the file
             raise SystemExit(str(exc)) from None
-        if points is not None:
-            return [(path, dict(entry.values)) for path, entry in points.directories(directory)]
-    else:
-        index = directory / SWEEP_POINTS
-        if index.is_file():
-            return [(directory / p["directory"], dict(p.get("values", {})))
-                    for p in json.loads(index.read_text())["points"]]
+        if points is None:
+            return None
+        return PointsIndex(points.source, tuple(points.extract_strains),
+                           tuple((p.directory, p.label, dict(p.values)) for p in points.points))
+    index = directory / SWEEP_POINTS  # pragma: no cover - an install without read_sweep_points
+    if not index.is_file():
+        return None
+    data = json.loads(index.read_text())
+    return PointsIndex(str(data.get("source", "")), tuple(float(e) for e in data.get("extract_strains", ())),
+                       tuple((p["directory"], str(p.get("label", p["directory"])), dict(p.get("values", {})))
+                             for p in data["points"]))
+
+
+def sweep_point_directories(directory: Path) -> list[tuple[Path, dict[str, Any]]]:
+    """``(run directory, swept values)`` of every point of a sweep directory, in the points' order.
+
+    Where the points are is read from ``points.json`` (:func:`sweep_points_index`,
+    through :func:`shearband.io.layout.read_sweep_points`: its ``directory``
+    field, whether a point is named ``p003_q-1e-3_tapping-off`` or, in older
+    sweeps, ``loading.q=0.001,tapping.preset=off``), never rebuilt from the
+    values.  Without ``points.json`` (a sweep written before it existed) the
+    values are parsed from the directory names ``key=value,key=value``.
+    """
+    directory = Path(directory)
+    index = sweep_points_index(directory)
+    if index is not None:
+        return [(directory / name, values) for name, _, values in index.points]
     return [(p, _values_from_name(p.name)) for p in sorted(directory.iterdir()) if p.is_dir()]
 
 

@@ -34,14 +34,11 @@ from _common import (
     load_sweep,
     save_figure,
     setup_matplotlib,
+    sweep_points_index,
+    ticks_at,
 )
 
 from shearband.physics.homogeneous import steady_states
-
-try:
-    from shearband.io.layout import read_sweep_points
-except ImportError:  # pragma: no cover - an install without it: the extract strains from the runs
-    read_sweep_points = None  # type: ignore[assignment]
 
 TAPPING_COLOURS = {"off": "tab:blue", "on": "tab:orange"}
 #: how each tapping state is drawn in the one width panel: line style and marker face
@@ -59,7 +56,7 @@ def theory_curve(params, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def extract_strains(directory: Path, runs) -> list[float]:
     """The sweep's extract strains (``points.json``), else 0.01, 0.03, 0.1, 0.3 and the shortest run's end."""
-    points = read_sweep_points(directory) if read_sweep_points is not None else None
+    points = sweep_points_index(directory)
     if points is not None and points.extract_strains:
         return list(points.extract_strains)
     return [0.01, 0.03, 0.1, 0.3, min(r.final_strain for r in runs)]
@@ -134,7 +131,7 @@ def main() -> None:
     save_figure(fig, args.out / "band_width_vs_rate", args.format)
 
     # -- lifetime against rate
-    fig, ax = plt.subplots(figsize=(DOUBLE_COLUMN * 0.62, 2.8), layout="constrained")
+    fig, ax = plt.subplots(figsize=(DOUBLE_COLUMN * 0.55, 3.2), layout="constrained")
     print("\nband events (strain); events from", "every step" if "from" not in runs[0].band else "frames")
     print(f"{'tapping':8s} {'q_b':>9s} {'start':>8s} {'end':>8s} {'lifetime':>9s} {'min W/L':>8s} "
           f"{'at':>7s} {'peak s/p':>9s}")
@@ -160,7 +157,9 @@ def main() -> None:
     ax.set_xlabel(r"nominal rate $q_b$ (1/$\tau$)")
     ax.set_ylabel("band lifetime (nominal strain)")
     ax.set_title(f"sand, L = {runs[0].length:g}", loc="left")
-    legend_outside(ax)
+    ticks_at(ax.yaxis, [t for t in (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10)
+                        if ax.get_ylim()[0] <= t <= ax.get_ylim()[1]])
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=1)
     save_figure(fig, args.out / "band_lifetime_vs_rate", args.format)
 
     # -- band state over the homogeneous theory
@@ -194,7 +193,9 @@ def main() -> None:
     legend_outside(ax_v)
     ax_chi.set_ylabel(rf"compactivity $\chi$ (band at strain {args.strain:g})")
     ax_v.set_ylabel(f"V/V0 (band at strain {args.strain:g})")
-    ax_chi.set_ylim(0.15, 0.45)
+    ax_chi.set_yscale("log")  # the fastest rate's band chi is four times the slowest's: one scale for all
+    ax_chi.set_ylim(0.15, None)
+    ticks_at(ax_chi.yaxis, [t for t in (0.15, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3) if t <= ax_chi.get_ylim()[1]])
     save_figure(fig, args.out / "band_vs_theory", args.format)
 
 

@@ -33,6 +33,7 @@ from _common import (
     save_figure,
     setup_matplotlib,
     theory_or_nan,
+    ticks_at,
 )
 
 #: most rates drawn in one figure (more are thinned to every k-th, keeping the ends' order)
@@ -90,6 +91,9 @@ def main() -> None:
     ax_w.set_yscale("log")
     ax_w.set_ylabel("band width W / L")
     ax_w.set_title("(a) band width (gaps: no band)", loc="left")
+    ax_chi.set_yscale("log")  # the fastest rates' band chi climbs far above the slow ones': all on one scale
+    low, high = ax_chi.get_ylim()
+    ticks_at(ax_chi.yaxis, [t for t in (0.1, 0.15, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3, 5) if low <= t <= high])
     ax_chi.set_ylabel(r"compactivity $\chi$")
     ax_chi.set_title(r"(b) band $\chi$", loc="left")
     # the key: rates by colour, then what each line style and marker is (gray)

@@ -1,7 +1,7 @@
 """The deformation map: uniform flow / transient band / persistent band over (chi_i, q_b), tapping off and on.
 
     shearband sweep cases/sweeps/deformation_map.toml --out runs/deformation_map --workers 2
-    python postprocess/deformation_map.py runs/deformation_map --out figures/deformation_map
+    python postprocess/deformation_map.py runs/deformation_map --out figures/deformation_map [--format png]
 
 Each run (``summary.json["band"]``) is classified
 
@@ -17,17 +17,16 @@ the linear growth rates of its cosine modes, with q evaluated by the local
 rheology at the path's stress; the prediction is "band" while that q
 profile has contrast >= 2, and is classified the same way.  The 0D paths are
 computed here from the sweep file named in ``points.json`` (one cell per
-case, seconds in all).  Writes ``deformation_map.png`` and prints both
+case, seconds in all).  Writes ``deformation_map.<format>`` and prints both
 classifications side by side.
 """
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
-from _common import load_sweep, setup_matplotlib
+from _common import add_format_argument, load_sweep, save_figure, setup_matplotlib, sweep_points_index
 
 from shearband.io.layout import SWEEP_POINTS
 from shearband.model.initial import initial_profile
@@ -85,15 +84,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sweep", type=Path, help="output directory of `shearband sweep`")
     parser.add_argument("--out", type=Path, required=True)
+    add_format_argument(parser)
     args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
     runs = load_sweep(args.sweep)
-    source = json.loads((args.sweep / SWEEP_POINTS).read_text())["source"]
-    plan = {p.label: p.case for p in load_sweep_plan(source).points}
-    labels = {p["directory"]: p["label"] for p in json.loads((args.sweep / SWEEP_POINTS).read_text())["points"]}
+    points = sweep_points_index(args.sweep)
+    if points is None:
+        raise SystemExit(f"{args.sweep}: no {SWEEP_POINTS} (the sweep file and the points' labels are read from it)")
+    plan = {p.label: p.case for p in load_sweep_plan(points.source).points}
+    labels = {name: label for name, label, _ in points.points}
     plt = setup_matplotlib()
     tappings = sorted({r.tapping for r in runs})
-    fig, axes = plt.subplots(1, len(tappings), figsize=(6.2 * len(tappings), 4.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(tappings), figsize=(3.3 * len(tappings) + 0.8, 3.4), squeeze=False,
+                             layout="constrained")
     widths = [r.band["narrowest_band_width_over_L"] for r in runs if r.band.get("narrowest_band_width_over_L")]
     # the colours span the widths that occur (no band at all is drawn grey, not as W/L = 1)
     norm = plt.matplotlib.colors.LogNorm(vmin=min(widths), vmax=max(max(widths), 1.5 * min(widths)))
@@ -112,28 +114,27 @@ def main() -> None:
             w = b.get("narrowest_band_width_over_L")
             colour = plt.cm.viridis(norm(w)) if w else "gray"
             edge = {"edgecolors": "k"} if kind != "uniform" else {}
-            ax.scatter([r.q_b], [r.chi_initial], marker=MARKERS[kind], s=110, color=colour, zorder=3, **edge)
+            ax.scatter([r.q_b], [r.chi_initial], marker=MARKERS[kind], s=60, color=colour, zorder=3, **edge)
             ring = ({"facecolors": "none", "edgecolors": "r"} if guess["class"] != "uniform"
                     else {"color": "r"})
-            ax.scatter([r.q_b * 1.3], [r.chi_initial], marker=MARKERS[guess["class"]], s=30, zorder=4, **ring)
+            ax.scatter([r.q_b * 1.3], [r.chi_initial], marker=MARKERS[guess["class"]], s=16, zorder=4, **ring)
             print(f"{tapping:8s} {r.chi_initial:6.3f} {r.q_b:9.3g} {kind:>11s} {fmt(b.get('band_start_strain'))} "
                   f"{fmt(b.get('band_end_strain'))} {w if w else float('nan'):8.4f}   {guess['class']:>11s} "
                   f"{fmt(guess['start'])} {fmt(guess['end'])}")
         ax.set_xscale("log")
-        ax.set_xlabel("nominal rate q_b  (tau V / L)")
-        ax.set_ylabel("initial compactivity chi_i")
-        ax.set_title(f"sand, tapping {tapping}: runs to strain {group[0].final_strain:g}", fontsize=10)
-        for kind, marker in MARKERS.items():
-            edge = {"edgecolors": "k"} if kind != "uniform" else {}
-            ax.scatter([], [], marker=marker, color="gray", s=60, label=f"run: {kind}", **edge)
-        ax.scatter([], [], marker="o", facecolors="none", edgecolors="r", s=30,
-                   label="linear theory (small red, beside)")
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.14), ncol=2)
+        ax.set_xlabel(r"nominal rate $q_b$ (1/$\tau$)")
+        ax.set_ylabel(r"initial compactivity $\chi_i$")
+        ax.set_title(f"sand, tapping {tapping}, to strain {group[0].final_strain:g}", loc="left")
+    for kind, marker in MARKERS.items():
+        edge = {"edgecolors": "k"} if kind != "uniform" else {}
+        axes[0][0].scatter([], [], marker=marker, color="gray", s=40, label=f"run: {kind}", **edge)
+    axes[0][0].scatter([], [], marker="o", facecolors="none", edgecolors="r", s=16,
+                       label="linear theory (small red, beside)")
     fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=axes[0].tolist(),
                  label="narrowest band width W/L")
-    fig.savefig(args.out / "deformation_map.png", dpi=140, bbox_inches="tight")
+    fig.legend(*axes[0][0].get_legend_handles_labels(), loc="outside lower center", ncol=4)
+    save_figure(fig, args.out / "deformation_map", args.format)
     print(f"linear prediction = run class at {agree} of {total} points")
-    print(f"wrote {args.out / 'deformation_map.png'}")
 
 
 if __name__ == "__main__":

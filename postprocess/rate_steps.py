@@ -1,7 +1,8 @@
 """A rate-step protocol: omega, stress and dilation against strain; reversibility, a, a - b, transients.
 
     shearband sweep cases/sweeps/rate_steps.toml --out runs/rate_steps --workers 2
-    python postprocess/rate_steps.py runs/rate_steps/material.preset=sand --out figures/rate_steps [--format png]
+    python postprocess/rate_steps.py runs/rate_steps --point material.preset=sand --out figures/rate_steps
+        [--format png]
 
 Reads the run's ``history.csv`` (stress, dilation, band width per frame) and
 ``summary.json["segments"]`` (docs/model.md "Schedules and steady state"): per
@@ -23,7 +24,15 @@ import math
 from pathlib import Path
 
 import numpy as np
-from _common import load_run, setup_matplotlib
+from _common import (
+    DOUBLE_COLUMN,
+    add_format_argument,
+    band_width_or_nan,
+    load_run,
+    run_directory,
+    save_figure,
+    setup_matplotlib,
+)
 
 
 def fmt(value, spec: str = ".4g") -> str:
@@ -54,11 +63,15 @@ def rate_label(seg: dict) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", type=Path, help="one run directory with a loading.schedule (a sweep point)")
+    parser.add_argument("run", type=Path,
+                        help="a run directory with a loading.schedule, or a sweep directory with --point")
+    parser.add_argument("--point", metavar="KEY=VALUE[,KEY=VALUE]",
+                        help="the sweep point to draw, by its swept values (read from points.json)")
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--format", choices=("png", "pdf", "svg"), default="png")
+    add_format_argument(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    args.run = run_directory(args.run, args.point)
     run = load_run(args.run)
     segments_info = run.summary.get("segments")
     if not segments_info:
@@ -101,7 +114,7 @@ def main() -> None:
     starts = np.array([s["start_strain"] for s in segments])
     rates = np.array([rate_label(s) for s in segments])
     plt = setup_matplotlib()
-    fig, axes = plt.subplots(4, 1, figsize=(9.0, 8.6), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(DOUBLE_COLUMN, 6.4), sharex=True, layout="constrained")
     step_x = np.append(starts, strain[-1])
     axes[0].step(step_x, np.append(rates, rates[-1]), where="post", color="k")
     axes[0].set_yscale("log")
@@ -115,8 +128,8 @@ def main() -> None:
     right.set_ylim(lo * grain_mm, hi * grain_mm)
     right.set_ylabel("dilation (mm)")
     right.grid(False)
-    axes[3].plot(strain, h["band_width"], color="tab:green", lw=1)
-    axes[3].set_ylabel("band width W ($a$)")
+    axes[3].plot(strain, band_width_or_nan(h, run.length), color="tab:green", lw=1)
+    axes[3].set_ylabel("band width W ($a$)\n(gaps: no band)")
     axes[3].set_xlabel("nominal strain $\\int q_b\\,dt$")
     for s in segments:
         end = min(s["end_strain"], float(strain[-1]))
@@ -129,12 +142,10 @@ def main() -> None:
     from matplotlib.patches import Patch
     handles = [Patch(color="tab:orange", alpha=0.2, label="tapping on"),
                Line2D([], [], color="0.6", lw=0.8, ls=":", label="segment settled (detected)")]
-    fig.legend(handles=handles, loc="upper center", ncol=2, bbox_to_anchor=(0.5, 1.0), frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
-    path = args.out / f"rate_steps.{args.format}"
-    fig.savefig(path, dpi=150)
+    fig.legend(handles=handles, loc="outside upper center", ncol=2, frameon=False)
+    save_figure(fig, args.out / "rate_steps", args.format)
     (args.out / "rate_steps.json").write_text(json.dumps({"segments": segments, "steps": steps}, indent=1))
-    print(f"wrote {path}, {args.out / 'rate_steps.json'}")
+    print(f"wrote {args.out / 'rate_steps.json'}")
 
 
 if __name__ == "__main__":

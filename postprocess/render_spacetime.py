@@ -1,7 +1,7 @@
 """The sheared layer as a strip: material lines carried by the flow, coloured by chi, at chosen strains.
 
     shearband sweep cases/sweeps/band_life.toml --out runs/band_life
-    python postprocess/render_spacetime.py runs/band_life/tapping.preset=off --out figures/band_life
+    python postprocess/render_spacetime.py runs/band_life --point tapping.preset=off --out figures/band_life
         [--strains 0 0.01 0.05 0.1 0.2 0.4] [--field chi|log10_q] [--format png|pdf|svg]
 
 What the kymograph (``kymograph.py``: chi and q over y and strain) cannot
@@ -32,7 +32,15 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from _common import DOUBLE_COLUMN, add_format_argument, load_run, read_frames, save_figure, setup_matplotlib
+from _common import (
+    DOUBLE_COLUMN,
+    add_format_argument,
+    load_run,
+    read_frames,
+    run_directory,
+    save_figure,
+    setup_matplotlib,
+)
 
 
 def plastic_strain(times: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -48,7 +56,9 @@ def displacement(gamma: np.ndarray, dy: float) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", type=Path, help="a run directory")
+    parser.add_argument("run", type=Path, help="a run directory, or a sweep directory with --point")
+    parser.add_argument("--point", metavar="KEY=VALUE[,KEY=VALUE]",
+                        help="the sweep point to draw, by its swept values (read from points.json)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--strains", type=float, nargs="+", default=[0.0, 0.01, 0.05, 0.1, 0.2, 0.4],
                         help="nominal strains of the panels (the nearest frames)")
@@ -58,6 +68,7 @@ def main() -> None:
     parser.add_argument("--spacing", type=float, default=2.5, help="spacing of the material lines at strain 0")
     add_format_argument(parser)
     args = parser.parse_args()
+    args.run = run_directory(args.run, args.point)
     run = load_run(args.run)
     strains, y, fields = read_frames(args.run)
     times = np.asarray(run.history["time"], dtype=float)[: len(strains)]

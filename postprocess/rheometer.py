@@ -26,7 +26,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from _common import load_sweep, setup_matplotlib
+from _common import add_format_argument, load_sweep, save_figure_as, setup_matplotlib
 
 from shearband.api import steady_state
 
@@ -71,7 +71,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sweep", type=Path, help="output directory of `shearband sweep`")
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--format", choices=("png", "pdf", "svg"), default="png")
+    add_format_argument(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     rows = [point(r) for r in load_sweep(args.sweep)]
@@ -125,8 +125,8 @@ def main() -> None:
     fig.legend(list(handles.values()), list(handles.keys()), loc="center left", bbox_to_anchor=(0.74, 0.5),
                fontsize=7, frameon=False)
     fig.tight_layout(rect=(0, 0, 0.74, 1))
-    fig.savefig(args.out / f"rheometer.{args.format}", dpi=150)
-    print(f"wrote {args.out}/rheometer.{args.format}  (* = not settled by the strain cap)")
+    save_figure_as(fig, args.out / f"rheometer.{args.format}")
+    print("(* = not settled by the strain cap)")
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from _common import load_sweep, setup_matplotlib
+from _common import add_format_argument, load_sweep, save_figure_as, setup_matplotlib
 
 from shearband.api import steady_state
 
@@ -127,7 +127,7 @@ def width_figure(plt, rows: list[dict], path: Path) -> None:
                        label="not settled by the strain cap (final W)")]
     fig.legend(handles=handles, loc="center left", bbox_to_anchor=(0.79, 0.5), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0, 0.79, 1))
-    fig.savefig(path, dpi=150)
+    save_figure_as(fig, path)
     plt.close(fig)
 
 
@@ -164,7 +164,7 @@ def theory_figure(plt, rows: list[dict], path: Path) -> None:
     fig.legend(list(handles.values()), list(handles.keys()), loc="center left", bbox_to_anchor=(0.80, 0.5),
                fontsize=7, frameon=False)
     fig.tight_layout(rect=(0, 0, 0.80, 1))
-    fig.savefig(path, dpi=150)
+    save_figure_as(fig, path)
     plt.close(fig)
 
 
@@ -172,7 +172,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sweep", type=Path, help="output directory of `shearband sweep`")
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--format", choices=("png", "pdf", "svg"), default="png")
+    add_format_argument(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     rows = sorted((point(r) for r in load_sweep(args.sweep)),
@@ -181,7 +181,6 @@ def main() -> None:
     plt = setup_matplotlib()
     width_figure(plt, rows, args.out / f"steady_width.{args.format}")
     theory_figure(plt, rows, args.out / f"steady_band_theory.{args.format}")
-    print(f"wrote {args.out}/steady_width.{args.format}, steady_band_theory.{args.format}")
 
 
 if __name__ == "__main__":
