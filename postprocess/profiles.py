@@ -68,8 +68,9 @@ def main() -> None:
                 ax.axhline(theory[key], color="k", ls="--", lw=0.8, label="homogeneous theory at q_b")
         row[1].axhline(np.log10(run.q_b), color="k", ls="--", lw=0.8, label="log10 q_b")
         for ax, name in zip(row, (r"compactivity $\chi$", r"$\log_{10} q$ ($q$ in 1/$\tau$)", "V/V0")):
-            ax.set_xlabel("position y (grain diameters)")
             ax.set_ylabel(name)
+            if ax in axes[-1]:
+                ax.set_xlabel("y (grain diameters)")
         row[1].set_ylim(np.log10(run.q_b) - 4.0, None)
         row[0].set_title(run.label("q_b", "tapping"), loc="left")
     # one key for every row, beside the first row's last panel
@@ -81,14 +82,19 @@ def main() -> None:
     save_figure(fig, args.out / "profiles", args.format)
 
     fig, (ax_s, ax_w) = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.7), layout="constrained")
+    # the peak comes within the first frames: an inset (in the empty lower right) shows it at full size
+    zoom = ax_s.inset_axes((0.42, 0.1, 0.54, 0.45))
+    peaks = []
     for run in runs:
         h = run.history
         label = run.label("q_b", "tapping")
         (line,) = ax_s.plot(h["strain"], h["stress"], ".-", ms=2.5, label=label)
         colour = line.get_color()
+        zoom.plot(h["strain"], h["stress"], ".-", ms=3, color=colour)
         if run.band.get("peak_stress") is not None and run.band.get("from") != "frames":
-            ax_s.plot([run.band["peak_stress_strain"]], [run.band["peak_stress"]], "*", color=colour, ms=8,
-                      zorder=5)
+            peaks.append((run.band["peak_stress_strain"], run.band["peak_stress"]))
+            for ax in (ax_s, zoom):
+                ax.plot(*peaks[-1], "*", color=colour, ms=8, zorder=5)
         theory = run.summary["homogeneous_theory"]["at_q_b"]
         if theory:
             ax_s.axhline(theory["s_over_p"], color=colour, ls="--", lw=0.8)
@@ -99,14 +105,22 @@ def main() -> None:
         print(f"{run.path.name}: peak s/p = {b['peak_stress']:.4f} at strain {b['peak_stress_strain']:.4f}; "
               f"band {b['band_start_strain']} .. {b['band_end_strain']}, narrowest W/L = "
               f"{b['narrowest_band_width_over_L']} at {b['narrowest_band_strain']} ({b.get('from', 'every step')})")
+        widths = band_width_or_nan(h, run.length)
         for e in args.strains:
+            k = int(np.argmin(np.abs(h["strain"] - e)))
             print(f"   strain {e:5.3f}: s/p = {run.at_strain('stress', e):.4f}, "
-                  f"W/L = {run.at_strain('band_width', e) / run.length:.3f}, "
+                  f"W/L = {widths[k] / run.length:.3f} (nan: no band), "
                   f"participation/L = {run.at_strain('participation_width', e) / run.length:.3f}, "
                   f"contrast = {run.at_strain('band_contrast', e):.3g}")
     for ax in (ax_s, ax_w):
         ax.set_xlabel(r"nominal strain $q_b t$")
-        ax.set_xlim(left=0.0)
+        ax.set_xlim(0.0, max(r.final_strain for r in runs))
+    reach = max([p[0] for p in peaks] + [0.0])
+    zoom.set_xlim(0.0, max(4.0 * reach, 0.01))
+    top = max([p[1] for p in peaks] + [float(np.nanmax(r.history["stress"])) for r in runs])
+    zoom.set_ylim(0.6 * top, 1.05 * top)
+    zoom.tick_params(labelsize=7)
+    zoom.set_title("first frames", fontsize=7, pad=2)
     ax_s.set_ylabel("stress s/p")
     ax_s.set_title("(a) stress, sampled at the frames", loc="left")
     ax_w.set_yscale("log")
