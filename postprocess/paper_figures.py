@@ -2,7 +2,7 @@
 
 ::
 
-    python postprocess/paper_figures.py --out DIR [--csv-dir DIR]
+    python postprocess/paper_figures.py --out DIR [--csv-dir DIR] [--format png|pdf|svg]
 
 For each of the four scenes (sand / glass beads, tapping off / on) the
 homogeneous steady state is computed by the command line,
@@ -13,11 +13,11 @@ unless ``CSV`` already exists in ``--csv-dir`` (default: ``--out``).  The
 figures are drawn from those CSV files alone (postprocessing reads output
 files, not solver internals):
 
-* ``fig1_volume.png``  V/V0 against q   (the paper's Fig. 1, ``fig:Vq``)
-* ``fig2_chi_ss.png``  chi_ss against q (Fig. 2, ``fig:Xq``)
-* ``fig3_stress.png``  s/p against q    (Fig. 3, ``fig:sq``)
+* ``fig1_volume.<format>``  V/V0 against q   (the paper's Fig. 1, ``fig:Vq``)
+* ``fig2_chi_ss.<format>``  chi_ss against q (Fig. 2, ``fig:Xq``)
+* ``fig3_stress.<format>``  s/p against q    (Fig. 3, ``fig:sq``)
 
-all with a logarithmic q axis and four labelled curves.
+all with a logarithmic q axis and four curves keyed beside the axes.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from _common import setup_matplotlib
+from _common import SINGLE_COLUMN, add_format_argument, save_figure, setup_matplotlib
 
 SCENES = [("sand", "off"), ("sand", "on"), ("glass", "off"), ("glass", "on")]
 HEADER = ["q", "chi_ss", "s_over_p", "gamma", "v_over_v0"]
@@ -87,16 +87,16 @@ def read_curve(path: Path) -> dict[str, np.ndarray]:
     return {name: data[:, k] for k, name in enumerate(HEADER)}
 
 
-def draw(curves: dict[tuple[str, str], dict[str, np.ndarray]], out: Path) -> list[Path]:
-    plt = setup_matplotlib(style=False)
+def draw(curves: dict[tuple[str, str], dict[str, np.ndarray]], out: Path, fmt: str = "png") -> list[Path]:
+    plt = setup_matplotlib()
     figures = [
-        ("fig1_volume.png", "v_over_v0", r"$V/V_0$", "Steady-state volume (Fig. 1)"),
-        ("fig2_chi_ss.png", "chi_ss", r"$\chi^{\mathrm{ss}}$", "Steady-state compactivity (Fig. 2)"),
-        ("fig3_stress.png", "s_over_p", r"$s/p$", "Steady-state shear stress (Fig. 3)"),
+        ("fig1_volume", "v_over_v0", r"$V/V_0$", "Steady-state volume (Fig. 1)"),
+        ("fig2_chi_ss", "chi_ss", r"$\chi^{\mathrm{ss}}$", "Steady-state compactivity (Fig. 2)"),
+        ("fig3_stress", "s_over_p", r"$s/p$", "Steady-state shear stress (Fig. 3)"),
     ]
     written = []
     for name, column, ylabel, title in figures:
-        fig, ax = plt.subplots(figsize=(6.0, 4.5), dpi=120)
+        fig, ax = plt.subplots(figsize=(SINGLE_COLUMN + 0.6, 3.3), layout="constrained")
         for scene in SCENES:
             c = curves[scene]
             ax.semilogx(c["q"], c[column], label=LABELS[scene], linewidth=1.8, **STYLES[scene])
@@ -106,19 +106,17 @@ def draw(curves: dict[tuple[str, str], dict[str, np.ndarray]], out: Path) -> lis
             slow = c[column][0]
             depth = 1.0 - c[column][k] / slow
             ax.plot(c["q"][k], c[column][k], "o", color="tab:red", markersize=5)
-            ax.annotate(f"sand, no tapping: minimum at q = {c['q'][k]:.2g},\n"
-                        f"{100 * depth:.1f}% below its value at q = {c['q'][0]:.0e}",
-                        xy=(c["q"][k], c[column][k]), xytext=(0.3, 0.45), textcoords="axes fraction",
-                        fontsize=8, color="tab:red",
+            ax.annotate(f"sand, no tapping:\nminimum at q = {c['q'][k]:.2g},\n"
+                        f"{100 * depth:.1f} % below q = {c['q'][0]:.0e}",
+                        xy=(c["q"][k], c[column][k]), xytext=(0.04, 0.5), textcoords="axes fraction",
+                        fontsize=7, color="tab:red",
                         arrowprops={"arrowstyle": "->", "color": "tab:red", "linewidth": 0.8})
-        ax.set_xlabel(r"$q = \tau\,\dot\gamma^{\mathrm{pl}}$")
+        ax.set_xlabel(r"$q = \tau\,\dot\gamma^{\mathrm{pl}}$ (dimensionless)")
         ax.set_ylabel(ylabel)
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title, loc="left")
         ax.grid(True, which="major", alpha=0.3)
-        ax.legend(fontsize=8, loc="upper left")
-        fig.tight_layout()
-        path = out / name
-        fig.savefig(path)
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=2)
+        path = save_figure(fig, out / name, fmt, quiet=True)
         plt.close(fig)
         written.append(path)
     return written
@@ -126,16 +124,17 @@ def draw(curves: dict[tuple[str, str], dict[str, np.ndarray]], out: Path) -> lis
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, type=Path, help="directory for the PNG figures")
+    parser.add_argument("--out", required=True, type=Path, help="directory for the figures")
     parser.add_argument("--csv-dir", type=Path, default=None,
                         help="directory of the homogeneous_<material>_<tapping>.csv files "
                              "(computed there when missing; default: --out)")
+    add_format_argument(parser)
     args = parser.parse_args(argv)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     paths = ensure_csvs(args.csv_dir if args.csv_dir is not None else out)
     curves = {scene: read_curve(path) for scene, path in paths.items()}
-    for path in draw(curves, out):
+    for path in draw(curves, out, args.format):
         print(path)
     return 0
 
