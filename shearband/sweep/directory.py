@@ -31,8 +31,10 @@ from ..io.layout import (
     SWEEP_POINTS,
     SWEEP_TABLE,
     CorruptFile,
+    point_names,
     read_manifest,
     read_summary,
+    read_sweep_points,
 )
 from ..run.ownership import check_directory, check_out_dir, own_entries, refuse_links, write_manifest
 from .plan import SweepPlan
@@ -70,6 +72,38 @@ def check_sweep_directory(out_dir: Path, force: bool, resume: bool) -> None:
     if manifest is None:
         raise InputError(f"was not created by shearband sweep (no {SWEEP_MANIFEST}): not replacing "
                          "anything in it with --force", source=str(out_dir))
+
+
+def sweep_point_names(plan: SweepPlan, out_dir: Path, resume: bool) -> list[str]:
+    """Each point's directory name: :func:`~shearband.io.layout.point_names`, or with ``resume``
+    the name ``points.json`` gives the point's label (a new point: a name not taken there)."""
+    fresh = point_names(plan.keys, [p.values for p in plan.points])
+    if not resume or not out_dir.is_dir():
+        return fresh
+    try:
+        listed = read_sweep_points(out_dir)
+    except CorruptFile as exc:
+        raise InputError(f"{exc}: cannot tell where the points are; use --force to start the sweep "
+                         "over or give another --out", source=str(out_dir)) from None
+    if listed is None:
+        manifest = read_manifest(out_dir, SWEEP_MANIFEST) or {}
+        if manifest.get("points"):
+            raise InputError(f"has no {SWEEP_POINTS} to find its points' directories by; use --force "
+                             "to start the sweep over or give another --out", source=str(out_dir))
+        return fresh
+    by_label = {e.label: e.directory for e in listed.points}
+    taken = set(by_label.values())
+    names = []
+    for point, name in zip(plan.points, fresh):
+        if point.label in by_label:
+            names.append(by_label[point.label])
+            continue
+        candidate, k = name, 1
+        while candidate in taken or (out_dir / candidate).exists() or is_link(out_dir / candidate):
+            candidate, k = f"{name}.{k}", k + 1
+        taken.add(candidate)
+        names.append(candidate)
+    return names
 
 
 def point_actions(plan: SweepPlan, out_dir: Path, names: list[str], force: bool,

@@ -10,7 +10,6 @@ import io
 import json
 import os
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -295,13 +294,43 @@ def test_every_checkpoint_array_is_validated(tmp_path: Path, change: str, capsys
 
 
 # --- hand-edited manifests, odd --out paths ----------------------------------------------------
-def test_a_huge_frame_count_in_the_manifest_does_not_hang_force(finished: Path, tmp_path: Path) -> None:
-    out = copy_of(finished, tmp_path)
+#: File-system calls a --force run may make before it counts as walking a manifest's frame count.
+FS_BUDGET = 200_000
+
+
+def _count_fs_calls(monkeypatch) -> dict[str, int]:
+    """Count ``os.stat``, ``os.lstat``, ``os.unlink`` and ``os.listdir``; past :data:`FS_BUDGET`
+    calls each raises (a walk over a bogus frame count fails the test instead of hanging it)."""
+    calls = {"n": 0}
+
+    def counting(real):
+        def counted(*args, **kwargs):
+            calls["n"] += 1
+            if calls["n"] > FS_BUDGET:
+                raise AssertionError("--force walks the manifest's frame count")
+            return real(*args, **kwargs)
+        return counted
+
+    for name in ("stat", "lstat", "unlink", "listdir"):
+        monkeypatch.setattr(os, name, counting(getattr(os, name)))
+    return calls
+
+
+def test_a_huge_frame_count_in_the_manifest_does_not_hang_force(finished: Path, tmp_path: Path,
+                                                               monkeypatch) -> None:
+    """--force looks at the frames on disk, not at every index below the manifest's count: a
+    count of 1e11 costs the file-system calls that the true count costs (counted, not timed)."""
+    honest, out = copy_of(finished, tmp_path, "honest"), copy_of(finished, tmp_path)
     manifest = json.loads((out / MANIFEST).read_text())
     (out / MANIFEST).write_text(json.dumps({**manifest, "frames": 100000000000}))
-    started = time.monotonic()
-    assert run(write_case(tmp_path), out, "--force") == 0
-    assert time.monotonic() - started < 30
+    case = write_case(tmp_path)
+    with monkeypatch.context() as patch:
+        calls = _count_fs_calls(patch)
+        assert run(case, honest, "--force") == 0
+        base = calls["n"]
+        assert run(case, out, "--force") == 0
+        bogus = calls["n"] - base
+    assert bogus <= 2 * base + 100, (bogus, base)
     assert len(os.listdir(out / FRAMES_DIR)) == FRAMES
 
 

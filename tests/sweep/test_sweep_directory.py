@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 import pytest
-from sweep_helpers import BASE, table
+from sweep_helpers import BASE, point_dir, table
 from sweep_helpers import write as write_case
 
 from shearband.cli import main
@@ -82,7 +82,7 @@ def test_a_point_directory_that_is_a_link_is_refused(tmp_path: Path, capsys) -> 
     out = tmp_path / "out"
     path = write(tmp_path)
     assert main(["sweep", str(path), "--out", str(out)]) == 0
-    point = out / "loading.q=0.001"
+    point = point_dir(out, "loading.q=0.001")
     for entry in sorted(point.rglob("*"), reverse=True):
         entry.rmdir() if entry.is_dir() else entry.unlink()
     point.rmdir()
@@ -122,13 +122,13 @@ def test_a_second_sweep_is_refused_at_once(tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     path = write(tmp_path)
     assert main(["sweep", str(path), "--out", str(out)]) == 0
-    (out / "loading.q=0.001" / SUMMARY).unlink()  # a point left to do
+    (point_dir(out, "loading.q=0.001") / SUMMARY).unlink()  # a point left to do
     before = (out / SWEEP_TABLE).read_bytes()
     with RunLock(out):
         assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 2
         assert "another shearband process" in one_error_line(capsys)
     assert (out / SWEEP_TABLE).read_bytes() == before
-    assert not (out / "loading.q=0.001" / SUMMARY).exists()
+    assert not (point_dir(out, "loading.q=0.001") / SUMMARY).exists()
 
 
 def test_run_sweep_returns_a_result_and_prints_nothing(tmp_path: Path, capsys) -> None:
@@ -141,7 +141,7 @@ def test_run_sweep_returns_a_result_and_prints_nothing(tmp_path: Path, capsys) -
     assert result.table == out / SWEEP_TABLE and result.done == 2
     stopped, finished = result.points
     assert (stopped.status, stopped.resumable, stopped.code) == ("stopped", True, 3)
-    assert "wall" in stopped.reason and stopped.directory == out / "numerics.max_wall=1e-09"
+    assert "wall" in stopped.reason and stopped.directory == point_dir(out, "numerics.max_wall=1e-09")
     assert (finished.status, finished.reason, finished.code) == ("finished", "", 0)
     assert [r["status"] for r in table(out)] == ["stopped", "finished"]
     assert main(["sweep", str(path), "--out", str(out), "--force"]) == 3

@@ -1,12 +1,13 @@
 """Sweep plans: the point cap before any value is made, and duplicates refused by what they mean."""
 from __future__ import annotations
 
-import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from shearband.errors import InputError
+from shearband.sweep import axes as sweep_axes
 from shearband.sweep.plan import MAX_SWEEP_POINTS, load_sweep_plan
 
 MINIMAL = """\
@@ -26,30 +27,48 @@ def error(tmp_path: Path, sweep: str) -> str:
     return message
 
 
+def _no_values_made(monkeypatch) -> None:
+    """Make every making of an axis's values (a range's or a list's) fail the test."""
+    def made(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("an axis's values were made")
+
+    monkeypatch.setattr(sweep_axes.Axis, "values", made)
+    monkeypatch.setattr(sweep_axes.Range, "values", made)
+
+
 @pytest.mark.parametrize("axes", [
     '"initial.chi" = { lin = [0.05, 0.2, 1000000] }',
     '"initial.chi" = { lin = [0.05, 0.2, 1000000000000] }',
     '"initial.chi" = { lin = [0.05, 0.2, 1000] }\n"loading.q" = { log = [1e-5, 1e-2, 1000] }',
 ])
-def test_point_cap_is_checked_from_the_axis_lengths_first(tmp_path: Path, axes: str) -> None:
-    """A huge range is refused at once (no value made, no quadratic duplicate check)."""
-    start = time.perf_counter()
+def test_point_cap_is_checked_from_the_axis_lengths_first(tmp_path: Path, axes: str, monkeypatch) -> None:
+    """A huge range is refused from its length alone: no value is made (nor checked for duplicates)."""
+    _no_values_made(monkeypatch)
     message = error(tmp_path, axes)
-    assert time.perf_counter() - start < 2.0
     assert "sweep: expands to" in message and f"(at most {MAX_SWEEP_POINTS})" in message
 
 
-def test_long_lists_are_checked_in_linear_time(tmp_path: Path) -> None:
-    """A list at the cap whose last value repeats the first is named; a longer one is counted."""
+def test_long_lists_are_checked_in_one_pass(tmp_path: Path, monkeypatch) -> None:
+    """A list at the cap whose last value repeats the first is named after one look at each value;
+    a longer one is counted without a look at any."""
+    looks = []
+    canonical = sweep_axes._canonical
+
+    def counted(value: Any) -> Any:
+        looks.append(value)
+        return canonical(value)
+
+    monkeypatch.setattr(sweep_axes, "_canonical", counted)
     values = ", ".join(repr(0.1 + 1e-7 * k) for k in range(MAX_SWEEP_POINTS - 1)) + ", 0.1"
-    start = time.perf_counter()
     message = error(tmp_path, f'"initial.chi" = [{values}]')
     assert "sweep.initial.chi: value 0.1 is listed twice" in message
+    assert len(looks) == MAX_SWEEP_POINTS  # each value once: no pairwise comparison
+    _no_values_made(monkeypatch)
     data = {"loading": {"q": 1e-3, "strain": 1.0},
             "sweep": {"initial.chi": [0.1 + 1e-9 * k for k in range(1_000_000)]}}
     with pytest.raises(InputError, match="expands to 1000000 points"):
         load_sweep_plan(data)
-    assert time.perf_counter() - start < 10.0
+    assert len(looks) == MAX_SWEEP_POINTS
 
 
 @pytest.mark.parametrize("axes, words", [

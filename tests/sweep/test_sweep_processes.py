@@ -11,7 +11,7 @@ from concurrent.futures import Future
 from pathlib import Path
 
 import pytest
-from sweep_helpers import alive, children, table, wait_for
+from sweep_helpers import alive, children, point_dir, table, wait_for
 
 from shearband.io.layout import CHECKPOINT
 from shearband.sweep.execute import _record_stopped
@@ -88,7 +88,7 @@ def test_sigint_on_a_local_dask_cluster_checkpoints_the_running_point(tmp_path: 
     assert proc.returncode == 128 + signal.SIGINT, err
     assert "interrupted by SIGINT" in err
     assert statuses(out) == ["interrupted", "pending"]
-    summary = (out / "loading.q=0.0001" / "summary.json").read_text()
+    summary = (point_dir(out, "loading.q=0.0001") / "summary.json").read_text()
     assert '"interrupted"' in summary
     resumed = subprocess.run(command + ["--resume"], cwd=ROOT, capture_output=True, text=True,
                              timeout=300)

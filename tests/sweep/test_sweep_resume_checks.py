@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from sweep_helpers import BASE, table, write
+from sweep_helpers import BASE, point_dir, table, write
 
 from shearband.cli import main
 from shearband.io.layout import FRAMES_DIR, HISTORY, SUMMARY
@@ -26,8 +26,8 @@ def test_resume_refuses_finished_points_whose_outputs_are_gone(tmp_path: Path, c
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
     before = _summaries(out)
-    (out / "loading.q=0.0001" / HISTORY).unlink()
-    (out / "loading.q=0.001" / FRAMES_DIR / "frame_00001.vtu").unlink()
+    (point_dir(out, "loading.q=0.0001") / HISTORY).unlink()
+    (point_dir(out, "loading.q=0.001") / FRAMES_DIR / "frame_00001.vtu").unlink()
     capsys.readouterr()
     assert main(["sweep", str(path), "--out", str(out), "--resume", "--quiet"]) == 3
     err = capsys.readouterr().err.strip().splitlines()

@@ -11,19 +11,24 @@ from pathlib import Path
 
 import pytest
 from run_helpers import on_a_terminal
-from sweep_helpers import BASE, alive, descendants, history, table, write
+from sweep_helpers import BASE, alive, descendants, history, point_dir, table, write
 
 from shearband.cli import main
+from shearband.io.layout import POINT_NAME_MAX, point_names, read_sweep_points
 from shearband.run import directory as run_directory
 from shearband.sweep import backend as sweep_module
-from shearband.sweep.table import OBSERVABLES, point_directories
+from shearband.sweep.table import OBSERVABLES
 
 ROOT = Path(__file__).resolve().parents[2]
 RATE_SWEEP = ROOT / "cases" / "sweeps" / "sand_rate_sweep.toml"
 SHORT = ["--set", "loading.strain=0.004", "--set", "output.every=0.002", "--set", "layer.cells=40"]
 
 def summaries(out: Path) -> dict[str, bytes]:
-    return {p.parent.name: p.read_bytes() for p in out.glob("*/summary.json")}
+    """Each point's ``summary.json`` by the point's label (points.json maps labels to directories)."""
+    points = read_sweep_points(out)
+    assert points is not None
+    return {p.label: (out / p.directory / "summary.json").read_bytes() for p in points.points
+            if (out / p.directory / "summary.json").is_file()}
 
 
 def test_two_workers_run_every_point(tmp_path: Path) -> None:
@@ -115,7 +120,7 @@ def test_resume_reruns_only_what_is_missing(tmp_path: Path, capsys) -> None:
     assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 0
     assert summaries(out) == before  # nothing rerun
     victim = "loading.q=0.001"
-    for entry in sorted((out / victim).rglob("*"), reverse=True):
+    for entry in sorted(point_dir(out, victim).rglob("*"), reverse=True):
         entry.rmdir() if entry.is_dir() else entry.unlink()
     assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 0
     after = summaries(out)
@@ -166,24 +171,25 @@ LONG_AXES = {"loading.q": "0.00100000000000001", "loading.mu": "300.000000000001
 
 
 def test_long_labels_get_numbered_directories(tmp_path: Path) -> None:
-    """A label too long for a file name: every point is point_NNNN, mapped in points.json."""
+    """A label too long for a directory name: every point is pNNN alone, mapped in points.json."""
     text = BASE + "[sweep]\n" + "".join(f"\"{k}\" = [{v}]\n" for k, v in LONG_AXES.items())
     out = tmp_path / "out"
     assert main(["sweep", str(write(tmp_path, text)), "--out", str(out)]) == 0
     points = json.loads((out / "points.json").read_text())["points"]
-    assert len(points) == 1 and points[0]["directory"] == "point_0000"
-    assert len(points[0]["label"].encode()) > 255
+    assert len(points) == 1 and points[0]["directory"] == "p000"
+    assert len(points[0]["label"]) > POINT_NAME_MAX
     assert points[0]["values"]["initial.chi"] == float(LONG_AXES["initial.chi"])
-    assert json.loads((out / "point_0000" / "summary.json").read_text())["status"] == "finished"
+    assert json.loads((out / "p000" / "summary.json").read_text())["status"] == "finished"
     row = table(out)[0]
-    assert row["directory"] == "point_0000" and row["initial.chi"] == LONG_AXES["initial.chi"]
+    assert row["directory"] == "p000" and row["initial.chi"] == LONG_AXES["initial.chi"]
 
 
-def test_directory_names_clash_after_cleaning() -> None:
-    names = point_directories(["tapping.preset=a/b", "tapping.preset=a_b"], Path("."))
-    assert names == ["point_0000", "point_0001"]
-    assert point_directories(["loading.q=0.1", "loading.q=0.2"], Path(".")) == [
-        "loading.q=0.1", "loading.q=0.2"]
+def test_directory_names_of_values_that_clean_alike_stay_distinct() -> None:
+    """Text values that read alike once cleaned (a/b, a_b) keep distinct names by their index."""
+    names = point_names(["tapping.preset"], [{"tapping.preset": "a/b"}, {"tapping.preset": "a_b"}])
+    assert names == ["p000_tapping-a-b", "p001_tapping-a-b"]
+    assert point_names(["loading.q"], [{"loading.q": 0.1}, {"loading.q": 0.2}]) == [
+        "p000_q-0.1", "p001_q-0.2"]
 
 
 def test_workers_capped_at_the_cores(tmp_path: Path, capsys, monkeypatch) -> None:
