@@ -7,6 +7,12 @@ event that the points poll), waits up to :data:`GRACE_S` seconds, then kills
 what is left of our own processes.  The workers of a ``local`` Dask cluster
 ignore SIGINT like the pool's, so that a terminal's Ctrl-C reaches the sweep
 alone and the points checkpoint instead of dying with their worker.
+
+Every worker process is warmed once before its first point
+(:func:`~shearband.sweep.point.warm_up`, given the sweep's cases): the
+pool's initializer, a task pinned to each Dask worker while connecting.
+The in-process executor (one worker) needs none: its one process keeps
+what its first point built.
 """
 from __future__ import annotations
 
@@ -15,17 +21,22 @@ import os
 import secrets
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future, wait
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError, one_line
-from .point import worker_init
+from .point import warm_up, worker_init
+
+if TYPE_CHECKING:
+    from ..case.validation import Case
 
 #: Seconds the running points get to checkpoint after a stop before they are killed.
 GRACE_S = 20.0
 #: Seconds to wait for a Dask scheduler to answer.
 CONNECT_TIMEOUT_S = 5.0
+#: Seconds to wait for the Dask workers to warm up (a worker still warming then pays the rest itself).
+WARM_TIMEOUT_S = 120.0
 
 
 def cores_available() -> int:
@@ -65,10 +76,15 @@ def _worker_plugin() -> Any:
 
 
 class Backend:
-    """An executor factory, how many points it runs at once, and how to stop it."""
+    """An executor factory, how many points it runs at once, and how to stop it.
 
-    def __init__(self, workers: int, scheduler: str | None):
+    ``warm``: the sweep's cases, whose materials each worker process sets up
+    before its first point (:func:`~shearband.sweep.point.warm_up`).
+    """
+
+    def __init__(self, workers: int, scheduler: str | None, warm: Sequence[Case] = ()):
         self.workers, self.scheduler = workers, scheduler
+        self.warm = tuple(warm)
         self.client: Any = None
         self.cluster: Any = None
         self.executor: Executor | None = None
@@ -106,6 +122,19 @@ class Backend:
                              f"{CONNECT_TIMEOUT_S:g} s ({one_line(str(exc)) or type(exc).__name__})",
                              key="--scheduler") from None
         self.stop_event = f"shearband-sweep-stop-{os.getpid()}-{secrets.token_hex(6)}"
+        self._warm_dask()
+
+    def _warm_dask(self) -> None:
+        """One :func:`~shearband.sweep.point.warm_up` task pinned to each Dask worker, awaited."""
+        try:
+            addresses = list(self.client.scheduler_info().get("workers", {}))
+            futures = [self.client.submit(warm_up, self.warm, workers=[address], allow_other_workers=False,
+                                          pure=False) for address in addresses]
+            from distributed import wait as dask_wait
+
+            dask_wait(futures, timeout=WARM_TIMEOUT_S)
+        except Exception:  # noqa: BLE001 - a worker left cold pays its set-up with its first point
+            pass
 
     def new_executor(self) -> Executor:
         if self.executor is not None and self.client is None:  # a broken pool is replaced
@@ -119,8 +148,8 @@ class Backend:
 
             # spawned, not forked: a worker starts clean (no copied locks, threads or handlers)
             context = multiprocessing.get_context("spawn")
-            self.executor = ProcessPoolExecutor(self.workers, mp_context=context,
-                                                initializer=worker_init, initargs=(os.getpid(),))
+            self.executor = ProcessPoolExecutor(self.workers, mp_context=context, initializer=worker_init,
+                                                initargs=(os.getpid(), self.warm))
         return self.executor
 
     def stop(self, running: list[Future]) -> None:

@@ -9,6 +9,15 @@ parent's pid; a running point then checkpoints (resumable, ``interrupted``)
 and the worker exits instead of waiting forever for work.  A point on a Dask
 worker runs outside the main thread, where no signal reaches it: it polls a
 Dask event named in its job instead (:class:`StopOnEvent`).
+
+**Warm workers.**  What a point pays only on the first run of its process
+(the imports of the run, its solvers and writers; the compiled kernel, which
+numba loads from its cache; the chihat table of each material; the first
+call of the homogeneous theory) is paid once per worker before its first
+point, by :func:`warm_up` (the pool's initializer, a task on every Dask
+worker): a small run of :data:`WARM_CASE` in a temporary directory, then
+the tables of each material of the sweep.  Every one of these is kept by
+the process, so no later point of the worker builds them again.
 """
 from __future__ import annotations
 
@@ -16,13 +25,18 @@ import ctypes
 import os
 import signal
 import sys
+import tempfile
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import one_line
 from ..run.trackers import Interrupted, Progress
+
+if TYPE_CHECKING:
+    from ..case.validation import Case
 
 #: Seconds between two looks at the parent's pid (and at a Dask stop event).
 POLL_S = 0.5
@@ -30,6 +44,11 @@ POLL_S = 0.5
 _PR_SET_PDEATHSIG = 1
 #: Set in a worker whose parent (the sweep) has died.
 _orphaned = threading.Event()
+#: The small case a worker runs to warm up: Table I sand, a seeded layer of 8 cells, two frames.
+WARM_CASE: dict[str, dict[str, Any]] = {
+    "layer": {"width": 10.0, "cells": 8}, "loading": {"q": 1e-3, "strain": 2e-4},
+    "initial": {"chi": 0.1, "perturbation": 0.1, "center": 5.0, "width": 2.0},
+    "output": {"every": 1e-4}}
 
 
 def run_point(job: dict[str, Any]) -> dict[str, Any]:
@@ -77,8 +96,43 @@ class StopOnEvent(Progress):
             raise Interrupted(signal.SIGTERM)
 
 
-def worker_init(parent: int) -> None:
-    """Set up a pool worker of the sweep process ``parent`` (see the module docstring)."""
+def warm_up(cases: Sequence[Case] = ()) -> int:
+    """Pay in this process what a point pays on the first run of its process only.
+
+    A run of :data:`WARM_CASE` (into a temporary directory, removed after)
+    imports the run, its stepper and writers and loads the compiled kernel;
+    then, for each distinct material of ``cases`` (their
+    :class:`~shearband.physics.params.Parameters`), its chihat table and the
+    homogeneous theory at its first point's ``q_b``.  Never raises: what
+    fails here is left for the point to pay (and report).  Returns the
+    number of materials warmed.
+    """
+    from ..case.validation import case_from_dict
+    from ..physics.observables import theory_at
+    from ..physics.vft import chihat_table
+    from ..run.directory import run_case
+
+    try:
+        with tempfile.TemporaryDirectory(prefix="shearband-warm-") as tmp:
+            run_case(case_from_dict(WARM_CASE, "warm-up"), Path(tmp) / "run")
+    except Exception:  # noqa: BLE001 - a warm-up that fails costs the first point its set-up, no more
+        pass
+    warmed: set[Any] = set()
+    for case in cases:
+        if case.params in warmed:
+            continue
+        warmed.add(case.params)
+        try:
+            chihat_table(case.params)
+            theory_at(case.loading.q, case.params)
+        except Exception:  # noqa: BLE001 - as above
+            pass
+    return len(warmed)
+
+
+def worker_init(parent: int, warm: Sequence[Case] = ()) -> None:
+    """Set up a pool worker of the sweep process ``parent`` (see the module docstring):
+    signals, the parent watch, then :func:`warm_up` for the sweep's cases ``warm``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         try:
@@ -88,6 +142,9 @@ def worker_init(parent: int) -> None:
             pass  # the watcher below still notices
     threading.Thread(target=_watch_parent, args=(parent,), name="shearband-parent-watch",
                      daemon=True).start()
+    warm_up(warm)
+    if _orphaned.is_set():  # the sweep died while this worker warmed up
+        os._exit(128 + signal.SIGTERM)
 
 
 def _watch_parent(parent: int) -> None:
