@@ -23,7 +23,7 @@ does one short untimed run, so imports and caches are warm.
 Writes ``DIR/benchmark_backends.csv`` (``backend, stepper, cells, steps,
 wall_time, time_per_step``, then ``rejected, iterations, repeats, strain``;
 ``iterations`` counts Newton iterations or FiPy sweeps) and
-``DIR/benchmark_backends.png`` (log-log time per run and per step against N,
+``DIR/benchmark_backends.<format>`` (log-log time per run and per step against N,
 with the fitted slopes), and prints the table and the slopes.  The time per
 step of the native back end must grow at most like N (slope <= ~1: each
 Newton iteration is one O(N) bordered tridiagonal solve); a slope above
@@ -48,7 +48,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from _common import LOCALIZING_CASE, setup_matplotlib, slope, timed_run
+from _common import (
+    DOUBLE_COLUMN,
+    LOCALIZING_CASE,
+    add_format_argument,
+    save_figure_as,
+    setup_matplotlib,
+    slope,
+    ticks_at,
+    timed_run,
+)
 
 from shearband.case.validation import load_case
 from shearband.run.simulation import Simulation
@@ -139,8 +148,8 @@ def table(timings: list[Timing]) -> str:
 
 
 def plot(timings: list[Timing], slopes: dict[str, dict[str, float]], path: Path) -> None:
-    plt = setup_matplotlib(style=False)
-    fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.2), constrained_layout=True)
+    plt = setup_matplotlib()
+    fig, axes = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.8), layout="constrained")
     for label, marker in zip(slopes, "osd^v"):
         rows = sorted((t for t in timings if t.label == label), key=lambda t: t.cells)
         n = np.array([t.cells for t in rows], float)
@@ -154,13 +163,14 @@ def plot(timings: list[Timing], slopes: dict[str, dict[str, float]], path: Path)
         if native:  # an O(N) guide through the largest native run
             ax.loglog(all_n, native[0] * all_n / all_n[-1], "k:", lw=1, label="O(N)")
         ax.set_xlabel("cells N")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    axes[0].set_ylabel("wall time per run [s]")
-    axes[1].set_ylabel("wall time per accepted step [s]")
+        ticks_at(ax.xaxis, all_n)
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=1)
+    axes[0].set_ylabel("wall time per run (s)")
+    axes[1].set_ylabel("wall time per accepted step (s)")
     strain = timings[0].strain
     fig.suptitle(f"shearband back ends: {LOCALIZING_CASE.name} to strain {strain:g}")
-    fig.savefig(path, dpi=120)
+    save_figure_as(fig, path, quiet=True)
     plt.close(fig)
 
 
@@ -177,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="fail if the native time per step grows faster than N^max_slope")
     parser.add_argument("--blas-threads", type=int, metavar="K",
                         help="rerun with OPENBLAS/OMP/MKL_NUM_THREADS = K (see the module docstring)")
+    add_format_argument(parser)
     args = parser.parse_args(argv)
 
     if args.blas_threads is not None and os.environ.get("OPENBLAS_NUM_THREADS") != str(args.blas_threads):
@@ -224,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         writer.writeheader()
         writer.writerows(t.row() for t in timings)
     slopes = fits(timings)
-    png_path = args.out / "benchmark_backends.png"
+    png_path = args.out / f"benchmark_backends.{args.format}"
     plot(timings, slopes, png_path)
 
     print()

@@ -23,7 +23,7 @@ of ``--repeats``:
 "Newton" is :func:`shearband.physics.vft._exact_excess` (the iteration behind
 ``chihat_exact``) put in place of the table lookup for the duration of a
 measurement.  Prints the times and the ratios Newton / table, and writes
-``DIR/benchmark_chihat.csv`` and ``DIR/benchmark_chihat.png``.
+``DIR/benchmark_chihat.csv`` and ``DIR/benchmark_chihat.<format>`` (``--format png|pdf|svg``).
 """
 from __future__ import annotations
 
@@ -36,7 +36,15 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-from _common import benchmark_case, setup_matplotlib, timed_run
+from _common import (
+    DOUBLE_COLUMN,
+    add_format_argument,
+    benchmark_case,
+    save_figure_as,
+    setup_matplotlib,
+    ticks_at,
+    timed_run,
+)
 
 from shearband.physics import vft
 from shearband.physics.params import make_parameters
@@ -103,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--cells", type=int, nargs="+", default=[200, 3200, 12800], metavar="N")
     parser.add_argument("--repeats", type=int, default=3, help="best of this many rounds (default 3)")
+    add_format_argument(parser)
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(20140904)
@@ -142,8 +151,8 @@ def main(argv: list[str] | None = None) -> int:
         writer.writerows(rows)
         fh.write(f"# table build {build:.6g} s, {nodes} nodes\n")
         fh.write(f"# case wall time newton {old['wall']:.6g} s table {new['wall']:.6g} s\n")
-    plot(rows, runs, build, args.out / "benchmark_chihat.png")
-    print(f"wrote {args.out / 'benchmark_chihat.csv'} and {args.out / 'benchmark_chihat.png'}")
+    plot(rows, runs, build, args.out / f"benchmark_chihat.{args.format}")
+    print(f"wrote {args.out / 'benchmark_chihat.csv'} and {args.out / f'benchmark_chihat.{args.format}'}")
     return 0
 
 
@@ -153,8 +162,8 @@ def _nothing() -> Iterator[None]:
 
 
 def plot(rows: list[dict], runs: dict[str, dict], build: float, path: Path) -> None:
-    plt = setup_matplotlib(style=False)
-    fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.2), constrained_layout=True)
+    plt = setup_matplotlib()
+    fig, axes = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.9), layout="constrained")
     n = np.array([r["cells"] for r in rows], float)
     ax = axes[0]
     for key, label, style in (("w_newton", "w(q): Newton", "o-"), ("w_table", "w(q): table", "s-"),
@@ -162,19 +171,20 @@ def plot(rows: list[dict], runs: dict[str, dict], build: float, path: Path) -> N
                               ("source_table", "chi_source: table", "s--")):
         ax.loglog(n, [r[key] for r in rows], style, label=label)
     ax.set_xlabel("cells N")
-    ax.set_ylabel("time per call [s]")
-    ax.set_title(f"per call (table built once: {1e3 * build:.0f} ms)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ticks_at(ax.xaxis, n)
+    ax.set_ylabel("time per call (s)")
+    ax.set_title(f"(a) per call (table built once: {1e3 * build:.0f} ms)", loc="left")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
     ax = axes[1]
     labels = ["Newton", "table"]
     walls = [runs["newton"]["wall"], runs["table"]["wall"]]
     ax.bar(labels, walls, color=["tab:blue", "tab:orange"])
     for i, w in enumerate(walls):
         ax.text(i, w, f"{w:.2f} s", ha="center", va="bottom")
-    ax.set_ylabel("wall time [s]")
-    ax.set_title(f"localizing case, N = 200, strain 2 (ratio {walls[0] / walls[1]:.2f})")
-    fig.savefig(path, dpi=120)
+    ax.set_ylabel("wall time of the run (s)")
+    ax.set_title(f"(b) localizing case, N = 200, strain 2 (ratio {walls[0] / walls[1]:.2f})", loc="left")
+    save_figure_as(fig, path, quiet=True)
     plt.close(fig)
 
 

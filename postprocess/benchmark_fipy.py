@@ -36,7 +36,7 @@ the spatial error of N = 200.
 call it; ``ratio_to_native`` maps each FiPy stepper to its time ratio at
 1 % on the ladder, ``ratio_to_native_any_rtol`` the same with the
 looser rungs); :func:`main` prints it, writes ``DIR/benchmark_fipy.json`` and
-``DIR/benchmark_fipy.png`` (error against wall time, log-log, one line per
+``DIR/benchmark_fipy.<format>`` (error against wall time, log-log, one line per
 stepper, points labelled by rtol).
 """
 from __future__ import annotations
@@ -47,7 +47,18 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import CONVERGED_W, LastState, at, benchmark_case, participation_width, setup_matplotlib
+from _common import (
+    CONVERGED_W,
+    SINGLE_COLUMN,
+    LastState,
+    add_format_argument,
+    at,
+    benchmark_case,
+    legend_outside,
+    participation_width,
+    save_figure_as,
+    setup_matplotlib,
+)
 
 from shearband.run.simulation import Simulation
 from shearband.solvers.registry import default_stepper
@@ -213,8 +224,8 @@ def measure(quick: bool) -> dict[str, object]:
 
 
 def plot(data: dict[str, object], path: Path) -> None:
-    plt = setup_matplotlib(style=False)
-    fig, ax = plt.subplots(figsize=(7, 4.8))
+    plt = setup_matplotlib()
+    fig, ax = plt.subplots(figsize=(SINGLE_COLUMN + 0.6, 3.0), layout="constrained")
     for k, (label, res) in enumerate(data["results"].items()):
         runs = [r for r in res["runs"] if r["finished"]]
         t = [r["wall_time"] for r in runs]
@@ -230,25 +241,27 @@ def plot(data: dict[str, object], path: Path) -> None:
                    label=f"{data['goal_ratio']:g} x native at 1 %")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("wall time of the integration [s]")
-    ax.set_ylabel("max relative error of W at strains 0.1, 0.2, 0.5 [%]")
-    ax.set_title(f"FiPy against native, N = {data['cells']}, strain {data['strain']} (labels: rtol)", fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    ax.set_xlabel("wall time of the integration (s)")
+    ax.set_ylabel("max relative error of W\nat strains 0.1, 0.2, 0.5 (%)")
+    ax.set_title(f"FiPy against native, N = {data['cells']}, strain {data['strain']}\n(point labels: rtol)",
+                 loc="left")
+    legend_outside(ax)
+    save_figure_as(fig, path, quiet=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--quick", action="store_true", help="one timed run per rtol, a 120 s budget")
+    add_format_argument(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     data = measure(args.quick)
     (args.out / "benchmark_fipy.json").write_text(json.dumps(data, indent=1, default=str))
-    plot(data, args.out / "benchmark_fipy.png")
-    print(f"benchmark took {time.perf_counter() - start:.0f} s; wrote {args.out}/benchmark_fipy.json, .png")
+    plot(data, args.out / f"benchmark_fipy.{args.format}")
+    print(f"benchmark took {time.perf_counter() - start:.0f} s; wrote {args.out}/benchmark_fipy.json, "
+          f".{args.format}")
 
 
 if __name__ == "__main__":

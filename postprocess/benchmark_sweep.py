@@ -26,7 +26,7 @@ runs), which the script checks.  The load average before and after each
 configuration is recorded: other work on the machine slows the parallel
 runs most.
 
-Writes ``DIR/benchmark_sweep.csv`` and ``DIR/benchmark_sweep.png`` (wall time
+Writes ``DIR/benchmark_sweep.csv`` and ``DIR/benchmark_sweep.<format>`` (wall time
 and speed-up per configuration) and prints the table.
 """
 from __future__ import annotations
@@ -39,7 +39,7 @@ import sys
 import time
 from pathlib import Path
 
-from _common import ROOT, setup_matplotlib
+from _common import ROOT, add_format_argument, save_figure_as, setup_matplotlib
 
 from shearband.io.layout import SWEEP_TABLE
 
@@ -99,9 +99,9 @@ def run(sweep: Path, out: Path, workers: int, scheduler: str | None) -> tuple[fl
 
 
 def plot(rows: list[dict[str, object]], path: Path) -> None:
-    plt = setup_matplotlib(style=False)
+    plt = setup_matplotlib()
     names = [str(r["config"]) for r in rows]
-    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.6))
+    fig, (left, right) = plt.subplots(1, 2, figsize=(7.0, 3.0), layout="constrained")
     left.bar(names, [float(r["wall_time_s"]) for r in rows], color="tab:blue")
     left.set_ylabel("wall time of the sweep (s)")
     right.bar(names, [float(r["speedup"]) for r in rows], color="tab:green")
@@ -109,11 +109,11 @@ def plot(rows: list[dict[str, object]], path: Path) -> None:
     right.axhline(2.0, color="k", lw=0.8, ls=":")
     right.set_ylabel("speed-up over 1 worker")
     for axis in (left, right):
-        axis.tick_params(axis="x", labelrotation=15)
+        axis.tick_params(axis="x", labelrotation=30)
+        plt.setp(axis.get_xticklabels(), ha="right", rotation_mode="anchor")
     points = rows[0]["points"]
     fig.suptitle(f"shearband sweep: {points} points, measured side by side")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure_as(fig, path, quiet=True)
     plt.close(fig)
 
 
@@ -124,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--strain", type=float, default=0.5)
     parser.add_argument("--cells", type=int, default=100)
     parser.add_argument("--skip-dask", action="store_true", help="leave out the Dask LocalCluster")
+    add_format_argument(parser)
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     sweep = args.out / "benchmark_sweep.toml"
@@ -152,14 +153,14 @@ def main(argv: list[str] | None = None) -> int:
         writer = csv.DictWriter(handle, COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    plot(rows, args.out / "benchmark_sweep.png")
+    plot(rows, args.out / f"benchmark_sweep.{args.format}")
     print(f"\n{'config':<24}{'wall (s)':>10}{'sum pts (s)':>13}{'speed-up':>10}{'effic.':>8}"
           f"{'same':>6}{'load':>12}")
     for r in rows:
         print(f"{r['config']:<24}{r['wall_time_s']:>10.1f}{r['point_wall_sum_s']:>13.1f}"
               f"{r['speedup']:>10.2f}{r['efficiency']:>8.2f}{str(r['same_results']):>6}"
               f"{r['load_before']:>6.1f}-{r['load_after']:<5.1f}")
-    print(f"\nwrote {args.out / 'benchmark_sweep.csv'} and {args.out / 'benchmark_sweep.png'}")
+    print(f"\nwrote {args.out / 'benchmark_sweep.csv'} and {args.out / f'benchmark_sweep.{args.format}'}")
     return 0 if all(r["same_results"] and r["finished"] == r["points"] for r in rows) else 1
 
 

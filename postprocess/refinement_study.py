@@ -11,7 +11,7 @@ strains 0.01, 0.02, 0.05 are measured
 each against the finest run (N = 12800, rtol 1e-8).  Prints both tables, the
 observed orders ``log2(e_N / e_2N)``, the coarsest N and loosest rtol that
 give the band width to 1 %, and writes ``DIR/refinement.csv`` and
-``DIR/refinement.png``.
+``DIR/refinement.<format>`` (``--format png|pdf|svg``).
 """
 from __future__ import annotations
 
@@ -20,7 +20,16 @@ import csv
 from pathlib import Path
 
 import numpy as np
-from _common import STUDY_STRAINS, measure_study, setup_matplotlib, study_case
+from _common import (
+    DOUBLE_COLUMN,
+    STUDY_STRAINS,
+    add_format_argument,
+    measure_study,
+    save_figure,
+    setup_matplotlib,
+    study_case,
+    ticks_at,
+)
 
 CELLS = [100, 200, 400, 800, 1600, 3200, 6400]
 RTOLS = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
@@ -33,6 +42,7 @@ def rel(a: np.ndarray, b: np.ndarray) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
+    add_format_argument(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     best = measure_study(study_case({"layer.cells": 12800, "numerics.rtol": 1e-8, "numerics.atol": 1e-12}))
@@ -67,21 +77,21 @@ def main() -> None:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    plt = setup_matplotlib(style=False)
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    plt = setup_matplotlib()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.7), layout="constrained")
     for key, label in (("band_width_error", "band width (rel.)"), ("band_chi_error", "band chi (abs.)"),
                        ("stress_error", "stress (rel.)")):
         a.loglog(CELLS, [max(r[key], 1e-16) for r in space], "o-", label=label)
         b.loglog(RTOLS, [max(r[key], 1e-16) for r in rows if r["refined"] == "rtol"], "o-", label=label)
     a.loglog(CELLS, err[0] * (np.array(CELLS) / CELLS[0]) ** -2.0, "k:", label="slope -2")
+    ticks_at(a.xaxis, CELLS)
     a.set_xlabel("cells N (rtol 1e-7)")
     b.set_xlabel("rtol (N = 6400)")
+    a.set_ylabel("max error at strains\n0.01, 0.02, 0.05 (dimensionless)")
     for ax in (a, b):
-        ax.set_ylabel("max error at strains 0.01, 0.02, 0.05")
-        ax.axhline(0.01, color="grey", lw=0.8, ls="--")
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(args.out / "refinement.png", dpi=150)
+        ax.axhline(0.01, color="grey", lw=0.8, ls="--", label="1 %")
+    b.legend(*a.get_legend_handles_labels(), loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    save_figure(fig, args.out / "refinement", args.format)
 
 
 if __name__ == "__main__":
