@@ -1,7 +1,19 @@
 """The VTU/PVD time series of a run's cell fields (what ParaView opens).
 
 Frames go to ``frames/frame_NNNNN.vtu``; ``fields.pvd`` lists the complete
-ones.  The index is updated only after its new frame is complete, so it only
+ones, each at its nominal strain (the series' time value, what ParaView's
+time slider shows; the time in tau is the frame's ``time`` array).
+
+A frame is the layer as a strip ParaView shows at once: N quads, cell ``j``
+spanning ``y_j .. y_{j+1}`` across the layer and ``x = 0 .. STRIP_WIDTH L``
+(points ``(0, y_j, 0)`` for ``j = 0..N`` first, then ``(w, y_j, 0)``), in
+the xy plane, so that ParaView's camera looks at it face on.  The cell
+arrays are the fields (``chi``, ``log10_q``, ...); the frame's scalars
+(``time``, ``strain``, ``stress`` and the observables of ``history.csv``
+given as ``scalars``) are point arrays, constant over the strip, which
+ParaView's *Plot Data Over Time* (point association, its default) plots
+against the strain; ``time``, ``strain`` and ``stress`` are field data too.
+The index is updated only after its new frame is complete, so it only
 ever lists complete frames; the update replaces its closing tags with the
 new entry and the tags, leaving the entries already on disk alone, so a
 frame costs the same however many came before.
@@ -13,6 +25,8 @@ Library notes
   so the numbers round-trip exactly) into the file meshio produced.
 * ``pyvista.get_reader("fields.pvd")`` returns a reader whose ``read()``
   gives a ``MultiBlock`` with one block per ``DataSet`` of the active time.
+* ParaView 5.11's *Plot Data Over Time* selects point, cell, vertex, edge or
+  row arrays, never field data: hence the constant point arrays.
 """
 from __future__ import annotations
 
@@ -31,6 +45,8 @@ from . import atomic
 from .layout import FRAMES_DIR, PVD, frame_entry, frame_index, frame_name
 
 FIELD_NAMES = ("time", "strain", "stress")
+#: Width of the strip, as a fraction of the layer's thickness L.
+STRIP_WIDTH = 0.25
 PVD_HEAD = ('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
             "<Collection>\n")
 PVD_TAIL = "</Collection>\n</VTKFile>\n"
@@ -74,8 +90,8 @@ class FieldWriter:
         run's are deleted by ``--force`` as its manifest lists them; any other
         is not the run's to delete).  Use :meth:`reopen` to continue a series.
     y_faces : numpy.ndarray
-        The N+1 increasing face coordinates of the layer.  The mesh is a line
-        mesh of N cells with points at ``(0, y, 0)``.
+        The N+1 increasing face coordinates of the layer.  The mesh is a
+        strip of N quads (see the module's docstring).
     """
 
     def __init__(self, out_dir: Path, y_faces: np.ndarray):
@@ -99,11 +115,8 @@ class FieldWriter:
                           "directory)", str(self.frames_dir))
         #: ``(size, crc32)`` of the last frame file (what a checkpoint records of it).
         self.last_digest: tuple[int, int] = (0, 0)
-        n_points = y.size
-        self.n_cells = n_points - 1
-        self._points = np.column_stack([np.zeros(n_points), y, np.zeros(n_points)])
-        first = np.arange(self.n_cells, dtype=np.int64)
-        self._lines = np.column_stack([first, first + 1])
+        self._points, self._quads = strip_mesh(y)
+        self.n_cells = self._quads.shape[0]
 
     @classmethod
     def reopen(cls, out_dir: Path, y_faces: np.ndarray, n_frames: int,
@@ -111,8 +124,9 @@ class FieldWriter:
                digest: tuple[int, int] | None = None) -> FieldWriter:
         """Continue the series in ``out_dir`` after its first ``n_frames`` frames.
 
-        The frame list is read from ``fields.pvd`` or, given the frames'
-        ``times``, made from them (so that an index torn by a kill during its
+        ``times`` are the series' time values (a run's: its frames' nominal
+        strains).  The frame list is read from ``fields.pvd`` or, given the
+        frames' ``times``, made from them (so that an index torn by a kill during its
         update does not matter: its complete entries must still list the
         ``n_frames`` frames at those times); the index is rewritten whole, and
         later frames (with ``times``: only those of the series, below
@@ -150,7 +164,7 @@ class FieldWriter:
 
     @property
     def frames(self) -> list[tuple[int, float, str]]:
-        """``(index, time, file)`` of each frame, ``file`` relative to ``out_dir``."""
+        """``(index, timestep, file)`` of each frame, ``file`` relative to ``out_dir``."""
         return list(self._frames)
 
     def frame_path(self, index: int) -> Path:
@@ -164,12 +178,17 @@ class FieldWriter:
         strain: float,
         stress: float,
         cell_data: dict[str, np.ndarray],
+        scalars: Mapping[str, float] | None = None,
+        timestep: float | None = None,
     ) -> Path:
         """Write frame ``index`` (which must equal :attr:`n_frames`) and list it.
 
-        ``time``, ``strain`` and ``stress`` become field data of the frame
-        (``time`` also its timestep); ``cell_data`` holds the cell arrays, each
-        of length N, stored as float64.  Returns the frame's VTU file.
+        ``time``, ``strain`` and ``stress`` (finite) become field data and,
+        with ``scalars`` (more of the frame's numbers, the observables of
+        ``history.csv``; NaN allowed), constant point arrays of the frame;
+        ``timestep`` (default ``strain``) is its time value in ``fields.pvd``;
+        ``cell_data`` holds the cell arrays, each of length N, stored as
+        float64.  Returns the frame's VTU file.
 
         Raises
         ------
@@ -181,10 +200,17 @@ class FieldWriter:
             raise ValueError(f"frame index {index} is not the next one ({self.n_frames})")
         index = int(index)
         fields = dict(zip(FIELD_NAMES, (time, strain, stress)))
+        fields["timestep"] = strain if timestep is None else timestep
         for name, value in fields.items():
             if not math.isfinite(float(value)):
                 raise ValueError(f"frame {index}: {name} is not finite ({value!r})")
             fields[name] = float(value)
+        label = fields.pop("timestep")
+        point_values = dict(fields)
+        for name, value in (scalars or {}).items():  # NaN allowed: "none" (no band, no theory)
+            if not isinstance(name, str) or not _NAME_RE.match(name) or name in fields:
+                raise ValueError(f"frame {index}: bad scalar name {name!r}")
+            point_values[name] = float(value)
         if not cell_data:
             raise ValueError(f"frame {index}: no cell arrays given")
         arrays: dict[str, list[np.ndarray]] = {}
@@ -200,9 +226,11 @@ class FieldWriter:
             arrays[name] = [np.ascontiguousarray(array)]
 
         target = self.frame_path(index)
-        mesh = meshio.Mesh(self._points, [("line", self._lines)], cell_data=arrays)
+        n_points = self._points.shape[0]
+        point_data = {name: np.full(n_points, value) for name, value in point_values.items()}
+        mesh = meshio.Mesh(self._points, [("quad", self._quads)], point_data=point_data, cell_data=arrays)
         digest = self._write_vtu(target, mesh, fields)
-        entry = (index, fields["time"], frame_entry(index))
+        entry = (index, label, frame_entry(index))
         tail = (_pvd_entry(*entry[1:]) + PVD_TAIL).encode("utf-8")
         try:  # in place of the closing tags: the entries already on disk are not rewritten
             atomic.durable_write_at(self.pvd_path, tail, self._pvd_body, follow=False)
@@ -264,6 +292,20 @@ class FieldWriter:
         atomic.remove_temp_files(self.out_dir, [PVD])
 
 
+def strip_mesh(y_faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(points, quads)`` of the strip over the faces ``y_faces``: points ``(0, y_j, 0)``,
+    then ``(w, y_j, 0)`` with ``w = STRIP_WIDTH (y_N - y_0)``; quad ``j`` counter-clockwise
+    (normal +z) from ``(0, y_j)``."""
+    y = np.asarray(y_faces, dtype=np.float64)
+    n = y.size
+    width = STRIP_WIDTH * float(y[-1] - y[0])
+    points = np.zeros((2 * n, 3))
+    points[:n, 1] = points[n:, 1] = y
+    points[n:, 0] = width
+    j = np.arange(n - 1, dtype=np.int64)
+    return points, np.column_stack([j, n + j, n + j + 1, j + 1])
+
+
 def _pvd_entry(time: float, name: str) -> str:
     return f'<DataSet timestep="{time!r}" group="" part="0" file="{name}"/>\n'
 
@@ -292,10 +334,11 @@ def check_series(out_dir: Path, times: list[float] | None, digest: tuple[int, in
                  n_frames: int | None = None, series: list[float] | None = None) -> tuple[int, int]:
     """Check, writing nothing, that ``out_dir`` holds the first frames of a series.
 
-    With ``times`` (the times of the ``len(times)`` frames to check), the
+    With ``times`` (the time values of the ``len(times)`` frames to check,
+    a run's nominal strains), the
     complete entries of ``fields.pvd`` must list those frames at those times
     (a torn tail after them does not matter); without, ``n_frames`` frames
-    are checked on disk only.  With ``series`` (the times of every frame the
+    are checked on disk only.  With ``series`` (the time values of every frame the
     run writes), entries after those may only be the next frames' at their
     times, and an index that lists the whole series must be whole, with
     nothing after it.  Every frame file must be a regular file, and the last

@@ -17,6 +17,7 @@ import pytest
 import pyvista
 
 from shearband.case.validation import case_from_dict
+from shearband.io.vtk import STRIP_WIDTH
 from shearband.run.directory import run_case
 from shearband.run.simulation import Simulation
 
@@ -61,15 +62,33 @@ def test_one_vtu_per_history_row(out, history, vtus):
         f"frame_{i:05d}.vtu" for i in range(len(history))]
 
 
-def test_vtu_is_a_line_mesh_across_the_layer(vtus):
-    """N line cells on N + 1 points at (0, y, 0), y = 0 .. L."""
+def test_vtu_is_a_strip_across_the_layer(vtus):
+    """N quads on 2 (N + 1) points: (0, y_j, 0) then (w, y_j, 0), w = STRIP_WIDTH L, normal +z."""
+    faces = np.linspace(0.0, WIDTH, CELLS + 1)
     for mesh in vtus:
-        assert mesh.points.shape == (CELLS + 1, 3)
-        np.testing.assert_allclose(mesh.points[:, 1], np.linspace(0.0, WIDTH, CELLS + 1), rtol=0, atol=1e-12)
-        assert np.all(mesh.points[:, [0, 2]] == 0.0)
-        assert [block.type for block in mesh.cells] == ["line"]
-        assert mesh.cells[0].data.shape == (CELLS, 2)
-        np.testing.assert_array_equal(mesh.cells[0].data[:, 1] - mesh.cells[0].data[:, 0], 1)
+        assert mesh.points.shape == (2 * (CELLS + 1), 3)
+        np.testing.assert_allclose(mesh.points[: CELLS + 1, 1], faces, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(mesh.points[CELLS + 1:, 1], faces, rtol=0, atol=1e-12)
+        assert np.all(mesh.points[: CELLS + 1, 0] == 0.0)
+        assert np.all(mesh.points[CELLS + 1:, 0] == STRIP_WIDTH * WIDTH)
+        assert np.all(mesh.points[:, 2] == 0.0)
+        assert [block.type for block in mesh.cells] == ["quad"]
+        quads = mesh.cells[0].data
+        assert quads.shape == (CELLS, 4)
+        corners = mesh.points[quads]  # (cells, 4, 3)
+        np.testing.assert_allclose(corners[:, :, 1].min(axis=1), faces[:-1], atol=1e-12)
+        np.testing.assert_allclose(corners[:, :, 1].max(axis=1), faces[1:], atol=1e-12)
+        edge1, edge2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 1]
+        assert np.all(np.cross(edge1, edge2)[:, 2] > 0.0)  # counter-clockwise seen from +z
+
+
+def test_vtu_frame_scalars_are_constant_point_arrays(vtus, history):
+    """time, strain, stress as point arrays (what Plot Data Over Time selects), equal to history.csv."""
+    for mesh, row in zip(vtus, history):
+        for name in ("time", "strain", "stress"):
+            values = mesh.point_data[name]
+            assert values.shape == (mesh.points.shape[0],)
+            assert np.all(values == row[name])
 
 
 def test_vtu_holds_the_cell_arrays_and_field_data_of_its_history_row(vtus, history):
@@ -98,17 +117,43 @@ def test_vtu_fields_are_those_of_the_in_memory_run(vtus):
 
 
 def test_pvd_time_series_reads_in_pyvista(out, history, vtus):
-    """time_values = history times; each time step is a MultiBlock of one block equal to the VTU."""
+    """time_values = history strains (tau kept as the time array); each time step is a MultiBlock
+    of one block equal to the VTU."""
     reader = pyvista.get_reader(str(out / "fields.pvd"))
-    times = [row["time"] for row in history]
+    strains = [row["strain"] for row in history]
+    assert strains[-1] == pytest.approx(0.01) and strains != [row["time"] for row in history]
     assert reader.number_time_points == len(history)
-    np.testing.assert_array_equal(np.asarray(reader.time_values), times)
-    for t, mesh in zip(times, vtus):
-        reader.set_active_time_value(t)
+    np.testing.assert_array_equal(np.asarray(reader.time_values), strains)
+    for strain, mesh, row in zip(strains, vtus, history):
+        reader.set_active_time_value(strain)
         data = reader.read()
         assert isinstance(data, pyvista.MultiBlock) and data.n_blocks == 1
         block = data[0]
-        assert block.n_cells == CELLS and block.n_points == CELLS + 1
+        assert block.n_cells == CELLS and block.n_points == 2 * (CELLS + 1)
         for name in ARRAYS:
             np.testing.assert_array_equal(np.asarray(block.cell_data[name]), mesh.cell_data[name][0])
-        assert float(np.asarray(block.field_data["time"])[0]) == t
+        assert float(np.asarray(block.field_data["time"])[0]) == row["time"]
+        assert float(np.asarray(block.point_data["stress"])[0]) == row["stress"]
+        assert block.bounds[1] - block.bounds[0] == pytest.approx(STRIP_WIDTH * WIDTH)
+
+
+def test_frame_scalars_and_timestep_of_a_writer(tmp_path):
+    """``scalars`` become point arrays only (NaN kept: 'none'); ``timestep`` overrides the strain."""
+    from shearband.io.vtk import FieldWriter
+
+    faces = np.linspace(0.0, 2.0, 4)
+    writer = FieldWriter(tmp_path, faces)
+    writer.write_frame(0, 5.0, 0.005, 0.5, {"chi": np.array([0.1, 0.2, 0.3])},
+                       scalars={"band_width": 0.75, "hom_s_qband": float("nan"), "steps": 7})
+    writer.write_frame(1, 6.0, 0.006, 0.6, {"chi": np.array([0.1, 0.2, 0.3])}, timestep=2.5)
+    mesh = meshio.read(tmp_path / "frames" / "frame_00000.vtu")
+    assert np.all(mesh.point_data["band_width"] == 0.75) and np.all(mesh.point_data["steps"] == 7.0)
+    assert np.all(np.isnan(mesh.point_data["hom_s_qband"]))
+    assert set(mesh.field_data) == {"time", "strain", "stress"}
+    assert [t for _, t, _ in writer.frames] == [0.005, 2.5]
+    for bad in ({"stress": 1.0}, {"1x": 1.0}, {"a b": 1.0}):
+        with pytest.raises(ValueError, match="bad scalar name"):
+            writer.write_frame(2, 7.0, 0.007, 0.7, {"chi": np.zeros(3)}, scalars=bad)
+    with pytest.raises(ValueError, match="timestep"):
+        writer.write_frame(2, 7.0, 0.007, 0.7, {"chi": np.zeros(3)}, timestep=float("inf"))
+    assert writer.n_frames == 2

@@ -1,0 +1,168 @@
+"""The kymograph of a run: its fields over (strain, y) as one ParaView dataset.
+
+``kymograph.vtr`` is a VTK XML rectilinear grid (``vtkRectilinearGrid``):
+x is the frames' nominal strain (one grid line per frame, as ``fields.pvd``
+lists them), y the centres of the layer's cells, z = 0.  Its point arrays
+are the frames' cell fields (``chi``, ``log10_q``, ...): the value at node
+``(strain_k, y_j)`` is cell ``j`` of frame ``k``, unchanged (float64).  The
+point array ``time`` holds each frame's time (tau).  Field data
+``run_frames`` is how many frames the run had written when it was made.
+
+It is written when a run ends, however it ended (from the frames written,
+:class:`KymographTracker` in :mod:`shearband.run.files`), atomically; the
+frames a tracker did not see (those before a resume) are read back from
+their files.  Arrays are stored as zlib-compressed base64 (one block, a
+``UInt64`` header), which VTK, ParaView and pyvista read.
+"""
+from __future__ import annotations
+
+import base64
+import zlib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import meshio
+import numpy as np
+
+from . import atomic
+from .layout import KYMOGRAPH, PVD, frame_entry
+from .vtk import read_pvd
+
+#: The fields a kymograph holds.
+KYMOGRAPH_FIELDS = ("chi", "log10_q")
+#: Values per array above which a kymograph holds fewer frames than the run (evenly spread).
+MAX_VALUES = 4_000_000
+#: One frame of a kymograph: ``(strain, time, {field: cell values})``.
+Column = tuple[float, float, Mapping[str, np.ndarray]]
+
+
+def _encoded(values: np.ndarray) -> str:
+    """``values`` (float64) as VTK's compressed inline binary: header and data each base64."""
+    raw = np.ascontiguousarray(values, dtype="<f8").tobytes()
+    packed = zlib.compress(raw, 6)
+    header = np.array([1, len(raw), len(raw), len(packed)], dtype="<u8").tobytes()
+    return base64.b64encode(header).decode("ascii") + base64.b64encode(packed).decode("ascii")
+
+
+def _array(name: str, values: np.ndarray) -> str:
+    return (f'<DataArray type="Float64" Name="{name}" format="binary">'
+            f"{_encoded(values)}</DataArray>\n")
+
+
+def kymograph_xml(strains: Sequence[float], times: Sequence[float], y_centres: np.ndarray,
+                  fields: Mapping[str, np.ndarray], run_frames: int | None = None) -> str:
+    """The ``.vtr`` text of fields ``fields[name][k, j]`` (frame ``k``, cell ``j``)."""
+    x = np.asarray(strains, dtype=np.float64)
+    y = np.asarray(y_centres, dtype=np.float64)
+    nx, ny = x.size, y.size
+    if nx < 1 or ny < 1:
+        raise ValueError("a kymograph needs at least one frame and one cell")
+    extent = f"0 {nx - 1} 0 {ny - 1} 0 0"
+    parts = ['<?xml version="1.0"?>\n',
+             '<VTKFile type="RectilinearGrid" version="1.0" byte_order="LittleEndian" '
+             'header_type="UInt64" compressor="vtkZLibDataCompressor">\n',
+             f'<RectilinearGrid WholeExtent="{extent}">\n<FieldData>\n',
+             f'<DataArray type="Int64" Name="run_frames" NumberOfTuples="1" format="ascii">'
+             f"{nx if run_frames is None else int(run_frames)}</DataArray>\n",
+             f'</FieldData>\n<Piece Extent="{extent}">\n<PointData Scalars="chi">\n']
+    column = np.broadcast_to(np.asarray(times, dtype=np.float64), (ny, nx))
+    parts.append(_array("time", column.ravel()))
+    for name, values in fields.items():
+        grid = np.asarray(values, dtype=np.float64)
+        if grid.shape != (nx, ny):
+            raise ValueError(f"kymograph field {name!r} has shape {grid.shape}, expected {(nx, ny)}")
+        parts.append(_array(name, grid.T.ravel()))  # x (strain) fastest
+    parts += ["</PointData>\n<CellData>\n</CellData>\n<Coordinates>\n",
+              _array("strain", x), _array("y", y), _array("z", np.zeros(1)),
+              "</Coordinates>\n</Piece>\n</RectilinearGrid>\n</VTKFile>\n"]
+    return "".join(parts)
+
+
+def read_frame(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, float]]:
+    """``(y_faces, cell arrays, field data)`` of one frame file (a strip or, from older runs, a
+    line mesh: its first N + 1 points are the faces); a link is refused (``ValueError``)."""
+    path = Path(path)
+    if atomic.is_link(path) or not path.is_file():
+        raise ValueError(f"{path} is not a frame file")
+    mesh = meshio.read(path, file_format="vtu")
+    n_cells = len(mesh.cells[0].data)
+    faces = np.asarray(mesh.points[: n_cells + 1, 1], dtype=np.float64)
+    cells = {k: np.asarray(v[0], dtype=np.float64) for k, v in mesh.cell_data.items()}
+    scalars = {k: float(np.asarray(v).ravel()[0]) for k, v in mesh.field_data.items()}
+    return faces, cells, scalars
+
+
+def columns(n_frames: int, n_cells: int) -> list[int]:
+    """The frames a kymograph of ``n_frames`` frames of ``n_cells`` cells holds: every one, or,
+    past :data:`MAX_VALUES` values per array, as many as fit, evenly spread, first and last kept."""
+    most = max(2, MAX_VALUES // max(int(n_cells), 1))
+    if n_frames <= most:
+        return list(range(n_frames))
+    return sorted({int(round(k)) for k in np.linspace(0, n_frames - 1, most)})
+
+
+def write_kymograph(run_dir: Path, known: Mapping[int, Column] | None = None,
+                    y_centres: np.ndarray | None = None) -> Path | None:
+    """Write ``run_dir/kymograph.vtr`` from the frames ``fields.pvd`` lists (None: it lists none).
+
+    ``known`` holds columns already in memory (frame index -> ``(strain, time, fields)``) with
+    ``y_centres`` the cells' centres; every other frame is read from its file.  Raises
+    ``ValueError`` if a listed frame is missing or unreadable, ``OSError`` if the write fails.
+    """
+    run_dir = Path(run_dir)
+    entries, _ = read_pvd(run_dir / PVD)
+    known = known or {}
+    if not entries:
+        return None
+    n_cells = len(y_centres) if y_centres is not None else None
+    if n_cells is None:
+        faces, _, _ = read_frame(run_dir / frame_entry(0))
+        n_cells = faces.size - 1
+    strains, times = [], []
+    fields: dict[str, list[np.ndarray]] = {name: [] for name in KYMOGRAPH_FIELDS}
+    for k in columns(len(entries), n_cells):
+        if k in known and y_centres is not None:
+            strain, time, arrays = known[k]
+        else:
+            faces, arrays, scalars = read_frame(run_dir / frame_entry(k))
+            if y_centres is None:
+                y_centres = 0.5 * (faces[1:] + faces[:-1])
+            strain, time = scalars["strain"], scalars["time"]
+        strains.append(strain)
+        times.append(time)
+        for name in KYMOGRAPH_FIELDS:
+            fields[name].append(arrays[name])
+    assert y_centres is not None
+    target = run_dir / KYMOGRAPH
+    xml = kymograph_xml(strains, times, y_centres, {k: np.array(v) for k, v in fields.items()},
+                         len(entries))
+    atomic.atomic_write_text(target, xml, follow=False)
+    return target
+
+
+def _decoded(text: str) -> np.ndarray:
+    """The float64 values of one compressed inline binary array (as :func:`_encoded` writes it)."""
+    text = text.strip()
+    header = np.frombuffer(base64.b64decode(text[:44]), dtype="<u8")  # 4 UInt64: 32 bytes, 44 chars
+    raw = zlib.decompress(base64.b64decode(text[44:]))
+    if header[0] != 1 or len(raw) != int(header[1]):
+        raise ValueError("unexpected kymograph array layout")
+    return np.frombuffer(raw, dtype="<f8").copy()
+
+
+def read_kymograph(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], int]:
+    """``(strains, y_centres, fields, run_frames)`` of a ``kymograph.vtr`` this module wrote;
+    ``fields[name][k, j]`` is cell ``j`` of column ``k``.  ``ValueError`` if it is not one."""
+    import xml.etree.ElementTree as ET
+
+    path = Path(path)
+    try:
+        root = ET.fromstring(atomic.read_own_text(path))
+        coords = [_decoded(a.text or "") for a in root.iter("Coordinates") for a in a.iter("DataArray")]
+        strains, y = coords[0], coords[1]
+        fields = {a.get("Name", ""): _decoded(a.text or "").reshape(y.size, strains.size).T
+                  for p in root.iter("PointData") for a in p.iter("DataArray")}
+        run_frames = int(next(a for a in root.iter("DataArray") if a.get("Name") == "run_frames").text or 0)
+    except (ET.ParseError, UnicodeDecodeError, IndexError, StopIteration, ValueError, zlib.error) as exc:
+        raise ValueError(f"{path} is not a kymograph this version wrote ({type(exc).__name__})") from None
+    return strains, y, fields, run_frames
