@@ -26,7 +26,7 @@ SAFE = re.compile(r"^[A-Za-z0-9_.-]+$")
 #: Swept values of every kind a sweep file can give, some of them hostile to shells and file systems.
 AWKWARD = {
     "loading.q": [1e-4, 1e-3, 0.0010000000000000002, 0.023544, 1.0, 20.0, 1e5, -3e-7, 0.0],
-    "tapping.preset": ["off", "on", "a/b", "a b", "x=1,y=2", "é", "..", "$(rm -rf)", ""],
+    "tapping.preset": ["off", "on", "a/b", "a b", "x=1,y=2", "é", "..", "$(rm -rf)", "end."],
     "layer.cells": [40, 100, 12800, 7, 8, 9, 10, 11, 12],
     "layer.resolve": [True, False, True, False, True, False, True, False, True],
 }
@@ -43,7 +43,7 @@ def test_names_are_safe_distinct_deterministic_and_sorted_as_the_points(count: i
     names = point_names(list(AWKWARD), values)
     assert len(names) == count
     assert all(SAFE.match(n) for n in names), [n for n in names if not SAFE.match(n)]
-    assert all(not n.startswith((".", "-")) for n in names)
+    assert all(not n.startswith((".", "-")) and not n.endswith(".") for n in names)
     assert len(set(names)) == count
     assert sorted(names) == names  # the index, zero-padded to one width, leads
     assert point_names(list(AWKWARD), [dict(v) for v in values]) == names
@@ -134,6 +134,9 @@ def test_resume_keeps_the_names_points_json_gives(tmp_path: Path, capsys) -> Non
     ('{"points": [{"directory": ".hidden", "label": "a", "values": {}}]}', "plain directory name"),
     ('{"points": [{"directory": "d", "label": "a"}, {"directory": "d", "label": "b"}]}', "two points"),
     ('{"points": [{"directory": "d", "label": "a"}, {"directory": "e", "label": "a"}]}', "twice"),
+    ('{"points": [{"directory": "d", "label": "a", "index": "x"}]}', "index"),
+    ('{"points": [], "extract_strains": ["x"]}', "extract_strains"),
+    ('{"points": [], "keys": 3}', "keys"),
 ])
 def test_a_corrupt_points_json_is_refused_in_one_line(tmp_path: Path, text: str, what: str,
                                                        capsys) -> None:
