@@ -252,3 +252,68 @@ def test_ticks_at_labels_only_the_measured_values(common):
     assert [t.get_text() for t in ax.get_xticklabels()] == ["200", "400", "800", "1600", "3200", "6400", "12800"]
     assert all(t.get_text() == "" for t in ax.xaxis.get_minorticklabels())
     plt.close(fig)
+
+
+def synthetic_sweep(root: Path) -> Path:
+    """A two-point sweep (tapping off, on) as ``shearband sweep`` writes it, with made-up histories.
+
+    Each point has a band for strain < 0.2 (W = 5 + 20 strain, contrast 10) and none after it,
+    written in the older convention (``band_width = L``, contrast < 2) that every reader accepts.
+    """
+    import csv
+    import json
+
+    sweep = root / "sweep"
+    entries = []
+    for k, tapping in enumerate(("off", "on")):
+        name = f"p{k:03d}_tapping-{tapping}"
+        point = sweep / name
+        point.mkdir(parents=True)
+        rows = []
+        for i in range(51):
+            strain = 0.01 * i
+            band = 0.0 < strain < 0.2
+            rows.append({"frame": i, "time": strain / 1e-3, "strain": strain, "stress": 0.4 + 0.1 * (i == 1),
+                         "band_width": 5.0 + 20.0 * strain if band else 50.0, "participation_width": 8.0,
+                         "band_contrast": 10.0 if band else 1.2, "band_rate": 4e-3 if band else 1e-3,
+                         "band_chi": 0.25 + 0.1 * strain, "band_v": 0.9, "hom_chi_qband": 0.26,
+                         "hom_v_qband": 0.91, "dilation": 2.0 * strain})
+        with open(point / "history.csv", "w", newline="") as handle:
+            writer = csv.DictWriter(handle, list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        summary = {"status": "finished", "q_b": 1e-3,
+                   "case": {"layer": {"width": 50.0}, "tapping": {"preset": tapping},
+                            "initial": {"chi": 0.1}, "material": {"preset": "sand"}},
+                   "band": {"band_start_strain": 0.005, "band_end_strain": 0.2, "peak_stress": 0.55,
+                            "peak_stress_strain": 0.003, "narrowest_band_width_over_L": 0.1,
+                            "narrowest_band_strain": 0.01},
+                   "homogeneous_theory": {"at_q_b": {"chi_ss": 0.28, "s_over_p": 0.4, "v_over_v0": 0.93},
+                                          "dilation_uniform_at_q_b": 4.0}}
+        (point / "summary.json").write_text(json.dumps(summary))
+        entries.append((name, f"tapping.preset={tapping}", {"tapping.preset": tapping}))
+    write_points(sweep, entries)
+    data = json.loads((sweep / "points.json").read_text())
+    data["extract_strains"] = [0.01, 0.1, 0.3]
+    (sweep / "points.json").write_text(json.dumps(data))
+    return sweep
+
+
+def test_band_figures_draw_no_band_as_missing(tmp_path):
+    """band_figures.py and band_study.py read a sweep through points.json and print 'no band' as nan."""
+    sweep = synthetic_sweep(tmp_path)
+    out = tmp_path / "figures"
+    result = subprocess.run([sys.executable, str(POSTPROCESS / "band_figures.py"), str(sweep), "--out", str(out),
+                             "--format", "svg"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    rows = {line.split()[0]: line.split() for line in result.stdout.splitlines()
+            if line.startswith(("off ", "on ")) and line.split()[-1] == "finished"}
+    assert set(rows) == {"off", "on"}
+    assert rows["off"][2:5] == ["0.104", "0.140", "nan"]  # (5 + 20 strain)/50 while the band lives
+    for name in ("band_width_vs_rate", "band_lifetime_vs_rate", "band_vs_theory"):
+        assert (out / f"{name}.svg").read_text().lstrip().startswith("<?xml")
+    result = subprocess.run([sys.executable, str(POSTPROCESS / "band_study.py"), str(sweep), "--out", str(out),
+                             "--tapping", "on", "--format", "pdf"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert (out / "band_study_on.pdf").read_bytes().startswith(b"%PDF")
+    assert (out / "dilation_on.pdf").is_file()
