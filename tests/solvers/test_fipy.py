@@ -75,7 +75,8 @@ def run(case, tight: bool = False):
 
 # --- same step sequence, same answer ------------------------------------------------
 @pytest.mark.parametrize("mode, tapping, overburden",
-                         [("elastic", "off", 0.0), ("rigid", "off", 0.0), ("elastic", "on", 0.0),
+                         [pytest.param("elastic", "off", 0.0, marks=pytest.mark.slow),  # > 20 s; the others cover it
+                          ("rigid", "off", 0.0), ("elastic", "on", 0.0),
                           ("elastic", "off", 0.3), ("rigid", "off", 0.3), ("elastic", "on", 0.3)],
                          ids=["elastic", "rigid", "sand-tapping",
                               "overburden", "overburden-rigid", "overburden-tapping"])
@@ -135,6 +136,7 @@ def test_fipy_bdf2_matches_native_bdf2_on_a_forming_band(mode, overburden):
 
 
 # --- order in time ---------------------------------------------------------------------
+@pytest.mark.slow  # 150 fixed FiPy steps of 100 tight sweeps per scheme: > 20 s each
 @pytest.mark.parametrize("name, low, high", [("backward_euler", 0.85, 1.15), ("bdf2", 1.8, 2.3)])
 def test_fipy_time_order_by_refinement(name, low, high):
     """Fixed steps dt = T/n, n = 10..80, on the semi-discrete MMS: error ~ dt^order.
@@ -251,7 +253,7 @@ def test_one_step_equals_native_backward_euler(source, diffusivity, forced, rigi
 
 
 # --- the homogeneous steady state ----------------------------------------------------
-@pytest.mark.parametrize("tight", [True, False], ids=["tight", "default"])
+@pytest.mark.parametrize("tight", [pytest.param(True, marks=pytest.mark.slow), False], ids=["tight", "default"])
 def test_uniform_layer_reaches_the_homogeneous_steady_state(tight):
     """A resolved uniform layer at q = 1e-2 settles on steady_state(q) by strain 2.5.
 
@@ -380,6 +382,7 @@ def test_tolerance_relative_stop_is_cheaper_and_within_a_fraction_of_the_toleran
     assert abs(loose.error - tight.error) <= 0.1
 
 
+@pytest.mark.slow  # every forming-band BDF2 attempt twice, tight: > 20 s
 def test_the_implicit_positive_slope_cuts_the_tight_sweeps(monkeypatch):
     """The forming band's BDF2 steps, tight stop: the implicit positive source slope takes fewer
     sweeps in all than plain Picard with only ``min(S', 0)`` implicit, to the same u1."""
