@@ -547,3 +547,13 @@ def save_figure_as(fig: Any, path: Path | str, quiet: bool = False) -> Path:
     path = Path(path)
     fmt = path.suffix.lstrip(".") or "png"
     return save_figure(fig, path.parent / path.stem, fmt, quiet=quiet)
+
+
+#: plain labels for log axes of widths, compactivities and strains (1-2-3-5 per decade)
+NICE_TICKS = tuple(m * 10.0**e for e in range(-4, 3) for m in (1, 2, 3, 5))
+
+
+def nice_log_ticks(axis: Any, candidates: tuple[float, ...] = NICE_TICKS) -> list[str]:
+    """:func:`ticks_at` the ``candidates`` inside the (already drawn) data limits of a log ``axis``."""
+    low, high = axis.get_view_interval()
+    return ticks_at(axis, [t for t in candidates if min(low, high) <= t <= max(low, high)])

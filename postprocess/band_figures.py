@@ -32,10 +32,10 @@ from _common import (
     band_width_or_nan,
     legend_outside,
     load_sweep,
+    nice_log_ticks,
     save_figure,
     setup_matplotlib,
     sweep_points_index,
-    ticks_at,
 )
 
 from shearband.physics.homogeneous import steady_states
@@ -114,6 +114,7 @@ def main() -> None:
                   + f"   {r.status}")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    nice_log_ticks(ax.yaxis)
     ax.set_ylabel("band width W / L")
     ax.set_title(f"sand, L = {runs[0].length:g}", loc="left")
     strip.set_yticks(range(len(strains)), [f"{e:g}" for e in strains])
@@ -157,8 +158,7 @@ def main() -> None:
     ax.set_xlabel(r"nominal rate $q_b$ (1/$\tau$)")
     ax.set_ylabel("band lifetime (nominal strain)")
     ax.set_title(f"sand, L = {runs[0].length:g}", loc="left")
-    ticks_at(ax.yaxis, [t for t in (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10)
-                        if ax.get_ylim()[0] <= t <= ax.get_ylim()[1]])
+    nice_log_ticks(ax.yaxis)
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=1)
     save_figure(fig, args.out / "band_lifetime_vs_rate", args.format)
 
@@ -195,7 +195,7 @@ def main() -> None:
     ax_v.set_ylabel(f"V/V0 (band at strain {args.strain:g})")
     ax_chi.set_yscale("log")  # the fastest rate's band chi is four times the slowest's: one scale for all
     ax_chi.set_ylim(0.15, None)
-    ticks_at(ax_chi.yaxis, [t for t in (0.15, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3) if t <= ax_chi.get_ylim()[1]])
+    nice_log_ticks(ax_chi.yaxis)
     save_figure(fig, args.out / "band_vs_theory", args.format)
 
 

@@ -30,10 +30,10 @@ from _common import (
     band_width_or_nan,
     legend_outside,
     load_sweep,
+    nice_log_ticks,
     save_figure,
     setup_matplotlib,
     theory_or_nan,
-    ticks_at,
 )
 
 #: most rates drawn in one figure (more are thinned to every k-th, keeping the ends' order)
@@ -89,11 +89,11 @@ def main() -> None:
         ax.set_xlabel(r"nominal strain $q_b t$")
         ax.set_xlim(left=0.0)
     ax_w.set_yscale("log")
+    nice_log_ticks(ax_w.yaxis)
     ax_w.set_ylabel("band width W / L")
     ax_w.set_title("(a) band width (gaps: no band)", loc="left")
     ax_chi.set_yscale("log")  # the fastest rates' band chi climbs far above the slow ones': all on one scale
-    low, high = ax_chi.get_ylim()
-    ticks_at(ax_chi.yaxis, [t for t in (0.1, 0.15, 0.2, 0.3, 0.5, 0.7, 1, 1.5, 2, 3, 5) if low <= t <= high])
+    nice_log_ticks(ax_chi.yaxis)
     ax_chi.set_ylabel(r"compactivity $\chi$")
     ax_chi.set_title(r"(b) band $\chi$", loc="left")
     # the key: rates by colour, then what each line style and marker is (gray)

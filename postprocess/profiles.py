@@ -27,6 +27,7 @@ from _common import (
     legend_outside,
     load_run,
     load_sweep,
+    nice_log_ticks,
     read_frames,
     save_figure,
     setup_matplotlib,
@@ -124,6 +125,7 @@ def main() -> None:
     ax_s.set_ylabel("stress s/p")
     ax_s.set_title("(a) stress, sampled at the frames", loc="left")
     ax_w.set_yscale("log")
+    nice_log_ticks(ax_w.yaxis)
     ax_w.set_ylabel("width / L")
     ax_w.set_title("(b) band width (gaps: no band)", loc="left")
     handles, names = ax_s.get_legend_handles_labels()

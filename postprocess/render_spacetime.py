@@ -64,7 +64,7 @@ def main() -> None:
                         help="nominal strains of the panels (the nearest frames)")
     parser.add_argument("--field", choices=("chi", "log10_q"), default="chi")
     parser.add_argument("--length", type=float, default=20.0,
-                        help="length of the strip along the shear [grain diameters]")
+                        help="length of the strip along the shear (grain diameters)")
     parser.add_argument("--spacing", type=float, default=2.5, help="spacing of the material lines at strain 0")
     add_format_argument(parser)
     args = parser.parse_args()
@@ -86,11 +86,11 @@ def main() -> None:
 
     picked = sorted({int(np.argmin(np.abs(strains - e))) for e in args.strains})
     if args.field == "chi":
-        values, cmap, label = fields["chi"], "viridis", "chi"
+        values, cmap, label = fields["chi"], "viridis", r"compactivity $\chi$"
         vmin, vmax = float(values[picked].min()), float(values[picked].max())
     else:
         values = np.maximum(fields["log10_q"], np.log10(max(run.q_b, 1e-300)) - 3.0)
-        cmap, label = "magma", "log10 q   (q in 1/tau)"
+        cmap, label = "magma", r"$\log_{10} q$ ($q$ in 1/$\tau$)"
         vmin, vmax = float(values[picked].min()), float(values[picked].max())
     plt = setup_matplotlib()
     x0 = np.arange(0.0, args.length + 1e-9, args.spacing)
@@ -114,8 +114,8 @@ def main() -> None:
         ax.set_ylim(-1.0, length + 1.0)
         ax.set_aspect("equal")
         ax.grid(False)
-    axes[0][0].set_ylabel("y  [grain diameters]")
-    fig.supxlabel("x, along the shear  [grain diameters]   (lower wall at rest, upper wall moving right)",
+    axes[0][0].set_ylabel("y (grain diameters)")
+    fig.supxlabel("x along the shear (grain diameters); lower wall at rest, upper wall moving right",
                   fontsize=9)
     fig.colorbar(mesh, ax=axes[0].tolist(), label=label, shrink=0.8, pad=0.01, aspect=15)
     name = args.run.name.replace("=", "_").replace(",", "_")
