@@ -11,6 +11,7 @@
     shearband keys [--markdown]
     shearband sweep SWEEP.toml --out DIR [--set ...] [--workers N] [--force | --resume]
                     [--scheduler ADDRESS|local]
+    shearband view DIR [--screenshot PATH] [--strain S] [--no-open]
 
 Errors in the input are one line on stderr and exit code 2; a run that stops
 early exits with code 3, an I/O error with code 4 (see :mod:`shearband.errors`).
@@ -129,6 +130,21 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the points on a Dask cluster ('local': a LocalCluster of N workers)")
     sweep.set_defaults(handler=_sweep)
+
+    view = commands.add_parser(
+        "view", help="write DIR/paraview_view.py, a ParaView view of a run, and open it",
+        description="Write DIR/paraview_view.py (a ParaView Python state: chi and log10 q across the layer "
+                    "with the strain as the time slider, chi and log10 q over y, the kymograph, stress and "
+                    "band width against strain; colour ranges fixed to the whole run's) and, with a display "
+                    "and ParaView installed, open it in ParaView.")
+    view.add_argument("dir", metavar="DIR", help="a run directory (shearband run --out DIR)")
+    view.add_argument("--screenshot", metavar="PATH",
+                      help="render the view into PATH (PNG) instead of opening it: with pvbatch (under "
+                           "xvfb-run without a display) where ParaView is installed, else with pyvista")
+    view.add_argument("--strain", type=float, metavar="S",
+                      help="the strain shown first (default: the frame of the narrowest band, else the last)")
+    view.add_argument("--no-open", action="store_true", help="write the script only; do not start ParaView")
+    view.set_defaults(handler=_view)
     return parser
 
 
@@ -216,6 +232,35 @@ def _sweep(args: argparse.Namespace) -> int:
     elif not args.quiet:
         final_line(f"shearband: {result.directory}: {_sweep_counts(result.points)}; table {result.table}")
     return result.exit_code
+
+
+def _view(args: argparse.Namespace) -> int:
+    """``shearband view``: write the state, then render it (``--screenshot``) or open it."""
+    import os
+    import subprocess
+
+    from . import view
+
+    setup = view.prepare(Path(args.dir), args.strain)
+    script = view.write_script(setup)
+    tools = view.paraview_tools()
+    print(f"shearband: wrote {script} (open it: paraview --script={script})")
+    if tools["paraview"] is None and tools["pvpython"] is None:
+        _say("ParaView is not installed (no paraview or pvpython on PATH): the script is written; "
+             "install ParaView >= 5.10 to open it")
+    if args.screenshot:
+        png = Path(args.screenshot)
+        why = view.render_paraview(script, png, tools)
+        if why is None:
+            print(f"shearband: screenshot {png} (pvbatch)")
+            return 0
+        view.render_pyvista(setup, png)
+        print(f"shearband: screenshot {png} (pyvista, off screen: {why})")
+    elif not args.no_open and tools["paraview"] is not None and os.environ.get("DISPLAY"):
+        subprocess.Popen([tools["paraview"], f"--script={script}"], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        print(f"shearband: opened {script} in ParaView")
+    return 0
 
 
 def _sweep_counts(points: Sequence[PointOutcome]) -> str:
