@@ -317,3 +317,31 @@ def test_band_figures_draw_no_band_as_missing(tmp_path):
     assert result.returncode == 0, result.stderr
     assert (out / "band_study_on.pdf").read_bytes().startswith(b"%PDF")
     assert (out / "dilation_on.pdf").is_file()
+
+
+def test_nice_log_ticks_keep_to_the_data(common):
+    """1-2-3-5 labels inside the axis' limits only, in plain numbers."""
+    plt = common.setup_matplotlib()
+    fig, ax = plt.subplots()
+    ax.semilogy([0, 1], [0.04, 0.35])
+    ax.set_ylim(0.04, 0.35)
+    assert common.nice_log_ticks(ax.yaxis) == ["0.05", "0.1", "0.2", "0.3"]
+    plt.close(fig)
+
+
+def test_band_study_thins_rates_keeping_both_ends(common):
+    """At most six rates, in order, the slowest and the fastest always among them."""
+    spec = importlib.util.spec_from_file_location("band_study", POSTPROCESS / "band_study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # finds _common through the fixture's sys.modules entry
+
+    class Point:
+        def __init__(self, q_b: float) -> None:
+            self.q_b = q_b
+
+    for count in (3, 6, 7, 10, 14):
+        rates = [10.0 ** (-4 + 3 * k / (count - 1)) for k in range(count)]
+        kept = [p.q_b for p in module.pick_rates([Point(q) for q in reversed(rates)])]
+        assert len(kept) <= module.MAX_RATES and kept == sorted(kept)
+        assert kept[0] == rates[0] and kept[-1] == rates[-1]
+        assert len(kept) == count if count <= module.MAX_RATES else len(kept) >= 4
