@@ -17,13 +17,15 @@ rate within ``1e-6`` of ``q0``) to ``q = SLOWEST_RATE`` (1e-300).
 cuts whatever the order of the requests, so a run and its resume read the
 same values).  A piece is built the first time a rate in it is asked for:
 the root search at :data:`NODES` Chebyshev points (one vectorized call), a
-Chebyshev interpolant of ``ln chi_ss``, ``ln s/p`` and ``ln V/V0``.  A piece
+Chebyshev interpolant of ``ln chi_ss`` and ``ln s/p``; ``V/V0`` is ``eq:V4`` at the
+interpolated ``chi_ss`` (:func:`~shearband.physics.volume.scalar_volume`, as the
+root search computes it at its root; ``V/V0`` has a kink where ``chi_ss``
+crosses ``chi_c`` of ``eq:eta_eq``, ``chi_ss`` has none).  A piece
 whose last three coefficients are not all below :data:`TAIL` (or one of
 whose nodes has no stable steady state) is halved, down to :data:`DEPTH`
 halvings; a piece still unresolved there is left to the root search (every
-rate in it is solved exactly: where ``V/V0`` has its kink, ``chi_ss =
-chi_c`` of ``eq:eta_eq``, and where tapping takes over from the shear noise
-at the slowest rates).  Built pieces are kept per Parameters for the life of
+rate in it is solved exactly: where tapping takes over from the shear
+noise at the slowest rates, for one).  Built pieces are kept per Parameters for the life of
 the process, so a sweep's worker pays for each piece once.  A run's band
 rates span a few pieces (each some tens of root searches, paid once).
 
@@ -32,8 +34,8 @@ dense random rates over every piece, Table I sand and glass, tapping off and
 on): within :data:`ACCURACY` (``1e-9``) relative in each of ``chi_ss``, ``s/p``
 and ``V/V0``; a rate outside ``[SLOWEST_RATE, q0)``, or where the root search
 finds no stable steady state, has no value (None), as with the root search.
-One lookup costs some microseconds (a Clenshaw sum of :data:`NODES` terms per
-value, in plain Python); building a piece costs one vectorized root search at
+One lookup costs some microseconds (two Clenshaw sums of :data:`NODES` terms
+and eq:V4, in plain Python); building a piece costs one vectorized root search at
 its nodes, and again at each halving.
 """
 from __future__ import annotations
@@ -48,6 +50,7 @@ import numpy as np
 
 from .homogeneous import SLOWEST_RATE, steady_states
 from .params import Parameters
+from .volume import scalar_volume
 
 #: Chebyshev points per piece.
 NODES = 16
@@ -88,8 +91,8 @@ def stable_values(q: np.ndarray, p: Parameters) -> np.ndarray:
 
 @dataclass
 class _Leaf:
-    """One accepted piece ``[a, b]`` in u: Chebyshev coefficients of the three ln values
-    (three tuples of NODES), or None (the root search answers there)."""
+    """One accepted piece ``[a, b]`` in u: Chebyshev coefficients of ``ln chi_ss`` and
+    ``ln s/p`` (two tuples of NODES), or None (the root search answers there)."""
 
     a: float
     b: float
@@ -147,8 +150,8 @@ class SteadyTable:
         if leaf.coefficients is None:
             return _exact(q, p)
         x = (2.0 * u - leaf.a - leaf.b) / (leaf.b - leaf.a)
-        chi, s, v = (math.exp(_clenshaw(c, x)) for c in leaf.coefficients)
-        return chi, s, v
+        chi, s = (math.exp(_clenshaw(c, x)) for c in leaf.coefficients)
+        return chi, s, scalar_volume(chi, p)
 
     def _leaf(self, u: float) -> _Leaf:
         last = math.ceil(self.u_max / PIECE) - 1  # (the last piece ends at u_max)
@@ -167,10 +170,10 @@ class SteadyTable:
         values = stable_values(q, self.params)
         self.nodes_solved += NODES
         if np.all(np.isfinite(values)) and np.all(values > 0.0):
-            c = (2.0 / NODES) * (_T @ np.log(values))
+            c = (2.0 / NODES) * (_T @ np.log(values[:, :2]))
             c[0] *= 0.5
             if np.max(np.abs(c[-3:])) <= TAIL:
-                return [_Leaf(a, b, tuple(tuple(float(x) for x in c[:, j]) for j in range(3)))]
+                return [_Leaf(a, b, tuple(tuple(float(x) for x in c[:, j]) for j in range(2)))]
         if depth >= DEPTH:
             return [_Leaf(a, b, None)]
         m = 0.5 * (a + b)

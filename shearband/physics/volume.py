@@ -11,6 +11,8 @@ term (``Parameters.misalignment`` is False).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .params import Parameters
@@ -45,3 +47,22 @@ def volume(chi: np.ndarray | float, p: Parameters) -> np.ndarray:
     if p.misalignment:
         v = v - misalignment_bias(chi, p) ** 2 * p.eps_a
     return v
+
+
+def scalar_volume(chi: float, p: Parameters) -> float:
+    """:func:`volume` of one compactivity in plain floats (the same Newton iteration on
+    ``eq:eta_eq`` from eta = 1, the same stopping rule), for lookups of microseconds."""
+    v = 1.0 + p.eps1 * (chi - p.chihat0)
+    if not p.misalignment:
+        return v
+    k = p.chi_c / chi
+    if not k > 1.0:
+        return v
+    eta = 1.0
+    for _ in range(200):
+        t = math.tanh(k * eta)
+        step = (eta - t) / (1.0 - k * (1.0 - t * t))
+        eta -= step
+        if abs(step) <= 1e-15:
+            break
+    return v - eta * eta * p.eps_a

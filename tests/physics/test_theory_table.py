@@ -140,3 +140,13 @@ def test_one_table_per_parameters() -> None:
     built = steady_table(p).nodes_solved
     steady_table(p)(1.0001e-2)
     assert steady_table(p).nodes_solved == built
+
+
+@pytest.mark.parametrize("material", ["sand", "glass"])
+def test_scalar_volume_is_eq_v4(material: str) -> None:
+    """The table's V/V0 (eq:V4 in plain floats) is volume() to rounding, on both sides of chi_c."""
+    from shearband.physics.volume import scalar_volume, volume
+
+    p = make_parameters(material, "off")
+    chi = np.linspace(0.02, 2.0 * p.chi_c, 997)
+    np.testing.assert_allclose([scalar_volume(float(c), p) for c in chi], volume(chi, p), rtol=4e-16, atol=0)
