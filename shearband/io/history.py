@@ -1,4 +1,12 @@
-"""``history.csv``: one row of observables per saved frame, and its one reader."""
+"""``history.csv``: one row of observables per saved frame, and its one reader.
+
+Cells (docs/model.md, "Missing values"): an integer as itself, a float by
+``repr`` (it reads back bit for bit), a boolean as ``true``/``false``, and a
+missing value (NaN, allowed only in the columns a writer is given as
+``missing``: by default :data:`~shearband.physics.observables.MISSING_COLUMNS`)
+as an empty cell.  :func:`read_history` gives NaN for an empty cell and 1.0/0.0
+for ``true``/``false``.
+"""
 from __future__ import annotations
 
 import csv
@@ -6,25 +14,37 @@ import io
 import math
 import os
 import zlib
+from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
 
+from ..physics.observables import MISSING_COLUMNS
 from . import atomic
 
+#: The cells of a boolean column.
+TRUE, FALSE = "true", "false"
 
-def _format_value(column: str, value: float | int) -> str:
+
+def _format_value(column: str, value: float | int | bool, missing: Collection[str]) -> str:
     if isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"history column {column!r}: a boolean is not a number")
+        return TRUE if value else FALSE
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     number = float(value)
+    if math.isnan(number) and column in missing:
+        return ""
     if not math.isfinite(number):
         raise ValueError(f"history column {column!r} is not finite ({value!r})")
     return repr(number)
 
 
 def _parse_value(text: str) -> float | int:
+    """One cell: an int, a float, NaN (empty) or 1/0 (``true``/``false``)."""
+    if text == "":
+        return math.nan
+    if text in (TRUE, FALSE):
+        return int(text == TRUE)
     try:
         return int(text)
     except ValueError:
@@ -47,24 +67,28 @@ class HistoryWriter:
         The CSV file; a new writer replaces it by a file with only the header.
     columns : list of str
         Column names, in order.
+    missing : collection of str
+        The columns whose value may be missing (NaN, written as an empty cell).
     """
 
-    def __init__(self, path: Path, columns: list[str]):
-        self._setup(path, columns)
+    def __init__(self, path: Path, columns: list[str], missing: Collection[str] = MISSING_COLUMNS):
+        self._setup(path, columns, missing)
         self._lines: list[list[str]] = []
         self._write()
 
-    def _setup(self, path: Path, columns: list[str]) -> None:
+    def _setup(self, path: Path, columns: list[str], missing: Collection[str]) -> None:
         if not columns or len(set(columns)) != len(columns):
             raise ValueError("history columns must be a non-empty list of distinct names")
         self.path = Path(path)
         self.columns = list(columns)
+        self.missing = frozenset(missing)
         self._size = 0  # bytes written, and their CRC-32 (set by _write, kept by append)
         self._crc = 0
 
     @classmethod
     def reopen(cls, path: Path, columns: list[str], n_rows: int,
-               last_row: np.ndarray | None = None) -> HistoryWriter:
+               last_row: np.ndarray | None = None,
+               missing: Collection[str] = MISSING_COLUMNS) -> HistoryWriter:
         """Continue ``path`` after its first ``n_rows`` rows, dropping later ones.
 
         Raises ``ValueError`` if the header differs from ``columns``, the file
@@ -74,7 +98,7 @@ class HistoryWriter:
         missing file is only accepted for ``n_rows = 0``.
         """
         self = cls.__new__(cls)
-        self._setup(path, columns)
+        self._setup(path, columns, missing)
         self._lines = check_history(self.path, self.columns, n_rows, last_row)
         self._write()
         atomic.remove_temp_files(self.path.parent, [self.path.name])
@@ -85,14 +109,15 @@ class HistoryWriter:
         return np.array([len(self._lines), self._size, self._crc], dtype=np.int64)
 
     def last_values(self) -> np.ndarray:
-        """The last row written, as float64 (empty before the first row)."""
+        """The last row written, as float64 (empty before the first row; NaN: a missing value)."""
         return _values(self._lines[-1] if self._lines else [])
 
     def append(self, row: dict[str, float | int]) -> None:
         """Append one row at the end of the file (the rows before it are not rewritten).
 
         Raises ``KeyError`` if a column is missing or unknown, ``ValueError``
-        if a value is not finite (the file is then unchanged).
+        if a value is not finite, other than NaN in a ``missing`` column (the
+        file is then unchanged).
         """
         unknown = set(row) - set(self.columns)
         if unknown:
@@ -100,7 +125,7 @@ class HistoryWriter:
         missing = [c for c in self.columns if c not in row]
         if missing:
             raise KeyError(f"history row lacks columns: {missing}")
-        line = [_format_value(c, row[c]) for c in self.columns]
+        line = [_format_value(c, row[c], self.missing) for c in self.columns]
         text = (",".join(line) + "\n").encode("utf-8")
         atomic.durable_write_at(self.path, text, self._size, follow=False)  # earlier rows untouched
         self._size += len(text)
@@ -120,7 +145,7 @@ class HistoryWriter:
 
 
 def _values(line: list[str]) -> np.ndarray:
-    return np.array([float(v) for v in line], dtype=np.float64)
+    return np.array([float(_parse_value(v)) for v in line], dtype=np.float64)
 
 
 def check_history(path: Path, columns: list[str], n_rows: int,
@@ -164,7 +189,8 @@ def check_history(path: Path, columns: list[str], n_rows: int,
             raise ValueError(f"{path}: row {number + 1} is malformed ({exc})") from None
         if len(values) != len(columns) or (frame is not None and values[frame] != number):
             raise ValueError(f"{path}: row {number + 1} is not the row of frame {number}")
-    if last_row is not None and lines and not np.array_equal(_values(lines[-1]), last_row):
+    if last_row is not None and lines and not np.array_equal(_values(lines[-1]), last_row,
+                                                             equal_nan=True):
         raise ValueError(f"{path}: row {n_rows} is not the one the checkpoint recorded")
     if data is not None and (digest is not None or rows_max is not None):
         _check_bytes(Path(path), data, columns, n_rows, digest, rows_max)
@@ -214,7 +240,8 @@ def _check_bytes(path: Path, data: bytes, columns: list[str], n_rows: int,
 def read_history(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """Read ``history.csv`` into a dict of float64 arrays, one per column.
 
-    The one reader of the file (not followed if a link).  Raises
+    An empty cell (a missing value) reads as NaN, ``true``/``false`` as
+    1.0/0.0.  The one reader of the file (not followed if a link).  Raises
     ``ValueError`` if it is empty, a line has the wrong number of fields or
     a value is not a number; ``OSError`` if it cannot be read.
     """
@@ -230,7 +257,7 @@ def read_history(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
             raise ValueError(f"{path}: line {number} has {len(line)} fields, not {len(header)}")
     try:
         return {
-            name: np.array([float(line[k]) for line in body], dtype=np.float64)
+            name: np.array([float(_parse_value(line[k])) for line in body], dtype=np.float64)
             for k, name in enumerate(header)
         }
     except ValueError as exc:

@@ -16,17 +16,19 @@ extremes of ``|q|`` over the layer.
   interpolated edges as ``band_width``).  One piece: ``band_extent =
   band_width``; a band split around a frozen core: ``band_count = 2`` and
   ``band_extent`` the width of the whole structure, core included.
-* **A band exists** while ``band_contrast = q_max / q_min >= 2``.
-  ``q_min = 0 < q_max`` (a layer jammed outside its band) gives
-  ``band_contrast = CONTRAST_UNBOUNDED`` (1e300, a finite stand-in for inf:
-  history.csv holds finite numbers only); nothing flowing (``q_max = 0``)
-  gives ``band_contrast = 1`` (uniform: every cell at rest).
-* **No band**: while the layer flows the region is the whole layer
-  (``band_width = band_extent = L``, ``band_count = 1``, ``band_center =
-  L/2``, means over the layer); while nothing flows it is empty
-  (``band_width = band_extent = 0``, ``band_count = 0``, ``band_center =
-  L/2``, ``band_rate = 0``, ``band_flow_fraction = 0``, ``band_chi`` and
-  ``band_v`` the layer means).
+* **A band exists** while ``band_contrast = q_max / q_min >= 2``: the
+  boolean ``band``.  ``q_min = 0 < q_max`` (a layer jammed outside its band)
+  gives ``band_contrast = CONTRAST_UNBOUNDED`` (1e300, a finite stand-in for
+  inf); nothing flowing (``q_max = 0``) gives ``band_contrast = 1`` (uniform:
+  every cell at rest).
+* **No band** (``band`` false): the band's measures have no value, NaN
+  (:data:`MISSING`; an empty cell in history.csv and sweep.csv, null in
+  summary.json): ``band_width, band_extent, band_center, band_rate,
+  band_chi, band_v, band_flow_fraction`` and the theory at ``band_rate``;
+  ``band_count = 0``.  ``band_contrast``, ``participation_width``,
+  ``mean_chi`` and ``dilation`` are defined in every state.
+  :data:`MISSING_COLUMNS` lists the columns that may hold NaN; no other
+  observable may.
 
 Every measure of the profile's shape (the region, its edges, the contrast,
 the participation width, the flow fraction) is computed on ``|q| / q_max``,
@@ -42,9 +44,11 @@ Other measures::
     dilation            = sum (v - v_initial) dy             grain diameters
 
 The homogeneous theory at the band's rate (``eq:X_ss2``, ``eq:q_s2``,
-``eq:V4``): ``hom_chi_qband, hom_s_qband, hom_v_qband``; ``0.0`` stands for
-"no value" when ``band_rate`` is outside ``[1e-300, q0)`` or no stable steady state
-exists there (every defined value is positive).
+``eq:V4``): ``hom_chi_qband, hom_s_qband, hom_v_qband``, read from the
+run's table of the steady state (:mod:`shearband.physics.theory_table`,
+within its stated ``ACCURACY`` of the root search); NaN when there is no
+band, when ``band_rate`` is outside ``[1e-300, q0)`` or when no stable
+steady state exists there.
 """
 from __future__ import annotations
 
@@ -53,15 +57,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .homogeneous import SLOWEST_RATE, steady_state
 from .params import Parameters
+from .theory_table import steady_table
 
 #: band_contrast when q_min = 0 < q_max (a finite stand-in for infinity).
 CONTRAST_UNBOUNDED = 1e300
 #: A band exists while band_contrast >= this.
 BAND_CONTRAST = 2.0
-#: hom_*_qband when the theory has no value at band_rate.
-NO_THEORY = 0.0
+#: A value an observable does not have (no band, or no theory at band_rate).
+MISSING = math.nan
+#: The band's measures, which have no value while no band exists.
+BAND_MEASURES = ("band_width", "band_flow_fraction", "band_rate", "band_center", "band_chi",
+                 "band_v", "band_extent")
+#: The homogeneous theory at band_rate.
+THEORY_COLUMNS = ("hom_chi_qband", "hom_s_qband", "hom_v_qband")
+#: The observables that may be missing (NaN); every other one is finite.
+MISSING_COLUMNS = frozenset(BAND_MEASURES + THEORY_COLUMNS)
 
 
 @dataclass(frozen=True)
@@ -187,45 +198,44 @@ def band_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray,
                      v: np.ndarray) -> dict[str, float]:
     """The band's measures of one state (no theory): see the module docstring.
 
-    Every value is a float except ``band_count`` (an int).
+    Every value is a float except ``band`` (a bool) and ``band_count`` (an
+    int); the :data:`BAND_MEASURES` are NaN while no band exists.
     """
     region = half_maximum_region(y, dy, q)
-    a = np.abs(q)
-    scaled, _ = _relative(q)
-    cells = region.inside
-    if cells.any():
-        rate, band_chi, band_v = (float(np.mean(x[cells])) for x in (a, chi, v))
-        fraction = float(np.sum(scaled[cells]) / np.sum(scaled))
-    else:
-        rate, band_chi, band_v, fraction = 0.0, float(np.mean(chi)), float(np.mean(v)), 0.0
-    return {
-        "band_width": region.width,
+    obs: dict[str, float] = {"band": region.exists}  # (a bool: an int, to the type checker)
+    obs.update({
+        "band_width": MISSING,
         "participation_width": participation_width(q, dy),
         "band_contrast": region.contrast,
-        "band_flow_fraction": fraction,
-        "band_rate": rate,
-        "band_center": region.center,
-        "band_chi": band_chi,
-        "band_v": band_v,
+        "band_flow_fraction": MISSING,
+        "band_rate": MISSING,
+        "band_center": MISSING,
+        "band_chi": MISSING,
+        "band_v": MISSING,
         "mean_chi": float(np.mean(chi)),
-        "band_extent": region.extent,
-        "band_count": region.count,
-    }
+        "band_extent": MISSING,
+        "band_count": region.count if region.exists else 0,
+    })
+    if region.exists:
+        cells = region.inside
+        scaled, _ = _relative(q)
+        rate, band_chi, band_v = (float(np.mean(x[cells])) for x in (np.abs(q), chi, v))
+        obs.update(band_width=region.width, band_flow_fraction=float(np.sum(scaled[cells]) / np.sum(scaled)),
+                   band_rate=rate, band_center=region.center, band_chi=band_chi, band_v=band_v,
+                   band_extent=region.extent)
+    return obs
 
 
 def theory_at(q: float, params: Parameters) -> tuple[float, float, float] | None:
     """``(chi_ss, s/p, V/V0)`` of the stable homogeneous steady state at ``q``, or None.
 
-    None when ``q`` is outside ``[SLOWEST_RATE, q0)`` (1e-300) or no stable steady state exists.
+    Read from the table of ``params`` (:func:`~shearband.physics.theory_table.steady_table`,
+    within its ``ACCURACY`` of :func:`~shearband.physics.homogeneous.steady_state`); None
+    when ``q`` is outside ``[SLOWEST_RATE, q0)`` (1e-300) or no stable steady state exists.
     """
-    if not (math.isfinite(q) and SLOWEST_RATE <= q < params.q0):
+    if not math.isfinite(q):
         return None
-    try:
-        st = steady_state(float(q), params)
-    except (ValueError, FloatingPointError):
-        return None
-    values = (st.chi_ss, st.s_over_p, st.v_over_v0)
-    return values if all(math.isfinite(x) for x in values) else None
+    return steady_table(params)(float(q))
 
 
 def frame_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray, v: np.ndarray,
@@ -234,11 +244,17 @@ def frame_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray, 
     """Every observable of one frame, in the order of the history columns.
 
     ``stress`` is in the frame's own column; without ``params`` the theory
-    columns hold ``NO_THEORY``.
+    columns are NaN (:data:`MISSING`), as they are where the theory has no value.
     """
     obs = band_observables(y, dy, chi, q, v)
     obs["dilation"] = dilation(v, v_initial, dy)
     theory = theory_at(obs["band_rate"], params) if params is not None else None
-    chi_ss, s_ss, v_ss = theory if theory is not None else (NO_THEORY,) * 3
+    chi_ss, s_ss, v_ss = theory if theory is not None else (MISSING,) * 3
     obs["hom_chi_qband"], obs["hom_s_qband"], obs["hom_v_qband"] = chi_ss, s_ss, v_ss
     return obs
+
+
+def finite_or_missing(observables: dict[str, float]) -> bool:
+    """Whether every observable is finite, NaN allowed in the :data:`MISSING_COLUMNS` only."""
+    return all(math.isfinite(float(v)) or (k in MISSING_COLUMNS and math.isnan(float(v)))
+               for k, v in observables.items())

@@ -1,17 +1,18 @@
-"""``sweep.csv`` and the point directories of a sweep: names, outcomes, results read back.
+"""``sweep.csv``: each point's outcome and results, read back from its directory.
 
 A point's row is read by column name from its ``history.csv`` row at each
 extract strain (:func:`~shearband.io.history.read_history`) and from its
 ``summary.json`` (:func:`~shearband.io.layout.read_summary`, used only when
-its fingerprint is the point's case); a cell is empty when the point has no
-such value.  See :mod:`shearband.sweep.execute` for the layout of ``DIR``.
+its fingerprint is the point's case).  Cells follow history.csv's convention
+(docs/model.md, "Missing values"): a cell is empty when the point has no such
+value (no band, no theory at the band's rate, a point not run), ``band`` is
+``true``/``false``.  See :mod:`shearband.sweep.execute` for the layout of ``DIR``.
 """
 from __future__ import annotations
 
 import csv
 import io
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +27,9 @@ from .plan import SweepPlan, SweepPoint
 from .result import PointOutcome
 
 #: Columns of ``sweep.csv`` after the swept keys (history.csv row, then summary.json).
-HISTORY_OBSERVABLES = ["band_width", "participation_width", "band_contrast", "band_flow_fraction",
-                       "band_rate", "band_center", "band_chi", "band_v", "stress", "dilation"]
+HISTORY_OBSERVABLES = ["band", "band_width", "participation_width", "band_contrast", "band_flow_fraction",
+                       "band_rate", "band_center", "band_chi", "band_v", "band_extent", "band_count",
+                       "stress", "dilation"]
 BAND_KEYS = ["peak_stress", "band_start_strain", "band_end_strain"]
 THEORY_COLUMNS = {"hom_chi_qb": ("at_q_b", "chi_ss"), "hom_s_qb": ("at_q_b", "s_over_p"),
                   "hom_v_qb": ("at_q_b", "v_over_v0"), "hom_chi_qband": ("at_band_rate", "chi_ss"),
@@ -35,38 +37,6 @@ THEORY_COLUMNS = {"hom_chi_qb": ("at_q_b", "chi_ss"), "hom_s_qb": ("at_q_b", "s_
                   "hom_v_qband": ("at_band_rate", "v_over_v0")}
 OBSERVABLES = ["strain", *HISTORY_OBSERVABLES, *BAND_KEYS, *THEORY_COLUMNS]
 TRAILER = ["status", "wall_time", "reason", "directory"]
-#: Bytes kept free below NAME_MAX in a point's directory name.
-NAME_MARGIN = 16
-_SAFE = set("._=-,")
-
-
-# ----------------------------------------------------------------------------- names
-
-
-def _safe(label: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in _SAFE else "_" for ch in label)
-
-
-def _name_max(out_dir: Path) -> int:
-    probe = Path(os.path.abspath(out_dir))
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    try:
-        return int(os.pathconf(probe, "PC_NAME_MAX"))
-    except (OSError, ValueError):
-        return 255
-
-
-def point_directories(labels: list[str], out_dir: Path) -> list[str]:
-    """One directory name per label: the safe label, or ``point_NNNN`` for all if any is unfit."""
-    names = [_safe(label) for label in labels]
-    limit = _name_max(out_dir) - NAME_MARGIN
-    if len(set(names)) == len(names) and all(len(n.encode("utf-8")) <= limit for n in names):
-        return names
-    width = max(4, len(str(len(labels) - 1)))
-    return [f"point_{i:0{width}d}" for i in range(len(labels))]
-
-
 # ----------------------------------------------------------------------------- reading results
 
 
@@ -99,6 +69,18 @@ def _row_at(history: dict[str, np.ndarray], strain: float) -> dict[str, float]:
     if not len(hits):
         return {}
     return {name: float(column[hits[0]]) for name, column in history.items()}
+
+
+def _history_cell(name: str, value: float | None) -> Any:
+    """A history value as a sweep.csv value: None where missing (NaN), ``band`` a bool and
+    ``band_count`` an int as history.csv writes them."""
+    if value is None or math.isnan(value):
+        return None
+    if name == "band":
+        return value != 0.0
+    if name == "band_count":
+        return int(value)
+    return value
 
 
 def _dig(data: Any, *keys: str) -> Any:
@@ -158,12 +140,12 @@ class SweepTable:
         for strain in strains:
             found = _row_at(history, strain)
             row: dict[str, Any] = {**point.values, "strain": strain}
-            row.update({k: found.get(k) for k in HISTORY_OBSERVABLES})
+            row.update({k: _history_cell(k, found.get(k)) for k in HISTORY_OBSERVABLES})
             row.update({k: _dig(summary, "band", k) for k in BAND_KEYS})
             row.update({c: _dig(summary, "homogeneous_theory", *p) for c, p in THEORY_COLUMNS.items()
                         if c.endswith("_qb")})
-            # the theory at the band's rate at this strain (history.csv writes 0 for "none")
-            row.update({c: found.get(c) or None for c in THEORY_COLUMNS if c.endswith("_qband")})
+            # the theory at the band's rate at this strain (empty in history.csv for "none")
+            row.update({c: _history_cell(c, found.get(c)) for c in THEORY_COLUMNS if c.endswith("_qband")})
             row.update(status=status, wall_time=_dig(summary, "run", "wall_time_s"), reason=reason,
                        directory=self.names[point.index])
             rows.append(row)

@@ -64,3 +64,55 @@ def test_a_finished_history_takes_nothing_after_its_rows(tmp_path: Path) -> None
     with pytest.raises(ValueError, match="more than"):
         check_history(path, COLUMNS, 3, None, digest, rows_max=3)
     assert np.array_equal(writer.digest(), digest)
+
+
+# --- the missing-value convention -----------------------------------------------------------
+MISSING_COLUMNS_ROW = ["frame", "time", "band", "band_width", "hom_chi_qband", "band_count"]
+
+
+def test_missing_values_are_empty_cells_and_read_back_as_nan(tmp_path: Path) -> None:
+    """NaN in a missing-value column is an empty cell, a boolean is true/false; read_history
+    gives NaN and 1.0/0.0; a resume checks a last row that holds NaN; the digest still holds."""
+    from shearband.io.history import read_history
+
+    path = tmp_path / "history.csv"
+    writer = HistoryWriter(path, MISSING_COLUMNS_ROW)
+    writer.append({"frame": 0, "time": 0.0, "band": False, "band_width": float("nan"),
+                   "hom_chi_qband": float("nan"), "band_count": 0})
+    writer.append({"frame": 1, "time": 0.5, "band": True, "band_width": 2.5, "hom_chi_qband": 0.25,
+                   "band_count": 1})
+    writer.append({"frame": 2, "time": 1.0, "band": np.bool_(False), "band_width": np.nan,
+                   "hom_chi_qband": np.nan, "band_count": 0})
+    assert path.read_text().splitlines() == [",".join(MISSING_COLUMNS_ROW), "0,0.0,false,,,0",
+                                             "1,0.5,true,2.5,0.25,1", "2,1.0,false,,,0"]
+    data = read_history(path)
+    np.testing.assert_array_equal(data["band"], [0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(data["band_width"], [np.nan, 2.5, np.nan])
+    last, digest = writer.last_values(), writer.digest()
+    assert np.isnan(last[3])
+    assert len(check_history(path, MISSING_COLUMNS_ROW, 3, last, digest, rows_max=3)) == 3
+    reopened = HistoryWriter.reopen(path, MISSING_COLUMNS_ROW, 3, last)
+    assert reopened.digest().tolist() == digest.tolist()
+    with pytest.raises(ValueError, match="not the one the checkpoint recorded"):
+        check_history(path, MISSING_COLUMNS_ROW, 3, np.where(np.isnan(last), 1.0, last))
+
+
+@pytest.mark.parametrize("value", [float("inf"), -float("inf")])
+def test_a_missing_value_column_still_refuses_infinity(tmp_path: Path, value: float) -> None:
+    writer = HistoryWriter(tmp_path / "history.csv", MISSING_COLUMNS_ROW)
+    with pytest.raises(ValueError, match="band_width"):
+        writer.append({"frame": 0, "time": 0.0, "band": False, "band_width": value,
+                       "hom_chi_qband": float("nan"), "band_count": 0})
+
+
+def test_nan_outside_the_missing_value_columns_is_refused(tmp_path: Path) -> None:
+    """NaN is a missing value only where a writer allows it (by default the observables'
+    MISSING_COLUMNS; here none)."""
+    writer = HistoryWriter(tmp_path / "history.csv", MISSING_COLUMNS_ROW, missing=())
+    with pytest.raises(ValueError, match="band_width"):
+        writer.append({"frame": 0, "time": 0.0, "band": False, "band_width": float("nan"),
+                       "hom_chi_qband": 0.5, "band_count": 0})
+    with pytest.raises(ValueError, match="time"):
+        HistoryWriter(tmp_path / "h2.csv", MISSING_COLUMNS_ROW).append(
+            {"frame": 0, "time": float("nan"), "band": False, "band_width": float("nan"),
+             "hom_chi_qband": float("nan"), "band_count": 0})

@@ -13,14 +13,18 @@ import pytest
 
 from shearband.physics.homogeneous import steady_state
 from shearband.physics.observables import (
+    BAND_MEASURES,
     CONTRAST_UNBOUNDED,
-    NO_THEORY,
+    MISSING_COLUMNS,
+    THEORY_COLUMNS,
     band_margin,
     band_observables,
+    finite_or_missing,
     frame_observables,
     half_maximum_region,
 )
 from shearband.physics.params import make_parameters
+from shearband.physics.theory_table import ACCURACY
 
 SAND = make_parameters("sand", "off")
 
@@ -107,14 +111,18 @@ def test_jammed_bulk_has_unbounded_contrast():
 
 
 @pytest.mark.parametrize("q", [np.full(16, 3e-3), np.linspace(1.0, 1.9, 16)], ids=["uniform", "contrast-1.9"])
-def test_flow_without_a_band_fills_the_layer(q):
-    """Uniform flow (contrast 1) or contrast 1.9 < 2: no band, width = L = 16, centre L/2."""
+def test_flow_without_a_band_has_no_band_measures(q):
+    """Uniform flow (contrast 1) or contrast 1.9 < 2: no band (``band`` false), every band
+    measure missing (NaN), band_count 0; contrast, participation width and mean chi defined."""
     obs = observe(q)
+    assert obs["band"] is False
     assert obs["band_contrast"] == pytest.approx(q.max() / q.min())
-    assert obs["band_width"] == 16.0
-    assert obs["band_center"] == 8.0
-    assert obs["band_flow_fraction"] == 1.0
-    assert obs["band_rate"] == pytest.approx(q.mean())
+    for key in BAND_MEASURES:
+        assert math.isnan(obs[key]), key
+    assert obs["band_count"] == 0
+    assert obs["participation_width"] == pytest.approx(16.0 * q.mean() ** 2 / np.mean(q * q))
+    assert obs["mean_chi"] == pytest.approx(0.2)
+    assert finite_or_missing(obs)
     assert band_margin(q.min(), q.max()) < 0.0
 
 
@@ -122,20 +130,23 @@ def test_contrast_two_is_a_band():
     """Contrast exactly 2 is a band (>= 2); the margin is zero there."""
     q = np.full(10, 1.0)
     q[4:6] = 2.0
-    assert observe(q)["band_width"] == pytest.approx(2.0)
+    obs = observe(q)
+    assert obs["band"] is True and obs["band_count"] == 1
+    assert obs["band_width"] == pytest.approx(2.0)
     assert band_margin(1.0, 2.0) == 0.0
 
 
 def test_nothing_flowing():
-    """q = 0 everywhere: width 0, participation 0, rate 0, contrast 1, centre L/2."""
+    """q = 0 everywhere (frame 0 of a run at rest): no band, its measures missing, participation
+    0, contrast 1, mean chi the layer's."""
     chi = np.linspace(0.1, 0.2, 8)
     v = np.linspace(0.8, 0.85, 8)
     obs = observe(np.zeros(8), chi, v, dy=0.5)
-    assert obs["band_width"] == 0.0 and obs["participation_width"] == 0.0
-    assert obs["band_rate"] == 0.0 and obs["band_flow_fraction"] == 0.0
+    assert obs["band"] is False and obs["band_count"] == 0
+    assert all(math.isnan(obs[k]) for k in BAND_MEASURES)
+    assert obs["participation_width"] == 0.0
     assert obs["band_contrast"] == 1.0
-    assert obs["band_center"] == 2.0
-    assert obs["band_chi"] == pytest.approx(chi.mean()) and obs["band_v"] == pytest.approx(v.mean())
+    assert obs["mean_chi"] == pytest.approx(chi.mean())
     assert band_margin(0.0, 0.0) == -1.0
 
 
@@ -187,12 +198,13 @@ def test_gaussian_width_converges_at_second_order():
 
 
 def test_frame_observables_theory_at_the_band_rate():
-    """hom_*_qband is the steady state at band_rate, NO_THEORY where there is none.
+    """hom_*_qband is the steady state at band_rate (the table's, within its ACCURACY of the
+    root search), missing (NaN) where there is none.
 
     A top-hat of rate 1e-2 (inside (0, q0)): the sand steady state at 1e-2.
-    Nothing flowing (band_rate = 0) and a band faster than q0 = 2: NO_THEORY.
-    Every value is finite (history.csv takes only finite numbers), the keys
-    come in the documented order, and dilation is sum (v - v_initial) dy.
+    Nothing flowing (no band), uniform flow (no band) and a band faster than
+    q0 = 2: NaN.  Every value is finite but in the missing-value columns,
+    the keys come in the documented order, and dilation is sum (v - v_initial) dy.
     """
     n, dy = 20, 0.5
     y = cells(n, dy)
@@ -201,17 +213,35 @@ def test_frame_observables_theory_at_the_band_rate():
     chi = np.full(n, 0.2)
     v, v0 = np.full(n, 0.9), np.full(n, 0.85)
     obs = frame_observables(y, dy, chi, q, v, v0, 0.5, SAND)
-    assert list(obs) == ["band_width", "participation_width", "band_contrast", "band_flow_fraction",
+    assert list(obs) == ["band", "band_width", "participation_width", "band_contrast", "band_flow_fraction",
                          "band_rate", "band_center", "band_chi", "band_v", "mean_chi", "band_extent",
                          "band_count", "dilation", "hom_chi_qband", "hom_s_qband", "hom_v_qband"]
     ss = steady_state(1e-2, SAND)
     assert (obs["hom_chi_qband"], obs["hom_s_qband"], obs["hom_v_qband"]) == pytest.approx(
-        (ss.chi_ss, ss.s_over_p, ss.v_over_v0), rel=1e-12)
+        (ss.chi_ss, ss.s_over_p, ss.v_over_v0), rel=ACCURACY)
     assert obs["dilation"] == pytest.approx(0.05 * n * dy, rel=1e-12)
     assert all(math.isfinite(x) for x in obs.values())
-    for q_none in (np.zeros(n), np.full(n, 3.0)):
+    fast = np.full(n, 3.0)
+    fast[:4] = 1.0
+    for q_none in (np.zeros(n), np.full(n, 1e-2), fast):
         obs = frame_observables(y, dy, chi, q_none, v, v0, 0.5, SAND)
-        assert obs["hom_chi_qband"] == obs["hom_s_qband"] == obs["hom_v_qband"] == NO_THEORY
+        assert all(math.isnan(obs[k]) for k in THEORY_COLUMNS)
+        assert finite_or_missing(obs)
+    assert obs["band"] is True and obs["band_rate"] == 3.0  # (a band, faster than q0)
+    without = frame_observables(y, dy, chi, q, v, v0, 0.5)  # (no parameters: no theory)
+    assert without["band"] is True and all(math.isnan(without[k]) for k in THEORY_COLUMNS)
+
+
+def test_missing_values_only_in_the_missing_columns():
+    """finite_or_missing accepts NaN in MISSING_COLUMNS only, never inf; MISSING_COLUMNS are
+    the band measures and the theory at band_rate."""
+    assert MISSING_COLUMNS == set(BAND_MEASURES) | set(THEORY_COLUMNS)
+    obs = observe(np.full(6, 1e-3))
+    assert finite_or_missing(obs)
+    for key in ("band_contrast", "participation_width", "mean_chi"):
+        assert not finite_or_missing({**obs, key: math.nan}), key
+    assert not finite_or_missing({**obs, "band_width": math.inf})
+    assert finite_or_missing({**obs, "band_width": 2.0})
 
 
 # --- flow that underflows ------------------------------------------------------------------
@@ -235,23 +265,26 @@ def test_flow_that_underflows_has_the_band_of_its_shape(scale):
 
 def test_uniform_flow_at_the_smallest_rates_is_not_a_band():
     """Uniform flow at 4e-205 (a tapped layer with rho = 1e-200 below yield) and at the smallest
-    subnormal: no band, band_width = participation_width = L."""
+    subnormal: no band (its measures missing), participation_width = L."""
     for rate in (4e-205, 5e-324):
         obs = observe(np.full(8, rate), dy=0.5)
-        assert obs["band_contrast"] == 1.0
-        assert obs["band_width"] == 4.0 and obs["participation_width"] == 4.0
-        assert obs["band_flow_fraction"] == 1.0 and obs["band_rate"] == rate
+        assert obs["band_contrast"] == 1.0 and obs["band"] is False
+        assert math.isnan(obs["band_width"]) and obs["participation_width"] == 4.0
+        assert math.isnan(obs["band_flow_fraction"]) and math.isnan(obs["band_rate"])
 
 
 def test_theory_columns_below_the_slowest_rate_are_missing():
     """The homogeneous theory of a frame is solved for band_rate in [1e-300, q0); a slower band
-    (subnormal flow) gets NO_THEORY, a band at 1e-300 gets the exact state."""
+    (subnormal flow) gets none (NaN), a band at 1e-300 gets the state at 1e-300."""
     y, chi, v = cells(4), np.full(4, 0.2), np.ones(4)
     q = np.array([1e-301, 1e-310, 1e-310, 1e-310])
     obs = frame_observables(y, 1.0, chi, q, v, v, 0.4, SAND)
-    assert obs["hom_chi_qband"] == NO_THEORY and obs["hom_s_qband"] == NO_THEORY
-    obs = frame_observables(y, 1.0, chi, np.full(4, 1e-300), v, v, 0.4, SAND)
-    assert obs["hom_chi_qband"] == steady_state(1e-300, SAND).chi_ss > SAND.chihat0
+    assert obs["band"] is True
+    assert math.isnan(obs["hom_chi_qband"]) and math.isnan(obs["hom_s_qband"])
+    obs = frame_observables(y, 1.0, chi, np.array([1e-300, 1e-300, 1e-303, 1e-303]), v, v, 0.4, SAND)
+    assert obs["band_rate"] == 1e-300
+    assert obs["hom_chi_qband"] == pytest.approx(steady_state(1e-300, SAND).chi_ss, rel=ACCURACY)
+    assert obs["hom_chi_qband"] > SAND.chihat0
 
 
 # --- the region's shape: band_count and band_extent ---------------------------------------
@@ -326,11 +359,16 @@ def test_one_band_has_count_one_and_extent_its_width():
 
 
 def test_no_band_and_no_flow_have_the_documented_shape():
-    """Flowing without a band (uniform, contrast 1.9, two plateaus of contrast 1.9): the region
-    is the whole layer, count 1, extent = width = L = 8.  Nothing flowing: count 0,
-    extent = width = 0."""
+    """Flowing without a band (uniform, contrast 1.9, two plateaus of contrast 1.9) and nothing
+    flowing: band false, count 0, extent and width missing (NaN).  The half-maximum region
+    itself is still the whole layer (flowing) or empty (at rest)."""
+    y = cells(16, 0.5)
     for q in (np.full(16, 3e-3), np.linspace(1.0, 1.9, 16), np.r_[np.full(8, 1.9), np.full(8, 1.0)]):
         obs = observe(q, dy=0.5)
-        assert (obs["band_count"], obs["band_extent"], obs["band_width"]) == (1, 8.0, 8.0)
+        assert obs["band"] is False and obs["band_count"] == 0
+        assert math.isnan(obs["band_extent"]) and math.isnan(obs["band_width"])
+        assert half_maximum_region(y, 0.5, q).width == 8.0
     obs = observe(np.zeros(16), dy=0.5)
-    assert (obs["band_count"], obs["band_extent"], obs["band_width"]) == (0, 0.0, 0.0)
+    assert obs["band"] is False and obs["band_count"] == 0
+    assert math.isnan(obs["band_extent"]) and math.isnan(obs["band_width"])
+    assert half_maximum_region(y, 0.5, np.zeros(16)).width == 0.0
