@@ -149,13 +149,17 @@ CHECK = textwrap.dedent('''
     print("ROWS", table.GetNumberOfRows())
     kymograph = servermanager.Fetch(FindSource("kymograph.vtr"))
     print("KYMOGRAPH", repr(kymograph.GetDimensions()))
+    from paraview.simple import PlotDataOverTime
+    over_time = servermanager.Fetch(PlotDataOverTime(Input=FindSource("fields.pvd"))).GetBlock(0).GetRowData()
+    print("OVERTIME", repr([over_time.GetArray(n).GetValue(3) for n in ("Time", "avg(stress)")]))
 ''')
 
 
 @needs_paraview
 def test_pvbatch_reads_the_run_and_renders_the_view(run_dir: Path, tmp_path: Path) -> None:
     """ParaView itself: the time steps are the strains, the colour ranges the run's, the strip and
-    the per-frame scalars read back, and the screenshot is written."""
+    the per-frame scalars read back (Plot Data Over Time plots the stress against the strain),
+    and the screenshot is written."""
     setup = view.prepare(run_dir)
     script = view.write_script(setup)
     check, png = tmp_path / "check.py", tmp_path / "pv.png"
@@ -180,6 +184,7 @@ def test_pvbatch_reads_the_run_and_renders_the_view(run_dir: Path, tmp_path: Pat
     assert eval(lines["STRESS"]) == history["stress"][row]
     assert int(lines["ROWS"]) == len(history["strain"])
     assert eval(lines["KYMOGRAPH"]) == (len(history["strain"]), CELLS, 1)
+    assert eval(lines["OVERTIME"]) == [history["strain"][3], history["stress"][3]]  # Plot Data Over Time
     image = Image.open(png)
     assert image.size == view.RESOLUTION
     assert len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 100
