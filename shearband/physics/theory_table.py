@@ -10,8 +10,11 @@ and interpolates.
 **Variable.** The table is in ``u = ln L``, ``L = ln(q0/q)`` (as the chihat
 table of :mod:`shearband.physics.vft`): smooth at both ends, where
 ``chi_ss ~ A/L`` as ``q -> q0`` and ``chi_ss`` tends to its slow limit as
-``q -> 0``.  It covers ``u`` in ``[U_MIN, U_MAX]``: from ``L = 1e-6`` (a
-rate within ``1e-6`` of ``q0``) to ``q = SLOWEST_RATE`` (1e-300).
+``q -> 0``.  It covers ``u`` from ``ln L_MIN`` (``L = 1e-4``: a rate within
+``1e-4`` of ``q0`` relative) to ``u_max`` at ``q = SLOWEST_RATE`` (1e-300).
+Closer to ``q0`` the root search answers: a node's rate ``q0 exp(-L)`` is
+rounded to ``ulp(q0)``, a relative error ``ulp(q0) / (q0 L)`` in ``L`` and so in
+``chi_ss ~ A/L`` (``4e-12`` at ``L = 1e-4``, ``2e-10`` at ``1e-6``).
 
 **Pieces.** ``u`` is cut into fixed pieces of width :data:`PIECE` (the same
 cuts whatever the order of the requests, so a run and its resume read the
@@ -63,7 +66,7 @@ TAIL = 1e-10
 #: The stated relative accuracy of the table in chi_ss, s/p and V/V0 (tested).
 ACCURACY = 1e-9
 #: The smallest L = ln(q0/q) the table covers (closer to q0 the root search answers).
-L_MIN = 1e-6
+L_MIN = 1e-4
 #: Parameters whose tables are kept.
 KEPT = 16
 
