@@ -254,7 +254,11 @@ def _view(args: argparse.Namespace) -> int:
         if why is None:
             print(f"shearband: screenshot {png} (pvbatch)")
             return 0
-        view.render_pyvista(setup, png)
+        try:
+            view.render_pyvista(setup, png)
+        except ImportError:
+            raise InputError(f"cannot render: {why}, and pyvista is not installed "
+                             "(pip install 'shearband[viz]')", source="--screenshot") from None
         print(f"shearband: screenshot {png} (pyvista, off screen: {why})")
     elif not args.no_open and tools["paraview"] is not None and os.environ.get("DISPLAY"):
         subprocess.Popen([tools["paraview"], f"--script={script}"], stdin=subprocess.DEVNULL,

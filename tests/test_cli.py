@@ -58,3 +58,16 @@ def test_a_signal_during_homogeneous_out_leaves_no_temporary_file(tmp_path: Path
     assert proc.returncode == 128 + signum, err
     assert err.count("\n") == 1 and signal.Signals(signum).name in err
     assert os.listdir(tmp_path) == []
+
+
+def test_view_is_a_command_with_its_help(capsys):
+    """``shearband view`` is listed by ``--help`` and says what it writes and its options."""
+    with pytest.raises(SystemExit) as stop:
+        main(["--help"])
+    assert stop.value.code == 0 and "view" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stop:
+        main(["view", "--help"])
+    out = capsys.readouterr().out
+    assert stop.value.code == 0
+    for word in ("paraview_view.py", "--screenshot", "--strain", "--no-open", "pvbatch", "pyvista"):
+        assert word in out

@@ -197,3 +197,22 @@ def test_the_cli_renders_with_pvbatch(run_dir: Path, tmp_path: Path, capsys) -> 
     assert main(["view", str(run_dir), "--screenshot", str(png)]) == 0
     out = capsys.readouterr().out
     assert "(pvbatch)" in out and Image.open(png).size == view.RESOLUTION
+
+
+def test_without_paraview_nor_pyvista_a_screenshot_is_a_one_line_error(run_dir: Path, tmp_path: Path,
+                                                                      monkeypatch, capsys) -> None:
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_pyvista(name, *args, **kwargs):
+        if name == "pyvista":
+            raise ImportError("no pyvista")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(view.shutil, "which", lambda name: None)
+    monkeypatch.setattr(builtins, "__import__", no_pyvista)
+    assert main(["view", str(run_dir), "--screenshot", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "pyvista is not installed" in err[-1] and "--screenshot" in err[-1]
+    assert not (tmp_path / "x.png").exists()
