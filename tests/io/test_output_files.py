@@ -45,12 +45,14 @@ def test_frames_read_back_with_meshio(tmp_path: Path) -> None:
     assert listing(tmp_path / "frames") == [f"frame_{k:05d}.vtu" for k in range(3)]
     for k in range(3):
         mesh = meshio.read(tmp_path / "frames" / f"frame_{k:05d}.vtu")
-        assert mesh.points.shape == (N + 1, 3)
-        np.testing.assert_array_equal(mesh.points[:, 1], Y_FACES)
-        np.testing.assert_array_equal(mesh.points[:, [0, 2]], 0.0)
-        assert len(mesh.cells) == 1 and mesh.cells[0].type == "line"
+        assert mesh.points.shape == (2 * (N + 1), 3)  # the strip: (0, y_j, 0), then (w, y_j, 0)
+        np.testing.assert_array_equal(mesh.points[: N + 1, 1], Y_FACES)
+        np.testing.assert_array_equal(mesh.points[N + 1:, 1], Y_FACES)
+        np.testing.assert_array_equal(mesh.points[: N + 1, 0], 0.0)
+        np.testing.assert_array_equal(mesh.points[N + 1:, 0], vtk.STRIP_WIDTH * 2.0)
+        np.testing.assert_array_equal(mesh.points[:, 2], 0.0)
+        assert len(mesh.cells) == 1 and mesh.cells[0].type == "quad"
         assert len(mesh.cells[0].data) == N
-        np.testing.assert_array_equal(mesh.cells[0].data[:, 1] - mesh.cells[0].data[:, 0], 1)
         for name, values in frame_data(k).items():
             assert mesh.cell_data[name][0].dtype == np.float64
             np.testing.assert_array_equal(mesh.cell_data[name][0], values)
@@ -58,12 +60,13 @@ def test_frames_read_back_with_meshio(tmp_path: Path) -> None:
         assert mesh.field_data["time"].tolist() == [time]
         assert mesh.field_data["strain"].tolist() == [strain]
         assert mesh.field_data["stress"].tolist() == [stress]
+        assert np.all(mesh.point_data["stress"] == stress)  # constant point arrays too
 
 
 def test_pvd_series_read_back_with_pyvista(tmp_path: Path) -> None:
     writer = FieldWriter(tmp_path, Y_FACES)
     write_frames(writer, 3)
-    times = [frame_scalars(k)[0] for k in range(3)]
+    times = [frame_scalars(k)[1] for k in range(3)]  # the series' time value: the strain
     reader = pv.get_reader(tmp_path / "fields.pvd")
     assert list(reader.time_values) == times
     for k in (2, 0, 1):
@@ -75,7 +78,8 @@ def test_pvd_series_read_back_with_pyvista(tmp_path: Path) -> None:
         assert data.n_cells == N
         np.testing.assert_array_equal(data.cell_data["chi"], frame_data(k)["chi"])
         np.testing.assert_array_equal(data.cell_data["q"], frame_data(k)["q"])
-        assert data.field_data["time"][0] == times[k]
+        assert data.field_data["strain"][0] == times[k]
+        assert data.field_data["time"][0] == frame_scalars(k)[0]
         assert data.field_data["stress"][0] == frame_scalars(k)[2]
     single = pv.read(tmp_path / "frames" / "frame_00001.vtu")
     assert single.field_data["strain"][0] == frame_scalars(1)[1]
@@ -85,7 +89,7 @@ def test_pvd_timestep_round_trips_exactly(tmp_path: Path) -> None:
     writer = FieldWriter(tmp_path, Y_FACES)
     awkward = [0.1 + 0.2, 1e-300, 123456.789012345678]
     for k, t in enumerate(awkward):
-        writer.write_frame(k, t, 0.0, 0.0, frame_data(k))
+        writer.write_frame(k, 0.0, t, 0.0, frame_data(k))
     reopened = FieldWriter.reopen(tmp_path, Y_FACES, 3)
     assert [t for _, t, _ in reopened.frames] == awkward
     assert f'timestep="{awkward[0]!r}"' in (tmp_path / "fields.pvd").read_text()
@@ -173,7 +177,7 @@ def test_a_frame_costs_the_same_however_many_came_before(tmp_path: Path, monkeyp
 
     monkeypatch.setattr(atomic, "write_at", counting)
     for k in range(40):
-        writer.write_frame(k, *frame_scalars(k), frame_data(k))
+        writer.write_frame(k, *frame_scalars(k), frame_data(k), timestep=frame_scalars(k)[0])
         history.append({"frame": k, "time": float(k)})
     pvd_sizes, row_sizes = written[0::2], written[1::2]
     assert max(pvd_sizes) - min(pvd_sizes) <= 4 and max(row_sizes) - min(row_sizes) <= 4
@@ -189,7 +193,7 @@ def test_a_torn_index_is_rebuilt_from_the_frame_times(tmp_path: Path) -> None:
     pvd.write_bytes(pvd.read_bytes()[:-30])  # torn: no closing tags
     with pytest.raises(ValueError):
         FieldWriter.reopen(tmp_path, Y_FACES, 3)
-    times = [frame_scalars(k)[0] for k in range(3)]
+    times = [frame_scalars(k)[1] for k in range(3)]
     reopened = FieldWriter.reopen(tmp_path, Y_FACES, 2, times)
     assert reopened.n_frames == 2
     assert [float(v) for v in pv.get_reader(pvd).time_values] == times[:2]
@@ -228,7 +232,7 @@ def test_reopen_and_truncate(tmp_path: Path) -> None:
     assert listing(frames) == ["frame_00000.vtu", "frame_00001.vtu", "frame_00002.vtu", "notes.txt"]
     assert listing(tmp_path) == [".notes.tmp", "fields.pvd", "frames"]
     reader = pv.get_reader(tmp_path / "fields.pvd")
-    assert list(reader.time_values) == [frame_scalars(k)[0] for k in range(3)]
+    assert list(reader.time_values) == [frame_scalars(k)[1] for k in range(3)]
 
     new_data = {"chi": np.full(N, 0.25), "q": np.full(N, 4.0)}
     reopened.write_frame(3, 42.0, 0.5, 0.75, new_data)
@@ -236,7 +240,7 @@ def test_reopen_and_truncate(tmp_path: Path) -> None:
     mesh = meshio.read(frames / "frame_00003.vtu")
     np.testing.assert_array_equal(mesh.cell_data["chi"][0], new_data["chi"])
     assert mesh.field_data["time"].tolist() == [42.0]
-    assert pv.get_reader(tmp_path / "fields.pvd").time_values[-1] == 42.0
+    assert pv.get_reader(tmp_path / "fields.pvd").time_values[-1] == 0.5
 
     again = FieldWriter.reopen(tmp_path, Y_FACES, 1)
     assert again.n_frames == 1
