@@ -1,6 +1,7 @@
 """Speed at equal accuracy: the native integrators beside scipy's BDF on the method-of-lines system.
 
     python postprocess/benchmark_speed.py --out DIR [--quick]
+    python postprocess/benchmark_speed.py --studies --out DIR [--quick] [--sweeps NAME ...]
 
 The localizing benchmark scene, ``cases/benchmark_scene.toml`` (sand, no
 tapping, L = 50, elastic loading mu = 100, s(0) = 0, q_b = 1e-3, chi = 0.08
@@ -34,12 +35,18 @@ to 12800 and output time per frame against the frame count.  Goal 5 (FiPy
 within reach): ``benchmark_fipy.py``, each FiPy stepper's cost at 1 %
 against native's.
 
-The studies (``--studies``, run instead of the goals): the wall time of the
+The studies (``--studies``, run instead of the goals): every sweep of
+``cases/sweeps/`` (:data:`STUDIES`; ``--sweeps NAME ...`` for some) as a
+whole ``shearband sweep`` process with ``--workers 1`` and right after it
+``--workers 2``: wall times, their ratio, the sum of the points' own wall
+times (``sweep.csv``) and the load average before each run.  ``--quick``
+shrinks each sweep by ``--set`` (a few points, a short strain) to under 3
+minutes in all.  Writes ``DIR/benchmark_studies.json`` and the figure
+``DIR/benchmark_studies.png``.  ``--studies --stop-when-steady``: the
 steady-width sweep (``cases/sweeps/steady_band_rate.toml``, ``--workers 2``)
-and of the rate-step protocol (``cases/sweeps/rate_steps.toml``, sand and
-glass) as whole processes, with ``numerics.stop_when_steady`` on and off, and the strain each
-run integrated; ``--quick`` sweeps sand, tapping off only, to strain 5.
-Writes ``DIR/benchmark_studies.json``.
+and the rate-step protocol with ``numerics.stop_when_steady`` on and off,
+and the strain each run integrated (``--quick``: sand, tapping off, to
+strain 5); writes ``DIR/benchmark_studies_steady.json``.
 
 Prints every number and ratio, then one line per goal; writes
 ``DIR/benchmark_speed.json`` (all goals) and the figures
@@ -50,6 +57,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -58,7 +66,16 @@ from pathlib import Path
 import benchmark_fipy
 import benchmark_scaling
 import numpy as np
-from _common import BENCHMARK_CASE, CONVERGED_W, ROOT, at, run_native, scene_overrides, setup_matplotlib
+from _common import (
+    BENCHMARK_CASE,
+    CONVERGED_W,
+    ROOT,
+    add_format_argument,
+    at,
+    run_native,
+    scene_overrides,
+    setup_matplotlib,
+)
 from scipy_mol import scipy_run
 
 from shearband.solvers.registry import default_stepper
@@ -196,6 +213,26 @@ STUDY_SWEEP = "cases/sweeps/steady_band_rate.toml"
 STUDY_STEPS = "cases/sweeps/rate_steps.toml"
 #: ``--quick``: the steady-width sweep on sand without tapping (18 points), to strain 5.
 QUICK_SWEEP = ("sweep.material.preset=[\"sand\"]", "sweep.tapping.preset=[\"off\"]", "loading.strain=5.0")
+#: The study sweeps ``--studies`` times with 1 and 2 workers, and the ``--set`` texts that shrink
+#: each for ``--quick`` (a few points, a short strain: the whole --quick run in under 3 minutes).
+STUDIES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "band_life": ("cases/sweeps/band_life.toml", ("loading.strain=0.1",)),
+    "band_rate_tapping": ("cases/sweeps/band_rate_tapping.toml",
+                          ("sweep.loading.q=[1e-3, 1e-1]", "loading.strain=0.1",
+                           "sweep.extract.strains=[0.01, 0.1]")),
+    "deformation_map": ("cases/sweeps/deformation_map.toml",
+                        ("sweep.initial.chi=[0.1, 0.26]", "sweep.loading.q=[1e-3]", "loading.strain=0.2")),
+    "sand_rate_sweep": ("cases/sweeps/sand_rate_sweep.toml", ("sweep.loading.q=[1e-3]", "loading.strain=0.05")),
+    "steady_band_rate": ("cases/sweeps/steady_band_rate.toml",
+                         ("sweep.material.preset=[\"sand\"]", "sweep.tapping.preset=[\"off\"]",
+                          "sweep.layer.overburden=[0.0, 1.0]", "sweep.loading.q=[1e-4, 1e-2]",
+                          "loading.strain=3.0")),
+    "rheometer": ("cases/sweeps/rheometer.toml",
+                  ("sweep.material.preset=[\"sand\"]", "sweep.tapping.preset=[\"off\"]",
+                   "sweep.loading.omega=[1.0, 100.0]", "loading.strain=2.0")),
+    "rate_steps": ("cases/sweeps/rate_steps.toml",
+                   ("loading.strain=3.0", "loading.schedule=[{strain = 1.5, omega = 0.1}]", "tapping.schedule=[]")),
+}
 
 
 def _final_strains(directory: Path) -> list[float]:
@@ -203,7 +240,70 @@ def _final_strains(directory: Path) -> list[float]:
     return [float(json.loads(p.read_text())["final"]["strain"]) for p in summaries]
 
 
-def studies(out_dir: Path, quick: bool, workers: int = 2) -> dict[str, object]:
+def _sweep_rows(directory: Path) -> list[dict[str, str]]:
+    import csv
+
+    with open(directory / "sweep.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return list({r["directory"]: r for r in rows}.values())  # one row per point
+
+
+def workers_side_by_side(out_dir: Path, quick: bool, names: list[str]) -> dict[str, object]:
+    """Each study sweep as a whole process with 1, then 2 workers, one right after the other."""
+    results: dict[str, object] = {"quick": quick, "cores": len(os.sched_getaffinity(0)), "sweeps": {}}
+    print(f"{'sweep':18s} {'points':>6s} {'1 worker':>9s} {'2 workers':>10s} {'1/2':>5s} "
+          f"{'sum of points':>14s}  load (1-min) before each run", flush=True)
+    for name in names:
+        path, shrink = STUDIES[name]
+        sets = [arg for s in (shrink if quick else ()) for arg in ("--set", s)]
+        runs: dict[str, dict[str, object]] = {}
+        for workers in (1, 2):
+            target = out_dir / "studies" / f"{name}_w{workers}"
+            load = os.getloadavg()[0]
+            seconds = timed([sys.executable, "-m", "shearband", "sweep", path, "--out", str(target), "--force",
+                             "--quiet", "--workers", str(workers), *sets], 1)
+            rows = _sweep_rows(target)
+            point_s = [float(r["wall_time"]) for r in rows if r["wall_time"]]
+            runs[str(workers)] = {"wall_s": seconds, "points": len(rows), "load_before": load,
+                                  "sum_point_s": sum(point_s), "max_point_s": max(point_s, default=0.0),
+                                  "statuses": sorted({r["status"] for r in rows})}
+        one, two = runs["1"], runs["2"]
+        results["sweeps"][name] = {"sweep": path, "sets": list(shrink if quick else ()), "runs": runs,
+                                   "ratio": one["wall_s"] / two["wall_s"]}
+        print(f"{name:18s} {one['points']:6d} {one['wall_s']:8.1f}s {two['wall_s']:9.1f}s "
+              f"{one['wall_s'] / two['wall_s']:5.2f} {one['sum_point_s']:7.1f}/{two['sum_point_s']:.1f}s  "
+              f"{one['load_before']:.2f}, {two['load_before']:.2f}", flush=True)
+    total = {w: sum(v["runs"][w]["wall_s"] for v in results["sweeps"].values()) for w in ("1", "2")}
+    results["total"] = total
+    print(f"{'all':18s} {'':6s} {total['1']:8.1f}s {total['2']:9.1f}s {total['1'] / total['2']:5.2f}")
+    return results
+
+
+def plot_studies(result: dict[str, object], path: Path, fmt: str) -> None:
+    """Wall time of each study sweep with 1 and 2 workers, side by side."""
+    from _common import legend_outside, save_figure
+
+    plt = setup_matplotlib()
+    sweeps = result["sweeps"]
+    names = list(sweeps)
+    fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(names) + 1.2))
+    y = np.arange(len(names))
+    for k, workers in enumerate(("1", "2")):
+        ax.barh(y + (0.2 if k else -0.2), [sweeps[n]["runs"][workers]["wall_s"] for n in names], 0.4,
+                label=f"{workers} worker{'s' if workers == '2' else ''}", color=f"C{k}")
+    for i, n in enumerate(names):
+        ax.text(sweeps[n]["runs"]["1"]["wall_s"], i - 0.2, f" {sweeps[n]['ratio']:.2f}x", va="center", fontsize=7)
+    ax.set_yticks(y, [f"{n} ({sweeps[n]['runs']['1']['points']})" for n in names])
+    ax.invert_yaxis()
+    ax.set_xlabel("sweep wall time [s]")
+    quick = " (--quick)" if result["quick"] else ""
+    ax.set_title(f"study sweeps{quick} (label: 1-worker / 2-worker time), {result['cores']} cores, "
+                 f"load {result['load_before']}", fontsize=8)
+    legend_outside(ax)
+    save_figure(fig, path, fmt)
+
+
+def steady_switch(out_dir: Path, quick: bool, workers: int = 2) -> dict[str, object]:
     """Wall time of the steady-width sweep and the step protocol, stop_when_steady on and off."""
     sweep_sets = QUICK_SWEEP if quick else ()
     results: dict[str, object] = {"quick": quick, "workers": workers, "load_before": _load()}
@@ -235,9 +335,32 @@ def studies(out_dir: Path, quick: bool, workers: int = 2) -> dict[str, object]:
 
 
 def _load() -> str:
-    import os
-
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def studies_main(args: argparse.Namespace) -> None:
+    """``--studies``: the study sweeps with 1 and 2 workers (or stop_when_steady on and off)."""
+    start = time.perf_counter()
+    if args.stop_when_steady:
+        result = steady_switch(args.out, args.quick)
+        (args.out / "benchmark_studies_steady.json").write_text(json.dumps(result, indent=1))
+        print(f"took {time.perf_counter() - start:.0f} s; wrote {args.out}/benchmark_studies_steady.json")
+        return
+    names = args.sweeps or list(STUDIES)
+    unknown = [n for n in names if n not in STUDIES]
+    if unknown:
+        raise SystemExit(f"benchmark_speed.py: --sweeps: unknown sweep {unknown[0]!r} "
+                         f"(one of {', '.join(STUDIES)})")
+    load_before = _load()
+    result = workers_side_by_side(args.out, args.quick, names)
+    result.update(load_before=load_before, load_after=_load(), seconds=time.perf_counter() - start,
+                  command=" ".join(sys.argv))
+    (args.out / "benchmark_studies.json").write_text(json.dumps(result, indent=1))
+    plot_studies(result, args.out / "benchmark_studies", args.format)
+    total = result["total"]
+    print(f"studies: 2 workers take {total['2'] / total['1']:.2f} of 1 worker's wall time "
+          f"({total['1'] / total['2']:.2f}x) on {result['cores']} cores, load average {load_before} before, "
+          f"{result['load_after']} after; took {result['seconds']:.0f} s; wrote {args.out}/benchmark_studies.json")
 
 
 def main() -> None:
@@ -249,15 +372,20 @@ def main() -> None:
                         help="goal 1: abandon the scipy FD run after this many times the slower native "
                              "run (the speed-up is then reported as a lower bound)")
     parser.add_argument("--studies", action="store_true",
-                        help="only time the steady-width sweep and the step protocol, stop_when_steady on "
-                             "and off (with --quick: the sweep on sand without tapping, to strain 5)")
+                        help="only time the study sweeps, each with 1 then 2 workers (with --quick: each "
+                             "shrunk to a few points and a short strain, under 3 minutes in all)")
+    parser.add_argument("--sweeps", nargs="+", metavar="NAME",
+                        help=f"with --studies: these sweeps only ({', '.join(STUDIES)})")
+    parser.add_argument("--stop-when-steady", action="store_true",
+                        help="with --studies: time the steady-width sweep and the step protocol with "
+                             "numerics.stop_when_steady on and off instead (--quick: the sweep on sand "
+                             "without tapping, to strain 5)")
+    add_format_argument(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     if args.studies:
-        result = studies(args.out, args.quick)
-        (args.out / "benchmark_studies.json").write_text(json.dumps(result, indent=1))
-        print(f"studies took {time.perf_counter() - start:.0f} s; wrote {args.out}/benchmark_studies.json")
+        studies_main(args)
         return
     g1 = goal1(800 if args.quick else 3200, 1e-7, args.budget)
     g2 = goal2(args.out, 1 if args.quick else 3)
