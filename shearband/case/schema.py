@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import InputError
+from ..model.layer import KERNELS
 from ..model.loading import LOADINGS, ElasticLoading
 from ..model.overburden import MAX_OVERBURDEN
 from ..physics.params import MATERIALS, PARAMETER_NAMES, TAPPING
@@ -229,6 +230,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "numerics": {
         "backend": Field("str", "native", choices=BACKENDS),
         "stepper": Field("str", None, choices=KNOWN_STEPPERS),
+        # how the native rate and Jacobian are evaluated: the compiled kernel (numpy where numba
+        # cannot be imported; summary.json run.kernel says which ran) or the numpy reference
+        "kernel": Field("str", "compiled", choices=KERNELS),
         "rtol": _f(Tolerances.rtol, gt=0.0, lt=1.0),
         "atol": _f(Tolerances.atol, gt=0.0),
         "dt": _f(None, gt=0.0),  # fixed step (no adaptation)

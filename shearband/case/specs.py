@@ -105,6 +105,8 @@ class NumericsSpec:
     max_retries: int
     #: wall-clock seconds a run or resume may take before it stops, resumable (None: no limit)
     max_wall: float | None = None
+    #: the rate's evaluation asked for: ``"compiled"`` (numpy where numba is missing) or ``"numpy"``
+    kernel: str = "compiled"
 
     @property
     def adaptive(self) -> bool:

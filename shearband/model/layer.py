@@ -27,23 +27,45 @@ for bit.
 
 An optional ``forcing(t) -> (f_chi, f_s)`` is added to ``F``; it is how the
 method of manufactured solutions makes a chosen field exact.
+
+Two evaluations of the same ``F`` and ``dF/du``: the compiled kernel of
+:mod:`shearband.model.kernel` (``kernel="compiled"``, the default, one pass
+over the cells) and the numpy functions of :mod:`shearband.physics`
+(``kernel="numpy"``, the readable reference the kernel is tested against,
+and the fallback where numba cannot be imported).  :meth:`LayerModel.rate`
+alone computes no derivative.
 """
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
+from types import ModuleType
 
 import numpy as np
 
 from ..errors import StepFailed
 from ..physics.params import Parameters
-from ..physics.rheology import LocalState
-from ..physics.source import SourceTerms
+from ..physics.rheology import LocalState, local_rate
+from ..physics.source import SourceTerms, source_value
+from ..physics.vft import chihat_table
 from .bordered import BorderedMatrix
 from .grid import Grid
 from .loading import Loading
 from .overburden import Overburden
 
 Forcing = Callable[[float], tuple[np.ndarray, float]]
+
+#: How ``F`` and ``dF/du`` are evaluated (``numerics.kernel``): the compiled kernel or numpy.
+KERNELS: tuple[str, ...] = ("compiled", "numpy")
+_NO_BLOCK = np.empty(0)
+
+
+def compiled_kernel() -> ModuleType | None:
+    """:mod:`shearband.model.kernel`, or None where numba cannot be imported."""
+    try:
+        return importlib.import_module(".kernel", __package__)
+    except ImportError:
+        return None
 
 
 class LayerModel:
@@ -68,6 +90,9 @@ class LayerModel:
     overburden : float
         ``G``: the pressure grows from ``p_w`` at the moving wall ``y = L`` to
         ``p_w (1 + G)`` at ``y = 0`` (0: uniform).
+    kernel : str
+        ``"compiled"`` (the numba kernel; numpy where numba is missing) or
+        ``"numpy"``; :attr:`kernel` says which one runs.
     """
 
     def __init__(
@@ -81,9 +106,12 @@ class LayerModel:
         source: bool = True,
         diffusivity: float | None = None,
         overburden: float = 0.0,
+        kernel: str = "compiled",
     ):
         if not isinstance(loading, Loading):
             raise TypeError(f"loading must be a Loading, got {type(loading).__name__}")
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
         self.params = params
         self.grid = grid
         self.loading = loading
@@ -101,6 +129,10 @@ class LayerModel:
         self.differential = self.mass > 0.0
         self.rate_evaluations = 0
         self.jacobian_evaluations = 0
+        self._compiled = compiled_kernel() if kernel == "compiled" else None
+        #: the evaluation in use: ``"compiled"``, or ``"numpy"`` (asked for, or numba missing)
+        self.kernel = "compiled" if self._compiled is not None else "numpy"
+        self._packed: tuple | None = None
 
     @property
     def q_b(self) -> float:
@@ -145,30 +177,64 @@ class LayerModel:
             return np.full(aq.size - 1, self.diffusivity)
         return 0.5 * self.ell**2 * (aq[:-1] + aq[1:])
 
-    def _assemble(self, u: np.ndarray, t: float, src: SourceTerms
+    def values(self, s: float, chi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The source ``S`` and the rate ``q`` of every cell, no derivative (the numpy path):
+        ``S = R S_loc(s/P, chi)``, ``q = R q_loc(s/P, chi)`` as :class:`Overburden` has them."""
+        s_loc = self.pressure.local_stress(s)
+        root = self.pressure.root
+        if self.source_on:
+            value, st = source_value(s_loc, chi, self.params)
+            return root * value, root * st.q
+        return np.zeros_like(chi), root * local_rate(s_loc, chi, self.params).q
+
+    def _assemble(self, u: np.ndarray, t: float, value: np.ndarray, q: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``F`` from the source terms, with the face diffusivities and differences."""
+        """``F`` from the source and the rates, with the face diffusivities and differences."""
         chi = u[:-1]
-        d_face = self.face_diffusivity(np.abs(src.local.q))
+        d_face = self.face_diffusivity(np.abs(q))
         grad = np.diff(chi)
         flux = d_face * grad
         div = np.zeros_like(chi)
         div[:-1] += flux
         div[1:] -= flux
         out = np.empty(self.size)
-        out[:-1] = src.value + div * (1.0 / self.grid.dy**2)
-        out[-1] = self.loading.stress_rate(float(np.mean(src.local.q)))
+        out[:-1] = value + div * (1.0 / self.grid.dy**2)
+        out[-1] = self.loading.stress_rate(float(np.mean(q)))
+        self._force(out, t)
+        return out, d_face, grad
+
+    def _force(self, out: np.ndarray, t: float) -> None:
         if self.forcing is not None:
             f_chi, f_s = self.forcing(t)
             out[:-1] += f_chi
             out[-1] += f_s
-        return out, d_face, grad
+
+    def _kernel_inputs(self) -> tuple:
+        """The kernel's constants and table for the current parameters (rebuilt when they change)."""
+        key = (self.params, self.ell, self.grid.dy, self.source_on, self.diffusivity)
+        packed = self._packed
+        if packed is None or packed[0][0] is not key[0] or packed[0][1:] != key[1:]:
+            assert self._compiled is not None
+            table = chihat_table(self.params)
+            c = self._compiled.constants(self.params, self.ell, self.grid.dy, self.source_on,
+                                         self.diffusivity, table)
+            packed = (key, (c, table.rows, table.seg_scale, table.seg_base, table.exact))
+            self._packed = packed
+        return packed[1]
 
     def rate(self, u: np.ndarray, t: float) -> np.ndarray:
-        """``F(u, t)``: the right-hand side of ``M du/dt = F``."""
+        """``F(u, t)``: the right-hand side of ``M du/dt = F`` (no derivative is computed)."""
         self.rate_evaluations += 1
         chi, s = self.split(u)
-        return self._assemble(u, t, self.source_terms(s, chi))[0]
+        if self._compiled is None:
+            return self._assemble(u, t, *self.values(s, chi))[0]
+        out = np.empty(self.size)
+        sum_q, _ = self._compiled.layer_kernel(
+            chi, s, self.pressure.ratio, self.pressure.root, *self._kernel_inputs(), out[:-1], False,
+            _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, _NO_BLOCK)
+        out[-1] = self.loading.stress_rate(sum_q / chi.size)
+        self._force(out, t)
+        return out
 
     def rate_and_jacobian(self, u: np.ndarray, t: float) -> tuple[np.ndarray, BorderedMatrix]:
         """``F(u, t)`` and ``dF/du`` as a :class:`BorderedMatrix`.
@@ -188,9 +254,19 @@ class LayerModel:
         self.jacobian_evaluations += 1
         chi, s = self.split(u)
         n = chi.size
+        scale = self.loading.scale
+        if self._compiled is not None:
+            out = np.empty(self.size)
+            lower, diag, upper, column, dq_dchi = np.empty((5, n))
+            sum_q, sum_dq_ds = self._compiled.layer_kernel(
+                chi, s, self.pressure.ratio, self.pressure.root, *self._kernel_inputs(), out[:-1], True,
+                lower, diag, upper, column, dq_dchi)
+            out[-1] = self.loading.stress_rate(sum_q / n)
+            self._force(out, t)
+            return out, BorderedMatrix(lower, diag, upper, column, -scale * dq_dchi / n, -scale * (sum_dq_ds / n))
         src = self.source_terms(s, chi)
         st = src.local
-        out, d_face, grad = self._assemble(u, t, src)
+        out, d_face, grad = self._assemble(u, t, src.value, st.q)
         sign = np.sign(st.q) if self.diffusivity is None else np.zeros(n)
         inv_dy2 = 1.0 / self.grid.dy**2
         a = self.ell**2 * sign * st.dq_dchi
@@ -208,7 +284,6 @@ class LayerModel:
         column[:-1] += face_b
         column[1:] -= face_b
 
-        scale = self.loading.scale
         row = -scale * st.dq_dchi / n
         corner = -scale * float(np.mean(st.dq_ds))
         return out, BorderedMatrix(lower, diag, upper, column, row, corner)

@@ -18,7 +18,8 @@ Equations (labels of Lieou et al. 2014)::
     xi     = xi0 tanh(beta Gamma^2)                              eq:xi
 
 The derivatives an implicit solver needs are returned by :func:`local_state`
-together with the values, since they share most of the work.
+together with the values, since they share most of the work; :func:`local_rate`
+evaluates the values alone (the same expressions) for a rate without its Jacobian.
 """
 from __future__ import annotations
 
@@ -48,11 +49,12 @@ def orientation_drive(s: ArrayLike, chi: ArrayLike, p: Parameters) -> np.ndarray
 
 
 def _m_of(
-    u: np.ndarray, x: np.ndarray, t: np.ndarray, p: Parameters
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    u: np.ndarray, x: np.ndarray, t: np.ndarray, p: Parameters, derivative: bool = True
+) -> tuple[np.ndarray, ...]:
     """``m_eq`` for u = |s|/s0 >= 0, ``T = tanh(x) >= 0`` (``eq:m_eq``).
 
-    Returns ``m``, ``phi = T - m``, ``dm/dT`` and ``dm/du``.  The root is
+    Returns ``m``, ``phi = T - m``, ``dm/dT`` and ``dm/du`` (with
+    ``derivative=False`` only ``m`` and ``phi``).  The root is
     written as ``m = 2T / (b + R)``, ``R = sqrt(b^2 - 4uT)``, finite at s = 0,
     and ``phi = T (b + R - 2) / (b + R)`` with ``b + R - 2 = 4 r / (R - b + 2)``
     (``r = rho / 2C0``) where ``b < 2``, so no digits are lost to
@@ -67,6 +69,8 @@ def _m_of(
         m = np.where(yielded, 1.0 / u_safe, t)
         with np.errstate(over="ignore"):
             phi = np.where(yielded, (u_safe - 1.0) / u_safe - 2.0 / (np.exp(2.0 * x) + 1.0), 0.0)
+        if not derivative:
+            return m, phi
         dm_dt = np.where(yielded, 0.0, 1.0)
         dm_du = np.where(yielded, -1.0 / u_safe**2, 0.0)
         return m, phi, dm_dt, dm_du
@@ -78,6 +82,8 @@ def _m_of(
     with np.errstate(divide="ignore"):
         excess = np.where(b >= 2.0, b - 2.0 + root, 4.0 * r / (root - b + 2.0))
     phi = t * excess / den
+    if not derivative:
+        return m, phi
     droot_dt = u * (b - 2.0) / root
     droot_du = t * (b - 2.0) / root
     dm_dt = (2.0 * den - 2.0 * t * (u + droot_dt)) / den**2
@@ -89,7 +95,7 @@ def orientation_bias(s: ArrayLike, chi: ArrayLike, p: Parameters) -> np.ndarray:
     """Stationary STZ orientation bias ``m_eq(s, chi)`` (``eq:m_eq``)."""
     s = np.asarray(s, dtype=float)
     x = p.eps0 * np.abs(s) / (p.epsZ * np.asarray(chi, dtype=float))
-    m = _m_of(np.abs(s) / p.s0, x, np.tanh(x), p)[0]
+    m = _m_of(np.abs(s) / p.s0, x, np.tanh(x), p, derivative=False)[0]
     return np.sign(s) * m
 
 
@@ -113,6 +119,38 @@ class LocalState:
     dxi_dgamma: np.ndarray
 
 
+@dataclass(frozen=True)
+class LocalRate:
+    """Values alone of the local rheology at (s, chi): what the rate needs (no derivatives)."""
+
+    lam: np.ndarray
+    m: np.ndarray
+    q: np.ndarray
+    gamma: np.ndarray
+    xi: np.ndarray
+
+
+def _drive(
+    s: ArrayLike, chi: ArrayLike, p: Parameters
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``sign(s)``, ``Lambda``, ``x = eps0 |s| / (epsZ chi)``, ``T = tanh(x)``, ``u = |s|/s0``."""
+    s = np.asarray(s, dtype=float)
+    chi = np.asarray(chi, dtype=float)
+    a = np.abs(s)
+    x = p.eps0 * a / (p.epsZ * chi)
+    return np.sign(s), stz_density(chi), x, np.tanh(x), a / p.s0
+
+
+def local_rate(s: ArrayLike, chi: ArrayLike, p: Parameters) -> LocalRate:
+    """The values of :func:`local_state` (the same expressions, the same numbers) without its
+    derivatives: ``q, Gamma, Lambda, m, xi``."""
+    sign, lam, x, t, u = _drive(s, chi, p)
+    m, phi = _m_of(u, x, t, p, derivative=False)
+    q = 2.0 * p.eps0 * p.C0 * lam * phi
+    gamma = 2.0 * p.C0 * u * phi
+    return LocalRate(lam=lam, m=sign * m, q=sign * q, gamma=gamma, xi=frictional_noise(gamma, p))
+
+
 def local_state(s: ArrayLike, chi: ArrayLike, p: Parameters) -> LocalState:
     """Evaluate ``eq:Lambda_eq, eq:Ts, eq:m_eq, eq:Gamma, eq:q_s, eq:xi``.
 
@@ -123,17 +161,11 @@ def local_state(s: ArrayLike, chi: ArrayLike, p: Parameters) -> LocalState:
         dphi/ds   = T_s (1 - dm/dT) - dm/du / s0
         dphi/dchi = T_chi (1 - dm/dT)
     """
-    s = np.asarray(s, dtype=float)
     chi = np.asarray(chi, dtype=float)
-    sign = np.sign(s)
-    a = np.abs(s)
-    lam = stz_density(chi)
-    x = p.eps0 * a / (p.epsZ * chi)
-    t = np.tanh(x)
+    sign, lam, x, t, u = _drive(s, chi, p)
     sech2 = 1.0 - t * t
     dt_ds = sech2 * p.eps0 / (p.epsZ * chi)
     dt_dchi = -sech2 * x / chi
-    u = a / p.s0
     m, phi, dm_dt, dm_du = _m_of(u, x, t, p)
     dphi_ds = dt_ds * (1.0 - dm_dt) - dm_du / p.s0
     dphi_dchi = dt_dchi * (1.0 - dm_dt)

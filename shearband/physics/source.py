@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import Parameters
-from .rheology import LocalState, local_state
+from .rheology import LocalRate, LocalState, local_rate, local_state
 from .vft import reciprocal_chihat_flow
 
 
@@ -50,6 +50,24 @@ def steady_balance(gamma, chihat_value, xi, chi, p: Parameters):
     return gamma * (chihat_value - chi) - (xi + p.rho) * (chi - p.theta)
 
 
+def _fraction(gamma: np.ndarray, xi: np.ndarray, chi: np.ndarray, w: np.ndarray, p: Parameters
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``xi + rho``, ``N = Gamma (1 - chi w) - (xi + rho)(chi - theta) w`` and ``D = 1 - theta w``."""
+    noise = xi + p.rho
+    num = gamma * (1.0 - chi * w) - noise * (chi - p.theta) * w
+    return noise, num, 1.0 - p.theta * w
+
+
+def source_value(s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> tuple[np.ndarray, LocalRate]:
+    """The source ``S = eps0 Lambda N / D`` alone (the numbers of :func:`chi_source`, without
+    its derivatives) and the local values it came from."""
+    chi = np.asarray(chi, dtype=float)
+    st = local_rate(s, chi, p)
+    w, _ = reciprocal_chihat_flow(st.q, p)
+    _, num, den = _fraction(st.gamma, st.xi, chi, w, p)
+    return p.eps0 * st.lam * num / den, st
+
+
 def chi_source(s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> SourceTerms:
     """Evaluate the source and its partial derivatives in chi and s, at any rate.
 
@@ -70,9 +88,7 @@ def chi_source(s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> SourceT
     dw_dq = np.where(st.q != 0.0, dw_dlnq / safe_q, 0.0)
     dw_dchi = dw_dq * st.dq_dchi
     dw_ds = dw_dq * st.dq_ds
-    noise = st.xi + p.rho
-    num = st.gamma * (1.0 - chi * w) - noise * (chi - p.theta) * w
-    den = 1.0 - p.theta * w
+    noise, num, den = _fraction(st.gamma, st.xi, chi, w, p)
     rate = p.eps0 * st.lam
     value = rate * num / den
     dgamma_factor = 1.0 - chi * w - st.dxi_dgamma * (chi - p.theta) * w

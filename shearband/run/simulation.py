@@ -43,7 +43,7 @@ from ..model.grid import Grid
 from ..model.initial import initial_profile
 from ..model.layer import Forcing, LayerModel
 from ..model.loading import make_loading
-from ..physics.observables import frame_observables
+from ..physics.observables import finite_or_missing, frame_observables
 from ..physics.volume import misalignment_bias, volume
 from ..solvers.controller import NUMERICAL_ERRORS, SolverState, numerical_failure
 from ..solvers.registry import Integrator, make_integrator
@@ -63,10 +63,11 @@ class Frame:
     observables: dict[str, float]
 
     def is_finite(self) -> bool:
-        """Whether every number of the frame is finite (nothing else may reach the files)."""
-        numbers = [self.time, self.strain, self.stress, *self.observables.values()]
-        return all(math.isfinite(float(x)) for x in numbers) and all(
-            bool(np.all(np.isfinite(v))) for v in self.fields.values())
+        """Whether every number of the frame is finite, NaN allowed only in the observables'
+        MISSING_COLUMNS (no band, no theory; nothing else non-finite may reach the files)."""
+        numbers = [self.time, self.strain, self.stress]
+        return (all(math.isfinite(float(x)) for x in numbers) and finite_or_missing(self.observables)
+                and all(bool(np.all(np.isfinite(v))) for v in self.fields.values()))
 
 
 @contextlib.contextmanager
@@ -181,7 +182,8 @@ class Simulation:
         self.zero_d = cells == 1 and case.layer.cells > 1
         ld, tr = case.loading, case.transport
         self.model = LayerModel(case.params, self.grid, make_loading(ld.mode, ld.q, ld.mu),
-                                tr.c0, tr.ell, forcing, overburden=case.layer.overburden)
+                                tr.c0, tr.ell, forcing, overburden=case.layer.overburden,
+                                kernel=case.numerics.kernel)
         n = case.numerics
         self.integrator: Integrator = make_integrator(n.backend, n.stepper, self.model, n.settings())
         assert case.schedule is not None, "a validated case has its schedule"

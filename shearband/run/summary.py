@@ -113,6 +113,7 @@ def summary(case: Case, sim: Simulation, state: SolverState, status: dict[str, A
         "run": {
             "backend": case.numerics.backend,
             "stepper": case.numerics.stepper,
+            "kernel": model.kernel,  # the evaluation that ran (numpy where numba is missing)
             **stats,
             "rate_evaluations": model.rate_evaluations,
             "jacobian_evaluations": model.jacobian_evaluations,

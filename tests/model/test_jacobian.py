@@ -71,8 +71,9 @@ class Switch:
     amplitude: float = 0.12
     cells: int = CELLS
 
-    def model(self) -> LayerModel:
-        return LayerModel(self.params, Grid(WIDTH, self.cells), self.loading, c0=1.3, ell=ELL, **self.options)
+    def model(self, kernel: str = "compiled") -> LayerModel:
+        return LayerModel(self.params, Grid(WIDTH, self.cells), self.loading, c0=1.3, ell=ELL,
+                          kernel=kernel, **self.options)
 
     def state(self, model: LayerModel) -> np.ndarray:
         return np.append(banded_chi(model.grid, self.amplitude), self.s)
@@ -158,16 +159,18 @@ def jacobian_mismatch(model: LayerModel, u: np.ndarray, t: float) -> dict[str, f
             for name, mask in block_masks(u.size - 1).items()}
 
 
+@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
 @pytest.mark.parametrize("name", list(SWITCHES))
-def test_jacobian_matches_central_differences_in_every_block(name):
-    """Every entry of ``rate_and_jacobian``'s matrix equals the central difference of ``rate``.
+def test_jacobian_matches_central_differences_in_every_block(name, kernel):
+    """Every entry of ``rate_and_jacobian``'s matrix equals the central difference of ``rate``,
+    with either evaluation (the compiled kernel, the numpy reference).
 
     The per-block ratio error/tolerance is reported, so a failure names the
     block (lower, diag, upper, column, row, corner, or an entry outside the
     bordered pattern that F depends on).
     """
     sw = SWITCHES[name]
-    model = sw.model()
+    model = sw.model(kernel)
     u = sw.state(model)
     mismatch = jacobian_mismatch(model, u, T_EVAL)
     bad = {block: ratio for block, ratio in mismatch.items() if ratio > 1.0}
@@ -251,7 +254,8 @@ def test_overburden_states_flow_as_described():
 @pytest.mark.parametrize("drop", ["rate factor", "stress chain rule", "source factor"])
 def test_jacobian_test_catches_a_missing_overburden_term(drop, monkeypatch):
     """Leaving out any one factor of the chain rule through ``s/P`` and ``sqrt(P)`` in the
-    Jacobian (the rate left as it is) fails the finite-difference comparison."""
+    Jacobian (the rate left as it is) fails the finite-difference comparison.  The numpy
+    evaluation, which the patches reach (the compiled kernel is held against it elsewhere)."""
     to_wall, source = ob.Overburden.to_wall, ob.Overburden.source
 
     def wrong_to_wall(self, st):
@@ -265,7 +269,7 @@ def test_jacobian_test_catches_a_missing_overburden_term(drop, monkeypatch):
         return replace(out, d_s=out.d_s * self.ratio)  # dS/ds without 1/P
 
     sw = SWITCHES["overburden"]
-    model = sw.model()
+    model = sw.model("numpy")
     u = sw.state(model)
     if drop == "source factor":
         monkeypatch.setattr(ob.Overburden, "source", wrong_source)
