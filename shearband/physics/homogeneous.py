@@ -82,9 +82,16 @@ def stress_for_rate(q: np.ndarray, chi: np.ndarray, p: Parameters) -> np.ndarray
         with np.errstate(divide="ignore", invalid="ignore"):
             step = f / st.dq_ds
         s_newton = s - step
-        converged = (np.abs(step) <= 2.0 * np.spacing(s)) | (f == 0.0)
+        small = (np.abs(step) <= 2.0 * np.spacing(s)) | (f == 0.0)
+        # or the bracket has closed to 4 ulps around s: where q(s) is flat to
+        # rounding (just above the jammed yield stress, q ~ 1e-300) Newton's step,
+        # noise in f over the slope, stays above 2 ulps while s no longer moves;
+        # s is then kept (the noisy step could leave the bracket)
+        closed = hi - lo <= 4.0 * np.spacing(s)
+        converged = small | closed
         bad = ~np.isfinite(s_newton) | (s_newton <= lo) | (s_newton >= hi)
         s_new = np.where(bad & ~converged, 0.5 * (lo + hi), s_newton)
+        s_new = np.where(closed & ~small, s, s_new)
         s = np.where(done | (f == 0.0), s, s_new)
         done |= converged
         if np.all(done):

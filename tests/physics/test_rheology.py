@@ -12,10 +12,13 @@ import numpy as np
 import pytest
 
 from shearband.errors import ParameterError
+from shearband.physics import homogeneous
 from shearband.physics.params import PARAMETER_NAMES, Parameters, make_parameters
 from shearband.physics.rheology import (
     frictional_noise,
+    local_rate,
     local_state,
+    max_plastic_rate,
     mechanical_noise,
     orientation_bias,
     orientation_drive,
@@ -530,3 +533,48 @@ def test_parameters_frozen():
     p = make_parameters("sand", "off")
     with pytest.raises(AttributeError):
         p.theta = 0.1  # type: ignore[misc]
+
+
+# --- the values alone ------------------------------------------------------------
+def test_local_rate_is_local_state_without_derivatives(scene):
+    """``local_rate`` (no derivative) gives the values of ``local_state`` to the last bit, over
+    both signs of s, s = 0, both sides of the jammed yield stress and chi from 1e-3 to 20."""
+    s, chi = stress_grid(scene)
+    s = np.concatenate([s, [0.0, -0.0, 3.0, 30.0]])
+    chi = np.concatenate([chi, [0.1, 1e-3, 2.0, 20.0]])
+    full, values = local_state(s, chi, scene), local_rate(s, chi, scene)
+    for name in ("lam", "m", "q", "gamma", "xi"):
+        np.testing.assert_array_equal(getattr(values, name), getattr(full, name), err_msg=name)
+    assert np.any(full.q == 0.0) and np.any(full.q < 0.0) and np.any(full.q > 0.0)
+
+
+def test_stress_for_rate_stops_where_the_rate_is_flat_to_rounding(monkeypatch):
+    """Just above the jammed yield stress (q down to 1e-300) q(s) is flat to rounding: each
+    root still ends within the rounding of q(s), in far fewer than the 200 iterations allowed
+    (measured: at most 51 Newton iterations on this grid, where stopping on Newton's step
+    alone took all 200 for 2830 of its 180000 entries).
+
+    A root passes when ``|q(s) - q| <= |dq/ds| ulp(s) + 1e-15 q_max`` (the rounding of ``phi``
+    is absolute, of q_max = 2 eps0 C0 Lambda): measured at most 0.64 of that, with and without
+    tapping; no root lies more than 4 ulps below the yield stress."""
+    q, chi = (a.ravel() for a in np.meshgrid(np.geomspace(1e-300, 1.0, 3000), np.linspace(0.02, 0.9, 60)))
+    calls: list[int] = []
+
+    def counted(s, c, params):
+        calls.append(1)
+        return local_state(s, c, params)
+
+    for p in (make_parameters("sand", "off"), make_parameters("sand", "on")):
+        calls.clear()
+        monkeypatch.setattr(homogeneous, "local_state", counted)
+        s = homogeneous.stress_for_rate(q, chi, p)
+        monkeypatch.undo()
+        assert len(calls) <= 100
+        ok = np.isfinite(s)
+        assert ok.sum() > 0.9 * s.size
+        assert np.all(np.isnan(s[~ok])) and np.all(q[~ok] >= max_plastic_rate(chi[~ok], p))
+        st = local_state(s[ok], chi[ok], p)
+        tol = np.abs(st.dq_ds) * np.spacing(s[ok]) + 1e-15 * max_plastic_rate(chi[ok], p)
+        assert np.all(np.abs(st.q - q[ok]) <= tol)
+        if not p.tapped:
+            assert np.all(s[ok] >= yield_stress(chi[ok], p) * (1.0 - 4.0 * np.finfo(float).eps))
