@@ -1,0 +1,202 @@
+"""Cost of one evaluation of the layer's rate and Jacobian: the compiled kernel against numpy.
+
+::
+
+    python postprocess/benchmark_kernel.py --out DIR [--cells 200 800 3200 12800] [--repeats 30]
+                                           [--round 0.005] [--clock cpu|wall] [--format png|pdf|svg]
+
+On a banded state of the benchmark scene's material (sand, no tapping,
+elastic mu = 100, q_b = 1e-3, L = 50; ``chi = 0.08 + 0.12 exp(-(y - 25)^2 / 8)``
+at ``s = 0.46``, every cell flowing, q over two decades), for each N, measured
+side by side in this one process, the evaluations alternately, best of
+``--repeats`` rounds (each round times enough calls to last about ``--round``
+seconds; many short rounds, so that on a shared machine the best of them is a
+quiet one), on the thread's CPU clock (``--clock cpu``, the default: the cost
+of the evaluation itself, which other processes on a loaded machine do not
+add to) or the wall clock (``--clock wall``):
+
+* ``numpy, rate with derivatives``: the numpy rate as it was before the value-only
+  rate (the source and rheology with their derivatives, then ``F``);
+* ``numpy rate``: :meth:`LayerModel.rate` with ``kernel="numpy"`` (values only);
+* ``numpy rate_and_jacobian``: ``F`` and the bordered Jacobian, numpy;
+* ``compiled rate`` and ``compiled rate_and_jacobian``: the same with the
+  numba kernel (``kernel="compiled"``, compiled before the timing starts).
+
+Prints a table (microseconds per evaluation, and numpy / compiled ratios),
+the load (``os.getloadavg``) before and after, and one verdict line for the
+goal "rate plus Jacobian at N = 200 within 0.1 ms, at N = 3200 within 10x
+its N = 200 cost"; writes ``DIR/benchmark_kernel.csv`` and
+``DIR/benchmark_kernel.<format>``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import time
+import timeit
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from _common import DOUBLE_COLUMN, add_format_argument, save_figure, setup_matplotlib, ticks_at
+
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
+from shearband.model.loading import ElasticLoading
+from shearband.physics.params import make_parameters
+
+WIDTH, Q_B, MU, STRESS = 50.0, 1e-3, 100.0, 0.46
+#: (column, label): what is timed, in the table's order
+EVALUATIONS = (
+    ("numpy_rate_with_derivatives", "numpy, rate with derivatives (before)"),
+    ("numpy_rate", "numpy rate"),
+    ("numpy_rate_and_jacobian", "numpy rate_and_jacobian"),
+    ("compiled_rate", "compiled rate"),
+    ("compiled_rate_and_jacobian", "compiled rate_and_jacobian"),
+)
+#: the goal: rate + Jacobian at N = 200 within this (s), at N = 3200 within this many times that
+GOAL_200, GOAL_GROWTH = 1e-4, 10.0
+
+
+def banded_state(grid: Grid) -> np.ndarray:
+    y = grid.centres
+    return np.append(0.08 + 0.12 * np.exp(-((y - 0.5 * grid.width) ** 2) / 8.0), STRESS)
+
+
+def evaluations(cells: int) -> dict[str, Callable[[], object]]:
+    """The five evaluations at N = ``cells``, each a call without arguments."""
+    p = make_parameters("sand", "off")
+    grid = Grid(WIDTH, cells)
+    models = {k: LayerModel(p, grid, ElasticLoading(Q_B, MU), kernel=k) for k in ("numpy", "compiled")}
+    assert models["compiled"].kernel == "compiled", "numba is missing: nothing to compare"
+    u = banded_state(grid)
+    ref = models["numpy"]
+
+    def rate_with_derivatives() -> object:  # the rate before the value-only path
+        chi, s = ref.split(u)
+        src = ref.source_terms(s, chi)
+        return ref._assemble(u, 0.0, src.value, src.local.q)[0]
+
+    np.testing.assert_allclose(rate_with_derivatives(), ref.rate(u, 0.0), rtol=1e-13, atol=0.0)
+    return {
+        "numpy_rate_with_derivatives": rate_with_derivatives,
+        "numpy_rate": lambda: ref.rate(u, 0.0),
+        "numpy_rate_and_jacobian": lambda: ref.rate_and_jacobian(u, 0.0),
+        "compiled_rate": lambda: models["compiled"].rate(u, 0.0),
+        "compiled_rate_and_jacobian": lambda: models["compiled"].rate_and_jacobian(u, 0.0),
+    }
+
+
+CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
+_clock = CLOCKS["cpu"]
+
+
+def per_call(f: Callable[[], object], number: int) -> float:
+    return timeit.Timer(f, timer=_clock).timeit(number=number) / number
+
+
+def measure(cells: int, repeats: int, round_s: float) -> dict[str, float]:
+    """Seconds per evaluation, best of ``repeats`` alternating rounds of about ``round_s`` each."""
+    funcs = evaluations(cells)
+    numbers = {}
+    for key, f in funcs.items():  # warm up (and compile), then size each round
+        f()
+        numbers[key] = max(1, int(round_s / max(min(per_call(f, 3) for _ in range(3)), 1e-7)))
+    best = {key: np.inf for key in funcs}
+    for _ in range(repeats):
+        for key, f in funcs.items():
+            best[key] = min(best[key], per_call(f, numbers[key]))
+    return best
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", required=True, type=Path, help="output directory")
+    parser.add_argument("--cells", type=int, nargs="+", default=[200, 800, 3200, 12800], metavar="N")
+    parser.add_argument("--repeats", type=int, default=30, help="best of this many rounds (default 30)")
+    parser.add_argument("--round", type=float, default=0.005, dest="round_s",
+                        help="seconds each round lasts (default 0.005)")
+    parser.add_argument("--clock", choices=list(CLOCKS), default="cpu",
+                        help="the thread's CPU time (default) or the wall clock")
+    add_format_argument(parser)
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    global _clock
+    _clock = CLOCKS[args.clock]
+    load_before = os.getloadavg()
+    rows = [{"cells": n, **measure(n, args.repeats, args.round_s)} for n in args.cells]
+    load_after = os.getloadavg()
+
+    print(f"per evaluation (us, {args.clock} clock), best of {args.repeats}; {os.cpu_count()} cores, "
+          f"load (1, 5, 15 min) {_load(load_before)} before, {_load(load_after)} after")
+    print(f"{'N':>6} " + " ".join(f"{label:>22.22}" for _, label in EVALUATIONS)
+          + f" {'rate: numpy/compiled':>21} {'jac: numpy/compiled':>20} {'before/compiled rate':>21}")
+    for r in rows:
+        print(f"{r['cells']:>6} " + " ".join(f"{1e6 * r[key]:>22.1f}" for key, _ in EVALUATIONS)
+              + f" {r['numpy_rate'] / r['compiled_rate']:>21.1f}"
+              f" {r['numpy_rate_and_jacobian'] / r['compiled_rate_and_jacobian']:>20.1f}"
+              f" {r['numpy_rate_with_derivatives'] / r['compiled_rate']:>21.1f}")
+
+    with open(args.out / "benchmark_kernel.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+        fh.write(f"# seconds per evaluation ({args.clock} clock); load {load_before} before, {load_after} after\n")
+    print(verdict(rows))
+    plot(rows, args.out / "benchmark_kernel", args.format)
+    print(f"wrote {args.out / 'benchmark_kernel.csv'}")
+    return 0
+
+
+def _load(load: tuple[float, float, float]) -> str:
+    return " ".join(f"{x:.2f}" for x in load)
+
+
+def verdict(rows: list[dict]) -> str:
+    """One line: the goal on the compiled rate + Jacobian (or why it cannot be judged)."""
+    by_n = {r["cells"]: r["compiled_rate_and_jacobian"] for r in rows}
+    if 200 not in by_n or 3200 not in by_n:
+        return "goal 1 (rate + Jacobian): not judged (needs N = 200 and N = 3200)"
+    small, large = by_n[200], by_n[3200]
+    ok = small <= GOAL_200 and large <= GOAL_GROWTH * small
+    return (f"goal 1 (rate + Jacobian, compiled): {'MET' if ok else 'NOT MET'}: N = 200 {1e6 * small:.1f} us "
+            f"(goal <= {1e6 * GOAL_200:.0f} us), N = 3200 {large / small:.1f}x N = 200 (goal <= {GOAL_GROWTH:g}x)")
+
+
+def plot(rows: list[dict], stem: Path, fmt: str) -> None:
+    plt = setup_matplotlib()
+    fig, axes = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.9), layout="constrained")
+    n = np.array([r["cells"] for r in rows], float)
+    ax = axes[0]
+    styles = ("v:", "o--", "s--", "o-", "s-")
+    for (key, label), style in zip(EVALUATIONS, styles):
+        ax.loglog(n, [r[key] for r in rows], style, label=label)
+    ax.plot([200], [GOAL_200], "k*", ms=9, label="goal at N = 200")
+    ax.plot([3200], [GOAL_GROWTH * rows[0]["compiled_rate_and_jacobian"]] if rows[0]["cells"] == 200 else [],
+            "k^", ms=6, label="goal at N = 3200")
+    ax.set_xlabel("cells N")
+    ticks_at(ax.xaxis, n)
+    ax.set_ylabel("time per evaluation (s)")
+    ax.set_title("(a) per evaluation", loc="left")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    ax = axes[1]
+    ax.semilogx(n, [r["numpy_rate"] / r["compiled_rate"] for r in rows], "o-", label="rate")
+    ax.semilogx(n, [r["numpy_rate_and_jacobian"] / r["compiled_rate_and_jacobian"] for r in rows], "s-",
+                label="rate_and_jacobian")
+    ax.semilogx(n, [r["numpy_rate_with_derivatives"] / r["compiled_rate"] for r in rows], "v:",
+                label="rate: before / compiled")
+    ticks_at(ax.xaxis, n)
+    ax.set_xlabel("cells N")
+    ax.set_ylabel("numpy / compiled")
+    ax.set_ylim(bottom=0.0)
+    ax.set_title("(b) speed-up", loc="left")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    save_figure(fig, stem, fmt)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
