@@ -4,6 +4,10 @@ Writes into the output directory (the names: :mod:`shearband.io.layout`):
 
 * ``fields.pvd`` + ``frames/frame_NNNNN.vtu`` (ParaView time series),
 * ``history.csv`` (one row per frame),
+* ``fields.nc`` (every frame's fields and scalars in one netCDF file,
+  :mod:`shearband.io.netcdf`; one record appended per frame),
+* ``kymograph.vtr`` (the fields over strain and y, written when the run
+  ends, however it ends; a failure to write it is a warning, never a lost run),
 * ``checkpoint.npz`` (to resume), ``summary.json`` (how the run ended),
 * ``.shearband-run.json`` (what the run owns there) and, while a process
   writes the directory, ``.shearband.lock`` (see :mod:`shearband.run.ownership`).
@@ -18,8 +22,9 @@ failure or the wall-time limit stops it with a named reason (exit 3), an OS
 error while writing with reason ``"I/O error"`` (exit 4); either way every
 frame so far and the last good state are kept, and ``summary.json`` says
 whether ``--resume`` continues.  A resume first checks the directory's
-frames, ``history.csv`` (every row) and ``fields.pvd`` against the
-checkpoint, and needs no ``--set``: the manifest keeps the run's.
+frames, ``history.csv`` (every row), ``fields.pvd`` and ``fields.nc`` (its
+digest) against the checkpoint, cuts them to the checkpoint's frames, and
+needs no ``--set``: the manifest keeps the run's.
 ``--force`` deletes only the files a run's manifest lists, never a directory
 without one, the current directory or one above it.
 
@@ -29,6 +34,7 @@ show goes to the :class:`~shearband.run.trackers.Progress` it passes.
 """
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -42,11 +48,33 @@ from ..errors import InputError, OutputFailed, one_line
 from ..io.atomic import atomic_write_json, remove_temp_files
 from ..io.checkpoint import Checkpoint, check_fits, read_checkpoint
 from ..io.history import HistoryWriter, check_history, read_history
-from ..io.layout import CHECKPOINT, HISTORY, MANIFEST, PVD, RUN_FILES, SUMMARY, frame_path, read_summary
+from ..io.layout import (
+    CHECKPOINT,
+    FIELDS_NC,
+    HISTORY,
+    KYMOGRAPH,
+    MANIFEST,
+    PVD,
+    RUN_FILES,
+    SUMMARY,
+    frame_path,
+    read_summary,
+)
+from ..io.netcdf import FieldsDataset, Layout, check_fields
 from ..io.vtk import FieldWriter, check_series
 from ..solvers.controller import SolverState
 from .band import BandTracker
-from .files import CheckpointTracker, Clock, FieldsTracker, HistoryTracker, history_columns
+from .files import (
+    CheckpointTracker,
+    Clock,
+    DatasetTracker,
+    FieldsTracker,
+    HistoryTracker,
+    KymographTracker,
+    dataset_layout,
+    history_columns,
+    write_kymograph_warning,
+)
 from .ownership import (
     RunLock,
     check_directory,
@@ -83,7 +111,9 @@ class RunOutcome:
     reports on stderr (None: nothing to report).  ``band`` is the band
     section of ``summary.json``; ``final_state`` the state the run kept and
     ``strain`` its nominal strain.  ``nothing_to_do``: a resume found the
-    run finished.
+    run finished.  ``warnings``: one-line warnings that did not stop the run
+    (e.g. ``kymograph.vtr`` not written), also passed to the run's
+    :class:`~shearband.run.trackers.Progress`.
     """
 
     status: str
@@ -98,6 +128,7 @@ class RunOutcome:
     resumable: bool = False
     message: str | None = None
     nothing_to_do: bool = False
+    warnings: tuple[str, ...] = ()
 
     @property
     def summary_path(self) -> Path:
@@ -114,6 +145,15 @@ class RunOutcome:
     @property
     def pvd_path(self) -> Path:
         return self.out_dir / PVD
+
+    @property
+    def dataset_path(self) -> Path:
+        """``fields.nc``."""
+        return self.out_dir / FIELDS_NC
+
+    @property
+    def kymograph_path(self) -> Path:
+        return self.out_dir / KYMOGRAPH
 
     @property
     def frame_paths(self) -> list[Path]:
@@ -141,9 +181,15 @@ class RunDirectory:
         self.progress = progress if progress is not None else Progress()
         self.max_wall = max_wall if max_wall is not None else case.numerics.max_wall
         self.interrupts = InterruptFlag()
+        self._warnings: list[str] = []
         self.fingerprint = case.fingerprint()
         self.last = len(self.sim.times) - 1
-        self.columns = history_columns(self.sim.frame(0, self.sim.initial_state()).observables)
+        self.template = self.sim.frame(0, self.sim.initial_state())
+        self.columns = history_columns(self.template.observables)
+
+    def layout(self) -> Layout:
+        """What the run's ``fields.nc`` holds (its fields and columns, as frame 0 has them)."""
+        return dataset_layout(self.case, self.sim.output_grid.faces, self.template, len(self.sim.times))
 
     def analysis_trackers(self) -> list[Tracker]:
         """Trackers whose results go into ``summary.json``: the band's life, the segments' settling."""
@@ -163,10 +209,11 @@ class RunDirectory:
             _write_manifest(self.out, run_manifest(len(self.sim.times), self.overrides))
             fields = FieldWriter(self.out, self.sim.output_grid.faces)
             history = HistoryWriter(self.out / HISTORY, self.columns)
+            dataset = FieldsDataset(self.out / FIELDS_NC, self.layout())
         except OSError as exc:  # nothing computed yet: leave nothing behind
             remove_listed(self.out, run_manifest(len(self.sim.times)))
             raise output_failure(exc) from None
-        return self._run(state, 0, analysis, fields, history, checkpoints)
+        return self._run(state, 0, analysis, fields, history, dataset, checkpoints)
 
     def resume(self) -> RunOutcome:
         where = str(self.out / CHECKPOINT)
@@ -201,25 +248,35 @@ class RunDirectory:
             return self._already_finished(ck.state, analysis)
         faces = self.sim.output_grid.faces
         try:
-            fields = FieldWriter.reopen(self.out, faces, ck.n_frames, self.sim.times,
+            fields = FieldWriter.reopen(self.out, faces, ck.n_frames, self._series(),
                                         ck.trackers.get("fields.last_frame"))
             history = HistoryWriter.reopen(self.out / HISTORY, self.columns, ck.n_frames,
                                            ck.trackers.get("history.last_row"))
+            dataset = self._reopen_dataset(ck)
         except ValueError as exc:
             raise InputError(f"cannot resume: {one_line(str(exc))}", source=str(self.out)) from None
         except OSError as exc:
             raise output_failure(exc) from None
-        return self._run(ck.state, ck.n_frames, analysis, fields, history,
+        return self._run(ck.state, ck.n_frames, analysis, fields, history, dataset,
                          self._checkpoints(ck.n_frames, analysis))
+
+    def _reopen_dataset(self, ck: Checkpoint) -> FieldsDataset:
+        """``fields.nc`` cut to the checkpoint's frames (a new one when it counts none)."""
+        path = self.out / FIELDS_NC
+        if ck.n_frames == 0:
+            return FieldsDataset(path, self.layout())
+        return FieldsDataset.reopen(path, self.layout(), ck.n_frames, ck.trackers.get("netcdf.digest"))
 
     def _check_outputs(self, ck: Checkpoint) -> None:
         """The frames, ``fields.pvd`` and ``history.csv`` hold what ``ck`` counts (else exit 2)."""
         n = ck.n_frames
         try:
-            check_series(self.out, self.sim.times[:n], ck.trackers.get("fields.last_frame"),
-                         series=self.sim.times)
+            series = self._series()
+            check_series(self.out, series[:n], ck.trackers.get("fields.last_frame"), series=series)
             check_history(self.out / HISTORY, self.columns, n, ck.trackers.get("history.last_row"),
                           ck.trackers.get("history.digest"), rows_max=self.last + 1)
+            if n > 0:
+                check_fields(self.out / FIELDS_NC, n, ck.trackers.get("netcdf.digest"))
         except ValueError as exc:
             raise InputError(f"cannot resume: {one_line(str(exc))} (the checkpoint counts {n} frames); "
                              "use --force to start over", source=str(self.out)) from None
@@ -230,10 +287,11 @@ class RunDirectory:
         return CheckpointTracker(self.out, self.fingerprint, self.clock, n_frames, self._evaluations, analysis)
 
     def _run(self, state: SolverState, first: int, analysis: list[Tracker], fields: FieldWriter,
-             history: HistoryWriter, checkpoints: CheckpointTracker) -> RunOutcome:
-        files = [FieldsTracker(fields), HistoryTracker(history)]
+             history: HistoryWriter, dataset: FieldsDataset, checkpoints: CheckpointTracker) -> RunOutcome:
+        files = [FieldsTracker(fields), HistoryTracker(history), DatasetTracker(dataset)]
         checkpoints.trackers = [*analysis, *files]  # what a checkpoint records of the files, to check on resume
-        trackers = [*analysis, *files, checkpoints, self.progress, self.interrupts]
+        kymograph = KymographTracker(self.out, self._centres())
+        trackers = [*analysis, *files, kymograph, checkpoints, self.progress, self.interrupts]
         if self.max_wall is not None:
             trackers.append(WallTimeLimit(self.max_wall))
         result = self.sim.run(trackers, state, first)
@@ -245,7 +303,10 @@ class RunDirectory:
         if status["status"] == "stopped":
             status["resumable"] = status["reason"] in RESUMABLE
         unwritten = self._write_summary(final, status, checkpoints.n_frames, analysis)
-        outcome = self._outcome(status, checkpoints.n_frames, final, analysis)
+        if kymograph.warning:  # told at once only when the run finished (a resume writes it again)
+            self._warn(kymograph.warning, tell=status["status"] == "finished")
+        outcome = replace(self._outcome(status, checkpoints.n_frames, final, analysis),
+                          warnings=tuple(self._warnings))
         if status["status"] == "stopped":
             stop = result.stop
             assert stop is not None
@@ -275,12 +336,31 @@ class RunDirectory:
         outcome = replace(self._outcome({"status": "finished"}, self.last + 1, state, analysis),
                           nothing_to_do=True)
         if not done:  # killed between the last checkpoint and the summary
+            self._warn(write_kymograph_warning(self.out, {}, None))
+            outcome = replace(outcome, warnings=tuple(self._warnings))
             unwritten = self._write_summary(state, {"status": "finished"}, self.last + 1, analysis)
             if unwritten:
                 return replace(outcome, exit_code=OutputFailed.exit_code,
                                message=f"{self.out}: the run has finished, but{unwritten}")
         return replace(outcome, message=f"{self.out}: the run has already finished ({self.last + 1} frames); "
                                         "nothing to do")
+
+    def _series(self) -> list[float]:
+        """The time values ``fields.pvd`` gives the frames: their nominal strains where the
+        writer takes a ``timestep`` (the strain by default), else their times."""
+        takes_timestep = "timestep" in inspect.signature(FieldWriter.write_frame).parameters
+        return list(self.sim.strains) if takes_timestep else list(self.sim.times)
+
+    def _centres(self) -> np.ndarray:
+        faces = np.asarray(self.sim.output_grid.faces, dtype=np.float64)
+        return 0.5 * (faces[1:] + faces[:-1])
+
+    def _warn(self, text: str | None, tell: bool = True) -> None:
+        """A warning that does not stop the run: to the outcome and (``tell``) the progress."""
+        if text:
+            self._warnings.append(text)
+            if tell:
+                self.progress.warn(text)
 
     def _remove_leftovers(self) -> None:
         """Temporary files of writes that a kill cut short (the writers clean frames/)."""

@@ -1,4 +1,4 @@
-"""Trackers that fill a run directory: fields, history and checkpoints.
+"""Trackers that fill a run directory: fields, history, ``fields.nc``, the kymograph, checkpoints.
 
 Each file is written atomically (history rows and the index's new entries
 are appended in place), and in an order that keeps the directory resumable
@@ -8,6 +8,7 @@ it counts (a resume truncates the series to the checkpoint's frame count).
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable
@@ -17,8 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from .. import __version__
 from ..io.checkpoint import save_checkpoint
 from ..io.history import HistoryWriter
+from ..io.layout import KYMOGRAPH
+from ..io.netcdf import FieldsDataset, Layout, column_kind
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
 from .trackers import Tracker
@@ -30,6 +34,37 @@ HISTORY_LEAD = ["frame", "time", "strain", "stress"]
 def history_columns(observables: dict[str, float]) -> list[str]:
     """The columns of ``history.csv`` for frames with these observables."""
     return HISTORY_LEAD + list(observables)
+
+
+def frame_row(frame: Any) -> dict[str, Any]:
+    """A frame's per-frame scalars by column (a ``history.csv`` row, a ``fields.nc`` record)."""
+    return {"frame": frame.index, "time": frame.time, "strain": frame.strain, "stress": frame.stress,
+            **frame.observables}
+
+
+def dataset_layout(case: Any, y_faces: np.ndarray, template: Any, n_frames: int) -> Layout:
+    """What ``fields.nc`` holds for a run of ``case`` whose frames look like ``template``
+    (frame 0): its fields, its columns with their types, the case as global attributes."""
+    raw = case.raw
+    attributes = {
+        "title": "shearband run: compactivity chi(y, t) and plastic rate q(y, t) across a sheared layer",
+        "source": f"shearband {__version__}",
+        "units_note": "lengths in grain diameters a, times in tau = a sqrt(rho_G / p), stresses over "
+                      "the wall pressure p, rates in 1/tau (docs/model.md, Units and scalings)",
+        "case": json.dumps(raw, sort_keys=True, separators=(",", ":"), allow_nan=False),
+        "case_fingerprint": case.fingerprint(),
+        "material": str(raw.get("material", {}).get("preset", "")),
+        "tapping": str(raw.get("tapping", {}).get("preset", "")),
+        "q_b": float(case.loading.q),
+        "loading_mode": str(raw.get("loading", {}).get("mode", "")),
+        "final_strain": float(raw.get("loading", {}).get("strain", math.nan)),
+        "layer_width": float(case.layer.width),
+        "cells": int(case.layer.cells),
+        "initial_chi": float(raw.get("initial", {}).get("chi", math.nan)),
+        "frames_planned": int(n_frames),
+    }
+    columns = {name: column_kind(name, value) for name, value in frame_row(template).items()}
+    return Layout(np.asarray(y_faces, dtype=np.float64), tuple(template.fields), columns, attributes)
 
 
 def snapshot(state: SolverState) -> SolverState:
@@ -74,8 +109,78 @@ class HistoryTracker(Tracker):
         return {"last_row": self.writer.last_values(), "digest": self.writer.digest()}
 
     def frame(self, frame, state):
-        self.writer.append({"frame": frame.index, "time": frame.time, "strain": frame.strain,
-                            "stress": frame.stress, **frame.observables})
+        self.writer.append(frame_row(frame))
+
+
+class DatasetTracker(Tracker):
+    """One record of ``fields.nc`` per frame (its columns and fields).
+
+    A checkpoint records the file's digest (``netcdf.digest``: records,
+    where they begin, their size, CRC-32), which a resume checks the file
+    against before cutting it to the checkpoint's frames.
+    """
+
+    name = "netcdf"
+
+    def __init__(self, writer: FieldsDataset):
+        self.writer = writer
+
+    def state_arrays(self):
+        return {"digest": self.writer.digest()}
+
+    def frame(self, frame, state):
+        self.writer.append(frame_row(frame), frame.fields)
+
+
+class KymographTracker(Tracker):
+    """``kymograph.vtr`` when the run ends, however it ended
+    (:func:`shearband.io.kymograph.write_kymograph`), from the frames this process made
+    (kept in memory, the kymograph's fields only) and the earlier ones read from their files.
+
+    A failure to write it does not stop or fail the run: it is kept in :attr:`warning`
+    (one line), which the run reports.
+    """
+
+    name = ""  # nothing to checkpoint: the frames on disk are the kymograph's source
+
+    def __init__(self, out: Path, y_centres: np.ndarray):
+        self.out = out
+        self.y_centres = np.asarray(y_centres, dtype=np.float64)
+        self.known: dict[int, tuple[float, float, dict[str, np.ndarray]]] = {}
+        self.warning: str | None = None
+        self.names: tuple[str, ...] | None = None
+
+    def frame(self, frame, state):
+        if self.names is None:
+            self.names = _kymograph_fields()
+        kept = {k: np.array(v, dtype=np.float64) for k, v in frame.fields.items()
+                if self.names is None or k in self.names}
+        self.known[frame.index] = (float(frame.strain), float(frame.time), kept)
+
+    def finish(self, state, status):
+        self.warning = write_kymograph_warning(self.out, self.known, self.y_centres)
+
+
+def _kymograph_fields() -> tuple[str, ...] | None:
+    try:
+        from ..io.kymograph import KYMOGRAPH_FIELDS
+    except ImportError:
+        return None
+    return tuple(KYMOGRAPH_FIELDS)
+
+
+def write_kymograph_warning(out: Path, known: dict[int, tuple[float, float, dict[str, np.ndarray]]],
+                            y_centres: np.ndarray | None) -> str | None:
+    """Write ``out/kymograph.vtr``; None, or a one-line warning saying why it is not written."""
+    try:
+        from ..io.kymograph import write_kymograph
+
+        write_kymograph(out, known, y_centres)
+    except Exception as exc:  # noqa: BLE001 - the run's data are kept whatever the kymograph does
+        detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        text = " ".join(f"{type(exc).__name__}: {detail}".split())
+        return f"warning: {out / KYMOGRAPH} not written ({text})"
+    return None
 
 
 class Clock:

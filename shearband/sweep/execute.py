@@ -7,22 +7,26 @@
 * ``.shearband-sweep.json`` (what the sweep owns there) and, while the sweep
   runs, its lock ``.shearband.lock`` (see :mod:`shearband.sweep.directory`);
 * ``points.json``: the sweep's keys and extract strains, and per point its
-  index, label, swept values and directory;
+  directory, index, label, swept values and overrides (``key=value``);
 * ``sweep.csv``: one row per point and extract strain (the final strain
   without ``[sweep.extract]``), the swept keys as columns named by their
   dotted key, then :data:`OBSERVABLES` (read by name from the point's
   ``history.csv`` row at that strain and from its ``summary.json``; a cell is
   empty when the point has no such value, e.g. it stopped before the strain),
   then ``status, wall_time, reason, directory``.  It is rewritten atomically
-  as points finish; points not yet run have status ``pending``.
+  as points finish; points not yet run have status ``pending``;
+* ``sweep.nc``: the swept keys as dimensions, ``sweep.csv``'s observables
+  and the points' chi and log10 q profiles at the extract strains
+  (:mod:`shearband.sweep.dataset`), written when the invocation ends.
 
-Directories are named by the label (``loading.q=0.001,tapping.preset=on``,
-characters other than letters, digits and ``._=-,`` replaced by ``_``).  If
-any such name would be longer than the file system allows (``NAME_MAX`` less
-a margin of :data:`NAME_MARGIN` bytes) or two labels clash once made safe,
-every point gets a numbered name ``point_0000``, ``point_0001``, ... instead;
-``points.json`` and ``sweep.csv`` say which label each directory holds.  All
-names are decided and checked before anything is created.
+Directories are named ``p003_q-1e-3_tapping-off``: the point's index and its
+swept values, in ``[A-Za-z0-9_.-]`` only (``pNNN`` alone when a name would
+be long; :func:`~shearband.io.layout.point_names`); ``points.json`` maps each
+name to the point's label, values and ``--set`` overrides, and whatever looks
+for a point's directory reads it there
+(:func:`~shearband.io.layout.read_sweep_points`).  ``--resume`` keeps the
+names ``points.json`` gives (:func:`~shearband.sweep.directory.sweep_point_names`).
+All names are decided and checked before anything is created.
 
 Modes: without ``--force`` or ``--resume`` the directory must be new or
 empty; ``--force`` (only in a directory a sweep made) replaces a point's
@@ -73,11 +77,13 @@ from ..io.layout import CHECKPOINT, SWEEP_POINTS
 from ..run.ownership import RunLock, remove_if_bare
 from ..run.trackers import stop_signals
 from . import backend as backends
-from .directory import check_sweep_directory, point_actions, write_sweep_manifest
+from .axes import label_value
+from .dataset import write_sweep_dataset
+from .directory import check_sweep_directory, point_actions, sweep_point_names, write_sweep_manifest
 from .plan import SweepPlan, load_sweep_plan
 from .point import run_point
 from .result import PointOutcome, SweepReporter, SweepResult
-from .table import SweepTable, point_directories, point_summary
+from .table import SweepTable, point_summary
 
 
 @contextmanager
@@ -100,8 +106,11 @@ def _stop_on_signals(stop: dict[str, int]) -> Iterator[None]:
 
 
 def _points_json(plan: SweepPlan, names: list[str]) -> dict[str, Any]:
-    return {"source": plan.source, "keys": list(plan.keys), "extract_strains": list(plan.extract),
-            "points": [{"index": p.index, "label": p.label, "directory": name, "values": p.values}
+    """``points.json``: per point its directory name, and what it is (label, values, overrides)."""
+    return {"written_by": "shearband", "source": plan.source, "keys": list(plan.keys),
+            "extract_strains": list(plan.extract),
+            "points": [{"directory": name, "index": p.index, "label": p.label, "values": p.values,
+                        "overrides": [f"{k}={label_value(v)}" for k, v in p.values.items()]}
                        for p, name in zip(plan.points, names)]}
 
 
@@ -121,7 +130,7 @@ def run_sweep(plan: SweepPlan, out_dir: str | Path, *, force: bool = False, resu
     if force and resume:
         raise InputError("--force and --resume exclude each other", key="--force")
     check_sweep_directory(out_dir, force, resume)
-    names = point_directories([p.label for p in plan.points], out_dir)
+    names = sweep_point_names(plan, out_dir, resume)
     actions = point_actions(plan, out_dir, names, force, resume)
     cores = backends.cores_available()
     if scheduler in (None, "local") and workers > cores:
@@ -134,6 +143,7 @@ def run_sweep(plan: SweepPlan, out_dir: str | Path, *, force: bool = False, resu
         out_dir.mkdir(parents=True, exist_ok=True)
         with RunLock(out_dir):
             check_sweep_directory(out_dir, force, resume)  # again, holding the lock
+            names = sweep_point_names(plan, out_dir, resume)
             actions = point_actions(plan, out_dir, names, force, resume)
             write_sweep_manifest(out_dir, names)
             atomic_write_json(out_dir / SWEEP_POINTS, _points_json(plan, names), follow=False)
@@ -143,6 +153,7 @@ def run_sweep(plan: SweepPlan, out_dir: str | Path, *, force: bool = False, resu
             with _stop_on_signals(stop):
                 _loop(plan, out_dir, names, actions, backend, table, stop, reporter, done)
             table.write()
+            write_sweep_dataset(out_dir)  # sweep.nc: however the invocation ended
     finally:
         backend.close()
         if created:

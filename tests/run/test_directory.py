@@ -18,7 +18,7 @@ from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 from shearband.cli import main
 from shearband.io import atomic
 from shearband.io.checkpoint import read_checkpoint
-from shearband.io.layout import LOCK, MANIFEST
+from shearband.io.layout import FIELDS_NC, LOCK, MANIFEST
 from shearband.model.layer import LayerModel
 from shearband.run import files
 from shearband.run.ownership import RunLock
@@ -195,7 +195,7 @@ def test_disk_full_at_any_write_stops_cleanly_and_resumes(
     assert len(lines) == 1 and "No space left on device" in err and ".tmp" not in err, err
     assert "Traceback" not in err
     if not out.exists():  # failed before anything was computed: nothing left behind
-        assert at <= 4
+        assert at <= 5  # checkpoint, manifest, fields.pvd, history.csv, fields.nc
         assert run(case, out) == 0
     else:
         summary = out / "summary.json"
@@ -207,6 +207,7 @@ def test_disk_full_at_any_write_stops_cleanly_and_resumes(
         assert run(case, out, "--resume") == 0
     assert history_rows(out) == history_rows(reference)
     assert pvd_entries(out) == pvd_entries(reference)
+    assert (out / FIELDS_NC).read_bytes() == (reference / FIELDS_NC).read_bytes()
 
 
 def test_frames_removed_mid_run_names_the_directory(tmp_path: Path, monkeypatch, capsys) -> None:
@@ -278,6 +279,7 @@ def test_wall_time_limit_stops_resumably_and_the_resume_is_exact(tmp_path: Path,
     assert run(case, out, "--resume") == 0
     assert history_rows(out) == history_rows(reference)
     assert pvd_entries(out) == pvd_entries(reference)
+    assert (out / FIELDS_NC).read_bytes() == (reference / FIELDS_NC).read_bytes()
 
 
 def test_case_key_max_wall_and_the_absurd_step_warning(tmp_path: Path) -> None:

@@ -18,11 +18,26 @@ from shearband.io.checkpoint import read_checkpoint
 from shearband.run.simulation import frame_strains
 
 #: The columns of history.csv, as docs/model.md "Band observables" names them.
-COLUMNS = ["frame", "time", "strain", "stress", "band_width", "participation_width", "band_contrast",
+COLUMNS = ["frame", "time", "strain", "stress", "band", "band_width", "participation_width", "band_contrast",
            "band_flow_fraction", "band_rate", "band_center", "band_chi", "band_v", "mean_chi",
            "band_extent", "band_count", "dilation", "hom_chi_qband", "hom_s_qband", "hom_v_qband", "steps"]
 
 CASE = SMALL
+#: Columns that may be empty (no band, no theory at the band's rate): NaN when read.
+MAY_BE_EMPTY = {"band_width", "band_flow_fraction", "band_rate", "band_center", "band_chi", "band_v",
+                "band_extent", "hom_chi_qband", "hom_s_qband", "hom_v_qband"}
+
+
+def cell(column: str, text: str) -> float:
+    """A history.csv cell as a number: ``band`` is true/false, an empty cell (allowed only in
+    :data:`MAY_BE_EMPTY`) NaN."""
+    if column == "band":
+        assert text in ("true", "false"), text
+        return 1.0 if text == "true" else 0.0
+    if text == "":
+        assert column in MAY_BE_EMPTY, column
+        return float("nan")
+    return float(text)
 N_FRAMES = len(frame_strains(0.02, 0.002))  # 11
 
 
@@ -59,8 +74,8 @@ def finished(tmp_path_factory) -> tuple[Path, Path]:
 # --- what a run writes ---------------------------------------------------------------
 def test_run_writes_the_expected_files(finished) -> None:
     _, out = finished
-    assert sorted(os.listdir(out)) == [".shearband-run.json", "checkpoint.npz", "fields.pvd", "frames",
-                                       "history.csv", "summary.json"]
+    assert sorted(os.listdir(out)) == [".shearband-run.json", "checkpoint.npz", "fields.nc", "fields.pvd",
+                                       "frames", "history.csv", "kymograph.vtr", "summary.json"]
     names = [f"frame_{k:05d}.vtu" for k in range(N_FRAMES)]
     assert sorted(os.listdir(out / "frames")) == names
     assert pvd_files(out) == [f"frames/{n}" for n in names]
@@ -79,7 +94,10 @@ def test_history_has_one_row_per_frame(finished) -> None:
     steps = [int(r[-1]) for r in body]
     assert steps == sorted(steps) and steps[-1] > 0
     assert (out / "history.csv").read_text().endswith("\n")
-    assert all(np.isfinite(float(v)) for r in body for v in r)
+    values = np.array([[cell(c, v) for c, v in zip(COLUMNS, r)] for r in body])
+    missing = [c for k, c in enumerate(COLUMNS) if np.isnan(values[:, k]).any()]
+    assert set(missing) <= MAY_BE_EMPTY
+    assert values[0, COLUMNS.index("band")] == 0.0 and values[-1, COLUMNS.index("band")] == 1.0
 
 
 def test_frames_hold_the_fields_of_the_history(finished) -> None:
@@ -103,7 +121,11 @@ def test_summary_says_finished_with_case_observables_and_statistics(finished) ->
     last = dict(zip(COLUMNS, history_rows(out)[-1]))
     final = summary["final"]
     for key in ("time", "strain", "stress", *COLUMNS[4:-1]):
-        assert final[key] == pytest.approx(float(last[key]), rel=1e-12, abs=1e-15), key
+        expected = cell(key, last[key])
+        if np.isnan(expected):
+            assert final[key] is None or np.isnan(final[key]), key
+        else:
+            assert float(final[key]) == pytest.approx(expected, rel=1e-12, abs=1e-15), key
     run = summary["run"]
     assert run["frames"] == N_FRAMES
     assert run["steps"] == int(last["steps"]) > 0
@@ -130,11 +152,34 @@ def test_finished_run_without_summary_gets_one_on_resume(tmp_path: Path, capsys)
     out = tmp_path / "out"
     assert main(["run", str(case), "--out", str(out), "--quiet"]) == 0
     expected = json.loads((out / "summary.json").read_text())
+    kymograph = (out / "kymograph.vtr").read_bytes()
     (out / "summary.json").unlink()
+    (out / "kymograph.vtr").unlink()
     assert main(["run", str(case), "--out", str(out), "--resume"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "finished"
     assert summary["final"] == expected["final"]
+    assert (out / "kymograph.vtr").read_bytes() == kymograph  # the frames' values, read back exactly
+
+
+def test_a_kymograph_that_cannot_be_written_is_a_warning_not_a_lost_run(tmp_path: Path, monkeypatch,
+                                                                         capsys) -> None:
+    from shearband.io import kymograph
+
+    def broken(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(kymograph, "write_kymograph", broken)
+    case = write_case(tmp_path)
+    out = tmp_path / "out"
+    capsys.readouterr()
+    assert main(["run", str(case), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and "warning" in lines[0] and "kymograph.vtr" in lines[0], captured.err
+    assert "No space left on device" in lines[0] and "finished" in captured.out
+    assert json.loads((out / "summary.json").read_text())["status"] == "finished"
+    assert not (out / "kymograph.vtr").exists() and (out / "fields.nc").is_file()
 
 
 def test_no_progress_bar_but_one_final_line_when_not_a_tty(tmp_path: Path) -> None:

@@ -1,0 +1,252 @@
+"""``fields.nc``: what a run writes (CF layout, the same numbers as history.csv and the VTU
+frames), appends that leave the bytes before them alone, exact resume, torn files refused."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import meshio
+import numpy as np
+import pytest
+from run_helpers import SMALL, cli, pvd_entries, write_case
+
+from shearband.cli import main
+from shearband.io.checkpoint import read_checkpoint
+from shearband.io.history import read_history
+from shearband.io.layout import FIELDS_NC, HISTORY, frame_path
+from shearband.io.netcdf import NUMRECS, FieldsDataset, Layout, check_fields, read_fields
+from shearband.io.units import COLUMNS, FIELDS
+
+xr = pytest.importorskip("xarray")
+
+#: SMALL with a step cap: long enough for a kill to land between frames.
+SLOW = SMALL.replace("[output]", "[numerics]\ndt_max = 0.005\n\n[output]")
+
+
+def run(case: Path, out: Path, *extra: str) -> int:
+    return main(["run", str(case), "--out", str(out), "--quiet", *extra])
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("ref")
+    assert run(write_case(base), base / "run") == 0
+    return base / "run"
+
+
+@pytest.fixture(scope="module")
+def slow_reference(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("slow")
+    assert run(write_case(base, SLOW), base / "run") == 0
+    return base / "run"
+
+
+def open_fields(out: Path):
+    return xr.open_dataset(out / FIELDS_NC, decode_times=False).load()
+
+
+# --- what a run writes ---------------------------------------------------------------
+def test_xarray_opens_fields_nc_with_cf_attributes(reference: Path) -> None:
+    ds = open_fields(reference)
+    frames = len(pvd_entries(reference))
+    assert dict(ds.sizes) == {"strain": frames, "y": 40, "nv": 2}
+    assert ds.attrs["Conventions"].startswith("CF-")
+    assert ds.encoding["unlimited_dims"] == {"strain"}
+    for name in ("chi", "log10_q", "q"):
+        assert ds[name].dims == ("strain", "y")
+    for name, var in ds.variables.items():
+        if name == "y_bounds":
+            assert var.attrs["units"] == "grain_diameter"
+            continue
+        assert var.attrs["long_name"], name
+        assert "units" in var.attrs, name
+    assert ds["chi"].attrs["units"] == FIELDS["chi"].units == "1"
+    assert ds["time"].attrs["units"] == COLUMNS["time"].units == "tau"
+    assert ds["y"].attrs["bounds"] == "y_bounds"
+    case = json.loads(ds.attrs["case"])
+    assert case["layer"]["cells"] == 40 and case["loading"]["q"] == 1e-3
+    assert ds.attrs["q_b"] == 1e-3 and ds.attrs["cells"] == 40 and ds.attrs["layer_width"] == 20.0
+    assert float(ds["y_bounds"][0, 0]) == 0.0 and float(ds["y_bounds"][-1, 1]) == 20.0
+    np.testing.assert_array_equal(ds["y"], 0.5 * (ds["y_bounds"][:, 0] + ds["y_bounds"][:, 1]))
+
+
+def test_values_equal_history_csv_and_the_vtu_frames(reference: Path) -> None:
+    ds = open_fields(reference)
+    history = read_history(reference / HISTORY)
+    assert set(history) <= set(ds.variables)
+    for name, column in history.items():
+        values = ds[name].values
+        if values.dtype == bool:  # flag columns come back as bool
+            values = values.astype(np.float64)
+        np.testing.assert_array_equal(values.astype(np.float64), column, err_msg=name)
+    for k in range(ds.sizes["strain"]):
+        mesh = meshio.read(frame_path(reference, k))
+        assert set(mesh.cell_data) <= set(ds.data_vars)
+        for name, arrays in mesh.cell_data.items():
+            np.testing.assert_array_equal(ds[name].values[k], np.asarray(arrays[0]), err_msg=f"{name} {k}")
+    # pandas sees the per-frame columns as a table indexed by strain
+    table = ds.drop_dims("y").to_dataframe()
+    np.testing.assert_array_equal(table.index.values, history["strain"])
+
+
+# --- the writer ----------------------------------------------------------------------
+def _layout(cells: int = 6) -> Layout:
+    return Layout(np.linspace(0.0, 3.0, cells + 1), ("chi", "q"),
+                  {"frame": "i4", "time": "f8", "strain": "f8", "band": "i1", "steps": "f8",
+                   "band_width": "f8"}, {"title": "test"})
+
+
+def _record(k: int, cells: int = 6) -> tuple[dict, dict]:
+    rng = np.random.default_rng(k)
+    values = {"frame": k, "time": 0.5 * k, "strain": 1e-3 * k, "band": k % 2 == 1, "steps": 10 * k,
+              "band_width": np.nan if k == 0 else 0.1 * k}
+    return values, {"chi": rng.random(cells), "q": rng.random(cells)}
+
+
+def test_an_append_leaves_every_byte_before_it_alone(tmp_path: Path) -> None:
+    """O(1) append: each record goes at the end; only the record count (4 bytes) changes before it."""
+    path = tmp_path / FIELDS_NC
+    writer = FieldsDataset(path, _layout())
+    sizes = [path.stat().st_size]
+    before = path.read_bytes()
+    for k in range(8):
+        writer.append(*_record(k))
+        after = path.read_bytes()
+        sizes.append(len(after))
+        assert after[:NUMRECS.start] == before[:NUMRECS.start]
+        assert int.from_bytes(after[NUMRECS], "big") == k + 1
+        assert after[NUMRECS.stop:len(before)] == before[NUMRECS.stop:], f"record {k} rewrote earlier bytes"
+        before = after
+    growth = np.diff(sizes)
+    assert np.all(growth == growth[0]) and growth[0] == writer.digest()[2] > 0
+    data = read_fields(path)
+    assert data["band"].tolist() == [0, 1, 0, 1, 0, 1, 0, 1] and np.isnan(data["band_width"][0])
+    np.testing.assert_array_equal(data["chi"][5], _record(5)[1]["chi"])
+    ds = xr.open_dataset(path).load()
+    assert ds["band"].dtype == bool and ds["band"].attrs["flag_meanings"] == "false true"
+    assert ds["band_width"].isnull().values.tolist() == [True] + [False] * 7
+
+
+def test_reopen_cuts_to_the_checkpoint_and_continues_byte_for_byte(tmp_path: Path) -> None:
+    whole, cut = tmp_path / "whole.nc", tmp_path / "cut.nc"
+    writer = FieldsDataset(whole, _layout())
+    for k in range(6):
+        writer.append(*_record(k))
+    other = FieldsDataset(cut, _layout())
+    for k in range(3):
+        other.append(*_record(k))
+    digest = other.digest()
+    other.append(*_record(3))  # written after the checkpoint ...
+    with open(cut, "ab") as handle:  # ... and a record torn by a kill
+        handle.write(b"\x01\x02\x03")
+    again = FieldsDataset.reopen(cut, _layout(), 3, digest)
+    for k in range(3, 6):
+        again.append(*_record(k))
+    assert cut.read_bytes() == whole.read_bytes()
+    np.testing.assert_array_equal(again.digest(), writer.digest())
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "missing", "foreign", "count"])
+def test_a_file_unlike_the_checkpoint_is_refused(tmp_path: Path, damage: str) -> None:
+    path = tmp_path / FIELDS_NC
+    writer = FieldsDataset(path, _layout())
+    for k in range(4):
+        writer.append(*_record(k))
+    digest, data = writer.digest(), path.read_bytes()
+    n = 4
+    if damage == "truncate":
+        path.write_bytes(data[:-5])
+    elif damage == "flip":
+        path.write_bytes(data[:-30] + bytes([data[-30] ^ 0xFF]) + data[-29:])
+    elif damage == "missing":
+        path.unlink()
+    elif damage == "foreign":
+        path.write_bytes(b"\x89HDF\r\n" + data[6:])
+    else:
+        n = 3
+    with pytest.raises(ValueError, match=FIELDS_NC):
+        check_fields(path, n, digest)
+    if path.exists():
+        before = path.read_bytes()
+        with pytest.raises(ValueError):
+            FieldsDataset.reopen(path, _layout(), n, digest)
+        assert path.read_bytes() == before  # nothing written
+
+
+# --- a run's resume --------------------------------------------------------------------
+def _spawn(case: Path, out: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "shearband", "run", str(case), "--out", str(out),
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _stop_after_frames(out: Path, proc: subprocess.Popen, signum: int, count: int = 3) -> None:
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            if len(pvd_entries(out)) >= count:
+                break
+        except (OSError, SyntaxError, AttributeError):
+            pass
+        time.sleep(0.02)
+    else:
+        raise AssertionError(f"the run made no frames (exit {proc.poll()})")
+    proc.send_signal(signum)
+    proc.communicate(timeout=120)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGINT])
+def test_a_killed_or_interrupted_run_resumes_to_the_same_file(tmp_path: Path, slow_reference: Path,
+                                                              signum: int) -> None:
+    case = write_case(tmp_path, SLOW)
+    out = tmp_path / "run"
+    proc = _spawn(case, out)
+    _stop_after_frames(out, proc, signum)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal")
+    assert read_checkpoint(out).n_frames < len(pvd_entries(slow_reference))
+    result = cli("run", case, "--out", out, "--resume", "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert (out / FIELDS_NC).read_bytes() == (slow_reference / FIELDS_NC).read_bytes()
+    resumed, whole = open_fields(out), open_fields(slow_reference)
+    assert resumed.identical(whole)
+
+
+def test_a_resume_refuses_a_torn_fields_nc_with_one_line(tmp_path: Path, slow_reference: Path) -> None:
+    case = write_case(tmp_path, SLOW)
+    out = tmp_path / "run"
+    proc = _spawn(case, out)
+    _stop_after_frames(out, proc, signal.SIGTERM, count=4)
+    ck = read_checkpoint(out)
+    if proc.returncode == 0 or ck.n_frames < 2:
+        pytest.skip("the run finished before the signal, or checkpointed too few frames")
+    path = out / FIELDS_NC
+    begin, size = int(ck.trackers["netcdf.digest"][1]), int(ck.trackers["netcdf.digest"][2])
+    os.truncate(path, begin + size + size // 2)  # torn inside what the checkpoint counts
+    before = path.read_bytes()
+    result = cli("run", case, "--out", out, "--resume")
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and FIELDS_NC in result.stderr and "--force" in result.stderr
+    assert path.read_bytes() == before
+    assert cli("run", case, "--out", out, "--force", "--quiet").returncode == 0
+    assert path.read_bytes() == (slow_reference / FIELDS_NC).read_bytes()
+
+
+def test_force_removes_fields_nc_with_the_run(tmp_path: Path, reference: Path) -> None:
+    out = tmp_path / "run"
+    shutil.copytree(reference, out)
+    (out / FIELDS_NC).write_bytes(b"stale")
+    assert run(write_case(tmp_path), out, "--force") == 0
+    assert (out / FIELDS_NC).read_bytes() == (reference / FIELDS_NC).read_bytes()
+
+
+def test_docs_data_md_holds_the_units_table() -> None:
+    from shearband.io.units import markdown_table
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "data.md").read_text(encoding="utf-8")
+    assert markdown_table() in doc
