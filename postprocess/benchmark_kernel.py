@@ -180,7 +180,7 @@ def plot(rows: list[dict], stem: Path, fmt: str) -> None:
     ax.set_ylabel("time per evaluation (s)")
     ax.set_title("(a) per evaluation", loc="left")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=1)
     ax = axes[1]
     ax.semilogx(n, [r["numpy_rate"] / r["compiled_rate"] for r in rows], "o-", label="rate")
     ax.semilogx(n, [r["numpy_rate_and_jacobian"] / r["compiled_rate_and_jacobian"] for r in rows], "s-",
@@ -193,7 +193,7 @@ def plot(rows: list[dict], stem: Path, fmt: str) -> None:
     ax.set_ylim(bottom=0.0)
     ax.set_title("(b) speed-up", loc="left")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=1)
     save_figure(fig, stem, fmt)
     plt.close(fig)
 
