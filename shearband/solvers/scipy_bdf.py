@@ -7,7 +7,11 @@ stress row of rigid loading.
 
 scipy keeps its own step history (Nordsieck array, order), so this
 integrator restarts at every output frame: an uninterrupted run and a run
-resumed from a frame checkpoint take the same steps.
+resumed from a frame checkpoint take the same steps.  A step whose rate,
+Jacobian or factorization fails (chi <= 0, a floating-point error, a
+singular matrix) restarts scipy from the last accepted step at a quarter
+of its size, at most ``max_retries`` times in a row, then stops with the
+named reason.
 """
 from __future__ import annotations
 
@@ -19,7 +23,7 @@ from scipy.integrate import BDF
 from ..errors import SolverStopped, StepFailed
 from ..model.layer import LayerModel
 from .base import Tolerances
-from .controller import SolverState, StepControl
+from .controller import NUMERICAL_ERRORS, SolverState, StepControl, numerical_failure
 
 
 class ScipyBDF:
@@ -56,12 +60,13 @@ class ScipyBDF:
         first = min(state.dt, t_end - state.t)
         retries = 0
         while state.t < t_end:
-            solver = BDF(
-                self._fun, state.t, state.u, t_end, rtol=self.tol.rtol, atol=self.tol.atol,
-                jac=self._jac, first_step=first,
-                max_step=c.dt_max if np.isfinite(c.dt_max) else np.inf,
-            )
+            solver: BDF | None = None
             try:
+                solver = BDF(  # evaluates the rate at the start
+                    self._fun, state.t, state.u, t_end, rtol=self.tol.rtol, atol=self.tol.atol,
+                    jac=self._jac, first_step=first,
+                    max_step=c.dt_max if np.isfinite(c.dt_max) else np.inf,
+                )
                 while solver.status == "running":
                     message = solver.step()
                     if solver.status == "failed":
@@ -74,11 +79,13 @@ class ScipyBDF:
                     if on_step is not None:
                         on_step(state)
                     retries = 0
-            except StepFailed as failure:
+            except NUMERICAL_ERRORS as exc:  # a failed rate, Jacobian or LU: restart smaller
+                failure = numerical_failure(exc)
                 state.rejected += 1
                 retries += 1
                 first = 0.25 * max(state.dt, c.dt_min)
                 if retries > c.max_retries or first < c.dt_min:
                     raise SolverStopped("step failed", f"{failure.reason} at t = {state.t:.6g}") from None
-            state.newton_iterations += int(solver.nlu)
+            if solver is not None:
+                state.newton_iterations += int(solver.nlu)
         return state

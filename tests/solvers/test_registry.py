@@ -15,6 +15,8 @@ Problems (``shearband.solvers.registry``):
   declared order are those of their entries;
 * an entry that needs an extra (FiPy, scikit-sundae) says what is missing,
   naming the module and the extra, only where the module is not found;
+* the integrators with loops of their own (scipy_bdf, cvode) end a run
+  whose rate always fails (a floating-point error) with a named stop;
 * ``@register`` adds a new scheme under its name with its docstring's
   first line as summary.
 """
@@ -128,6 +130,28 @@ def test_missing_names_the_module_and_its_extra(monkeypatch):
     assert registry.entry("native", "rodas4p").missing() is None
     if real("fipy") is not None:
         assert registry.entry("fipy", "bdf2").missing() is None
+
+
+@pytest.mark.parametrize("name", ["scipy_bdf", "cvode"])
+def test_a_loop_of_its_own_stops_by_name_when_the_rate_always_fails(name, monkeypatch):
+    """Every rate and Jacobian raises FloatingPointError: the restarts run out, SolverStopped names it."""
+    from shearband.errors import SolverStopped
+
+    if registry.entry("native", name).missing() is not None:
+        pytest.skip(registry.entry("native", name).missing())
+    model, u0 = initial_state("elastic")
+    integrator = registry.make_integrator("native", name, model, SolverSettings(Tolerances()))
+    state = integrator.initial_state(0.0, u0, 1e-3)
+
+    def failing(self, u, t):
+        raise FloatingPointError("overflow encountered in exp")
+
+    monkeypatch.setattr(LayerModel, "rate", failing)
+    monkeypatch.setattr(LayerModel, "rate_and_jacobian", failing)
+    with pytest.raises(SolverStopped) as stop:
+        integrator.advance_to(state, T_END)
+    assert stop.value.reason == "step failed" and "FloatingPointError" in stop.value.detail
+    assert state.steps == 0 and state.rejected > 1
 
 
 def test_register_adds_a_scheme_that_builds_a_controller(monkeypatch):
