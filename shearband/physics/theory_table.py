@@ -30,13 +30,16 @@ halvings; a piece still unresolved there is left to the root search (every
 rate in it is solved exactly: where tapping takes over from the shear
 noise at the slowest rates, for one).  Built pieces are kept per Parameters for the life of
 the process, so a sweep's worker pays for each piece once.  A run's band
-rates span a few pieces (each some tens of root searches, paid once).
+rates span a few pieces (each one to a few vectorized root searches of 16 rates, paid once).
 
 **Accuracy** (tests/physics/test_theory_table.py, against the root search at
 dense random rates over every piece, Table I sand and glass, tapping off and
 on): within :data:`ACCURACY` (``1e-9``) relative in each of ``chi_ss``, ``s/p``
-and ``V/V0``; a rate outside ``[SLOWEST_RATE, q0)``, or where the root search
-finds no stable steady state, has no value (None), as with the root search.
+and ``V/V0`` (measured over 600 random rates covering every piece: ``6e-13`` at
+worst in ``chi_ss`` and ``V/V0``, ``1.2e-12`` in ``s/p``; the tail test of
+:data:`TAIL` on ln values leaves a margin of about 100 to the stated bound); a
+rate outside ``[SLOWEST_RATE, q0)``, or where the root search finds no stable
+steady state, has no value (None), as with the root search.
 One lookup costs some microseconds (two Clenshaw sums of :data:`NODES` terms
 and eq:V4, in plain Python); building a piece costs one vectorized root search at
 its nodes, and again at each halving.
