@@ -248,10 +248,10 @@ import os
 import sys
 
 from paraview.simple import (AnnotateTimeFilter, AssignViewToLayout, CellCenters, ColorBy, CreateLayout,
-                             CreateView, GetAnimationScene, GetColorTransferFunction,
-                             GetOpacityTransferFunction, GetScalarBar, PVDReader, ProgrammableSource,
-                             Render, SaveScreenshot, SetActiveView, Show, Text, Transform,
-                             XMLRectilinearGridReader)
+                             CreateView, GetActiveViewOrCreate, GetAnimationScene, GetColorTransferFunction,
+                             GetLayout, GetOpacityTransferFunction, GetScalarBar, PVDReader,
+                             ProgrammableSource, Render, SaveScreenshot, SetActiveView, Show, Text,
+                             Transform, XMLRectilinearGridReader)
 
 RUN_DIR = @RUN_DIR@
 _here = os.path.dirname(os.path.abspath(globals().get("__file__", "") or "."))
@@ -317,13 +317,15 @@ table.RowData.append(stress, "stress")
 table.RowData.append(np.where(band, width / %r, math.nan), "W_over_L")
 """ % (RUN_DIR, LENGTH, LENGTH)
 
-layout = CreateLayout(name="shearband")
-layout.SplitHorizontal(0, 0.5)
+# the GUI's own first layout and view when there is one (CreateLayout can hang in a starting GUI)
+strips = GetActiveViewOrCreate("RenderView")
+layout = GetLayout(strips)
+if layout is None:
+    layout = CreateLayout(name="shearband")
+    AssignViewToLayout(view=strips, layout=layout, hint=0)
+layout.SplitHorizontal(0, 0.5)  # the view in cell 0 moves to cell 1, then to cell 3
 layout.SplitVertical(1, 0.55)
 layout.SplitVertical(2, 0.55)
-
-strips = CreateView("RenderView")
-AssignViewToLayout(view=strips, layout=layout, hint=3)
 strips.OrientationAxesVisibility = 0
 strips.InteractionMode = "2D"
 left_display = Show(fields, strips)
