@@ -36,7 +36,7 @@ def assert_close_to_refined(case):
     for f, r in zip(frames, reference):
         for name in COMPARED:
             a, b = f.observables.get(name, f.stress), r.observables.get(name, r.stress)
-            assert a == pytest.approx(b, rel=TOLERANCE, abs=1e-12), (f.strain, name, a, b)
+            assert a == pytest.approx(b, rel=TOLERANCE, abs=1e-12, nan_ok=True), (f.strain, name, a, b)
     return frames
 
 

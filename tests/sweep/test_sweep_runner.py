@@ -70,7 +70,7 @@ def test_extract_strains_rows_from_history(tmp_path: Path) -> None:
         frame = frames[float(row["strain"])]  # a frame exactly at the extract strain
         for column in ("stress", "band_width", "dilation"):
             if column in frame:
-                assert float(row[column]) == float(frame[column])
+                assert row[column] == frame[column]  # the same text; empty where missing
         summary = json.loads((out / row["directory"] / "summary.json").read_text())
         theory = summary["homogeneous_theory"]["at_q_b"]
         assert float(row["hom_chi_qb"]) == theory["chi_ss"]
