@@ -26,7 +26,14 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from _common import add_format_argument, load_sweep, save_figure, setup_matplotlib, sweep_points_index
+from _common import (
+    add_format_argument,
+    load_sweep,
+    nice_log_ticks,
+    save_figure,
+    setup_matplotlib,
+    sweep_points_index,
+)
 
 from shearband.io.layout import SWEEP_POINTS
 from shearband.model.initial import initial_profile
@@ -130,8 +137,9 @@ def main() -> None:
         axes[0][0].scatter([], [], marker=marker, color="gray", s=40, label=f"run: {kind}", **edge)
     axes[0][0].scatter([], [], marker="o", facecolors="none", edgecolors="r", s=16,
                        label="linear theory (small red, beside)")
-    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=axes[0].tolist(),
-                 label="narrowest band width W/L")
+    bar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=axes[0].tolist(),
+                       label="narrowest band width W/L")
+    nice_log_ticks(bar.ax.yaxis)
     fig.legend(*axes[0][0].get_legend_handles_labels(), loc="outside lower center", ncol=4)
     save_figure(fig, args.out / "deformation_map", args.format)
     print(f"linear prediction = run class at {agree} of {total} points")
