@@ -182,6 +182,7 @@ def plot(rows: list[dict], runs: dict[str, dict], build: float, path: Path) -> N
     ax.bar(labels, walls, color=["tab:blue", "tab:orange"])
     for i, w in enumerate(walls):
         ax.text(i, w, f"{w:.2f} s", ha="center", va="bottom")
+    ax.set_ylim(0.0, 1.15 * max(walls))  # room for the bars' labels under the title
     ax.set_ylabel("wall time of the run (s)")
     ax.set_title(f"(b) localizing case, N = 200, strain 2 (ratio {walls[0] / walls[1]:.2f})", loc="left")
     save_figure_as(fig, path, quiet=True)
