@@ -52,6 +52,7 @@ from _common import (
     DOUBLE_COLUMN,
     LOCALIZING_CASE,
     add_format_argument,
+    nice_log_ticks,
     save_figure_as,
     setup_matplotlib,
     slope,
@@ -167,7 +168,11 @@ def plot(timings: list[Timing], slopes: dict[str, dict[str, float]], path: Path)
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=1)
     axes[0].set_ylabel("wall time per run (s)")
-    axes[1].set_ylabel("wall time per accepted step (s)")
+    axes[1].set_ylabel("wall time per step (s)")
+    axes[0].set_title("(a) per run", loc="left")
+    axes[1].set_title("(b) per accepted step", loc="left")
+    for ax in axes:
+        nice_log_ticks(ax.yaxis)
     strain = timings[0].strain
     fig.suptitle(f"shearband back ends: {LOCALIZING_CASE.name} to strain {strain:g}")
     save_figure_as(fig, path, quiet=True)
