@@ -348,8 +348,11 @@ class RunDirectory:
     def _series(self) -> list[float]:
         """The time values ``fields.pvd`` gives the frames: their nominal strains where the
         writer takes a ``timestep`` (the strain by default), else their times."""
-        takes_timestep = "timestep" in inspect.signature(FieldWriter.write_frame).parameters
-        return list(self.sim.strains) if takes_timestep else list(self.sim.times)
+        sim = self.sim
+        if "timestep" not in inspect.signature(FieldWriter.write_frame).parameters:
+            return list(sim.times)
+        # a frame's strain as Simulation.frame gives it: the schedule's, else q_b t (bit for bit)
+        return [sim.strains[i] if sim.schedule.stepped else sim.strain_at(t) for i, t in enumerate(sim.times)]
 
     def _centres(self) -> np.ndarray:
         faces = np.asarray(self.sim.output_grid.faces, dtype=np.float64)
