@@ -292,3 +292,26 @@ def test_case_key_max_wall_and_the_absurd_step_warning(tmp_path: Path) -> None:
     check = cli("check", write_case(tmp_path, text, "c.toml"))
     assert check.returncode == 0 and check.stderr.count("warning") == 1
     assert not (tmp_path / "run" / LOCK).exists()  # held while running only
+
+
+def test_resume_where_q_b_t_and_the_strain_grid_differ_in_the_last_digit(tmp_path: Path, monkeypatch) -> None:
+    """fields.pvd lists each frame at q_b t (as the frame has it), which for q_b = 3e-3 is not the
+    strain grid's value at frame 7: a resume after it checks the index against the former."""
+    case = write_case(tmp_path)
+    ref, out = tmp_path / "ref", tmp_path / "run"
+    flags = ("--set", "loading.q=3e-3")
+    assert run(case, ref, *flags) == 0
+    original = files.FieldsTracker.frame
+
+    def full_at_nine(self, frame, state):
+        if frame.index == 9:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        original(self, frame, state)
+
+    monkeypatch.setattr(files.FieldsTracker, "frame", full_at_nine)
+    assert run(case, out, *flags) == 4
+    monkeypatch.undo()
+    assert read_checkpoint(out).n_frames == 9
+    assert run(case, out, "--resume") == 0
+    assert pvd_entries(out) == pvd_entries(ref)
+    assert (out / FIELDS_NC).read_bytes() == (ref / FIELDS_NC).read_bytes()
