@@ -310,8 +310,10 @@ def _numerics(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> Numeri
     nv["stepper"] = stepper or DEFAULT_STEPPER[backend]
     scheme = registry.entry(backend, nv["stepper"])
     missing = scheme.missing()
-    if missing is not None:
-        raise InputError(f"the {backend} backend needs {missing}", key="numerics.backend")
+    if missing is not None:  # the backend's (all its steppers need it) or the stepper's own
+        whole = registry.entry(backend, DEFAULT_STEPPER[backend]).requires == scheme.requires
+        who = f"the {backend} backend" if whole else f"stepper {scheme.name!r}"
+        raise InputError(f"{who} needs {missing}", key="numerics.backend" if whole else "numerics.stepper")
     if loading.mode not in scheme.loadings:
         others = [s for s in registry.steppers(backend)
                   if loading.mode in registry.entry(backend, s).loadings]
