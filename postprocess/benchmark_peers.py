@@ -175,11 +175,11 @@ def goal_cvode(scenes: list[tuple[int, float]], quick: bool, out: Path) -> dict[
             line = ", ".join(f"{m} {clock(b):.2f} s (rtol {b['rtol'] or 'default'}, {100 * b['error']:.2f} %)"
                              if b else f"{m} none" for m, b in best.items())
             print(f"  cheapest within {100 * target:g} %: {line}")
-            if best.get("default") and best.get("cvode numpy"):
-                ratios.append(clock(best["default"]) / clock(best["cvode numpy"]))
+            ours, peer, limit = best.get("default"), best.get("cvode numpy"), best.get("cvode kernel")
+            if ours is not None and peer is not None:
+                ratios.append(clock(ours) / clock(peer))
                 print(f"    default / cvode numpy = {ratios[-1]:.2f}" + (
-                    f", default / cvode kernel = {clock(best['default']) / clock(best['cvode kernel']):.2f}"
-                    if best.get("cvode kernel") else ""))
+                    f", default / cvode kernel = {clock(ours) / clock(limit):.2f}" if limit is not None else ""))
             else:
                 ratios.append(float("inf"))
         results[f"{cells},{strain:g}"] = {"reference": ref, "runs": runs,
@@ -316,10 +316,10 @@ def main() -> None:
     from _common import FORMATS
 
     assert args.format in FORMATS
-    try:
-        import sksundae  # noqa: F401
-    except ImportError:
-        raise SystemExit("benchmark_peers: needs scikit-sundae (pip install 'shearband[cvode]')") from None
+    import importlib.util
+
+    if importlib.util.find_spec("sksundae") is None:
+        raise SystemExit("benchmark_peers: needs scikit-sundae (pip install 'shearband[cvode]')")
     args.out.mkdir(parents=True, exist_ok=True)
     scenes = [(200, 1.0), (800, 0.5)] if args.quick else [(200, 2.0), (3200, 1.0)]
     if args.scene:
