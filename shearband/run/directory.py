@@ -34,7 +34,6 @@ show goes to the :class:`~shearband.run.trackers.Progress` it passes.
 """
 from __future__ import annotations
 
-import inspect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -346,12 +345,9 @@ class RunDirectory:
                                         "nothing to do")
 
     def _series(self) -> list[float]:
-        """The time values ``fields.pvd`` gives the frames: their nominal strains where the
-        writer takes a ``timestep`` (the strain by default), else their times."""
+        """The time values ``fields.pvd`` gives the frames: their nominal strains as
+        :meth:`Simulation.frame` computes them (the schedule's, else ``q_b t``, bit for bit)."""
         sim = self.sim
-        if "timestep" not in inspect.signature(FieldWriter.write_frame).parameters:
-            return list(sim.times)
-        # a frame's strain as Simulation.frame gives it: the schedule's, else q_b t (bit for bit)
         return [sim.strains[i] if sim.schedule.stepped else sim.strain_at(t) for i, t in enumerate(sim.times)]
 
     def _centres(self) -> np.ndarray:

@@ -86,7 +86,8 @@ class FieldsTracker(Tracker):
         self.writer = writer
 
     def frame(self, frame, state):
-        self.writer.write_frame(frame.index, frame.time, frame.strain, frame.stress, frame.fields)
+        self.writer.write_frame(frame.index, frame.time, frame.strain, frame.stress, frame.fields,
+                                scalars=frame.observables)
 
     def state_arrays(self):
         return {"last_frame": np.array(self.writer.last_digest, dtype=np.int64)}

@@ -27,6 +27,7 @@ from ..io.atomic import is_link
 from ..io.layout import (
     CHECKPOINT,
     LOCK,
+    SWEEP_DATASET,
     SWEEP_MANIFEST,
     SWEEP_POINTS,
     SWEEP_TABLE,
@@ -40,7 +41,7 @@ from ..run.ownership import check_directory, check_out_dir, own_entries, refuse_
 from .plan import SweepPlan
 
 #: The files a sweep writes in its directory (besides its manifest, its lock and the points).
-SWEEP_FILES = (SWEEP_TABLE, SWEEP_POINTS)
+SWEEP_FILES = (SWEEP_TABLE, SWEEP_POINTS, SWEEP_DATASET)
 
 
 def sweep_manifest(names: list[str]) -> dict[str, Any]:

@@ -136,7 +136,8 @@ def run_sweep(plan: SweepPlan, out_dir: str | Path, *, force: bool = False, resu
     if scheduler in (None, "local") and workers > cores:
         reporter.workers_capped(workers, cores)
         workers = cores
-    backend = backends.Backend(workers, scheduler)  # connects before anything is created
+    # connects before anything is created; each worker warms up once for the points' cases
+    backend = backends.Backend(workers, scheduler, warm=[p.case for p in plan.points])
     created = not out_dir.exists()
     stop: dict[str, int] = {}
     try:

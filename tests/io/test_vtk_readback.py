@@ -7,7 +7,6 @@ against ``history.csv`` and against each other.
 """
 from __future__ import annotations
 
-import csv
 import os
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import pytest
 import pyvista
 
 from shearband.case.validation import case_from_dict
+from shearband.io.history import read_history
 from shearband.io.vtk import STRIP_WIDTH
 from shearband.run.directory import run_case
 from shearband.run.simulation import Simulation
@@ -46,8 +46,8 @@ def out(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def history(out) -> list[dict[str, float]]:
-    with open(out / "history.csv", newline="") as handle:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+    columns = read_history(out / "history.csv")  # empty cells (no band) as NaN, the band as 1/0
+    return [{k: float(v[i]) for k, v in columns.items()} for i in range(len(columns["frame"]))]
 
 
 @pytest.fixture(scope="module")
