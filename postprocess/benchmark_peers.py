@@ -20,9 +20,11 @@ at the first run within 0.3 % (tighter runs cost more):
 * ``default``: the default numerics (``shearband run`` with no
   ``[numerics]``: stepper, kernel, controller), the ladder, then at its
   own rtol;
-* ``cvode numpy``: stepper ``cvode`` on the numpy rate and its exact sparse
-  Jacobian (``numerics.kernel = "numpy"``, what a user would write);
-* ``cvode kernel``: stepper ``cvode`` on the compiled kernel, the limit.
+* ``cvode numpy``: CVODE on the numpy rate and its exact sparse Jacobian
+  factored by SuperLU_MT (``numerics.kernel = "numpy"``, ``cvode.LINEAR =
+  "sparse"``: what a user of CVODE would write);
+* ``cvode kernel``: stepper ``cvode`` as shipped (GMRES preconditioned by
+  the bordered LU) on the compiled kernel, the limit.
 
 For each method the cheapest run with W within 1 % and within 0.3 %; the
 goal: the default numerics take at most half of ``cvode numpy``'s time at
@@ -71,8 +73,8 @@ LADDER_DEFAULT = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5, None)
 LADDER_CVODE = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5)
 METHODS: dict[str, tuple[dict[str, object], tuple[float | None, ...]]] = {
     "default": ({}, LADDER_DEFAULT),
-    "cvode numpy": ({"stepper": "cvode", "kernel": "numpy"}, LADDER_CVODE),
-    "cvode kernel": ({"stepper": "cvode", "kernel": "compiled"}, LADDER_CVODE),
+    "cvode numpy": ({"stepper": "cvode", "kernel": "numpy", "linear": "sparse"}, LADDER_CVODE),
+    "cvode kernel": ({"stepper": "cvode", "kernel": "compiled", "linear": "bordered"}, LADDER_CVODE),
 }
 SCIPY_LADDER = (3e-3, 1e-3, 3e-4, 1e-4, 1e-5)
 
@@ -93,6 +95,12 @@ def integrate(cells: int, strain: float, numerics: dict[str, object]) -> dict[st
 
     from shearband.run.simulation import Simulation
 
+    numerics = dict(numerics)
+    linear = numerics.pop("linear", None)  # CVODE's linear solver (not a case key)
+    if linear is not None:
+        import shearband.solvers.cvode as cvode
+
+        cvode.LINEAR = str(linear)
     sim = Simulation(benchmark_case(cells, strain, numerics or None))
     cpu = time.process_time()
     frames, state, wall = timed_run(sim)

@@ -48,6 +48,17 @@ class BorderedMatrix:
             float(mass[-1] - factor * self.corner),
         )
 
+    def dot(self, v: np.ndarray) -> np.ndarray:
+        """``A v`` in O(N)."""
+        x, z = v[:-1], v[-1]
+        out = np.empty(v.size)
+        tv = self.diag * x + self.column * z
+        tv[1:] += self.lower[1:] * x[:-1]
+        tv[:-1] += self.upper[:-1] * x[1:]
+        out[:-1] = tv
+        out[-1] = float(self.row @ x) + self.corner * z
+        return out
+
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve ``A x = rhs`` in O(N) by banded LU and bordering."""
         n = self.diag.size

@@ -1,15 +1,28 @@
 """SUNDIALS CVODE (through scikit-sundae) on the method-of-lines system, as an integrator.
 
 ``du/dt = M^-1 F(u, t)`` by CVODE's variable-order BDF (orders 1-5) with
-Newton iterations on the exact Jacobian ``M^-1 dF/du``, given as a sparse
-matrix of fixed pattern (tridiagonal plus the dense stress row and column,
-the :class:`~shearband.model.bordered.BorderedMatrix` of
-:meth:`~shearband.model.layer.LayerModel.rate_and_jacobian`) and factored
-by SuperLU_MT on one thread.  CVODE keeps the Jacobian across steps and
-refreshes it when its Newton iterations slow down.  The error test is
-CVODE's, with the case's ``rtol`` and ``atol``.  CVODE's global error on
-the benchmark scene is some 100 rtol (rodas4p's about 1 rtol), so it
-needs a tighter rtol than rodas4p for the same accuracy.
+Newton iterations on ``I - gamma M^-1 dF/du``.  Two linear solvers
+(``linear``; :data:`LINEAR` by default):
+
+* ``"bordered"`` (the default): GMRES whose preconditioner is the O(N)
+  bordered LU (:class:`~shearband.solvers.rosenbrock.FactoredBordered`) of
+  ``M - gamma dF/du`` at the Jacobian of the last set-up, and whose
+  Jacobian-vector products use that same Jacobian, so that GMRES converges
+  in one iteration: a modified Newton with a stale Jacobian, as CVODE's
+  direct solvers do, at O(N) per solve;
+* ``"sparse"``: the exact Jacobian as a sparse matrix of fixed pattern
+  (tridiagonal plus the dense stress row and column, the
+  :class:`~shearband.model.bordered.BorderedMatrix` of
+  :meth:`~shearband.model.layer.LayerModel.rate_and_jacobian`) factored by
+  SuperLU_MT on one thread, what a user of CVODE would write.  SuperLU_MT
+  can abort the process on large grids ("Storage for U columns exceeded",
+  seen at N = 3200), which no caller can catch: it is not the default.
+
+CVODE keeps the Jacobian across steps and refreshes it when its Newton
+iterations slow down.  The error test is CVODE's, with the case's ``rtol``
+and ``atol``.  CVODE's global error on the benchmark scene is some 100 rtol
+(rodas4p's about 1 rtol), so it needs a tighter rtol than rodas4p for the
+same accuracy.
 
 Only elastic loading: CVODE has no mass matrix for the algebraic stress
 row of rigid loading.  CVODE keeps its own step history (Nordsieck array,
@@ -31,14 +44,20 @@ from collections.abc import Callable
 
 import numpy as np
 from scipy.sparse import csc_matrix
-from sksundae.cvode import CVODE  # type: ignore[import-untyped]
+from sksundae.cvode import CVODE, CVODEJacTimes, CVODEPrecond  # type: ignore[import-untyped]
 
 from ..errors import SolverStopped, StepFailed
 from ..model.bordered import BorderedMatrix
 from ..model.layer import LayerModel
 from .base import Tolerances
 from .controller import NUMERICAL_ERRORS, SolverState, StepControl, numerical_failure
+from .rosenbrock import FactoredBordered
 
+#: CVODE's linear solvers here: GMRES preconditioned by the bordered LU, or SuperLU_MT.
+LINEAR_SOLVERS = ("bordered", "sparse")
+#: The linear solver of a :class:`Cvode` built without one (``postprocess/benchmark_peers.py``
+#: sets ``"sparse"`` to time what a user of CVODE would write).
+LINEAR = "bordered"
 #: CVODE's return status when the step reached the stop time
 _TSTOP_RETURN = 1
 
@@ -73,7 +92,13 @@ class Cvode:
     implicit = True
     exact_midsegment_restart = False
 
-    def __init__(self, model: LayerModel, tol: Tolerances, control: StepControl):
+    def __init__(self, model: LayerModel, tol: Tolerances, control: StepControl, linear: str | None = None):
+        linear = LINEAR if linear is None else linear
+        if linear not in LINEAR_SOLVERS:
+            raise ValueError(f"linear must be one of {', '.join(LINEAR_SOLVERS)}, got {linear!r}")
+        self.linear = linear
+        self._jacobian: BorderedMatrix | None = None
+        self._factors: FactoredBordered | None = None
         if not model.differential[-1]:
             raise ValueError("cvode supports elastic loading only")
         self.model = model
@@ -109,16 +134,50 @@ class Cvode:
         if self.failure is None:
             self.failure = numerical_failure(exc).reason
 
+    def _psetup(self, t: float, u: np.ndarray, _f: np.ndarray, jok: int, jnew: list[int], gamma: float) -> None:
+        """The preconditioner ``P = I - gamma M^-1 dF/du``: the Jacobian kept while CVODE says
+        it may be (``jok``), the bordered LU of ``M - gamma dF/du`` refactored for each gamma."""
+        try:
+            if not jok or self._jacobian is None:
+                self._jacobian = self.model.rate_and_jacobian(u, t)[1]
+                jnew[0] = 1
+            else:
+                jnew[0] = 0
+            self._factors = FactoredBordered(self._jacobian.shifted(self.model.mass, gamma))
+        except NUMERICAL_ERRORS as exc:
+            self._failed(exc)
+            self._factors = None
+
+    def _psolve(self, t: float, u: np.ndarray, _f: np.ndarray, r: np.ndarray, z: np.ndarray,
+                gamma: float, delta: float, lr: int) -> None:
+        """``P z = r``: ``(M - gamma dF/du) z = M r`` by the bordered LU (O(N))."""
+        if self._factors is None:
+            z[:] = np.nan
+            return
+        z[:] = self._factors.solve(self.model.mass * r)
+
+    def _jtimes(self, t: float, u: np.ndarray, _f: np.ndarray, v: np.ndarray, jv: np.ndarray) -> None:
+        """``M^-1 dF/du v`` with the Jacobian of the last preconditioner set-up (a stale Jacobian,
+        as CVODE's direct solvers keep one): GMRES then converges in one iteration."""
+        if self._jacobian is None:
+            jv[:] = np.nan
+            return
+        jv[:] = self._jacobian.dot(v) * self.inv_mass
+
     def solver(self, first_step: float) -> CVODE:
         """A CVODE solver of the model whose first step is ``first_step``."""
         c = self.control
+        common = {"method": "BDF", "rtol": self.tol.rtol, "atol": self.tol.atol, "first_step": first_step,
+                  "max_step": c.dt_max if np.isfinite(c.dt_max) else 0.0}
+        if self.linear == "bordered":
+            self._jacobian, self._factors = None, None
+            return CVODE(self._rhs, linsolver="gmres", krylov_dim=5,
+                         precond=CVODEPrecond(self._psetup, self._psolve, side="left"),
+                         jactimes=CVODEJacTimes(None, self._jtimes), **common)
         with warnings.catch_warnings():  # the pattern is for SuperLU; scikit-sundae warns jacfn replaces its own
             warnings.filterwarnings("ignore", message="Custom sparse Jacobian", category=UserWarning)
-            return CVODE(
-                self._rhs, method="BDF", rtol=self.tol.rtol, atol=self.tol.atol, first_step=first_step,
-                max_step=c.dt_max if np.isfinite(c.dt_max) else 0.0,
-                linsolver="sparse", sparsity=self.pattern, jacfn=self._jac, nthreads=1,
-            )
+            return CVODE(self._rhs, linsolver="sparse", sparsity=self.pattern, jacfn=self._jac, nthreads=1,
+                         **common)
 
     # -- the integrator ----------------------------------------------------------------
     def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState:

@@ -106,3 +106,12 @@ def test_shifted_is_mass_minus_factor_times_a(rng, n, rigid):
     x = shifted.solve(b)
     np.testing.assert_allclose(x, np.linalg.solve(expected, b), rtol=0.0,
                                atol=1e-11 * np.max(np.abs(x)))
+
+
+@pytest.mark.parametrize("n", SIZES)
+def test_dot_is_the_dense_product(rng, n):
+    """``dot(v)`` equals the dense matrix times ``v`` to rounding."""
+    a = random_bordered(rng, n)
+    v = rng.normal(size=n + 1)
+    expected = dense(a) @ v
+    np.testing.assert_allclose(a.dot(v), expected, rtol=0.0, atol=1e-13 * np.max(np.abs(dense(a))) * np.abs(v).sum())

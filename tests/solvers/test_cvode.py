@@ -13,6 +13,8 @@ formation (W falls from 50 to about 4 and grows again).
   tightens: 1e-3 -> 1e-5 -> 1e-7 each at least 10x smaller (measured
   3.4e-2, 7.5e-4, 8.7e-6: CVODE's global error is some 100 rtol on this
   scene, rodas4p's about 1 rtol);
+* both linear solvers (GMRES on the bordered LU, SuperLU_MT) agree with
+  rodas4p as closely;
 * the Jacobian given to CVODE is the model's BorderedMatrix over the mass
   in CSC form, entry for entry;
 * a run resumed from a frame checkpoint takes the same steps as the
@@ -94,6 +96,26 @@ def test_error_falls_with_the_tolerance(reference):
     errors = [float(np.max(np.abs(final_state("cvode", rtol)[0] / u_ref - 1.0))) for rtol in (1e-3, 1e-5, 1e-7)]
     assert errors[0] > 1e-5  # the loose run is measurably off: the ladder is not vacuous
     assert errors[1] < errors[0] / 10 and errors[2] < errors[1] / 10, errors
+
+
+def test_both_linear_solvers_agree_with_rodas4p(reference, monkeypatch):
+    """GMRES on the bordered LU (the default) and SuperLU_MT on the sparse Jacobian: at rtol 1e-7 each
+    within 1e-3 of rodas4p in W and 1e-4 in the final state, and the two runs are not the same run."""
+    import shearband.solvers.cvode as module
+
+    u_ref, w_ref = reference
+    runs = {}
+    for linear in module.LINEAR_SOLVERS:
+        monkeypatch.setattr(module, "LINEAR", linear)
+        sim = Simulation(case_from_dict(scene("cvode", 1e-7, frames=20)))
+        frames = sim.run_in_memory()
+        runs[linear] = (np.append(frames[-1].fields["chi"], frames[-1].stress), widths(frames),
+                        sim.model.jacobian_evaluations)
+        np.testing.assert_allclose(runs[linear][1], w_ref, rtol=1e-3)
+        np.testing.assert_allclose(runs[linear][0], u_ref, rtol=1e-4)
+    assert not np.array_equal(runs["bordered"][0], runs["sparse"][0])  # two solvers, not one twice
+    with pytest.raises(ValueError, match="linear must be one of"):
+        Cvode(Simulation(case_from_dict(scene())).model, Tolerances(), StepControl(), linear="lapack")
 
 
 def test_jacobian_is_the_bordered_matrix_over_the_mass():
