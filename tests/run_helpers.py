@@ -82,9 +82,16 @@ def tree(directory: Path) -> dict[str, str]:
 
 
 def pvd_entries(out: Path) -> list[tuple[float, str]]:
-    """(timestep, file) of every frame listed in ``fields.pvd``."""
+    """(timestep, file) of every frame listed in ``fields.pvd`` (the timestep is the frame's strain)."""
     root = ET.parse(out / "fields.pvd").getroot()
     return [(float(d.get("timestep")), d.get("file")) for d in root.find("Collection").findall("DataSet")]
+
+
+def frame_times(out: Path) -> list[float]:
+    """The time (tau) of every frame listed in ``fields.pvd``, from the frame's field data."""
+    import meshio
+
+    return [float(meshio.read(out / name).field_data["time"][0]) for _, name in pvd_entries(out)]
 
 
 def history_rows(out: Path) -> list[list[str]]:

@@ -26,12 +26,14 @@ from pathlib import Path
 import meshio
 import numpy as np
 import pytest
-from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
+from run_helpers import SMALL, cli, frame_times, history_rows, pvd_entries, tree, write_case
 
 from shearband.cli import main
 from shearband.io import atomic
 from shearband.io.checkpoint import read_checkpoint
+from shearband.io.history import read_history
 from shearband.model.layer import LayerModel
+from shearband.physics.observables import MISSING_COLUMNS
 from shearband.run import simulation
 from shearband.run.simulation import frame_strains
 from shearband.run.trackers import signal_name, stop_signals
@@ -99,16 +101,24 @@ def assert_consistent(out: Path, n_frames: int | None = None) -> int:
     entries = pvd_entries(out)
     names = [f"frames/frame_{k:05d}.vtu" for k in range(len(entries))]
     assert [name for _, name in entries] == names  # no gaps, no duplicates
-    for time_, name in entries:
+    for strain, name in entries:
         mesh = meshio.read(out / name)  # complete (a partial file does not parse)
-        assert float(mesh.field_data["time"][0]) == time_
+        assert float(mesh.field_data["strain"][0]) == strain  # the series' time value is the strain
         for array in mesh.cell_data.values():
             assert np.all(np.isfinite(array[0]))
     text = (out / "history.csv").read_text()
     assert text.endswith("\n")
     rows = history_rows(out)
     assert all(len(row) == len(rows[0]) for row in rows)
-    assert all(np.isfinite(float(v)) for row in rows[1:] for v in row)
+    header = rows[0]
+    for row in rows[1:]:  # finite; empty only where a value may be missing, the band true/false
+        for column, v in zip(header, row):
+            if column == "band":
+                assert v in ("true", "false")
+            elif v == "":
+                assert column in MISSING_COLUMNS, column
+            else:
+                assert np.isfinite(float(v)), (column, v)
     assert [int(row[0]) for row in rows[1:]] == list(range(len(rows) - 1))
     if n_frames is not None:
         assert len(entries) == n_frames == len(rows) - 1
@@ -123,8 +133,9 @@ def assert_same_run(out: Path, ref: Path) -> None:
     assert_consistent(out)
     a, b = history_rows(out), history_rows(ref)
     assert a[0] == b[0] and len(a) == len(b)
-    ha, hb = np.array(a[1:], dtype=float), np.array(b[1:], dtype=float)
-    np.testing.assert_allclose(ha, hb, rtol=1e-12, atol=1e-12)
+    ca_, cb_ = read_history(out / "history.csv"), read_history(ref / "history.csv")  # missing cells as NaN
+    ha, hb = np.column_stack(list(ca_.values())), np.column_stack(list(cb_.values()))
+    np.testing.assert_allclose(ha, hb, rtol=1e-12, atol=1e-12)  # NaN where NaN (no band), alike
     assert np.array_equal(ha[:, [0, -1]], hb[:, [0, -1]])  # frame numbers and step counts
     last = pvd_entries(ref)[-1][1]
     ma, mb = meshio.read(out / last), meshio.read(ref / last)
@@ -139,7 +150,10 @@ def assert_same_run(out: Path, ref: Path) -> None:
     assert ca.state.dt == cb.state.dt and np.array_equal(ca.state.u, cb.state.u)
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (out, ref))
     for key, value in sb["final"].items():
-        assert sa["final"][key] == pytest.approx(value, rel=1e-12, abs=1e-12), key
+        if value is None:  # a missing value (no band at the end) is missing in both
+            assert sa["final"][key] is None, key
+        else:
+            assert sa["final"][key] == pytest.approx(value, rel=1e-12, abs=1e-12), key
     for key in ("steps", "rejected_steps", "newton_iterations", "rate_evaluations", "frames"):
         assert sa["run"][key] == sb["run"][key], key
 
@@ -199,13 +213,13 @@ def test_sigkill_then_resume_equals_uninterrupted_run(tmp_path: Path, big_ref: P
 def test_sigkill_after_a_checkpoint_between_frames_resumes_exactly(tmp_path: Path, big_ref: Path) -> None:
     """Freeze the run (SIGSTOP) until its checkpoint lies between two frames, then SIGKILL."""
     case, out = write_case(tmp_path, BIG + WALL), tmp_path / "out"
-    frame_times = {t for t, _ in pvd_entries(big_ref)}
+    at_frames = set(frame_times(big_ref))
     with spawn(case, out) as proc:
         wait_for_rows(proc, out, 4)
         for _ in range(200):
             os.kill(proc.pid, signal.SIGSTOP)
             checkpoint = read_checkpoint(out)
-            if checkpoint.state.t not in frame_times:
+            if checkpoint.state.t not in at_frames:
                 break
             os.kill(proc.pid, signal.SIGCONT)
             assert proc.poll() is None, "run ended before a checkpoint between frames was seen"
@@ -216,8 +230,8 @@ def test_sigkill_after_a_checkpoint_between_frames_resumes_exactly(tmp_path: Pat
         proc.communicate()
     assert proc.returncode == -signal.SIGKILL
     assert 0 < checkpoint.n_frames < BIG_FRAMES
-    assert pvd_entries(big_ref)[checkpoint.n_frames - 1][0] < checkpoint.state.t
-    assert checkpoint.state.t < pvd_entries(big_ref)[checkpoint.n_frames][0]
+    assert frame_times(big_ref)[checkpoint.n_frames - 1] < checkpoint.state.t
+    assert checkpoint.state.t < frame_times(big_ref)[checkpoint.n_frames]
 
     assert main(["run", str(case), "--out", str(out), "--resume", "--quiet"]) == 0
     assert_same_run(out, big_ref)
@@ -247,7 +261,7 @@ def test_crash_mid_step_with_wall_checkpoints_resumes_exactly(
     for name, method in originals.items():
         monkeypatch.setattr(LayerModel, name, method)
     checkpoint = read_checkpoint(out)
-    assert checkpoint.state.t not in {t for t, _ in pvd_entries(small_ref)}  # between frames
+    assert checkpoint.state.t not in set(frame_times(small_ref))  # between frames
     assert_consistent(out)
     assert main(["run", str(case), "--out", str(out), "--resume"]) == 0
     assert_same_run(out, small_ref)
@@ -322,7 +336,7 @@ def test_signal_in_process_between_frames_resumes_exactly(tmp_path: Path, monkey
     assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
     checkpoint = read_checkpoint(out)
     assert 0 < checkpoint.n_frames < SMALL_FRAMES
-    at_frame = checkpoint.state.t == pvd_entries(out)[-1][0]
+    at_frame = checkpoint.state.t == frame_times(out)[-1]
     assert at_frame == (stepper == "scipy_bdf")
     assert_consistent(out, checkpoint.n_frames)
     assert main(["run", str(case), "--out", str(out), "--resume"]) == 0
@@ -347,7 +361,7 @@ def test_unstable_explicit_run_stops_with_named_reason(tmp_path: Path) -> None:
     n = summary["run"]["frames"]
     assert 1 < n < BIG_FRAMES
     assert checkpoint.n_frames == n == assert_consistent(out, n)
-    assert checkpoint.state.t >= pvd_entries(out)[-1][0]  # the last good state
+    assert checkpoint.state.t >= frame_times(out)[-1]  # the last good state
     assert summary["final"]["time"] == checkpoint.state.t
     assert_no_nan_anywhere(out)
 
@@ -400,7 +414,7 @@ def test_non_finite_fields_stop_the_run_and_keep_the_last_good_frame(
     assert summary["status"] == "stopped" and summary["reason"] == "non-finite values"
     n = summary["run"]["frames"]
     assert read_checkpoint(out).n_frames == n
-    assert read_checkpoint(out).state.t == pvd_entries(out)[-1][0]
+    assert read_checkpoint(out).state.t == frame_times(out)[-1]
     assert_no_nan_anywhere(out)
 
 
