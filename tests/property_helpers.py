@@ -30,10 +30,12 @@ from pathlib import Path
 import meshio
 import numpy as np
 from hypothesis import strategies as st
+from run_helpers import history_cell_ok
 
 from shearband.case.schema import SCHEMA
 from shearband.cli import main
 from shearband.io import layout
+from shearband.physics.observables import MISSING_COLUMNS
 
 #: cases/sand_localizing.toml cut down to 16 cells and three frames (about 0.2 s to run).
 TINY_CASE = """\
@@ -210,7 +212,7 @@ def output_problems(run_dir: Path) -> list[str]:
             table = list(csv.DictReader(handle))
             rows = len(table)
             for row in table:
-                bad = [k for k, v in row.items() if v in ("", None) or not math.isfinite(float(v))]
+                bad = [k for k, v in row.items() if not history_cell_ok(k, v)]
                 if bad:
                     found.append(f"{layout.HISTORY} row {row.get('frame')}: {', '.join(bad)} = "
                                  f"{', '.join(str(row[k]) for k in bad)}")
@@ -240,7 +242,9 @@ def output_problems(run_dir: Path) -> list[str]:
         mesh = meshio.read(frame)
         arrays = {"points": mesh.points}
         arrays.update({f"cell {k}": np.concatenate([np.ravel(b) for b in v]) for k, v in mesh.cell_data.items()})
-        arrays.update({f"point {k}": v for k, v in mesh.point_data.items()})
+        # the frame's scalars as point arrays: NaN only where a value may be missing (no band, no theory)
+        arrays.update({f"point {k}": v for k, v in mesh.point_data.items()
+                       if not (k in MISSING_COLUMNS and np.all(np.isnan(v)))})
         arrays.update({f"field {k}": v for k, v in mesh.field_data.items()})
         bad = [k for k, v in arrays.items() if not np.all(np.isfinite(np.asarray(v, dtype=float)))]
         if bad:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import copy
 import csv
 import hashlib
+import math
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -125,3 +126,18 @@ def on_a_terminal(argv: list[str], stdout: bool = True) -> tuple[int, str]:
                 break
             seen += chunk
         return proc.wait(timeout=120), seen.decode("utf-8", "replace")
+
+
+def history_cell_ok(column: str, value: str | None) -> bool:
+    """A ``history.csv`` cell as the convention has it: ``band`` true/false, an empty cell only
+    in a column whose value may be missing (no band, no theory), every other cell finite."""
+    from shearband.physics.observables import MISSING_COLUMNS
+
+    if column == "band":
+        return value in ("true", "false")
+    if value == "":
+        return column in MISSING_COLUMNS
+    try:
+        return value is not None and math.isfinite(float(value))
+    except ValueError:
+        return False

@@ -133,7 +133,7 @@ def test_slow_limit_with_tapping_asymptote(slow_curves, material):
 
 
 def test_stress_at_the_slowest_rates():
-    """Jammed (rho = 0): the stress that carries q <= 1e-20 is the yield stress to 2 ulps;
+    """Jammed (rho = 0): the stress that carries q <= 1e-20 is the yield stress to 4 ulps (the bracket the root search closes);
     tapped: it is proportional to q (linear response) to 1e-13 down to q = 1e-300."""
     chi = np.linspace(0.2, 0.31, 12)
     q = np.array([1e-300, 1e-200, 1e-100, 1e-20])
@@ -141,7 +141,7 @@ def test_stress_at_the_slowest_rates():
     sy = yield_stress(chi, jammed)
     for value in q:
         s = stress_for_rate(np.full(chi.size, value), chi, jammed)
-        assert np.all(np.abs(s - sy) <= 2.0 * np.spacing(sy))
+        assert np.all(np.abs(s - sy) <= 4.0 * np.spacing(sy))
     tapped = make_parameters("sand", "on")
     ratio = np.array([stress_for_rate(np.full(chi.size, v), chi, tapped) / v for v in q])
     np.testing.assert_allclose(ratio, np.broadcast_to(ratio[-1], ratio.shape), rtol=1e-13)

@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 
 import pytest
+from run_helpers import history_cell_ok
 
 from shearband import cli
 from shearband.io import layout
@@ -40,7 +41,7 @@ def test_tiny_tapping_runs_to_the_end(tmp_path, capsys, rho):
     with open(out / layout.HISTORY, newline="") as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 3
-    assert all(math.isfinite(float(v)) for row in rows for v in row.values())
+    assert all(history_cell_ok(k, v) for row in rows for k, v in row.items())
     summary = json.loads((out / layout.SUMMARY).read_text())
     assert _finite(summary)
     assert float(rows[-1]["participation_width"]) > 0.0
