@@ -133,8 +133,8 @@ def test_slow_limit_with_tapping_asymptote(slow_curves, material):
 
 
 def test_stress_at_the_slowest_rates():
-    """Jammed (rho = 0): the stress that carries q <= 1e-20 is the yield stress to 4 ulps (the bracket the root search closes);
-    tapped: it is proportional to q (linear response) to 1e-13 down to q = 1e-300."""
+    """Jammed (rho = 0): the stress that carries q <= 1e-20 is the yield stress to 4 ulps (the
+    bracket the root search closes); tapped: it is proportional to q (linear response) to 1e-13 down to q = 1e-300."""
     chi = np.linspace(0.2, 0.31, 12)
     q = np.array([1e-300, 1e-200, 1e-100, 1e-20])
     jammed = make_parameters("sand", "off")
