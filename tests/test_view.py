@@ -155,6 +155,7 @@ CHECK = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow  # 20-60 s: pvbatch under xvfb-run
 @needs_paraview
 def test_pvbatch_reads_the_run_and_renders_the_view(run_dir: Path, tmp_path: Path) -> None:
     """ParaView itself: the time steps are the strains, the colour ranges the run's, the strip and

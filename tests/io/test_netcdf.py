@@ -200,7 +200,7 @@ def _stop_after_frames(out: Path, proc: subprocess.Popen, signum: int, count: in
     proc.communicate(timeout=120)
 
 
-@pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGINT])
+@pytest.mark.parametrize("signum", [signal.SIGKILL, pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
 def test_a_killed_or_interrupted_run_resumes_to_the_same_file(tmp_path: Path, slow_reference: Path,
                                                               signum: int) -> None:
     case = write_case(tmp_path, SLOW)

@@ -76,7 +76,8 @@ def test_zero_overburden_is_the_uniform_model_bit_for_bit(tapping, loading):
     assert new.stress_of_step(chi, 0.46, 0.46, 0.1, 0.0) == old.stress_of_step(chi, 0.46, 0.46, 0.1, 0.0)
 
 
-@pytest.mark.parametrize("backend, stepper", [("native", "rodas4p"), ("native", "bdf2"), ("fipy", "bdf2")])
+@pytest.mark.parametrize("backend, stepper", [("native", "rodas4p"), ("native", "bdf2"),
+                                             pytest.param("fipy", "bdf2", marks=pytest.mark.slow)])
 def test_zero_overburden_runs_the_same_history(backend, stepper):
     """A short run from a seeded compact layer: every accepted step's ``t`` and ``u`` identical."""
     grid = Grid(20.0, 20)

@@ -193,8 +193,8 @@ def scipy_bdf_errors(rtols) -> list[float]:
     return out
 
 
-@pytest.mark.parametrize("name", sorted(STEPPERS) + ["scipy_bdf", "fipy"])
-def test_time_order(name):
+@pytest.mark.parametrize("name", sorted(STEPPERS) + ["scipy_bdf", pytest.param("fipy", marks=pytest.mark.slow)])
+def test_time_order(name):  # fipy: slow (> 20 s); test_fipy.py and the spatial study cover it
     """Each stepper converges at its order in dt (semi-discrete MMS: no spatial error).
 
     Problem: ``M du/dt = F(u, t) + g(t)`` on 8 cells with
@@ -309,7 +309,8 @@ def test_error_estimate_order(name):
 
 
 @pytest.mark.parametrize("mode", ["elastic", "rigid"])
-@pytest.mark.parametrize("name", ["backward_euler", "bdf2", "rodas4p", "ros34pw2", "fipy"])
+@pytest.mark.parametrize("name", ["backward_euler", "bdf2", "rodas4p", "ros34pw2",
+                                  pytest.param("fipy", marks=pytest.mark.slow)])  # fipy: > 20 s
 def test_time_order_with_overburden(name, mode):
     """The time study of :func:`test_time_order` under the overburden G = 0.5.
 

@@ -68,6 +68,7 @@ def test_workers_end_with_a_killed_sweep_and_resume_finishes(tmp_path: Path) -> 
     assert statuses(out) == ["finished"] * 2
 
 
+@pytest.mark.slow  # 20 s: a Dask cluster started and stopped twice
 def test_sigint_on_a_local_dask_cluster_checkpoints_the_running_point(tmp_path: Path) -> None:
     """Ctrl-C (SIGINT to the whole process group) of a --scheduler local sweep: the running
     point checkpoints (interrupted), the others never started (pending); --resume finishes."""
