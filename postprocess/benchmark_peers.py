@@ -24,7 +24,10 @@ at the first run within 0.3 % (tighter runs cost more):
   factored by SuperLU_MT (``numerics.kernel = "numpy"``, ``cvode.LINEAR =
   "sparse"``: what a user of CVODE would write);
 * ``cvode kernel``: stepper ``cvode`` as shipped (GMRES preconditioned by
-  the bordered LU) on the compiled kernel, the limit.
+  the bordered LU) on the compiled kernel, the limit;
+* ``cvode numpy bordered``: the shipped stepper on the numpy rate, the peer
+  above :data:`SPARSE_MAX_CELLS` cells, where SuperLU_MT is not run (it
+  aborted the whole process at N = 3200).
 
 For each method the cheapest run with W within 1 % and within 0.3 %; the
 goal: the default numerics take at most half of ``cvode numpy``'s time at
@@ -75,8 +78,13 @@ METHODS: dict[str, tuple[dict[str, object], tuple[float | None, ...]]] = {
     "default": ({}, LADDER_DEFAULT),
     "cvode numpy": ({"stepper": "cvode", "kernel": "numpy", "linear": "sparse"}, LADDER_CVODE),
     "cvode kernel": ({"stepper": "cvode", "kernel": "compiled", "linear": "bordered"}, LADDER_CVODE),
+    # CVODE on the numpy rate with the stepper's own linear solver: where SuperLU_MT aborts (N = 3200)
+    "cvode numpy bordered": ({"stepper": "cvode", "kernel": "numpy", "linear": "bordered"}, LADDER_CVODE),
 }
 SCIPY_LADDER = (3e-3, 1e-3, 3e-4, 1e-4, 1e-5)
+#: Above this many cells the SuperLU_MT peer is not run: it aborted the whole process at N = 3200
+#: ("Storage for U columns exceeded"), which no caller can catch; the GMRES peer stands in.
+SPARSE_MAX_CELLS = 1600
 
 
 def loaded() -> bool:
@@ -142,6 +150,9 @@ def ladder(cells: int, strain: float, ref: dict[float, float], quick: bool) -> d
     """Every method's runs, loose to tight, each with its W error; stopped at the first within 0.3 %."""
     runs: dict[str, list[dict[str, Any]]] = {}
     for method, (numerics, rtols) in METHODS.items():
+        if numerics.get("linear") == "sparse" and cells > SPARSE_MAX_CELLS:
+            print(f"  {method}: not run at N = {cells} (SuperLU_MT aborted the process at N = 3200)", flush=True)
+            continue
         runs[method] = []
         rungs = [r for r in (rtols[::2] if quick else rtols) if r is not None]
         stop = False
@@ -183,7 +194,8 @@ def goal_cvode(scenes: list[tuple[int, float]], quick: bool, out: Path) -> dict[
             line = ", ".join(f"{m} {clock(b):.2f} s (rtol {b['rtol'] or 'default'}, {100 * b['error']:.2f} %)"
                              if b else f"{m} none" for m, b in best.items())
             print(f"  cheapest within {100 * target:g} %: {line}")
-            ours, peer, limit = best.get("default"), best.get("cvode numpy"), best.get("cvode kernel")
+            ours, limit = best.get("default"), best.get("cvode kernel")
+            peer = best.get("cvode numpy") if "cvode numpy" in runs else best.get("cvode numpy bordered")
             if ours is not None and peer is not None:
                 ratios.append(clock(ours) / clock(peer))
                 print(f"    default / cvode numpy = {ratios[-1]:.2f}" + (
@@ -284,7 +296,8 @@ def figure(results: dict[str, Any], out: Path, fmt: str) -> None:
     plt = setup_matplotlib()
     scenes = [k for k in results if k != "ratios"]
     fig, axes = plt.subplots(1, len(scenes), figsize=(7.0, 2.8), squeeze=False)
-    styles = {"default": ("C0", "o"), "cvode numpy": ("C1", "s"), "cvode kernel": ("C2", "^")}
+    styles = {"default": ("C0", "o"), "cvode numpy": ("C1", "s"), "cvode kernel": ("C2", "^"),
+              "cvode numpy bordered": ("C3", "v")}
     for ax, key in zip(axes[0], scenes):
         for method, runs in results[key]["runs"].items():
             color, marker = styles[method]

@@ -156,29 +156,35 @@ def _made(path: Path, layout: Layout,
     return path.stat().st_size
 
 
+#: Strains of two marker records, whose big-endian bytes occur nowhere else in a file: where
+#: they lie is where the records begin and how long one is.
+_MARKERS = (-1.2345678901234567e-300, -7.654321098765433e-299)
+
+
 def _in_memory(layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]] = ()
                ) -> tuple[bytes, int, int]:
     """``(bytes, begin, record size)`` of a whole ``fields.nc`` with ``records``, made in a
     private temporary directory (the library's in-memory files keep their buffer's size).
 
-    ``begin`` (where the records start) and the record size are measured from files of one
-    and two blank records: the file of no record may end short of ``begin`` (the library
-    aligns the record section), so the bytes returned are padded with zeros up to it, as the
-    library leaves them when it writes the first record.
+    The file is made with two marker records after ``records``: ``strain``, the first record
+    variable, holds :data:`_MARKERS`, whose bytes are searched for, which tells where the
+    records begin and how long one is.  The file sizes would not: the library may end a file
+    short of where its records begin (it aligns the record section) or pad it past its last
+    record (to a page's end, with a header of some kilobytes).  The bytes returned end at the
+    last of ``records``, the record count in the header set to theirs.
     """
-    blank: tuple[dict[str, Any], dict[str, np.ndarray]] = (
-        {}, {name: np.full(layout.cells, np.nan) for name in layout.fields})
+    blank = {name: np.full(layout.cells, np.nan) for name in layout.fields}
     with tempfile.TemporaryDirectory(prefix="shearband-nc-") as scratch:
-        one = _made(Path(scratch) / "one.nc", layout, [blank])
-        size = _made(Path(scratch) / "two.nc", layout, [blank, blank]) - one
-        begin = one - size
         path = Path(scratch) / "fields.nc"
-        _made(path, layout, records)
+        _made(path, layout, [*records, *(({"strain": m}, blank) for m in _MARKERS)])
         data = path.read_bytes()
-    end = begin + len(records) * size
-    if size <= 0 or not begin <= len(data) <= end:
+    found = [data.find(np.array(m, dtype=">f8").tobytes()) for m in _MARKERS]
+    size = found[1] - found[0]
+    begin = found[0] - len(records) * size
+    if found[0] < 0 or size <= 0 or begin <= NUMRECS.stop:
         raise RuntimeError(f"fields.nc: unexpected layout ({len(data)} bytes, records of {size} from {begin})")
-    return data + b"\0" * (end - len(data)), begin, size
+    end = found[0]
+    return data[:NUMRECS.start] + len(records).to_bytes(4, "big") + data[NUMRECS.stop:end], begin, size
 
 
 def _blank_count(data: bytes) -> bytes:

@@ -133,6 +133,24 @@ def test_an_append_leaves_every_byte_before_it_alone(tmp_path: Path) -> None:
     assert ds["band_width"].isnull().values.tolist() == [True] + [False] * 7
 
 
+@pytest.mark.parametrize("header", [1_000, 12_000, 16_000])
+def test_a_large_header_where_the_library_pads_its_pages(tmp_path: Path, header: int) -> None:
+    """A case of some kilobytes (a schedule) in the attributes: the library pads such files to a
+    page (their size no longer tells where the records are); every record reads back."""
+    base = _layout(50)
+    layout = Layout(base.y_faces, base.fields, base.columns, {"case": "x" * header})
+    path = tmp_path / FIELDS_NC
+    writer = FieldsDataset(path, layout)
+    for k in range(3):
+        writer.append(*_record(k, 50))
+        assert path.stat().st_size == writer.begin + (k + 1) * writer.record_size
+    data = read_fields(path)
+    assert data["frame"].tolist() == [0, 1, 2]
+    for k in range(3):
+        np.testing.assert_array_equal(data["chi"][k], _record(k, 50)[1]["chi"])
+    assert xr.open_dataset(path).attrs["case"] == "x" * header
+
+
 def test_reopen_cuts_to_the_checkpoint_and_continues_byte_for_byte(tmp_path: Path) -> None:
     whole, cut = tmp_path / "whole.nc", tmp_path / "cut.nc"
     writer = FieldsDataset(whole, _layout())
