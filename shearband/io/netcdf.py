@@ -45,6 +45,7 @@ from __future__ import annotations
 import errno
 import os
 import tempfile
+import warnings
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -65,9 +66,17 @@ NUMRECS = slice(4, 8)
 LARGE_COUNTS = frozenset({"steps"})
 
 
-def _netcdf4() -> Any:
-    import netCDF4
+def netcdf4_module() -> Any:
+    """The netCDF4 module, imported without numpy's binary-compatibility warning.
 
+    Its extension modules (netCDF4, cftime) built against another numpy warn
+    "numpy.ndarray size changed" on import, which numpy itself ignores by
+    default but a run's strict arithmetic (warnings as errors) would turn into
+    a failure of the run's first frame.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="numpy.ndarray size changed", category=RuntimeWarning)
+        import netCDF4
     return netCDF4
 
 
@@ -146,7 +155,7 @@ def _put(ds: Any, layout: Layout, index: int, values: Mapping[str, Any],
 def _made(path: Path, layout: Layout,
           records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]) -> int:
     """Write a whole file with ``records`` at ``path``; returns its size."""
-    ds = _netcdf4().Dataset(path, "w", format=FORMAT)
+    ds = netcdf4_module().Dataset(path, "w", format=FORMAT)
     try:
         _define(ds, layout)
         for index, (values, fields) in enumerate(records):
@@ -254,7 +263,7 @@ class FieldsDataset:
         file is cut back to its last record); ``OSError`` (naming the file)
         if the file cannot be written or did not grow by one record.
         """
-        netcdf4 = _netcdf4()
+        netcdf4 = netcdf4_module()
         fd = atomic.open_own(self.path, os.O_RDWR)  # a regular file, not a link
         try:
             try:
@@ -322,7 +331,7 @@ def read_fields(path: Path) -> dict[str, np.ndarray]:
     ``OSError``/``ValueError`` if the file is missing or not netCDF.
     """
     try:
-        ds = _netcdf4().Dataset(Path(path), "r")
+        ds = netcdf4_module().Dataset(Path(path), "r")
     except (OSError, RuntimeError) as exc:
         raise ValueError(f"{path} is not a readable netCDF file ({exc})") from None
     try:

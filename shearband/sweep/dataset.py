@@ -37,7 +37,7 @@ import numpy as np
 from .. import __version__
 from ..io import atomic
 from ..io.layout import FIELDS_NC, SWEEP_DATASET, SWEEP_TABLE, SweepPoints, read_sweep_points
-from ..io.netcdf import read_fields
+from ..io.netcdf import netcdf4_module, read_fields
 from ..io.units import attributes
 
 #: The per-point text columns of ``sweep.csv`` (not observables).
@@ -169,7 +169,7 @@ def _define(ds: Any, grid: Grid, points: SweepPoints, strains: list[float], y: n
 
 def sweep_dataset_bytes(sweep_dir: Path) -> bytes | None:
     """The bytes of ``sweep.nc`` for ``sweep_dir`` (None: it has no ``points.json``)."""
-    import netCDF4
+    netCDF4 = netcdf4_module()
 
     sweep_dir = Path(sweep_dir)
     points = read_sweep_points(sweep_dir)
