@@ -83,6 +83,22 @@ def test_the_script_holds_the_run_s_numbers(run_dir: Path) -> None:
     assert f"STRAIN = {setup.strain!r}" in text
 
 
+def _pyvista_renders() -> bool:
+    """Whether pyvista can make an off-screen plotter here (an old pyvista with a newer VTK,
+    or no libGL, cannot)."""
+    try:
+        import pyvista as pv
+
+        pv.Plotter(off_screen=True).close()
+    except Exception:  # ImportError, or VTK's own failures to open a context
+        return False
+    return True
+
+
+needs_pyvista_rendering = pytest.mark.skipif(not _pyvista_renders(), reason="pyvista cannot render off screen here")
+
+
+@needs_pyvista_rendering
 def test_pyvista_renders_the_four_panels(run_dir: Path, tmp_path: Path) -> None:
     png = tmp_path / "view.png"
     view.render_pyvista(view.prepare(run_dir), png)
@@ -105,6 +121,7 @@ def test_a_strain_outside_the_run_is_refused(run_dir: Path, capsys) -> None:
     assert err.count("\n") == 0 and "--strain" in err
 
 
+@needs_pyvista_rendering
 def test_without_paraview_the_script_is_written_and_pyvista_renders(run_dir: Path, tmp_path: Path,
                                                                     monkeypatch, capsys) -> None:
     monkeypatch.setattr(view.shutil, "which", lambda name: None)
