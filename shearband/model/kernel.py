@@ -23,13 +23,19 @@ The scalar constants travel as one float vector (:func:`constants`, indexed
 by the names below) and the table as its arrays, so the compiled functions
 take plain floats and arrays only.  Importing this module imports numba; the
 layer model falls back to the numpy reference where that fails.
+
+Two passes: the cells, each on its own (on one thread, or shared among
+numba's threads: :mod:`shearband.model.threads` picks by measured cost),
+then the faces in order on one thread.  The per-cell functions are inlined
+into the cell pass (``inline="always"``: 1.25x faster than calls, measured
+at N = 3200 in ``docs/performance.md``).
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit, prange
 
 from ..physics.params import Parameters
 from ..physics.vft import _NEWTON_ITERATIONS, _Z_RANGE, ChihatTable, chihat_table
@@ -41,6 +47,15 @@ U_LO, U_HI, INV_SEG_WIDTH = range(20, 23)
 SIZE = 23
 
 _jit = njit(cache=True, error_model="numpy", nogil=True)
+#: The per-cell functions, inlined where they are called (numba IR inlining).
+_inline = njit(cache=True, error_model="numpy", nogil=True, inline="always")
+#: The cells' pass on every thread numba has (``parallel=True``), for large layers.
+_parallel_jit = njit(cache=True, error_model="numpy", nogil=True, parallel=True)
+
+
+def threads() -> int:
+    """How many threads the parallel cell pass has (``NUMBA_NUM_THREADS``, by default the cores)."""
+    return int(get_num_threads())
 
 
 def constants(p: Parameters, ell: float, dy: float, source: bool, diffusivity: float | None,
@@ -63,7 +78,7 @@ def constants(p: Parameters, ell: float, dy: float, source: bool, diffusivity: f
     return c
 
 
-@_jit
+@_inline
 def _sign(v: float) -> float:
     if v > 0.0:
         return 1.0
@@ -72,7 +87,7 @@ def _sign(v: float) -> float:
     return v  # 0 (of its sign) and NaN, as np.sign
 
 
-@_jit
+@_inline
 def _rheology(s: float, chi: float, c: np.ndarray) -> tuple:
     """``local_state`` at one cell: ``lam, q, dq/ds, dq/dchi, Gamma, dGamma/ds, dGamma/dchi, xi, dxi/dGamma``."""
     sign = _sign(s)
@@ -120,7 +135,7 @@ def _rheology(s: float, chi: float, c: np.ndarray) -> tuple:
     return lam, sign * q, dq_ds, sign * dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi
 
 
-@_jit
+@_inline
 def _g(x: float, c: np.ndarray) -> tuple:
     """``g`` and ``dg/dchihat`` of ``eq:vft`` at ``x = chihat - chihat0`` (vft._g)."""
     width = c[CHIHATA] - c[CHIHAT0]
@@ -164,7 +179,7 @@ def _exact_excess(lr: float, c: np.ndarray) -> tuple:
     return x, lr / (dg * x)
 
 
-@_jit
+@_inline
 def _reciprocal_chihat(q: float, c: np.ndarray, rows: np.ndarray, seg_scale: np.ndarray,
                        seg_base: np.ndarray, exact: np.ndarray) -> tuple:
     """``w = 1/chihat(|q|)`` and ``dw/dln|q|`` (vft.reciprocal_chihat_flow) at one cell."""
@@ -200,7 +215,7 @@ def _reciprocal_chihat(q: float, c: np.ndarray, rows: np.ndarray, seg_scale: np.
     return w, w * w * x * dz / lr
 
 
-@_jit
+@_inline
 def _cell(s: float, chi: float, ratio: float, root: float, c: np.ndarray, rows: np.ndarray,
           seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray) -> tuple:
     """One cell in wall units: ``S, dS/dchi, dS/ds, q, dq/dchi, dq/ds`` (overburden.source, .to_wall)."""
@@ -228,19 +243,46 @@ def _cell(s: float, chi: float, ratio: float, root: float, c: np.ndarray, rows: 
 
 
 @_jit
+def _cells_serial(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
+                  rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
+                  cells: np.ndarray) -> None:
+    """``cells[:, i] = _cell(...)`` for every cell, in turn."""
+    for i in range(chi.size):
+        (cells[0, i], cells[1, i], cells[2, i], cells[3, i], cells[4, i], cells[5, i]) = _cell(
+            s, chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact)
+
+
+@_parallel_jit
+def _cells_parallel(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
+                    rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
+                    cells: np.ndarray) -> None:
+    """:func:`_cells_serial` with the cells shared among the threads (each cell on its own)."""
+    for i in prange(chi.size):
+        (cells[0, i], cells[1, i], cells[2, i], cells[3, i], cells[4, i], cells[5, i]) = _cell(
+            s, chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact)
+
+
+@_jit
 def layer_kernel(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
                  rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
                  f: np.ndarray, jacobian: bool, lower: np.ndarray, diag: np.ndarray, upper: np.ndarray,
-                 column: np.ndarray, dq_dchi: np.ndarray) -> tuple:
+                 column: np.ndarray, dq_dchi: np.ndarray, parallel: bool) -> tuple:
     """Fill ``f`` (the chi rows of ``F``) and, with ``jacobian``, the blocks; return the sums.
 
     ``f, lower, diag, upper, column, dq_dchi`` have N entries (the blocks are
     not touched without ``jacobian``); returns ``(sum_i q_i, sum_i dq_i/ds)``.
-    The face ``i+1/2`` is formed as soon as cell ``i+1`` is known, and it
-    completes cell ``i``: one pass, O(1) state carried.  The sums of
-    ``div``, ``diag`` and ``column`` are taken in the reference's order.
+    Two passes: the cells (each on its own, so with ``parallel`` they are
+    shared among numba's threads), then the faces in order, the face
+    ``i+1/2`` completing cell ``i``.  The sums of ``div``, ``diag``,
+    ``column`` and ``q`` are taken in the reference's order, on one thread:
+    the result does not depend on the number of threads.
     """
     n = chi.size
+    cells = np.empty((6, n))
+    if parallel:
+        _cells_parallel(chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
+    else:
+        _cells_serial(chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
     const_d = c[DIFFUSIVITY]
     constant = not math.isnan(const_d)
     inv_dy2 = c[INV_DY2]
@@ -254,8 +296,8 @@ def layer_kernel(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray,
     p_col = 0.0  # its column term from the left face
     for i in range(n + 1):
         if i < n:
-            value, d_chi, d_s, q, dqc, dqs = _cell(s, chi[i], ratio[i], root[i], c, rows, seg_scale,
-                                                   seg_base, exact)
+            value, d_chi, d_s, q, dqc, dqs = (cells[0, i], cells[1, i], cells[2, i], cells[3, i],
+                                              cells[4, i], cells[5, i])
             sum_q += q
             sum_dq_ds += dqs
             aq = abs(q)

@@ -29,8 +29,9 @@ An optional ``forcing(t) -> (f_chi, f_s)`` is added to ``F``; it is how the
 method of manufactured solutions makes a chosen field exact.
 
 Two evaluations of the same ``F`` and ``dF/du``: the compiled kernel of
-:mod:`shearband.model.kernel` (``kernel="compiled"``, the default, one pass
-over the cells) and the numpy functions of :mod:`shearband.physics`
+:mod:`shearband.model.kernel` (``kernel="compiled"``, the default: a pass
+over the cells, on one thread or on numba's, whichever :mod:`shearband.model.threads`
+measures cheaper, then one over the faces) and the numpy functions of :mod:`shearband.physics`
 (``kernel="numpy"``, the readable reference the kernel is tested against,
 and the fallback where numba cannot be imported).  :meth:`LayerModel.rate`
 alone computes no derivative.
@@ -38,6 +39,7 @@ alone computes no derivative.
 from __future__ import annotations
 
 import importlib
+import time
 from collections.abc import Callable
 from types import ModuleType
 
@@ -52,6 +54,7 @@ from .bordered import BorderedMatrix
 from .grid import Grid
 from .loading import Loading
 from .overburden import Overburden
+from .threads import chooser_for
 
 Forcing = Callable[[float], tuple[np.ndarray, float]]
 
@@ -133,6 +136,9 @@ class LayerModel:
         #: the evaluation in use: ``"compiled"``, or ``"numpy"`` (asked for, or numba missing)
         self.kernel = "compiled" if self._compiled is not None else "numpy"
         self._packed: tuple | None = None
+        #: one thread or all of numba's for the kernel's cells, by measured cost (rate, rate_and_jacobian)
+        threads = self._compiled.threads() if self._compiled is not None else 1
+        self.threads = {False: chooser_for(n, threads), True: chooser_for(n, threads)}
 
     @property
     def q_b(self) -> float:
@@ -229,9 +235,14 @@ class LayerModel:
         if self._compiled is None:
             return self._assemble(u, t, *self.values(s, chi))[0]
         out = np.empty(self.size)
+        inputs = self._kernel_inputs()
+        chooser = self.threads[False]
+        variant = chooser.pick()
+        start = time.perf_counter()
         sum_q, _ = self._compiled.layer_kernel(
-            chi, s, self.pressure.ratio, self.pressure.root, *self._kernel_inputs(), out[:-1], False,
-            _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, _NO_BLOCK)
+            chi, s, self.pressure.ratio, self.pressure.root, *inputs, out[:-1], False,
+            _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, variant == 1)
+        chooser.record(variant, time.perf_counter() - start)
         out[-1] = self.loading.stress_rate(sum_q / chi.size)
         self._force(out, t)
         return out
@@ -258,9 +269,14 @@ class LayerModel:
         if self._compiled is not None:
             out = np.empty(self.size)
             lower, diag, upper, column, dq_dchi = np.empty((5, n))
+            inputs = self._kernel_inputs()
+            chooser = self.threads[True]
+            variant = chooser.pick()
+            start = time.perf_counter()
             sum_q, sum_dq_ds = self._compiled.layer_kernel(
-                chi, s, self.pressure.ratio, self.pressure.root, *self._kernel_inputs(), out[:-1], True,
-                lower, diag, upper, column, dq_dchi)
+                chi, s, self.pressure.ratio, self.pressure.root, *inputs, out[:-1], True,
+                lower, diag, upper, column, dq_dchi, variant == 1)
+            chooser.record(variant, time.perf_counter() - start)
             out[-1] = self.loading.stress_rate(sum_q / n)
             self._force(out, t)
             return out, BorderedMatrix(lower, diag, upper, column, -scale * dq_dchi / n, -scale * (sum_dq_ds / n))

@@ -111,6 +111,45 @@ def test_rate_without_derivatives_is_the_rate_of_the_jacobian_evaluation(scene, 
                 np.testing.assert_array_equal(m.rate(u, 0.3), m.rate_and_jacobian(u, 0.3)[0], err_msg=name)
 
 
+class Always:
+    """A chooser that always picks ``variant`` (0: the cells on one thread, 1: on numba's threads)."""
+
+    def __init__(self, variant: int) -> None:
+        self.variant = variant
+        self.calls = [0, 0]
+
+    def pick(self) -> int:
+        return self.variant
+
+    def record(self, variant: int, seconds: float) -> None:
+        self.calls[variant] += 1
+
+
+@pytest.mark.parametrize("option", ["plain", "overburden"])
+@pytest.mark.parametrize("scene", SCENES, ids=[f"{m}-{t}" for m, t in SCENES])
+def test_cells_on_threads_give_the_serial_numbers_to_the_last_bit(scene, option):
+    """The cell pass shared among numba's threads gives ``F`` and every block bit for bit as on
+    one thread, on every state, on a layer long enough to be split (a run's numbers must not
+    depend on which variant the chooser picked)."""
+    if compiled.threads() < 2:
+        pytest.skip("numba has one thread here")
+    grid = Grid(WIDTH, 300)
+    runs = {}
+    for variant in (0, 1):
+        m = LayerModel(make_parameters(*scene), grid, ElasticLoading(1e-3, 300.0), c0=1.3, ell=2.0,
+                       **OPTIONS[option])
+        m.threads = {False: Always(variant), True: Always(variant)}
+        runs[variant] = m
+    for name, (chi, s) in states(grid).items():
+        u = np.append(chi, s)
+        (f0, j0), (f1, j1) = (runs[v].rate_and_jacobian(u, 0.0) for v in (0, 1))
+        np.testing.assert_array_equal(f1, f0, err_msg=name)
+        np.testing.assert_array_equal(runs[1].rate(u, 0.0), runs[0].rate(u, 0.0), err_msg=name)
+        for b in BLOCKS:
+            np.testing.assert_array_equal(getattr(j1, b), getattr(j0, b), err_msg=f"{name} {b}")
+    assert runs[1].threads[True].calls[1] == len(states(grid)) and runs[0].threads[True].calls[0] > 0
+
+
 def test_states_reach_every_branch():
     """The states of the comparison flow, jam (q = 0, a cell below yield, rho = 0), reverse,
     underflow (Lambda = 0 at chi = 1e-3), pass q0 and come near it, in the sand without tapping."""

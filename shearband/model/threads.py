@@ -1,0 +1,89 @@
+"""Whether the compiled kernel shares a layer's cells among threads: chosen by measuring both.
+
+The kernel's cell pass (:mod:`shearband.model.kernel`) runs on one thread or
+on every thread numba has, and the two give the same numbers to the last
+bit (each cell is computed on its own; the sums are taken afterwards on one
+thread).  Which one is faster depends on the machine at the moment: on an
+idle 2-core machine the threads halve a large layer's cost, but when the
+other core is busy the pass waits for the thread that lost its core, and
+costs two to four times the serial pass on average
+(``docs/performance.md``, "Threads").  So :class:`FasterOf` times the calls
+as they happen (wall clock) and runs the cheaper variant, trying the other
+one every ``probe_every`` calls, so it follows a machine whose load changes
+during a run.
+
+The choice changes only the time, never a result, so a run is reproducible
+and its resume exact whichever variant ran.
+"""
+from __future__ import annotations
+
+import math
+
+#: Below this many cells the kernel stays on one thread (launching threads costs more than it saves).
+MIN_PARALLEL_CELLS = 128
+#: Weight of a new timing in each variant's running mean.
+WEIGHT = 0.25
+
+
+class FasterOf:
+    """Pick, call by call, the cheaper of two equivalent variants (0: one thread, 1: threads).
+
+    ``pick()`` says which variant to run; ``record(variant, seconds)`` feeds
+    back its wall time.  Each variant's cost is a running mean of its
+    timings (the first timing of each is dropped: it pays for starting the
+    threads), and the cheaper mean is run, except every ``probe_every``-th
+    call, which runs the other: a probe that loses doubles that interval
+    (up to ``longest``), one that wins sets it back to ``probe_every``.
+    """
+
+    def __init__(self, probe_every: int = 32, longest: int = 512) -> None:
+        self.shortest = self.probe_every = int(probe_every)
+        self.longest = int(longest)
+        self.mean = [math.nan, math.nan]
+        self.seen = [0, 0]
+        self.calls = [0, 0]
+        self.choice = 0
+        self._since = 0
+
+    def pick(self) -> int:
+        for variant in (0, 1):
+            if self.seen[variant] < 2:  # the first timing is dropped, so two are needed
+                return variant
+        self._since += 1
+        if self._since >= self.probe_every:
+            self._since = 0
+            return 1 - self.choice
+        return self.choice
+
+    def record(self, variant: int, seconds: float) -> None:
+        self.seen[variant] += 1
+        self.calls[variant] += 1
+        if self.seen[variant] == 1:
+            return
+        old = self.mean[variant]
+        self.mean[variant] = seconds if math.isnan(old) else old + WEIGHT * (seconds - old)
+        if math.isnan(self.mean[0]) or math.isnan(self.mean[1]):
+            return
+        choice = 0 if self.mean[0] <= self.mean[1] else 1
+        if variant != self.choice and self.seen[variant] > 2:  # a probe: try again sooner if it won, later if it lost
+            won = choice != self.choice
+            self.probe_every = self.shortest if won else min(2 * self.probe_every, self.longest)
+        self.choice = choice
+
+
+class Serial:
+    """The chooser of a layer too small for threads, or of a machine with one thread: always 0."""
+
+    def __init__(self) -> None:
+        self.calls = [0, 0]
+
+    def pick(self) -> int:
+        return 0
+
+    def record(self, variant: int, seconds: float) -> None:
+        self.calls[variant] += 1
+
+
+def chooser_for(cells: int, threads: int) -> FasterOf | Serial:
+    """A :class:`FasterOf` where ``cells`` and ``threads`` make threads worth trying, else :class:`Serial`."""
+    return FasterOf() if cells >= MIN_PARALLEL_CELLS and threads > 1 else Serial()
