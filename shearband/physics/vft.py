@@ -144,23 +144,29 @@ def _invert(log_rate: np.ndarray, p: _Constants) -> np.ndarray:
     z = np.clip(z, lo, hi)
     old_step = np.full_like(z, _Z_RANGE[1] - _Z_RANGE[0])
     step = old_step.copy()
+    # Each root iterates until its own step is below 1e-15 (as the compiled
+    # kernel's scalar iteration does); the converged ones drop out.
+    active = np.arange(z.size)
     for _ in range(_NEWTON_ITERATIONS):
-        x = np.exp(z)
+        za, lo_a, hi_a, old_a, step_a = z[active], lo[active], hi[active], old_step[active], step[active]
+        x = np.exp(za)
         g, dg = _g(x, p)
         with np.errstate(divide="ignore", invalid="ignore"):
-            f = np.log(g) - target
+            f = np.log(g) - target[active]
             newton = -f * g / (dg * x)
         # F decreases with z: F > 0 means the root lies at larger z.
-        lo = np.where(f > 0.0, z, lo)
-        hi = np.where(f <= 0.0, z, hi)
-        z_newton = z + newton
-        slow = np.abs(newton) > 0.5 * np.abs(old_step)
-        bisect = (z_newton <= lo) | (z_newton >= hi) | ~np.isfinite(z_newton) | slow
-        z_new = np.where(bisect, 0.5 * (lo + hi), z_newton)
-        z_new = np.where(f == 0.0, z, z_new)
-        old_step, step = step, z_new - z
-        z = z_new
-        if np.all(np.abs(step) <= 1e-15 * np.maximum(1.0, np.abs(z))):
+        lo_a = np.where(f > 0.0, za, lo_a)
+        hi_a = np.where(f <= 0.0, za, hi_a)
+        z_newton = za + newton
+        slow = np.abs(newton) > 0.5 * np.abs(old_a)
+        bisect = (z_newton <= lo_a) | (z_newton >= hi_a) | ~np.isfinite(z_newton) | slow
+        z_new = np.where(bisect, 0.5 * (lo_a + hi_a), z_newton)
+        z_new = np.where(f == 0.0, za, z_new)
+        old_a, step_a = step_a, z_new - za
+        z[active], lo[active], hi[active], old_step[active], step[active] = z_new, lo_a, hi_a, old_a, step_a
+        going = ~(np.abs(step_a) <= 1e-15 * np.maximum(1.0, np.abs(z_new)))
+        active = active[going]
+        if not active.size:
             break
     return np.exp(z)
 
