@@ -11,20 +11,24 @@ at ``s = 0.46``, every cell flowing, q over two decades), for each N, measured
 side by side in this one process, the evaluations alternately, best of
 ``--repeats`` rounds (each round times enough calls to last about ``--round``
 seconds; many short rounds, so that on a shared machine the best of them is a
-quiet one), on the thread's CPU clock (``--clock cpu``, the default: the cost
-of the evaluation itself, which other processes on a loaded machine do not
-add to) or the wall clock (``--clock wall``):
+quiet one), on the wall clock (``--clock wall``, the default: the threaded
+variant spends CPU time on more than one thread) or the calling thread's CPU
+clock (``--clock cpu``: the cost of a one-thread evaluation itself, which
+other processes on a loaded machine do not add to):
 
 * ``numpy, rate with derivatives``: the numpy rate as it was before the value-only
   rate (the source and rheology with their derivatives, then ``F``);
 * ``numpy rate``: :meth:`LayerModel.rate` with ``kernel="numpy"`` (values only);
 * ``numpy rate_and_jacobian``: ``F`` and the bordered Jacobian, numpy;
-* ``compiled rate`` and ``compiled rate_and_jacobian``: the same with the
-  numba kernel (``kernel="compiled"``, compiled before the timing starts).
+* ``compiled rate`` and ``compiled rate_and_jacobian``, ``1 thread`` and
+  ``threads``: the same with the numba kernel (``kernel="compiled"``,
+  compiled before the timing starts), its cell pass fixed on one thread or
+  on numba's threads (a run picks the cheaper as it goes:
+  :mod:`shearband.model.threads`).
 
 Prints a table (microseconds per evaluation, and numpy / compiled ratios),
-the load (``os.getloadavg``) before and after, and one verdict line for the
-goal "rate plus Jacobian at N = 200 within 0.1 ms, at N = 3200 within 10x
+the load (``os.getloadavg``) before and after, and verdict lines (the
+cheaper variant, and one thread alone) for the goal "rate plus Jacobian at N = 200 within 0.1 ms, at N = 3200 within 10x
 its N = 200 cost"; writes ``DIR/benchmark_kernel.csv`` and
 ``DIR/benchmark_kernel.<format>``.
 """
@@ -52,8 +56,10 @@ EVALUATIONS = (
     ("numpy_rate_with_derivatives", "numpy, rate with derivatives (before)"),
     ("numpy_rate", "numpy rate"),
     ("numpy_rate_and_jacobian", "numpy rate_and_jacobian"),
-    ("compiled_rate", "compiled rate"),
-    ("compiled_rate_and_jacobian", "compiled rate_and_jacobian"),
+    ("compiled_rate", "compiled rate, 1 thread"),
+    ("compiled_rate_and_jacobian", "compiled rate_and_jacobian, 1 thread"),
+    ("compiled_rate_threads", "compiled rate, threads"),
+    ("compiled_rate_and_jacobian_threads", "compiled rate_and_jacobian, threads"),
 )
 #: the goal: rate + Jacobian at N = 200 within this (s), at N = 3200 within this many times that
 GOAL_200, GOAL_GROWTH = 1e-4, 10.0
@@ -70,6 +76,9 @@ def evaluations(cells: int) -> dict[str, Callable[[], object]]:
     grid = Grid(WIDTH, cells)
     models = {k: LayerModel(p, grid, ElasticLoading(Q_B, MU), kernel=k) for k in ("numpy", "compiled")}
     assert models["compiled"].kernel == "compiled", "numba is missing: nothing to compare"
+    models["threads"] = LayerModel(p, grid, ElasticLoading(Q_B, MU), kernel="compiled")
+    for key, variant in (("compiled", 0), ("threads", 1)):  # the variant fixed, not chosen
+        models[key].threads = {False: Always(variant), True: Always(variant)}
     u = banded_state(grid)
     ref = models["numpy"]
 
@@ -85,11 +94,26 @@ def evaluations(cells: int) -> dict[str, Callable[[], object]]:
         "numpy_rate_and_jacobian": lambda: ref.rate_and_jacobian(u, 0.0),
         "compiled_rate": lambda: models["compiled"].rate(u, 0.0),
         "compiled_rate_and_jacobian": lambda: models["compiled"].rate_and_jacobian(u, 0.0),
+        "compiled_rate_threads": lambda: models["threads"].rate(u, 0.0),
+        "compiled_rate_and_jacobian_threads": lambda: models["threads"].rate_and_jacobian(u, 0.0),
     }
 
 
-CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
-_clock = CLOCKS["cpu"]
+class Always:
+    """A chooser (``LayerModel.threads``) that always runs one variant: 0 one thread, 1 numba's threads."""
+
+    def __init__(self, variant: int) -> None:
+        self.variant = variant
+
+    def pick(self) -> int:
+        return self.variant
+
+    def record(self, variant: int, seconds: float) -> None:
+        pass
+
+
+CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
+_clock = CLOCKS["wall"]
 
 
 def per_call(f: Callable[[], object], number: int) -> float:
@@ -117,8 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=30, help="best of this many rounds (default 30)")
     parser.add_argument("--round", type=float, default=0.005, dest="round_s",
                         help="seconds each round lasts (default 0.005)")
-    parser.add_argument("--clock", choices=list(CLOCKS), default="cpu",
-                        help="the thread's CPU time (default) or the wall clock")
+    parser.add_argument("--clock", choices=list(CLOCKS), default="wall",
+                        help="the wall clock (default) or the calling thread's CPU time (which does not "
+                             "count the other threads: the threads columns are then meaningless)")
     add_format_argument(parser)
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -131,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"per evaluation (us, {args.clock} clock), best of {args.repeats}; {os.cpu_count()} cores, "
           f"load (1, 5, 15 min) {_load(load_before)} before, {_load(load_after)} after")
     print(f"{'N':>6} " + " ".join(f"{label:>22.22}" for _, label in EVALUATIONS)
-          + f" {'rate: numpy/compiled':>21} {'jac: numpy/compiled':>20} {'before/compiled rate':>21}")
+          + f" {'rate: numpy/compiled':>21} {'jac: numpy/compiled':>20} {'before/compiled rate':>21}"
+          f" {'jac: 1 thread/threads':>21}")
     for r in rows:
         print(f"{r['cells']:>6} " + " ".join(f"{1e6 * r[key]:>22.1f}" for key, _ in EVALUATIONS)
               + f" {r['numpy_rate'] / r['compiled_rate']:>21.1f}"
@@ -154,14 +180,21 @@ def _load(load: tuple[float, float, float]) -> str:
 
 
 def verdict(rows: list[dict]) -> str:
-    """One line: the goal on the compiled rate + Jacobian (or why it cannot be judged)."""
-    by_n = {r["cells"]: r["compiled_rate_and_jacobian"] for r in rows}
-    if 200 not in by_n or 3200 not in by_n:
-        return "goal 1 (rate + Jacobian): not judged (needs N = 200 and N = 3200)"
-    small, large = by_n[200], by_n[3200]
-    ok = small <= GOAL_200 and large <= GOAL_GROWTH * small
-    return (f"goal 1 (rate + Jacobian, compiled): {'MET' if ok else 'NOT MET'}: N = 200 {1e6 * small:.1f} us "
-            f"(goal <= {1e6 * GOAL_200:.0f} us), N = 3200 {large / small:.1f}x N = 200 (goal <= {GOAL_GROWTH:g}x)")
+    """Lines for the goal on the compiled rate + Jacobian: the variant the chooser would run
+    (the cheaper of one thread and threads) and one thread alone."""
+    lines = []
+    for label, pick in (("cheaper of 1 thread and threads", lambda r: min(r["compiled_rate_and_jacobian"],
+                                                                          r["compiled_rate_and_jacobian_threads"])),
+                        ("1 thread", lambda r: r["compiled_rate_and_jacobian"])):
+        by_n = {r["cells"]: pick(r) for r in rows}
+        if 200 not in by_n or 3200 not in by_n:
+            return "goal 1 (rate + Jacobian): not judged (needs N = 200 and N = 3200)"
+        small, large = by_n[200], by_n[3200]
+        ok = small <= GOAL_200 and large <= GOAL_GROWTH * small
+        lines.append(f"goal 1 (rate + Jacobian, compiled, {label}): {'MET' if ok else 'NOT MET'}: N = 200 "
+                     f"{1e6 * small:.1f} us (goal <= {1e6 * GOAL_200:.0f} us), N = 3200 {1e6 * large:.1f} us = "
+                     f"{large / small:.1f}x N = 200 (goal <= {GOAL_GROWTH:g}x)")
+    return "\n".join(lines)
 
 
 def plot(rows: list[dict], stem: Path, fmt: str) -> None:
@@ -169,7 +202,7 @@ def plot(rows: list[dict], stem: Path, fmt: str) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.9), layout="constrained")
     n = np.array([r["cells"] for r in rows], float)
     ax = axes[0]
-    styles = ("v:", "o--", "s--", "o-", "s-")
+    styles = ("v:", "o--", "s--", "o-", "s-", "^-", "D-")
     for (key, label), style in zip(EVALUATIONS, styles):
         ax.loglog(n, [r[key] for r in rows], style, label=label)
     ax.plot([200], [GOAL_200], "k*", ms=9, label="goal at N = 200")
@@ -187,6 +220,8 @@ def plot(rows: list[dict], stem: Path, fmt: str) -> None:
                 label="rate_and_jacobian")
     ax.semilogx(n, [r["numpy_rate_with_derivatives"] / r["compiled_rate"] for r in rows], "v:",
                 label="rate: before / compiled")
+    ax.semilogx(n, [r["numpy_rate_and_jacobian"] / r["compiled_rate_and_jacobian_threads"] for r in rows], "D-",
+                label="rate_and_jacobian, threads")
     ticks_at(ax.xaxis, n)
     ax.set_xlabel("cells N")
     ax.set_ylabel("numpy / compiled")

@@ -169,6 +169,10 @@ class LayerModel:
         """The local rheology of each cell at the stress ``s``, ``q`` in units of ``1/tau_w``."""
         return self.pressure.flow(s, chi, self.params)
 
+    def rates(self, s: float, chi: np.ndarray) -> np.ndarray:
+        """``q`` of every cell per ``tau_w``, no derivative: the ``q`` of :meth:`flow`, bit for bit."""
+        return self.pressure.root * local_rate(self.pressure.local_stress(s), chi, self.params).q
+
     def source_terms(self, s: float, chi: np.ndarray) -> SourceTerms:
         """The noise-coupling source and its derivatives (zero when ``source`` is off)."""
         src = self.pressure.source(s, chi, self.params)

@@ -38,6 +38,7 @@ from ..case.schedule import Schedule, Segment
 from ..errors import StepFailed
 from ..model.loading import RigidLoading
 from ..physics.observables import dilation, half_maximum_region
+from ..physics.volume import volume
 from ..solvers.controller import NUMERICAL_ERRORS, SolverState
 from .trackers import Tracker
 
@@ -149,17 +150,15 @@ class SteadyTracker(Tracker):
     # -- sampling ----------------------------------------------------------------
     def measures(self, state: SolverState) -> list[float]:
         """``[strain, stress, dilation, band width]`` of ``state`` (with the model's current segment)."""
-        from .simulation import cell_fields  # (simulation imports this module)
-
         sim = self.sim
-        fields = cell_fields(sim.model, state.u)
-        q, s = fields["q"], float(state.u[-1])
+        chi, s = sim.model.split(state.u)
+        q = sim.model.rates(s, chi)  # (only q and v: a frame's other fields are not needed here)
         g = sim.grid
         if g.cells > 1:
             width = half_maximum_region(g.centres, g.dy, q).width
         else:
             width = g.width if q[0] != 0.0 else 0.0
-        dil = dilation(fields["v"], sim.v_initial, g.dy)
+        dil = dilation(volume(chi, sim.model.params), sim.v_initial, g.dy)
         return [self.schedule.strain_at(state.t), s, dil, float(width)]
 
     def settled(self, index: int) -> bool:

@@ -259,3 +259,15 @@ def test_the_source_is_the_plastic_work_per_wall_time():
     expected = (s * q / glass.s0) * (1.0 - chi / src.chihat) / ob.ratio
     np.testing.assert_allclose(src.value, expected, rtol=1e-12)
     assert np.max(np.abs(src.value - expected * ob.root)) > 0.1 * np.max(np.abs(expected))
+
+
+@pytest.mark.parametrize("overburden", [0.0, 0.5])
+@pytest.mark.parametrize("material", ["sand", "glass"])
+def test_value_only_rates_are_the_flow_rates_bit_for_bit(material, overburden):
+    """``LayerModel.rates`` (what the steady tracker samples every step) is ``flow(s, chi).q``
+    to the last bit: flowing, jammed, reversed and at rest, at every depth."""
+    m = LayerModel(make_parameters(material, "on" if material == "glass" else "off"), Grid(20.0, 40),
+                   ElasticLoading(1e-3, 100.0), overburden=overburden)
+    chi = 0.08 + 0.5 * np.exp(-((m.grid.centres - 8.0) ** 2) / 4.0)
+    for s in (0.0, 0.3, 0.46, -0.46, 3.0):
+        np.testing.assert_array_equal(m.rates(s, chi), m.flow(s, chi).q)
