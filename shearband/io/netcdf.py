@@ -23,9 +23,12 @@ file and the header's record count (4 bytes at offset 4).  So:
 
 * a new file (header, ``y``, no record) is made aside and installed
   atomically (:func:`shearband.io.atomic.atomic_write_bytes`);
-* :meth:`FieldsDataset.append` opens the file, writes one record, closes it,
-  cuts any padding the library wrote past the record and fsyncs: O(1) per
-  frame, the bytes before the record unchanged;
+* :meth:`FieldsDataset.append` writes one record at the end and the record
+  count, and fsyncs: O(1) per frame, the bytes before the record unchanged.
+  It packs the record's bytes itself where a record the library wrote when
+  the file was made shows it packs them as the library does (about 1 ms a
+  frame instead of about 12 through the library at N = 200); else the
+  library writes it, and any padding it writes past the record is cut;
 * :meth:`FieldsDataset.digest` is ``[records, begin, record size, crc32]``,
   the CRC-32 of the file's bytes up to its last record with the record count
   read as zero, kept as a running value (each record is read back once), which
@@ -134,22 +137,60 @@ def _define(ds: Any, layout: Layout) -> None:
     ds["y_bounds"][:] = np.column_stack([faces[:-1], faces[1:]])
 
 
+def _column_value(layout: Layout, name: str, kind: str, values: Mapping[str, Any]) -> np.ndarray:
+    """Column ``name`` of a record as a 0-d array of its type (missing: NaN, or 0 for an integer)."""
+    value = values.get(name)
+    if value is None:
+        value = np.nan if kind == "f8" else 0
+    number = np.asarray(value, dtype=np.float64 if kind == "f8" else None)
+    if kind != "f8" and not np.all(np.isfinite(number)):
+        raise ValueError(f"column {name!r} is an integer column, got {value!r}")
+    return number.astype(kind)
+
+
+def _field_value(layout: Layout, name: str, fields: Mapping[str, np.ndarray]) -> np.ndarray:
+    array = np.asarray(fields[name], dtype=np.float64)
+    if array.shape != (layout.cells,):
+        raise ValueError(f"field {name!r} has shape {array.shape}, expected ({layout.cells},)")
+    return array
+
+
 def _put(ds: Any, layout: Layout, index: int, values: Mapping[str, Any],
          fields: Mapping[str, np.ndarray]) -> None:
-    """Record ``index``: every column and field (a missing column is NaN, or 0 for an integer)."""
+    """Record ``index``: every column and field, through the library."""
     for name, kind in layout.columns.items():
-        value = values.get(name)
-        if value is None:
-            value = np.nan if kind == "f8" else 0
-        number = np.asarray(value, dtype=np.float64 if kind == "f8" else None)
-        if kind != "f8" and not np.all(np.isfinite(number)):
-            raise ValueError(f"column {name!r} is an integer column, got {value!r}")
-        ds[name][index] = number.astype(kind)
+        ds[name][index] = _column_value(layout, name, kind, values)
     for name in layout.fields:
-        array = np.asarray(fields[name], dtype=np.float64)
-        if array.shape != (layout.cells,):
-            raise ValueError(f"field {name!r} has shape {array.shape}, expected ({layout.cells},)")
-        ds[name][index, :] = array
+        ds[name][index, :] = _field_value(layout, name, fields)
+
+
+def _slots(layout: Layout) -> tuple[list[tuple[str, str, int]], int]:
+    """``(name, type, offset)`` of every record variable within a record, and the record's size.
+
+    netCDF-3 lays a record out as its record variables in the order they were
+    defined (:func:`_define`: ``strain``, the fields, the other columns), each
+    padded to 4 bytes.  :func:`_in_memory` checks this against a record the
+    library wrote before it is relied on.
+    """
+    order = [("strain", layout.columns["strain"], 1), *((n, "f8", layout.cells) for n in layout.fields),
+             *((n, k, 1) for n, k in layout.columns.items() if n != "strain")]
+    slots, offset = [], 0
+    for name, kind, count in order:
+        slots.append((name, kind, offset))
+        offset += -(-np.dtype(kind).itemsize * count // 4) * 4
+    return slots, offset
+
+
+def _pack(layout: Layout, template: bytes, values: Mapping[str, Any], fields: Mapping[str, np.ndarray]) -> bytes:
+    """One record's bytes, written here (big-endian, as the library would) over ``template``
+    (a record the library wrote: it supplies the padding)."""
+    out = bytearray(template)
+    for name, kind, offset in _slots(layout)[0]:
+        value = _field_value(layout, name, fields) if name in layout.fields else \
+            _column_value(layout, name, kind, values)
+        data = value.astype(np.dtype(kind).newbyteorder(">")).tobytes()
+        out[offset: offset + len(data)] = data
+    return bytes(out)
 
 
 def _made(path: Path, layout: Layout,
@@ -170,10 +211,19 @@ def _made(path: Path, layout: Layout,
 _MARKERS = (-1.2345678901234567e-300, -7.654321098765433e-299)
 
 
+def _probe(layout: Layout) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """A record with a different value in every variable (the second marker record)."""
+    values: dict[str, Any] = {"strain": _MARKERS[1]}
+    for i, (name, kind) in enumerate(layout.columns.items()):
+        if name != "strain":
+            values[name] = bool(i % 2) if kind == "i1" else (i + 1 if kind == "i4" else i + 1.5)
+    return values, {name: np.full(layout.cells, j + 1.25) for j, name in enumerate(layout.fields)}
+
+
 def _in_memory(layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]] = ()
-               ) -> tuple[bytes, int, int]:
-    """``(bytes, begin, record size)`` of a whole ``fields.nc`` with ``records``, made in a
-    private temporary directory (the library's in-memory files keep their buffer's size).
+               ) -> tuple[bytes, int, int, bytes | None]:
+    """``(bytes, begin, record size, template)`` of a whole ``fields.nc`` with ``records``,
+    made in a private temporary directory (the library's in-memory files keep their buffer's size).
 
     The file is made with two marker records after ``records``: ``strain``, the first record
     variable, holds :data:`_MARKERS`, whose bytes are searched for, which tells where the
@@ -181,11 +231,17 @@ def _in_memory(layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mappin
     short of where its records begin (it aligns the record section) or pad it past its last
     record (to a page's end, with a header of some kilobytes).  The bytes returned end at the
     last of ``records``, the record count in the header set to theirs.
+
+    The second marker record holds a different value in every variable (:func:`_probe`):
+    where :func:`_pack` of those values over the first marker record gives that record byte
+    for byte, ``template`` is the first marker record, and records are appended without the
+    library; else it is None (the library writes each record).
     """
     blank = {name: np.full(layout.cells, np.nan) for name in layout.fields}
+    probe = _probe(layout)
     with tempfile.TemporaryDirectory(prefix="shearband-nc-") as scratch:
         path = Path(scratch) / "fields.nc"
-        _made(path, layout, [*records, *(({"strain": m}, blank) for m in _MARKERS)])
+        _made(path, layout, [*records, ({"strain": _MARKERS[0]}, blank), probe])
         data = path.read_bytes()
     found = [data.find(np.array(m, dtype=">f8").tobytes()) for m in _MARKERS]
     size = found[1] - found[0]
@@ -193,7 +249,11 @@ def _in_memory(layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mappin
     if found[0] < 0 or size <= 0 or begin <= NUMRECS.stop:
         raise RuntimeError(f"fields.nc: unexpected layout ({len(data)} bytes, records of {size} from {begin})")
     end = found[0]
-    return data[:NUMRECS.start] + len(records).to_bytes(4, "big") + data[NUMRECS.stop:end], begin, size
+    template: bytes | None = data[end: end + size]
+    packed = _pack(layout, template, *probe) if _slots(layout)[1] == size else None
+    if packed != data[found[1]: found[1] + size]:
+        template = None
+    return data[:NUMRECS.start] + len(records).to_bytes(4, "big") + data[NUMRECS.stop:end], begin, size, template
 
 
 def _blank_count(data: bytes) -> bytes:
@@ -220,7 +280,7 @@ class FieldsDataset:
 
     def _install(self, path: Path, layout: Layout,
                  records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]) -> None:
-        data, self.begin, self.record_size = _in_memory(layout, records)
+        data, self.begin, self.record_size, self._template = _in_memory(layout, records)
         atomic.atomic_write_bytes(path, data, follow=False)
         self.path, self.layout, self.records = path, layout, len(records)
         self._crc = zlib.crc32(_blank_count(data))
@@ -249,6 +309,8 @@ class FieldsDataset:
         self = cls.__new__(cls)
         self.path, self.layout, self.records = path, layout, records
         self.begin, self.record_size, self._crc = begin, size, crc
+        _, begin_new, size_new, template = _in_memory(layout)
+        self._template = template if (begin_new, size_new) == (begin, size) else None
         return self
 
     def digest(self) -> np.ndarray:
@@ -258,28 +320,27 @@ class FieldsDataset:
     def append(self, values: Mapping[str, Any], fields: Mapping[str, np.ndarray]) -> None:
         """Append one record (a frame's columns and fields) at the end of the file, durably.
 
-        The bytes before it are not changed (the library may write the page
-        that holds the record whole, and pad the file to the page's end: the
-        file is cut back to its last record); ``OSError`` (naming the file)
-        if the file cannot be written or did not grow by one record.
+        The record's bytes are packed here and written with the record count
+        (:func:`_pack`, where :func:`_in_memory` found it gives the library's
+        bytes), else through the library, which may write the page that holds
+        the record whole and pad the file to the page's end (the file is cut
+        back to its last record).  The bytes before the record are not
+        changed; ``OSError`` (naming the file) if the file cannot be written
+        or did not grow by one record.
         """
-        netcdf4 = netcdf4_module()
+        start = self.begin + self.records * self.record_size
+        end = start + self.record_size
+        packed = None if self._template is None else _pack(self.layout, self._template, values, fields)
         fd = atomic.open_own(self.path, os.O_RDWR)  # a regular file, not a link
         try:
-            try:
-                ds = netcdf4.Dataset(self.path, "a")
-            except (OSError, RuntimeError) as exc:
-                raise _io_error(exc, self.path) from None
-            try:
+            if packed is None:
+                self._library_append(values, fields)
+            else:
                 try:
-                    ds.set_fill_off()
-                    _put(ds, self.layout, self.records, values, fields)
-                finally:
-                    ds.close()
-            except (OSError, RuntimeError) as exc:
-                raise _io_error(exc, self.path) from None
-            start = self.begin + self.records * self.record_size
-            end = start + self.record_size
+                    os.pwrite(fd, packed, start)
+                    os.pwrite(fd, (self.records + 1).to_bytes(4, "big"), NUMRECS.start)
+                except OSError as exc:
+                    raise atomic.named(exc, self.path) from None
             length = os.fstat(fd).st_size
             if length < end:
                 raise OSError(errno.EIO, f"did not grow by one record ({length - start} bytes, not "
@@ -287,11 +348,26 @@ class FieldsDataset:
             if length > end:
                 os.ftruncate(fd, end)
             os.fsync(fd)
-            record = os.pread(fd, self.record_size, start)
+            record = packed if packed is not None else os.pread(fd, self.record_size, start)
         finally:
             os.close(fd)
         self._crc = zlib.crc32(record, self._crc)
         self.records += 1
+
+    def _library_append(self, values: Mapping[str, Any], fields: Mapping[str, np.ndarray]) -> None:
+        netcdf4 = netcdf4_module()
+        try:
+            ds = netcdf4.Dataset(self.path, "a")
+        except (OSError, RuntimeError) as exc:
+            raise _io_error(exc, self.path) from None
+        try:
+            try:
+                ds.set_fill_off()
+                _put(ds, self.layout, self.records, values, fields)
+            finally:
+                ds.close()
+        except (OSError, RuntimeError) as exc:
+            raise _io_error(exc, self.path) from None
 
 
 def check_fields(path: Path, n_frames: int, digest: Any) -> tuple[int, int, int, int]:

@@ -151,6 +151,28 @@ def test_a_large_header_where_the_library_pads_its_pages(tmp_path: Path, header:
     assert xr.open_dataset(path).attrs["case"] == "x" * header
 
 
+@pytest.mark.parametrize("cells", [1, 6, 203])
+def test_records_packed_here_are_the_library_s_byte_for_byte(tmp_path: Path, cells: int) -> None:
+    """Records appended without the library (packed here) make the same file, byte for byte,
+    as the library writing each one: int8, int32 and float64 columns, NaN, odd cell counts,
+    a kilobyte header; and a reopened file keeps packing."""
+    base = _layout(cells)
+    layout = Layout(base.y_faces, base.fields, base.columns, {"case": "x" * 1500})
+    fast, slow = FieldsDataset(tmp_path / "fast.nc", layout), FieldsDataset(tmp_path / "slow.nc", layout)
+    assert fast._template is not None, "the packer was not confirmed by the library's record"
+    slow._template = None  # through the library
+    for k in range(4):
+        fast.append(*_record(k, cells))
+        slow.append(*_record(k, cells))
+    assert (tmp_path / "fast.nc").read_bytes() == (tmp_path / "slow.nc").read_bytes()
+    np.testing.assert_array_equal(fast.digest(), slow.digest())
+    again = FieldsDataset.reopen(tmp_path / "fast.nc", layout, 4, fast.digest())
+    assert again._template is not None
+    again.append(*_record(4, cells))
+    slow.append(*_record(4, cells))
+    assert (tmp_path / "fast.nc").read_bytes() == (tmp_path / "slow.nc").read_bytes()
+
+
 def test_reopen_cuts_to_the_checkpoint_and_continues_byte_for_byte(tmp_path: Path) -> None:
     whole, cut = tmp_path / "whole.nc", tmp_path / "cut.nc"
     writer = FieldsDataset(whole, _layout())
