@@ -249,10 +249,9 @@ def _in_memory(layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mappin
     if found[0] < 0 or size <= 0 or begin <= NUMRECS.stop:
         raise RuntimeError(f"fields.nc: unexpected layout ({len(data)} bytes, records of {size} from {begin})")
     end = found[0]
-    template: bytes | None = data[end: end + size]
-    packed = _pack(layout, template, *probe) if _slots(layout)[1] == size else None
-    if packed != data[found[1]: found[1] + size]:
-        template = None
+    first = data[end: end + size]
+    packed = _pack(layout, first, *probe) if _slots(layout)[1] == size else None
+    template = first if packed == data[found[1]: found[1] + size] else None
     return data[:NUMRECS.start] + len(records).to_bytes(4, "big") + data[NUMRECS.stop:end], begin, size, template
 
 

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import config, get_num_threads, njit, prange, set_num_threads
 
 from ..physics.params import Parameters
 from ..physics.vft import _NEWTON_ITERATIONS, _Z_RANGE, ChihatTable, chihat_table
@@ -56,6 +56,11 @@ _parallel_jit = njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 def threads() -> int:
     """How many threads the parallel cell pass has (``NUMBA_NUM_THREADS``, by default the cores)."""
     return int(get_num_threads())
+
+
+def limit_threads(count: int) -> None:
+    """Give the parallel cell pass at most ``count`` threads (at least one) from this thread on."""
+    set_num_threads(max(1, min(int(count), int(config.NUMBA_NUM_THREADS))))  # type: ignore[attr-defined]
 
 
 def constants(p: Parameters, ell: float, dy: float, source: bool, diffusivity: float | None,

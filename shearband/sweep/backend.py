@@ -149,7 +149,8 @@ class Backend:
             # spawned, not forked: a worker starts clean (no copied locks, threads or handlers)
             context = multiprocessing.get_context("spawn")
             self.executor = ProcessPoolExecutor(self.workers, mp_context=context, initializer=worker_init,
-                                                initargs=(os.getpid(), self.warm))
+                                                initargs=(os.getpid(), self.warm,
+                                                          max(1, cores_available() // self.workers)))
         return self.executor
 
     def stop(self, running: list[Future]) -> None:

@@ -130,10 +130,15 @@ def warm_up(cases: Sequence[Case] = ()) -> int:
     return len(warmed)
 
 
-def worker_init(parent: int, warm: Sequence[Case] = ()) -> None:
+def worker_init(parent: int, warm: Sequence[Case] = (), threads: int | None = None) -> None:
     """Set up a pool worker of the sweep process ``parent`` (see the module docstring):
-    signals, the parent watch, then :func:`warm_up` for the sweep's cases ``warm``."""
+    signals, the parent watch, at most ``threads`` threads for the compiled kernel (the
+    workers' share of the cores), then :func:`warm_up` for the sweep's cases ``warm``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if threads is not None:
+        from ..model.threads import limit_kernel_threads
+
+        limit_kernel_threads(threads)
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(None, use_errno=True)

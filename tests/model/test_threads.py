@@ -62,3 +62,24 @@ def test_small_layers_and_single_threads_stay_serial():
     assert isinstance(chooser_for(MIN_PARALLEL_CELLS, 2), FasterOf)
     s = Serial()
     assert [s.pick() for _ in range(5)] == [0] * 5
+
+
+def test_a_sweep_worker_s_share_of_the_cores_reaches_the_chooser():
+    """``limit_kernel_threads(1)`` (a pool worker of a sweep with as many workers as cores) leaves
+    the kernel one thread, and a large layer's chooser then never tries threads (run in a child
+    process: the limit holds for the rest of the process)."""
+    import subprocess
+    import sys
+
+    code = ("from shearband.model.threads import limit_kernel_threads, Serial\n"
+            "from shearband.model import kernel\n"
+            "from shearband.model.grid import Grid\n"
+            "from shearband.model.layer import LayerModel\n"
+            "from shearband.model.loading import ElasticLoading\n"
+            "from shearband.physics.params import make_parameters\n"
+            "before = kernel.threads()\n"
+            "limit_kernel_threads(1)\n"
+            "m = LayerModel(make_parameters('sand', 'off'), Grid(50.0, 1000), ElasticLoading(1e-3, 100.0))\n"
+            "print(before, kernel.threads(), type(m.threads[True]).__name__)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[1:] == ["1", "Serial"] and int(out[0]) >= 1
