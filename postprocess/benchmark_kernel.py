@@ -162,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['cells']:>6} " + " ".join(f"{1e6 * r[key]:>22.1f}" for key, _ in EVALUATIONS)
               + f" {r['numpy_rate'] / r['compiled_rate']:>21.1f}"
               f" {r['numpy_rate_and_jacobian'] / r['compiled_rate_and_jacobian']:>20.1f}"
-              f" {r['numpy_rate_with_derivatives'] / r['compiled_rate']:>21.1f}")
+              f" {r['numpy_rate_with_derivatives'] / r['compiled_rate']:>21.1f}"
+              f" {r['compiled_rate_and_jacobian'] / r['compiled_rate_and_jacobian_threads']:>21.2f}")
 
     with open(args.out / "benchmark_kernel.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))

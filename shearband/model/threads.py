@@ -9,8 +9,7 @@ other core is busy the pass waits for the thread that lost its core, and
 costs two to four times the serial pass on average
 (``docs/performance.md``, "Threads").  So :class:`FasterOf` times the calls
 as they happen (wall clock) and runs the cheaper variant, trying the other
-one every ``probe_every`` calls, so it follows a machine whose load changes
-during a run.
+one now and then, so it follows a machine whose load changes during a run.
 
 The choice changes only the time, never a result, so a run is reproducible
 and its resume exact whichever variant ran.
@@ -18,28 +17,33 @@ and its resume exact whichever variant ran.
 from __future__ import annotations
 
 import math
+import statistics
 
 #: Below this many cells the kernel stays on one thread (launching threads costs more than it saves).
 MIN_PARALLEL_CELLS = 128
-#: Weight of a new timing in each variant's running mean.
-WEIGHT = 0.25
+#: Each variant's cost is the median of its last this many timings (one outlier does not move it).
+RECENT = 5
 
 
 class FasterOf:
     """Pick, call by call, the cheaper of two equivalent variants (0: one thread, 1: threads).
 
     ``pick()`` says which variant to run; ``record(variant, seconds)`` feeds
-    back its wall time.  Each variant's cost is a running mean of its
-    timings (the first timing of each is dropped: it pays for starting the
-    threads), and the cheaper mean is run, except every ``probe_every``-th
-    call, which runs the other: a probe that loses doubles that interval
-    (up to ``longest``), one that wins sets it back to ``probe_every``.
+    back its wall time.  Each variant's cost is the median of its last
+    :data:`RECENT` timings (the first timing of each is dropped: it pays for
+    starting the threads; a median, because one call that lost its core is
+    five or ten times the others, and a mean would then run the slower
+    variant until several probes had pulled it back), and the cheaper is
+    run, except every ``probe_every``-th call, which runs the other: a probe
+    that loses doubles that interval (up to ``longest``), one that wins sets
+    it back to ``probe_every``.
     """
 
     def __init__(self, probe_every: int = 32, longest: int = 512) -> None:
         self.shortest = self.probe_every = int(probe_every)
         self.longest = int(longest)
-        self.mean = [math.nan, math.nan]
+        self.cost = [math.nan, math.nan]
+        self._recent: list[list[float]] = [[], []]
         self.seen = [0, 0]
         self.calls = [0, 0]
         self.choice = 0
@@ -60,11 +64,13 @@ class FasterOf:
         self.calls[variant] += 1
         if self.seen[variant] == 1:
             return
-        old = self.mean[variant]
-        self.mean[variant] = seconds if math.isnan(old) else old + WEIGHT * (seconds - old)
-        if math.isnan(self.mean[0]) or math.isnan(self.mean[1]):
+        recent = self._recent[variant]
+        recent.append(seconds)
+        del recent[:-RECENT]
+        self.cost[variant] = statistics.median(recent)
+        if math.isnan(self.cost[0]) or math.isnan(self.cost[1]):
             return
-        choice = 0 if self.mean[0] <= self.mean[1] else 1
+        choice = 0 if self.cost[0] <= self.cost[1] else 1
         if variant != self.choice and self.seen[variant] > 2:  # a probe: try again sooner if it won, later if it lost
             won = choice != self.choice
             self.probe_every = self.shortest if won else min(2 * self.probe_every, self.longest)

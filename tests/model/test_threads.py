@@ -53,7 +53,16 @@ def test_the_first_timing_of_each_variant_is_dropped():
     c.record(1, 1.0)
     c.record(0, 50.0)
     c.record(0, 2.0)
-    assert c.mean == [2.0, 1.0] and c.choice == 1
+    assert c.cost == [2.0, 1.0] and c.choice == 1
+
+
+def test_one_slow_call_does_not_turn_the_choice():
+    """A call that lost its core (ten times the others) leaves the median, and the choice, alone."""
+    c = FasterOf(probe_every=8, longest=8)
+    drive(c, {0: 2.0, 1: 1.0}, 40)
+    assert c.choice == 1
+    c.record(1, 10.0)
+    assert c.choice == 1 and c.cost[1] == 1.0
 
 
 def test_small_layers_and_single_threads_stay_serial():
