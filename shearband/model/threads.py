@@ -17,26 +17,32 @@ and its resume exact whichever variant ran.
 from __future__ import annotations
 
 import math
-import statistics
 
 #: Below this many cells the kernel stays on one thread (launching threads costs more than it saves).
 MIN_PARALLEL_CELLS = 128
-#: Each variant's cost is the median of its last this many timings (one outlier does not move it).
-RECENT = 5
+#: The other variant is chosen only when it costs less than this fraction of the current one.
+MARGIN = 0.9
+#: Each variant's cost is the mean of its last this many timings but the largest (one outlier does not count).
+RECENT = 8
 
 
 class FasterOf:
     """Pick, call by call, the cheaper of two equivalent variants (0: one thread, 1: threads).
 
     ``pick()`` says which variant to run; ``record(variant, seconds)`` feeds
-    back its wall time.  Each variant's cost is the median of its last
-    :data:`RECENT` timings (the first timing of each is dropped: it pays for
-    starting the threads; a median, because one call that lost its core is
-    five or ten times the others, and a mean would then run the slower
-    variant until several probes had pulled it back), and the cheaper is
-    run, except every ``probe_every``-th call, which runs the other: a probe
-    that loses doubles that interval (up to ``longest``), one that wins sets
-    it back to ``probe_every``.
+    back its wall time.  Each variant's cost is the mean of its last
+    :data:`RECENT` timings without the largest of them (the first timing of
+    each is dropped: it pays for starting the threads).  The mean, because
+    on a busy machine the threads' cost is mostly fast calls and some very
+    slow ones, and it is the mean that a run pays (a median would pick the
+    threads there); without the largest, because on an idle machine one
+    call that lost its core is five or ten times the others, and would run
+    the slower variant until several probes had pulled the mean back.  The
+    cheaper is run (the other only once it costs less than :data:`MARGIN`
+    of the current one, so that noise does not flip the choice), except
+    every ``probe_every``-th call, which runs the other: a probe that loses
+    doubles that interval (up to ``longest``), one that wins sets it back to
+    ``probe_every``.
     """
 
     def __init__(self, probe_every: int = 32, longest: int = 512) -> None:
@@ -67,10 +73,12 @@ class FasterOf:
         recent = self._recent[variant]
         recent.append(seconds)
         del recent[:-RECENT]
-        self.cost[variant] = statistics.median(recent)
+        kept = sorted(recent)[:-1] if len(recent) > 2 else recent
+        self.cost[variant] = sum(kept) / len(kept)
         if math.isnan(self.cost[0]) or math.isnan(self.cost[1]):
             return
-        choice = 0 if self.cost[0] <= self.cost[1] else 1
+        other = 1 - self.choice
+        choice = other if self.cost[other] < MARGIN * self.cost[self.choice] else self.choice
         if variant != self.choice and self.seen[variant] > 2:  # a probe: try again sooner if it won, later if it lost
             won = choice != self.choice
             self.probe_every = self.shortest if won else min(2 * self.probe_every, self.longest)

@@ -57,12 +57,16 @@ def test_the_first_timing_of_each_variant_is_dropped():
 
 
 def test_one_slow_call_does_not_turn_the_choice():
-    """A call that lost its core (ten times the others) leaves the median, and the choice, alone."""
+    """A call that lost its core (ten times the others) is left out of the cost, and the choice stays;
+    slow calls that keep coming (a busy machine) count."""
     c = FasterOf(probe_every=8, longest=8)
     drive(c, {0: 2.0, 1: 1.0}, 40)
     assert c.choice == 1
     c.record(1, 10.0)
     assert c.choice == 1 and c.cost[1] == 1.0
+    for _ in range(3):
+        c.record(1, 10.0)
+    assert c.choice == 0
 
 
 def test_small_layers_and_single_threads_stay_serial():
