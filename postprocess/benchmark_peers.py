@@ -29,6 +29,8 @@ at the first run within 0.3 % (tighter runs cost more):
   above :data:`SPARSE_MAX_CELLS` cells, where SuperLU_MT is not run (it
   aborted the whole process at N = 3200).
 
+A rung whose run takes under 2 s is run three times and the fastest kept
+(at N = 200 a run lasts some tenths of a second, and one run is noise).
 For each method the cheapest run with W within 1 % and within 0.3 %; the
 goal: the default numerics take at most half of ``cvode numpy``'s time at
 both accuracies on both scenes.
@@ -119,6 +121,22 @@ def integrate(cells: int, strain: float, numerics: dict[str, object]) -> dict[st
             "W": [participation_width(f.fields["q"], dy) for f in frames]}
 
 
+#: Runs of a rung shorter than this (s) are repeated, and the fastest kept (one short run is noise).
+SHORT_RUN_S = 2.0
+#: How many runs of a short rung.
+SHORT_REPEATS = 3
+
+
+def best_integration(cells: int, strain: float, numerics: dict[str, object]) -> dict[str, Any]:
+    """:func:`integrate`; a run under :data:`SHORT_RUN_S` is repeated and the fastest (wall) kept."""
+    run = integrate(cells, strain, numerics)
+    if run["wall"] < SHORT_RUN_S:
+        for _ in range(SHORT_REPEATS - 1):
+            again = integrate(cells, strain, numerics)
+            run = again if again["wall"] < run["wall"] else run
+    return run
+
+
 def reference(cells: int, strain: float, quick: bool, out: Path) -> dict[float, float]:
     """Converged W by strain (cached in ``out``)."""
     from _common import CONVERGED_W
@@ -160,7 +178,7 @@ def ladder(cells: int, strain: float, ref: dict[float, float], quick: bool) -> d
             if stop and rtol is not None:
                 continue
             setting = dict(numerics) if rtol is None else {**numerics, "rtol": rtol}
-            run = integrate(cells, strain, setting)
+            run = best_integration(cells, strain, setting)
             run["rtol"] = rtol
             run["error"] = w_error(run["strain"], run["W"], ref)
             runs[method].append(run)

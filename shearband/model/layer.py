@@ -29,11 +29,12 @@ An optional ``forcing(t) -> (f_chi, f_s)`` is added to ``F``; it is how the
 method of manufactured solutions makes a chosen field exact.
 
 Two evaluations of the same ``F`` and ``dF/du``: the compiled kernel of
-:mod:`shearband.model.kernel` (``kernel="compiled"``, the default: a pass
-over the cells, on one thread or on numba's, whichever :mod:`shearband.model.threads`
-measures cheaper, then one over the faces) and the numpy functions of :mod:`shearband.physics`
-(``kernel="numpy"``, the readable reference the kernel is tested against,
-and the fallback where numba cannot be imported).  :meth:`LayerModel.rate`
+:mod:`shearband.model.kernel` (``kernel="compiled"``, the default: a
+pass over the cells, on one thread or on numba's, whichever
+:mod:`shearband.model.threads` measures cheaper, then one over the faces)
+and the numpy functions of :mod:`shearband.physics` (``kernel="numpy"``,
+the readable reference the kernel is tested against, and the fallback
+where numba cannot be imported).  :meth:`LayerModel.rate`
 alone computes no derivative.
 """
 from __future__ import annotations
@@ -232,6 +233,20 @@ class LayerModel:
             self._packed = packed
         return packed[1]
 
+    def _run_kernel(self, chi: np.ndarray, s: float, f: np.ndarray, jacobian: bool,
+                    blocks: tuple[np.ndarray, ...]) -> tuple[float, float]:
+        """The compiled kernel into ``f`` (and ``blocks``: lower, diag, upper, column, dq/dchi),
+        its cells on the variant the chooser picks, timed for it; returns the kernel's sums."""
+        assert self._compiled is not None
+        inputs = self._kernel_inputs()
+        chooser = self.threads[jacobian]
+        variant = chooser.pick()
+        start = time.perf_counter()
+        sums = self._compiled.layer_kernel(chi, s, self.pressure.ratio, self.pressure.root, *inputs, f, jacobian,
+                                           *blocks, variant == 1)
+        chooser.record(variant, time.perf_counter() - start)
+        return sums
+
     def rate(self, u: np.ndarray, t: float) -> np.ndarray:
         """``F(u, t)``: the right-hand side of ``M du/dt = F`` (no derivative is computed)."""
         self.rate_evaluations += 1
@@ -239,14 +254,7 @@ class LayerModel:
         if self._compiled is None:
             return self._assemble(u, t, *self.values(s, chi))[0]
         out = np.empty(self.size)
-        inputs = self._kernel_inputs()
-        chooser = self.threads[False]
-        variant = chooser.pick()
-        start = time.perf_counter()
-        sum_q, _ = self._compiled.layer_kernel(
-            chi, s, self.pressure.ratio, self.pressure.root, *inputs, out[:-1], False,
-            _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, _NO_BLOCK, variant == 1)
-        chooser.record(variant, time.perf_counter() - start)
+        sum_q, _ = self._run_kernel(chi, s, out[:-1], False, (_NO_BLOCK,) * 5)
         out[-1] = self.loading.stress_rate(sum_q / chi.size)
         self._force(out, t)
         return out
@@ -273,14 +281,7 @@ class LayerModel:
         if self._compiled is not None:
             out = np.empty(self.size)
             lower, diag, upper, column, dq_dchi = np.empty((5, n))
-            inputs = self._kernel_inputs()
-            chooser = self.threads[True]
-            variant = chooser.pick()
-            start = time.perf_counter()
-            sum_q, sum_dq_ds = self._compiled.layer_kernel(
-                chi, s, self.pressure.ratio, self.pressure.root, *inputs, out[:-1], True,
-                lower, diag, upper, column, dq_dchi, variant == 1)
-            chooser.record(variant, time.perf_counter() - start)
+            sum_q, sum_dq_ds = self._run_kernel(chi, s, out[:-1], True, (lower, diag, upper, column, dq_dchi))
             out[-1] = self.loading.stress_rate(sum_q / n)
             self._force(out, t)
             return out, BorderedMatrix(lower, diag, upper, column, -scale * dq_dchi / n, -scale * (sum_dq_ds / n))
