@@ -3,7 +3,8 @@
 ::
 
     python postprocess/benchmark_kernel.py --out DIR [--cells 200 800 3200 12800] [--repeats 30]
-                                           [--round 0.005] [--clock cpu|wall] [--format png|pdf|svg]
+                                           [--round 0.005] [--clock wall|cpu] [--first-call]
+                                           [--format png|pdf|svg]
 
 On a banded state of the benchmark scene's material (sand, no tapping,
 elastic mu = 100, q_b = 1e-3, L = 50; ``chi = 0.08 + 0.12 exp(-(y - 25)^2 / 8)``
@@ -26,6 +27,12 @@ other processes on a loaded machine do not add to):
   on numba's threads (a run picks the cheaper as it goes:
   :mod:`shearband.model.threads`).
 
+With ``--first-call``, first: fresh processes time importing numba and the
+first rate + Jacobian of a compiled model at N = 200 (the chihat table
+built before), once with an empty ``NUMBA_CACHE_DIR`` (the kernel is
+compiled, as on a machine's first run) and best of three with the kernel's
+cache (what every later process pays).
+
 Prints a table (microseconds per evaluation, and numpy / compiled ratios),
 the load (``os.getloadavg``) before and after, and verdict lines (the
 cheaper variant, and one thread alone) for the goal "rate plus Jacobian at N = 200 within 0.1 ms, at N = 3200 within 10x
@@ -37,6 +44,9 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import subprocess
+import sys
+import tempfile
 import time
 import timeit
 from collections.abc import Callable
@@ -134,6 +144,48 @@ def measure(cells: int, repeats: int, round_s: float) -> dict[str, float]:
     return best
 
 
+#: A fresh process: the seconds to import numba, then to make a compiled model and evaluate it once.
+FIRST_CALL = """
+import time
+start = time.perf_counter()
+import numba
+imported = time.perf_counter()
+import numpy as np
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
+from shearband.model.loading import ElasticLoading
+from shearband.physics.params import make_parameters
+from shearband.physics.vft import chihat_table
+p = make_parameters("sand", "off")
+chihat_table(p)
+m = LayerModel(p, Grid(50.0, 200), ElasticLoading(1e-3, 100.0))
+ready = time.perf_counter()
+m.rate_and_jacobian(np.append(np.full(200, 0.1), 0.3), 0.0)
+print(imported - start, time.perf_counter() - ready)
+"""
+
+
+def first_call(cache_dir: str | None) -> tuple[float, float]:
+    """(import numba, first rate + Jacobian) in seconds in a fresh process; ``cache_dir``: an
+    empty ``NUMBA_CACHE_DIR`` (the kernel is compiled), else the kernel's own cache."""
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    out = subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, check=True, capture_output=True,
+                         text=True).stdout.split()
+    return float(out[0]), float(out[1])
+
+
+def report_first_calls() -> None:
+    first_call(None)  # the kernel's cache filled
+    with tempfile.TemporaryDirectory(prefix="shearband-numba-") as empty:
+        cold = first_call(empty)
+    warm = min((first_call(None) for _ in range(3)), key=lambda t: t[0] + t[1])
+    print(f"a fresh process (load {_load(os.getloadavg())}): the first on a machine (empty cache) imports "
+          f"numba in {cold[0]:.2f} s and compiles the kernel in {cold[1]:.2f} s; a later one (best of 3) "
+          f"imports numba in {warm[0]:.2f} s and loads the cached kernel in {warm[1]:.2f} s")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", required=True, type=Path, help="output directory")
@@ -144,9 +196,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clock", choices=list(CLOCKS), default="wall",
                         help="the wall clock (default) or the calling thread's CPU time (which does not "
                              "count the other threads: the threads columns are then meaningless)")
+    parser.add_argument("--first-call", action="store_true",
+                        help="also time a fresh process: importing numba, compiling or loading the kernel")
     add_format_argument(parser)
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.first_call:
+        report_first_calls()
     global _clock
     _clock = CLOCKS[args.clock]
     load_before = os.getloadavg()
