@@ -1,4 +1,4 @@
-"""The compiled layer kernel: the chi rows of ``F`` and the Jacobian blocks in one pass over the cells.
+"""The compiled layer kernel: the chi rows of ``F`` and the Jacobian blocks (a pass over the cells, one over the faces).
 
 The same equations as the numpy reference, cell by cell, compiled by numba
 (``@njit(cache=True)``): the local rheology of
