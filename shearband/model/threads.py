@@ -103,7 +103,6 @@ def chooser_for(cells: int, threads: int) -> FasterOf | Serial:
     return FasterOf() if cells >= MIN_PARALLEL_CELLS and threads > 1 else Serial()
 
 
-
 def limit_kernel_threads(count: int) -> None:
     """At most ``count`` threads (at least one) for the kernel's cell pass in this process, from
     the calling thread on (a sweep worker's share of the cores); nothing where numba is missing."""
