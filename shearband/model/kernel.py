@@ -247,24 +247,31 @@ def _cell(s: float, chi: float, ratio: float, root: float, c: np.ndarray, rows: 
     return value, d_chi, d_s, root * q, root * dq_dchi, root * dq_ds / ratio
 
 
+@_inline
+def _fill_cell(i: int, chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
+               rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
+               cells: np.ndarray) -> None:
+    """``cells[:, i] = _cell(...)``: cell ``i`` of the cell pass (the body of both variants)."""
+    (cells[0, i], cells[1, i], cells[2, i], cells[3, i], cells[4, i], cells[5, i]) = _cell(
+        s, chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact)
+
+
 @_jit
 def _cells_serial(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
                   rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
                   cells: np.ndarray) -> None:
-    """``cells[:, i] = _cell(...)`` for every cell, in turn."""
+    """The cell pass on one thread, the cells in turn."""
     for i in range(chi.size):
-        (cells[0, i], cells[1, i], cells[2, i], cells[3, i], cells[4, i], cells[5, i]) = _cell(
-            s, chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact)
+        _fill_cell(i, chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
 
 
 @_parallel_jit
 def _cells_parallel(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
                     rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
                     cells: np.ndarray) -> None:
-    """:func:`_cells_serial` with the cells shared among the threads (each cell on its own)."""
+    """The cell pass with the cells shared among numba's threads (each cell on its own)."""
     for i in prange(chi.size):
-        (cells[0, i], cells[1, i], cells[2, i], cells[3, i], cells[4, i], cells[5, i]) = _cell(
-            s, chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact)
+        _fill_cell(i, chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
 
 
 @_jit

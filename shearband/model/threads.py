@@ -50,8 +50,8 @@ class FasterOf:
         self.longest = int(longest)
         self.cost = [math.nan, math.nan]
         self._recent: list[list[float]] = [[], []]
+        #: timings received of each variant
         self.seen = [0, 0]
-        self.calls = [0, 0]
         self.choice = 0
         self._since = 0
 
@@ -67,7 +67,6 @@ class FasterOf:
 
     def record(self, variant: int, seconds: float) -> None:
         self.seen[variant] += 1
-        self.calls[variant] += 1
         if self.seen[variant] == 1:
             return
         recent = self._recent[variant]
@@ -88,14 +87,11 @@ class FasterOf:
 class Serial:
     """The chooser of a layer too small for threads, or of a machine with one thread: always 0."""
 
-    def __init__(self) -> None:
-        self.calls = [0, 0]
-
     def pick(self) -> int:
         return 0
 
     def record(self, variant: int, seconds: float) -> None:
-        self.calls[variant] += 1
+        pass
 
 
 def chooser_for(cells: int, threads: int) -> FasterOf | Serial:
