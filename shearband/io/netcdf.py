@@ -8,6 +8,8 @@ Layout (docs/data.md)::
     scalars:     time(strain), stress(strain), ...   the history columns
     attributes:  Conventions = "CF-1.10", the resolved case (JSON) and its key scalars
 
+What a record holds and how its bytes lie (:class:`Layout`, the dataset's
+definition, packing a record) is :mod:`shearband.io.netcdf_records`.
 Every variable has ``units`` and ``long_name`` from :mod:`shearband.io.units`;
 a float with no value is NaN (``_FillValue = NaN``), a boolean column is
 ``int8`` with ``flag_values`` (xarray reads it back as bool).
@@ -51,22 +53,19 @@ import tempfile
 import warnings
 import zlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import atomic
-from .units import COORDINATES, attributes
+from .netcdf_records import Layout, define, pack, put
 
 #: The netCDF format of ``fields.nc``.
 FORMAT = "NETCDF3_64BIT_OFFSET"
 #: The first bytes of such a file, and where its record count (big-endian int32) sits.
 MAGIC = b"CDF\x02"
 NUMRECS = slice(4, 8)
-#: Integer columns that may outgrow int32 (written as float64, exact to 2**53).
-LARGE_COUNTS = frozenset({"steps"})
 
 
 def netcdf4_module() -> Any:
@@ -83,124 +82,14 @@ def netcdf4_module() -> Any:
     return netCDF4
 
 
-def column_kind(name: str, value: Any) -> str:
-    """The netCDF type of a column from one of its values: ``i1`` (bool), ``i4`` (int), ``f8``."""
-    if isinstance(value, (bool, np.bool_)):
-        return "i1"
-    if isinstance(value, (int, np.integer)) and name not in LARGE_COUNTS:
-        return "i4"
-    return "f8"
-
-
-@dataclass(frozen=True)
-class Layout:
-    """What ``fields.nc`` holds: the cell faces, the field names, the columns and their types,
-    the global attributes.  ``columns`` maps each per-frame column (``strain`` included) to
-    its type (:func:`column_kind`)."""
-
-    y_faces: np.ndarray
-    fields: tuple[str, ...]
-    columns: dict[str, str]
-    attributes: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def cells(self) -> int:
-        return int(self.y_faces.size - 1)
-
-
-def _define(ds: Any, layout: Layout) -> None:
-    """Dimensions, variables and attributes of a new dataset (``strain`` first: the coordinate)."""
-    ds.set_fill_off()
-    for key, value in {"Conventions": "CF-1.10", **layout.attributes}.items():
-        ds.setncattr(key, value)
-    ds.createDimension("strain", None)
-    ds.createDimension("y", layout.cells)
-    ds.createDimension("nv", 2)
-    strain = ds.createVariable("strain", "f8", ("strain",))
-    strain.setncatts({**attributes("strain"), "axis": "T"})
-    y = ds.createVariable("y", "f8", ("y",))
-    y.setncatts({**attributes("y"), "axis": "Y", "bounds": "y_bounds"})
-    ds.createVariable("y_bounds", "f8", ("y", "nv")).setncatts({"units": COORDINATES["y_bounds"].units})
-    for name in layout.fields:
-        ds.createVariable(name, "f8", ("strain", "y"), fill_value=np.nan).setncatts(attributes(name))
-    for name, kind in layout.columns.items():
-        if name == "strain":
-            continue
-        var = ds.createVariable(name, kind, ("strain",), fill_value=np.nan if kind == "f8" else None)
-        extra: dict[str, Any] = {}
-        if kind == "i1":
-            extra = {"flag_values": np.array([0, 1], dtype=np.int8), "flag_meanings": "false true",
-                     "dtype": "bool"}
-        var.setncatts({**attributes(name), **extra})
-    faces = np.asarray(layout.y_faces, dtype=np.float64)
-    y[:] = 0.5 * (faces[:-1] + faces[1:])
-    ds["y_bounds"][:] = np.column_stack([faces[:-1], faces[1:]])
-
-
-def _column_value(layout: Layout, name: str, kind: str, values: Mapping[str, Any]) -> np.ndarray:
-    """Column ``name`` of a record as a 0-d array of its type (missing: NaN, or 0 for an integer)."""
-    value = values.get(name)
-    if value is None:
-        value = np.nan if kind == "f8" else 0
-    number = np.asarray(value, dtype=np.float64 if kind == "f8" else None)
-    if kind != "f8" and not np.all(np.isfinite(number)):
-        raise ValueError(f"column {name!r} is an integer column, got {value!r}")
-    return number.astype(kind)
-
-
-def _field_value(layout: Layout, name: str, fields: Mapping[str, np.ndarray]) -> np.ndarray:
-    array = np.asarray(fields[name], dtype=np.float64)
-    if array.shape != (layout.cells,):
-        raise ValueError(f"field {name!r} has shape {array.shape}, expected ({layout.cells},)")
-    return array
-
-
-def _put(ds: Any, layout: Layout, index: int, values: Mapping[str, Any],
-         fields: Mapping[str, np.ndarray]) -> None:
-    """Record ``index``: every column and field, through the library."""
-    for name, kind in layout.columns.items():
-        ds[name][index] = _column_value(layout, name, kind, values)
-    for name in layout.fields:
-        ds[name][index, :] = _field_value(layout, name, fields)
-
-
-def _slots(layout: Layout) -> tuple[list[tuple[str, str, int]], int]:
-    """``(name, type, offset)`` of every record variable within a record, and the record's size.
-
-    netCDF-3 lays a record out as its record variables in the order they were
-    defined (:func:`_define`: ``strain``, the fields, the other columns), each
-    padded to 4 bytes.  :func:`_in_memory` checks this against a record the
-    library wrote before it is relied on.
-    """
-    order = [("strain", layout.columns["strain"], 1), *((n, "f8", layout.cells) for n in layout.fields),
-             *((n, k, 1) for n, k in layout.columns.items() if n != "strain")]
-    slots, offset = [], 0
-    for name, kind, count in order:
-        slots.append((name, kind, offset))
-        offset += -(-np.dtype(kind).itemsize * count // 4) * 4
-    return slots, offset
-
-
-def _pack(layout: Layout, template: bytes, values: Mapping[str, Any], fields: Mapping[str, np.ndarray]) -> bytes:
-    """One record's bytes, written here (big-endian, as the library would) over ``template``
-    (a record the library wrote: it supplies the padding)."""
-    out = bytearray(template)
-    for name, kind, offset in _slots(layout)[0]:
-        value = _field_value(layout, name, fields) if name in layout.fields else \
-            _column_value(layout, name, kind, values)
-        data = value.astype(np.dtype(kind).newbyteorder(">")).tobytes()
-        out[offset: offset + len(data)] = data
-    return bytes(out)
-
-
 def _made(path: Path, layout: Layout,
           records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]) -> int:
     """Write a whole file with ``records`` at ``path``; returns its size."""
     ds = netcdf4_module().Dataset(path, "w", format=FORMAT)
     try:
-        _define(ds, layout)
+        define(ds, layout)
         for index, (values, fields) in enumerate(records):
-            _put(ds, layout, index, values, fields)
+            put(ds, layout, index, values, fields)
     finally:
         ds.close()
     return path.stat().st_size
@@ -233,7 +122,7 @@ def _in_memory(layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mappin
     last of ``records``, the record count in the header set to theirs.
 
     The second marker record holds a different value in every variable (:func:`_probe`):
-    where :func:`_pack` of those values over the first marker record gives that record byte
+    where :func:`~shearband.io.netcdf_records.pack` of those values over the first marker record gives that record byte
     for byte, ``template`` is the first marker record, and records are appended without the
     library; else it is None (the library writes each record).
     """
@@ -250,7 +139,7 @@ def _in_memory(layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mappin
         raise RuntimeError(f"fields.nc: unexpected layout ({len(data)} bytes, records of {size} from {begin})")
     end = found[0]
     first = data[end: end + size]
-    packed = _pack(layout, first, *probe) if _slots(layout)[1] == size else None
+    packed = pack(layout, first, *probe) if layout.record_size == size else None
     template = first if packed == data[found[1]: found[1] + size] else None
     return data[:NUMRECS.start] + len(records).to_bytes(4, "big") + data[NUMRECS.stop:end], begin, size, template
 
@@ -320,7 +209,7 @@ class FieldsDataset:
         """Append one record (a frame's columns and fields) at the end of the file, durably.
 
         The record's bytes are packed here and written with the record count
-        (:func:`_pack`, where :func:`_in_memory` found it gives the library's
+        (:func:`~shearband.io.netcdf_records.pack`, where :func:`_in_memory` found it gives the library's
         bytes), else through the library, which may write the page that holds
         the record whole and pad the file to the page's end (the file is cut
         back to its last record).  The bytes before the record are not
@@ -329,7 +218,7 @@ class FieldsDataset:
         """
         start = self.begin + self.records * self.record_size
         end = start + self.record_size
-        packed = None if self._template is None else _pack(self.layout, self._template, values, fields)
+        packed = None if self._template is None else pack(self.layout, self._template, values, fields)
         fd = atomic.open_own(self.path, os.O_RDWR)  # a regular file, not a link
         try:
             if packed is None:
@@ -362,7 +251,7 @@ class FieldsDataset:
         try:
             try:
                 ds.set_fill_off()
-                _put(ds, self.layout, self.records, values, fields)
+                put(ds, self.layout, self.records, values, fields)
             finally:
                 ds.close()
         except (OSError, RuntimeError) as exc:

@@ -22,7 +22,8 @@ from .. import __version__
 from ..io.checkpoint import save_checkpoint
 from ..io.history import HistoryWriter
 from ..io.layout import KYMOGRAPH
-from ..io.netcdf import FieldsDataset, Layout, column_kind
+from ..io.netcdf import FieldsDataset
+from ..io.netcdf_records import Layout, column_kind
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
 from .trackers import Tracker
