@@ -37,8 +37,10 @@ command line).
 """
 from __future__ import annotations
 
+import csv
 import json
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -471,6 +473,21 @@ PAPER_STYLE: dict[str, Any] = {
     "lines.linewidth": 1.4, "lines.markersize": 4, "figure.dpi": 100, "savefig.dpi": DPI,
     "pdf.fonttype": 42, "svg.fonttype": "none",
 }
+
+
+def load_text(load: tuple[float, float, float] | None = None) -> str:
+    """The 1, 5 and 15 minute load averages as ``"a b c"`` (now, without an argument)."""
+    return " ".join(f"{x:.2f}" for x in (os.getloadavg() if load is None else load))
+
+
+def write_table(path: Path, rows: list[dict[str, Any]], *comments: str) -> None:
+    """``rows`` as a CSV file (the columns of the first row), then each comment as a ``# `` line."""
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+        for comment in comments:
+            fh.write(f"# {comment}\n")
 
 
 def setup_matplotlib(style: bool = True):

@@ -28,7 +28,6 @@ measurement.  Prints the times and the ratios Newton / table, and writes
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 import timeit
 from collections.abc import Callable, Iterator
@@ -44,6 +43,7 @@ from _common import (
     setup_matplotlib,
     ticks_at,
     timed_run,
+    write_table,
 )
 
 from shearband.physics import vft
@@ -145,12 +145,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{new['iterations']} iterations), ratio {old['wall'] / new['wall']:.2f}; final s/p "
           f"{old['stress']!r} vs {new['stress']!r} (rel. diff. {abs(new['stress'] / old['stress'] - 1):.1e})")
 
-    with open(args.out / "benchmark_chihat.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-        fh.write(f"# table build {build:.6g} s, {nodes} nodes\n")
-        fh.write(f"# case wall time newton {old['wall']:.6g} s table {new['wall']:.6g} s\n")
+    write_table(args.out / "benchmark_chihat.csv", rows, f"table build {build:.6g} s, {nodes} nodes",
+                f"case wall time newton {old['wall']:.6g} s table {new['wall']:.6g} s")
     plot(rows, runs, build, args.out / f"benchmark_chihat.{args.format}")
     print(f"wrote {args.out / 'benchmark_chihat.csv'} and {args.out / f'benchmark_chihat.{args.format}'}")
     return 0

@@ -42,7 +42,6 @@ its N = 200 cost"; writes ``DIR/benchmark_kernel.csv`` and
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import subprocess
 import sys
@@ -53,7 +52,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from _common import DOUBLE_COLUMN, add_format_argument, save_figure, setup_matplotlib, ticks_at
+from _common import (
+    DOUBLE_COLUMN,
+    add_format_argument,
+    load_text,
+    save_figure,
+    setup_matplotlib,
+    ticks_at,
+    write_table,
+)
 
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
@@ -181,7 +188,7 @@ def report_first_calls() -> None:
     with tempfile.TemporaryDirectory(prefix="shearband-numba-") as empty:
         cold = first_call(empty)
     warm = min((first_call(None) for _ in range(3)), key=lambda t: t[0] + t[1])
-    print(f"a fresh process (load {_load(os.getloadavg())}): the first on a machine (empty cache) imports "
+    print(f"a fresh process (load {load_text()}): the first on a machine (empty cache) imports "
           f"numba in {cold[0]:.2f} s and compiles the kernel in {cold[1]:.2f} s; a later one (best of 3) "
           f"imports numba in {warm[0]:.2f} s and loads the cached kernel in {warm[1]:.2f} s")
 
@@ -210,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     load_after = os.getloadavg()
 
     print(f"per evaluation (us, {args.clock} clock), best of {args.repeats}; {os.cpu_count()} cores, "
-          f"load (1, 5, 15 min) {_load(load_before)} before, {_load(load_after)} after")
+          f"load (1, 5, 15 min) {load_text(load_before)} before, {load_text(load_after)} after")
     print(f"{'N':>6} " + " ".join(f"{label:>22.22}" for _, label in EVALUATIONS)
           + f" {'rate: numpy/compiled':>21} {'jac: numpy/compiled':>20} {'before/compiled rate':>21}"
           f" {'jac: 1 thread/threads':>21}")
@@ -221,19 +228,12 @@ def main(argv: list[str] | None = None) -> int:
               f" {r['numpy_rate_with_derivatives'] / r['compiled_rate']:>21.1f}"
               f" {r['compiled_rate_and_jacobian'] / r['compiled_rate_and_jacobian_threads']:>21.2f}")
 
-    with open(args.out / "benchmark_kernel.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-        fh.write(f"# seconds per evaluation ({args.clock} clock); load {load_before} before, {load_after} after\n")
+    write_table(args.out / "benchmark_kernel.csv", rows, f"seconds per evaluation ({args.clock} clock); load "
+                f"{load_text(load_before)} before, {load_text(load_after)} after")
     print(verdict(rows))
     plot(rows, args.out / "benchmark_kernel", args.format)
     print(f"wrote {args.out / 'benchmark_kernel.csv'}")
     return 0
-
-
-def _load(load: tuple[float, float, float]) -> str:
-    return " ".join(f"{x:.2f}" for x in load)
 
 
 def verdict(rows: list[dict]) -> str:

@@ -24,13 +24,13 @@ The two netCDF files are checked to be byte for byte equal.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import load_text, write_table
 
 from shearband.io.netcdf import FieldsDataset, Layout
 from shearband.io.units import COLUMNS, FIELDS
@@ -83,16 +83,14 @@ def main(argv: list[str] | None = None) -> int:
     rows = [{"cells": n, **measure(n, args.frames)} for n in args.cells]
     after = os.getloadavg()
     print(f"mean wall time per frame (ms), {args.frames} frames; {os.cpu_count()} cores, load "
-          f"{' '.join(f'{x:.2f}' for x in before)} before, {' '.join(f'{x:.2f}' for x in after)} after")
+          f"{load_text(before)} before, {load_text(after)} after")
     print(f"{'N':>6} " + " ".join(f"{w:>19}" for w in WRITERS) + f" {'library / packed':>17}")
     for r in rows:
         print(f"{r['cells']:>6} " + " ".join(f"{1e3 * r[w]:>19.2f}" for w in WRITERS)
               + f" {r['fields.nc, library'] / r['fields.nc, packed']:>17.1f}")
     print("the packed and the library's fields.nc are byte for byte equal")
-    with open(args.out / "benchmark_output.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_table(args.out / "benchmark_output.csv", rows, f"mean wall seconds per frame; load {load_text(before)} "
+                f"before, {load_text(after)} after")
     print(f"wrote {args.out / 'benchmark_output.csv'}")
     return 0
 

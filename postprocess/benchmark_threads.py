@@ -30,14 +30,21 @@ line: the chooser within 25 % of the better variant in every row; writes
 from __future__ import annotations
 
 import argparse
-import csv
 import multiprocessing
 import os
 import time
 from pathlib import Path
 
 import numpy as np
-from _common import DOUBLE_COLUMN, add_format_argument, save_figure, setup_matplotlib, ticks_at
+from _common import (
+    DOUBLE_COLUMN,
+    add_format_argument,
+    load_text,
+    save_figure,
+    setup_matplotlib,
+    ticks_at,
+    write_table,
+)
 from benchmark_kernel import MU, Q_B, WIDTH, Always, banded_state
 
 from shearband.model.grid import Grid
@@ -116,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     load_after = os.getloadavg()
 
     print(f"rate + Jacobian, mean wall time per evaluation (us), {args.rounds} rounds; {cores} cores, "
-          f"{threads()} numba threads; load {_load(load_before)} before, {_load(load_after)} after "
+          f"{threads()} numba threads; load {load_text(load_before)} before, {load_text(load_after)} after "
           f"(busy: {cores - 1} spinning processes beside it)")
     print(f"{'machine':>8} {'N':>6} " + " ".join(f"{v:>10}" for v in VARIANTS) + f" {'chooser / better':>17}")
     worst = 0.0
@@ -128,18 +135,11 @@ def main(argv: list[str] | None = None) -> int:
               + f" {r['chooser'] / better:>17.2f}")
     print(f"chooser within {WITHIN:g}x of the better fixed variant everywhere: {'YES' if worst <= WITHIN else 'NO'} "
           f"(worst {worst:.2f}x)")
-    with open(args.out / "benchmark_threads.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-        fh.write(f"# mean wall seconds per evaluation; load {_load(load_before)} before, {_load(load_after)} after\n")
+    write_table(args.out / "benchmark_threads.csv", rows, f"mean wall seconds per evaluation; load "
+                f"{load_text(load_before)} before, {load_text(load_after)} after")
     plot(rows, args.out / "benchmark_threads", args.format)
     print(f"wrote {args.out / 'benchmark_threads.csv'}")
     return 0
-
-
-def _load(load: tuple[float, float, float]) -> str:
-    return " ".join(f"{x:.2f}" for x in load)
 
 
 def plot(rows: list[dict], stem: Path, fmt: str) -> None:
