@@ -19,7 +19,7 @@ from shearband.sweep.plan import load_sweep_plan
 from shearband.sweep.table import SweepTable
 
 ROOT = Path(__file__).resolve().parents[2]
-#: Points long enough to be caught running (40 frames, about 0.7 s each on an idle core with
+#: Points long enough to be caught running (41 frames, about 0.7 s each on an idle core with
 #: the compiled kernel).
 SLOW = """\
 [layer]
@@ -75,7 +75,7 @@ def test_sigint_on_a_local_dask_cluster_checkpoints_the_running_point(tmp_path: 
     point checkpoints (interrupted), the others never started (pending); --resume finishes."""
     pytest.importorskip("distributed")
     path = tmp_path / "sweep.toml"
-    # 600 frames, some 4 s on an idle core: the half second before the signal leaves the point running
+    # 601 frames, some 7 s on an idle core: the half second before the signal leaves the point running
     path.write_text(SLOW.replace("strain = 0.2", "strain = 3.0") + "[sweep]\n"
                     '"loading.q" = [1e-4, 1e-3]\n', encoding="utf-8")
     out = tmp_path / "out"
