@@ -20,7 +20,7 @@ of ``--repeats``:
   Newton iterations and final stress are printed too (the two agree to
   round-off).
 
-"Newton" is :func:`shearband.physics.vft._exact_excess` (the iteration behind
+"Newton" is :func:`shearband.physics.vft_inversion._exact_excess` (the iteration behind
 ``chihat_exact``) put in place of the table lookup for the duration of a
 measurement.  Prints the times and the ratios Newton / table, and writes
 ``DIR/benchmark_chihat.csv`` and ``DIR/benchmark_chihat.<format>`` (``--format png|pdf|svg``).
@@ -46,7 +46,7 @@ from _common import (
     write_table,
 )
 
-from shearband.physics import vft
+from shearband.physics import chihat_table, vft
 from shearband.physics.params import make_parameters
 from shearband.physics.source import chi_source
 from shearband.run.simulation import Simulation
@@ -77,12 +77,12 @@ def per_call(f: Callable[[], object], repeats: int) -> float:
     return best
 
 
-def build_time(repeats: int) -> tuple[float, vft.ChihatTable]:
+def build_time(repeats: int) -> tuple[float, chihat_table.ChihatTable]:
     best = np.inf
     for _ in range(repeats):
-        vft._build_table.cache_clear()
+        chihat_table._build_table.cache_clear()
         start = time.perf_counter()
-        table = vft.chihat_table(SAND)
+        table = chihat_table.chihat_table(SAND)
         best = min(best, time.perf_counter() - start)
     return best, table
 

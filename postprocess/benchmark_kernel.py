@@ -162,7 +162,7 @@ from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
 from shearband.model.loading import ElasticLoading
 from shearband.physics.params import make_parameters
-from shearband.physics.vft import chihat_table
+from shearband.physics.chihat_table import chihat_table
 p = make_parameters("sand", "off")
 chihat_table(p)
 m = LayerModel(p, Grid(50.0, 200), ElasticLoading(1e-3, 100.0))

@@ -4,7 +4,7 @@ The same equations as the numpy reference, cell by cell, compiled by numba
 (``@njit(cache=True)``): the local rheology of
 :func:`~shearband.physics.rheology.local_state` (``eq:Lambda_eq`` .. ``eq:xi``,
 both branches of ``m_eq``), ``w = 1/chihat(|q|)`` from the table of
-:func:`~shearband.physics.vft.chihat_table` (Newton's method where the table
+:func:`~shearband.physics.chihat_table.chihat_table` (Newton's method where the table
 does not hold, as :func:`~shearband.physics.vft.reciprocal_chihat_flow`),
 the source of :func:`~shearband.physics.source.chi_source`, each cell at its
 own pressure (:mod:`shearband.model.overburden`: ``q = R q_loc(s/P, chi)``,
@@ -37,8 +37,9 @@ import math
 import numpy as np
 from numba import config, get_num_threads, njit, prange, set_num_threads
 
+from ..physics.chihat_table import ChihatTable, chihat_table
 from ..physics.params import Parameters
-from ..physics.vft import _NEWTON_ITERATIONS, _Z_RANGE, ChihatTable, chihat_table
+from ..physics.vft_inversion import _NEWTON_ITERATIONS, _Z_RANGE
 
 # Indices of the constants vector (compile-time constants in the kernel).
 S0, C0, XI0, BETA, CHIHAT0, CHIHAT1, CHIHATA, A, Q0, LOG_Q0 = range(10)
@@ -142,7 +143,7 @@ def _rheology(s: float, chi: float, c: np.ndarray) -> tuple:
 
 @_inline
 def _g(x: float, c: np.ndarray) -> tuple:
-    """``g`` and ``dg/dchihat`` of ``eq:vft`` at ``x = chihat - chihat0`` (vft._g)."""
+    """``g`` and ``dg/dchihat`` of ``eq:vft`` at ``x = chihat - chihat0`` (vft_inversion._g)."""
     width = c[CHIHATA] - c[CHIHAT0]
     alpha = c[CHIHAT1] / x * math.exp(-3.0 * x / width)
     ch = c[CHIHAT0] + x
@@ -151,7 +152,7 @@ def _g(x: float, c: np.ndarray) -> tuple:
 
 @_jit
 def _exact_excess(lr: float, c: np.ndarray) -> tuple:
-    """``x`` and ``dz/du`` by the safeguarded Newton iteration of vft._invert, for one ``L > 0``."""
+    """``x`` and ``dz/du`` by the safeguarded Newton iteration of vft_inversion._invert, for one ``L > 0``."""
     b = lr * c[CHIHAT0] - c[A] - c[CHIHAT1]
     guess = (-b + math.sqrt(b * b + 4.0 * lr * c[CHIHAT1] * c[CHIHAT0])) / (2.0 * lr)
     target = math.log(lr)

@@ -47,10 +47,10 @@ from types import ModuleType
 import numpy as np
 
 from ..errors import StepFailed
+from ..physics.chihat_table import chihat_table
 from ..physics.params import Parameters
 from ..physics.rheology import LocalState, local_rate
 from ..physics.source import SourceTerms, source_value
-from ..physics.vft import chihat_table
 from .bordered import BorderedMatrix
 from .grid import Grid
 from .loading import Loading

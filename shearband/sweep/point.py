@@ -108,8 +108,8 @@ def warm_up(cases: Sequence[Case] = ()) -> int:
     number of materials warmed.
     """
     from ..case.validation import case_from_dict
+    from ..physics.chihat_table import chihat_table
     from ..physics.observables import theory_at
-    from ..physics.vft import chihat_table
     from ..run.directory import run_case
 
     try:

@@ -37,9 +37,10 @@ from shearband.model import layer
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
 from shearband.model.loading import ElasticLoading, RigidLoading
+from shearband.physics.chihat_table import chihat_table
 from shearband.physics.params import make_parameters
 from shearband.physics.rheology import local_state, yield_stress
-from shearband.physics.vft import chihat_table, log_rate, reciprocal_chihat_flow
+from shearband.physics.vft import log_rate, reciprocal_chihat_flow
 
 WIDTH = 20.0
 CELLS = 16

@@ -17,12 +17,12 @@ import pytest
 
 from shearband import cli
 from shearband.errors import ParameterError
-from shearband.physics import vft
+from shearband.physics import chihat_table, vft, vft_inversion
 from shearband.physics.params import MIN_TAPPING, MIN_VFT_WIDTH, PARAMETER_NAMES, RANGES, make_parameters
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Most nodes a table can hold: TABLE_SEGMENTS segments of at most 2^_MAX_LEVEL intervals.
-MAX_NODES = vft.TABLE_SEGMENTS * 2**vft._MAX_LEVEL + 1
+MAX_NODES = chihat_table.TABLE_SEGMENTS * 2**chihat_table._MAX_LEVEL + 1
 
 
 def _base(name: str, value: float) -> dict[str, float]:
@@ -144,11 +144,11 @@ def test_table_at_the_corners_is_bounded_and_accurate(chihat0, chihat1, width, a
     u = ln ln(q0/q) of its range; segments the table cannot resolve go to Newton."""
     p = make_parameters("sand", "off", chihat0=chihat0, chihat1=chihat1, chihatA=chihat0 + width, A=a,
                         theta=0.5 * chihat0)
-    table = vft.chihat_table(p)
+    table = chihat_table.chihat_table(p)
     assert table.nodes <= MAX_NODES
-    u = np.random.default_rng(5).uniform(*vft.TABLE_U_RANGE, 4000)
+    u = np.random.default_rng(5).uniform(*chihat_table.TABLE_U_RANGE, 4000)
     x, _ = vft._excess(np.exp(u), p)
-    x_ref, _ = vft._exact_excess(np.exp(u), p)
+    x_ref, _ = vft_inversion._exact_excess(np.exp(u), p)
     assert np.all(np.abs(np.log(x) - np.log(x_ref)) <= 1.2e-13)
-    g = vft._g(x_ref, p)[0]
+    g = vft_inversion._g(x_ref, p)[0]
     np.testing.assert_allclose(g, np.exp(u), rtol=1e-13)

@@ -11,13 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from shearband.physics.chihat_table import TABLE_U_RANGE, chihat_table
 from shearband.physics.params import make_parameters
 from shearband.physics.vft import (
-    TABLE_U_RANGE,
     chihat,
     chihat_exact,
     chihat_flow,
-    chihat_table,
     dchihat_dq,
     log_rate,
     reciprocal_chihat_flow,
@@ -170,7 +169,8 @@ def test_every_rate_lies_in_the_table_and_newton_serves_beyond():
     subnormal, has u = ln ln(q0/q) inside the table; a log-rate beyond it (as from a q0 above
     the range) goes to the Newton inversion, bit for bit."""
     from shearband.physics.params import RANGES
-    from shearband.physics.vft import _exact_excess, _excess
+    from shearband.physics.vft import _excess
+    from shearband.physics.vft_inversion import _exact_excess
 
     p = TABLE_I.with_values(q0=RANGES["q0"][1])
     q = np.array([5e-324, 1e-310, 1e-3, 1.0, p.q0 * (1.0 - 2.0**-52)])

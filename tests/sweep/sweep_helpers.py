@@ -97,10 +97,10 @@ def setup_counts() -> dict[str, Any]:
     """What this process has set up so far: the modules it imported, the chihat tables it built
     (cache misses), the compiled kernel's specializations (and how many numba compiled instead
     of loading from its cache), the homogeneous tables it keeps."""
-    from shearband.physics import vft
+    from shearband.physics import chihat_table
 
     counts: dict[str, Any] = {"pid": os.getpid(), "modules": set(sys.modules),
-                              "chihat_tables": vft._build_table.cache_info().misses}
+                              "chihat_tables": chihat_table._build_table.cache_info().misses}
     kernel = sys.modules.get("shearband.model.kernel")
     if kernel is not None:
         dispatchers = [f for f in vars(kernel).values() if hasattr(f, "signatures") and hasattr(f, "stats")]
