@@ -10,7 +10,8 @@ Writes into the output directory (the names: :mod:`shearband.io.layout`):
   ends, however it ends; a failure to write it is a warning, never a lost run),
 * ``checkpoint.npz`` (to resume), ``summary.json`` (how the run ended),
 * ``.shearband-run.json`` (what the run owns there) and, while a process
-  writes the directory, ``.shearband.lock`` (see :mod:`shearband.run.ownership`).
+  writes the directory, ``.shearband.lock`` (see :mod:`shearband.run.ownership`
+  and :mod:`shearband.run.lock`).
 
 The case is validated before the directory is created.  The loop is
 :meth:`~shearband.run.simulation.Simulation.run`; the files are written by
@@ -74,8 +75,8 @@ from .files import (
     history_columns,
     write_kymograph_warning,
 )
+from .lock import RunLock
 from .ownership import (
-    RunLock,
     check_directory,
     prepare_directory,
     remove_if_bare,

@@ -1,4 +1,4 @@
-"""Which directories and files a run owns, and one writer at a time.
+"""Which directories and files a run owns.
 
 * The **manifest** ``.shearband-run.json``, written when a run starts (right
   after its first checkpoint, before any other file) and on every resume,
@@ -9,22 +9,19 @@
   disk it counts), so a user's own files kept in a run directory
   survive, and a directory without a manifest (or with a corrupt one) is
   never emptied.
-* The **lock** ``.shearband.lock`` (``fcntl.flock``, exclusive, held for the
-  whole run or resume) keeps a second shearband process out of a directory
-  that one is writing; the file holds the writer's pid for the message, and
-  is removed when the writer is done (a finished run directory has none).
+* The **lock** ``.shearband.lock`` keeps a second shearband process out of a
+  directory that one is writing (:class:`~shearband.run.lock.RunLock`).
 * **No links**: none of these names, nor a run's files or ``frames/``, is
   followed if it is a symbolic link: the directory is refused instead
   (:func:`check_directory`), and every open of them uses ``O_NOFOLLOW``.
 
-:class:`RunLock`, :func:`write_manifest`, :func:`own_entries` and
-:func:`refuse_links` take the names as arguments, so that a sweep directory
-(its manifest :data:`~shearband.io.layout.SWEEP_MANIFEST`) is kept the same way.
+:func:`write_manifest`, :func:`own_entries` and :func:`refuse_links` (as
+:class:`~shearband.run.lock.RunLock`) take the names as arguments, so that a
+sweep directory (its manifest :data:`~shearband.io.layout.SWEEP_MANIFEST`) is
+kept the same way.
 """
 from __future__ import annotations
 
-import errno
-import fcntl
 import os
 import stat
 from collections.abc import Iterable, Sequence
@@ -33,7 +30,7 @@ from typing import Any
 
 from .. import __version__
 from ..errors import InputError
-from ..io.atomic import atomic_write_json, is_link, open_own, remove_temp_files, temp_target
+from ..io.atomic import atomic_write_json, is_link, remove_temp_files, temp_target
 from ..io.layout import (
     CHECKPOINT,
     FRAMES_DIR,
@@ -44,109 +41,7 @@ from ..io.layout import (
     frame_index,
     read_manifest,
 )
-
-#: What a link in a run directory is told.
-_NO_LINKS = "shearband does not follow links in a run directory; remove it or give another --out"
-
-
-class RunLock:
-    """An exclusive ``flock`` on ``directory/name`` (``directory`` must exist), never through a link."""
-
-    def __init__(self, directory: Path, name: str = LOCK):
-        self.directory = Path(directory)
-        self.path = self.directory / name
-        self.fd: int | None = None
-
-    def acquire(self) -> RunLock:
-        for _ in range(100):  # retried only if the file was replaced while we waited for it
-            fd = self._open()
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as exc:
-                holder = _read_pid(fd)
-                os.close(fd)
-                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                    raise InputError(f"cannot lock the output directory: {exc.strerror}",
-                                     source=str(self.directory)) from None
-                who = f" (pid {holder})" if holder else ""
-                raise InputError(f"is being written by another shearband process{who}; "
-                                 "wait for it to end or use another --out", source=str(self.directory)) from None
-            try:
-                same = os.lstat(self.path).st_ino == os.fstat(fd).st_ino
-            except OSError:
-                same = False
-            if same:
-                break
-            os.close(fd)  # its holder removed it on release: lock the new one
-        else:
-            raise InputError("cannot lock the output directory (its lock file keeps changing)",
-                             source=str(self.directory))
-        if not _holds_a_pid_or_nothing(fd):
-            os.close(fd)
-            raise InputError(f"{self.path.name} holds something that is not a shearband lock; "
-                             "move it away or give another --out", source=str(self.directory))
-        try:  # the pid for a second writer's message (in place: replacing the file would drop the lock)
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        except OSError:
-            pass
-        self.fd = fd
-        return self
-
-    def _open(self) -> int:
-        try:
-            return open_own(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            if exc.errno == errno.ELOOP:
-                raise InputError(f"{self.path.name} is a symbolic link: {_NO_LINKS}",
-                                 source=str(self.directory)) from None
-            raise InputError(f"cannot write in the output directory: {exc.strerror}",
-                             source=str(self.directory)) from None
-
-    def release(self) -> None:
-        """Remove the lock file (while still holding it) and drop the lock."""
-        if self.fd is not None:
-            try:
-                if os.lstat(self.path).st_ino == os.fstat(self.fd).st_ino:
-                    os.unlink(self.path)
-            except OSError:
-                pass
-            os.close(self.fd)  # closing drops the flock
-            self.fd = None
-
-    def __enter__(self) -> RunLock:
-        return self.acquire()
-
-    def __exit__(self, *exc: Any) -> None:
-        self.release()
-
-
-def _read_pid(fd: int) -> int | None:
-    try:
-        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
-        return int(text) if text.isdigit() else None
-    except OSError:
-        return None
-
-
-def _holds_a_pid_or_nothing(fd: int) -> bool:
-    """Whether a lock file is empty or holds a pid (what only a lock of ours holds)."""
-    try:
-        text = os.pread(fd, 64, 0)
-    except OSError:
-        return False
-    return len(text) < 64 and (not text.strip() or text.strip().isdigit())
-
-
-def _is_lock(path: Path) -> bool:
-    try:
-        fd = open_own(path)
-    except OSError:
-        return False
-    try:
-        return _holds_a_pid_or_nothing(fd)
-    finally:
-        os.close(fd)
+from .lock import _NO_LINKS, _is_lock
 
 
 def run_manifest(n_frames: int, overrides: Sequence[str] = ()) -> dict[str, Any]:

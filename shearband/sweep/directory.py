@@ -1,6 +1,7 @@
 """A sweep directory: what the sweep owns there, one sweep at a time, what each point does.
 
-Like a run directory (:mod:`shearband.run.ownership`), a sweep directory has
+Like a run directory (:mod:`shearband.run.ownership`, :mod:`shearband.run.lock`),
+a sweep directory has
 
 * a **manifest** :data:`~shearband.io.layout.SWEEP_MANIFEST`, written when the
   sweep starts (before ``points.json`` and ``sweep.csv``), naming the files

@@ -74,7 +74,8 @@ from typing import Any
 from ..errors import InputError, one_line
 from ..io.atomic import atomic_write_json
 from ..io.layout import CHECKPOINT, SWEEP_POINTS
-from ..run.ownership import RunLock, remove_if_bare
+from ..run.lock import RunLock
+from ..run.ownership import remove_if_bare
 from ..run.trackers import stop_signals
 from . import backend as backends
 from .axes import label_value

@@ -21,7 +21,7 @@ from shearband.io.checkpoint import read_checkpoint
 from shearband.io.layout import FIELDS_NC, LOCK, MANIFEST
 from shearband.model.layer import LayerModel
 from shearband.run import files
-from shearband.run.ownership import RunLock
+from shearband.run.lock import RunLock
 from shearband.run.simulation import frame_strains
 
 FRAMES = len(frame_strains(0.02, 0.002))  # 11

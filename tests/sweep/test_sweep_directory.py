@@ -12,7 +12,7 @@ from sweep_helpers import write as write_case
 from shearband.cli import main
 from shearband.errors import InputError
 from shearband.io.layout import LOCK, SUMMARY, SWEEP_MANIFEST, SWEEP_POINTS, SWEEP_TABLE
-from shearband.run.ownership import RunLock
+from shearband.run.lock import RunLock
 from shearband.sweep.execute import run_sweep_file
 from shearband.sweep.result import SweepResult
 
