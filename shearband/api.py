@@ -36,7 +36,8 @@ from .run.band import BandTracker
 from .run.directory import RunOutcome
 from .run.directory import run_case as _run_into
 from .run.files import history_columns
-from .run.simulation import Frame, Simulation
+from .run.frames import Frame
+from .run.simulation import Simulation
 from .run.trackers import FrameCollector
 from .sweep.execute import run_sweep as _run_sweep
 from .sweep.plan import SweepPlan, load_sweep_plan

@@ -76,6 +76,7 @@ from .files import (
     write_kymograph_warning,
 )
 from .lock import RunLock
+from .outcome import output_failure
 from .ownership import (
     check_directory,
     prepare_directory,
@@ -85,7 +86,7 @@ from .ownership import (
     run_manifest,
 )
 from .ownership import write_manifest as _write_manifest
-from .simulation import Simulation, output_failure
+from .simulation import Simulation
 from .steady import SteadyTracker
 from .summary import summary
 from .trackers import InterruptFlag, Progress, Tracker, WallTimeLimit

@@ -9,8 +9,8 @@ in memory::
     sim = Simulation(case)
     frames = sim.run_in_memory()
 
-:meth:`Simulation.run` returns a :class:`RunResult` (the final state, how
-the run ended, its statistics).  The loop runs under the floating-point
+:meth:`Simulation.run` returns a :class:`~shearband.run.outcome.RunResult`
+(the final state, how the run ended, its statistics).  The loop runs under the floating-point
 policy of :func:`strict_arithmetic` whoever calls it, so a script gets the
 command line's behaviour: overflow, division by zero and invalid operations
 raise (and end as a rejected step or a named stop), never a warning.
@@ -21,53 +21,31 @@ cells.
 """
 from __future__ import annotations
 
-import bisect
 import contextlib
 import functools
-import math
-import os
 import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any, TypeVar
 
 import numpy as np
 
 from ..case.schedule import Schedule
-from ..case.schema import MAX_FRAMES
 from ..case.validation import Case
 from ..errors import OutputFailed, SolverStopped, StepFailed
-from ..io.atomic import user_path
 from ..model.grid import Grid
 from ..model.initial import initial_profile
 from ..model.layer import Forcing, LayerModel
 from ..model.loading import make_loading
-from ..physics.observables import finite_or_missing, frame_observables
-from ..physics.volume import misalignment_bias, volume
+from ..physics.observables import frame_observables
+from ..physics.volume import volume
 from ..solvers.controller import NUMERICAL_ERRORS, SolverState, numerical_failure
 from ..solvers.registry import Integrator, make_integrator
+from .frames import Frame, cell_fields, frame_strains
+from .outcome import RunResult, output_failure
 from .steady import SteadyTracker
 from .trackers import FrameCollector, Interrupted, StepCallback, Tracker
-
-
-@dataclass
-class Frame:
-    """One saved frame: time, strain, stress, cell fields and observables."""
-
-    index: int
-    time: float
-    strain: float
-    stress: float
-    fields: dict[str, np.ndarray]
-    observables: dict[str, float]
-
-    def is_finite(self) -> bool:
-        """Whether every number of the frame is finite, NaN allowed only in the observables'
-        MISSING_COLUMNS (no band, no theory; nothing else non-finite may reach the files)."""
-        numbers = [self.time, self.strain, self.stress]
-        return (all(math.isfinite(float(x)) for x in numbers) and finite_or_missing(self.observables)
-                and all(bool(np.all(np.isfinite(v))) for v in self.fields.values()))
 
 
 @contextlib.contextmanager
@@ -92,81 +70,6 @@ def _strict(method: _F) -> _F:
             return method(*args, **kwargs)
 
     return wrapped  # type: ignore[return-value]
-
-
-def frame_strains(strain: float, every: float, extra: tuple[float, ...] = ()) -> list[float]:
-    """Nominal strains of the frames: 0, every, 2 every, ..., the final strain, and ``extra``.
-
-    ``extra`` is taken in ascending order; an extra strain within ``1e-9
-    every`` of the nearest frame so far (a regular one other than 0, or the
-    previous extra) replaces that frame.  O(n log n) in the frames; more than
-    :data:`~shearband.case.schema.MAX_FRAMES` frames are refused before any
-    list is built (``ValueError``; validation refuses such a case first).
-    """
-    ratio = strain / every
-    if not ratio <= MAX_FRAMES or len(extra) > MAX_FRAMES:
-        raise ValueError(f"{ratio:.3g} regular and {len(extra)} extra frames: more than {MAX_FRAMES}")
-    count = int(math.floor(ratio * (1.0 + 1e-12)))
-    regular = [k * every for k in range(count + 1)]
-    if strain - regular[-1] > 1e-9 * every:
-        regular.append(strain)
-    else:
-        regular[-1] = strain
-    added: list[float] = []
-    tol = 1e-9 * every
-    for e in sorted(extra):
-        i = bisect.bisect_left(regular, e)
-        k = min((j for j in (i - 1, i) if 0 <= j < len(regular)), key=lambda j: abs(regular[j] - e))
-        if added and abs(added[-1] - e) < abs(regular[k] - e):
-            if abs(added[-1] - e) <= tol:
-                added[-1] = e
-            else:
-                added.append(e)
-        elif k > 0 and abs(regular[k] - e) <= tol:
-            regular[k] = e
-        else:
-            added.append(e)
-    return sorted(regular + added)
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """How a run of :meth:`Simulation.run` ended.
-
-    ``status`` is ``"finished"``, ``"stopped"`` (``reason`` and ``detail`` of
-    the :class:`~shearband.errors.SolverStopped` kept as ``stop``) or
-    ``"interrupted"`` (``reason`` names the signal, ``signal`` is its number).
-    ``state`` is the state the loop ended in; ``bad_frame`` says the run
-    stopped on a frame with non-finite values, so that ``state`` is past the
-    last good frame and what is kept is that frame's state.
-    """
-
-    state: SolverState
-    status: str
-    reason: str | None = None
-    detail: str | None = None
-    signal: int | None = None
-    stop: SolverStopped | None = None
-    bad_frame: bool = False
-    #: what the steady-state tracker found (``summary.json["segments"]``), when it ran
-    segments: dict[str, Any] | None = None
-
-    @property
-    def finished(self) -> bool:
-        return self.status == "finished"
-
-    @property
-    def stats(self) -> dict[str, int]:
-        """Steps, rejected steps and Newton iterations (or sweeps) of the run."""
-        return self.state.stats()
-
-    def as_status(self) -> dict[str, Any]:
-        """The status as a dict: ``status``, and ``reason`` with ``detail`` or ``signal``."""
-        if self.status == "stopped":
-            return {"status": "stopped", "reason": self.reason, "detail": self.detail}
-        if self.status == "interrupted":
-            return {"status": "interrupted", "reason": self.reason, "signal": self.signal}
-        return {"status": self.status}
 
 
 class Simulation:
@@ -403,31 +306,3 @@ def _result(state: SolverState, stop: SolverStopped | None, interrupt: Interrupt
     if interrupt is not None:
         return RunResult(state, "interrupted", str(interrupt), signal=interrupt.signum)
     return RunResult(state, "finished")
-
-
-def output_failure(exc: OSError) -> OutputFailed:
-    """An OS error as a stop that names the user's file (never a temporary one)."""
-    what = exc.strerror or type(exc).__name__
-    if exc.filename is None:
-        return OutputFailed(what)
-    path = user_path(exc.filename)
-    parent = os.path.dirname(path)
-    if parent and not os.path.isdir(parent):  # the directory went away while the run wrote it
-        return OutputFailed(f"{parent}: {what} (the directory was removed while the run wrote it)", parent)
-    return OutputFailed(f"{path}: {what}", path)
-
-
-def cell_fields(model: LayerModel, u: np.ndarray) -> dict[str, np.ndarray]:
-    """Cell arrays of a frame: chi, q, log10_q, v, eta, m, Lambda."""
-    chi, s = model.split(u)
-    p = model.params
-    st = model.flow(s, chi)
-    return {
-        "chi": chi.copy(),
-        "q": st.q,
-        "log10_q": np.log10(np.maximum(np.abs(st.q), 1e-30)),
-        "v": volume(chi, p),
-        "eta": misalignment_bias(chi, p) if p.misalignment else np.zeros_like(chi),
-        "m": st.m,
-        "Lambda": st.lam,
-    }

@@ -43,7 +43,8 @@ from ..solvers.controller import NUMERICAL_ERRORS, SolverState
 from .trackers import Tracker
 
 if TYPE_CHECKING:
-    from .simulation import Frame, Simulation
+    from .frames import Frame
+    from .simulation import Simulation
 
 #: Relative change per unit strain below which a quantity counts as settled.
 TOLERANCE = 1e-3

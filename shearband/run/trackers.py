@@ -33,7 +33,8 @@ from ..errors import SolverStopped
 from ..solvers.controller import SolverState
 
 if TYPE_CHECKING:
-    from .simulation import Frame, Simulation
+    from .frames import Frame
+    from .simulation import Simulation
 
 
 #: Signals that always end a run cleanly (checkpoint, summary, lock released, exit 128 + signal).

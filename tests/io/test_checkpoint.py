@@ -10,7 +10,7 @@ from run_helpers import SMALL, tree, write_case
 
 from shearband.cli import main
 from shearband.io.checkpoint import read_checkpoint, save_checkpoint
-from shearband.run.simulation import frame_strains
+from shearband.run.frames import frame_strains
 
 FRAMES = len(frame_strains(0.02, 0.002))
 #: Stop after a few frames (a wall-time limit of a nanosecond stops at the first check).

@@ -21,8 +21,8 @@ from shearband.io.checkpoint import read_checkpoint
 from shearband.io.layout import FIELDS_NC, LOCK, MANIFEST
 from shearband.model.layer import LayerModel
 from shearband.run import files
+from shearband.run.frames import frame_strains
 from shearband.run.lock import RunLock
-from shearband.run.simulation import frame_strains
 
 FRAMES = len(frame_strains(0.02, 0.002))  # 11
 #: SMALL with a step cap: thousands of steps, long enough for a second process to meet it.

@@ -20,7 +20,7 @@ from shearband.cli import main
 from shearband.io import vtk
 from shearband.io.layout import CHECKPOINT, FRAMES_DIR, HISTORY, LOCK, MANIFEST, PVD, SUMMARY
 from shearband.run import simulation
-from shearband.run.simulation import frame_strains
+from shearband.run.frames import frame_strains
 
 FRAMES = len(frame_strains(0.02, 0.002))  # 11
 BDF2 = SMALL.replace("[output]", '[numerics]\nstepper = "bdf2"\n\n[output]')

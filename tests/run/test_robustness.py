@@ -35,7 +35,7 @@ from shearband.io.history import read_history
 from shearband.model.layer import LayerModel
 from shearband.physics.observables import MISSING_COLUMNS
 from shearband.run import simulation
-from shearband.run.simulation import frame_strains
+from shearband.run.frames import frame_strains
 from shearband.run.trackers import signal_name, stop_signals
 
 #: ~40 frames of a localizing layer of 200 cells (a second or two in a subprocess).

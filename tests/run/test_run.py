@@ -15,7 +15,7 @@ from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 from shearband.case.validation import load_case
 from shearband.cli import main
 from shearband.io.checkpoint import read_checkpoint
-from shearband.run.simulation import frame_strains
+from shearband.run.frames import frame_strains
 
 #: The columns of history.csv, as docs/model.md "Band observables" names them.
 COLUMNS = ["frame", "time", "strain", "stress", "band", "band_width", "participation_width", "band_contrast",

@@ -21,7 +21,9 @@ from shearband.case.schema import MAX_FRAMES
 from shearband.case.validation import case_from_dict
 from shearband.errors import SolverStopped
 from shearband.run import simulation
-from shearband.run.simulation import RunResult, Simulation, frame_strains
+from shearband.run.frames import frame_strains
+from shearband.run.outcome import RunResult
+from shearband.run.simulation import Simulation
 from shearband.run.trackers import Tracker, WallTimeLimit
 
 TINY = {"layer": {"width": 20.0, "cells": 16}, "loading": {"q": 1e-3, "strain": 0.01},

@@ -1,0 +1,90 @@
+"""A run's frames: the strains they are saved at, and what each one holds.
+
+:func:`frame_strains` gives the nominal strains of a case's frames (every
+``output.every``, the final strain, and the extra ones: ``output.strains`` and
+a schedule's steps); :func:`cell_fields` the cell arrays of a state; a
+:class:`Frame` is one saved frame, as the trackers
+(:mod:`shearband.run.trackers`) see it.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..case.schema import MAX_FRAMES
+from ..model.layer import LayerModel
+from ..physics.observables import finite_or_missing
+from ..physics.volume import misalignment_bias, volume
+
+
+@dataclass
+class Frame:
+    """One saved frame: time, strain, stress, cell fields and observables."""
+
+    index: int
+    time: float
+    strain: float
+    stress: float
+    fields: dict[str, np.ndarray]
+    observables: dict[str, float]
+
+    def is_finite(self) -> bool:
+        """Whether every number of the frame is finite, NaN allowed only in the observables'
+        MISSING_COLUMNS (no band, no theory; nothing else non-finite may reach the files)."""
+        numbers = [self.time, self.strain, self.stress]
+        return (all(math.isfinite(float(x)) for x in numbers) and finite_or_missing(self.observables)
+                and all(bool(np.all(np.isfinite(v))) for v in self.fields.values()))
+
+
+def frame_strains(strain: float, every: float, extra: tuple[float, ...] = ()) -> list[float]:
+    """Nominal strains of the frames: 0, every, 2 every, ..., the final strain, and ``extra``.
+
+    ``extra`` is taken in ascending order; an extra strain within ``1e-9
+    every`` of the nearest frame so far (a regular one other than 0, or the
+    previous extra) replaces that frame.  O(n log n) in the frames; more than
+    :data:`~shearband.case.schema.MAX_FRAMES` frames are refused before any
+    list is built (``ValueError``; validation refuses such a case first).
+    """
+    ratio = strain / every
+    if not ratio <= MAX_FRAMES or len(extra) > MAX_FRAMES:
+        raise ValueError(f"{ratio:.3g} regular and {len(extra)} extra frames: more than {MAX_FRAMES}")
+    count = int(math.floor(ratio * (1.0 + 1e-12)))
+    regular = [k * every for k in range(count + 1)]
+    if strain - regular[-1] > 1e-9 * every:
+        regular.append(strain)
+    else:
+        regular[-1] = strain
+    added: list[float] = []
+    tol = 1e-9 * every
+    for e in sorted(extra):
+        i = bisect.bisect_left(regular, e)
+        k = min((j for j in (i - 1, i) if 0 <= j < len(regular)), key=lambda j: abs(regular[j] - e))
+        if added and abs(added[-1] - e) < abs(regular[k] - e):
+            if abs(added[-1] - e) <= tol:
+                added[-1] = e
+            else:
+                added.append(e)
+        elif k > 0 and abs(regular[k] - e) <= tol:
+            regular[k] = e
+        else:
+            added.append(e)
+    return sorted(regular + added)
+
+
+def cell_fields(model: LayerModel, u: np.ndarray) -> dict[str, np.ndarray]:
+    """Cell arrays of a frame: chi, q, log10_q, v, eta, m, Lambda."""
+    chi, s = model.split(u)
+    p = model.params
+    st = model.flow(s, chi)
+    return {
+        "chi": chi.copy(),
+        "q": st.q,
+        "log10_q": np.log10(np.maximum(np.abs(st.q), 1e-30)),
+        "v": volume(chi, p),
+        "eta": misalignment_bias(chi, p) if p.misalignment else np.zeros_like(chi),
+        "m": st.m,
+        "Lambda": st.lam,
+    }
