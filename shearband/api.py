@@ -33,10 +33,10 @@ from .model.grid import Grid
 from .physics.homogeneous import steady_state as _steady_state
 from .physics.params import make_parameters
 from .run.band import BandTracker
-from .run.directory import RunOutcome
 from .run.directory import run_case as _run_into
 from .run.files import history_columns
 from .run.frames import Frame
+from .run.outcome import RunOutcome
 from .run.simulation import Simulation
 from .run.trackers import FrameCollector
 from .sweep.execute import run_sweep as _run_sweep

@@ -185,7 +185,7 @@ def _check(args: argparse.Namespace) -> int:
     without running anything; one ``ok`` line (and one line per point of a sweep) on stdout."""
     from .case.reading import read_toml
     from .case.validation import load_case
-    from .run.directory import projected_steps_warning
+    from .run.forecast import projected_steps_warning
 
     if "sweep" in read_toml(args.case) or any(text.strip().startswith("sweep.") for text in args.set):
         from .sweep.plan import load_sweep_plan

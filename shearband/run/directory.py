@@ -29,15 +29,15 @@ needs no ``--set``: the manifest keeps the run's.
 ``--force`` deletes only the files a run's manifest lists, never a directory
 without one, the current directory or one above it.
 
-:func:`run_case` returns a :class:`RunOutcome` and raises the project's
-errors (:mod:`shearband.errors`); it prints nothing: what a caller wants to
-show goes to the :class:`~shearband.run.trackers.Progress` it passes.
+:func:`run_case` returns a :class:`~shearband.run.outcome.RunOutcome` and
+raises the project's errors (:mod:`shearband.errors`); it prints nothing:
+what a caller wants to show goes to the
+:class:`~shearband.run.trackers.Progress` it passes.
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -47,17 +47,14 @@ from ..case.validation import Case, load_case
 from ..errors import InputError, OutputFailed, one_line
 from ..io.atomic import atomic_write_json, remove_temp_files
 from ..io.checkpoint import Checkpoint, check_fits, read_checkpoint
-from ..io.history import HistoryWriter, check_history, read_history
+from ..io.history import HistoryWriter, check_history
 from ..io.layout import (
     CHECKPOINT,
     FIELDS_NC,
     HISTORY,
-    KYMOGRAPH,
     MANIFEST,
-    PVD,
     RUN_FILES,
     SUMMARY,
-    frame_path,
     read_summary,
 )
 from ..io.netcdf import FieldsDataset, Layout, check_fields
@@ -75,8 +72,9 @@ from .files import (
     history_columns,
     write_kymograph_warning,
 )
+from .forecast import projected_steps_warning
 from .lock import RunLock
-from .outcome import output_failure
+from .outcome import RunOutcome, output_failure
 from .ownership import (
     check_directory,
     prepare_directory,
@@ -91,83 +89,10 @@ from .steady import SteadyTracker
 from .summary import summary
 from .trackers import InterruptFlag, Progress, Tracker, WallTimeLimit
 
-__all__ = ["RESUMABLE", "RunDirectory", "RunOutcome", "projected_steps_warning", "run_case",
-           "run_case_file"]
+__all__ = ["RESUMABLE", "RunDirectory", "run_case", "run_case_file"]
 
 #: Stops after which ``--resume`` continues the run (the others would stop again).
 RESUMABLE = ("wall-time limit", "I/O error")
-#: Projected steps above which a run is warned about before it starts.
-ABSURD_STEPS = 1e7
-
-
-@dataclass(frozen=True)
-class RunOutcome:
-    """How a run into a directory ended, and where its files are.
-
-    ``status`` is ``"finished"``, ``"stopped"`` (``reason`` names why,
-    ``detail`` says more; ``resumable`` whether ``--resume`` continues) or
-    ``"interrupted"`` (``reason`` names the signal).  ``exit_code`` is the
-    command line's: 0, 3 (stopped), 4 (an I/O error, or ``summary.json`` not
-    written), 128 + the signal.  ``message`` is the one line the command line
-    reports on stderr (None: nothing to report).  ``band`` is the band
-    section of ``summary.json``; ``final_state`` the state the run kept and
-    ``strain`` its nominal strain.  ``nothing_to_do``: a resume found the
-    run finished.  ``warnings``: one-line warnings that did not stop the run
-    (e.g. ``kymograph.vtr`` not written), also passed to the run's
-    :class:`~shearband.run.trackers.Progress`.
-    """
-
-    status: str
-    exit_code: int
-    out_dir: Path
-    n_frames: int
-    final_state: SolverState
-    strain: float
-    band: dict[str, Any] | None = None
-    reason: str | None = None
-    detail: str | None = None
-    resumable: bool = False
-    message: str | None = None
-    nothing_to_do: bool = False
-    warnings: tuple[str, ...] = ()
-
-    @property
-    def summary_path(self) -> Path:
-        return self.out_dir / SUMMARY
-
-    @property
-    def history_path(self) -> Path:
-        return self.out_dir / HISTORY
-
-    @property
-    def checkpoint_path(self) -> Path:
-        return self.out_dir / CHECKPOINT
-
-    @property
-    def pvd_path(self) -> Path:
-        return self.out_dir / PVD
-
-    @property
-    def dataset_path(self) -> Path:
-        """``fields.nc``."""
-        return self.out_dir / FIELDS_NC
-
-    @property
-    def kymograph_path(self) -> Path:
-        return self.out_dir / KYMOGRAPH
-
-    @property
-    def frame_paths(self) -> list[Path]:
-        """The frame files, in order."""
-        return [frame_path(self.out_dir, k) for k in range(self.n_frames)]
-
-    def history(self) -> dict[str, np.ndarray]:
-        """``history.csv`` as float64 arrays, one per column."""
-        return read_history(self.history_path)
-
-    def summary(self) -> dict[str, Any] | None:
-        """``summary.json`` (None if it could not be written)."""
-        return read_summary(self.out_dir)
 
 
 class RunDirectory:
@@ -384,23 +309,6 @@ class RunDirectory:
         except OSError as exc:
             return f" ({output_failure(exc).detail}: {SUMMARY} not written)"
         return ""
-
-
-def projected_steps_warning(case: Case) -> str | None:
-    """A one-line warning if the steps a case needs are absurdly many (else None)."""
-    n = case.numerics
-    step = n.dt if n.dt is not None else n.dt_max
-    if step is None:
-        return None
-    assert case.schedule is not None, "a validated case has its schedule"
-    steps = case.schedule.duration / step
-    if not math.isfinite(steps) or steps > ABSURD_STEPS:
-        key = "numerics.dt" if n.dt is not None else "numerics.dt_max"
-        time = "the run's time" if case.schedule.stepped else "loading.strain / loading.q"
-        return (f"warning: {case.source}: about {steps:.2g} steps ({time} / "
-                f"{key}); the run may not end in any reasonable time (bound it with --max-wall "
-                "or numerics.max_wall)")
-    return None
 
 
 def run_case(case: Case, out_dir: Path, *, force: bool = False, resume: bool = False,

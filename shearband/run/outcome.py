@@ -1,18 +1,25 @@
-"""How a run ends: the :class:`RunResult` of the loop.
+"""How a run ends: the :class:`RunResult` of the loop, the :class:`RunOutcome` of a run directory.
 
 :meth:`~shearband.run.simulation.Simulation.run` returns a :class:`RunResult`
 (the final state, how the run ended, its statistics); an OS error while a
 tracker writes its files ends it as the stop :func:`output_failure` makes
-of it, which names the user's file.
+of it, which names the user's file.  :func:`~shearband.run.directory.run_case`
+returns a :class:`RunOutcome`: how the run ended as the command line tells
+it (exit code, message, warnings), and where its files are.
 """
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ..errors import OutputFailed, SolverStopped
 from ..io.atomic import user_path
+from ..io.history import read_history
+from ..io.layout import CHECKPOINT, FIELDS_NC, HISTORY, KYMOGRAPH, PVD, SUMMARY, frame_path, read_summary
 from ..solvers.controller import SolverState
 
 
@@ -66,3 +73,73 @@ def output_failure(exc: OSError) -> OutputFailed:
     if parent and not os.path.isdir(parent):  # the directory went away while the run wrote it
         return OutputFailed(f"{parent}: {what} (the directory was removed while the run wrote it)", parent)
     return OutputFailed(f"{path}: {what}", path)
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """How a run into a directory ended, and where its files are.
+
+    ``status`` is ``"finished"``, ``"stopped"`` (``reason`` names why,
+    ``detail`` says more; ``resumable`` whether ``--resume`` continues) or
+    ``"interrupted"`` (``reason`` names the signal).  ``exit_code`` is the
+    command line's: 0, 3 (stopped), 4 (an I/O error, or ``summary.json`` not
+    written), 128 + the signal.  ``message`` is the one line the command line
+    reports on stderr (None: nothing to report).  ``band`` is the band
+    section of ``summary.json``; ``final_state`` the state the run kept and
+    ``strain`` its nominal strain.  ``nothing_to_do``: a resume found the
+    run finished.  ``warnings``: one-line warnings that did not stop the run
+    (e.g. ``kymograph.vtr`` not written), also passed to the run's
+    :class:`~shearband.run.trackers.Progress`.
+    """
+
+    status: str
+    exit_code: int
+    out_dir: Path
+    n_frames: int
+    final_state: SolverState
+    strain: float
+    band: dict[str, Any] | None = None
+    reason: str | None = None
+    detail: str | None = None
+    resumable: bool = False
+    message: str | None = None
+    nothing_to_do: bool = False
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def summary_path(self) -> Path:
+        return self.out_dir / SUMMARY
+
+    @property
+    def history_path(self) -> Path:
+        return self.out_dir / HISTORY
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.out_dir / CHECKPOINT
+
+    @property
+    def pvd_path(self) -> Path:
+        return self.out_dir / PVD
+
+    @property
+    def dataset_path(self) -> Path:
+        """``fields.nc``."""
+        return self.out_dir / FIELDS_NC
+
+    @property
+    def kymograph_path(self) -> Path:
+        return self.out_dir / KYMOGRAPH
+
+    @property
+    def frame_paths(self) -> list[Path]:
+        """The frame files, in order."""
+        return [frame_path(self.out_dir, k) for k in range(self.n_frames)]
+
+    def history(self) -> dict[str, np.ndarray]:
+        """``history.csv`` as float64 arrays, one per column."""
+        return read_history(self.history_path)
+
+    def summary(self) -> dict[str, Any] | None:
+        """``summary.json`` (None if it could not be written)."""
+        return read_summary(self.out_dir)

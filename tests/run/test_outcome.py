@@ -14,8 +14,9 @@ from shearband.case.validation import load_case
 from shearband.errors import InputError
 from shearband.io.layout import HISTORY, SUMMARY
 from shearband.run.band import band_life_line
-from shearband.run.directory import RunOutcome, run_case, run_case_file
+from shearband.run.directory import run_case, run_case_file
 from shearband.run.frames import frame_strains
+from shearband.run.outcome import RunOutcome
 from shearband.run.trackers import Progress
 
 FRAMES = len(frame_strains(0.02, 0.002))  # 11

@@ -309,7 +309,7 @@ def test_a_fixed_step_counts_the_time_of_every_segment(tmp_path: Path) -> None:
 def test_the_absurd_step_warning_counts_every_segment(tmp_path: Path) -> None:
     """A step cap is warned about over the run's time through its schedule (19001 tau here), not
     over loading.strain / loading.q (20 tau)."""
-    from shearband.run.directory import ABSURD_STEPS, projected_steps_warning
+    from shearband.run.forecast import ABSURD_STEPS, projected_steps_warning
 
     slow_end = SMALL.replace("strain = 0.02\n", "strain = 0.02\nschedule = [{ strain = 0.001, q = 1e-6 }]\n")
     case = load_case(write_case(tmp_path, slow_end), ["numerics.dt_max=1e-3"])
