@@ -21,7 +21,7 @@ from ..io.atomic import open_own
 from ..io.layout import LOCK
 
 #: What a link in a run directory is told.
-_NO_LINKS = "shearband does not follow links in a run directory; remove it or give another --out"
+NO_LINKS = "shearband does not follow links in a run directory; remove it or give another --out"
 
 
 class RunLock:
@@ -73,7 +73,7 @@ class RunLock:
             return open_own(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
             if exc.errno == errno.ELOOP:
-                raise InputError(f"{self.path.name} is a symbolic link: {_NO_LINKS}",
+                raise InputError(f"{self.path.name} is a symbolic link: {NO_LINKS}",
                                  source=str(self.directory)) from None
             raise InputError(f"cannot write in the output directory: {exc.strerror}",
                              source=str(self.directory)) from None
@@ -113,7 +113,8 @@ def _holds_a_pid_or_nothing(fd: int) -> bool:
     return len(text) < 64 and (not text.strip() or text.strip().isdigit())
 
 
-def _is_lock(path: Path) -> bool:
+def is_lock(path: Path) -> bool:
+    """Whether ``path`` is a lock file of shearband's: a file of our own holding a pid or nothing."""
     try:
         fd = open_own(path)
     except OSError:

@@ -25,7 +25,7 @@ from ..solvers.controller import SolverState
 
 @dataclass(frozen=True)
 class RunResult:
-    """How a run of :meth:`Simulation.run` ended.
+    """How a run of :meth:`~shearband.run.simulation.Simulation.run` ended.
 
     ``status`` is ``"finished"``, ``"stopped"`` (``reason`` and ``detail`` of
     the :class:`~shearband.errors.SolverStopped` kept as ``stop``) or

@@ -41,7 +41,7 @@ from ..io.layout import (
     frame_index,
     read_manifest,
 )
-from .lock import _NO_LINKS, _is_lock
+from .lock import NO_LINKS, is_lock
 
 
 def run_manifest(n_frames: int, overrides: Sequence[str] = ()) -> dict[str, Any]:
@@ -103,7 +103,7 @@ def is_ours(entry: Path, manifest_name: str = MANIFEST, files: Iterable[str] = R
     if not _regular(entry):
         return False
     if name == LOCK:
-        return _is_lock(entry)
+        return is_lock(entry)
     if name == manifest_name:
         try:
             return read_manifest(entry.parent, name) is not None
@@ -124,7 +124,7 @@ def refuse_links(directory: Path, names: Iterable[str]) -> None:
     """:class:`InputError` (one line) if one of ``names`` in ``directory`` is a symbolic link."""
     for name in names:
         if is_link(directory / name):
-            raise InputError(f"{name} is a symbolic link: {_NO_LINKS}", source=str(directory))
+            raise InputError(f"{name} is a symbolic link: {NO_LINKS}", source=str(directory))
 
 
 def refuse_odd_kinds(directory: Path, files: Iterable[str], folders: Iterable[str] = ()) -> None:
