@@ -160,16 +160,29 @@ def paraview_tools() -> dict[str, str | None]:
     return {name: shutil.which(name) for name in ("paraview", "pvpython", "pvbatch", "xvfb-run")}
 
 
+def display_prefix(tools: dict[str, str | None]) -> list[str] | None:
+    """What runs pvbatch with a display: nothing where there is one, else ``xvfb-run`` (None: neither).
+
+    ``xvfb-run -a`` takes the first free X server number from its start, 99
+    unless given: two renders started at the same moment can both take the
+    same one, and one of them then renders on the other's server, which may
+    end under it.  So each process starts its search at a number of its own
+    (from its pid).
+    """
+    if os.environ.get("DISPLAY"):
+        return []
+    if tools.get("xvfb-run") is None:
+        return None
+    start = 99 + os.getpid() % 4000
+    return [str(tools["xvfb-run"]), "-a", "-n", str(start), "-s", "-screen 0 1920x1200x24"]
+
+
 def batch_command(script: Path, png: Path, tools: dict[str, str | None]) -> list[str] | None:
     """The command that renders ``script``'s view into ``png`` with pvbatch (None: cannot)."""
-    if tools.get("pvbatch") is None:
+    prefix = display_prefix(tools)
+    if tools.get("pvbatch") is None or prefix is None:
         return None
-    command = [str(tools["pvbatch"]), str(script), "--screenshot", str(png)]
-    if not os.environ.get("DISPLAY"):
-        if tools.get("xvfb-run") is None:
-            return None
-        command = [str(tools["xvfb-run"]), "-a", "-s", "-screen 0 1920x1200x24", *command]
-    return command
+    return [*prefix, str(tools["pvbatch"]), str(script), "--screenshot", str(png)]
 
 
 def render_paraview(script: Path, png: Path, tools: dict[str, str | None]) -> str | None:

@@ -134,12 +134,8 @@ def test_without_paraview_the_script_is_written_and_pyvista_renders(run_dir: Pat
 
 
 def _batch_prefix() -> list[str] | None:
-    if shutil.which("pvbatch") is None:
-        return None
-    if os.environ.get("DISPLAY"):
-        return []
-    runner = shutil.which("xvfb-run")
-    return None if runner is None else [runner, "-a", "-s", "-screen 0 1920x1200x24"]
+    tools = view.paraview_tools()
+    return None if tools["pvbatch"] is None else view.display_prefix(tools)
 
 
 needs_paraview = pytest.mark.skipif(_batch_prefix() is None,
