@@ -35,6 +35,7 @@ command line).
   :func:`add_format_argument` and :func:`save_figure`, the ``--format
   png|pdf|svg`` every figure script offers.
 """
+
 from __future__ import annotations
 
 import csv
@@ -70,12 +71,15 @@ CASES = ROOT / "cases"
 BENCHMARK_CASE = CASES / "benchmark_scene.toml"
 #: time-converged W of the benchmark scene (native rodas4p at a very tight rtol), measured earlier on
 #: N = 3200 and N = 200: ``CONVERGED_W[cells][strain]``, printed and compared with by the benchmarks
-CONVERGED_W: dict[int, dict[float, float]] = {3200: {0.5: 12.849, 1.0: 25.59},
-                                              200: {0.1: 6.136, 0.2: 8.594, 0.5: 13.089}}
+CONVERGED_W: dict[int, dict[float, float]] = {
+    3200: {0.5: 12.849, 1.0: 25.59},
+    200: {0.1: 6.136, 0.2: 8.594, 0.5: 13.089},
+}
 
 
-def scene_overrides(cells: int, strain: float, numerics: dict[str, object] | None = None,
-                    every: float | None = None) -> list[str]:
+def scene_overrides(
+    cells: int, strain: float, numerics: dict[str, object] | None = None, every: float | None = None
+) -> list[str]:
     """The ``--set`` strings that turn the benchmark case into one benchmark's run."""
     sets = [f"layer.cells={cells}", f"loading.strain={strain!r}"]
     if every is not None:
@@ -84,8 +88,9 @@ def scene_overrides(cells: int, strain: float, numerics: dict[str, object] | Non
     return sets
 
 
-def benchmark_case(cells: int, strain: float, numerics: dict[str, object] | None = None,
-                   every: float | None = None) -> Case:
+def benchmark_case(
+    cells: int, strain: float, numerics: dict[str, object] | None = None, every: float | None = None
+) -> Case:
     """The benchmark scene on ``cells`` cells to ``strain``; ``numerics`` changes the default numerics."""
     return load_case(BENCHMARK_CASE, scene_overrides(cells, strain, numerics, every))
 
@@ -123,8 +128,12 @@ def participation_width(q: np.ndarray, dy: float) -> float:
     return float((aq.sum() * dy) ** 2 / max(float((aq**2).sum()) * dy, 1e-300))
 
 
-def run_native(cells: int, strain: float, numerics: dict[str, object] | None = None,
-               adjust: Callable[[Simulation], None] | None = None) -> dict[str, Any]:
+def run_native(
+    cells: int,
+    strain: float,
+    numerics: dict[str, object] | None = None,
+    adjust: Callable[[Simulation], None] | None = None,
+) -> dict[str, Any]:
     """Run the scene in this process; W per frame (participation and the ``band_width`` observable).
 
     W is computed here from each frame's q, so a change of the ``band_width``
@@ -136,10 +145,13 @@ def run_native(cells: int, strain: float, numerics: dict[str, object] | None = N
         adjust(sim)
     frames, state, wall = timed_run(sim)
     dy = sim.case.layer.width / cells
-    return {"wall_time": wall, **state.stats(),
-            "strain": [round(f.strain, 6) for f in frames],
-            "W": [participation_width(f.fields["q"], dy) for f in frames],
-            "band_width": [float(f.observables.get("band_width", np.nan)) for f in frames]}
+    return {
+        "wall_time": wall,
+        **state.stats(),
+        "strain": [round(f.strain, 6) for f in frames],
+        "W": [participation_width(f.fields["q"], dy) for f in frames],
+        "band_width": [float(f.observables.get("band_width", np.nan)) for f in frames],
+    }
 
 
 def at(run: dict[str, Any], strain: float, key: str = "W") -> float:
@@ -277,9 +289,9 @@ def params_of(summary: dict[str, Any]) -> Parameters:
 def events_from_frames(history: dict[str, np.ndarray], length: float) -> dict[str, Any]:
     """The band events of ``run.band`` from the frames alone (coarser than every step)."""
     events = BandEvents()
-    for strain, stress, contrast, width, qmax in zip(history["strain"], history["stress"],
-                                                     history["band_contrast"], history["band_width"],
-                                                     history["band_rate"]):
+    for strain, stress, contrast, width, qmax in zip(
+        history["strain"], history["stress"], history["band_contrast"], history["band_width"], history["band_rate"]
+    ):
         margin = band_margin(1.0 / contrast, 1.0) if qmax > 0.0 else -1.0
         events.add(Sample(float(strain), float(stress), margin, float(width)))
     report = events.report(length)
@@ -329,15 +341,20 @@ def sweep_points_index(directory: Path) -> PointsIndex | None:
             raise SystemExit(str(exc)) from None
         if points is None:
             return None
-        return PointsIndex(points.source, tuple(points.extract_strains),
-                           tuple((p.directory, p.label, dict(p.values)) for p in points.points))
+        return PointsIndex(
+            points.source,
+            tuple(points.extract_strains),
+            tuple((p.directory, p.label, dict(p.values)) for p in points.points),
+        )
     index = directory / SWEEP_POINTS  # pragma: no cover - an install without read_sweep_points
     if not index.is_file():
         return None
     data = json.loads(index.read_text())
-    return PointsIndex(str(data.get("source", "")), tuple(float(e) for e in data.get("extract_strains", ())),
-                       tuple((p["directory"], str(p.get("label", p["directory"])), dict(p.get("values", {})))
-                             for p in data["points"]))
+    return PointsIndex(
+        str(data.get("source", "")),
+        tuple(float(e) for e in data.get("extract_strains", ())),
+        tuple((p["directory"], str(p.get("label", p["directory"])), dict(p.get("values", {}))) for p in data["points"]),
+    )
 
 
 def sweep_point_directories(directory: Path) -> list[tuple[Path, dict[str, Any]]]:
@@ -384,8 +401,11 @@ def run_directory(path: Path, point: str | None = None) -> Path:
         except (TypeError, ValueError):
             return str(a) == str(b)
 
-    found = [p for p, values in sweep_point_directories(path)
-             if all(k in values and same(values[k], v) for k, v in wanted.items())]
+    found = [
+        p
+        for p, values in sweep_point_directories(path)
+        if all(k in values and same(values[k], v) for k, v in wanted.items())
+    ]
     if len(found) != 1:
         raise SystemExit(f"{path / SWEEP_POINTS}: {len(found)} points have {point} (expected exactly one)")
     return found[0]
@@ -468,10 +488,21 @@ SINGLE_COLUMN, DOUBLE_COLUMN = 3.4, 7.0
 #: the figures' look: 9 pt text and 8 pt ticks and legends at the printed size, a light grid, no
 #: legend box over the data (legends sit outside the axes, see :func:`legend_outside`)
 PAPER_STYLE: dict[str, Any] = {
-    "font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "xtick.labelsize": 8, "ytick.labelsize": 8,
-    "legend.fontsize": 8, "legend.frameon": False, "axes.grid": True, "grid.alpha": 0.3,
-    "lines.linewidth": 1.4, "lines.markersize": 4, "figure.dpi": 100, "savefig.dpi": DPI,
-    "pdf.fonttype": 42, "svg.fonttype": "none",
+    "font.size": 9,
+    "axes.titlesize": 9,
+    "axes.labelsize": 9,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+    "legend.fontsize": 8,
+    "legend.frameon": False,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "lines.linewidth": 1.4,
+    "lines.markersize": 4,
+    "figure.dpi": 100,
+    "savefig.dpi": DPI,
+    "pdf.fonttype": 42,
+    "svg.fonttype": "none",
 }
 
 
@@ -509,8 +540,12 @@ def setup_matplotlib(style: bool = True):
 
 def add_format_argument(parser: Any, default: str = "png") -> None:
     """Add ``--format png|pdf|svg`` (the figures' file format) to an ``argparse`` parser."""
-    parser.add_argument("--format", choices=FORMATS, default=default,
-                        help=f"figure file format (default {default}; png at {DPI} dpi, pdf and svg vector)")
+    parser.add_argument(
+        "--format",
+        choices=FORMATS,
+        default=default,
+        help=f"figure file format (default {default}; png at {DPI} dpi, pdf and svg vector)",
+    )
 
 
 def figure_path(path_stem: Path | str, fmt: str) -> Path:

@@ -19,6 +19,7 @@ extract strains through ``points.json``).  Writes
 
 and prints the numbers behind them (``nan``: no band).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -95,8 +96,14 @@ def main() -> None:
     plt = setup_matplotlib()
 
     # -- width against rate: one panel, colour = strain, line style = tapping; "no band" in a strip below
-    fig, (ax, strip) = plt.subplots(2, 1, figsize=(DOUBLE_COLUMN * 0.72, 3.6), sharex=True, layout="constrained",
-                                    gridspec_kw={"height_ratios": [3.2, 1.0]})
+    fig, (ax, strip) = plt.subplots(
+        2,
+        1,
+        figsize=(DOUBLE_COLUMN * 0.72, 3.6),
+        sharex=True,
+        layout="constrained",
+        gridspec_kw={"height_ratios": [3.2, 1.0]},
+    )
     colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(strains)))
     print("W/L (half maximum) at the extract strains; nan = no band")
     print(f"{'tapping':8s} {'q_b':>9s} " + " ".join(f"{e:>8.3g}" for e in strains) + "   status")
@@ -107,11 +114,18 @@ def main() -> None:
             w = np.array([width_at(r, e) for r in group])
             ax.plot(q_b, w, style, marker="o", color=colour, mfc=face or colour)
             missing = ~np.isfinite(w)
-            strip.plot(q_b[missing], np.full(missing.sum(), row + (0.18 if tapping == "on" else -0.18)),
-                       "x" if tapping == "off" else "+", color=colour, ms=5, ls="none")
+            strip.plot(
+                q_b[missing],
+                np.full(missing.sum(), row + (0.18 if tapping == "on" else -0.18)),
+                "x" if tapping == "off" else "+",
+                color=colour,
+                ms=5,
+                ls="none",
+            )
         for r in group:
-            print(f"{tapping:8s} {r.q_b:9.3g} " + " ".join(f"{width_at(r, e):8.3f}" for e in strains)
-                  + f"   {r.status}")
+            print(
+                f"{tapping:8s} {r.q_b:9.3g} " + " ".join(f"{width_at(r, e):8.3f}" for e in strains) + f"   {r.status}"
+            )
     ax.set_xscale("log")
     ax.set_yscale("log")
     nice_log_ticks(ax.yaxis)
@@ -134,8 +148,10 @@ def main() -> None:
     # -- lifetime against rate
     fig, ax = plt.subplots(figsize=(DOUBLE_COLUMN * 0.55, 3.2), layout="constrained")
     print("\nband events (strain); events from", "every step" if "from" not in runs[0].band else "frames")
-    print(f"{'tapping':8s} {'q_b':>9s} {'start':>8s} {'end':>8s} {'lifetime':>9s} {'min W/L':>8s} "
-          f"{'at':>7s} {'peak s/p':>9s}")
+    print(
+        f"{'tapping':8s} {'q_b':>9s} {'start':>8s} {'end':>8s} {'lifetime':>9s} {'min W/L':>8s} "
+        f"{'at':>7s} {'peak s/p':>9s}"
+    )
     for tapping, group in groups.items():
         colour = TAPPING_COLOURS.get(tapping)
         q_b, life, alive = [], [], []
@@ -147,9 +163,11 @@ def main() -> None:
             q_b.append(r.q_b)
             life.append((end if end is not None else r.final_strain) - start)
             alive.append(end is None)
-            print(f"{tapping:8s} {r.q_b:9.3g} {start:8.4f} {end if end is not None else math.nan:8.4f} "
-                  f"{life[-1]:9.4f}{'+' if end is None else ' '} {b['narrowest_band_width_over_L']:8.4f} "
-                  f"{b['narrowest_band_strain']:7.4f} {b['peak_stress']:9.4f}")
+            print(
+                f"{tapping:8s} {r.q_b:9.3g} {start:8.4f} {end if end is not None else math.nan:8.4f} "
+                f"{life[-1]:9.4f}{'+' if end is None else ' '} {b['narrowest_band_width_over_L']:8.4f} "
+                f"{b['narrowest_band_strain']:7.4f} {b['peak_stress']:9.4f}"
+            )
         q_b, life, alive = map(np.array, (q_b, life, alive))
         ax.loglog(q_b, life, "-", color=colour, label=f"tapping {tapping}")
         ax.loglog(q_b[~alive], life[~alive], "o", color=colour)
@@ -166,8 +184,10 @@ def main() -> None:
     fig, (ax_chi, ax_v) = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.8), layout="constrained")
     q = np.logspace(-5, np.log10(0.5), 60)
     print(f"\nband at strain {args.strain:g} against the homogeneous theory at q_b and at band_rate")
-    print(f"{'tapping':8s} {'q_b':>9s} {'band_rate':>10s} {'band_chi':>9s} {'chi_ss(q_b)':>11s} "
-          f"{'chi_ss(rate)':>12s} {'band_v':>8s} {'V(rate)':>8s}")
+    print(
+        f"{'tapping':8s} {'q_b':>9s} {'band_rate':>10s} {'band_chi':>9s} {'chi_ss(q_b)':>11s} "
+        f"{'chi_ss(rate)':>12s} {'band_v':>8s} {'V(rate)':>8s}"
+    )
     for tapping, group in groups.items():
         colour = TAPPING_COLOURS.get(tapping)
         chi_curve, v_curve = theory_curve(group[0].params, q)
@@ -179,8 +199,10 @@ def main() -> None:
             hom = r.summary["homogeneous_theory"]["at_q_b"] or {}
             chi_rate = r.at_strain("hom_chi_qband", args.strain)
             v_rate = r.at_strain("hom_v_qband", args.strain)
-            print(f"{tapping:8s} {r.q_b:9.3g} {rate:10.4g} {chi_b:9.4f} {hom.get('chi_ss', math.nan):11.4f} "
-                  f"{chi_rate if chi_rate else math.nan:12.4f} {v_b:8.4f} {v_rate if v_rate else math.nan:8.4f}")
+            print(
+                f"{tapping:8s} {r.q_b:9.3g} {rate:10.4g} {chi_b:9.4f} {hom.get('chi_ss', math.nan):11.4f} "
+                f"{chi_rate if chi_rate else math.nan:12.4f} {v_b:8.4f} {v_rate if v_rate else math.nan:8.4f}"
+            )
             for ax, value in ((ax_chi, chi_b), (ax_v, v_b)):
                 ax.plot([r.q_b], [value], "o", mfc="white", color=colour)
                 if rate > 0:  # False for NaN: no band

@@ -16,6 +16,7 @@ colour per rate (ordered by q_b, the key beside the axes):
   strain, with the dilation of uniform flow at q_b as a marker on the right
   edge.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -56,8 +57,7 @@ def edge_marker(ax, value: float | None, colour: Any, marker: str = "<") -> None
     """A marker at the right edge of ``ax`` at height ``value`` (a limit the curve tends to)."""
     if value is None or not np.isfinite(value):
         return
-    ax.plot([1.0], [value], marker, color=colour, transform=ax.get_yaxis_transform(), clip_on=False,
-            ms=5, zorder=5)
+    ax.plot([1.0], [value], marker, color=colour, transform=ax.get_yaxis_transform(), clip_on=False, ms=5, zorder=5)
 
 
 def main() -> None:
@@ -79,8 +79,7 @@ def main() -> None:
         label = f"{run.q_b:.0e}"
         ax_w.plot(h["strain"], band_width_or_nan(h, run.length) / run.length, color=colour, label=label)
         ax_chi.plot(h["strain"], band_width_or_nan(h, run.length, "band_chi"), color=colour)
-        ax_chi.plot(h["strain"], theory_or_nan(band_width_or_nan(h, run.length, "hom_chi_qband")), ":",
-                    color=colour)
+        ax_chi.plot(h["strain"], theory_or_nan(band_width_or_nan(h, run.length, "hom_chi_qband")), ":", color=colour)
         theory = run.summary["homogeneous_theory"]
         edge_marker(ax_chi, (theory.get("at_q_b") or {}).get("chi_ss"), colour)
         ax_v.plot(h["strain"], h["dilation"], color=colour, label=label)
@@ -98,11 +97,17 @@ def main() -> None:
     ax_chi.set_title(r"(b) band $\chi$", loc="left")
     # the key: rates by colour, then what each line style and marker is (gray)
     handles, labels = ax_w.get_legend_handles_labels()
-    styles = [(ax_chi.plot([], [], "-", color="0.3")[0], r"band $\chi$"),
-              (ax_chi.plot([], [], ":", color="0.3")[0], r"$\chi_{ss}$ at the band's rate"),
-              (ax_chi.plot([], [], "<", color="0.3")[0], r"$\chi_{ss}(q_b)$ (right edge)")]
-    legend_outside(ax_chi, handles=handles + [h for h, _ in styles], labels=labels + [n for _, n in styles],
-                   title=f"$q_b$ (1/$\\tau$), tapping {args.tapping}")
+    styles = [
+        (ax_chi.plot([], [], "-", color="0.3")[0], r"band $\chi$"),
+        (ax_chi.plot([], [], ":", color="0.3")[0], r"$\chi_{ss}$ at the band's rate"),
+        (ax_chi.plot([], [], "<", color="0.3")[0], r"$\chi_{ss}(q_b)$ (right edge)"),
+    ]
+    legend_outside(
+        ax_chi,
+        handles=handles + [h for h, _ in styles],
+        labels=labels + [n for _, n in styles],
+        title=f"$q_b$ (1/$\\tau$), tapping {args.tapping}",
+    )
     save_figure(fig, args.out / f"band_study_{args.tapping}", args.format)
     ax_v.set_ylabel("dilation (grain diameters)")
     ax_v.plot([], [], "<", color="0.3", label="uniform flow at $q_b$")

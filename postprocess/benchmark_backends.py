@@ -36,6 +36,7 @@ per Newton iteration, and on a busy machine each threaded dot can wait for a
 scheduler slice (measured here: 3.4-8 ms instead of 4 us at N = 25600), which
 makes N > 10000 look superlinear.  ``--blas-threads 1`` measures the algorithm.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -65,11 +66,20 @@ from shearband.run.simulation import Simulation
 from shearband.solvers.registry import default_stepper
 
 #: (backend, stepper) in the order they are run and shown.
-BACKENDS = [("native", default_stepper("native")), ("native", "backward_euler"),
-            ("fipy", default_stepper("fipy"))]
+BACKENDS = [("native", default_stepper("native")), ("native", "backward_euler"), ("fipy", default_stepper("fipy"))]
 NATIVE = f"native {BACKENDS[0][1]}"
-COLUMNS = ["backend", "stepper", "cells", "steps", "wall_time", "time_per_step",
-           "rejected", "iterations", "repeats", "strain"]
+COLUMNS = [
+    "backend",
+    "stepper",
+    "cells",
+    "steps",
+    "wall_time",
+    "time_per_step",
+    "rejected",
+    "iterations",
+    "repeats",
+    "strain",
+]
 
 
 @dataclass
@@ -93,15 +103,31 @@ class Timing:
         return self.wall_time / self.steps
 
     def row(self) -> dict[str, object]:
-        return {"backend": self.backend, "stepper": self.stepper, "cells": self.cells, "steps": self.steps,
-                "wall_time": f"{self.wall_time:.6g}", "time_per_step": f"{self.time_per_step:.6g}",
-                "rejected": self.rejected, "iterations": self.iterations, "repeats": self.repeats,
-                "strain": f"{self.strain:g}"}
+        return {
+            "backend": self.backend,
+            "stepper": self.stepper,
+            "cells": self.cells,
+            "steps": self.steps,
+            "wall_time": f"{self.wall_time:.6g}",
+            "time_per_step": f"{self.time_per_step:.6g}",
+            "rejected": self.rejected,
+            "iterations": self.iterations,
+            "repeats": self.repeats,
+            "strain": f"{self.strain:g}",
+        }
 
 
 def make_case(backend: str, stepper: str, cells: int, strain: float):
-    return load_case(LOCALIZING_CASE, [f"layer.cells={cells}", f"loading.strain={strain}", f"output.every={strain}",
-                            f"numerics.backend={backend}", f"numerics.stepper={stepper}"])
+    return load_case(
+        LOCALIZING_CASE,
+        [
+            f"layer.cells={cells}",
+            f"loading.strain={strain}",
+            f"output.every={strain}",
+            f"numerics.backend={backend}",
+            f"numerics.stepper={stepper}",
+        ],
+    )
 
 
 def time_once(backend: str, stepper: str, cells: int, strain: float) -> tuple[float, int, int, int]:
@@ -139,12 +165,16 @@ def fits(timings: list[Timing]) -> dict[str, dict[str, float]]:
 
 
 def table(timings: list[Timing]) -> str:
-    head = f"{'backend':8} {'stepper':15} {'cells':>6} {'steps':>6} {'rejected':>8} {'iters':>6} " \
-           f"{'repeats':>7} {'wall_time [s]':>14} {'per step [ms]':>14}"
+    head = (
+        f"{'backend':8} {'stepper':15} {'cells':>6} {'steps':>6} {'rejected':>8} {'iters':>6} "
+        f"{'repeats':>7} {'wall_time [s]':>14} {'per step [ms]':>14}"
+    )
     lines = [head, "-" * len(head)]
     for t in timings:
-        lines.append(f"{t.backend:8} {t.stepper:15} {t.cells:6d} {t.steps:6d} {t.rejected:8d} {t.iterations:6d} "
-                     f"{t.repeats:7d} {t.wall_time:14.4f} {1e3 * t.time_per_step:14.3f}")
+        lines.append(
+            f"{t.backend:8} {t.stepper:15} {t.cells:6d} {t.steps:6d} {t.rejected:8d} {t.iterations:6d} "
+            f"{t.repeats:7d} {t.wall_time:14.4f} {1e3 * t.time_per_step:14.3f}"
+        )
     return "\n".join(lines)
 
 
@@ -154,10 +184,12 @@ def plot(timings: list[Timing], slopes: dict[str, dict[str, float]], path: Path)
     for label, marker in zip(slopes, "osd^v"):
         rows = sorted((t for t in timings if t.label == label), key=lambda t: t.cells)
         n = np.array([t.cells for t in rows], float)
-        axes[0].loglog(n, [t.wall_time for t in rows], marker=marker,
-                       label=f"{label} (slope {slopes[label]['run']:.2f})")
-        axes[1].loglog(n, [t.time_per_step for t in rows], marker=marker,
-                       label=f"{label} (slope {slopes[label]['step']:.2f})")
+        axes[0].loglog(
+            n, [t.wall_time for t in rows], marker=marker, label=f"{label} (slope {slopes[label]['run']:.2f})"
+        )
+        axes[1].loglog(
+            n, [t.time_per_step for t in rows], marker=marker, label=f"{label} (slope {slopes[label]['step']:.2f})"
+        )
     all_n = np.array(sorted({t.cells for t in timings}), float)
     for ax, key in ((axes[0], "wall_time"), (axes[1], "time_per_step")):
         native = [getattr(t, key) for t in timings if t.label == NATIVE and t.cells == all_n[-1]]
@@ -188,10 +220,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fipy-strain", type=float, help="strain for fipy (default: --strain)")
     parser.add_argument("--fipy-repeats", type=int, default=1, help="repeats of each fipy run (default 1)")
     parser.add_argument("--no-fipy", action="store_true", help="leave the fipy back end out")
-    parser.add_argument("--max-slope", type=float, default=1.25,
-                        help="fail if the native time per step grows faster than N^max_slope")
-    parser.add_argument("--blas-threads", type=int, metavar="K",
-                        help="rerun with OPENBLAS/OMP/MKL_NUM_THREADS = K (see the module docstring)")
+    parser.add_argument(
+        "--max-slope", type=float, default=1.25, help="fail if the native time per step grows faster than N^max_slope"
+    )
+    parser.add_argument(
+        "--blas-threads",
+        type=int,
+        metavar="K",
+        help="rerun with OPENBLAS/OMP/MKL_NUM_THREADS = K (see the module docstring)",
+    )
     add_format_argument(parser)
     args = parser.parse_args(argv)
 
@@ -215,8 +252,10 @@ def main(argv: list[str] | None = None) -> int:
     fipy_strain = args.fipy_strain or args.strain
     if any(b[0] == "fipy" for b in backends):
         capped = "" if (fipy_cells == args.cells and fipy_strain == args.strain) else " (capped)"
-        print(f"fipy: N = {fipy_cells}, strain {fipy_strain:g}, {args.fipy_repeats} run(s) per N{capped}; "
-              f"FiPy is slow (~10-30 ms a sweep, several sweeps a step)")
+        print(
+            f"fipy: N = {fipy_cells}, strain {fipy_strain:g}, {args.fipy_repeats} run(s) per N{capped}; "
+            f"FiPy is slow (~10-30 ms a sweep, several sweeps a step)"
+        )
 
     timings: list[Timing] = []
     start = time.perf_counter()
@@ -229,8 +268,11 @@ def main(argv: list[str] | None = None) -> int:
             repeats = args.fipy_repeats if is_fipy else default_repeats(n)
             t = measure(backend, stepper, n, strain, repeats)
             timings.append(t)
-            print(f"  {t.label:23} N = {n:5d}: {t.steps:4d} steps, {t.wall_time:8.3f} s "
-                  f"({1e3 * t.time_per_step:.3f} ms/step, best of {repeats})", flush=True)
+            print(
+                f"  {t.label:23} N = {n:5d}: {t.steps:4d} steps, {t.wall_time:8.3f} s "
+                f"({1e3 * t.time_per_step:.3f} ms/step, best of {repeats})",
+                flush=True,
+            )
     total = time.perf_counter() - start
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -252,11 +294,16 @@ def main(argv: list[str] | None = None) -> int:
     native = slopes.get(NATIVE)
     code = 0
     if native is not None:
-        verdict = "O(N) per step: ok" if native["step"] <= args.max_slope else \
-            f"GROWS FASTER THAN O(N) (slope > {args.max_slope})"
-        print(f"native back end ({BACKENDS[0][1]}): time per step ~ N^{native['step']:.2f}, "
-              f"time per run ~ N^{native['run']:.2f}"
-              f" -> {verdict}")
+        verdict = (
+            "O(N) per step: ok"
+            if native["step"] <= args.max_slope
+            else f"GROWS FASTER THAN O(N) (slope > {args.max_slope})"
+        )
+        print(
+            f"native back end ({BACKENDS[0][1]}): time per step ~ N^{native['step']:.2f}, "
+            f"time per run ~ N^{native['run']:.2f}"
+            f" -> {verdict}"
+        )
         code = 0 if native["step"] <= args.max_slope else 1
     print(f"wrote {csv_path} and {png_path} ({total:.0f} s of runs)")
     return code

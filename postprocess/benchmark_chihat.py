@@ -25,6 +25,7 @@ of ``--repeats``:
 measurement.  Prints the times and the ratios Newton / table, and writes
 ``DIR/benchmark_chihat.csv`` and ``DIR/benchmark_chihat.<format>`` (``--format png|pdf|svg``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -90,8 +91,13 @@ def build_time(repeats: int) -> tuple[float, chihat_table.ChihatTable]:
 def case_run() -> dict[str, float]:
     """Wall time, steps, iterations and final stress of one run of the localizing case."""
     frames, state, wall = timed_run(Simulation(benchmark_case(CASE_CELLS, CASE_STRAIN)))
-    return {"wall": wall, "steps": state.steps, "iterations": state.newton_iterations,
-            "stress": frames[-1].stress, "frames": len(frames)}
+    return {
+        "wall": wall,
+        "steps": state.steps,
+        "iterations": state.newton_iterations,
+        "stress": frames[-1].stress,
+        "frames": len(frames),
+    }
 
 
 def case_runs(repeats: int) -> dict[str, dict[str, float]]:
@@ -129,24 +135,34 @@ def main(argv: list[str] | None = None) -> int:
         for _ in range(args.repeats):  # alternate, keep the best of each
             for label, ctx in (("newton", newton_inversion), ("table", _nothing)):
                 with ctx():
-                    for key, f in ((f"w_{label}", lambda q=q: vft.reciprocal_chihat_flow(q, SAND)),
-                                   (f"source_{label}", lambda s=s, chi=chi: chi_source(s, chi, SAND))):
+                    for key, f in (
+                        (f"w_{label}", lambda q=q: vft.reciprocal_chihat_flow(q, SAND)),
+                        (f"source_{label}", lambda s=s, chi=chi: chi_source(s, chi, SAND)),
+                    ):
                         times[key] = min(times.get(key, np.inf), per_call(f, 1))
         rows.append({"cells": n, **times})
-        print(f"N = {n:6d}: w(q) Newton {1e6 * times['w_newton']:9.1f} us, table {1e6 * times['w_table']:8.1f} us, "
-              f"ratio {times['w_newton'] / times['w_table']:5.2f};  chi_source Newton "
-              f"{1e6 * times['source_newton']:9.1f} us, table {1e6 * times['source_table']:8.1f} us, "
-              f"ratio {times['source_newton'] / times['source_table']:5.2f}")
+        print(
+            f"N = {n:6d}: w(q) Newton {1e6 * times['w_newton']:9.1f} us, table {1e6 * times['w_table']:8.1f} us, "
+            f"ratio {times['w_newton'] / times['w_table']:5.2f};  chi_source Newton "
+            f"{1e6 * times['source_newton']:9.1f} us, table {1e6 * times['source_table']:8.1f} us, "
+            f"ratio {times['source_newton'] / times['source_table']:5.2f}"
+        )
 
     runs = case_runs(args.repeats)
     old, new = runs["newton"], runs["table"]
-    print(f"localizing case (N = 200, strain 2): Newton {old['wall']:.3f} s ({old['steps']} steps, "
-          f"{old['iterations']} Newton iterations), table {new['wall']:.3f} s ({new['steps']} steps, "
-          f"{new['iterations']} iterations), ratio {old['wall'] / new['wall']:.2f}; final s/p "
-          f"{old['stress']!r} vs {new['stress']!r} (rel. diff. {abs(new['stress'] / old['stress'] - 1):.1e})")
+    print(
+        f"localizing case (N = 200, strain 2): Newton {old['wall']:.3f} s ({old['steps']} steps, "
+        f"{old['iterations']} Newton iterations), table {new['wall']:.3f} s ({new['steps']} steps, "
+        f"{new['iterations']} iterations), ratio {old['wall'] / new['wall']:.2f}; final s/p "
+        f"{old['stress']!r} vs {new['stress']!r} (rel. diff. {abs(new['stress'] / old['stress'] - 1):.1e})"
+    )
 
-    write_table(args.out / "benchmark_chihat.csv", rows, f"table build {build:.6g} s, {nodes} nodes",
-                f"case wall time newton {old['wall']:.6g} s table {new['wall']:.6g} s")
+    write_table(
+        args.out / "benchmark_chihat.csv",
+        rows,
+        f"table build {build:.6g} s, {nodes} nodes",
+        f"case wall time newton {old['wall']:.6g} s table {new['wall']:.6g} s",
+    )
     plot(rows, runs, build, args.out / f"benchmark_chihat.{args.format}")
     print(f"wrote {args.out / 'benchmark_chihat.csv'} and {args.out / f'benchmark_chihat.{args.format}'}")
     return 0
@@ -162,9 +178,12 @@ def plot(rows: list[dict], runs: dict[str, dict], build: float, path: Path) -> N
     fig, axes = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.9), layout="constrained")
     n = np.array([r["cells"] for r in rows], float)
     ax = axes[0]
-    for key, label, style in (("w_newton", "w(q): Newton", "o-"), ("w_table", "w(q): table", "s-"),
-                              ("source_newton", "chi_source: Newton", "o--"),
-                              ("source_table", "chi_source: table", "s--")):
+    for key, label, style in (
+        ("w_newton", "w(q): Newton", "o-"),
+        ("w_table", "w(q): table", "s-"),
+        ("source_newton", "chi_source: Newton", "o--"),
+        ("source_table", "chi_source: table", "s--"),
+    ):
         ax.loglog(n, [r[key] for r in rows], style, label=label)
     ax.set_xlabel("cells N")
     ticks_at(ax.xaxis, n)

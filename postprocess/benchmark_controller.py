@@ -23,6 +23,7 @@ time, summed over the runs) and one for the steppers at equal accuracy (the
 cheapest capped run within 1 % and within 0.3 % in W over every frame).
 ``--quick``: N = 200 only, rtol 1e-2, 3e-3, 1e-3.  Writes no files.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -74,8 +75,7 @@ def run_variant(cells: int, stepper: str, rtol: float, change: dict[str, object]
         for name in ("rate", "rate_and_jacobian"):
             counted_calls(controller.stepper.model, name, kinds)
 
-    run = run_native(cells, STRAINS[cells], {"stepper": stepper, "rtol": rtol, "atol": 1e-4 * rtol},
-                     adjust=adjust)
+    run = run_native(cells, STRAINS[cells], {"stepper": stepper, "rtol": rtol, "atol": 1e-4 * rtol}, adjust=adjust)
     run.update(kinds)
     run["evaluations"] = kinds["rate"] + kinds["rate_and_jacobian"]
     return run
@@ -93,8 +93,9 @@ def references(cells_list: list[int], quick: bool) -> dict[int, dict[float, floa
         rtol = REFERENCE_RTOL[quick]
         ref = run_native(cells, STRAINS[cells], {"stepper": "rodas4p", "rtol": rtol, "atol": 1e-4 * rtol})
         out[cells] = {s: w for s, w in zip(ref["strain"][1:], ref["W"][1:])}
-        print(f"N = {cells}: reference rodas4p rtol {rtol:g}, {ref['wall_time']:.1f} s, "
-              f"{ref['steps']} steps", flush=True)
+        print(
+            f"N = {cells}: reference rodas4p rtol {rtol:g}, {ref['wall_time']:.1f} s, {ref['steps']} steps", flush=True
+        )
     return out
 
 
@@ -102,8 +103,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="N = 200 only")
     parser.add_argument("--cells", type=int, nargs="+", default=None, choices=sorted(STRAINS))
-    parser.add_argument("--rtols", type=float, nargs="+", default=None,
-                        help="default 1e-1 1e-2 3e-3 1e-3 (--quick: 1e-2 3e-3 1e-3)")
+    parser.add_argument(
+        "--rtols", type=float, nargs="+", default=None, help="default 1e-1 1e-2 3e-3 1e-3 (--quick: 1e-2 3e-3 1e-3)"
+    )
     parser.add_argument("--steppers", nargs="+", default=["rodas4p", "ros34pw2"])
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     args = parser.parse_args(argv)
@@ -126,20 +128,25 @@ def main(argv: list[str] | None = None) -> None:
                     run["error_band"] = max(e for s, e in errors.items() if s <= BAND_STRAIN + 1e-9)
                     attempts = run["steps"] + run["rejected_steps"]
                     share = run["rejected_steps"] / attempts
-                    rows.append({"cells": cells, "rtol": rtol, "stepper": stepper, "variant": label,
-                                 "share": share, **run})
-                    print(f"N = {cells:4d}, rtol {rtol:.0e}, {stepper:8s}, {label:18s}: "
-                          f"{run['wall_time']:6.2f} s, {run['steps']:4d} steps, {run['rejected_steps']:4d} "
-                          f"rejected ({run['failed']:4d} failed, {run['by_error']:4d} by the error test; "
-                          f"{100 * share:4.1f} %), {run['evaluations']:5d} evaluations, "
-                          f"W within {100 * run['error']:.3f} % (to strain {BAND_STRAIN:g}: "
-                          f"{100 * run['error_band']:.3f} %)", flush=True)
+                    rows.append(
+                        {"cells": cells, "rtol": rtol, "stepper": stepper, "variant": label, "share": share, **run}
+                    )
+                    print(
+                        f"N = {cells:4d}, rtol {rtol:.0e}, {stepper:8s}, {label:18s}: "
+                        f"{run['wall_time']:6.2f} s, {run['steps']:4d} steps, {run['rejected_steps']:4d} "
+                        f"rejected ({run['failed']:4d} failed, {run['by_error']:4d} by the error test; "
+                        f"{100 * share:4.1f} %), {run['evaluations']:5d} evaluations, "
+                        f"W within {100 * run['error']:.3f} % (to strain {BAND_STRAIN:g}: "
+                        f"{100 * run['error_band']:.3f} %)",
+                        flush=True,
+                    )
     print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f}", flush=True)
     verdicts(rows, args.steppers, args.variants)
 
 
 def verdicts(rows: list[dict[str, Any]], steppers: list[str], variants: list[str]) -> None:
     """The cap's verdict line per stepper and the steppers' at equal accuracy, from the rows of :func:`main`."""
+
     def total(stepper: str, variant: str, key: str) -> float:
         return sum(float(r[key]) for r in rows if r["stepper"] == stepper and r["variant"] == variant)
 
@@ -149,10 +156,12 @@ def verdicts(rows: list[dict[str, Any]], steppers: list[str], variants: list[str
         attempts = {v: total(stepper, v, "steps") + total(stepper, v, "rejected_steps") for v in variants}
         share = {v: total(stepper, v, "rejected_steps") / attempts[v] for v in variants}
         time = {v: total(stepper, v, "wall_time") for v in variants}
-        print(f"verdict (cap, {stepper}): rejected share {100 * share['no cap']:.1f} % -> "
-              f"{100 * share['cap']:.1f} %"
-              + (f" (after failures only: {100 * share['cap after failures']:.1f} %)" if len(share) > 2 else "")
-              + f", total time {time['cap'] / time['no cap']:.2f}x of the uncapped loop")
+        print(
+            f"verdict (cap, {stepper}): rejected share {100 * share['no cap']:.1f} % -> "
+            f"{100 * share['cap']:.1f} %"
+            + (f" (after failures only: {100 * share['cap after failures']:.1f} %)" if len(share) > 2 else "")
+            + f", total time {time['cap'] / time['no cap']:.2f}x of the uncapped loop"
+        )
     if "rodas4p" not in steppers or "cap" not in variants:
         return
     for other in (s for s in steppers if s != "rodas4p"):
@@ -161,15 +170,21 @@ def verdicts(rows: list[dict[str, Any]], steppers: list[str], variants: list[str
             best: dict[str, dict[int, dict[str, Any]]] = {}
             for s in ("rodas4p", other):
                 good = [r for r in rows if r["stepper"] == s and r["variant"] == "cap" and r["error"] <= target]
-                best[s] = {n: min((r for r in good if r["cells"] == n), key=lambda r: r["wall_time"])
-                           for n in sorted({r["cells"] for r in good})}
+                best[s] = {
+                    n: min((r for r in good if r["cells"] == n), key=lambda r: r["wall_time"])
+                    for n in sorted({r["cells"] for r in good})
+                }
             for n in sorted(set(best["rodas4p"]) & set(best[other])):
                 a, b = best[other][n], best["rodas4p"][n]
-                lines.append(f"N = {n} within {100 * target:g} %: {a['wall_time'] / b['wall_time']:.2f}x the time, "
-                             f"{a['evaluations'] / b['evaluations']:.2f}x the evaluations "
-                             f"(rtol {a['rtol']:.0e} against {b['rtol']:.0e})")
-        print(f"verdict (steppers, {other} against rodas4p, cheapest capped run within the target): "
-              + ("; ".join(lines) if lines else "no common point within the targets"))
+                lines.append(
+                    f"N = {n} within {100 * target:g} %: {a['wall_time'] / b['wall_time']:.2f}x the time, "
+                    f"{a['evaluations'] / b['evaluations']:.2f}x the evaluations "
+                    f"(rtol {a['rtol']:.0e} against {b['rtol']:.0e})"
+                )
+        print(
+            f"verdict (steppers, {other} against rodas4p, cheapest capped run within the target): "
+            + ("; ".join(lines) if lines else "no common point within the targets")
+        )
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ looser rungs); :func:`main` prints it, writes ``DIR/benchmark_fipy.json`` and
 ``DIR/benchmark_fipy.<format>`` (error against wall time, log-log, one line per
 stepper, points labelled by rtol).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -104,13 +105,22 @@ def run(cells: int, numerics: dict[str, object], budget: float = np.inf) -> dict
     try:
         frames = sim.run_in_memory(last)
     except OverBudget:
-        return {"finished": False, "wall_time": time.perf_counter() - start,
-                "reached_strain": float(last.state.t * sim.case.loading.q), **last.state.stats()}
+        return {
+            "finished": False,
+            "wall_time": time.perf_counter() - start,
+            "reached_strain": float(last.state.t * sim.case.loading.q),
+            **last.state.stats(),
+        }
     wall = time.perf_counter() - start
     dy = sim.case.layer.width / cells
-    return {"finished": True, "wall_time": wall, **last.state.stats(), **sweeps(sim),
-            "strain": [round(f.strain, 6) for f in frames],
-            "W": [participation_width(f.fields["q"], dy) for f in frames]}
+    return {
+        "finished": True,
+        "wall_time": wall,
+        **last.state.stats(),
+        **sweeps(sim),
+        "strain": [round(f.strain, 6) for f in frames],
+        "W": [participation_width(f.fields["q"], dy) for f in frames],
+    }
 
 
 def sweeps(sim: Simulation) -> dict[str, object]:
@@ -118,8 +128,11 @@ def sweeps(sim: Simulation) -> dict[str, object]:
     stepper = sim.integrator.stepper
     if not hasattr(stepper, "sweeps"):
         return {}
-    return {"sweeps": stepper.sweeps, "attempts": stepper.attempts,
-            "sweeps_per_attempt": stepper.sweeps / max(stepper.attempts, 1)}
+    return {
+        "sweeps": stepper.sweeps,
+        "attempts": stepper.attempts,
+        "sweeps_per_attempt": stepper.sweeps / max(stepper.attempts, 1),
+    }
 
 
 def w_error(r: dict[str, object]) -> float:
@@ -149,12 +162,18 @@ def ladder(label: str, numerics: dict[str, object], repeats: int, budget: float)
         r = timed(CELLS, {**numerics, "rtol": rtol}, repeats, budget)
         r.update(rtol=rtol, error=w_error(r))
         runs.append(r)
-        w = "  ".join(f"W({e:g}) = {at(r, e):7.4f}" for e in STRAINS) if r["finished"] else \
-            f"abandoned at strain {r['reached_strain']:.3f}"
+        w = (
+            "  ".join(f"W({e:g}) = {at(r, e):7.4f}" for e in STRAINS)
+            if r["finished"]
+            else f"abandoned at strain {r['reached_strain']:.3f}"
+        )
         per = f", {r['sweeps_per_attempt']:.2f} sweeps per attempt" if "sweeps" in r else ""
-        print(f"  {label:22s} rtol {rtol:7.1e}: {r['wall_time']:8.2f} s, {r['steps']:5d} steps "
-              f"({r['rejected_steps']} rejected, {r['newton_iterations']} Newton its / sweeps{per}), "
-              f"error {100 * r['error']:.3f} %  {w}", flush=True)
+        print(
+            f"  {label:22s} rtol {rtol:7.1e}: {r['wall_time']:8.2f} s, {r['steps']:5d} steps "
+            f"({r['rejected_steps']} rejected, {r['newton_iterations']} Newton its / sweeps{per}), "
+            f"error {100 * r['error']:.3f} %  {w}",
+            flush=True,
+        )
         if not r["finished"] or (r["error"] <= TARGET and rtol <= LADDER_START):
             break
     return {"runs": runs, "cheapest": cheapest(runs, LADDER_START), "cheapest_any_rtol": cheapest(runs)}
@@ -193,8 +212,11 @@ def grid_check(results: dict[str, dict]) -> dict[str, object]:
 def measure(quick: bool) -> dict[str, object]:
     """The whole benchmark; ``quick``: one timed run per rtol and a 120 s budget (else best of 3, 600 s)."""
     repeats, budget = (1, 120.0) if quick else (3, 600.0)
-    print(f"FiPy at 1 %: N = {CELLS}, strain {STRAIN}, W at strains {STRAINS} against "
-          f"{REFERENCE}; best of {repeats}, budget {budget:.0f} s per run", flush=True)
+    print(
+        f"FiPy at 1 %: N = {CELLS}, strain {STRAIN}, W at strains {STRAINS} against "
+        f"{REFERENCE}; best of {repeats}, budget {budget:.0f} s per run",
+        flush=True,
+    )
     results = {label: ladder(label, numerics, repeats, budget) for label, numerics in STEPPERS.items()}
     ratios: dict[str, dict[str, float]] = {"cheapest": {}, "cheapest_any_rtol": {}}
     for key, title in (("cheapest", "on the ladder from 1e-3"), ("cheapest_any_rtol", "any rtol")):
@@ -205,8 +227,9 @@ def measure(quick: bool) -> dict[str, object]:
             if best is None:
                 print(f"    {label:22s} no run within {100 * TARGET:g} %")
                 continue
-            line = f"    {label:22s} rtol {best['rtol']:.0e}, {best['wall_time']:.2f} s, error " \
-                   f"{100 * best['error']:.3f} %"
+            line = (
+                f"    {label:22s} rtol {best['rtol']:.0e}, {best['wall_time']:.2f} s, error {100 * best['error']:.3f} %"
+            )
             if label != NATIVE and native is not None:
                 ratios[key][label] = best["wall_time"] / native["wall_time"]
                 line += f"; {ratios[key][label]:.1f} x native (goal <= {GOAL_RATIO:g} x)"
@@ -217,10 +240,21 @@ def measure(quick: bool) -> dict[str, object]:
         if isinstance(ws, dict):
             fmt = "{:8.3%}" if key.startswith("spatial") else "{:8.4f}"
             print(f"    {key:34s} " + "  ".join(fmt.format(ws[e]) for e in STRAINS))
-    return {"cells": CELLS, "strain": STRAIN, "strains": STRAINS, "reference": REFERENCE, "target": TARGET,
-            "goal_ratio": GOAL_RATIO, "repeats": repeats, "budget": budget, "steppers": STEPPERS,
-            "results": results, "ratio_to_native": ratios["cheapest"],
-            "ratio_to_native_any_rtol": ratios["cheapest_any_rtol"], "grid": grid}
+    return {
+        "cells": CELLS,
+        "strain": STRAIN,
+        "strains": STRAINS,
+        "reference": REFERENCE,
+        "target": TARGET,
+        "goal_ratio": GOAL_RATIO,
+        "repeats": repeats,
+        "budget": budget,
+        "steppers": STEPPERS,
+        "results": results,
+        "ratio_to_native": ratios["cheapest"],
+        "ratio_to_native_any_rtol": ratios["cheapest_any_rtol"],
+        "grid": grid,
+    }
 
 
 def plot(data: dict[str, object], path: Path) -> None:
@@ -232,19 +266,24 @@ def plot(data: dict[str, object], path: Path) -> None:
         e = [100 * r["error"] for r in runs]
         ax.plot(t, e, "o-", color=f"C{k}", label=label)
         for r, x, y in zip(runs, t, e):
-            ax.annotate(f"{r['rtol']:.0e}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7,
-                        color=f"C{k}")
+            ax.annotate(
+                f"{r['rtol']:.0e}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7, color=f"C{k}"
+            )
     ax.axhline(100 * data["target"], color="k", lw=0.8, ls="--")
     native = data["results"][NATIVE]["cheapest"]
     if native is not None:
-        ax.axvline(data["goal_ratio"] * native["wall_time"], color="grey", lw=0.8, ls=":",
-                   label=f"{data['goal_ratio']:g} x native at 1 %")
+        ax.axvline(
+            data["goal_ratio"] * native["wall_time"],
+            color="grey",
+            lw=0.8,
+            ls=":",
+            label=f"{data['goal_ratio']:g} x native at 1 %",
+        )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("wall time of the integration (s)")
     ax.set_ylabel("max relative error of W\nat strains 0.1, 0.2, 0.5 (%)")
-    ax.set_title(f"FiPy against native, N = {data['cells']}, strain {data['strain']}\n(point labels: rtol)",
-                 loc="left")
+    ax.set_title(f"FiPy against native, N = {data['cells']}, strain {data['strain']}\n(point labels: rtol)", loc="left")
     legend_outside(ax)
     save_figure_as(fig, path, quiet=True)
 
@@ -260,8 +299,7 @@ def main() -> None:
     data = measure(args.quick)
     (args.out / "benchmark_fipy.json").write_text(json.dumps(data, indent=1, default=str))
     plot(data, args.out / f"benchmark_fipy.{args.format}")
-    print(f"benchmark took {time.perf_counter() - start:.0f} s; wrote {args.out}/benchmark_fipy.json, "
-          f".{args.format}")
+    print(f"benchmark took {time.perf_counter() - start:.0f} s; wrote {args.out}/benchmark_fipy.json, .{args.format}")
 
 
 if __name__ == "__main__":

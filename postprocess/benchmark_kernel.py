@@ -39,6 +39,7 @@ cheaper variant, and one thread alone) for the goal "rate plus Jacobian at N = 2
 its N = 200 cost"; writes ``DIR/benchmark_kernel.csv`` and
 ``DIR/benchmark_kernel.<format>``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -178,8 +179,9 @@ def first_call(cache_dir: str | None) -> tuple[float, float]:
     env = dict(os.environ)
     if cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = cache_dir
-    out = subprocess.run([sys.executable, "-c", FIRST_CALL], env=env, check=True, capture_output=True,
-                         text=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", FIRST_CALL], env=env, check=True, capture_output=True, text=True
+    ).stdout.split()
     return float(out[0]), float(out[1])
 
 
@@ -188,9 +190,11 @@ def report_first_calls() -> None:
     with tempfile.TemporaryDirectory(prefix="shearband-numba-") as empty:
         cold = first_call(empty)
     warm = min((first_call(None) for _ in range(3)), key=lambda t: t[0] + t[1])
-    print(f"a fresh process (load {load_text()}): the first on a machine (empty cache) imports "
-          f"numba in {cold[0]:.2f} s and compiles the kernel in {cold[1]:.2f} s; a later one (best of 3) "
-          f"imports numba in {warm[0]:.2f} s and loads the cached kernel in {warm[1]:.2f} s")
+    print(
+        f"a fresh process (load {load_text()}): the first on a machine (empty cache) imports "
+        f"numba in {cold[0]:.2f} s and compiles the kernel in {cold[1]:.2f} s; a later one (best of 3) "
+        f"imports numba in {warm[0]:.2f} s and loads the cached kernel in {warm[1]:.2f} s"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -198,13 +202,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--cells", type=int, nargs="+", default=[200, 800, 3200, 12800], metavar="N")
     parser.add_argument("--repeats", type=int, default=30, help="best of this many rounds (default 30)")
-    parser.add_argument("--round", type=float, default=0.005, dest="round_s",
-                        help="seconds each round lasts (default 0.005)")
-    parser.add_argument("--clock", choices=list(CLOCKS), default="wall",
-                        help="the wall clock (default) or the calling thread's CPU time (which does not "
-                             "count the other threads: the threads columns are then meaningless)")
-    parser.add_argument("--first-call", action="store_true",
-                        help="also time a fresh process: importing numba, compiling or loading the kernel")
+    parser.add_argument(
+        "--round", type=float, default=0.005, dest="round_s", help="seconds each round lasts (default 0.005)"
+    )
+    parser.add_argument(
+        "--clock",
+        choices=list(CLOCKS),
+        default="wall",
+        help="the wall clock (default) or the calling thread's CPU time (which does not "
+        "count the other threads: the threads columns are then meaningless)",
+    )
+    parser.add_argument(
+        "--first-call",
+        action="store_true",
+        help="also time a fresh process: importing numba, compiling or loading the kernel",
+    )
     add_format_argument(parser)
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -216,20 +228,32 @@ def main(argv: list[str] | None = None) -> int:
     rows = [{"cells": n, **measure(n, args.repeats, args.round_s)} for n in args.cells]
     load_after = os.getloadavg()
 
-    print(f"per evaluation (us, {args.clock} clock), best of {args.repeats}; {os.cpu_count()} cores, "
-          f"load (1, 5, 15 min) {load_text(load_before)} before, {load_text(load_after)} after")
-    print(f"{'N':>6} " + " ".join(f"{label:>22.22}" for _, label in EVALUATIONS)
-          + f" {'rate: numpy/compiled':>21} {'jac: numpy/compiled':>20} {'before/compiled rate':>21}"
-          f" {'jac: 1 thread/threads':>21}")
+    print(
+        f"per evaluation (us, {args.clock} clock), best of {args.repeats}; {os.cpu_count()} cores, "
+        f"load (1, 5, 15 min) {load_text(load_before)} before, {load_text(load_after)} after"
+    )
+    print(
+        f"{'N':>6} "
+        + " ".join(f"{label:>22.22}" for _, label in EVALUATIONS)
+        + f" {'rate: numpy/compiled':>21} {'jac: numpy/compiled':>20} {'before/compiled rate':>21}"
+        f" {'jac: 1 thread/threads':>21}"
+    )
     for r in rows:
-        print(f"{r['cells']:>6} " + " ".join(f"{1e6 * r[key]:>22.1f}" for key, _ in EVALUATIONS)
-              + f" {r['numpy_rate'] / r['compiled_rate']:>21.1f}"
-              f" {r['numpy_rate_and_jacobian'] / r['compiled_rate_and_jacobian']:>20.1f}"
-              f" {r['numpy_rate_with_derivatives'] / r['compiled_rate']:>21.1f}"
-              f" {r['compiled_rate_and_jacobian'] / r['compiled_rate_and_jacobian_threads']:>21.2f}")
+        print(
+            f"{r['cells']:>6} "
+            + " ".join(f"{1e6 * r[key]:>22.1f}" for key, _ in EVALUATIONS)
+            + f" {r['numpy_rate'] / r['compiled_rate']:>21.1f}"
+            f" {r['numpy_rate_and_jacobian'] / r['compiled_rate_and_jacobian']:>20.1f}"
+            f" {r['numpy_rate_with_derivatives'] / r['compiled_rate']:>21.1f}"
+            f" {r['compiled_rate_and_jacobian'] / r['compiled_rate_and_jacobian_threads']:>21.2f}"
+        )
 
-    write_table(args.out / "benchmark_kernel.csv", rows, f"seconds per evaluation ({args.clock} clock); load "
-                f"{load_text(load_before)} before, {load_text(load_after)} after")
+    write_table(
+        args.out / "benchmark_kernel.csv",
+        rows,
+        f"seconds per evaluation ({args.clock} clock); load "
+        f"{load_text(load_before)} before, {load_text(load_after)} after",
+    )
     print(verdict(rows))
     plot(rows, args.out / "benchmark_kernel", args.format)
     print(f"wrote {args.out / 'benchmark_kernel.csv'}")
@@ -240,17 +264,23 @@ def verdict(rows: list[dict]) -> str:
     """Lines for the goal on the compiled rate + Jacobian: the variant the chooser would run
     (the cheaper of one thread and threads) and one thread alone."""
     lines = []
-    for label, pick in (("cheaper of 1 thread and threads", lambda r: min(r["compiled_rate_and_jacobian"],
-                                                                          r["compiled_rate_and_jacobian_threads"])),
-                        ("1 thread", lambda r: r["compiled_rate_and_jacobian"])):
+    for label, pick in (
+        (
+            "cheaper of 1 thread and threads",
+            lambda r: min(r["compiled_rate_and_jacobian"], r["compiled_rate_and_jacobian_threads"]),
+        ),
+        ("1 thread", lambda r: r["compiled_rate_and_jacobian"]),
+    ):
         by_n = {r["cells"]: pick(r) for r in rows}
         if 200 not in by_n or 3200 not in by_n:
             return "goal 1 (rate + Jacobian): not judged (needs N = 200 and N = 3200)"
         small, large = by_n[200], by_n[3200]
         ok = small <= GOAL_200 and large <= GOAL_GROWTH * small
-        lines.append(f"goal 1 (rate + Jacobian, compiled, {label}): {'MET' if ok else 'NOT MET'}: N = 200 "
-                     f"{1e6 * small:.1f} us (goal <= {1e6 * GOAL_200:.0f} us), N = 3200 {1e6 * large:.1f} us = "
-                     f"{large / small:.1f}x N = 200 (goal <= {GOAL_GROWTH:g}x)")
+        lines.append(
+            f"goal 1 (rate + Jacobian, compiled, {label}): {'MET' if ok else 'NOT MET'}: N = 200 "
+            f"{1e6 * small:.1f} us (goal <= {1e6 * GOAL_200:.0f} us), N = 3200 {1e6 * large:.1f} us = "
+            f"{large / small:.1f}x N = 200 (goal <= {GOAL_GROWTH:g}x)"
+        )
     return "\n".join(lines)
 
 
@@ -263,8 +293,13 @@ def plot(rows: list[dict], stem: Path, fmt: str) -> None:
     for (key, label), style in zip(EVALUATIONS, styles):
         ax.loglog(n, [r[key] for r in rows], style, label=label)
     ax.plot([200], [GOAL_200], "k*", ms=9, label="goal at N = 200")
-    ax.plot([3200], [GOAL_GROWTH * rows[0]["compiled_rate_and_jacobian"]] if rows[0]["cells"] == 200 else [],
-            "k^", ms=6, label="goal at N = 3200")
+    ax.plot(
+        [3200],
+        [GOAL_GROWTH * rows[0]["compiled_rate_and_jacobian"]] if rows[0]["cells"] == 200 else [],
+        "k^",
+        ms=6,
+        label="goal at N = 3200",
+    )
     ax.set_xlabel("cells N")
     ticks_at(ax.xaxis, n)
     ax.set_ylabel("time per evaluation (s)")
@@ -273,12 +308,21 @@ def plot(rows: list[dict], stem: Path, fmt: str) -> None:
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=1)
     ax = axes[1]
     ax.semilogx(n, [r["numpy_rate"] / r["compiled_rate"] for r in rows], "o-", label="rate")
-    ax.semilogx(n, [r["numpy_rate_and_jacobian"] / r["compiled_rate_and_jacobian"] for r in rows], "s-",
-                label="rate_and_jacobian")
-    ax.semilogx(n, [r["numpy_rate_with_derivatives"] / r["compiled_rate"] for r in rows], "v:",
-                label="rate: before / compiled")
-    ax.semilogx(n, [r["numpy_rate_and_jacobian"] / r["compiled_rate_and_jacobian_threads"] for r in rows], "D-",
-                label="rate_and_jacobian, threads")
+    ax.semilogx(
+        n,
+        [r["numpy_rate_and_jacobian"] / r["compiled_rate_and_jacobian"] for r in rows],
+        "s-",
+        label="rate_and_jacobian",
+    )
+    ax.semilogx(
+        n, [r["numpy_rate_with_derivatives"] / r["compiled_rate"] for r in rows], "v:", label="rate: before / compiled"
+    )
+    ax.semilogx(
+        n,
+        [r["numpy_rate_and_jacobian"] / r["compiled_rate_and_jacobian_threads"] for r in rows],
+        "D-",
+        label="rate_and_jacobian, threads",
+    )
     ticks_at(ax.xaxis, n)
     ax.set_xlabel("cells N")
     ax.set_ylabel("numpy / compiled")

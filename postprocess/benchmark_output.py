@@ -21,6 +21,7 @@ Prints the mean wall time per frame of each and the library / packed
 ratio, with the load before and after; writes ``DIR/benchmark_output.csv``.
 The two netCDF files are checked to be byte for byte equal.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -60,9 +61,11 @@ def measure(cells: int, frames: int) -> dict[str, float]:
         vtu = FieldWriter(Path(tmp) / "run", faces)
         for k, (values, fields) in enumerate(records):
             scalars = {n: v for n, v in values.items() if n not in ("time", "strain", "stress")}  # as a run has them
-            writes = {"fields.nc, packed": (packed.append, (values, fields)),
-                      "fields.nc, library": (library.append, (values, fields)),
-                      "VTU frame": (vtu.write_frame, (k, float(k), values["strain"], 0.5, fields, scalars))}
+            writes = {
+                "fields.nc, packed": (packed.append, (values, fields)),
+                "fields.nc, library": (library.append, (values, fields)),
+                "VTU frame": (vtu.write_frame, (k, float(k), values["strain"], 0.5, fields, scalars)),
+            }
             for name, (write, arguments) in writes.items():
                 start = time.perf_counter()
                 write(*arguments)
@@ -82,15 +85,23 @@ def main(argv: list[str] | None = None) -> int:
     before = os.getloadavg()
     rows = [{"cells": n, **measure(n, args.frames)} for n in args.cells]
     after = os.getloadavg()
-    print(f"mean wall time per frame (ms), {args.frames} frames; {os.cpu_count()} cores, load "
-          f"{load_text(before)} before, {load_text(after)} after")
+    print(
+        f"mean wall time per frame (ms), {args.frames} frames; {os.cpu_count()} cores, load "
+        f"{load_text(before)} before, {load_text(after)} after"
+    )
     print(f"{'N':>6} " + " ".join(f"{w:>19}" for w in WRITERS) + f" {'library / packed':>17}")
     for r in rows:
-        print(f"{r['cells']:>6} " + " ".join(f"{1e3 * r[w]:>19.2f}" for w in WRITERS)
-              + f" {r['fields.nc, library'] / r['fields.nc, packed']:>17.1f}")
+        print(
+            f"{r['cells']:>6} "
+            + " ".join(f"{1e3 * r[w]:>19.2f}" for w in WRITERS)
+            + f" {r['fields.nc, library'] / r['fields.nc, packed']:>17.1f}"
+        )
     print("the packed and the library's fields.nc are byte for byte equal")
-    write_table(args.out / "benchmark_output.csv", rows, f"mean wall seconds per frame; load {load_text(before)} "
-                f"before, {load_text(after)} after")
+    write_table(
+        args.out / "benchmark_output.csv",
+        rows,
+        f"mean wall seconds per frame; load {load_text(before)} before, {load_text(after)} after",
+    )
     print(f"wrote {args.out / 'benchmark_output.csv'}")
     return 0
 

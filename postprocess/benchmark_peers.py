@@ -58,6 +58,7 @@ loaded past its cores (printed), else on wall time.  Prints every run,
 one verdict line per goal; writes ``DIR/benchmark_peers.json`` and the
 figure ``DIR/benchmark_peers.FORMAT`` (time against W error per method).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -116,9 +117,14 @@ def integrate(cells: int, strain: float, numerics: dict[str, object]) -> dict[st
     frames, state, wall = timed_run(sim)
     cpu = time.process_time() - cpu
     dy = sim.case.layer.width / cells
-    return {"numerics": numerics, "wall": wall, "cpu": cpu, **state.stats(),
-            "strain": [round(f.strain, 6) for f in frames],
-            "W": [participation_width(f.fields["q"], dy) for f in frames]}
+    return {
+        "numerics": numerics,
+        "wall": wall,
+        "cpu": cpu,
+        **state.stats(),
+        "strain": [round(f.strain, 6) for f in frames],
+        "W": [participation_width(f.fields["q"], dy) for f in frames],
+    }
 
 
 #: Runs of a rung shorter than this (s) are repeated, and the fastest kept (one short run is noise).
@@ -140,6 +146,7 @@ def best_integration(cells: int, strain: float, numerics: dict[str, object]) -> 
 def reference(cells: int, strain: float, quick: bool, out: Path) -> dict[float, float]:
     """Converged W by strain (cached in ``out``)."""
     from _common import CONVERGED_W
+
     if not quick and cells in CONVERGED_W and strain <= max(CONVERGED_W[cells]) + 1e-9:
         return dict(CONVERGED_W[cells])
     rtol = 1e-7 if quick else 1e-8
@@ -182,9 +189,11 @@ def ladder(cells: int, strain: float, ref: dict[float, float], quick: bool) -> d
             run["rtol"] = rtol
             run["error"] = w_error(run["strain"], run["W"], ref)
             runs[method].append(run)
-            print(f"  {method:13s} rtol {'default' if rtol is None else f'{rtol:g}':>7s}: {run['wall']:7.2f} s "
-                  f"wall {run['cpu']:7.2f} s CPU  {run['steps']:5d} steps  W error {100 * run['error']:7.3f} %",
-                  flush=True)
+            print(
+                f"  {method:13s} rtol {'default' if rtol is None else f'{rtol:g}':>7s}: {run['wall']:7.2f} s "
+                f"wall {run['cpu']:7.2f} s CPU  {run['steps']:5d} steps  W error {100 * run['error']:7.3f} %",
+                flush=True,
+            )
             stop = stop or run["error"] <= min(TARGETS)
             if stop and None not in rtols:
                 break
@@ -209,27 +218,39 @@ def goal_cvode(scenes: list[tuple[int, float]], quick: bool, out: Path) -> dict[
         for target in TARGETS:
             best = {m: cheapest(r, target) for m, r in runs.items()}
             table[target] = best
-            line = ", ".join(f"{m} {clock(b):.2f} s (rtol {b['rtol'] or 'default'}, {100 * b['error']:.2f} %)"
-                             if b else f"{m} none" for m, b in best.items())
+            line = ", ".join(
+                f"{m} {clock(b):.2f} s (rtol {b['rtol'] or 'default'}, {100 * b['error']:.2f} %)" if b else f"{m} none"
+                for m, b in best.items()
+            )
             print(f"  cheapest within {100 * target:g} %: {line}")
             ours, limit = best.get("default"), best.get("cvode kernel")
             peer = best.get("cvode numpy") if "cvode numpy" in runs else best.get("cvode numpy bordered")
             if ours is not None and peer is not None:
                 ratios.append(clock(ours) / clock(peer))
-                print(f"    default / cvode numpy = {ratios[-1]:.2f}" + (
-                    f", default / cvode kernel = {clock(ours) / clock(limit):.2f}" if limit is not None else ""))
+                print(
+                    f"    default / cvode numpy = {ratios[-1]:.2f}"
+                    + (f", default / cvode kernel = {clock(ours) / clock(limit):.2f}" if limit is not None else "")
+                )
             else:
                 ratios.append(float("inf"))
-        results[f"{cells},{strain:g}"] = {"reference": ref, "runs": runs,
-                                          "cheapest": {str(t): {m: b and {"rtol": b["rtol"], "wall": b["wall"],
-                                                                          "cpu": b["cpu"], "error": b["error"]}
-                                                                for m, b in best.items()}
-                                                       for t, best in table.items()}}
+        results[f"{cells},{strain:g}"] = {
+            "reference": ref,
+            "runs": runs,
+            "cheapest": {
+                str(t): {
+                    m: b and {"rtol": b["rtol"], "wall": b["wall"], "cpu": b["cpu"], "error": b["error"]}
+                    for m, b in best.items()
+                }
+                for t, best in table.items()
+            },
+        }
     results["ratios"] = ratios
     worst = max(ratios)
-    print(f"GOAL 2 (default at most half of CVODE's time at 1 % and 0.3 %): {'MET' if worst <= 0.5 else 'NOT MET'}"
-          f" - default / cvode numpy {', '.join(f'{r:.2f}' for r in ratios)} (worst {worst:.2f}; "
-          f"{'CPU' if loaded() else 'wall'} time, {load_line()})")
+    print(
+        f"GOAL 2 (default at most half of CVODE's time at 1 % and 0.3 %): {'MET' if worst <= 0.5 else 'NOT MET'}"
+        f" - default / cvode numpy {', '.join(f'{r:.2f}' for r in ratios)} (worst {worst:.2f}; "
+        f"{'CPU' if loaded() else 'wall'} time, {load_line()})"
+    )
     return results
 
 
@@ -251,8 +272,10 @@ def best_of(cmd: list[str], repeats: int) -> tuple[float, float]:
 
 
 #: what ``shearband run`` imports before its first step
-RUN_IMPORTS = ("import shearband.cli, shearband.run.directory, shearband.run.simulation, shearband.solvers, "
-               "shearband.model.layer, shearband.io.netcdf; shearband.model.layer.compiled_kernel()")
+RUN_IMPORTS = (
+    "import shearband.cli, shearband.run.directory, shearband.run.simulation, shearband.solvers, "
+    "shearband.model.layer, shearband.io.netcdf; shearband.model.layer.compiled_kernel()"
+)
 
 
 def goal_whole(cells: int, strain: float, quick: bool, repeats: int, out: Path) -> dict[str, Any]:
@@ -265,47 +288,89 @@ def goal_whole(cells: int, strain: float, quick: bool, repeats: int, out: Path) 
     pick = 1 if use_cpu else 0
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
-        cmd = [py, "-m", "shearband", "run", str(BENCHMARK_CASE), "--out", str(run_dir), "--force", "--quiet",
-               "--set", f"layer.cells={cells}", "--set", f"loading.strain={strain!r}"]
+        cmd = [
+            py,
+            "-m",
+            "shearband",
+            "run",
+            str(BENCHMARK_CASE),
+            "--out",
+            str(run_dir),
+            "--force",
+            "--quiet",
+            "--set",
+            f"layer.cells={cells}",
+            "--set",
+            f"loading.strain={strain!r}",
+        ]
         child(cmd)  # fills the compiled kernel's cache
         whole = best_of(cmd, repeats)
         inside = float(json.loads((run_dir / "summary.json").read_text())["run"]["wall_time_s"])
         from shearband.io.history import read_history
 
         history = read_history(run_dir / "history.csv")
-        ours_error = w_error([round(float(e), 6) for e in history["strain"]],
-                             [float(w) for w in history["participation_width"]], ref)
+        ours_error = w_error(
+            [round(float(e), 6) for e in history["strain"]], [float(w) for w in history["participation_width"]], ref
+        )
         imports = best_of([py, "-c", RUN_IMPORTS], repeats)
         memory = integrate(cells, strain, {})  # the same run in memory: stepping and frames, no files
         integration = (memory["wall"], memory["cpu"])[pick]
         rest = whole[pick] - imports[pick] - integration
-        print(f"  shearband run: {whole[0]:.2f} s wall, {whole[1]:.2f} s CPU (its run.wall_time_s {inside:.2f} s); "
-              f"imports {imports[0]:.2f} s wall {imports[1]:.2f} s CPU; in memory {memory['wall']:.2f} s wall "
-              f"{memory['cpu']:.2f} s CPU; W error {100 * ours_error:.3f} %", flush=True)
+        print(
+            f"  shearband run: {whole[0]:.2f} s wall, {whole[1]:.2f} s CPU (its run.wall_time_s {inside:.2f} s); "
+            f"imports {imports[0]:.2f} s wall {imports[1]:.2f} s CPU; in memory {memory['wall']:.2f} s wall "
+            f"{memory['cpu']:.2f} s CPU; W error {100 * ours_error:.3f} %",
+            flush=True,
+        )
         scipy_runs = []
         for rtol in SCIPY_LADDER:
             csv = Path(tmp) / f"scipy_{rtol:g}.csv"
-            s_cmd = [py, str(ROOT / "postprocess" / "scipy_mol.py"), "--cells", str(cells), "--strain", repr(strain),
-                     "--rtol", repr(rtol), "--out", str(csv)]
+            s_cmd = [
+                py,
+                str(ROOT / "postprocess" / "scipy_mol.py"),
+                "--cells",
+                str(cells),
+                "--strain",
+                repr(strain),
+                "--rtol",
+                repr(rtol),
+                "--out",
+                str(csv),
+            ]
             s_wall, s_cpu = child(s_cmd)
             rows = [line.split(",") for line in csv.read_text().splitlines()[1:]]
             error = w_error([round(float(r[0]), 6) for r in rows], [float(r[1]) for r in rows], ref)
             scipy_runs.append({"rtol": rtol, "wall": s_wall, "cpu": s_cpu, "error": error})
-            print(f"  scipy_mol rtol {rtol:g}: {s_wall:.2f} s wall, {s_cpu:.2f} s CPU, W error {100 * error:.3f} %",
-                  flush=True)
+            print(
+                f"  scipy_mol rtol {rtol:g}: {s_wall:.2f} s wall, {s_cpu:.2f} s CPU, W error {100 * error:.3f} %",
+                flush=True,
+            )
             if error <= min(TARGETS):
                 break
     match = next((r for r in scipy_runs if r["error"] <= min(TARGETS)), scipy_runs[-1])
     ratio = (match["cpu"], match["wall"])[1 - pick] / whole[pick]
     bound = "" if match["error"] <= min(TARGETS) else " (a lower bound: no scipy rung within 0.3 %)"
     share = f"imports {100 * imports[pick] / whole[pick]:.0f} %, set-up and output {100 * rest / whole[pick]:.0f} %"
-    print(f"GOAL 5 (whole run at least 10x faster than scipy_mol): {'MET' if ratio >= 10 else 'NOT MET'} - "
-          f"{ratio:.1f}x{bound} against scipy_mol rtol {match['rtol']:g} ({100 * match['error']:.2f} %; the run "
-          f"{100 * ours_error:.3f} %); {share} of the run ({'CPU' if use_cpu else 'wall'} time, {load_line()})")
-    return {"shearband": {"wall": whole[0], "cpu": whole[1], "run_wall_time_s": inside, "imports_wall": imports[0],
-                          "imports_cpu": imports[1], "in_memory_wall": memory["wall"], "in_memory_cpu": memory["cpu"],
-                          "error": ours_error},
-            "scipy_mol": scipy_runs, "ratio": ratio, "clock": "cpu" if use_cpu else "wall"}
+    print(
+        f"GOAL 5 (whole run at least 10x faster than scipy_mol): {'MET' if ratio >= 10 else 'NOT MET'} - "
+        f"{ratio:.1f}x{bound} against scipy_mol rtol {match['rtol']:g} ({100 * match['error']:.2f} %; the run "
+        f"{100 * ours_error:.3f} %); {share} of the run ({'CPU' if use_cpu else 'wall'} time, {load_line()})"
+    )
+    return {
+        "shearband": {
+            "wall": whole[0],
+            "cpu": whole[1],
+            "run_wall_time_s": inside,
+            "imports_wall": imports[0],
+            "imports_cpu": imports[1],
+            "in_memory_wall": memory["wall"],
+            "in_memory_cpu": memory["cpu"],
+            "error": ours_error,
+        },
+        "scipy_mol": scipy_runs,
+        "ratio": ratio,
+        "clock": "cpu" if use_cpu else "wall",
+    }
 
 
 def figure(results: dict[str, Any], out: Path, fmt: str) -> None:
@@ -314,13 +379,18 @@ def figure(results: dict[str, Any], out: Path, fmt: str) -> None:
     plt = setup_matplotlib()
     scenes = [k for k in results if k != "ratios"]
     fig, axes = plt.subplots(1, len(scenes), figsize=(7.0, 2.8), squeeze=False)
-    styles = {"default": ("C0", "o"), "cvode numpy": ("C1", "s"), "cvode kernel": ("C2", "^"),
-              "cvode numpy bordered": ("C3", "v")}
+    styles = {
+        "default": ("C0", "o"),
+        "cvode numpy": ("C1", "s"),
+        "cvode kernel": ("C2", "^"),
+        "cvode numpy bordered": ("C3", "v"),
+    }
     for ax, key in zip(axes[0], scenes):
         for method, runs in results[key]["runs"].items():
             color, marker = styles[method]
-            ax.loglog([100 * r["error"] for r in runs], [clock(r) for r in runs], marker=marker, color=color,
-                      label=method)
+            ax.loglog(
+                [100 * r["error"] for r in runs], [clock(r) for r in runs], marker=marker, color=color, label=method
+            )
         for target in TARGETS:
             ax.axvline(100 * target, color="0.5", lw=0.8, ls=":")
         cells, strain = key.split(",")
@@ -333,8 +403,12 @@ def figure(results: dict[str, Any], out: Path, fmt: str) -> None:
 
 def add_format_argument(parser: argparse.ArgumentParser) -> None:
     """``_common.add_format_argument``'s ``--format`` without importing the package, so that ``--help`` is instant."""
-    parser.add_argument("--format", choices=("png", "pdf", "svg"), default="png",
-                        help="figure file format (default png at 150 dpi; pdf and svg vector)")
+    parser.add_argument(
+        "--format",
+        choices=("png", "pdf", "svg"),
+        default="png",
+        help="figure file format (default png at 150 dpi; pdf and svg vector)",
+    )
 
 
 def main() -> None:
@@ -344,12 +418,22 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=None, help="whole-process repeats (default 3, quick 1)")
     parser.add_argument("--skip-cvode", action="store_true", help="only the whole-process goal")
     parser.add_argument("--skip-whole", action="store_true", help="only the CVODE goal")
-    parser.add_argument("--scene", action="append", default=None, metavar="N,STRAIN",
-                        help="compare on this scene only (repeatable), e.g. 3200,1")
-    parser.add_argument("--method", action="append", default=None, choices=list(METHODS),
-                        help="only this method (repeatable)")
-    parser.add_argument("--rtols", default=None, metavar="R,R,...",
-                        help="the ladder's rungs instead of each method's own (default: the method's rtol)")
+    parser.add_argument(
+        "--scene",
+        action="append",
+        default=None,
+        metavar="N,STRAIN",
+        help="compare on this scene only (repeatable), e.g. 3200,1",
+    )
+    parser.add_argument(
+        "--method", action="append", default=None, choices=list(METHODS), help="only this method (repeatable)"
+    )
+    parser.add_argument(
+        "--rtols",
+        default=None,
+        metavar="R,R,...",
+        help="the ladder's rungs instead of each method's own (default: the method's rtol)",
+    )
     add_format_argument(parser)
     args = parser.parse_args()
     from _common import FORMATS

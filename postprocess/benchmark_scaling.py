@@ -22,6 +22,7 @@ a Gaussian seed at y = 25):
 Writes ``DIR/benchmark_scaling.json`` and ``DIR/benchmark_scaling.<format>`` (``--format png|pdf|svg``);
 :func:`measure` is what ``benchmark_speed.py`` calls.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -80,6 +81,7 @@ def frame_cost(frames: int, out: Path) -> dict[str, object]:
             start = time.perf_counter()
             method(self, frame, state)
             spent[frame.index] = spent.get(frame.index, 0.0) + time.perf_counter() - start
+
         return frame
 
     strain = 1.0
@@ -97,17 +99,28 @@ def frame_cost(frames: int, out: Path) -> dict[str, object]:
         raise SystemExit(f"the {frames}-frame run ended with exit code {code}")
     per_frame = np.array([spent[k] for k in sorted(spent)])
     tenth = max(1, per_frame.size // 10)
-    first, last = float(np.mean(per_frame[1:tenth + 1])), float(np.mean(per_frame[-tenth:]))
-    print(f"per frame: {per_frame.size} frames at N = 200 in {wall:.1f} s; output {1e3 * first:.2f} ms/frame "
-          f"over the first tenth, {1e3 * last:.2f} ms/frame over the last: ratio {last / first:.2f}", flush=True)
-    return {"frames": int(per_frame.size), "wall_time": wall, "per_frame": per_frame.tolist(),
-            "first_tenth": first, "last_tenth": last, "ratio": last / first}
+    first, last = float(np.mean(per_frame[1 : tenth + 1])), float(np.mean(per_frame[-tenth:]))
+    print(
+        f"per frame: {per_frame.size} frames at N = 200 in {wall:.1f} s; output {1e3 * first:.2f} ms/frame "
+        f"over the first tenth, {1e3 * last:.2f} ms/frame over the last: ratio {last / first:.2f}",
+        flush=True,
+    )
+    return {
+        "frames": int(per_frame.size),
+        "wall_time": wall,
+        "per_frame": per_frame.tolist(),
+        "first_tenth": first,
+        "last_tenth": last,
+        "ratio": last / first,
+    }
 
 
 def measure(out: Path, quick: bool = False, strain: float = 0.05, frames: int | None = None) -> dict[str, object]:
     cells = [n for n in CELLS if n <= (3200 if quick else 12800)]
-    return {"step": step_cost(cells, strain),
-            "frame": frame_cost(frames or (500 if quick else 2000), out / "frames_run")}
+    return {
+        "step": step_cost(cells, strain),
+        "frame": frame_cost(frames or (500 if quick else 2000), out / "frames_run"),
+    }
 
 
 def plot(data: dict[str, object], path: Path) -> None:
@@ -117,8 +130,12 @@ def plot(data: dict[str, object], path: Path) -> None:
     rows = data["step"]["rows"]
     n = np.array([r["cells"] for r in rows], float)
     per_step = np.array([r["time_per_step"] for r in rows])
-    axes[0].loglog(n, 1e3 * per_step, "o-", label=f"native {data['step']['stepper']}\n"
-                   f"(slope {data['step']['slope']:.2f}, N >= 800)")
+    axes[0].loglog(
+        n,
+        1e3 * per_step,
+        "o-",
+        label=f"native {data['step']['stepper']}\n(slope {data['step']['slope']:.2f}, N >= 800)",
+    )
     axes[0].loglog(n, 1e3 * per_step[-1] * n / n[-1], "k:", lw=1, label="O(N)")
     ticks_at(axes[0].xaxis, n)
     axes[0].set_xlabel("cells N")

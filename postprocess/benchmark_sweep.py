@@ -29,6 +29,7 @@ runs most.
 Writes ``DIR/benchmark_sweep.csv`` and ``DIR/benchmark_sweep.<format>`` (wall time
 and speed-up per configuration) and prints the table.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -43,8 +44,20 @@ from _common import ROOT, add_format_argument, save_figure_as, setup_matplotlib
 
 from shearband.io.layout import SWEEP_TABLE
 
-COLUMNS = ["config", "workers", "scheduler", "points", "finished", "wall_time_s",
-           "point_wall_sum_s", "speedup", "efficiency", "same_results", "load_before", "load_after"]
+COLUMNS = [
+    "config",
+    "workers",
+    "scheduler",
+    "points",
+    "finished",
+    "wall_time_s",
+    "point_wall_sum_s",
+    "speedup",
+    "efficiency",
+    "same_results",
+    "load_before",
+    "load_after",
+]
 CONFIGS = [("1 worker", 1, None), ("2 workers", 2, None), ("dask local, 2 workers", 2, "local")]
 
 CASE = """\
@@ -85,13 +98,22 @@ def without_wall(rows: list[dict[str, str]]) -> list[dict[str, str]]:
 
 
 def run(sweep: Path, out: Path, workers: int, scheduler: str | None) -> tuple[float, int]:
-    command = [sys.executable, "-m", "shearband", "sweep", str(sweep), "--out", str(out),
-               "--workers", str(workers), "--force"]
+    command = [
+        sys.executable,
+        "-m",
+        "shearband",
+        "sweep",
+        str(sweep),
+        "--out",
+        str(out),
+        "--workers",
+        str(workers),
+        "--force",
+    ]
     if scheduler:
         command += ["--scheduler", scheduler]
     start = time.perf_counter()
-    result = subprocess.run(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
+    result = subprocess.run(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     elapsed = time.perf_counter() - start
     if result.stderr.strip():
         print(result.stderr.strip(), file=sys.stderr)
@@ -128,8 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     sweep = args.out / "benchmark_sweep.toml"
-    sweep.write_text(CASE.format(cells=args.cells, strain=args.strain, every=args.strain / 10,
-                                 rates=args.rates))
+    sweep.write_text(CASE.format(cells=args.cells, strain=args.strain, every=args.strain / 10, rates=args.rates))
     configs = [c for c in CONFIGS if not (args.skip_dask and c[2])]
     rows: list[dict[str, object]] = []
     reference: list[dict[str, str]] | None = None
@@ -142,24 +163,35 @@ def main(argv: list[str] | None = None) -> int:
         if reference is None:
             reference = table
         base = float(rows[0]["wall_time_s"]) if rows else elapsed
-        rows.append({"config": name, "workers": workers, "scheduler": scheduler or "",
-                     "points": len(table), "finished": finished, "wall_time_s": elapsed,
-                     "point_wall_sum_s": sum(float(r["wall_time"] or 0.0) for r in table),
-                     "speedup": base / elapsed, "efficiency": base / elapsed / workers,
-                     "same_results": without_wall(table) == without_wall(reference),
-                     "load_before": before, "load_after": os.getloadavg()[0]})
+        rows.append(
+            {
+                "config": name,
+                "workers": workers,
+                "scheduler": scheduler or "",
+                "points": len(table),
+                "finished": finished,
+                "wall_time_s": elapsed,
+                "point_wall_sum_s": sum(float(r["wall_time"] or 0.0) for r in table),
+                "speedup": base / elapsed,
+                "efficiency": base / elapsed / workers,
+                "same_results": without_wall(table) == without_wall(reference),
+                "load_before": before,
+                "load_after": os.getloadavg()[0],
+            }
+        )
         print(f"{name}: {elapsed:.1f} s (exit {code}, {finished}/{len(table)} finished)", flush=True)
     with open(args.out / "benchmark_sweep.csv", "w", newline="") as handle:
         writer = csv.DictWriter(handle, COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
     plot(rows, args.out / f"benchmark_sweep.{args.format}")
-    print(f"\n{'config':<24}{'wall (s)':>10}{'sum pts (s)':>13}{'speed-up':>10}{'effic.':>8}"
-          f"{'same':>6}{'load':>12}")
+    print(f"\n{'config':<24}{'wall (s)':>10}{'sum pts (s)':>13}{'speed-up':>10}{'effic.':>8}{'same':>6}{'load':>12}")
     for r in rows:
-        print(f"{r['config']:<24}{r['wall_time_s']:>10.1f}{r['point_wall_sum_s']:>13.1f}"
-              f"{r['speedup']:>10.2f}{r['efficiency']:>8.2f}{str(r['same_results']):>6}"
-              f"{r['load_before']:>6.1f}-{r['load_after']:<5.1f}")
+        print(
+            f"{r['config']:<24}{r['wall_time_s']:>10.1f}{r['point_wall_sum_s']:>13.1f}"
+            f"{r['speedup']:>10.2f}{r['efficiency']:>8.2f}{str(r['same_results']):>6}"
+            f"{r['load_before']:>6.1f}-{r['load_after']:<5.1f}"
+        )
     print(f"\nwrote {args.out / 'benchmark_sweep.csv'} and {args.out / f'benchmark_sweep.{args.format}'}")
     return 0 if all(r["same_results"] and r["finished"] == r["points"] for r in rows) else 1
 

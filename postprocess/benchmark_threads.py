@@ -27,6 +27,7 @@ of the two fixed variants) with the load before and after, and one verdict
 line: the chooser within 25 % of the better variant in every row; writes
 ``DIR/benchmark_threads.csv`` and ``DIR/benchmark_threads.<format>``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -122,21 +123,31 @@ def main(argv: list[str] | None = None) -> int:
                 proc.join()
     load_after = os.getloadavg()
 
-    print(f"rate + Jacobian, mean wall time per evaluation (us), {args.rounds} rounds; {cores} cores, "
-          f"{threads()} numba threads; load {load_text(load_before)} before, {load_text(load_after)} after "
-          f"(busy: {cores - 1} spinning processes beside it)")
+    print(
+        f"rate + Jacobian, mean wall time per evaluation (us), {args.rounds} rounds; {cores} cores, "
+        f"{threads()} numba threads; load {load_text(load_before)} before, {load_text(load_after)} after "
+        f"(busy: {cores - 1} spinning processes beside it)"
+    )
     print(f"{'machine':>8} {'N':>6} " + " ".join(f"{v:>10}" for v in VARIANTS) + f" {'chooser / better':>17}")
     worst = 0.0
     for r in rows:
         better = min(r["1 thread"], r["threads"])
         worst = max(worst, r["chooser"] / better)
         r["chooser_over_better"] = r["chooser"] / better
-        print(f"{r['machine']:>8} {r['cells']:>6} " + " ".join(f"{1e6 * r[v]:>10.1f}" for v in VARIANTS)
-              + f" {r['chooser'] / better:>17.2f}")
-    print(f"chooser within {WITHIN:g}x of the better fixed variant everywhere: {'YES' if worst <= WITHIN else 'NO'} "
-          f"(worst {worst:.2f}x)")
-    write_table(args.out / "benchmark_threads.csv", rows, f"mean wall seconds per evaluation; load "
-                f"{load_text(load_before)} before, {load_text(load_after)} after")
+        print(
+            f"{r['machine']:>8} {r['cells']:>6} "
+            + " ".join(f"{1e6 * r[v]:>10.1f}" for v in VARIANTS)
+            + f" {r['chooser'] / better:>17.2f}"
+        )
+    print(
+        f"chooser within {WITHIN:g}x of the better fixed variant everywhere: {'YES' if worst <= WITHIN else 'NO'} "
+        f"(worst {worst:.2f}x)"
+    )
+    write_table(
+        args.out / "benchmark_threads.csv",
+        rows,
+        f"mean wall seconds per evaluation; load {load_text(load_before)} before, {load_text(load_after)} after",
+    )
     plot(rows, args.out / "benchmark_threads", args.format)
     print(f"wrote {args.out / 'benchmark_threads.csv'}")
     return 0

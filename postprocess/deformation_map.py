@@ -20,6 +20,7 @@ computed here from the sweep file named in ``points.json`` (one cell per
 case, seconds in all).  Writes ``deformation_map.<format>`` and prints both
 classifications side by side.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -57,14 +58,14 @@ def predicted(case) -> dict:
     sim = Simulation(case)
     y, dy = sim.grid.centres, sim.grid.dy
     chi0 = initial_profile(case.initial, y)
-    uniform = Simulation(case.updated({"initial.chi": float(np.mean(chi0)), "initial.perturbation": 0.0,
-                                       "layer.resolve": False}))
+    uniform = Simulation(
+        case.updated({"initial.chi": float(np.mean(chi0)), "initial.perturbation": 0.0, "layer.resolve": False})
+    )
     path = [(0.0, float(uniform.initial_u()[-1]), float(np.mean(chi0)))]
     uniform.run_in_memory(lambda st: path.append((st.t, float(st.u[-1]), float(st.u[0]))))
     t, s, chi = map(np.array, zip(*path))
     with np.errstate(over="ignore", invalid="ignore"):
-        delta = linear_perturbation(t, s, chi, chi0, y, dy, case.params, case.transport.ell,
-                                    case.transport.c0)
+        delta = linear_perturbation(t, s, chi, chi0, y, dy, case.params, case.transport.ell, case.transport.c0)
     banded = []
     for s_n, chi_n, d in zip(s, chi, delta):
         if not np.all(np.isfinite(d)) or np.max(np.abs(d)) > 0.5 * chi_n:
@@ -101,13 +102,16 @@ def main() -> None:
     labels = {name: label for name, label, _ in points.points}
     plt = setup_matplotlib()
     tappings = sorted({r.tapping for r in runs})
-    fig, axes = plt.subplots(1, len(tappings), figsize=(3.3 * len(tappings) + 0.8, 3.4), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        1, len(tappings), figsize=(3.3 * len(tappings) + 0.8, 3.4), squeeze=False, layout="constrained"
+    )
     widths = [r.band["narrowest_band_width_over_L"] for r in runs if r.band.get("narrowest_band_width_over_L")]
     # the colours span the widths that occur (no band at all is drawn grey, not as W/L = 1)
     norm = plt.matplotlib.colors.LogNorm(vmin=min(widths), vmax=max(max(widths), 1.5 * min(widths)))
-    print(f"{'tapping':8s} {'chi_i':>6s} {'q_b':>9s} {'run':>11s} {'start':>7s} {'end':>7s} {'min W/L':>8s}   "
-          f"{'linear':>11s} {'start':>7s} {'end':>7s}")
+    print(
+        f"{'tapping':8s} {'chi_i':>6s} {'q_b':>9s} {'run':>11s} {'start':>7s} {'end':>7s} {'min W/L':>8s}   "
+        f"{'linear':>11s} {'start':>7s} {'end':>7s}"
+    )
     agree = total = 0
     for ax, tapping in zip(axes[0], tappings):
         group = sorted((r for r in runs if r.tapping == tapping), key=lambda r: (r.chi_initial, r.q_b))
@@ -122,12 +126,13 @@ def main() -> None:
             colour = plt.cm.viridis(norm(w)) if w else "gray"
             edge = {"edgecolors": "k"} if kind != "uniform" else {}
             ax.scatter([r.q_b], [r.chi_initial], marker=MARKERS[kind], s=60, color=colour, zorder=3, **edge)
-            ring = ({"facecolors": "none", "edgecolors": "r"} if guess["class"] != "uniform"
-                    else {"color": "r"})
+            ring = {"facecolors": "none", "edgecolors": "r"} if guess["class"] != "uniform" else {"color": "r"}
             ax.scatter([r.q_b * 1.3], [r.chi_initial], marker=MARKERS[guess["class"]], s=16, zorder=4, **ring)
-            print(f"{tapping:8s} {r.chi_initial:6.3f} {r.q_b:9.3g} {kind:>11s} {fmt(b.get('band_start_strain'))} "
-                  f"{fmt(b.get('band_end_strain'))} {w if w else float('nan'):8.4f}   {guess['class']:>11s} "
-                  f"{fmt(guess['start'])} {fmt(guess['end'])}")
+            print(
+                f"{tapping:8s} {r.chi_initial:6.3f} {r.q_b:9.3g} {kind:>11s} {fmt(b.get('band_start_strain'))} "
+                f"{fmt(b.get('band_end_strain'))} {w if w else float('nan'):8.4f}   {guess['class']:>11s} "
+                f"{fmt(guess['start'])} {fmt(guess['end'])}"
+            )
         ax.set_xscale("log")
         ax.set_xlabel(r"nominal rate $q_b$ (1/$\tau$)")
         ax.set_ylabel(r"initial compactivity $\chi_i$")
@@ -135,10 +140,12 @@ def main() -> None:
     for kind, marker in MARKERS.items():
         edge = {"edgecolors": "k"} if kind != "uniform" else {}
         axes[0][0].scatter([], [], marker=marker, color="gray", s=40, label=f"run: {kind}", **edge)
-    axes[0][0].scatter([], [], marker="o", facecolors="none", edgecolors="r", s=16,
-                       label="linear theory (small red, beside)")
-    bar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=axes[0].tolist(),
-                       label="narrowest band width W/L")
+    axes[0][0].scatter(
+        [], [], marker="o", facecolors="none", edgecolors="r", s=16, label="linear theory (small red, beside)"
+    )
+    bar = fig.colorbar(
+        plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=axes[0].tolist(), label="narrowest band width W/L"
+    )
     nice_log_ticks(bar.ax.yaxis)
     fig.legend(*axes[0][0].get_legend_handles_labels(), loc="outside lower center", ncol=4)
     save_figure(fig, args.out / "deformation_map", args.format)

@@ -12,6 +12,7 @@ accepted step, ``summary.json["band"]``) are dashed lines.  A sweep's point
 is found through its ``points.json`` (``--point KEY=VALUE``).  Writes
 ``kymograph_<run>.<format>`` and prints the band's width at a few strains.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,8 +46,11 @@ def band_edges(y: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run", type=Path, help="a run directory, or a sweep directory with --point")
-    parser.add_argument("--point", metavar="KEY=VALUE[,KEY=VALUE]",
-                        help="the sweep point to draw, by its swept values (read from points.json)")
+    parser.add_argument(
+        "--point",
+        metavar="KEY=VALUE[,KEY=VALUE]",
+        help="the sweep point to draw, by its swept values (read from points.json)",
+    )
     parser.add_argument("--out", type=Path, required=True)
     add_format_argument(parser)
     args = parser.parse_args()
@@ -61,24 +65,23 @@ def main() -> None:
     logq = np.maximum(fields["log10_q"], floor)
     panels = ((logq, r"$\log_{10} q$ ($q$ in 1/$\tau$)", "magma"), (fields["chi"], r"compactivity $\chi$", "viridis"))
     for ax, (data, title, cmap) in zip(axes, panels):
-        im = ax.imshow(data.T, origin="lower", aspect="auto", extent=extent, cmap=cmap,
-                       interpolation="nearest")
+        im = ax.imshow(data.T, origin="lower", aspect="auto", extent=extent, cmap=cmap, interpolation="nearest")
         fig.colorbar(im, ax=ax, label=title, location="top", shrink=0.9)
         ax.plot(strains, lo, color="white", lw=1.0, label="band edges (half maximum of q)")
         ax.plot(strains, hi, color="white", lw=1.0)
-        for key, text, style in (("band_start_strain", "band starts", "--"),
-                                 ("band_end_strain", "band ends", ":")):
+        for key, text, style in (("band_start_strain", "band starts", "--"), ("band_end_strain", "band ends", ":")):
             if run.band.get(key) is not None:
                 ax.axvline(run.band[key], color="cyan", ls=style, lw=1.2, label=text)
         ax.set_xlabel(r"nominal strain $q_b t$")
         ax.grid(False)
     axes[0].set_ylabel("position y (grain diameters)")
     fig.suptitle(f"{run.params.material}, {run.label('q_b', 'tapping')}, L = {run.length:g}")
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=3,
-               facecolor="0.75", frameon=True)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=3, facecolor="0.75", frameon=True)
     name = f"kymograph_{path.name.replace('=', '_').replace(',', '_')}"
-    print(f"{path}: band from strain {run.band.get('band_start_strain')} to {run.band.get('band_end_strain')}"
-          f" ({run.band.get('from', 'every step')})")
+    print(
+        f"{path}: band from strain {run.band.get('band_start_strain')} to {run.band.get('band_end_strain')}"
+        f" ({run.band.get('from', 'every step')})"
+    )
     for e in (0.01, 0.05, 0.1, 0.2):
         k = int(np.argmin(np.abs(strains - e)))
         print(f"  strain {strains[k]:.3f}: edges {lo[k]:.2f} .. {hi[k]:.2f}, W/L = {(hi[k] - lo[k]) / run.length:.3f}")

@@ -22,6 +22,7 @@ cells, and the half-maximum ``band_width``::
 
 Default: ``cases/sand_overburden.toml`` at its own cells and at twice as many.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -66,37 +67,54 @@ def band_edge_check(case_path: str | Path, cells: int | None = None) -> dict[str
     slope = (q[lowest + 1] - q[lowest]) / dy
     measured = float(y[lowest] - q[lowest] / slope)
     return {
-        "cells": g.cells, "dy": dy, "G": G, "strain": final.strain, "stress": s,
-        "stress_drift_per_strain": drift, "chi_bulk": chi_bulk,
-        "chi_deep": float(chi[0]), "s_y_bulk": s_y,
+        "cells": g.cells,
+        "dy": dy,
+        "G": G,
+        "strain": final.strain,
+        "stress": s,
+        "stress_drift_per_strain": drift,
+        "chi_bulk": chi_bulk,
+        "chi_deep": float(chi[0]),
+        "s_y_bulk": s_y,
         "s_y_deep": float(yield_stress(float(chi[0]), case.params)),
-        "predicted_edge": predicted, "measured_edge": measured,
+        "predicted_edge": predicted,
+        "measured_edge": measured,
         "edge_error_cells": (measured - predicted) / dy,
-        "lowest_flowing_centre": float(y[lowest]), "first_jammed_centre": float(y[lowest - 1]),
-        "flowing_extent": L - measured, "predicted_extent": L - predicted,
-        "band_width": final.observables["band_width"], "steps": result.state.steps,
+        "lowest_flowing_centre": float(y[lowest]),
+        "first_jammed_centre": float(y[lowest - 1]),
+        "flowing_extent": L - measured,
+        "predicted_extent": L - predicted,
+        "band_width": final.observables["band_width"],
+        "steps": result.state.steps,
     }
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("case", nargs="?", default=str(ROOT / "cases" / "sand_overburden.toml"))
-    ap.add_argument("--cells", type=int, nargs="*", default=None,
-                    help="cells to run at (default: the case's N and 2N)")
+    ap.add_argument("--cells", type=int, nargs="*", default=None, help="cells to run at (default: the case's N and 2N)")
     args = ap.parse_args(argv)
     base = load_case(args.case).layer.cells
     for cells in args.cells or [base, 2 * base]:
         r = band_edge_check(args.case, cells)
-        print(f"N = {r['cells']} (dy = {r['dy']:g}), G = {r['G']:g}, strain {r['strain']:g}, "
-              f"s/p_w = {r['stress']:.6f} (drift {r['stress_drift_per_strain']:.2g} per unit strain), "
-              f"{r['steps']} steps")
-        print(f"  bulk chi = {r['chi_bulk']:.5f} (deep {r['chi_deep']:.5f}), "
-              f"s_y = {r['s_y_bulk']:.7f} (deep {r['s_y_deep']:.7f})")
-        print(f"  lower edge: predicted y = {r['predicted_edge']:.4f}, run y = {r['measured_edge']:.4f} "
-              f"({r['edge_error_cells']:+.3f} cells; flowing centres down to {r['lowest_flowing_centre']:g}, "
-              f"jammed from {r['first_jammed_centre']:g})")
-        print(f"  flowing extent L - y_e: predicted {r['predicted_extent']:.4f}, run {r['flowing_extent']:.4f}; "
-              f"half-maximum band_width {r['band_width']:.4f}")
+        print(
+            f"N = {r['cells']} (dy = {r['dy']:g}), G = {r['G']:g}, strain {r['strain']:g}, "
+            f"s/p_w = {r['stress']:.6f} (drift {r['stress_drift_per_strain']:.2g} per unit strain), "
+            f"{r['steps']} steps"
+        )
+        print(
+            f"  bulk chi = {r['chi_bulk']:.5f} (deep {r['chi_deep']:.5f}), "
+            f"s_y = {r['s_y_bulk']:.7f} (deep {r['s_y_deep']:.7f})"
+        )
+        print(
+            f"  lower edge: predicted y = {r['predicted_edge']:.4f}, run y = {r['measured_edge']:.4f} "
+            f"({r['edge_error_cells']:+.3f} cells; flowing centres down to {r['lowest_flowing_centre']:g}, "
+            f"jammed from {r['first_jammed_centre']:g})"
+        )
+        print(
+            f"  flowing extent L - y_e: predicted {r['predicted_extent']:.4f}, run {r['flowing_extent']:.4f}; "
+            f"half-maximum band_width {r['band_width']:.4f}"
+        )
         if not r["stress_drift_per_strain"] <= STEADY:
             print(f"  not steady: the stress drifts by more than {STEADY:g} per unit strain")
     return 0

@@ -19,6 +19,7 @@ files, not solver internals):
 
 all with a logarithmic q axis and four curves keyed beside the axes.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -60,8 +61,20 @@ def ensure_csvs(csv_dir: Path) -> dict[tuple[str, str], Path]:
     for (material, tapping), path in paths.items():
         if path.exists():
             continue
-        cmd = [sys.executable, "-m", "shearband", "homogeneous", "--material", material,
-               "--tapping", tapping, "--q-range", *Q_RANGE, "--out", str(path)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "shearband",
+            "homogeneous",
+            "--material",
+            material,
+            "--tapping",
+            tapping,
+            "--q-range",
+            *Q_RANGE,
+            "--out",
+            str(path),
+        ]
         jobs.append((cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
     failed = []
     for cmd, proc in jobs:
@@ -106,11 +119,15 @@ def draw(curves: dict[tuple[str, str], dict[str, np.ndarray]], out: Path, fmt: s
             slow = c[column][0]
             depth = 1.0 - c[column][k] / slow
             ax.plot(c["q"][k], c[column][k], "o", color="tab:red", markersize=5)
-            ax.annotate(f"sand, no tapping:\nminimum at q = {c['q'][k]:.2g},\n"
-                        f"{100 * depth:.1f} % below q = {c['q'][0]:.0e}",
-                        xy=(c["q"][k], c[column][k]), xytext=(0.04, 0.5), textcoords="axes fraction",
-                        fontsize=7, color="tab:red",
-                        arrowprops={"arrowstyle": "->", "color": "tab:red", "linewidth": 0.8})
+            ax.annotate(
+                f"sand, no tapping:\nminimum at q = {c['q'][k]:.2g},\n{100 * depth:.1f} % below q = {c['q'][0]:.0e}",
+                xy=(c["q"][k], c[column][k]),
+                xytext=(0.04, 0.5),
+                textcoords="axes fraction",
+                fontsize=7,
+                color="tab:red",
+                arrowprops={"arrowstyle": "->", "color": "tab:red", "linewidth": 0.8},
+            )
         ax.set_xlabel(r"$q = \tau\,\dot\gamma^{\mathrm{pl}}$ (dimensionless)")
         ax.set_ylabel(ylabel)
         ax.set_title(title, loc="left")
@@ -125,9 +142,13 @@ def draw(curves: dict[tuple[str, str], dict[str, np.ndarray]], out: Path, fmt: s
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, type=Path, help="directory for the figures")
-    parser.add_argument("--csv-dir", type=Path, default=None,
-                        help="directory of the homogeneous_<material>_<tapping>.csv files "
-                             "(computed there when missing; default: --out)")
+    parser.add_argument(
+        "--csv-dir",
+        type=Path,
+        default=None,
+        help="directory of the homogeneous_<material>_<tapping>.csv files "
+        "(computed there when missing; default: --out)",
+    )
     add_format_argument(parser)
     args = parser.parse_args(argv)
     out: Path = args.out

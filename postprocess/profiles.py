@@ -14,6 +14,7 @@ sampled at the frames (dots); the peak stress over every accepted step
 (``summary.json``'s ``band.peak_stress``) is drawn as a star, and may lie
 above the sampled line.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -52,8 +53,9 @@ def main() -> None:
     args = parser.parse_args()
     runs = runs_of(args.dirs)
     plt = setup_matplotlib()
-    fig, axes = plt.subplots(len(runs), 3, figsize=(DOUBLE_COLUMN, 2.3 * len(runs)), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        len(runs), 3, figsize=(DOUBLE_COLUMN, 2.3 * len(runs)), squeeze=False, layout="constrained"
+    )
     colours = plt.cm.viridis(np.linspace(0.0, 0.9, len(args.strains)))
     for row, run in zip(axes, runs):
         strains, y, fields = read_frames(run.path)
@@ -100,19 +102,24 @@ def main() -> None:
         if theory:
             ax_s.axhline(theory["s_over_p"], color=colour, ls="--", lw=0.8)
         ax_w.plot(h["strain"], band_width_or_nan(h, run.length) / run.length, color=colour)
-        ax_w.plot(h["strain"], band_width_or_nan(h, run.length, "participation_width") / run.length,
-                  color=colour, ls=":")
+        ax_w.plot(
+            h["strain"], band_width_or_nan(h, run.length, "participation_width") / run.length, color=colour, ls=":"
+        )
         b = run.band
-        print(f"{run.path.name}: peak s/p = {b['peak_stress']:.4f} at strain {b['peak_stress_strain']:.4f}; "
-              f"band {b['band_start_strain']} .. {b['band_end_strain']}, narrowest W/L = "
-              f"{b['narrowest_band_width_over_L']} at {b['narrowest_band_strain']} ({b.get('from', 'every step')})")
+        print(
+            f"{run.path.name}: peak s/p = {b['peak_stress']:.4f} at strain {b['peak_stress_strain']:.4f}; "
+            f"band {b['band_start_strain']} .. {b['band_end_strain']}, narrowest W/L = "
+            f"{b['narrowest_band_width_over_L']} at {b['narrowest_band_strain']} ({b.get('from', 'every step')})"
+        )
         widths = band_width_or_nan(h, run.length)
         for e in args.strains:
             k = int(np.argmin(np.abs(h["strain"] - e)))
-            print(f"   strain {e:5.3f}: s/p = {run.at_strain('stress', e):.4f}, "
-                  f"W/L = {widths[k] / run.length:.3f} (nan: no band), "
-                  f"participation/L = {run.at_strain('participation_width', e) / run.length:.3f}, "
-                  f"contrast = {run.at_strain('band_contrast', e):.3g}")
+            print(
+                f"   strain {e:5.3f}: s/p = {run.at_strain('stress', e):.4f}, "
+                f"W/L = {widths[k] / run.length:.3f} (nan: no band), "
+                f"participation/L = {run.at_strain('participation_width', e) / run.length:.3f}, "
+                f"contrast = {run.at_strain('band_contrast', e):.3g}"
+            )
     for ax in (ax_s, ax_w):
         ax.set_xlabel(r"nominal strain $q_b t$")
         ax.set_xlim(0.0, max(r.final_strain for r in runs))
@@ -129,8 +136,12 @@ def main() -> None:
     ax_w.set_ylabel("width / L")
     ax_w.set_title("(b) band width (gaps: no band)", loc="left")
     handles, names = ax_s.get_legend_handles_labels()
-    for style, name in (("*", "peak over every step"), ("--", "homogeneous s/p at $q_b$"),
-                        ("-", "half-maximum width"), (":", "participation width")):
+    for style, name in (
+        ("*", "peak over every step"),
+        ("--", "homogeneous s/p at $q_b$"),
+        ("-", "half-maximum width"),
+        (":", "participation width"),
+    ):
         handles.append(ax_w.plot([], [], style, color="0.3")[0])
         names.append(name)
     legend_outside(ax_w, handles=handles, labels=names)

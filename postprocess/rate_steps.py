@@ -16,6 +16,7 @@ stress (units of p_w) and dilation (grain diameters, and mm through the
 experiment's grain size) against the nominal strain, tapping-on segments
 shaded.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,7 +52,7 @@ def reversibility(segments: list[dict]) -> list[tuple[str, float, dict, dict]]:
         phase = [s for s in segments if s["tapping"]["preset"] == tapping]
         peak = int(np.argmax([s["q_b"] for s in phase]))
         for up in phase[:peak]:
-            downs = [d for d in phase[peak + 1:] if math.isclose(d["q_b"], up["q_b"], rel_tol=1e-9)]
+            downs = [d for d in phase[peak + 1 :] if math.isclose(d["q_b"], up["q_b"], rel_tol=1e-9)]
             if downs:
                 pairs.append((tapping, rate_label(up), up, downs[0]))
     return pairs
@@ -63,10 +64,14 @@ def rate_label(seg: dict) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", type=Path,
-                        help="a run directory with a loading.schedule, or a sweep directory with --point")
-    parser.add_argument("--point", metavar="KEY=VALUE[,KEY=VALUE]",
-                        help="the sweep point to draw, by its swept values (read from points.json)")
+    parser.add_argument(
+        "run", type=Path, help="a run directory with a loading.schedule, or a sweep directory with --point"
+    )
+    parser.add_argument(
+        "--point",
+        metavar="KEY=VALUE[,KEY=VALUE]",
+        help="the sweep point to draw, by its swept values (read from points.json)",
+    )
     parser.add_argument("--out", type=Path, required=True)
     add_format_argument(parser)
     args = parser.parse_args()
@@ -82,32 +87,43 @@ def main() -> None:
     grain_mm = 1e3 * float((run.summary["case"].get("experiment") or {}).get("grain_size", 350e-6))
 
     print(f"segments ({unit}; settled values, '*' = not settled: value at the segment's end)")
-    print(f"{'k':>2s} {'from':>6s} {'rate':>8s} {'tap':3s} {'settled at':>10s} {'s/p_w':>9s} {'dilation':>9s} "
-          f"{'W':>7s}")
+    print(
+        f"{'k':>2s} {'from':>6s} {'rate':>8s} {'tap':3s} {'settled at':>10s} {'s/p_w':>9s} {'dilation':>9s} {'W':>7s}"
+    )
     for s in segments:
         mark = "" if s["settled"] else "*"
         since = f"{s['settled_strain'] - s['start_strain']:.2f}" if s["settled"] else "-"
-        print(f"{s['index']:2d} {s['start_strain']:6.2f} {rate_label(s):8.3g} {s['tapping']['preset']:3s} "
-              f"{since:>10s} {segment_value(s, 'stress'):9.5f}{mark} {segment_value(s, 'dilation'):9.4f}{mark} "
-              f"{segment_value(s, 'band_width'):7.2f}{mark}")
+        print(
+            f"{s['index']:2d} {s['start_strain']:6.2f} {rate_label(s):8.3g} {s['tapping']['preset']:3s} "
+            f"{since:>10s} {segment_value(s, 'stress'):9.5f}{mark} {segment_value(s, 'dilation'):9.4f}{mark} "
+            f"{segment_value(s, 'band_width'):7.2f}{mark}"
+        )
     print("(settled at: strain after the segment's start where the quiet window begins)")
     print("\nsteps: a = d(s/p)/d ln q_b at the frozen state, a - b from the settled stresses")
-    print(f"{'strain':>6s} {'change':8s} {'q_before':>9s} {'q_after':>9s} {'jump':>9s} {'a':>8s} {'a-b':>8s} "
-          f"{'d dil':>8s} {'dil 90%':>8s}")
+    print(
+        f"{'strain':>6s} {'change':8s} {'q_before':>9s} {'q_after':>9s} {'jump':>9s} {'a':>8s} {'a-b':>8s} "
+        f"{'d dil':>8s} {'dil 90%':>8s}"
+    )
     for st in steps:
-        print(f"{st['strain']:6.2f} {'+'.join(st['changed']):8s} {st['q_before']:9.3e} {st['q_after']:9.3e} "
-              f"{fmt(st['stress_jump'], '+.5f'):>9s} {fmt(st['a'], '.5f'):>8s} {fmt(st['a_minus_b'], '.5f'):>8s} "
-              f"{fmt(st['dilation_settled_change'], '+.4f'):>8s} {fmt(st['dilation_90_strain'], '.3f'):>8s}")
+        print(
+            f"{st['strain']:6.2f} {'+'.join(st['changed']):8s} {st['q_before']:9.3e} {st['q_after']:9.3e} "
+            f"{fmt(st['stress_jump'], '+.5f'):>9s} {fmt(st['a'], '.5f'):>8s} {fmt(st['a_minus_b'], '.5f'):>8s} "
+            f"{fmt(st['dilation_settled_change'], '+.4f'):>8s} {fmt(st['dilation_90_strain'], '.3f'):>8s}"
+        )
     print("\nreversibility: the same rate on the way up and down ('*' = not settled)")
-    print(f"{'tap':3s} {'rate':>8s} {'dil up':>9s} {'dil down':>9s} {'down-up':>9s} {'mm':>8s} {'s up':>9s} "
-          f"{'s down':>9s} {'W up':>7s} {'W down':>7s}")
+    print(
+        f"{'tap':3s} {'rate':>8s} {'dil up':>9s} {'dil down':>9s} {'down-up':>9s} {'mm':>8s} {'s up':>9s} "
+        f"{'s down':>9s} {'W up':>7s} {'W down':>7s}"
+    )
     for tapping, rate, up, down in reversibility(segments):
         du, dd = segment_value(up, "dilation"), segment_value(down, "dilation")
         su, sd = segment_value(up, "stress"), segment_value(down, "stress")
         mu = "" if up["settled"] else "*"
         md = "" if down["settled"] else "*"
-        print(f"{tapping:3s} {rate:8.3g} {du:9.4f}{mu} {dd:9.4f}{md} {dd - du:+9.4f} {(dd - du) * grain_mm:+8.4f} "
-              f"{su:9.5f} {sd:9.5f} {segment_value(up, 'band_width'):7.2f} {segment_value(down, 'band_width'):7.2f}")
+        print(
+            f"{tapping:3s} {rate:8.3g} {du:9.4f}{mu} {dd:9.4f}{md} {dd - du:+9.4f} {(dd - du) * grain_mm:+8.4f} "
+            f"{su:9.5f} {sd:9.5f} {segment_value(up, 'band_width'):7.2f} {segment_value(down, 'band_width'):7.2f}"
+        )
 
     h = run.history
     strain = h["strain"]
@@ -140,8 +156,11 @@ def main() -> None:
             axes[1].axvline(s["detected_strain"], color="0.6", lw=0.6, ls=":")
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-    handles = [Patch(color="tab:orange", alpha=0.2, label="tapping on"),
-               Line2D([], [], color="0.6", lw=0.8, ls=":", label="segment settled (detected)")]
+
+    handles = [
+        Patch(color="tab:orange", alpha=0.2, label="tapping on"),
+        Line2D([], [], color="0.6", lw=0.8, ls=":", label="segment settled (detected)"),
+    ]
     fig.legend(handles=handles, loc="outside upper center", ncol=2, frameon=False)
     save_figure(fig, args.out / "rate_steps", args.format)
     (args.out / "rate_steps.json").write_text(json.dumps({"segments": segments, "steps": steps}, indent=1))

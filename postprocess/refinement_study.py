@@ -13,6 +13,7 @@ observed orders ``log2(e_N / e_2N)``, the coarsest N and loosest rtol that
 give the band width to 1 %, and writes ``DIR/refinement.csv`` and
 ``DIR/refinement.<format>`` (``--format png|pdf|svg``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,18 +51,29 @@ def main() -> None:
     rows = []
     for kind, values in (("cells", CELLS), ("rtol", RTOLS)):
         for value in values:
-            changes = ({"layer.cells": value, "numerics.rtol": 1e-7, "numerics.atol": 1e-11} if kind == "cells"
-                       else {"layer.cells": 6400, "numerics.rtol": value, "numerics.atol": value * 1e-4})
+            changes = (
+                {"layer.cells": value, "numerics.rtol": 1e-7, "numerics.atol": 1e-11}
+                if kind == "cells"
+                else {"layer.cells": 6400, "numerics.rtol": value, "numerics.atol": value * 1e-4}
+            )
             run = measure_study(study_case(changes))
-            row = {"refined": kind, "cells": run.cells, "rtol": run.rtol,
-                   "band_width_error": rel(run.band_width, best.band_width),
-                   "band_chi_error": float(np.max(np.abs(run.band_chi - best.band_chi))),
-                   "stress_error": rel(run.stress, best.stress), "wall_time": run.wall_time,
-                   **{f"W_{e}": w for e, w in zip(STUDY_STRAINS, run.band_width)}}
+            row = {
+                "refined": kind,
+                "cells": run.cells,
+                "rtol": run.rtol,
+                "band_width_error": rel(run.band_width, best.band_width),
+                "band_chi_error": float(np.max(np.abs(run.band_chi - best.band_chi))),
+                "stress_error": rel(run.stress, best.stress),
+                "wall_time": run.wall_time,
+                **{f"W_{e}": w for e, w in zip(STUDY_STRAINS, run.band_width)},
+            }
             rows.append(row)
-            print(f"{kind:5s} N={run.cells:5d} rtol={run.rtol:.0e}  W={np.round(run.band_width, 4)}  "
-                  f"dW/W={row['band_width_error']:.2e}  d(band chi)={row['band_chi_error']:.2e}  "
-                  f"ds/s={row['stress_error']:.2e}  {run.wall_time:.2f} s", flush=True)
+            print(
+                f"{kind:5s} N={run.cells:5d} rtol={run.rtol:.0e}  W={np.round(run.band_width, 4)}  "
+                f"dW/W={row['band_width_error']:.2e}  d(band chi)={row['band_chi_error']:.2e}  "
+                f"ds/s={row['stress_error']:.2e}  {run.wall_time:.2f} s",
+                flush=True,
+            )
     space = [r for r in rows if r["refined"] == "cells"]
     err = np.array([r["band_width_error"] for r in space])
     orders = np.log2(err[:-1] / err[1:])
@@ -79,8 +91,11 @@ def main() -> None:
         writer.writerows(rows)
     plt = setup_matplotlib()
     fig, (a, b) = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.7), layout="constrained")
-    for key, label in (("band_width_error", "band width (rel.)"), ("band_chi_error", "band chi (abs.)"),
-                       ("stress_error", "stress (rel.)")):
+    for key, label in (
+        ("band_width_error", "band width (rel.)"),
+        ("band_chi_error", "band chi (abs.)"),
+        ("stress_error", "stress (rel.)"),
+    ):
         a.loglog(CELLS, [max(r[key], 1e-16) for r in space], "o-", label=label)
         b.loglog(RTOLS, [max(r[key], 1e-16) for r in rows if r["refined"] == "rtol"], "o-", label=label)
     a.loglog(CELLS, err[0] * (np.array(CELLS) / CELLS[0]) ** -2.0, "k:", label="slope -2")

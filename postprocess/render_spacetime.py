@@ -26,6 +26,7 @@ Reads ``fields.pvd`` and ``frames/*.vtu`` (meshio), ``history.csv`` and
 drew, until now, a pyvista render of log10 q over (strain, y): the
 kymograph's left panel, without its band edges.)
 """
+
 from __future__ import annotations
 
 import argparse
@@ -57,14 +58,23 @@ def displacement(gamma: np.ndarray, dy: float) -> np.ndarray:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run", type=Path, help="a run directory, or a sweep directory with --point")
-    parser.add_argument("--point", metavar="KEY=VALUE[,KEY=VALUE]",
-                        help="the sweep point to draw, by its swept values (read from points.json)")
+    parser.add_argument(
+        "--point",
+        metavar="KEY=VALUE[,KEY=VALUE]",
+        help="the sweep point to draw, by its swept values (read from points.json)",
+    )
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--strains", type=float, nargs="+", default=[0.0, 0.01, 0.05, 0.1, 0.2, 0.4],
-                        help="nominal strains of the panels (the nearest frames)")
+    parser.add_argument(
+        "--strains",
+        type=float,
+        nargs="+",
+        default=[0.0, 0.01, 0.05, 0.1, 0.2, 0.4],
+        help="nominal strains of the panels (the nearest frames)",
+    )
     parser.add_argument("--field", choices=("chi", "log10_q"), default="chi")
-    parser.add_argument("--length", type=float, default=20.0,
-                        help="length of the strip along the shear (grain diameters)")
+    parser.add_argument(
+        "--length", type=float, default=20.0, help="length of the strip along the shear (grain diameters)"
+    )
     parser.add_argument("--spacing", type=float, default=2.5, help="spacing of the material lines at strain 0")
     add_format_argument(parser)
     args = parser.parse_args()
@@ -77,12 +87,17 @@ def main() -> None:
     faces = np.linspace(0.0, length, y.size + 1)
     u = displacement(plastic_strain(times, np.abs(fields["q"])), dy)
     loading = run.summary["case"]["loading"]
-    elastic = np.asarray(run.history["stress"], dtype=float)[: len(strains)] / float(loading["mu"]) \
-        if loading.get("mode", "elastic") == "elastic" else np.zeros(len(strains))
+    elastic = (
+        np.asarray(run.history["stress"], dtype=float)[: len(strains)] / float(loading["mu"])
+        if loading.get("mode", "elastic") == "elastic"
+        else np.zeros(len(strains))
+    )
     wall = length * (strains - elastic)
-    print(f"{args.run}: moving wall displaced by u(L) = {u[-1, -1]:.3f} from the frames, "
-          f"L (q_b t - s/mu) = {wall[-1]:.3f} (strain {strains[-1]:.3g}); "
-          f"largest gap over the frames {np.max(np.abs(u[:, -1] - wall)):.3f} grain diameters")
+    print(
+        f"{args.run}: moving wall displaced by u(L) = {u[-1, -1]:.3f} from the frames, "
+        f"L (q_b t - s/mu) = {wall[-1]:.3f} (strain {strains[-1]:.3g}); "
+        f"largest gap over the frames {np.max(np.abs(u[:, -1] - wall)):.3f} grain diameters"
+    )
 
     picked = sorted({int(np.argmin(np.abs(strains - e))) for e in args.strains})
     if args.field == "chi":
@@ -97,11 +112,10 @@ def main() -> None:
     cell_x = np.linspace(0.0, args.length, 41)
     x_max = args.length + float(u[picked].max())
     width = DOUBLE_COLUMN
-    fig, axes = plt.subplots(1, len(picked), figsize=(width, 2.05), sharey=True, squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(1, len(picked), figsize=(width, 2.05), sharey=True, squeeze=False, layout="constrained")
     mesh = None
     for ax, k in zip(axes[0], picked):
-        X = cell_x[None, :] + u[k][:, None]          # faces (y) x columns (x): the deformed strip
+        X = cell_x[None, :] + u[k][:, None]  # faces (y) x columns (x): the deformed strip
         Y = np.broadcast_to(faces[:, None], X.shape)
         C = np.broadcast_to(values[k][:, None], (y.size, cell_x.size - 1))
         mesh = ax.pcolormesh(X, Y, C, cmap=cmap, vmin=vmin, vmax=vmax, shading="flat", rasterized=True)
@@ -115,8 +129,7 @@ def main() -> None:
         ax.set_aspect("equal")
         ax.grid(False)
     axes[0][0].set_ylabel("y (grain diameters)")
-    fig.supxlabel("x along the shear (grain diameters); lower wall at rest, upper wall moving right",
-                  fontsize=9)
+    fig.supxlabel("x along the shear (grain diameters); lower wall at rest, upper wall moving right", fontsize=9)
     fig.colorbar(mesh, ax=axes[0].tolist(), label=label, shrink=0.8, pad=0.01, aspect=15)
     name = args.run.name.replace("=", "_").replace(",", "_")
     save_figure(fig, args.out / f"layer_strip_{args.field}_{name}", args.format)

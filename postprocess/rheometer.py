@@ -19,6 +19,7 @@ the whole layer's height ``L a``, the dilation of a layer flowing uniformly).
 Writes ``rheometer.<fmt>`` (sand | glass, tapping off solid, on dashed) and
 prints the numbers, with the interior minima (the non-monotonic volume) of each curve.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,8 +32,7 @@ from _common import add_format_argument, load_sweep, save_figure_as, setup_matpl
 from shearband.api import steady_state
 
 #: docs/model.md "Units and scalings": the defaults of [experiment].
-DEFAULTS = {"grain_size": 350e-6, "grain_density": 1600.0, "pressure": 7e3, "cell_radius": 9.5e-3,
-            "band_height": 1e-3}
+DEFAULTS = {"grain_size": 350e-6, "grain_density": 1600.0, "pressure": 7e3, "cell_radius": 9.5e-3, "band_height": 1e-3}
 
 
 def experiment(summary: dict) -> dict[str, float]:
@@ -52,10 +52,20 @@ def point(run) -> dict:
     omega = seg.get("omega")
     if omega is None:
         omega = run.q_b * exp["band_height"] / (exp["tau"] * exp["cell_radius"])
-    return {"material": s["case"]["material"]["preset"], "tapping": run.tapping, "omega": float(omega),
-            "q_b": run.q_b, "settled": settled, "dilation": dilation, "band": s["final"]["band_contrast"] >= 2.0,
-            "W": float(s["final"]["band_width"]), "strain": float(s["final"]["strain"]), "L": run.length,
-            "cells": int(s["case"]["layer"]["cells"]), "exp": exp}
+    return {
+        "material": s["case"]["material"]["preset"],
+        "tapping": run.tapping,
+        "omega": float(omega),
+        "q_b": run.q_b,
+        "settled": settled,
+        "dilation": dilation,
+        "band": s["final"]["band_contrast"] >= 2.0,
+        "W": float(s["final"]["band_width"]),
+        "strain": float(s["final"]["strain"]),
+        "L": run.length,
+        "cells": int(s["case"]["layer"]["cells"]),
+        "exp": exp,
+    }
 
 
 def dips(omega: np.ndarray, values: np.ndarray) -> str:
@@ -63,8 +73,11 @@ def dips(omega: np.ndarray, values: np.ndarray) -> str:
     found = [k for k in range(1, len(values) - 1) if values[k] < values[k - 1] and values[k] < values[k + 1]]
     if not found:
         return "monotonic (no interior minimum)"
-    return ", ".join(f"minimum at omega = {omega[k]:.3g} rad/s, {np.max(values[:k]) - values[k]:.4f} mm "
-                     f"below the maximum at slower rates" for k in found)
+    return ", ".join(
+        f"minimum at omega = {omega[k]:.3g} rad/s, {np.max(values[:k]) - values[k]:.4f} mm "
+        f"below the maximum at slower rates"
+        for k in found
+    )
 
 
 def main() -> None:
@@ -81,8 +94,9 @@ def main() -> None:
     handles = {}
     for ax, material in zip(axes[0], materials):
         for tapping, style, colour in (("off", "-", "tab:blue"), ("on", "--", "tab:orange")):
-            group = sorted((r for r in rows if r["material"] == material and r["tapping"] == tapping),
-                           key=lambda r: r["omega"])
+            group = sorted(
+                (r for r in rows if r["material"] == material and r["tapping"] == tapping), key=lambda r: r["omega"]
+            )
             if not group:
                 continue
             exp, L = group[0]["exp"], group[0]["L"]
@@ -99,31 +113,43 @@ def main() -> None:
             handles[f"1D layer (L = {L:g} a), tapping {tapping}"] = h
             loose = [r for r in group if not r["settled"]]
             if loose:
-                ring = ax.scatter([r["omega"] for r in loose],
-                                  [a_mm * (r["dilation"] - group[0]["dilation"]) for r in loose], s=120,
-                                  facecolors="none", edgecolors="0.5", zorder=4)
+                ring = ax.scatter(
+                    [r["omega"] for r in loose],
+                    [a_mm * (r["dilation"] - group[0]["dilation"]) for r in loose],
+                    s=120,
+                    facecolors="none",
+                    edgecolors="0.5",
+                    zorder=4,
+                )
                 handles["not settled by the strain cap (final value)"] = ring
             h = ax.plot(dense, band, style, color="k", lw=1.2)[0]
             handles[f"homogeneous, band h = {h_mm:g} mm, tapping {tapping}"] = h
             h = ax.plot(dense, whole, style, color="0.6", lw=1.0)[0]
             handles[f"homogeneous, whole layer L a = {L * a_mm:g} mm, tapping {tapping}"] = h
             print(f"{material} tapping {tapping} (N = {group[0]['cells']}; relative to omega = {omega[0]:.3g} rad/s)")
-            print(f"  {'omega':>8s} {'q_b':>9s} {'state':8s} {'W/a':>7s} {'layer mm':>9s} {'band h mm':>9s} "
-                  f"{'layer La mm':>11s}")
+            print(
+                f"  {'omega':>8s} {'q_b':>9s} {'state':8s} {'W/a':>7s} {'layer mm':>9s} {'band h mm':>9s} "
+                f"{'layer La mm':>11s}"
+            )
             hom_band = h_mm * (v_points - v_points[0])
             hom_whole = L * a_mm * (v_points - v_points[0])
             for r, dl, hb, hw in zip(group, layer, hom_band, hom_whole):
                 state = ("band" if r["band"] else "uniform") + ("" if r["settled"] else "*")
-                print(f"  {r['omega']:8.3g} {r['q_b']:9.3e} {state:8s} {r['W']:7.2f} {dl:+9.4f} {hb:+9.4f} "
-                      f"{hw:+11.4f}")
+                print(f"  {r['omega']:8.3g} {r['q_b']:9.3e} {state:8s} {r['W']:7.2f} {dl:+9.4f} {hb:+9.4f} {hw:+11.4f}")
             print(f"  layer: {dips(omega, layer)}")
             print(f"  homogeneous (band h): {dips(dense, band)}; (whole layer): {dips(dense, whole)}")
         ax.set_xscale("log")
         ax.set_xlabel("rotation rate $\\omega$ (rad/s)")
         ax.set_ylabel("change of thickness (mm)")
         ax.set_title(material)
-    fig.legend(list(handles.values()), list(handles.keys()), loc="center left", bbox_to_anchor=(0.74, 0.5),
-               fontsize=7, frameon=False)
+    fig.legend(
+        list(handles.values()),
+        list(handles.keys()),
+        loc="center left",
+        bbox_to_anchor=(0.74, 0.5),
+        fontsize=7,
+        frameon=False,
+    )
     fig.tight_layout(rect=(0, 0, 0.74, 1))
     save_figure_as(fig, args.out / f"rheometer.{args.format}")
     print("(* = not settled by the strain cap)")

@@ -20,6 +20,7 @@ Prints the participation width ``W = (sum |q| dy)^2 / sum q^2 dy`` at every
 frame (strain step ``--every``) and the wall time of the integration; with
 ``--out`` writes strain, W and stress to a CSV.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,17 +40,28 @@ def scene(cells: int, strain: float) -> dict[str, Any]:
     """The benchmark scene's values (from its case file) and parameters."""
     case = benchmark_case(cells, strain)
     init, load, transport = case.initial, case.loading, case.transport
-    return {"params": case.params, "width": case.layer.width, "mu": load.mu, "q_b": load.q,
-            "s_initial": load.s_initial, "chi": init.chi, "seed": init.perturbation, "center": init.center,
-            "seed_width": init.width, "c0": transport.c0, "ell": transport.ell}
+    return {
+        "params": case.params,
+        "width": case.layer.width,
+        "mu": load.mu,
+        "q_b": load.q,
+        "s_initial": load.s_initial,
+        "chi": init.chi,
+        "seed": init.perturbation,
+        "center": init.center,
+        "seed_width": init.width,
+        "c0": transport.c0,
+        "ell": transport.ell,
+    }
 
 
 class OverBudget(Exception):
     """The integration ran past its wall-clock budget."""
 
 
-def solve(cells: int, strain: float, rtol: float, atol: float | None = None,
-          every: float = 0.1, budget: float | None = None) -> dict[str, object]:
+def solve(
+    cells: int, strain: float, rtol: float, atol: float | None = None, every: float = 0.1, budget: float | None = None
+) -> dict[str, object]:
     """Integrate the scene; return the wall time, counters and (strain, W, stress) per frame.
 
     With ``budget`` (seconds) the integration is abandoned once it runs
@@ -90,12 +102,24 @@ def solve(cells: int, strain: float, rtol: float, atol: float | None = None,
     times = np.linspace(0.0, strain / sc["q_b"], frames + 1)
     start = time.perf_counter()
     try:
-        sol = solve_ivp(rate, (0.0, times[-1]), u0, method="BDF", t_eval=times, rtol=rtol,
-                        atol=atol if atol is not None else 1e-4 * rtol,
-                        jac_sparsity=sparsity.tocsc(), first_step=1e-3 * times[1])
+        sol = solve_ivp(
+            rate,
+            (0.0, times[-1]),
+            u0,
+            method="BDF",
+            t_eval=times,
+            rtol=rtol,
+            atol=atol if atol is not None else 1e-4 * rtol,
+            jac_sparsity=sparsity.tocsc(),
+            first_step=1e-3 * times[1],
+        )
     except OverBudget:
-        return {"finished": False, "wall_time": time.perf_counter() - start,
-                "reached_strain": reached[0] * sc["q_b"], "rows": []}
+        return {
+            "finished": False,
+            "wall_time": time.perf_counter() - start,
+            "reached_strain": reached[0] * sc["q_b"],
+            "rows": [],
+        }
     wall = time.perf_counter() - start
     if not sol.success:
         raise RuntimeError(f"solve_ivp failed: {sol.message}")
@@ -110,11 +134,21 @@ def scipy_run(cells: int, strain: float, rtol: float, budget: float | None = Non
     """:func:`solve` as the benchmarks record a run: wall time, counters, strain and W per frame."""
     r = solve(cells, strain, rtol, budget=budget)
     if not r["finished"]:
-        return {"wall_time": r["wall_time"], "finished": False, "reached_strain": r["reached_strain"],
-                "strain": [], "W": []}
+        return {
+            "wall_time": r["wall_time"],
+            "finished": False,
+            "reached_strain": r["reached_strain"],
+            "strain": [],
+            "W": [],
+        }
     rows = np.array(r["rows"])
-    return {"wall_time": r["wall_time"], "nfev": int(r["nfev"]), "njev": int(r["njev"]),
-            "strain": [round(float(e), 6) for e in rows[:, 0]], "W": list(rows[:, 1])}
+    return {
+        "wall_time": r["wall_time"],
+        "nfev": int(r["nfev"]),
+        "njev": int(r["njev"]),
+        "strain": [round(float(e), 6) for e in rows[:, 0]],
+        "W": list(rows[:, 1]),
+    }
 
 
 def main() -> None:
@@ -131,8 +165,10 @@ def main() -> None:
     except RuntimeError as err:
         raise SystemExit(f"scipy_mol: {err}") from None
     rows = run["rows"]
-    print(f"scipy_mol N={args.cells} rtol={args.rtol:g}: {run['wall_time']:.3f} s, {run['nfev']} rate "
-          f"evaluations, {run['njev']} Jacobians, {run['nlu']} LU")
+    print(
+        f"scipy_mol N={args.cells} rtol={args.rtol:g}: {run['wall_time']:.3f} s, {run['nfev']} rate "
+        f"evaluations, {run['njev']} Jacobians, {run['nlu']} LU"
+    )
     print(" ".join(f"{e:.2f}:{w:.4f}" for e, w, _ in rows))
     if args.out:
         np.savetxt(args.out, np.array(rows), delimiter=",", header="strain,W,stress", comments="")

@@ -23,6 +23,7 @@ are at ``band_rate`` in wall units).  Writes
 
 and prints one table row per point.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,13 +51,28 @@ def point(run) -> dict:
     G = float(case["layer"].get("overburden", 0.0))
     L = run.length
     band = f["band_contrast"] >= 2.0
-    row = {"material": case["material"]["preset"], "tapping": run.tapping, "G": G, "q_b": run.q_b,
-           "cells": int(case["layer"]["cells"]), "summary_L": L, "band": band, "settled": bool(seg["settled"]),
-           "settled_strain": seg["settled_strain"], "strain": float(f["strain"]),
-           "W": float(f["band_width"]), "extent": float(f["band_extent"]), "count": int(f["band_count"]),
-           "center": float(f["band_center"]), "stress": float(f["stress"]), "dilation": float(f["dilation"]),
-           "band_rate": float(f["band_rate"]), "band_chi": float(f["band_chi"]), "band_v": float(f["band_v"]),
-           "wall_time": float(s["run"].get("wall_time_s", math.nan))}
+    row = {
+        "material": case["material"]["preset"],
+        "tapping": run.tapping,
+        "G": G,
+        "q_b": run.q_b,
+        "cells": int(case["layer"]["cells"]),
+        "summary_L": L,
+        "band": band,
+        "settled": bool(seg["settled"]),
+        "settled_strain": seg["settled_strain"],
+        "strain": float(f["strain"]),
+        "W": float(f["band_width"]),
+        "extent": float(f["band_extent"]),
+        "count": int(f["band_count"]),
+        "center": float(f["band_center"]),
+        "stress": float(f["stress"]),
+        "dilation": float(f["dilation"]),
+        "band_rate": float(f["band_rate"]),
+        "band_chi": float(f["band_chi"]),
+        "band_v": float(f["band_v"]),
+        "wall_time": float(s["run"].get("wall_time_s", math.nan)),
+    }
     P = pressure(G, row["center"], L)
     row["P"] = P
     row["q_loc"] = row["band_rate"] / math.sqrt(P)
@@ -68,16 +84,20 @@ def point(run) -> dict:
 
 
 def table(rows: list[dict]) -> None:
-    print(f"{'mat':5s} {'tap':3s} {'G':>8s} {'q_b':>8s} {'N':>4s} {'state':9s} {'settled@':>8s} {'W':>7s} "
-          f"{'extent':>7s} {'n':>2s} {'y_c':>6s} {'s/p_w':>8s} {'dil':>7s} {'q_loc':>9s} {'chi_b':>7s} "
-          f"{'chi_ss':>7s} {'V_b':>7s} {'V_ss':>7s} {'wall':>5s}")
+    print(
+        f"{'mat':5s} {'tap':3s} {'G':>8s} {'q_b':>8s} {'N':>4s} {'state':9s} {'settled@':>8s} {'W':>7s} "
+        f"{'extent':>7s} {'n':>2s} {'y_c':>6s} {'s/p_w':>8s} {'dil':>7s} {'q_loc':>9s} {'chi_b':>7s} "
+        f"{'chi_ss':>7s} {'V_b':>7s} {'V_ss':>7s} {'wall':>5s}"
+    )
     for r in rows:
         state = ("band" if r["band"] else "no band") + ("" if r["settled"] else "*")
         settled = f"{r['settled_strain']:.2f}" if r["settled"] else f">{r['strain']:.1f}"
-        print(f"{r['material']:5s} {r['tapping']:3s} {r['G']:8.4g} {r['q_b']:8.1e} {r['cells']:4d} {state:9s} "
-              f"{settled:>8s} {r['W']:7.3f} {r['extent']:7.3f} {r['count']:2d} {r['center']:6.2f} "
-              f"{r['stress']:8.5f} {r['dilation']:7.3f} {r['q_loc']:9.3e} {r['band_chi']:7.4f} "
-              f"{r['chi_ss']:7.4f} {r['band_v']:7.4f} {r['v_ss']:7.4f} {r['wall_time']:5.1f}")
+        print(
+            f"{r['material']:5s} {r['tapping']:3s} {r['G']:8.4g} {r['q_b']:8.1e} {r['cells']:4d} {state:9s} "
+            f"{settled:>8s} {r['W']:7.3f} {r['extent']:7.3f} {r['count']:2d} {r['center']:6.2f} "
+            f"{r['stress']:8.5f} {r['dilation']:7.3f} {r['q_loc']:9.3e} {r['band_chi']:7.4f} "
+            f"{r['chi_ss']:7.4f} {r['band_v']:7.4f} {r['v_ss']:7.4f} {r['wall_time']:5.1f}"
+        )
     print("(* = not settled by the strain cap; W, extent, y_c in grain diameters; q_loc = band_rate / P(y_c)^(1/2))")
 
 
@@ -87,44 +107,76 @@ def width_figure(plt, rows: list[dict], path: Path) -> None:
     materials = sorted({r["material"] for r in rows}, key=["sand", "glass"].index)
     Gs = sorted({r["G"] for r in rows})
     lengths = {float(r["summary_L"]) for r in rows}
-    fig, axes = plt.subplots(1, len(materials), figsize=(5.0 * len(materials) + 2.6, 4.4), sharey=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(1, len(materials), figsize=(5.0 * len(materials) + 2.6, 4.4), sharey=True, squeeze=False)
     banded_w = [r["W"] for r in rows if r["band"]] or [1.0]
-    strip = 0.35 * min(banded_w)            # the "no band" strip, below every band's W
+    strip = 0.35 * min(banded_w)  # the "no band" strip, below every band's W
     for ax, material in zip(axes[0], materials):
         for k, G in enumerate(Gs):
             colour = G_COLOURS[k % len(G_COLOURS)]
             for tapping, filled in (("off", True), ("on", False)):
-                group = sorted((r for r in rows if r["material"] == material and r["G"] == G
-                                and r["tapping"] == tapping), key=lambda r: r["q_b"])
+                group = sorted(
+                    (r for r in rows if r["material"] == material and r["G"] == G and r["tapping"] == tapping),
+                    key=lambda r: r["q_b"],
+                )
                 banded = [r for r in group if r["band"]]
                 if banded:
-                    ax.plot([r["q_b"] for r in banded], [r["W"] for r in banded], "-" if filled else "--",
-                            color=colour, marker="o", mfc=colour if filled else "white", mec=colour, ms=6)
+                    ax.plot(
+                        [r["q_b"] for r in banded],
+                        [r["W"] for r in banded],
+                        "-" if filled else "--",
+                        color=colour,
+                        marker="o",
+                        mfc=colour if filled else "white",
+                        mec=colour,
+                        ms=6,
+                    )
                     loose = [r for r in banded if not r["settled"]]
-                    ax.scatter([r["q_b"] for r in loose], [r["W"] for r in loose], s=150, facecolors="none",
-                               edgecolors="0.5", linewidths=1.2, zorder=4)
+                    ax.scatter(
+                        [r["q_b"] for r in loose],
+                        [r["W"] for r in loose],
+                        s=150,
+                        facecolors="none",
+                        edgecolors="0.5",
+                        linewidths=1.2,
+                        zorder=4,
+                    )
                 none = [r for r in group if not r["band"]]
                 offset = (1.0 + 0.12 * k) * (1.0 if filled else 0.72)
-                ax.scatter([r["q_b"] for r in none], [strip * offset] * len(none), marker="x" if filled else "+",
-                           color=colour, s=40, zorder=5)
+                ax.scatter(
+                    [r["q_b"] for r in none],
+                    [strip * offset] * len(none),
+                    marker="x" if filled else "+",
+                    color=colour,
+                    s=40,
+                    zorder=5,
+                )
         ax.axhline(strip * 1.5, color="0.3", lw=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_ylim(strip * 0.5, 1.6 * max(banded_w))
         ax.set_xlabel("nominal rate $q_b$ ($1/\\tau_w$)")
         ax.set_title(f"{material}, L = {', '.join(f'{x:g}' for x in sorted(lengths))} grain diameters")
-        ax.text(1.0, strip * 1.55, " no band below this line (uniform flow) ", transform=ax.get_yaxis_transform(),
-                ha="right", va="bottom", fontsize=7, color="0.3")
+        ax.text(
+            1.0,
+            strip * 1.55,
+            " no band below this line (uniform flow) ",
+            transform=ax.get_yaxis_transform(),
+            ha="right",
+            va="bottom",
+            fontsize=7,
+            color="0.3",
+        )
     axes[0][0].set_ylabel("steady band width W (grain diameters $a$)")
-    handles = [Line2D([], [], color=G_COLOURS[k % len(G_COLOURS)], lw=2, label=f"G = {G:g}")
-               for k, G in enumerate(Gs)]
-    handles += [Line2D([], [], color="k", marker="o", ls="-", label="band, tapping off"),
-                Line2D([], [], color="k", marker="o", mfc="white", ls="--", label="band, tapping on"),
-                Line2D([], [], color="k", marker="x", ls="", label="no band, tapping off"),
-                Line2D([], [], color="k", marker="+", ls="", label="no band, tapping on"),
-                Line2D([], [], color="0.5", marker="o", mfc="none", ms=12, ls="",
-                       label="not settled by the strain cap (final W)")]
+    handles = [Line2D([], [], color=G_COLOURS[k % len(G_COLOURS)], lw=2, label=f"G = {G:g}") for k, G in enumerate(Gs)]
+    handles += [
+        Line2D([], [], color="k", marker="o", ls="-", label="band, tapping off"),
+        Line2D([], [], color="k", marker="o", mfc="white", ls="--", label="band, tapping on"),
+        Line2D([], [], color="k", marker="x", ls="", label="no band, tapping off"),
+        Line2D([], [], color="k", marker="+", ls="", label="no band, tapping on"),
+        Line2D(
+            [], [], color="0.5", marker="o", mfc="none", ms=12, ls="", label="not settled by the strain cap (final W)"
+        ),
+    ]
     fig.legend(handles=handles, loc="center left", bbox_to_anchor=(0.79, 0.5), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0, 0.79, 1))
     save_figure_as(fig, path)
@@ -134,8 +186,7 @@ def width_figure(plt, rows: list[dict], path: Path) -> None:
 def theory_figure(plt, rows: list[dict], path: Path) -> None:
     materials = sorted({r["material"] for r in rows}, key=["sand", "glass"].index)
     Gs = sorted({r["G"] for r in rows})
-    fig, axes = plt.subplots(2, len(materials), figsize=(5.0 * len(materials) + 2.2, 7.0), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(2, len(materials), figsize=(5.0 * len(materials) + 2.2, 7.0), sharex=True, squeeze=False)
     banded = [r for r in rows if r["band"]]
     top = min(1.0, 3.0 * max([r["q_loc"] for r in banded] or [1e-2]))
     q = np.logspace(-7, np.log10(top), 200)
@@ -153,16 +204,28 @@ def theory_figure(plt, rows: list[dict], path: Path) -> None:
                 if not group:
                     continue
                 for i, key in enumerate(("band_chi", "band_v")):
-                    h = axes[i][j].scatter([r["q_loc"] for r in group], [r[key] for r in group], color=colour,
-                                           facecolors=colour if filled else "white", edgecolors=colour, s=30)
+                    h = axes[i][j].scatter(
+                        [r["q_loc"] for r in group],
+                        [r[key] for r in group],
+                        color=colour,
+                        facecolors=colour if filled else "white",
+                        edgecolors=colour,
+                        s=30,
+                    )
                 handles[f"band, G = {G:g}, tapping {tapping}"] = h
         axes[0][j].set_title(material)
         axes[1][j].set_xlabel("band's local rate $q_{loc}$ = band_rate / $P(y_c)^{1/2}$ ($1/\\tau(y_c)$)")
         axes[1][j].set_xscale("log")
     axes[0][0].set_ylabel("band $\\chi$ (units of $\\epsilon_Z$)")
     axes[1][0].set_ylabel("band $V/V_0$ (dimensionless)")
-    fig.legend(list(handles.values()), list(handles.keys()), loc="center left", bbox_to_anchor=(0.80, 0.5),
-               fontsize=7, frameon=False)
+    fig.legend(
+        list(handles.values()),
+        list(handles.keys()),
+        loc="center left",
+        bbox_to_anchor=(0.80, 0.5),
+        fontsize=7,
+        frameon=False,
+    )
     fig.tight_layout(rect=(0, 0, 0.80, 1))
     save_figure_as(fig, path)
     plt.close(fig)
@@ -175,8 +238,10 @@ def main() -> None:
     add_format_argument(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = sorted((point(r) for r in load_sweep(args.sweep)),
-                  key=lambda r: (r["material"] != "sand", r["tapping"], r["G"], r["q_b"]))
+    rows = sorted(
+        (point(r) for r in load_sweep(args.sweep)),
+        key=lambda r: (r["material"] != "sand", r["tapping"], r["G"], r["q_b"]),
+    )
     table(rows)
     plt = setup_matplotlib()
     width_figure(plt, rows, args.out / f"steady_width.{args.format}")

@@ -36,6 +36,7 @@ Took under 5 minutes in full (N = 200 and 800; the N = 800 scipy_mol runs,
 30-40 s each, dominate) on the 2-core development machine, with another
 job running.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -61,7 +62,7 @@ SCIPY_MOL_LARGE = [1e-4, 1e-5]
 def relative_error(run: dict, ref: dict) -> float:
     """Largest relative W error over the frames (strain > 0)."""
     w = np.array(run["W"][1:])
-    w_ref = np.array(ref["W"][1:len(run["W"])])
+    w_ref = np.array(ref["W"][1 : len(run["W"])])
     return float(np.max(np.abs(w / w_ref - 1.0)))
 
 
@@ -76,9 +77,11 @@ def study(cells_list: list[int], strain: float, quick: bool) -> list[dict[str, o
     for cells in cells_list:
         ref_rtol = 1e-9 if cells <= 400 else 1e-8
         ref = run_native(cells, strain, {"stepper": "rodas4p", "rtol": ref_rtol, "atol": 1e-4 * ref_rtol})
-        print(f"N = {cells}: reference rodas4p rtol {ref_rtol:g}: {ref['wall_time']:.1f} s, "
-              f"{ref['steps']} steps; W at the frames: "
-              + " ".join(f"{w:.3f}" for w in ref["W"][1:]), flush=True)
+        print(
+            f"N = {cells}: reference rodas4p rtol {ref_rtol:g}: {ref['wall_time']:.1f} s, "
+            f"{ref['steps']} steps; W at the frames: " + " ".join(f"{w:.3f}" for w in ref["W"][1:]),
+            flush=True,
+        )
         for method, ladder in LADDERS.items():
             if method.startswith("scipy_mol") and cells > 400:
                 ladder = SCIPY_MOL_LARGE
@@ -89,11 +92,19 @@ def study(cells_list: list[int], strain: float, quick: bool) -> list[dict[str, o
                     print(f"{method:24s} N={cells:5d} rtol={rtol:.0e}  failed: {err}", flush=True)
                     continue
                 error = relative_error(run, ref)
-                row = {"method": method, "cells": cells, "rtol": rtol, "error": error,
-                       "wall_time": run["wall_time"], "steps": run.get("steps", run.get("nfev"))}
+                row = {
+                    "method": method,
+                    "cells": cells,
+                    "rtol": rtol,
+                    "error": error,
+                    "wall_time": run["wall_time"],
+                    "steps": run.get("steps", run.get("nfev")),
+                }
                 rows.append(row)
-                print(f"{method:24s} N={cells:5d} rtol={rtol:.0e}  W err={error:.2e}  "
-                      f"{run['wall_time']:8.3f} s", flush=True)
+                print(
+                    f"{method:24s} N={cells:5d} rtol={rtol:.0e}  W err={error:.2e}  {run['wall_time']:8.3f} s",
+                    flush=True,
+                )
     return rows
 
 
@@ -110,17 +121,28 @@ def plot(rows: list[dict[str, object]], out: Path, strain: float, fmt: str = "pn
                 continue
             style = "--" if method.startswith("scipy_mol") else "-"
             color = "k" if method.startswith("scipy_mol") else f"C{k}"
-            ax.loglog([r["wall_time"] for r in mine], [max(r["error"], 1e-9) for r in mine], ls=style,
-                      marker=marker, color=color, label=f"{method}, N = {cells}")
+            ax.loglog(
+                [r["wall_time"] for r in mine],
+                [max(r["error"], 1e-9) for r in mine],
+                ls=style,
+                marker=marker,
+                color=color,
+                label=f"{method}, N = {cells}",
+            )
             for r in mine:
-                ax.annotate(f"{r['rtol']:.0e}".replace("e-0", "e-"), (r["wall_time"], max(r["error"], 1e-9)),
-                            fontsize=7, color=color, xytext=(4, 3), textcoords="offset points")
+                ax.annotate(
+                    f"{r['rtol']:.0e}".replace("e-0", "e-"),
+                    (r["wall_time"], max(r["error"], 1e-9)),
+                    fontsize=7,
+                    color=color,
+                    xytext=(4, 3),
+                    textcoords="offset points",
+                )
     ax.axhline(0.003, color="grey", lw=0.8, ls=":")
     ax.axhline(0.01, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("wall time per run [s]")
     ax.set_ylabel("max relative error of W over the frames")
-    ax.set_title(f"Localizing sand layer to strain {strain:g}: error against cost "
-                 "(labels: rtol; lines: 1 % and 0.3 %)")
+    ax.set_title(f"Localizing sand layer to strain {strain:g}: error against cost (labels: rtol; lines: 1 % and 0.3 %)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
     save_figure(fig, out / "work_precision", fmt)
 
@@ -138,16 +160,22 @@ def cases_study(rtols: list[float], out: Path) -> None:
     rows: list[dict[str, object]] = []
     for path in sorted(CASES.glob("*.toml")):
         case = load_case(path)
-        reference = Simulation(case.updated({"layer.cells": 2 * case.layer.cells,
-                                             "numerics.rtol": min(rtols) / 10})).run_in_memory()
+        reference = Simulation(
+            case.updated({"layer.cells": 2 * case.layer.cells, "numerics.rtol": min(rtols) / 10})
+        ).run_in_memory()
         for rtol in rtols:
             last = LastState()
             start = time.perf_counter()
             frames = Simulation(case.updated({"numerics.rtol": rtol})).run_in_memory(last)
             wall = time.perf_counter() - start
             stats = last.state.stats() if last.state is not None else {}
-            row: dict[str, object] = {"case": path.stem, "rtol": rtol, "wall_time": wall,
-                                      "steps": stats.get("steps"), "rejected_steps": stats.get("rejected_steps")}
+            row: dict[str, object] = {
+                "case": path.stem,
+                "rtol": rtol,
+                "wall_time": wall,
+                "steps": stats.get("steps"),
+                "rejected_steps": stats.get("rejected_steps"),
+            }
             for name in compared:
                 worst = 0.0
                 for f, r in zip(frames, reference):
@@ -156,9 +184,12 @@ def cases_study(rtols: list[float], out: Path) -> None:
                         worst = max(worst, abs(a - b) / max(abs(b), 1e-300))
                 row[name] = worst
             rows.append(row)
-            print(f"{path.stem:20s} rtol {rtol:.0e}: {wall:7.2f} s, {row['steps']} steps "
-                  f"({row['rejected_steps']} rejected), largest deviation from the refined run: "
-                  + ", ".join(f"{n} {100 * float(row[n]):.3f} %" for n in compared), flush=True)
+            print(
+                f"{path.stem:20s} rtol {rtol:.0e}: {wall:7.2f} s, {row['steps']} steps "
+                f"({row['rejected_steps']} rejected), largest deviation from the refined run: "
+                + ", ".join(f"{n} {100 * float(row[n]):.3f} %" for n in compared),
+                flush=True,
+            )
     with open(out / "cases_rtol.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=["case", "rtol", "wall_time", "steps", "rejected_steps", *compared])
         writer.writeheader()
@@ -166,9 +197,11 @@ def cases_study(rtols: list[float], out: Path) -> None:
     for rtol in rtols:
         mine = [r for r in rows if r["rtol"] == rtol]
         worst = max(mine, key=lambda r: max(float(r[n]) for n in compared))
-        print(f"rtol {rtol:.0e}: worst case {worst['case']} at "
-              f"{100 * max(float(worst[n]) for n in compared):.3f} %, all cases "
-              f"{sum(float(r['wall_time']) for r in mine):.1f} s")
+        print(
+            f"rtol {rtol:.0e}: worst case {worst['case']} at "
+            f"{100 * max(float(worst[n]) for n in compared):.3f} %, all cases "
+            f"{sum(float(r['wall_time']) for r in mine):.1f} s"
+        )
 
 
 def main() -> None:
@@ -200,9 +233,13 @@ def main() -> None:
                 for r in good:
                     if r["method"] not in best or r["wall_time"] < best[r["method"]]["wall_time"]:
                         best[r["method"]] = r
-                print(f"N = {n}, fastest at <= {100 * target:g} % W error: " + ", ".join(
-                    f"{m} {r['wall_time']:.2f} s (rtol {r['rtol']:.0e})"
-                    for m, r in sorted(best.items(), key=lambda kv: kv[1]["wall_time"])))
+                print(
+                    f"N = {n}, fastest at <= {100 * target:g} % W error: "
+                    + ", ".join(
+                        f"{m} {r['wall_time']:.2f} s (rtol {r['rtol']:.0e})"
+                        for m, r in sorted(best.items(), key=lambda kv: kv[1]["wall_time"])
+                    )
+                )
 
 
 if __name__ == "__main__":

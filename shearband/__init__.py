@@ -9,6 +9,7 @@ The Python interface (``docs/api.md``): :func:`load_case`, :func:`run_case`
 :func:`steady_state`.  The subpackages, bottom up: ``physics``, ``model``,
 ``solvers``, ``case`` (input), ``io`` (output), ``run``, ``sweep``.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -17,8 +18,17 @@ __version__ = "0.1.0"
 
 #: The Python interface (:mod:`shearband.api`), imported on first use so that
 #: ``import shearband`` and the command line stay light.
-_API = ("Case", "Run", "SteadyStates", "case_from_dict", "load_case", "load_sweep", "run_case", "run_sweep",
-        "steady_state")
+_API = (
+    "Case",
+    "Run",
+    "SteadyStates",
+    "case_from_dict",
+    "load_case",
+    "load_sweep",
+    "run_case",
+    "run_sweep",
+    "steady_state",
+)
 __all__ = ["__version__", *_API]
 
 

@@ -1,4 +1,5 @@
 """``python -m shearband`` runs the command line."""
+
 import sys
 
 from .cli import main

@@ -16,6 +16,7 @@ directory's is read back from ``history.csv``).  Floating-point errors raise
 inside a run whatever numpy's global settings are: the simulation sets its
 own policy.  See ``docs/api.md``.
 """
+
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
@@ -43,8 +44,17 @@ from .sweep.execute import run_sweep as _run_sweep
 from .sweep.plan import SweepPlan, load_sweep_plan
 from .sweep.result import SweepResult
 
-__all__ = ["Case", "Run", "SteadyStates", "case_from_dict", "load_case", "load_sweep", "run_case", "run_sweep",
-           "steady_state"]
+__all__ = [
+    "Case",
+    "Run",
+    "SteadyStates",
+    "case_from_dict",
+    "load_case",
+    "load_sweep",
+    "run_case",
+    "run_sweep",
+    "steady_state",
+]
 
 
 def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:
@@ -113,13 +123,24 @@ def _history(frames: Sequence[Frame]) -> dict[str, np.ndarray]:
     if not frames:
         return {}
     columns = history_columns(frames[0].observables)
-    lead = {"frame": [f.index for f in frames], "time": [f.time for f in frames],
-            "strain": [f.strain for f in frames], "stress": [f.stress for f in frames]}
+    lead = {
+        "frame": [f.index for f in frames],
+        "time": [f.time for f in frames],
+        "strain": [f.strain for f in frames],
+        "stress": [f.stress for f in frames],
+    }
     return {c: np.array(lead[c] if c in lead else [f.observables[c] for f in frames]) for c in columns}
 
 
-def run_case(case: Case | str | Path, out: str | Path | None = None, *, overrides: Iterable[str] = (),
-        force: bool = False, resume: bool = False, max_wall: float | None = None) -> Run:
+def run_case(
+    case: Case | str | Path,
+    out: str | Path | None = None,
+    *,
+    overrides: Iterable[str] = (),
+    force: bool = False,
+    resume: bool = False,
+    max_wall: float | None = None,
+) -> Run:
     """Run a case, in memory (``out=None``) or into a run directory, as ``shearband run`` does.
 
     ``case`` is a validated :class:`Case` or the path of a case file (with
@@ -145,8 +166,15 @@ def _run_in_memory(case: Case) -> Run:
     sim = Simulation(case)
     frames, band = FrameCollector(), BandTracker()
     result = sim.run([frames, band])
-    return Run(case, result.status, _history(frames.frames), band.summary(), sim.output_grid.centres,
-               result.reason, _frames=frames.frames)
+    return Run(
+        case,
+        result.status,
+        _history(frames.frames),
+        band.summary(),
+        sim.output_grid.centres,
+        result.reason,
+        _frames=frames.frames,
+    )
 
 
 def load_sweep(path: str | Path | Mapping[str, Any], overrides: Iterable[str] = ()) -> SweepPlan:
@@ -154,8 +182,16 @@ def load_sweep(path: str | Path | Mapping[str, Any], overrides: Iterable[str] = 
     return load_sweep_plan(path, list(overrides))
 
 
-def run_sweep(plan: SweepPlan | str | Path, out: str | Path, *, overrides: Iterable[str] = (), workers: int = 1,
-          force: bool = False, resume: bool = False, scheduler: str | None = None) -> SweepResult:
+def run_sweep(
+    plan: SweepPlan | str | Path,
+    out: str | Path,
+    *,
+    overrides: Iterable[str] = (),
+    workers: int = 1,
+    force: bool = False,
+    resume: bool = False,
+    scheduler: str | None = None,
+) -> SweepResult:
     """Run every point of a sweep into ``out/<point>/``, as ``shearband sweep`` does (``sweep.csv`` included)."""
     if not isinstance(plan, SweepPlan):
         plan = load_sweep(plan, overrides)
@@ -173,8 +209,9 @@ class SteadyStates:
     v_over_v0: np.ndarray
 
 
-def steady_state(material: str = "sand", tapping: str = "off", q: float | Sequence[float] = 1e-3,
-                 **parameters: float) -> SteadyStates:
+def steady_state(
+    material: str = "sand", tapping: str = "off", q: float | Sequence[float] = 1e-3, **parameters: float
+) -> SteadyStates:
     """The paper's homogeneous steady state (eq:X_ss2, eq:q_s2) at the rates ``q``.
 
     ``parameters`` override Table I (as ``homogeneous --set NAME=VALUE``).
@@ -184,5 +221,10 @@ def steady_state(material: str = "sand", tapping: str = "off", q: float | Sequen
     p = make_parameters(material, tapping, **parameters)
     rates = np.atleast_1d(np.asarray(q, dtype=float))
     states = [_steady_state(float(r), p) for r in rates]
-    return SteadyStates(rates, np.array([s.chi_ss for s in states]), np.array([s.s_over_p for s in states]),
-                        np.array([s.gamma for s in states]), np.array([s.v_over_v0 for s in states]))
+    return SteadyStates(
+        rates,
+        np.array([s.chi_ss for s in states]),
+        np.array([s.s_over_p for s in states]),
+        np.array([s.gamma for s in states]),
+        np.array([s.v_over_v0 for s in states]),
+    )

@@ -4,6 +4,7 @@ The rates (``--q`` or ``--q-range``) are checked up front, the rows are
 solved a chunk at a time by :func:`shearband.physics.homogeneous.steady_states`
 and streamed to stdout or written atomically to ``--out``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -61,8 +62,9 @@ def _rates(args: argparse.Namespace, q0: float) -> list[float] | np.ndarray:
         try:
             qmin, qmax = float(first), float(last)
         except ValueError:
-            raise InputError(f"expects QMIN QMAX N (two numbers and an integer), got {' '.join(args.q_range)}",
-                             key="--q-range") from None
+            raise InputError(
+                f"expects QMIN QMAX N (two numbers and an integer), got {' '.join(args.q_range)}", key="--q-range"
+            ) from None
         try:
             count = int(n)
         except ValueError:
@@ -75,8 +77,9 @@ def _rates(args: argparse.Namespace, q0: float) -> list[float] | np.ndarray:
         if count < 1:
             raise InputError(f"needs N >= 1 rates, got {count}", key="--q-range")
         if count > MAX_RATES:
-            raise InputError(f"N = {count} rates is more than {MAX_RATES:.0e}; use fewer rates "
-                             "(or several ranges)", key="--q-range")
+            raise InputError(
+                f"N = {count} rates is more than {MAX_RATES:.0e}; use fewer rates (or several ranges)", key="--q-range"
+            )
         return np.clip(np.geomspace(qmin, qmax, count), qmin, qmax)
     rates = [float(v) for v in (args.q if args.q else np.geomspace(1e-7, 0.5, 61))]
     for value in rates:
@@ -92,24 +95,31 @@ def _rows(q, p) -> Iterator[str]:
     from .physics.homogeneous import steady_states
 
     for start in range(0, len(q), CHUNK):
-        chunk = [float(v) for v in q[start:start + CHUNK]]
+        chunk = [float(v) for v in q[start : start + CHUNK]]
         try:
             solved = steady_states(np.asarray(chunk), p)
         except ArithmeticError as err:
-            raise InputError(f"the steady-state solve failed for q in [{chunk[0]!r}, {chunk[-1]!r}] "
-                             f"({type(err).__name__}: {one_line(str(err))})", key="--q") from None
+            raise InputError(
+                f"the steady-state solve failed for q in [{chunk[0]!r}, {chunk[-1]!r}] "
+                f"({type(err).__name__}: {one_line(str(err))})",
+                key="--q",
+            ) from None
         for value, states in zip(chunk, solved):
             stable = [st for st in states if st.stable]
             if not stable:
-                raise InputError(f"no homogeneous steady state carries q = {value!r} "
-                                 f"with these parameters", key="--q")
+                raise InputError(f"no homogeneous steady state carries q = {value!r} with these parameters", key="--q")
             chosen = stable[-1]
             if len(states) > 1:
                 listed = ", ".join(f"{st.chi_ss:.6g}{'' if st.stable else ' (unstable)'}" for st in states)
-                print(f"shearband: q = {chosen.q:.6g} has {len(states)} steady states, chi_ss = {listed}; "
-                      f"reporting the most dilated stable one", file=sys.stderr)
-            yield ",".join(repr(v) for v in (chosen.q, chosen.chi_ss, chosen.s_over_p, chosen.gamma,
-                                             chosen.v_over_v0)) + "\n"
+                print(
+                    f"shearband: q = {chosen.q:.6g} has {len(states)} steady states, chi_ss = {listed}; "
+                    f"reporting the most dilated stable one",
+                    file=sys.stderr,
+                )
+            yield (
+                ",".join(repr(v) for v in (chosen.q, chosen.chi_ss, chosen.s_over_p, chosen.gamma, chosen.v_over_v0))
+                + "\n"
+            )
 
 
 def _csv_target(text: str) -> Path:
@@ -127,13 +137,13 @@ def _csv_target(text: str) -> Path:
     try:
         mode = os.stat(parent).st_mode
     except FileNotFoundError:
-        raise InputError(f"cannot write the CSV: the directory {str(parent)!r} does not exist",
-                         source=text) from None
+        raise InputError(f"cannot write the CSV: the directory {str(parent)!r} does not exist", source=text) from None
     except NotADirectoryError:
         mode = 0
     except OSError as err:
-        raise InputError(f"cannot write the CSV in {str(parent)!r}: {one_line(err.strerror or err)}",
-                         source=text) from None
+        raise InputError(
+            f"cannot write the CSV in {str(parent)!r}: {one_line(err.strerror or err)}", source=text
+        ) from None
     if not stat.S_ISDIR(mode):
         raise InputError(f"cannot write the CSV: {str(parent)!r} is not a directory", source=text)
     return writable_target(out)

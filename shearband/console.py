@@ -9,6 +9,7 @@
   result (:func:`drop_stdout`); :func:`stdout_named` names stdout in the
   error of a command whose output is its result.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -29,8 +30,10 @@ def final_line(text: str) -> None:
     except BrokenPipeError:
         drop_stdout()
     except OSError as exc:  # (a full disk under a batch log): said on stderr, the result stands
-        print(f"shearband: warning: the final line could not be written to stdout "
-              f"({exc.strerror or exc})", file=sys.stderr)
+        print(
+            f"shearband: warning: the final line could not be written to stdout ({exc.strerror or exc})",
+            file=sys.stderr,
+        )
         drop_stdout()
 
 

@@ -15,6 +15,7 @@
 * Exit 2 also covers an output directory that another shearband process is
   writing (it holds the directory's lock).
 """
+
 from __future__ import annotations
 
 
@@ -59,8 +60,9 @@ class CrossKeyError(InputError):
     An error is attributed to ``--set`` when any involved key was overridden.
     """
 
-    def __init__(self, message: str, *, key: str | None = None, involved: tuple[str, ...] = (),
-                 source: str | None = None):
+    def __init__(
+        self, message: str, *, key: str | None = None, involved: tuple[str, ...] = (), source: str | None = None
+    ):
         self.involved = tuple(involved)
         super().__init__(message, key=key, source=source)
 

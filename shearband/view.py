@@ -21,6 +21,7 @@ the kymograph, ``chi`` over ``y`` and the stress against strain).  A
 missing ``kymograph.vtr`` (or one of fewer frames than ``fields.pvd``
 lists) is written first.
 """
+
 from __future__ import annotations
 
 import os
@@ -123,19 +124,33 @@ def prepare(run_dir: Path, strain: float | None = None) -> ViewSetup:
     if strain is None:
         strain = shown_strain(run_dir, strains, length)
     elif not (strains[0] <= strain <= strains[-1]):
-        raise InputError(f"{strain!r} is outside the run's strains {strains[0]!r} .. {strains[-1]!r}",
-                         source="--strain")
-    return ViewSetup(run_dir, strains, float(faces[0]), length, _range(fields["chi"]),
-                     _range(fields["log10_q"], LOG10_Q_DECADES), float(strain))
+        raise InputError(
+            f"{strain!r} is outside the run's strains {strains[0]!r} .. {strains[-1]!r}", source="--strain"
+        )
+    return ViewSetup(
+        run_dir,
+        strains,
+        float(faces[0]),
+        length,
+        _range(fields["chi"]),
+        _range(fields["log10_q"], LOG10_Q_DECADES),
+        float(strain),
+    )
 
 
 def script_text(setup: ViewSetup) -> str:
     """The ParaView Python state of ``setup``'s run (the template with the run's numbers)."""
-    values = {"RUN_DIR": repr(str(setup.run_dir.resolve())), "CHI_RANGE": repr(setup.chi_range),
-              "LOG10_Q_RANGE": repr(setup.log10_q_range), "STRAIN": repr(setup.strain),
-              "LENGTH": repr(setup.length), "Y_LOW": repr(setup.y_low), "STRIP": repr(STRIP_WIDTH),
-              "KYMOGRAPH_SCALE": repr(kymograph_scale(setup)),
-              "RESOLUTION": repr(list(RESOLUTION))}
+    values = {
+        "RUN_DIR": repr(str(setup.run_dir.resolve())),
+        "CHI_RANGE": repr(setup.chi_range),
+        "LOG10_Q_RANGE": repr(setup.log10_q_range),
+        "STRAIN": repr(setup.strain),
+        "LENGTH": repr(setup.length),
+        "Y_LOW": repr(setup.y_low),
+        "STRIP": repr(STRIP_WIDTH),
+        "KYMOGRAPH_SCALE": repr(kymograph_scale(setup)),
+        "RESOLUTION": repr(list(RESOLUTION)),
+    }
     text = TEMPLATE
     for key, value in values.items():
         text = text.replace(f"@{key}@", value)
@@ -203,8 +218,16 @@ def render_paraview(script: Path, png: Path, tools: dict[str, str | None]) -> st
 
 def _bar(title: str, position_x: float = 0.82) -> Any:
     """pyvista's scalar bar arguments of a panel."""
-    return {"title": title, "vertical": True, "position_x": position_x, "height": 0.7, "position_y": 0.15,
-            "title_font_size": 18, "label_font_size": 14, "fmt": "%.3g"}
+    return {
+        "title": title,
+        "vertical": True,
+        "position_x": position_x,
+        "height": 0.7,
+        "position_y": 0.15,
+        "title_font_size": 18,
+        "label_font_size": 14,
+        "fmt": "%.3g",
+    }
 
 
 def render_pyvista(setup: ViewSetup, png: Path) -> None:
@@ -220,26 +243,40 @@ def render_pyvista(setup: ViewSetup, png: Path) -> None:
     history = read_history(run / HISTORY)
     plotter = pv.Plotter(off_screen=True, shape=(2, 2), window_size=list(RESOLUTION), border=False)
     plotter.subplot(0, 0)
-    plotter.add_mesh(frame.copy(), scalars="chi", preference="cell", cmap="viridis", clim=setup.chi_range,
-                     scalar_bar_args=_bar("chi", 0.05))
+    plotter.add_mesh(
+        frame.copy(),
+        scalars="chi",
+        preference="cell",
+        cmap="viridis",
+        clim=setup.chi_range,
+        scalar_bar_args=_bar("chi", 0.05),
+    )
     shifted = frame.translate((2 * STRIP_WIDTH * setup.length, 0.0, 0.0), inplace=False)
-    plotter.add_mesh(shifted, scalars="log10_q", preference="cell", cmap="inferno", clim=setup.log10_q_range,
-                     scalar_bar_args=_bar("log10 q"))
+    plotter.add_mesh(
+        shifted,
+        scalars="log10_q",
+        preference="cell",
+        cmap="inferno",
+        clim=setup.log10_q_range,
+        scalar_bar_args=_bar("log10 q"),
+    )
     plotter.add_text(f"strain = {setup.strain:.4g}: chi | log10 q", font_size=12)
     plotter.view_xy()
     plotter.subplot(0, 1)
     scale = kymograph_scale(setup)
     grid = pv.RectilinearGrid(strains * scale, y, [0.0])
     grid.point_data["log10_q"] = fields["log10_q"].T.ravel()
-    plotter.add_mesh(grid, scalars="log10_q", cmap="inferno", clim=setup.log10_q_range,
-                     scalar_bar_args=_bar("log10 q"))
+    plotter.add_mesh(grid, scalars="log10_q", cmap="inferno", clim=setup.log10_q_range, scalar_bar_args=_bar("log10 q"))
     plotter.add_text(f"kymograph: log10 q over {scale:g} x strain and y", font_size=12)
     plotter.show_grid(xtitle=f"{scale:g} x strain", ytitle="y", font_size=10)
     plotter.view_xy()
-    centres = 0.5 * (np.asarray(frame.points[: frame.n_cells + 1, 1])[1:]
-                     + np.asarray(frame.points[: frame.n_cells + 1, 1])[:-1])
-    panels = [((1, 0), "y (grain diameters)", "chi", centres, np.asarray(frame.cell_data["chi"])),
-              ((1, 1), "strain", "stress s/p", np.asarray(history["strain"]), np.asarray(history["stress"]))]
+    centres = 0.5 * (
+        np.asarray(frame.points[: frame.n_cells + 1, 1])[1:] + np.asarray(frame.points[: frame.n_cells + 1, 1])[:-1]
+    )
+    panels = [
+        ((1, 0), "y (grain diameters)", "chi", centres, np.asarray(frame.cell_data["chi"])),
+        ((1, 1), "strain", "stress s/p", np.asarray(history["strain"]), np.asarray(history["stress"])),
+    ]
     for (row, col), x_label, y_label, x, values in panels:
         plotter.subplot(row, col)
         chart = pv.Chart2D(x_label=x_label, y_label=y_label)

@@ -1,4 +1,5 @@
 """Shared fixtures: a seeded random generator, strict floating point, the four scenes."""
+
 from __future__ import annotations
 
 import numpy as np

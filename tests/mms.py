@@ -39,6 +39,7 @@ the wall-unit ones of :class:`~shearband.model.overburden.Overburden`,
 evaluated at the heights where they are needed (the flux at ``y +- k h``,
 the Gauss nodes of ``<q>*``): ``sqrt(P(y)) q_loc(s*/P(y), chi*)``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -145,9 +146,16 @@ def pde_forcing(model: LayerModel, f: Field, dt: float | None = None):
 
 def semidiscrete_forcing(model: LayerModel, f: Field):
     """``M du*/dt - F_0(u*(t), t)``: the grid values of ``f`` solve the semi-discrete system exactly."""
-    bare = LayerModel(model.params, model.grid, model.loading, model.c0,
-                      model.ell, source=model.source_on, diffusivity=model.diffusivity,
-                      overburden=model.overburden)
+    bare = LayerModel(
+        model.params,
+        model.grid,
+        model.loading,
+        model.c0,
+        model.ell,
+        source=model.source_on,
+        diffusivity=model.diffusivity,
+        overburden=model.overburden,
+    )
     y = model.grid.centres
 
     def forcing(t: float):
@@ -159,16 +167,26 @@ def semidiscrete_forcing(model: LayerModel, f: Field):
     return forcing
 
 
-def forced_model(params: Parameters, f: Field, cells: int, *, q_b: float = 0.02, mode: str = "elastic",
-                 mu: float = 300.0, ell: float = 2.0, c0: float = 1.0, kind: str = "pde",
-                 dt: float | None = None, overburden: float = 0.0) -> LayerModel:
+def forced_model(
+    params: Parameters,
+    f: Field,
+    cells: int,
+    *,
+    q_b: float = 0.02,
+    mode: str = "elastic",
+    mu: float = 300.0,
+    ell: float = 2.0,
+    c0: float = 1.0,
+    kind: str = "pde",
+    dt: float | None = None,
+    overburden: float = 0.0,
+) -> LayerModel:
     """A layer model on ``cells`` cells carrying the manufactured forcing of ``f``.
 
     ``kind`` is ``"pde"`` (continuous MMS, :func:`pde_forcing`) or
     ``"semidiscrete"`` (:func:`semidiscrete_forcing`); ``overburden`` is ``G``.
     """
-    model = LayerModel(params, Grid(f.width, cells), make_loading(mode, q_b, mu), c0, ell,
-                       overburden=overburden)
+    model = LayerModel(params, Grid(f.width, cells), make_loading(mode, q_b, mu), c0, ell, overburden=overburden)
     if kind == "pde":
         model.forcing = pde_forcing(model, f, dt)
     elif kind == "semidiscrete":
@@ -178,8 +196,9 @@ def forced_model(params: Parameters, f: Field, cells: int, *, q_b: float = 0.02,
     return model
 
 
-def run_controller(stepper, u0: np.ndarray, t_end: float, *, dt: float | None = None,
-                   dt_initial: float = 1e-3, on_step=None):
+def run_controller(
+    stepper, u0: np.ndarray, t_end: float, *, dt: float | None = None, dt_initial: float = 1e-3, on_step=None
+):
     """Advance ``u0`` from 0 to ``t_end`` with a stepper in a :class:`Controller`.
 
     ``dt`` set: fixed steps; otherwise adaptive from ``dt_initial``.
@@ -191,11 +210,18 @@ def run_controller(stepper, u0: np.ndarray, t_end: float, *, dt: float | None = 
     return state
 
 
-def native(model: LayerModel, name: str, rtol: float = 1e-4, atol: float = 1e-12,
-           newton_tol: float = 1e-13, max_newton: int = 20):
+def native(
+    model: LayerModel,
+    name: str,
+    rtol: float = 1e-4,
+    atol: float = 1e-12,
+    newton_tol: float = 1e-13,
+    max_newton: int = 20,
+):
     """A registered native stepper with tight Newton settings."""
-    return one_step_schemes()[name](model, Tolerances(rtol=rtol, atol=atol, newton_tol=newton_tol,
-                                                      max_newton=max_newton))
+    return one_step_schemes()[name](
+        model, Tolerances(rtol=rtol, atol=atol, newton_tol=newton_tol, max_newton=max_newton)
+    )
 
 
 def observed_order(h, err) -> float:

@@ -15,6 +15,7 @@ case and returns every broken promise of the README as one line each:
 * neither command takes longer than a watchdog (``run`` gets ``--max-wall``
   and must honour it, set-up included).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -91,24 +92,86 @@ NUMERIC_KEYS: tuple[tuple[str, str], ...] = tuple(
 
 #: Extreme numbers, as they would be typed after ``--set key=``.
 EXTREMES: tuple[str, ...] = (
-    "0", "-0.0", "0.0", "-1", "-1e-300", "1e-300", "5e-324", "2.2250738585072014e-308",
-    "1e300", "-1e300", "1.7976931348623157e308", "1e-12", "1e12", "1e19",
-    "9223372036854775807", "-9223372036854775808", "18446744073709551616",
-    "1" + "0" * 400, "0.9999999999999999", "1.0000000000000002",
+    "0",
+    "-0.0",
+    "0.0",
+    "-1",
+    "-1e-300",
+    "1e-300",
+    "5e-324",
+    "2.2250738585072014e-308",
+    "1e300",
+    "-1e300",
+    "1.7976931348623157e308",
+    "1e-12",
+    "1e12",
+    "1e19",
+    "9223372036854775807",
+    "-9223372036854775808",
+    "18446744073709551616",
+    "1" + "0" * 400,
+    "0.9999999999999999",
+    "1.0000000000000002",
 )
 
 #: The extremes every key is tried at by the exhaustive (slow) test.
 BOUNDARY_VALUES: tuple[str, ...] = (
-    "0", "-0.0", "-1", "1e-300", "5e-324", "1e-12", "1e-3", "0.5", "5", "100", "1e12", "1e19", "1e300",
+    "0",
+    "-0.0",
+    "-1",
+    "1e-300",
+    "5e-324",
+    "1e-12",
+    "1e-3",
+    "0.5",
+    "5",
+    "100",
+    "1e12",
+    "1e19",
+    "1e300",
     "1.7976931348623157e308",
-    "9223372036854775807", "1" + "0" * 400, '"abc"', "true", "[1, 2]", "nan", "-inf", "1e999",
+    "9223372036854775807",
+    "1" + "0" * 400,
+    '"abc"',
+    "true",
+    "[1, 2]",
+    "nan",
+    "-inf",
+    "1e999",
 )
 
 #: Values of the wrong type (strings, booleans, arrays, tables, dates, non-finite floats).
 WRONG_TYPES: tuple[str, ...] = (
-    '"abc"', "abc", '"1.0"', "true", "false", "[]", "[1, 2]", "[[1]]", "{}", "{ a = 1 }",
-    "nan", "inf", "-inf", "+nan", "1e999", "-1e999", "1979-05-27", "07:32:00", "''", "",
-    " ", "0x10", "0o17", "0b11", "1_000", "1e", "--1", "1,5", "1.5.0", "\u221e",
+    '"abc"',
+    "abc",
+    '"1.0"',
+    "true",
+    "false",
+    "[]",
+    "[1, 2]",
+    "[[1]]",
+    "{}",
+    "{ a = 1 }",
+    "nan",
+    "inf",
+    "-inf",
+    "+nan",
+    "1e999",
+    "-1e999",
+    "1979-05-27",
+    "07:32:00",
+    "''",
+    "",
+    " ",
+    "0x10",
+    "0o17",
+    "0b11",
+    "1_000",
+    "1e",
+    "--1",
+    "1,5",
+    "1.5.0",
+    "\u221e",
 )
 
 
@@ -141,8 +204,7 @@ def value_for(kind: str) -> st.SearchStrategy[str]:
 
 
 #: One override ``section.key=value``.
-override = st.sampled_from(NUMERIC_KEYS).flatmap(
-    lambda item: value_for(item[1]).map(lambda text: f"{item[0]}={text}"))
+override = st.sampled_from(NUMERIC_KEYS).flatmap(lambda item: value_for(item[1]).map(lambda text: f"{item[0]}={text}"))
 #: One or two overrides (one alone most often: a second one is usually refused first).
 overrides = st.one_of(st.lists(override, min_size=1, max_size=1), st.lists(override, min_size=2, max_size=2))
 
@@ -214,8 +276,10 @@ def output_problems(run_dir: Path) -> list[str]:
             for row in table:
                 bad = [k for k, v in row.items() if not history_cell_ok(k, v)]
                 if bad:
-                    found.append(f"{layout.HISTORY} row {row.get('frame')}: {', '.join(bad)} = "
-                                 f"{', '.join(str(row[k]) for k in bad)}")
+                    found.append(
+                        f"{layout.HISTORY} row {row.get('frame')}: {', '.join(bad)} = "
+                        f"{', '.join(str(row[k]) for k in bad)}"
+                    )
                     break
     for path in (summary, run_dir / layout.MANIFEST):
         if path.is_file():
@@ -233,8 +297,7 @@ def output_problems(run_dir: Path) -> list[str]:
     if not frames:
         found.append("no frames")
     if rows >= 0 and entries >= 0 and not rows == entries == len(frames):
-        found.append(f"{rows} rows in {layout.HISTORY}, {entries} entries in {layout.PVD}, "
-                     f"{len(frames)} frame files")
+        found.append(f"{rows} rows in {layout.HISTORY}, {entries} entries in {layout.PVD}, {len(frames)} frame files")
     before = len(found)
     for frame in frames:
         if len(found) > before:  # the first frame that breaks a rule is enough
@@ -243,8 +306,9 @@ def output_problems(run_dir: Path) -> list[str]:
         arrays = {"points": mesh.points}
         arrays.update({f"cell {k}": np.concatenate([np.ravel(b) for b in v]) for k, v in mesh.cell_data.items()})
         # the frame's scalars as point arrays: NaN only where a value may be missing (no band, no theory)
-        arrays.update({f"point {k}": v for k, v in mesh.point_data.items()
-                       if not (k in MISSING_COLUMNS and np.all(np.isnan(v)))})
+        arrays.update(
+            {f"point {k}": v for k, v in mesh.point_data.items() if not (k in MISSING_COLUMNS and np.all(np.isnan(v)))}
+        )
         arrays.update({f"field {k}": v for k, v in mesh.field_data.items()})
         bad = [k for k, v in arrays.items() if not np.all(np.isfinite(np.asarray(v, dtype=float)))]
         if bad:

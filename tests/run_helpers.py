@@ -1,4 +1,5 @@
 """Shared pieces of the run tests: a small case, the CLI in a fresh process, file readers."""
+
 from __future__ import annotations
 
 import copy
@@ -72,14 +73,18 @@ def write_case(directory: Path, text: str = SMALL, name: str = "case.toml") -> P
 
 def cli(*args: str | Path) -> subprocess.CompletedProcess:
     """``shearband ARGS`` in a fresh interpreter (to see stderr and the exit code)."""
-    return subprocess.run([sys.executable, "-m", "shearband", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "shearband", *map(str, args)], capture_output=True, text=True, timeout=120
+    )
 
 
 def tree(directory: Path) -> dict[str, str]:
     """Relative path -> sha256 of every file below ``directory``."""
-    return {str(p.relative_to(directory)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(directory.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(directory)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(directory.rglob("*"))
+        if p.is_file()
+    }
 
 
 def pvd_entries(out: Path) -> list[tuple[float, str]]:
@@ -113,8 +118,9 @@ def on_a_terminal(argv: list[str], stdout: bool = True) -> tuple[int, str]:
     leader, follower = pty.openpty()
     fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
     with os.fdopen(leader, "rb", buffering=0) as terminal:
-        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL,
-                                stdout=follower if stdout else subprocess.DEVNULL, stderr=follower)
+        proc = subprocess.Popen(
+            argv, stdin=subprocess.DEVNULL, stdout=follower if stdout else subprocess.DEVNULL, stderr=follower
+        )
         os.close(follower)
         seen = b""
         while True:

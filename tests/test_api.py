@@ -1,4 +1,5 @@
 """The Python interface (shearband.api): the examples of docs/api.md run, and the results hold what they say."""
+
 from __future__ import annotations
 
 import re
@@ -69,9 +70,16 @@ def test_memory_and_directory_runs_agree(tmp_path):
 
 def test_a_stopped_run_returns_what_it_computed():
     """A run that cannot go on (forward Euler far above its limit) is a result, not an exception."""
-    case = shearband.load_case(ROOT / "cases" / "sand_localizing.toml",
-                               ["loading.strain=0.2", "output.every=0.01", "layer.cells=200",
-                                'numerics.stepper="forward_euler"', "numerics.dt=0.5"])
+    case = shearband.load_case(
+        ROOT / "cases" / "sand_localizing.toml",
+        [
+            "loading.strain=0.2",
+            "output.every=0.01",
+            "layer.cells=200",
+            'numerics.stepper="forward_euler"',
+            "numerics.dt=0.5",
+        ],
+    )
     result = shearband.run_case(case)
     assert result.status == "stopped" and result.reason == "step failed"
     assert len(result.strain) >= 1 and np.isfinite(result.history["stress"]).all()

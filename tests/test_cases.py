@@ -5,6 +5,7 @@ checked against something independent of its own digits: the same case refined i
 (twice the cells, a tenth of the step tolerance).  At every frame the band
 width, the stress and the mean compactivity of the case's own numerics must
 lie within 1 % of the refined run's: the accuracy the case files promise."""
+
 from __future__ import annotations
 
 from pathlib import Path

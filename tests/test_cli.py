@@ -1,4 +1,5 @@
 """The command line as a whole: its version, and what ``run`` shows on a terminal."""
+
 from __future__ import annotations
 
 import os
@@ -41,9 +42,12 @@ def test_run_on_a_terminal_shows_progress_and_the_band_s_life_unless_quiet(tmp_p
 def test_a_signal_during_homogeneous_out_leaves_no_temporary_file(tmp_path: Path, signum: int) -> None:
     """``homogeneous --out`` streams into a temporary file: a signal ends it (128 + N) and removes it."""
     target = tmp_path / "theory.csv"
-    proc = subprocess.Popen([sys.executable, "-m", "shearband", "homogeneous", "--q-range", "1e-7", "0.5",
-                             "100000", "--out", str(target)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shearband", "homogeneous", "--q-range", "1e-7", "0.5", "100000", "--out", str(target)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 60
         while not os.listdir(tmp_path) and time.monotonic() < deadline and proc.poll() is None:

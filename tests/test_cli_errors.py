@@ -1,4 +1,5 @@
 """Hostile but valid-looking input: one line on stderr, the right exit code, never a traceback."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -49,12 +50,15 @@ def test_cross_key_error_in_the_file_names_the_file(tmp_path: Path, capsys) -> N
     assert f"{case}: initial.perturbation" in one_line(capsys)
 
 
-@pytest.mark.parametrize("override, key", [
-    ("layer.cells=1000000000000000000", "layer.cells"),
-    ("loading.strain=1e6", "loading.strain"),
-    ("output.every=1e-7", "output.every"),
-    ("loading.s_initial=1e300", "loading.s_initial"),
-])
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("layer.cells=1000000000000000000", "layer.cells"),
+        ("loading.strain=1e6", "loading.strain"),
+        ("output.every=1e-7", "output.every"),
+        ("loading.s_initial=1e300", "loading.s_initial"),
+    ],
+)
 def test_work_that_cannot_fit_is_refused_by_check(capsys, override: str, key: str) -> None:
     assert main(["check", str(CASE), "--set", override]) == 2
     assert key in one_line(capsys)
@@ -79,10 +83,13 @@ def test_homogeneous_streams_its_rows(tmp_path: Path, capsys) -> None:
     assert capsys.readouterr().out.splitlines() == rows
 
 
-@pytest.mark.parametrize("args", [
-    ["run", str(CASE), *SHORT, "--set", "loading.s_initial=1e300", "--out", "{out}"],
-    ["homogeneous", "--q", "5e-324"],
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", str(CASE), *SHORT, "--set", "loading.s_initial=1e300", "--out", "{out}"],
+        ["homogeneous", "--q", "5e-324"],
+    ],
+)
 def test_no_warning_reaches_stderr(tmp_path: Path, args: list[str]) -> None:
     result = cli(*[a.format(out=tmp_path / "out") for a in args])
     assert result.returncode == 2
@@ -95,11 +102,14 @@ def test_max_wall_must_be_positive(tmp_path: Path, capsys) -> None:
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("argv, expected", [
-    (["frob"], "shearband: error: argument command: invalid choice"),
-    (["run", "x.toml", "--out", "y", "--bogus"], "shearband: error: unrecognized arguments: --bogus"),
-    (["run", "--out", "x"], "shearband: error: shearband run: the following arguments are required: case"),
-])
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["frob"], "shearband: error: argument command: invalid choice"),
+        (["run", "x.toml", "--out", "y", "--bogus"], "shearband: error: unrecognized arguments: --bogus"),
+        (["run", "--out", "x"], "shearband: error: shearband run: the following arguments are required: case"),
+    ],
+)
 def test_usage_errors_name_the_command_once(capsys, argv: list[str], expected: str) -> None:
     assert main(argv) == 2
     assert one_line(capsys).startswith(expected)
@@ -159,8 +169,10 @@ def test_a_fixed_step_implying_too_many_steps_is_refused(capsys) -> None:
     capsys.readouterr()
 
 
-@pytest.mark.parametrize("override", ["layer.width=1e300", "initial.width=1e300", "initial.width=1e-300",
-                                      "layer.width=1e-300", "transport.ell=1e300"])
+@pytest.mark.parametrize(
+    "override",
+    ["layer.width=1e300", "initial.width=1e300", "initial.width=1e-300", "layer.width=1e-300", "transport.ell=1e300"],
+)
 def test_lengths_whose_grid_or_seed_overflow_are_refused_with_the_key(capsys, override: str) -> None:
     """These gave exit 3 'numerical failure' with no key; the accepted range is stated."""
     key = override.partition("=")[0]
@@ -171,9 +183,13 @@ def test_lengths_whose_grid_or_seed_overflow_are_refused_with_the_key(capsys, ov
 
 def test_lengths_at_the_bounds_run(tmp_path: Path) -> None:
     """The extremes of the accepted lengths run to the end (no overflow in the grid or the seed)."""
-    for n, sets in enumerate((["layer.width=1e6", "initial.width=1e6", "initial.center=0", "transport.ell=1e6"],
-                              ["layer.width=1e-6", "initial.width=1e-6", "initial.center=0"],
-                              ["layer.width=1e6", "initial.width=1e-6", "initial.center=5e5"])):
+    for n, sets in enumerate(
+        (
+            ["layer.width=1e6", "initial.width=1e6", "initial.center=0", "transport.ell=1e6"],
+            ["layer.width=1e-6", "initial.width=1e-6", "initial.center=0"],
+            ["layer.width=1e6", "initial.width=1e-6", "initial.center=5e5"],
+        )
+    ):
         out = tmp_path / f"run{n}"
         args = [a for s in sets for a in ("--set", s)]
         result = cli("run", write_case(tmp_path), "--out", out, "--quiet", *args)

@@ -1,4 +1,5 @@
 """Tests of ``shearband homogeneous`` (shearband.cli): CSV output and input errors."""
+
 from __future__ import annotations
 
 import subprocess
@@ -170,8 +171,11 @@ def test_no_steady_state_is_one_line_error(capsys):
 
 def test_bad_set_names_the_parameter(capsys):
     """A --set error names the offending parameter."""
-    for argv, name in ((["--set", "temperature=0.1"], "temperature"), (["--set", "theta=abc"], "theta"),
-                       (["--set", "eps0=-1"], "eps0")):
+    for argv, name in (
+        (["--set", "temperature=0.1"], "temperature"),
+        (["--set", "theta=abc"], "theta"),
+        (["--set", "eps0=-1"], "eps0"),
+    ):
         code, _, err = run(capsys, *argv)
         assert code == 2 and name in err and "--set" in err
 
@@ -181,8 +185,12 @@ def test_console_script(tmp_path: Path):
     script = Path(sys.executable).with_name("shearband")
     assert script.exists()
     target = tmp_path / "glass.csv"
-    done = subprocess.run([str(script), "homogeneous", "--material", "glass", "--q", "1e-3", "--out", str(target)],
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [str(script), "homogeneous", "--material", "glass", "--q", "1e-3", "--out", str(target)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert done.returncode == 0, done.stderr
     assert target.read_text().splitlines()[0] == HEADER
     np.testing.assert_array_equal(parse(target.read_text())[1], api_rows([1e-3], "glass", "off"))
@@ -212,8 +220,9 @@ def test_rate_error_names_the_option_and_value(capsys, argv, option, value):
     assert value in err
 
 
-@pytest.mark.parametrize("material, qs", [("sand", ["1e-20", "3.16e-20", "1e-19"]),
-                                          ("glass", ["1e-41", "1e-40", "1e-39"])])
+@pytest.mark.parametrize(
+    "material, qs", [("sand", ["1e-20", "3.16e-20", "1e-19"]), ("glass", ["1e-41", "1e-40", "1e-39"])]
+)
 def test_tiny_rates_give_one_exact_state(capsys, material, qs):
     """At tiny rates (where the solver used to list 15-36 spurious states and print noise)
     each rate has one steady state (nothing on stderr), chi_ss rises with q above chihat0,
@@ -231,8 +240,9 @@ def test_range_down_to_the_smallest_rate(capsys):
     """--q-range from the smallest accepted rate to just below q0 runs in every scene."""
     for material in ("sand", "glass"):
         for tapping in ("off", "on"):
-            code, out, err = run(capsys, "--material", material, "--tapping", tapping,
-                                 "--q-range", "1e-300", "1.999", "5")
+            code, out, err = run(
+                capsys, "--material", material, "--tapping", tapping, "--q-range", "1e-300", "1.999", "5"
+            )
             assert code == 0 and err == "", err
             _, rows = parse(out)
             assert rows[0, 0] == 1e-300 and rows[-1, 0] == 1.999
@@ -261,20 +271,24 @@ def test_cli_rate_bound_is_the_solvers():
         steady_states(0.5 * SLOWEST_RATE, make_parameters("sand", "off"))
 
 
-@pytest.mark.parametrize("out, said", [
-    ("afile/x", "afile/x: cannot write the CSV: 'afile' is not a directory"),
-    ("afile/x/y.csv", "afile/x/y.csv: cannot write the CSV: 'afile/x' is not a directory"),
-    ("nodir/x.csv", "nodir/x.csv: cannot write the CSV: the directory 'nodir' does not exist"),
-    ("x" * 300 + ".csv", "--out: the path component"),
-])
+@pytest.mark.parametrize(
+    "out, said",
+    [
+        ("afile/x", "afile/x: cannot write the CSV: 'afile' is not a directory"),
+        ("afile/x/y.csv", "afile/x/y.csv: cannot write the CSV: 'afile/x' is not a directory"),
+        ("nodir/x.csv", "nodir/x.csv: cannot write the CSV: the directory 'nodir' does not exist"),
+        ("x" * 300 + ".csv", "--out: the path component"),
+    ],
+)
 def test_out_in_no_directory_is_refused_up_front(capsys, tmp_path: Path, monkeypatch, out, said):
     """``--out afile/x`` beside a regular file ``afile`` was exit 4 "I/O error" after the solve;
     like ``run --out afile/sub`` it is now one line and exit 2, before anything is computed."""
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile").write_text("hi\n")
     solved = []
-    monkeypatch.setattr("shearband.physics.homogeneous.steady_states",
-                        lambda *a, **k: solved.append(a) or steady_states(*a, **k))
+    monkeypatch.setattr(
+        "shearband.physics.homogeneous.steady_states", lambda *a, **k: solved.append(a) or steady_states(*a, **k)
+    )
     code, stdout, err = run(capsys, "--q", "1e-3", "--out", out)
     assert (code, stdout) == (2, "") and err.count("\n") == 1 and said in err, err
     assert not solved and (tmp_path / "afile").read_text() == "hi\n"

@@ -1,4 +1,5 @@
 """``shearband keys``: every case key from the schema, and docs/keys.md is its output."""
+
 from __future__ import annotations
 
 from pathlib import Path

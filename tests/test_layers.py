@@ -5,6 +5,7 @@
 module is read with :mod:`ast` (type-checking-only imports included), so a
 module that reaches upward fails here.
 """
+
 from __future__ import annotations
 
 import ast

@@ -5,6 +5,7 @@ the figures and the Dask cluster are extras.  Every lower bound in
 ``pyproject.toml`` is pinned in ``.ci/min-constraints.txt``, with which
 ``.ci/run`` installs the package a second time and runs the suite.
 """
+
 from __future__ import annotations
 
 import ast
@@ -25,10 +26,21 @@ CONSTRAINTS = ROOT / ".ci" / "min-constraints.txt"
 PACKAGE = ROOT / "shearband"
 
 #: The distribution that provides each third-party module the package imports.
-DISTRIBUTION = {"numpy": "numpy", "scipy": "scipy", "meshio": "meshio", "tqdm": "tqdm",
-                "fipy": "fipy", "distributed": "distributed", "dask": "distributed",
-                "matplotlib": "matplotlib", "pyvista": "pyvista", "numba": "numba", "netCDF4": "netcdf4",
-                "xarray": "xarray", "sksundae": "scikit-sundae"}
+DISTRIBUTION = {
+    "numpy": "numpy",
+    "scipy": "scipy",
+    "meshio": "meshio",
+    "tqdm": "tqdm",
+    "fipy": "fipy",
+    "distributed": "distributed",
+    "dask": "distributed",
+    "matplotlib": "matplotlib",
+    "pyvista": "pyvista",
+    "numba": "numba",
+    "netCDF4": "netcdf4",
+    "xarray": "xarray",
+    "sksundae": "scikit-sundae",
+}
 #: Extras that install other extras of the package itself.
 COMPOSITE = {"all", "test"}
 
@@ -105,7 +117,7 @@ def imports(path: Path) -> tuple[set[str], set[str]]:
         if isinstance(node, ast.Import):
             return {alias.name for alias in node.names}
         if isinstance(node, ast.ImportFrom):
-            base = package[:len(package) - node.level + 1] if node.level else []
+            base = package[: len(package) - node.level + 1] if node.level else []
             module = ".".join(base + ([node.module] if node.module else []))
             return {module} | {f"{module}.{alias.name}" for alias in node.names}
         return set()
@@ -177,10 +189,15 @@ def test_every_lazy_import_is_in_an_extra():
     assert {DISTRIBUTION[n] for n in lazy} <= extras
 
 
-@pytest.mark.parametrize("extra, brings", [
-    ("fipy", {"fipy"}), ("viz", {"matplotlib", "pyvista"}), ("dask", {"distributed"}),
-    ("cvode", {"scikit-sundae"}),
-])
+@pytest.mark.parametrize(
+    "extra, brings",
+    [
+        ("fipy", {"fipy"}),
+        ("viz", {"matplotlib", "pyvista"}),
+        ("dask", {"distributed"}),
+        ("cvode", {"scikit-sundae"}),
+    ],
+)
 def test_the_heavy_packages_are_extras(extra, brings):
     """FiPy, the plotting stack, Dask and scikit-sundae are not in the base install but in their extra."""
     assert not brings & resolved()

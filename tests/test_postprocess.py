@@ -8,6 +8,7 @@ matplotlib backend only through ``_common.setup_matplotlib``, and import
 each other without a circle.  The benchmark scene is one case file,
 ``cases/benchmark_scene.toml``, loaded with each benchmark's overrides.
 """
+
 from __future__ import annotations
 
 import ast
@@ -32,7 +33,8 @@ BENCHMARK_CASE = ROOT / "cases" / "benchmark_scene.toml"
 def scene(cells: int, strain: float, numerics: dict | None = None, every: float = 0.1) -> dict:
     """The benchmark scene as the README's "Performance" section describes it."""
     data: dict[str, dict] = {
-        "material": {"preset": "sand"}, "tapping": {"preset": "off"},
+        "material": {"preset": "sand"},
+        "tapping": {"preset": "off"},
         "layer": {"width": 50.0, "cells": cells},
         "loading": {"q": 1e-3, "mode": "elastic", "mu": 100.0, "s_initial": 0.0, "strain": strain},
         "initial": {"chi": 0.08, "perturbation": 0.02, "center": 25.0, "width": 2.0},
@@ -83,8 +85,9 @@ def test_scripts_are_found():
 @pytest.mark.parametrize("script", SCRIPTS, ids=[p.stem for p in SCRIPTS])
 def test_help_prints_usage_and_runs_nothing(script, tmp_path):
     """``python postprocess/X.py --help`` exits 0 at once with its usage, and writes no file."""
-    result = subprocess.run([sys.executable, str(script), "--help"], cwd=tmp_path, capture_output=True,
-                            text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, str(script), "--help"], cwd=tmp_path, capture_output=True, text=True, timeout=60
+    )
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith(f"usage: {script.name}"), result.stdout[:200]
     assert list(tmp_path.iterdir()) == []
@@ -97,8 +100,9 @@ def test_no_path_edits_and_one_backend_switch(path):
         if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
             assert (node.value.id, node.attr) != ("sys", "path"), f"{path.name}:{node.lineno} edits sys.path"
             if path != COMMON:
-                assert (node.value.id, node.attr) != ("matplotlib", "use"), \
+                assert (node.value.id, node.attr) != ("matplotlib", "use"), (
                     f"{path.name}:{node.lineno} switches the backend itself: use setup_matplotlib"
+                )
 
 
 def test_no_import_circle():
@@ -124,8 +128,13 @@ def test_no_import_circle():
 
 def test_common_imports_on_its_own():
     """``import _common`` from the scripts' folder works in a fresh interpreter."""
-    result = subprocess.run([sys.executable, "-c", "import _common; print(_common.BENCHMARK_CASE.name)"],
-                            cwd=POSTPROCESS, capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-c", "import _common; print(_common.BENCHMARK_CASE.name)"],
+        cwd=POSTPROCESS,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == BENCHMARK_CASE.name
 
@@ -137,8 +146,12 @@ def test_benchmark_case_is_the_scene():
     assert "numerics" not in data  # the benchmarks measure the default numerics
     assert case.raw == case_from_dict(scene(case.layer.cells, case.loading.strain)).raw
     assert (case.layer.width, case.loading.mu, case.loading.q) == (50.0, 100.0, 1e-3)
-    assert (case.initial.chi, case.initial.perturbation, case.initial.center, case.initial.width) == \
-        (0.08, 0.02, 25.0, 2.0)
+    assert (case.initial.chi, case.initial.perturbation, case.initial.center, case.initial.width) == (
+        0.08,
+        0.02,
+        25.0,
+        2.0,
+    )
 
 
 def test_benchmark_overrides(common):
@@ -153,15 +166,17 @@ def test_benchmark_overrides(common):
 
 # -- the shared figure helpers ----------------------------------------------------------------------
 
+
 def test_no_band_is_nan_under_both_conventions(common):
     """Old rows (W = L or 0 for no band) and new rows (a ``band`` column, W empty) give the same gaps."""
     import numpy as np
 
     length = 50.0
-    old = {"band_width": np.array([0.0, 50.0, 6.0, 4.5, 50.0]),
-           "band_contrast": np.array([1.0, 1.5, 30.0, 1.9, 1.2])}
-    new = {"band_width": np.array([np.nan, np.nan, 6.0, np.nan, np.nan]),
-           "band": np.array(["false", "false", "true", "false", "false"])}
+    old = {"band_width": np.array([0.0, 50.0, 6.0, 4.5, 50.0]), "band_contrast": np.array([1.0, 1.5, 30.0, 1.9, 1.2])}
+    new = {
+        "band_width": np.array([np.nan, np.nan, 6.0, np.nan, np.nan]),
+        "band": np.array(["false", "false", "true", "false", "false"]),
+    }
     numeric = {"band_width": new["band_width"], "band": np.array([0, 0, 1, 0, 0])}
     expected = [False, False, True, False, False]
     for history in (old, new, numeric):
@@ -196,18 +211,26 @@ def write_points(sweep, entries: list[tuple[str, str, dict]]) -> None:
     """A ``points.json`` as a sweep writes it: one (directory, label, values) per point."""
     import json
 
-    points = [{"directory": d, "index": k, "label": label, "values": values}
-              for k, (d, label, values) in enumerate(entries)]
-    (sweep / "points.json").write_text(json.dumps({"source": "s.toml", "keys": ["loading.q", "tapping.preset"],
-                                                   "extract_strains": [0.1], "points": points}))
+    points = [
+        {"directory": d, "index": k, "label": label, "values": values} for k, (d, label, values) in enumerate(entries)
+    ]
+    (sweep / "points.json").write_text(
+        json.dumps(
+            {"source": "s.toml", "keys": ["loading.q", "tapping.preset"], "extract_strains": [0.1], "points": points}
+        )
+    )
 
 
 def test_sweep_points_are_found_through_points_json(common, tmp_path):
     """A point's directory is the one points.json names (safe or old names), never rebuilt from values."""
-    entries = [("p000_q-1e-3_tapping-off", "loading.q=0.001,tapping.preset=off",
-                {"loading.q": 0.001, "tapping.preset": "off"}),
-               ("p001_q-1e-3_tapping-on", "loading.q=0.001,tapping.preset=on",
-                {"loading.q": 0.001, "tapping.preset": "on"})]
+    entries = [
+        (
+            "p000_q-1e-3_tapping-off",
+            "loading.q=0.001,tapping.preset=off",
+            {"loading.q": 0.001, "tapping.preset": "off"},
+        ),
+        ("p001_q-1e-3_tapping-on", "loading.q=0.001,tapping.preset=on", {"loading.q": 0.001, "tapping.preset": "on"}),
+    ]
     for name, _, _ in entries:
         (tmp_path / name).mkdir()
         (tmp_path / name / "summary.json").write_text("{}")
@@ -273,23 +296,49 @@ def synthetic_sweep(root: Path) -> Path:
         for i in range(51):
             strain = 0.01 * i
             band = 0.0 < strain < 0.2
-            rows.append({"frame": i, "time": strain / 1e-3, "strain": strain, "stress": 0.4 + 0.1 * (i == 1),
-                         "band_width": 5.0 + 20.0 * strain if band else 50.0, "participation_width": 8.0,
-                         "band_contrast": 10.0 if band else 1.2, "band_rate": 4e-3 if band else 1e-3,
-                         "band_chi": 0.25 + 0.1 * strain, "band_v": 0.9, "hom_chi_qband": 0.26,
-                         "hom_v_qband": 0.91, "dilation": 2.0 * strain})
+            rows.append(
+                {
+                    "frame": i,
+                    "time": strain / 1e-3,
+                    "strain": strain,
+                    "stress": 0.4 + 0.1 * (i == 1),
+                    "band_width": 5.0 + 20.0 * strain if band else 50.0,
+                    "participation_width": 8.0,
+                    "band_contrast": 10.0 if band else 1.2,
+                    "band_rate": 4e-3 if band else 1e-3,
+                    "band_chi": 0.25 + 0.1 * strain,
+                    "band_v": 0.9,
+                    "hom_chi_qband": 0.26,
+                    "hom_v_qband": 0.91,
+                    "dilation": 2.0 * strain,
+                }
+            )
         with open(point / "history.csv", "w", newline="") as handle:
             writer = csv.DictWriter(handle, list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-        summary = {"status": "finished", "q_b": 1e-3,
-                   "case": {"layer": {"width": 50.0}, "tapping": {"preset": tapping},
-                            "initial": {"chi": 0.1}, "material": {"preset": "sand"}},
-                   "band": {"band_start_strain": 0.005, "band_end_strain": 0.2, "peak_stress": 0.55,
-                            "peak_stress_strain": 0.003, "narrowest_band_width_over_L": 0.1,
-                            "narrowest_band_strain": 0.01},
-                   "homogeneous_theory": {"at_q_b": {"chi_ss": 0.28, "s_over_p": 0.4, "v_over_v0": 0.93},
-                                          "dilation_uniform_at_q_b": 4.0}}
+        summary = {
+            "status": "finished",
+            "q_b": 1e-3,
+            "case": {
+                "layer": {"width": 50.0},
+                "tapping": {"preset": tapping},
+                "initial": {"chi": 0.1},
+                "material": {"preset": "sand"},
+            },
+            "band": {
+                "band_start_strain": 0.005,
+                "band_end_strain": 0.2,
+                "peak_stress": 0.55,
+                "peak_stress_strain": 0.003,
+                "narrowest_band_width_over_L": 0.1,
+                "narrowest_band_strain": 0.01,
+            },
+            "homogeneous_theory": {
+                "at_q_b": {"chi_ss": 0.28, "s_over_p": 0.4, "v_over_v0": 0.93},
+                "dilation_uniform_at_q_b": 4.0,
+            },
+        }
         (point / "summary.json").write_text(json.dumps(summary))
         entries.append((name, f"tapping.preset={tapping}", {"tapping.preset": tapping}))
     write_points(sweep, entries)
@@ -303,17 +352,38 @@ def test_band_figures_draw_no_band_as_missing(tmp_path):
     """band_figures.py and band_study.py read a sweep through points.json and print 'no band' as nan."""
     sweep = synthetic_sweep(tmp_path)
     out = tmp_path / "figures"
-    result = subprocess.run([sys.executable, str(POSTPROCESS / "band_figures.py"), str(sweep), "--out", str(out),
-                             "--format", "svg"], capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [sys.executable, str(POSTPROCESS / "band_figures.py"), str(sweep), "--out", str(out), "--format", "svg"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
-    rows = {line.split()[0]: line.split() for line in result.stdout.splitlines()
-            if line.startswith(("off ", "on ")) and line.split()[-1] == "finished"}
+    rows = {
+        line.split()[0]: line.split()
+        for line in result.stdout.splitlines()
+        if line.startswith(("off ", "on ")) and line.split()[-1] == "finished"
+    }
     assert set(rows) == {"off", "on"}
     assert rows["off"][2:5] == ["0.104", "0.140", "nan"]  # (5 + 20 strain)/50 while the band lives
     for name in ("band_width_vs_rate", "band_lifetime_vs_rate", "band_vs_theory"):
         assert (out / f"{name}.svg").read_text().lstrip().startswith("<?xml")
-    result = subprocess.run([sys.executable, str(POSTPROCESS / "band_study.py"), str(sweep), "--out", str(out),
-                             "--tapping", "on", "--format", "pdf"], capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(POSTPROCESS / "band_study.py"),
+            str(sweep),
+            "--out",
+            str(out),
+            "--tapping",
+            "on",
+            "--format",
+            "pdf",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     assert (out / "band_study_on.pdf").read_bytes().startswith(b"%PDF")
     assert (out / "dilation_on.pdf").is_file()

@@ -8,6 +8,7 @@ CLI keeps the README's promises (see :func:`property_helpers.attack`): exit
 ``summary.json`` after a 3.  The default run draws 150 examples; ``-m slow``
 draws many more and tries every numeric key at every boundary value.
 """
+
 from __future__ import annotations
 
 import shutil
@@ -62,8 +63,12 @@ def test_the_output_scan_sees_output_problems_values(workspace: Path) -> None:
     assert any(p.startswith("summary.json: Infinity") for p in output_problems(run)), output_problems(run)
 
 
-_SETTINGS = dict(deadline=None, derandomize=True, database=None,
-                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+_SETTINGS = dict(
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 
 
 # No shrinking by default: a hang found costs its watchdog once, not once per shrink step.
@@ -84,6 +89,5 @@ def test_random_overrides_keep_the_promises_many(workspace: Path, sets: list[str
 @pytest.mark.parametrize("key", [k for k, _ in NUMERIC_KEYS])
 def test_every_numeric_key_at_its_boundaries(workspace: Path, key: str) -> None:
     """Each numeric key alone at each boundary value: every broken promise, all listed at once."""
-    found = [f"--set {key}={value}: {p}" for value in BOUNDARY_VALUES
-             for p in _problems(workspace, [f"{key}={value}"])]
+    found = [f"--set {key}={value}: {p}" for value in BOUNDARY_VALUES for p in _problems(workspace, [f"{key}={value}"])]
     assert not found, "\n".join(found)

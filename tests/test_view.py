@@ -4,6 +4,7 @@ The pyvista tests always run (off screen); the ParaView ones run where
 ``pvbatch`` is installed (with a display or ``xvfb-run``) and are skipped
 elsewhere.
 """
+
 from __future__ import annotations
 
 import os
@@ -122,8 +123,9 @@ def test_a_strain_outside_the_run_is_refused(run_dir: Path, capsys) -> None:
 
 
 @needs_pyvista_rendering
-def test_without_paraview_the_script_is_written_and_pyvista_renders(run_dir: Path, tmp_path: Path,
-                                                                    monkeypatch, capsys) -> None:
+def test_without_paraview_the_script_is_written_and_pyvista_renders(
+    run_dir: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
     monkeypatch.setattr(view.shutil, "which", lambda name: None)
     (run_dir / "paraview_view.py").unlink(missing_ok=True)
     png = tmp_path / "shot.png"
@@ -138,10 +140,11 @@ def _batch_prefix() -> list[str] | None:
     return None if tools["pvbatch"] is None else view.display_prefix(tools)
 
 
-needs_paraview = pytest.mark.skipif(_batch_prefix() is None,
-                                    reason="ParaView's pvbatch (and a display or xvfb-run) not installed")
+needs_paraview = pytest.mark.skipif(
+    _batch_prefix() is None, reason="ParaView's pvbatch (and a display or xvfb-run) not installed"
+)
 
-CHECK = textwrap.dedent('''
+CHECK = textwrap.dedent("""
     import runpy, sys
     script, png = sys.argv[1], sys.argv[2]
     sys.argv = [script, "--screenshot", png]
@@ -165,7 +168,7 @@ CHECK = textwrap.dedent('''
     from paraview.simple import PlotDataOverTime
     over_time = servermanager.Fetch(PlotDataOverTime(Input=FindSource("fields.pvd"))).GetBlock(0).GetRowData()
     print("OVERTIME", repr([over_time.GetArray(n).GetValue(3) for n in ("Time", "avg(stress)")]))
-''')
+""")
 
 
 @pytest.mark.slow  # 20-60 s: pvbatch under xvfb-run
@@ -180,8 +183,13 @@ def test_pvbatch_reads_the_run_and_renders_the_view(run_dir: Path, tmp_path: Pat
     check.write_text(CHECK)
     prefix = _batch_prefix()
     assert prefix is not None
-    done = subprocess.run([*prefix, shutil.which("pvbatch") or "pvbatch", str(check), str(script), str(png)],
-                          capture_output=True, text=True, timeout=600, check=False)
+    done = subprocess.run(
+        [*prefix, shutil.which("pvbatch") or "pvbatch", str(check), str(script), str(png)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     lines = {line.split(" ", 1)[0]: line.split(" ", 1)[1] for line in done.stdout.splitlines() if " " in line}
     history = read_history(run_dir / "history.csv")
@@ -189,8 +197,10 @@ def test_pvbatch_reads_the_run_and_renders_the_view(run_dir: Path, tmp_path: Pat
     assert eval(lines["NOW"]) == setup.strain
     ranges = [line.split(" ", 2)[1:] for line in done.stdout.splitlines() if line.startswith("RANGE")]
     luts = {name: eval(value) for name, value in ranges}  # (the top end as ParaView rounds it)
-    assert luts == {"chi": pytest.approx(setup.chi_range, rel=1e-12),
-                    "log10_q": pytest.approx(setup.log10_q_range, rel=1e-12)}
+    assert luts == {
+        "chi": pytest.approx(setup.chi_range, rel=1e-12),
+        "log10_q": pytest.approx(setup.log10_q_range, rel=1e-12),
+    }
     cells, bounds = lines["CELLS"].split(" BOUNDS ")
     assert int(cells) == CELLS
     assert eval(bounds) == pytest.approx((0.0, 0.25 * 20.0, 0.0, 20.0, 0.0, 0.0))
@@ -213,8 +223,9 @@ def test_the_cli_renders_with_pvbatch(run_dir: Path, tmp_path: Path, capsys) -> 
     assert "(pvbatch)" in out and Image.open(png).size == view.RESOLUTION
 
 
-def test_without_paraview_nor_pyvista_a_screenshot_is_a_one_line_error(run_dir: Path, tmp_path: Path,
-                                                                      monkeypatch, capsys) -> None:
+def test_without_paraview_nor_pyvista_a_screenshot_is_a_one_line_error(
+    run_dir: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
     import builtins
 
     real_import = builtins.__import__

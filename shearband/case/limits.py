@@ -4,6 +4,7 @@ steps, its frames and cell values, and whether a rigid drive can carry its rate.
 Each check raises a :class:`~shearband.errors.CrossKeyError` naming the key to change
 and the bound (the bounds are in :mod:`shearband.case.schema`).
 """
+
 from __future__ import annotations
 
 from ..errors import CrossKeyError
@@ -30,11 +31,13 @@ def check_steps(numerics: NumericsSpec, schedule: Schedule) -> None:
     steps = t_end / numerics.dt
     if not steps <= MAX_STEPS:
         what = "the run's time" if schedule.stepped else "loading.strain / loading.q"
-        raise CrossKeyError(f"{what} / numerics.dt = {steps:.3g} steps ({t_end:.3g} tau "
-                            f"in steps of {numerics.dt:.3g}) is more than a run may take ({MAX_STEPS:.0e}); "
-                            "raise numerics.dt", key="numerics.dt",
-                            involved=("numerics.dt", "loading.strain", "loading.q", "loading.omega",
-                                      "loading.schedule"))
+        raise CrossKeyError(
+            f"{what} / numerics.dt = {steps:.3g} steps ({t_end:.3g} tau "
+            f"in steps of {numerics.dt:.3g}) is more than a run may take ({MAX_STEPS:.0e}); "
+            "raise numerics.dt",
+            key="numerics.dt",
+            involved=("numerics.dt", "loading.strain", "loading.q", "loading.omega", "loading.schedule"),
+        )
 
 
 def check_duration(schedule: Schedule) -> None:
@@ -42,10 +45,13 @@ def check_duration(schedule: Schedule) -> None:
     t_end = schedule.duration
     if not t_end <= MAX_TIME:
         rate = "the rates of loading.schedule" if schedule.stepped else "loading.q"
-        raise CrossKeyError(f"at {rate} the run lasts t = {t_end:.3g} tau, longer than a run may last "
-                            f"({MAX_TIME:.0e} tau: beyond it the clock, one double, no longer resolves the "
-                            "steps); lower loading.strain or raise the rate", key="loading.strain",
-                            involved=("loading.strain", "loading.q", "loading.omega", "loading.schedule"))
+        raise CrossKeyError(
+            f"at {rate} the run lasts t = {t_end:.3g} tau, longer than a run may last "
+            f"({MAX_TIME:.0e} tau: beyond it the clock, one double, no longer resolves the "
+            "steps); lower loading.strain or raise the rate",
+            key="loading.strain",
+            involved=("loading.strain", "loading.q", "loading.omega", "loading.schedule"),
+        )
 
 
 def frame_count(strain: float, every: float, extra: int = 0) -> int:
@@ -57,13 +63,15 @@ def check_size(layer: LayerSpec, output: OutputSpec, loading: LoadingSpec) -> No
     """Refuse a run whose frames would hold more cell values than :data:`MAX_OUTPUT_VALUES`."""
     values = layer.cells * frame_count(loading.strain, output.every, len(output.strains))
     if values > MAX_OUTPUT_VALUES:
-        raise CrossKeyError(f"layer.cells x frames = {values:.3g} cell values is more than a run may "
-                            f"write ({MAX_OUTPUT_VALUES:.0e}); lower layer.cells or raise output.every",
-                            key="layer.cells", involved=("layer.cells", "output.every", "loading.strain"))
+        raise CrossKeyError(
+            f"layer.cells x frames = {values:.3g} cell values is more than a run may "
+            f"write ({MAX_OUTPUT_VALUES:.0e}); lower layer.cells or raise output.every",
+            key="layer.cells",
+            involved=("layer.cells", "output.every", "loading.strain"),
+        )
 
 
-def check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,
-                 initial: InitialSpec) -> None:
+def check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec, initial: InitialSpec) -> None:
     """Rigid loading needs q_b below the layer's maximum plastic rate."""
     if not loading.rigid:
         return
@@ -75,5 +83,13 @@ def check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec,
             f"rigid loading cannot carry q = {loading.q:.4g}: the initial layer is too compact, "
             f"its maximum average plastic rate 2*eps0*C0*mean(Lambda(chi_0)) is {max_rate:.4g} "
             f"at any stress (raise initial.chi, lower the rate or use mode = 'elastic')",
-            key="loading.mode", involved=("loading.mode", "loading.q", "loading.omega", "initial.chi",
-                                          "initial.perturbation", "initial.noise"))
+            key="loading.mode",
+            involved=(
+                "loading.mode",
+                "loading.q",
+                "loading.omega",
+                "initial.chi",
+                "initial.perturbation",
+                "initial.noise",
+            ),
+        )

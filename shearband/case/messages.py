@@ -1,4 +1,5 @@
 """One-line messages for bad input: safe names, short values, "did you mean" hints."""
+
 from __future__ import annotations
 
 import difflib

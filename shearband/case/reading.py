@@ -4,6 +4,7 @@
 before validation; a problem in an overridden value names ``--set`` as its
 source (:func:`locate`).
 """
+
 from __future__ import annotations
 
 import copy
@@ -40,22 +41,24 @@ def read_toml(path: str | Path) -> dict:
     try:
         raw = _read_bounded(path, source)
     except OSError as err:
-        raise InputError(f"cannot read case file: {one_line(err.strerror or str(err))}",
-                         source=source) from None
+        raise InputError(f"cannot read case file: {one_line(err.strerror or str(err))}", source=source) from None
     if len(raw) > MAX_CASE_BYTES:
-        raise InputError(f"cannot read case file: larger than {MAX_CASE_BYTES / 1e6:g} MB "
-                         f"({MAX_CASE_BYTES} bytes), the most a case file may hold", source=source)
+        raise InputError(
+            f"cannot read case file: larger than {MAX_CASE_BYTES / 1e6:g} MB "
+            f"({MAX_CASE_BYTES} bytes), the most a case file may hold",
+            source=source,
+        )
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
-        raise InputError(f"cannot read case file: not UTF-8 text (bad byte at offset {err.start})",
-                         source=source) from None
+        raise InputError(
+            f"cannot read case file: not UTF-8 text (bad byte at offset {err.start})", source=source
+        ) from None
     text = text.removeprefix(BOM)
     try:
         data = tomllib.loads(text)
     except RecursionError:
-        raise InputError(f"tables or arrays nest deeper than {MAX_NESTING} levels",
-                         source=source) from None
+        raise InputError(f"tables or arrays nest deeper than {MAX_NESTING} levels", source=source) from None
     except tomllib.TOMLDecodeError as err:
         message = one_line(str(err))
         if not re.search(r"\bline \d+", message):
@@ -66,8 +69,12 @@ def read_toml(path: str | Path) -> dict:
 
 
 #: What a file of each refused kind is called (by its ``stat`` mode).
-_NOT_REGULAR = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
-                (stat.S_ISSOCK, "a socket"), (stat.S_ISBLK, "a block device"))
+_NOT_REGULAR = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISBLK, "a block device"),
+)
 
 
 def _refuse_kind(mode: int, source: str) -> None:
@@ -126,8 +133,7 @@ def nesting_depth(value: Any) -> int:
 def check_nesting(data: Any, source: str, key: str | None = None, top: int = 0) -> None:
     """Refuse input whose tables and arrays nest deeper than :data:`MAX_NESTING` levels."""
     if nesting_depth(data) > MAX_NESTING + top:
-        raise InputError(f"tables or arrays nest deeper than {MAX_NESTING} levels", key=key,
-                         source=source)
+        raise InputError(f"tables or arrays nest deeper than {MAX_NESTING} levels", key=key, source=source)
 
 
 def parse_override(text: str) -> tuple[str, str, object]:
@@ -143,12 +149,10 @@ def parse_override(text: str) -> tuple[str, str, object]:
     section, dot, key = dotted.partition(".")
     section, key = section.strip(), key.strip()
     if not dot or not section or not key:
-        raise InputError(f"expected section.key=VALUE (e.g. loading.q=1e-3), got {show(text)}",
-                         source=SET_SOURCE)
+        raise InputError(f"expected section.key=VALUE (e.g. loading.q=1e-3), got {show(text)}", source=SET_SOURCE)
     value_text = right.strip()
     if not value_text:
-        raise InputError("missing value after '='", key=f"{clean_name(section)}.{clean_name(key)}",
-                         source=SET_SOURCE)
+        raise InputError("missing value after '='", key=f"{clean_name(section)}.{clean_name(key)}", source=SET_SOURCE)
     dotted = f"{clean_name(section)}.{clean_name(key)}"
     try:
         value = parse_value(value_text)
@@ -192,8 +196,7 @@ def apply_changes(data: Mapping, changes: Mapping[str, Any]) -> dict:
                 experiment.pop(key, None)
         elif experiment is not None:
             out.pop("experiment", None)
-    if changes.get("loading.omega") is not None and isinstance(loading, dict) \
-            and "loading.q" not in keys:
+    if changes.get("loading.omega") is not None and isinstance(loading, dict) and "loading.q" not in keys:
         loading.pop("q", None)
     for dotted, value in changes.items():
         section, dot, key = dotted.partition(".")
@@ -201,8 +204,10 @@ def apply_changes(data: Mapping, changes: Mapping[str, Any]) -> dict:
             raise InputError("expected a dotted name section.key", key=clean_name(dotted))
         table = out.setdefault(section, {})
         if not isinstance(table, dict):
-            raise InputError(f"cannot set {clean_name(key)!r}: [{clean_name(section)}] is "
-                             f"{describe(table)}, not a table", key=clean_name(section))
+            raise InputError(
+                f"cannot set {clean_name(key)!r}: [{clean_name(section)}] is {describe(table)}, not a table",
+                key=clean_name(section),
+            )
         if value is None:
             table.pop(key, None)
         else:
@@ -229,8 +234,7 @@ def _printed(dotted: str) -> str:
 
 def _changes(key: str, changed: frozenset[str]) -> bool:
     printed = {_printed(c) for c in changed}
-    return bool(key) and (key in printed or any(c.startswith(key + ".") or key.startswith(c + "[")
-                                                for c in printed))
+    return bool(key) and (key in printed or any(c.startswith(key + ".") or key.startswith(c + "[") for c in printed))
 
 
 def locate(err: InputError, source: str, changed: frozenset[str], changed_source: str) -> InputError:

@@ -25,6 +25,7 @@ reached at ``t = t_k + (e - e_k)/q_k`` (:meth:`Schedule.time_at`).  Without
 a schedule there is one segment, ``t = e/q_b`` and ``e = t q_b`` exactly as
 before.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -69,10 +70,16 @@ class Segment:
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (for ``summary.json``)."""
         p = self.params
-        return {"index": self.index, "start_strain": self.start, "end_strain": self.end,
-                "start_time": self.t_start, "q_b": self.q_b, "omega": self.omega,
-                "tapping": {"preset": p.tapping, "rho": p.rho, "theta": p.theta},
-                "changed": list(self.changed)}
+        return {
+            "index": self.index,
+            "start_strain": self.start,
+            "end_strain": self.end,
+            "start_time": self.t_start,
+            "q_b": self.q_b,
+            "omega": self.omega,
+            "tapping": {"preset": p.tapping, "rho": p.rho, "theta": p.theta},
+            "changed": list(self.changed),
+        }
 
 
 @dataclass(frozen=True)
@@ -136,8 +143,10 @@ def _entries(value: Any, key: str) -> tuple[dict[str, Any], ...]:
 def _check_entry(entry: dict[str, Any], allowed: tuple[str, ...], key: str) -> None:
     for name in entry:
         if name not in allowed:
-            raise InputError(f"unknown key {clean_name(name)!r} (an entry holds {', '.join(allowed)})",
-                             key=f"{key}.{clean_name(name)}")
+            raise InputError(
+                f"unknown key {clean_name(name)!r} (an entry holds {', '.join(allowed)})",
+                key=f"{key}.{clean_name(name)}",
+            )
     if "strain" not in entry:
         raise InputError("missing required key", key=f"{key}.strain")
 
@@ -155,17 +164,20 @@ def _strains(entries: tuple[dict[str, Any], ...], key: str, total: float) -> lis
         where = f"{key}[{i}].strain"
         e = _number(entry, "strain", f"{key}[{i}]", gt=0.0)
         if not e < total:
-            raise CrossKeyError(f"must be < loading.strain = {total:g}, got {show(e)}", key=where,
-                                involved=("loading.strain",))
+            raise CrossKeyError(
+                f"must be < loading.strain = {total:g}, got {show(e)}", key=where, involved=("loading.strain",)
+            )
         if strains and not e > strains[-1]:
-            raise InputError(f"must be > the previous entry's strain {strains[-1]:g} (sorted, "
-                             f"no repeats), got {show(e)}", key=where)
+            raise InputError(
+                f"must be > the previous entry's strain {strains[-1]:g} (sorted, no repeats), got {show(e)}", key=where
+            )
         strains.append(e)
     return strains
 
 
-def _rates(entries: tuple[dict[str, Any], ...], loading: LoadingSpec, params: Parameters,
-           experiment: ExperimentSpec | None) -> list[tuple[float, float | None]]:
+def _rates(
+    entries: tuple[dict[str, Any], ...], loading: LoadingSpec, params: Parameters, experiment: ExperimentSpec | None
+) -> list[tuple[float, float | None]]:
     """``(q_b, omega)`` of each ``loading.schedule`` entry."""
     rates: list[tuple[float, float | None]] = []
     for i, entry in enumerate(entries):
@@ -176,25 +188,33 @@ def _rates(entries: tuple[dict[str, Any], ...], loading: LoadingSpec, params: Pa
         if "q" in entry:
             q = _number(entry, "q", key, gt=0.0)
             if not MIN_RATE <= q < params.q0:
-                raise CrossKeyError(f"must be in [{MIN_RATE:g}, q0 = {params.q0:g}) (as loading.q), got {show(q)}",
-                                    key=f"{key}.q", involved=("material.q0", "material.preset"))
+                raise CrossKeyError(
+                    f"must be in [{MIN_RATE:g}, q0 = {params.q0:g}) (as loading.q), got {show(q)}",
+                    key=f"{key}.q",
+                    involved=("material.q0", "material.preset"),
+                )
             rates.append((q, None))
             continue
         omega = _number(entry, "omega", key, gt=0.0)
         if experiment is None:
-            raise CrossKeyError("omega needs the experiment's conversion: give the case's rate as "
-                                "loading.omega (with [experiment]), or use q", key=f"{key}.omega",
-                                involved=("loading.q",))
+            raise CrossKeyError(
+                "omega needs the experiment's conversion: give the case's rate as "
+                "loading.omega (with [experiment]), or use q",
+                key=f"{key}.omega",
+                involved=("loading.q",),
+            )
         q = experiment.q_from_omega(omega)
         if not MIN_RATE <= q < params.q0:
-            raise CrossKeyError(f"gives q = {q:.4g}, which must be in [{MIN_RATE:g}, q0 = {params.q0:g})",
-                                key=f"{key}.omega", involved=("experiment",))
+            raise CrossKeyError(
+                f"gives q = {q:.4g}, which must be in [{MIN_RATE:g}, q0 = {params.q0:g})",
+                key=f"{key}.omega",
+                involved=("experiment",),
+            )
         rates.append((q, omega))
     return rates
 
 
-def _tapping_states(entries: tuple[dict[str, Any], ...], params: Parameters,
-                    base_preset: str) -> list[Parameters]:
+def _tapping_states(entries: tuple[dict[str, Any], ...], params: Parameters, base_preset: str) -> list[Parameters]:
     """The Parameters of each ``tapping.schedule`` entry."""
     material = {k: getattr(params, k) for k in MATERIAL_KEYS}
     states: list[Parameters] = []
@@ -211,13 +231,13 @@ def _tapping_states(entries: tuple[dict[str, Any], ...], params: Parameters,
         try:
             states.append(make_parameters(params.material, preset, overrides))
         except ParameterError as err:
-            raise InputError(err.message, key=f"{key}.{err.key if err.key in ('rho', 'theta') else 'preset'}"
-                             ) from None
+            raise InputError(err.message, key=f"{key}.{err.key if err.key in ('rho', 'theta') else 'preset'}") from None
     return states
 
 
-def build_schedule(values: dict[str, dict[str, Any]], loading: LoadingSpec, params: Parameters,
-                   experiment: ExperimentSpec | None) -> Schedule:
+def build_schedule(
+    values: dict[str, dict[str, Any]], loading: LoadingSpec, params: Parameters, experiment: ExperimentSpec | None
+) -> Schedule:
     """The segments of a case from its ``loading.schedule`` and ``tapping.schedule``."""
     total = loading.strain
     rate_entries = _entries(values["loading"].get("schedule"), "loading.schedule")
@@ -251,5 +271,4 @@ def schedule_raw(schedule: Schedule) -> dict[str, Any] | None:
     case without a schedule is unchanged)."""
     if not schedule.stepped and not schedule.stop_when_steady:
         return None
-    return {"segments": [s.describe() for s in schedule.segments],
-            "stop_when_steady": schedule.stop_when_steady}
+    return {"segments": [s.describe() for s in schedule.segments], "stop_when_steady": schedule.stop_when_steady}

@@ -11,6 +11,7 @@ Every problem is raised as one :class:`~shearband.errors.InputError` whose key
 is the dotted name ``section.key``; the caller adds the source (file or
 ``--set``).  Messages are always a single line.
 """
+
 from __future__ import annotations
 
 import math
@@ -59,8 +60,10 @@ MIN_RATE = 1e-12
 #: strain 1e300 at q_b = 1e-3 overflowed at its first step.
 MAX_TIME = 1e13
 #: What a rate below MIN_RATE is told.
-RATE_HINT = (f"accepted: {MIN_RATE:g} <= q < q0; slower, t = strain/q_b outgrows the steps the clock "
-             "resolves in double precision")
+RATE_HINT = (
+    f"accepted: {MIN_RATE:g} <= q < q0; slower, t = strain/q_b outgrows the steps the clock "
+    "resolves in double precision"
+)
 #: Largest initial stress s/p (the yield stress s0 is of order 1; far above it the rates overflow).
 MAX_STRESS = 1e3
 #: Shortest and longest length (layer width, seed width; diffusion length up to the longest), in
@@ -113,8 +116,7 @@ class Field:
         """``value`` checked for type (ints become floats for float keys)."""
         if self.kind == "tables":  # a list of tables (a schedule), checked entry by entry elsewhere
             if not isinstance(value, list) or not all(isinstance(v, Mapping) for v in value):
-                raise InputError(f"must be a list of tables {{ strain = ..., ... }}, got {describe(value)}",
-                                 key=key)
+                raise InputError(f"must be a list of tables {{ strain = ..., ... }}, got {describe(value)}", key=key)
             return tuple(dict(v) for v in value)
         if self.kind == "floats":
             if not isinstance(value, list):
@@ -256,7 +258,6 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "strains": Field("floats", (), gt=0.0),  # extra frames at exactly these strains
     },
 }
-
 
 
 def unknown_section_message(name: str, extra: tuple[str, ...] = ()) -> str:

@@ -1,4 +1,5 @@
 """The resolved sections of a validated case, as frozen dataclasses."""
+
 from __future__ import annotations
 
 import math
@@ -116,12 +117,16 @@ class NumericsSpec:
     def settings(self) -> SolverSettings:
         """What the integrator is built from: tolerances, step control and (FiPy) sweeps."""
         return SolverSettings(
-            tolerances=Tolerances(rtol=self.rtol, atol=self.atol, newton_tol=self.newton_tol,
-                                  max_newton=self.max_newton),
-            control=StepControl(dt_min=self.dt_min, dt_max=self.dt_max if self.dt_max is not None else np.inf,
-                                dt_fixed=self.dt, max_retries=self.max_retries),
-            sweeps=Sweeps(max_sweeps=self.max_sweeps, sweep_tol=self.sweep_tol,
-                          sweep_fraction=self.sweep_fraction),
+            tolerances=Tolerances(
+                rtol=self.rtol, atol=self.atol, newton_tol=self.newton_tol, max_newton=self.max_newton
+            ),
+            control=StepControl(
+                dt_min=self.dt_min,
+                dt_max=self.dt_max if self.dt_max is not None else np.inf,
+                dt_fixed=self.dt,
+                max_retries=self.max_retries,
+            ),
+            sweeps=Sweeps(max_sweeps=self.max_sweeps, sweep_tol=self.sweep_tol, sweep_fraction=self.sweep_fraction),
         )
 
 

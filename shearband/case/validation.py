@@ -19,6 +19,7 @@ Setting ``loading.q`` (by ``--set``, :meth:`Case.updated` or a sweep) drops a
 ``loading.omega`` drops ``loading.q``: the two are alternatives, so the new
 one replaces the old.  Both written in the same file is an error.
 """
+
 from __future__ import annotations
 
 import copy
@@ -67,11 +68,20 @@ from .specs import (
 )
 
 __all__ = [
-    "KNOWN_STEPPERS", "LayerSpec", "LoadingSpec",
-    "ExperimentSpec", "InitialSpec", "TransportSpec", "NumericsSpec", "OutputSpec", "Case",
-    "load_case", "case_from_dict", "parse_override", "apply_changes",
+    "KNOWN_STEPPERS",
+    "LayerSpec",
+    "LoadingSpec",
+    "ExperimentSpec",
+    "InitialSpec",
+    "TransportSpec",
+    "NumericsSpec",
+    "OutputSpec",
+    "Case",
+    "load_case",
+    "case_from_dict",
+    "parse_override",
+    "apply_changes",
 ]
-
 
 
 @dataclass(frozen=True)
@@ -147,8 +157,12 @@ def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:
     source = str(path)
     data, changed = overridden(read_toml(path), overrides)
     if "sweep" in data:
-        raise locate(InputError("this case defines a [sweep]: use `shearband sweep` to run it",
-                                 key="sweep"), source, changed, SET_SOURCE)
+        raise locate(
+            InputError("this case defines a [sweep]: use `shearband sweep` to run it", key="sweep"),
+            source,
+            changed,
+            SET_SOURCE,
+        )
     try:
         return validate(data, source)
     except InputError as err:
@@ -158,8 +172,11 @@ def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:
 def case_from_dict(data: Mapping, source: str = "<dict>") -> Case:
     """Validate a case given as a dict of sections (as parsed from TOML)."""
     if isinstance(data, Mapping) and "sweep" in data:
-        raise InputError("this case defines a [sweep]; expand it with shearband.sweep.plan.load_sweep_plan",
-                         key="sweep", source=source)
+        raise InputError(
+            "this case defines a [sweep]; expand it with shearband.sweep.plan.load_sweep_plan",
+            key="sweep",
+            source=source,
+        )
     try:
         return validate(data, source)
     except InputError as err:
@@ -182,11 +199,9 @@ def _sections(data: Any) -> dict[str, dict[str, Any]]:
             raise InputError(f"must be a section [{name}], got {describe(table)}", key=name)
         for key in table:
             if key not in SCHEMA[name]:
-                raise InputError(unknown_key_message(name, key),
-                                 key=f"{name}.{clean_name(key)}")
+                raise InputError(unknown_key_message(name, key), key=f"{name}.{clean_name(key)}")
     if "loading" not in data:
-        raise InputError("missing required section [loading] (it needs strain and q or omega)",
-                         key="loading")
+        raise InputError("missing required section [loading] (it needs strain and q or omega)", key="loading")
     values: dict[str, dict[str, Any]] = {}
     for name, fields in SCHEMA.items():
         given = data.get(name, {})
@@ -220,41 +235,52 @@ def _parameters(values: dict[str, dict[str, Any]]) -> Parameters:
         raise ParameterError(err.message, key=key) from None
 
 
-def _loading(values: dict[str, dict[str, Any]], given: Mapping, params: Parameters
-             ) -> tuple[LoadingSpec, ExperimentSpec | None]:
+def _loading(
+    values: dict[str, dict[str, Any]], given: Mapping, params: Parameters
+) -> tuple[LoadingSpec, ExperimentSpec | None]:
     lv = values["loading"]
     q, omega = lv["q"], lv["omega"]
     experiment_given = dict(given.get("experiment", {}))
     if q is not None and omega is not None:
         raise InputError("give either loading.q or loading.omega, not both", key="loading.q")
     if q is None and omega is None:
-        raise InputError("missing: give loading.q (nominal rate q_b) or loading.omega "
-                         "(rotation rate, rad/s)", key="loading.q")
+        raise InputError(
+            "missing: give loading.q (nominal rate q_b) or loading.omega (rotation rate, rad/s)", key="loading.q"
+        )
     experiment = None
     if omega is None:
         converting = [k for k in experiment_given if k in OMEGA_ONLY or "gravity" not in experiment_given]
         if converting:
-            raise InputError("[experiment] keys only apply with loading.omega (they convert a "
-                             "rotation rate to q) or experiment.gravity; remove them or give omega instead of q",
-                             key=f"experiment.{converting[0]}")
+            raise InputError(
+                "[experiment] keys only apply with loading.omega (they convert a "
+                "rotation rate to q) or experiment.gravity; remove them or give omega instead of q",
+                key=f"experiment.{converting[0]}",
+            )
         if experiment_given:  # the grains' weight: G from experiment.gravity
             experiment = ExperimentSpec(**values["experiment"])
         if not q < params.q0:
-            raise CrossKeyError(f"must be < q0 = {params.q0:g}, got {show(q)}", key="loading.q",
-                                involved=("loading.q", "material.q0", "material.preset"))
+            raise CrossKeyError(
+                f"must be < q0 = {params.q0:g}, got {show(q)}",
+                key="loading.q",
+                involved=("loading.q", "material.q0", "material.preset"),
+            )
         source = "q"
     else:
         experiment = ExperimentSpec(**values["experiment"])
         q = experiment.q_from_omega(omega)
         if not MIN_RATE <= q < params.q0:
-            raise CrossKeyError(f"gives q = tau*cell_radius*omega/band_height = {q:.4g} "
-                             f"(tau = {experiment.tau:.4g} s), which must be in [{MIN_RATE:g}, q0 = "
-                             f"{params.q0:g}) (slower, t = strain/q_b outgrows the steps the clock "
-                             "resolves in double precision)", key="loading.omega",
-                             involved=("loading.omega", "experiment", "material.q0", "material.preset"))
+            raise CrossKeyError(
+                f"gives q = tau*cell_radius*omega/band_height = {q:.4g} "
+                f"(tau = {experiment.tau:.4g} s), which must be in [{MIN_RATE:g}, q0 = "
+                f"{params.q0:g}) (slower, t = strain/q_b outgrows the steps the clock "
+                "resolves in double precision)",
+                key="loading.omega",
+                involved=("loading.omega", "experiment", "material.q0", "material.preset"),
+            )
         source = "omega"
-    loading = LoadingSpec(q=q, mode=lv["mode"], mu=lv["mu"], s_initial=lv["s_initial"],
-                          strain=lv["strain"], omega=omega, q_source=source)
+    loading = LoadingSpec(
+        q=q, mode=lv["mode"], mu=lv["mu"], s_initial=lv["s_initial"], strain=lv["strain"], omega=omega, q_source=source
+    )
     return loading, experiment
 
 
@@ -267,35 +293,48 @@ def _overburden(layer: LayerSpec, given: Mapping, experiment: ExperimentSpec | N
     ``phi rho_G g L a / p`` from ``experiment.gravity`` (refused together), else 0."""
     experiment_given = given.get("experiment", {})
     if "packing_fraction" in experiment_given and "gravity" not in experiment_given:
-        raise InputError("only applies with experiment.gravity (the weight of the grains)",
-                         key="experiment.packing_fraction")
+        raise InputError(
+            "only applies with experiment.gravity (the weight of the grains)", key="experiment.packing_fraction"
+        )
     if experiment is None or experiment.gravity is None:
         return replace(layer, overburden=layer.overburden or 0.0)
     if layer.overburden is not None:
-        raise CrossKeyError("give either layer.overburden or experiment.gravity, not both",
-                            key="layer.overburden", involved=("layer.overburden", "experiment.gravity"))
+        raise CrossKeyError(
+            "give either layer.overburden or experiment.gravity, not both",
+            key="layer.overburden",
+            involved=("layer.overburden", "experiment.gravity"),
+        )
     g = experiment.overburden(layer.width)
     if not g <= MAX_OVERBURDEN:
-        raise CrossKeyError(f"gives the overburden G = packing_fraction*grain_density*gravity*layer.width*"
-                            f"grain_size/pressure = {g:.4g}, more than {MAX_OVERBURDEN:g}",
-                            key="experiment.gravity", involved=("experiment", "layer.width"))
+        raise CrossKeyError(
+            f"gives the overburden G = packing_fraction*grain_density*gravity*layer.width*"
+            f"grain_size/pressure = {g:.4g}, more than {MAX_OVERBURDEN:g}",
+            key="experiment.gravity",
+            involved=("experiment", "layer.width"),
+        )
     return replace(layer, overburden=g)
 
 
 def _initial(values: dict[str, dict[str, Any]], layer: LayerSpec) -> InitialSpec:
     initial = InitialSpec(**values["initial"])
     if not initial.chi + initial.perturbation < 1.0:
-        raise CrossKeyError(f"chi + perturbation = {initial.chi + initial.perturbation:g} must be < 1",
-                         key="initial.perturbation", involved=("initial.chi", "initial.perturbation"))
+        raise CrossKeyError(
+            f"chi + perturbation = {initial.chi + initial.perturbation:g} must be < 1",
+            key="initial.perturbation",
+            involved=("initial.chi", "initial.perturbation"),
+        )
     if not initial.chi + initial.perturbation + initial.noise < 1.0:
-        raise CrossKeyError(f"chi + perturbation + noise = "
-                         f"{initial.chi + initial.perturbation + initial.noise:g} must be < 1",
-                         key="initial.noise",
-                         involved=("initial.chi", "initial.perturbation", "initial.noise"))
+        raise CrossKeyError(
+            f"chi + perturbation + noise = {initial.chi + initial.perturbation + initial.noise:g} must be < 1",
+            key="initial.noise",
+            involved=("initial.chi", "initial.perturbation", "initial.noise"),
+        )
     if not initial.center <= layer.width:
-        raise CrossKeyError(f"must lie in the layer, 0 <= center <= layer.width = {layer.width:g}, "
-                         f"got {show(initial.center)}", key="initial.center",
-                           involved=("initial.center", "layer.width"))
+        raise CrossKeyError(
+            f"must lie in the layer, 0 <= center <= layer.width = {layer.width:g}, got {show(initial.center)}",
+            key="initial.center",
+            involved=("initial.center", "layer.width"),
+        )
     return initial
 
 
@@ -304,9 +343,12 @@ def _numerics(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> Numeri
     nv.pop("stop_when_steady", None)  # resolved into the case's schedule
     backend, stepper = nv["backend"], nv["stepper"]
     if stepper is not None and stepper not in registry.steppers(backend):
-        raise InputError(f"the {backend} backend supports stepper = "
-                         f"{', '.join(repr(s) for s in registry.steppers(backend))}, "
-                         f"got {show(stepper)}", key="numerics.stepper")
+        raise InputError(
+            f"the {backend} backend supports stepper = "
+            f"{', '.join(repr(s) for s in registry.steppers(backend))}, "
+            f"got {show(stepper)}",
+            key="numerics.stepper",
+        )
     nv["stepper"] = stepper or DEFAULT_STEPPER[backend]
     scheme = registry.entry(backend, nv["stepper"])
     missing = scheme.missing()
@@ -315,30 +357,44 @@ def _numerics(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> Numeri
         who = f"the {backend} backend" if whole else f"stepper {scheme.name!r}"
         raise InputError(f"{who} needs {missing}", key="numerics.backend" if whole else "numerics.stepper")
     if loading.mode not in scheme.loadings:
-        others = [s for s in registry.steppers(backend)
-                  if loading.mode in registry.entry(backend, s).loadings]
-        raise CrossKeyError(f"stepper {scheme.name!r} does not support loading.mode = {loading.mode!r} "
-                         f"(use {' or '.join(others[:2])})", key="numerics.stepper",
-                           involved=("numerics.stepper", "numerics.backend", "loading.mode"))
+        others = [s for s in registry.steppers(backend) if loading.mode in registry.entry(backend, s).loadings]
+        raise CrossKeyError(
+            f"stepper {scheme.name!r} does not support loading.mode = {loading.mode!r} (use {' or '.join(others[:2])})",
+            key="numerics.stepper",
+            involved=("numerics.stepper", "numerics.backend", "loading.mode"),
+        )
     if not scheme.fixed_step and nv["dt"] is not None:
-        raise CrossKeyError(f"stepper {scheme.name!r} chooses its own steps: a fixed numerics.dt does not apply "
-                         "(use numerics.dt_initial, or another stepper)", key="numerics.dt",
-                           involved=("numerics.dt", "numerics.stepper", "numerics.backend"))
+        raise CrossKeyError(
+            f"stepper {scheme.name!r} chooses its own steps: a fixed numerics.dt does not apply "
+            "(use numerics.dt_initial, or another stepper)",
+            key="numerics.dt",
+            involved=("numerics.dt", "numerics.stepper", "numerics.backend"),
+        )
     if nv["dt"] is not None and nv["dt_initial"] is not None:
-        raise CrossKeyError("contradicts numerics.dt (a fixed step is not adapted): give only one",
-                         key="numerics.dt_initial", involved=("numerics.dt_initial", "numerics.dt"))
+        raise CrossKeyError(
+            "contradicts numerics.dt (a fixed step is not adapted): give only one",
+            key="numerics.dt_initial",
+            involved=("numerics.dt_initial", "numerics.dt"),
+        )
     if nv["dt_max"] is not None and nv["dt_max"] < nv["dt_min"]:
-        raise CrossKeyError(f"must be >= numerics.dt_min = {nv['dt_min']:g}, got {show(nv['dt_max'])}",
-                         key="numerics.dt_max", involved=("numerics.dt_max", "numerics.dt_min"))
+        raise CrossKeyError(
+            f"must be >= numerics.dt_min = {nv['dt_min']:g}, got {show(nv['dt_max'])}",
+            key="numerics.dt_max",
+            involved=("numerics.dt_max", "numerics.dt_min"),
+        )
     if nv["dt_initial"] is not None:
         if nv["dt_initial"] < nv["dt_min"]:
-            raise CrossKeyError(f"must be >= numerics.dt_min = {nv['dt_min']:g}, "
-                             f"got {show(nv['dt_initial'])}", key="numerics.dt_initial",
-                             involved=("numerics.dt_initial", "numerics.dt_min"))
+            raise CrossKeyError(
+                f"must be >= numerics.dt_min = {nv['dt_min']:g}, got {show(nv['dt_initial'])}",
+                key="numerics.dt_initial",
+                involved=("numerics.dt_initial", "numerics.dt_min"),
+            )
         if nv["dt_max"] is not None and nv["dt_initial"] > nv["dt_max"]:
-            raise CrossKeyError(f"must be <= numerics.dt_max = {nv['dt_max']:g}, "
-                             f"got {show(nv['dt_initial'])}", key="numerics.dt_initial",
-                             involved=("numerics.dt_initial", "numerics.dt_max"))
+            raise CrossKeyError(
+                f"must be <= numerics.dt_max = {nv['dt_max']:g}, got {show(nv['dt_initial'])}",
+                key="numerics.dt_initial",
+                involved=("numerics.dt_initial", "numerics.dt_max"),
+            )
     return NumericsSpec(**nv)
 
 
@@ -346,20 +402,30 @@ def _output(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> OutputSp
     ov = values["output"]
     every = ov["every"] if ov["every"] is not None else loading.strain / 50.0
     if every > loading.strain:
-        raise CrossKeyError(f"must be <= loading.strain = {loading.strain:g}, got {show(every)}",
-                         key="output.every", involved=("output.every", "loading.strain"))
+        raise CrossKeyError(
+            f"must be <= loading.strain = {loading.strain:g}, got {show(every)}",
+            key="output.every",
+            involved=("output.every", "loading.strain"),
+        )
     checkpoint_every = ov["checkpoint_every"] if ov["checkpoint_every"] is not None else every
     strains = tuple(sorted(set(ov["strains"])))
     if strains and strains[-1] > loading.strain:
-        raise CrossKeyError(f"must be <= loading.strain = {loading.strain:g}, got {show(strains[-1])}",
-                         key="output.strains", involved=("output.strains", "loading.strain"))
+        raise CrossKeyError(
+            f"must be <= loading.strain = {loading.strain:g}, got {show(strains[-1])}",
+            key="output.strains",
+            involved=("output.strains", "loading.strain"),
+        )
     frames = frame_count(loading.strain, every, len(strains))
     if frames > MAX_FRAMES:
-        raise CrossKeyError(f"loading.strain / output.every = {loading.strain / every:.3g} frames is more than "
-                            f"a run may write ({MAX_FRAMES:.0e}); raise output.every",
-                            key="output.every", involved=("output.every", "loading.strain", "output.strains"))
-    return OutputSpec(every=every, checkpoint_every=checkpoint_every,
-                      checkpoint_wall=ov["checkpoint_wall"], strains=strains)
+        raise CrossKeyError(
+            f"loading.strain / output.every = {loading.strain / every:.3g} frames is more than "
+            f"a run may write ({MAX_FRAMES:.0e}); raise output.every",
+            key="output.every",
+            involved=("output.every", "loading.strain", "output.strains"),
+        )
+    return OutputSpec(
+        every=every, checkpoint_every=checkpoint_every, checkpoint_wall=ov["checkpoint_wall"], strains=strains
+    )
 
 
 def validate(data: Any, source: str = "<dict>") -> Case:
@@ -379,9 +445,11 @@ def validate(data: Any, source: str = "<dict>") -> Case:
     check_duration(schedule)
     check_steps(numerics, schedule)
     raw: dict[str, Any] = {
-        "material": {"preset": params.material,
-                     **{k: getattr(params, k) for k in MATERIAL_KEYS},
-                     "misalignment": params.misalignment},
+        "material": {
+            "preset": params.material,
+            **{k: getattr(params, k) for k in MATERIAL_KEYS},
+            "misalignment": params.misalignment,
+        },
         "tapping": {"preset": params.tapping, "rho": params.rho, "theta": params.theta},
         "layer": {k: v for k, v in asdict(layer).items() if k != "overburden" or v != 0.0},
         "loading": asdict(loading),
@@ -394,6 +462,17 @@ def validate(data: Any, source: str = "<dict>") -> Case:
         raw["experiment"] = {**asdict(experiment), "tau": experiment.tau}
     if (scheduled := schedule_raw(schedule)) is not None:
         raw["schedule"] = scheduled
-    return Case(params=params, layer=layer, loading=loading, initial=initial,
-                transport=transport, numerics=numerics, output=output, source=source,
-                raw=raw, experiment=experiment, data=copy.deepcopy(dict(data)), schedule=schedule)
+    return Case(
+        params=params,
+        layer=layer,
+        loading=loading,
+        initial=initial,
+        transport=transport,
+        numerics=numerics,
+        output=output,
+        source=source,
+        raw=raw,
+        experiment=experiment,
+        data=copy.deepcopy(dict(data)),
+        schedule=schedule,
+    )

@@ -22,6 +22,7 @@ at any exit), and a later one, holding the directory's lock, removes those
 an earlier process left for the run's own files (:func:`remove_temp_files`);
 any other file, ``.notes.tmp`` included, is left alone.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -152,8 +153,7 @@ def _is_regular(path: Path) -> bool:
 
 def _refuse_kind(mode: int, target: Path) -> None:
     kind = next((name for test, name in _KINDS if test(mode)), "not a regular file")
-    raise InputError(f"is {kind}: shearband writes only regular files (give a file path)",
-                     source=str(target))
+    raise InputError(f"is {kind}: shearband writes only regular files (give a file path)", source=str(target))
 
 
 def _existing_mode(target: Path, follow: bool = True) -> int | None:
@@ -169,8 +169,9 @@ def _existing_mode(target: Path, follow: bool = True) -> int | None:
     except OSError:
         return None  # unreadable: let the write report it
     if stat.S_ISLNK(info.st_mode):
-        raise OSError(errno.ELOOP, "is a symbolic link (shearband does not follow links in a run directory)",
-                      str(target))
+        raise OSError(
+            errno.ELOOP, "is a symbolic link (shearband does not follow links in a run directory)", str(target)
+        )
     if stat.S_ISREG(info.st_mode):
         return stat.S_IMODE(info.st_mode)
     _refuse_kind(info.st_mode, target)
@@ -343,8 +344,9 @@ def read_own_bytes(path: str | os.PathLike[str]) -> bytes:
         fd = open_own(path)
     except OSError as exc:
         if exc.errno == errno.ELOOP:
-            raise OSError(errno.ELOOP, "is a symbolic link (shearband does not follow links in a run "
-                          "directory)", str(path)) from None
+            raise OSError(
+                errno.ELOOP, "is a symbolic link (shearband does not follow links in a run directory)", str(path)
+            ) from None
         raise
     with os.fdopen(fd, "rb") as handle:
         return handle.read()

@@ -7,6 +7,7 @@ case fingerprint, so that a resume with a changed case is refused.  Floats
 are stored as float64, so a resumed run continues bit for bit.  The file is
 written atomically: a kill leaves the previous checkpoint.
 """
+
 from __future__ import annotations
 
 import io
@@ -44,9 +45,15 @@ class Checkpoint:
     trackers: dict[str, Any] = field(default_factory=dict)
 
 
-def save_checkpoint(out_dir: Path, state: SolverState, n_frames: int, fingerprint: str,
-                    wall_time: float, evaluations: dict[str, int] | None = None,
-                    trackers: dict[str, Any] | None = None) -> None:
+def save_checkpoint(
+    out_dir: Path,
+    state: SolverState,
+    n_frames: int,
+    fingerprint: str,
+    wall_time: float,
+    evaluations: dict[str, int] | None = None,
+    trackers: dict[str, Any] | None = None,
+) -> None:
     """Write ``out_dir/checkpoint.npz`` atomically.
 
     ``evaluations`` are counters of the model (``rate_evaluations``, ...)
@@ -59,8 +66,7 @@ def save_checkpoint(out_dir: Path, state: SolverState, n_frames: int, fingerprin
         "t": np.float64(state.t),
         "u": np.asarray(state.u, dtype=np.float64),
         "dt": np.float64(state.dt),
-        "counters": np.array([state.steps, state.rejected, state.newton_iterations, n_frames],
-                             dtype=np.int64),
+        "counters": np.array([state.steps, state.rejected, state.newton_iterations, n_frames], dtype=np.int64),
         "wall_time": np.float64(wall_time),
         "fingerprint": np.array(fingerprint),
         "evaluation_names": np.array(list(evaluations), dtype=str),
@@ -95,16 +101,25 @@ def read_checkpoint(out_dir: Path) -> Checkpoint:
                 for prefix, entries in (("history_", history), ("tracker_", trackers)):
                     if key.startswith(prefix):
                         value = data[key]
-                        entries[key[len(prefix):]] = float(value) if value.ndim == 0 else value.copy()
+                        entries[key[len(prefix) :]] = float(value) if value.ndim == 0 else value.copy()
             steps, rejected, newton, n_frames = (int(x) for x in data["counters"])
-            state = SolverState(t=float(data["t"]), u=data["u"].copy(), dt=float(data["dt"]),
-                                history=history, steps=steps, rejected=rejected, newton_iterations=newton)
+            state = SolverState(
+                t=float(data["t"]),
+                u=data["u"].copy(),
+                dt=float(data["dt"]),
+                history=history,
+                steps=steps,
+                rejected=rejected,
+                newton_iterations=newton,
+            )
             evaluations: dict[str, int] = {}
             if "evaluation_names" in data.files:
-                evaluations = {str(k): int(v) for k, v in
-                               zip(data["evaluation_names"], data["evaluation_counts"], strict=True)}
-            checkpoint = Checkpoint(state, n_frames, str(data["fingerprint"]), float(data["wall_time"]),
-                                    evaluations, trackers)
+                evaluations = {
+                    str(k): int(v) for k, v in zip(data["evaluation_names"], data["evaluation_counts"], strict=True)
+                }
+            checkpoint = Checkpoint(
+                state, n_frames, str(data["fingerprint"]), float(data["wall_time"]), evaluations, trackers
+            )
     except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{path} is not a readable checkpoint ({type(exc).__name__}: {exc})") from None
     problem = _intrinsic_problem(checkpoint)
@@ -131,8 +146,7 @@ def _intrinsic_problem(ck: Checkpoint) -> str | None:
         return f"time t = {st.t!r} is not a finite t >= 0"
     if not (math.isfinite(st.dt) and st.dt > 0.0):
         return f"step size dt = {st.dt!r} is not positive and finite"
-    if min(st.steps, st.rejected, st.newton_iterations, ck.n_frames) < 0 or any(
-            v < 0 for v in ck.evaluations.values()):
+    if min(st.steps, st.rejected, st.newton_iterations, ck.n_frames) < 0 or any(v < 0 for v in ck.evaluations.values()):
         return "a counter is negative"
     if not (math.isfinite(ck.wall_time) and ck.wall_time >= 0.0):
         return f"wall time {ck.wall_time!r} is not a finite time >= 0"
@@ -175,8 +189,8 @@ def check_fits(ck: Checkpoint, times: list[float]) -> None:
     if t > times[-1] + slack:
         raise ValueError(f"its time t = {t:.6g} is past the run's final time {times[-1]:.6g}")
     if n > 0 and t < times[n - 1] - slack:
-        raise ValueError(f"its time t = {t:.6g} is before frame {n - 1} (t = {times[n - 1]:.6g}) "
-                         f"that it counts as written")
+        raise ValueError(
+            f"its time t = {t:.6g} is before frame {n - 1} (t = {times[n - 1]:.6g}) that it counts as written"
+        )
     if n < len(times) and t > times[n] + slack:
-        raise ValueError(f"its time t = {t:.6g} is past frame {n} (t = {times[n]:.6g}) "
-                         f"that it counts as not written")
+        raise ValueError(f"its time t = {t:.6g} is past frame {n} (t = {times[n]:.6g}) that it counts as not written")

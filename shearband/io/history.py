@@ -7,6 +7,7 @@ missing value (NaN, allowed only in the columns a writer is given as
 as an empty cell.  :func:`read_history` gives NaN for an empty cell and 1.0/0.0
 for ``true``/``false``.
 """
+
 from __future__ import annotations
 
 import csv
@@ -86,9 +87,14 @@ class HistoryWriter:
         self._crc = 0
 
     @classmethod
-    def reopen(cls, path: Path, columns: list[str], n_rows: int,
-               last_row: np.ndarray | None = None,
-               missing: Collection[str] = MISSING_COLUMNS) -> HistoryWriter:
+    def reopen(
+        cls,
+        path: Path,
+        columns: list[str],
+        n_rows: int,
+        last_row: np.ndarray | None = None,
+        missing: Collection[str] = MISSING_COLUMNS,
+    ) -> HistoryWriter:
         """Continue ``path`` after its first ``n_rows`` rows, dropping later ones.
 
         Raises ``ValueError`` if the header differs from ``columns``, the file
@@ -148,9 +154,14 @@ def _values(line: list[str]) -> np.ndarray:
     return np.array([float(_parse_value(v)) for v in line], dtype=np.float64)
 
 
-def check_history(path: Path, columns: list[str], n_rows: int,
-                  last_row: np.ndarray | None = None, digest: np.ndarray | None = None,
-                  rows_max: int | None = None) -> list[list[str]]:
+def check_history(
+    path: Path,
+    columns: list[str],
+    n_rows: int,
+    last_row: np.ndarray | None = None,
+    digest: np.ndarray | None = None,
+    rows_max: int | None = None,
+) -> list[list[str]]:
     """The first ``n_rows`` rows of ``path`` (as text fields), checked; nothing is written.
 
     Raises ``ValueError`` if the header differs from ``columns``, the file
@@ -189,8 +200,7 @@ def check_history(path: Path, columns: list[str], n_rows: int,
             raise ValueError(f"{path}: row {number + 1} is malformed ({exc})") from None
         if len(values) != len(columns) or (frame is not None and values[frame] != number):
             raise ValueError(f"{path}: row {number + 1} is not the row of frame {number}")
-    if last_row is not None and lines and not np.array_equal(_values(lines[-1]), last_row,
-                                                             equal_nan=True):
+    if last_row is not None and lines and not np.array_equal(_values(lines[-1]), last_row, equal_nan=True):
         raise ValueError(f"{path}: row {n_rows} is not the one the checkpoint recorded")
     if data is not None and (digest is not None or rows_max is not None):
         _check_bytes(Path(path), data, columns, n_rows, digest, rows_max)
@@ -208,8 +218,9 @@ def _line_ends(data: bytes, count: int) -> int | None:
     return position
 
 
-def _check_bytes(path: Path, data: bytes, columns: list[str], n_rows: int,
-                 digest: np.ndarray | None, rows_max: int | None) -> None:
+def _check_bytes(
+    path: Path, data: bytes, columns: list[str], n_rows: int, digest: np.ndarray | None, rows_max: int | None
+) -> None:
     """The header and first ``n_rows`` rows against ``digest``, and what follows them."""
     end = _line_ends(data, n_rows + 1)
     if end is None:
@@ -217,8 +228,9 @@ def _check_bytes(path: Path, data: bytes, columns: list[str], n_rows: int,
     if digest is not None:
         rows, size, crc = (int(v) for v in np.asarray(digest).ravel()[:3])
         if rows != n_rows or size != end or crc != zlib.crc32(data[:end]):
-            raise ValueError(f"{path}: its first {n_rows} rows are not the ones the run wrote "
-                             "(a row was edited, added or removed)")
+            raise ValueError(
+                f"{path}: its first {n_rows} rows are not the ones the run wrote (a row was edited, added or removed)"
+            )
     if rows_max is None:
         return
     tail = data[end:]
@@ -231,10 +243,10 @@ def _check_bytes(path: Path, data: bytes, columns: list[str], n_rows: int,
     for offset, line in enumerate(whole):
         number = n_rows + offset
         fields = line.decode("utf-8", "replace").split(",")
-        if number >= rows_max or len(fields) != len(columns) or (
-                frame is not None and fields[frame] != str(number)):
-            raise ValueError(f"{path}: row {number + 1} is not a row the run wrote "
-                             f"(of frame {number}, of at most {rows_max})")
+        if number >= rows_max or len(fields) != len(columns) or (frame is not None and fields[frame] != str(number)):
+            raise ValueError(
+                f"{path}: row {number + 1} is not a row the run wrote (of frame {number}, of at most {rows_max})"
+            )
 
 
 def read_history(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:

@@ -14,6 +14,7 @@ frames a tracker did not see (those before a resume) are read back from
 their files.  Arrays are stored as zlib-compressed base64 (one block, a
 ``UInt64`` header), which VTK, ParaView and pyvista read.
 """
+
 from __future__ import annotations
 
 import base64
@@ -45,12 +46,16 @@ def _encoded(values: np.ndarray) -> str:
 
 
 def _array(name: str, values: np.ndarray) -> str:
-    return (f'<DataArray type="Float64" Name="{name}" format="binary">'
-            f"{_encoded(values)}</DataArray>\n")
+    return f'<DataArray type="Float64" Name="{name}" format="binary">{_encoded(values)}</DataArray>\n'
 
 
-def kymograph_xml(strains: Sequence[float], times: Sequence[float], y_centres: np.ndarray,
-                  fields: Mapping[str, np.ndarray], run_frames: int | None = None) -> str:
+def kymograph_xml(
+    strains: Sequence[float],
+    times: Sequence[float],
+    y_centres: np.ndarray,
+    fields: Mapping[str, np.ndarray],
+    run_frames: int | None = None,
+) -> str:
     """The ``.vtr`` text of fields ``fields[name][k, j]`` (frame ``k``, cell ``j``)."""
     x = np.asarray(strains, dtype=np.float64)
     y = np.asarray(y_centres, dtype=np.float64)
@@ -58,13 +63,15 @@ def kymograph_xml(strains: Sequence[float], times: Sequence[float], y_centres: n
     if nx < 1 or ny < 1:
         raise ValueError("a kymograph needs at least one frame and one cell")
     extent = f"0 {nx - 1} 0 {ny - 1} 0 0"
-    parts = ['<?xml version="1.0"?>\n',
-             '<VTKFile type="RectilinearGrid" version="1.0" byte_order="LittleEndian" '
-             'header_type="UInt64" compressor="vtkZLibDataCompressor">\n',
-             f'<RectilinearGrid WholeExtent="{extent}">\n<FieldData>\n',
-             f'<DataArray type="Int64" Name="run_frames" NumberOfTuples="1" format="ascii">'
-             f"{nx if run_frames is None else int(run_frames)}</DataArray>\n",
-             f'</FieldData>\n<Piece Extent="{extent}">\n<PointData Scalars="chi">\n']
+    parts = [
+        '<?xml version="1.0"?>\n',
+        '<VTKFile type="RectilinearGrid" version="1.0" byte_order="LittleEndian" '
+        'header_type="UInt64" compressor="vtkZLibDataCompressor">\n',
+        f'<RectilinearGrid WholeExtent="{extent}">\n<FieldData>\n',
+        f'<DataArray type="Int64" Name="run_frames" NumberOfTuples="1" format="ascii">'
+        f"{nx if run_frames is None else int(run_frames)}</DataArray>\n",
+        f'</FieldData>\n<Piece Extent="{extent}">\n<PointData Scalars="chi">\n',
+    ]
     column = np.broadcast_to(np.asarray(times, dtype=np.float64), (ny, nx))
     parts.append(_array("time", column.ravel()))
     for name, values in fields.items():
@@ -72,9 +79,13 @@ def kymograph_xml(strains: Sequence[float], times: Sequence[float], y_centres: n
         if grid.shape != (nx, ny):
             raise ValueError(f"kymograph field {name!r} has shape {grid.shape}, expected {(nx, ny)}")
         parts.append(_array(name, grid.T.ravel()))  # x (strain) fastest
-    parts += ["</PointData>\n<CellData>\n</CellData>\n<Coordinates>\n",
-              _array("strain", x), _array("y", y), _array("z", np.zeros(1)),
-              "</Coordinates>\n</Piece>\n</RectilinearGrid>\n</VTKFile>\n"]
+    parts += [
+        "</PointData>\n<CellData>\n</CellData>\n<Coordinates>\n",
+        _array("strain", x),
+        _array("y", y),
+        _array("z", np.zeros(1)),
+        "</Coordinates>\n</Piece>\n</RectilinearGrid>\n</VTKFile>\n",
+    ]
     return "".join(parts)
 
 
@@ -101,8 +112,9 @@ def columns(n_frames: int, n_cells: int) -> list[int]:
     return sorted({int(round(k)) for k in np.linspace(0, n_frames - 1, most)})
 
 
-def write_kymograph(run_dir: Path, known: Mapping[int, Column] | None = None,
-                    y_centres: np.ndarray | None = None) -> Path | None:
+def write_kymograph(
+    run_dir: Path, known: Mapping[int, Column] | None = None, y_centres: np.ndarray | None = None
+) -> Path | None:
     """Write ``run_dir/kymograph.vtr`` from the frames ``fields.pvd`` lists (None: it lists none).
 
     ``known`` holds columns already in memory (frame index -> ``(strain, time, fields)``) with
@@ -134,8 +146,7 @@ def write_kymograph(run_dir: Path, known: Mapping[int, Column] | None = None,
             fields[name].append(arrays[name])
     assert y_centres is not None
     target = run_dir / KYMOGRAPH
-    xml = kymograph_xml(strains, times, y_centres, {k: np.array(v) for k, v in fields.items()},
-                         len(entries))
+    xml = kymograph_xml(strains, times, y_centres, {k: np.array(v) for k, v in fields.items()}, len(entries))
     atomic.atomic_write_text(target, xml, follow=False)
     return target
 
@@ -160,8 +171,11 @@ def read_kymograph(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.nda
         root = ET.fromstring(atomic.read_own_text(path))
         coords = [_decoded(a.text or "") for a in root.iter("Coordinates") for a in a.iter("DataArray")]
         strains, y = coords[0], coords[1]
-        fields = {a.get("Name", ""): _decoded(a.text or "").reshape(y.size, strains.size).T
-                  for p in root.iter("PointData") for a in p.iter("DataArray")}
+        fields = {
+            a.get("Name", ""): _decoded(a.text or "").reshape(y.size, strains.size).T
+            for p in root.iter("PointData")
+            for a in p.iter("DataArray")
+        }
         run_frames = int(next(a for a in root.iter("DataArray") if a.get("Name") == "run_frames").text or 0)
     except (ET.ParseError, UnicodeDecodeError, IndexError, StopIteration, ValueError, zlib.error) as exc:
         raise ValueError(f"{path} is not a kymograph this version wrote ({type(exc).__name__})") from None

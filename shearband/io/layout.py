@@ -29,6 +29,7 @@ reads these files with the readers here (``history.csv``:
 :func:`shearband.io.history.read_history`).  The readers open a run's files
 without following links (:func:`shearband.io.atomic.read_own_bytes`).
 """
+
 from __future__ import annotations
 
 import json
@@ -177,8 +178,7 @@ def point_value_text(value: Any) -> str:
 def point_key_texts(keys: Sequence[str]) -> dict[str, str]:
     """Each swept key as a directory name spells it: its last part (``q``), a ``preset`` by its
     section (``tapping``); keys that would then read alike keep their dotted name."""
-    short = {key: key.split(".")[0] if key.endswith(".preset") else key.rsplit(".", 1)[-1]
-             for key in keys}
+    short = {key: key.split(".")[0] if key.endswith(".preset") else key.rsplit(".", 1)[-1] for key in keys}
     spelled = list(short.values())
     return {key: (text if spelled.count(text) == 1 else _UNSAFE.sub("-", key)) for key, text in short.items()}
 
@@ -193,8 +193,9 @@ def point_names(keys: Sequence[str], values: Sequence[Mapping[str, Any]]) -> lis
     width = max(POINT_INDEX_DIGITS, len(str(max(len(values) - 1, 0))))
     texts = point_key_texts(keys)
     bare = [f"p{i:0{width}d}" for i in range(len(values))]
-    names = [head + "".join(f"_{texts[k]}-{point_value_text(v[k])}" for k in keys if k in v)
-             for head, v in zip(bare, values)]
+    names = [
+        head + "".join(f"_{texts[k]}-{point_value_text(v[k])}" for k in keys if k in v) for head, v in zip(bare, values)
+    ]
     return names if all(len(n) <= POINT_NAME_MAX for n in names) else bare
 
 
@@ -227,8 +228,7 @@ class SweepPoints:
 
 def _is_plain_name(name: Any) -> bool:
     """One path component that names an entry of its parent (not ``.``, ``..``, hidden, a path)."""
-    return (isinstance(name, str) and bool(name) and not name.startswith(".")
-            and not any(c in name for c in "/\\\0"))
+    return isinstance(name, str) and bool(name) and not name.startswith(".") and not any(c in name for c in "/\\\0")
 
 
 def read_sweep_points(sweep_dir: Path) -> SweepPoints | None:
@@ -248,14 +248,19 @@ def read_sweep_points(sweep_dir: Path) -> SweepPoints | None:
         raise CorruptFile(f"{path} is corrupt (no list of points)")
     entries = []
     for k, item in enumerate(points):
-        ok = (isinstance(item, dict) and _is_plain_name(item.get("directory"))
-              and isinstance(item.get("label"), str) and isinstance(item.get("values", {}), dict)
-              and isinstance(item.get("index", k), int) and not isinstance(item.get("index", k), bool))
+        ok = (
+            isinstance(item, dict)
+            and _is_plain_name(item.get("directory"))
+            and isinstance(item.get("label"), str)
+            and isinstance(item.get("values", {}), dict)
+            and isinstance(item.get("index", k), int)
+            and not isinstance(item.get("index", k), bool)
+        )
         if not ok:
-            raise CorruptFile(f"{path} is corrupt (point {k} has no plain directory name, index, label "
-                              "and values)")
-        entries.append(SweepPointEntry(item.get("index", k), item["directory"], item["label"],
-                                       dict(item.get("values", {}))))
+            raise CorruptFile(f"{path} is corrupt (point {k} has no plain directory name, index, label and values)")
+        entries.append(
+            SweepPointEntry(item.get("index", k), item["directory"], item["label"], dict(item.get("values", {})))
+        )
     names = [e.directory for e in entries]
     if len(set(names)) != len(names):
         raise CorruptFile(f"{path} is corrupt (a directory is named for two points)")
@@ -264,11 +269,19 @@ def read_sweep_points(sweep_dir: Path) -> SweepPoints | None:
         raise CorruptFile(f"{path} is corrupt (a label is listed twice)")
     assert isinstance(data, dict)
     keys, strains = data.get("keys", []), data.get("extract_strains", [])
-    if not (isinstance(keys, list) and all(isinstance(key, str) for key in keys)
-            and isinstance(strains, list) and all(_is_number(e) for e in strains)):
+    if not (
+        isinstance(keys, list)
+        and all(isinstance(key, str) for key in keys)
+        and isinstance(strains, list)
+        and all(_is_number(e) for e in strains)
+    ):
         raise CorruptFile(f"{path} is corrupt (keys or extract_strains are not lists of keys and strains)")
-    return SweepPoints(source=str(data.get("source", "")), keys=tuple(keys),
-                       extract_strains=tuple(float(e) for e in strains), points=tuple(entries))
+    return SweepPoints(
+        source=str(data.get("source", "")),
+        keys=tuple(keys),
+        extract_strains=tuple(float(e) for e in strains),
+        points=tuple(entries),
+    )
 
 
 def _is_number(value: Any) -> bool:

@@ -45,6 +45,7 @@ file and the header's record count (4 bytes at offset 4).  So:
 The records kept are byte for byte those first written, so a resumed run's
 file equals an uninterrupted run's.
 """
+
 from __future__ import annotations
 
 import errno
@@ -82,8 +83,7 @@ def netcdf4_module() -> Any:
     return netCDF4
 
 
-def _made(path: Path, layout: Layout,
-          records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]) -> int:
+def _made(path: Path, layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]) -> int:
     """Write a whole file with ``records`` at ``path``; returns its size."""
     ds = netcdf4_module().Dataset(path, "w", format=FORMAT)
     try:
@@ -109,8 +109,9 @@ def _probe(layout: Layout) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     return values, {name: np.full(layout.cells, j + 1.25) for j, name in enumerate(layout.fields)}
 
 
-def _in_memory(layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]] = ()
-               ) -> tuple[bytes, int, int, bytes | None]:
+def _in_memory(
+    layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]] = ()
+) -> tuple[bytes, int, int, bytes | None]:
     """``(bytes, begin, record size, template)`` of a whole ``fields.nc`` with ``records``,
     made in a private temporary directory (the library's in-memory files keep their buffer's size).
 
@@ -138,15 +139,15 @@ def _in_memory(layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mappin
     if found[0] < 0 or size <= 0 or begin <= NUMRECS.stop:
         raise RuntimeError(f"fields.nc: unexpected layout ({len(data)} bytes, records of {size} from {begin})")
     end = found[0]
-    first = data[end: end + size]
+    first = data[end : end + size]
     packed = pack(layout, first, *probe) if layout.record_size == size else None
-    template = first if packed == data[found[1]: found[1] + size] else None
-    return data[:NUMRECS.start] + len(records).to_bytes(4, "big") + data[NUMRECS.stop:end], begin, size, template
+    template = first if packed == data[found[1] : found[1] + size] else None
+    return data[: NUMRECS.start] + len(records).to_bytes(4, "big") + data[NUMRECS.stop : end], begin, size, template
 
 
 def _blank_count(data: bytes) -> bytes:
     """``data`` (a file's first bytes) with its record count read as zero."""
-    return data[:NUMRECS.start] + b"\0\0\0\0" + data[NUMRECS.stop:]
+    return data[: NUMRECS.start] + b"\0\0\0\0" + data[NUMRECS.stop :]
 
 
 def _io_error(exc: Exception, path: Path) -> OSError:
@@ -166,8 +167,9 @@ class FieldsDataset:
     def __init__(self, path: Path, layout: Layout):
         self._install(Path(path), layout, [])
 
-    def _install(self, path: Path, layout: Layout,
-                 records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]) -> None:
+    def _install(
+        self, path: Path, layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]
+    ) -> None:
         data, self.begin, self.record_size, self._template = _in_memory(layout, records)
         atomic.atomic_write_bytes(path, data, follow=False)
         self.path, self.layout, self.records = path, layout, len(records)
@@ -231,8 +233,11 @@ class FieldsDataset:
                     raise atomic.named(exc, self.path) from None
             length = os.fstat(fd).st_size
             if length < end:
-                raise OSError(errno.EIO, f"did not grow by one record ({length - start} bytes, not "
-                              f"{self.record_size})", str(self.path))
+                raise OSError(
+                    errno.EIO,
+                    f"did not grow by one record ({length - start} bytes, not {self.record_size})",
+                    str(self.path),
+                )
             if length > end:
                 os.ftruncate(fd, end)
             os.fsync(fd)
@@ -282,8 +287,11 @@ def check_fields(path: Path, n_frames: int, digest: Any) -> tuple[int, int, int,
     finally:
         os.close(fd)
     if len(data) < end or not data.startswith(MAGIC):
-        raise ValueError(f"{path} is shorter than the {records} records the checkpoint counts"
-                         if data.startswith(MAGIC) else f"{path} is not a netCDF-3 64-bit offset file")
+        raise ValueError(
+            f"{path} is shorter than the {records} records the checkpoint counts"
+            if data.startswith(MAGIC)
+            else f"{path} is not a netCDF-3 64-bit offset file"
+        )
     if zlib.crc32(_blank_count(data)) != crc:
         raise ValueError(f"{path}: its first {records} records are not the ones the run wrote")
     return records, begin, size, crc

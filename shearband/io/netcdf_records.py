@@ -3,6 +3,7 @@
 The file itself (made, appended, checked, resumed) is :mod:`shearband.io.netcdf`;
 ``docs/data.md`` describes both.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -60,8 +61,11 @@ class Layout:
 
     @cached_property
     def _slots_and_size(self) -> tuple[tuple[tuple[str, str, int], ...], int]:
-        order = [("strain", self.columns["strain"], 1), *((n, "f8", self.cells) for n in self.fields),
-                 *((n, k, 1) for n, k in self.columns.items() if n != "strain")]
+        order = [
+            ("strain", self.columns["strain"], 1),
+            *((n, "f8", self.cells) for n in self.fields),
+            *((n, k, 1) for n, k in self.columns.items() if n != "strain"),
+        ]
         slots, offset = [], 0
         for name, kind, count in order:
             slots.append((name, kind, offset))
@@ -90,8 +94,7 @@ def define(ds: Any, layout: Layout) -> None:
         var = ds.createVariable(name, kind, ("strain",), fill_value=np.nan if kind == "f8" else None)
         extra: dict[str, Any] = {}
         if kind == "i1":
-            extra = {"flag_values": np.array([0, 1], dtype=np.int8), "flag_meanings": "false true",
-                     "dtype": "bool"}
+            extra = {"flag_values": np.array([0, 1], dtype=np.int8), "flag_meanings": "false true", "dtype": "bool"}
         var.setncatts({**attributes(name), **extra})
     faces = np.asarray(layout.y_faces, dtype=np.float64)
     y[:] = 0.5 * (faces[:-1] + faces[1:])
@@ -116,8 +119,7 @@ def field_value(layout: Layout, name: str, fields: Mapping[str, np.ndarray]) -> 
     return array
 
 
-def put(ds: Any, layout: Layout, index: int, values: Mapping[str, Any],
-         fields: Mapping[str, np.ndarray]) -> None:
+def put(ds: Any, layout: Layout, index: int, values: Mapping[str, Any], fields: Mapping[str, np.ndarray]) -> None:
     """Record ``index``: every column and field, through the library."""
     for name, kind in layout.columns.items():
         ds[name][index] = column_value(name, kind, values)
@@ -132,5 +134,5 @@ def pack(layout: Layout, template: bytes, values: Mapping[str, Any], fields: Map
     for name, kind, offset in layout.slots:
         value = field_value(layout, name, fields) if name in layout.fields else column_value(name, kind, values)
         data = value.astype(np.dtype(kind).newbyteorder(">")).tobytes()
-        out[offset: offset + len(data)] = data
+        out[offset : offset + len(data)] = data
     return bytes(out)

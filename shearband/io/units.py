@@ -15,6 +15,7 @@ variables of ``fields.nc``); :data:`COORDINATES` the axes; :data:`CASE_KEYS`
 the case keys a sweep most often varies (the coordinates of ``sweep.nc``).
 ``docs/data.md`` prints :func:`markdown_table` (a test keeps the two equal).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -134,9 +135,13 @@ def markdown_table() -> str:
     """The units table of ``docs/data.md``: the axes, every field, every per-frame column, the
     sweep's own columns, then the case keys a sweep most often varies."""
     lines = ["| name | where | units | meaning |", "|---|---|---|---|"]
-    for where, table in (("coordinate", COORDINATES), ("field (strain, y)", FIELDS),
-                         ("column (strain)", COLUMNS), ("sweep column", SWEEP_COLUMNS),
-                         ("swept key", CASE_KEYS)):
+    for where, table in (
+        ("coordinate", COORDINATES),
+        ("field (strain, y)", FIELDS),
+        ("column (strain)", COLUMNS),
+        ("sweep column", SWEEP_COLUMNS),
+        ("swept key", CASE_KEYS),
+    ):
         for name, entry in table.items():
             meaning = entry.long_name.replace("|", "\\|")
             units = f"`{entry.units}`" if entry.units else "(text)"

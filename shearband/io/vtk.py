@@ -28,6 +28,7 @@ Library notes
 * ParaView 5.11's *Plot Data Over Time* selects point, cell, vertex, edge or
   row arrays, never field data: hence the constant point arrays.
 """
+
 from __future__ import annotations
 
 import errno
@@ -47,8 +48,7 @@ from .layout import FRAMES_DIR, PVD, frame_entry, frame_index, frame_name
 FIELD_NAMES = ("time", "strain", "stress")
 #: Width of the strip, as a fraction of the layer's thickness L.
 STRIP_WIDTH = 0.25
-PVD_HEAD = ('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
-            "<Collection>\n")
+PVD_HEAD = '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n<Collection>\n'
 PVD_TAIL = "</Collection>\n</VTKFile>\n"
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-]*$")
 #: One complete entry of the index (a torn tail after the last one does not matter).
@@ -59,8 +59,7 @@ def _field_data_xml(values: Mapping[str, float]) -> bytes:
     lines = ["<FieldData>"]
     for name, value in values.items():
         lines.append(
-            f'<DataArray type="Float64" Name="{name}" NumberOfTuples="1" '
-            f'format="ascii">{float(value)!r}</DataArray>'
+            f'<DataArray type="Float64" Name="{name}" NumberOfTuples="1" format="ascii">{float(value)!r}</DataArray>'
         )
     lines.append("</FieldData>")
     return ("\n".join(lines) + "\n").encode("ascii")
@@ -111,17 +110,25 @@ class FieldWriter:
         self.pvd_path = self.out_dir / PVD
         self.frames_dir.mkdir(parents=True, exist_ok=True)
         if atomic.is_link(self.frames_dir):
-            raise OSError(errno.ELOOP, "is a symbolic link (shearband does not follow links in a run "
-                          "directory)", str(self.frames_dir))
+            raise OSError(
+                errno.ELOOP,
+                "is a symbolic link (shearband does not follow links in a run directory)",
+                str(self.frames_dir),
+            )
         #: ``(size, crc32)`` of the last frame file (what a checkpoint records of it).
         self.last_digest: tuple[int, int] = (0, 0)
         self._points, self._quads = strip_mesh(y)
         self.n_cells = self._quads.shape[0]
 
     @classmethod
-    def reopen(cls, out_dir: Path, y_faces: np.ndarray, n_frames: int,
-               times: list[float] | None = None,
-               digest: tuple[int, int] | None = None) -> FieldWriter:
+    def reopen(
+        cls,
+        out_dir: Path,
+        y_faces: np.ndarray,
+        n_frames: int,
+        times: list[float] | None = None,
+        digest: tuple[int, int] | None = None,
+    ) -> FieldWriter:
         """Continue the series in ``out_dir`` after its first ``n_frames`` frames.
 
         ``times`` are the series' time values (a run's: its frames' nominal
@@ -284,8 +291,11 @@ class FieldWriter:
         """Delete the frame files of index below ``limit`` (None: any) that ``fields.pvd`` does
         not list, and the temporary files of frames."""
         listed = {Path(name).name for _, _, name in self._frames}
-        stray = [e for e in os.listdir(self.frames_dir)
-                 if (k := frame_index(e)) is not None and (limit is None or k < limit) and e not in listed]
+        stray = [
+            e
+            for e in os.listdir(self.frames_dir)
+            if (k := frame_index(e)) is not None and (limit is None or k < limit) and e not in listed
+        ]
         for entry in stray:
             (self.frames_dir / entry).unlink(missing_ok=True)  # (a link: the link, never its target)
         atomic.remove_temp_files(self.frames_dir, lambda name: frame_index(name) is not None)
@@ -330,8 +340,13 @@ def read_pvd(path: Path) -> tuple[list[tuple[str, str]], bool]:
     return entries, text[position:] == PVD_TAIL
 
 
-def check_series(out_dir: Path, times: list[float] | None, digest: tuple[int, int] | None = None,
-                 n_frames: int | None = None, series: list[float] | None = None) -> tuple[int, int]:
+def check_series(
+    out_dir: Path,
+    times: list[float] | None,
+    digest: tuple[int, int] | None = None,
+    n_frames: int | None = None,
+    series: list[float] | None = None,
+) -> tuple[int, int]:
     """Check, writing nothing, that ``out_dir`` holds the first frames of a series.
 
     With ``times`` (the time values of the ``len(times)`` frames to check,
@@ -365,8 +380,10 @@ def check_series(out_dir: Path, times: list[float] | None, digest: tuple[int, in
             raise ValueError(f"{pvd} lists {len(listed)} frames, more than the run's {len(expected)}")
         for index, ((timestep, file), time) in enumerate(zip(listed, expected)):
             if file != frame_entry(index) or timestep != repr(float(time)):
-                raise ValueError(f"{pvd}: entry {index} is {file!r} at t = {timestep}, "
-                                 f"not {frame_entry(index)!r} at t = {float(time)!r}")
+                raise ValueError(
+                    f"{pvd}: entry {index} is {file!r} at t = {timestep}, "
+                    f"not {frame_entry(index)!r} at t = {float(time)!r}"
+                )
         if series is not None and count == len(series) and not whole:
             raise ValueError(f"{pvd} holds more than the run's {count} entries and closing tags")
     if count == 0:
@@ -376,8 +393,7 @@ def check_series(out_dir: Path, times: list[float] | None, digest: tuple[int, in
             raise ValueError(f"frame {index} ({frame_entry(index)}) is missing")
     last = _digest(atomic.read_own_bytes(out_dir / frame_entry(count - 1)))
     if digest is not None and tuple(int(v) for v in digest) != last:
-        raise ValueError(f"frame {count - 1} ({frame_entry(count - 1)}) is not the one "
-                         "the checkpoint recorded")
+        raise ValueError(f"frame {count - 1} ({frame_entry(count - 1)}) is not the one the checkpoint recorded")
     return last
 
 

@@ -10,6 +10,7 @@ Schur complement of the corner (block elimination / bordering)::
 
     T x1 = f,  T x2 = c,  (d - r.x2) z = g - r.x1,  x = x1 - x2 z.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -66,8 +67,14 @@ class BorderedMatrix:
         bands[0, 1:] = self.upper[:-1]
         bands[1] = self.diag
         bands[2, :-1] = self.lower[1:]
-        both = solve_banded((1, 1), bands, np.column_stack([rhs[:n], self.column]),
-                            overwrite_ab=True, overwrite_b=True, check_finite=False)
+        both = solve_banded(
+            (1, 1),
+            bands,
+            np.column_stack([rhs[:n], self.column]),
+            overwrite_ab=True,
+            overwrite_b=True,
+            check_finite=False,
+        )
         x1, x2 = both[:, 0], both[:, 1]
         # Elementwise sums, not BLAS dots: threaded dots cost milliseconds on long vectors.
         r1, r2 = np.sum(self.row[:, None] * both, axis=0)

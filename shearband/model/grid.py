@@ -1,4 +1,5 @@
 """The finite-volume grid across the layer: N equal cells on 0 <= y <= L."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

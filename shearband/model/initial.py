@@ -1,4 +1,5 @@
 """The initial compactivity profile of a layer (``docs/model.md``, "Initial state")."""
+
 from __future__ import annotations
 
 from typing import Protocol
@@ -41,8 +42,7 @@ def initial_profile(initial: InitialProfile, y: np.ndarray) -> np.ndarray:
     :data:`CHI_FLOOR`.
     """
     y = np.asarray(y, dtype=float)
-    chi = initial.chi + initial.perturbation * np.exp(
-        -((y - initial.center) ** 2) / (2.0 * initial.width**2))
+    chi = initial.chi + initial.perturbation * np.exp(-((y - initial.center) ** 2) / (2.0 * initial.width**2))
     if initial.noise > 0.0:
         rng = np.random.default_rng(initial.seed)
         chi = chi + initial.noise * rng.uniform(-1.0, 1.0, size=y.shape)

@@ -30,6 +30,7 @@ then the faces in order on one thread.  The per-cell functions are inlined
 into the cell pass (``inline="always"``: 1.25x faster than calls, measured
 at N = 3200 in ``docs/performance.md``).
 """
+
 from __future__ import annotations
 
 import math
@@ -64,8 +65,9 @@ def limit_threads(count: int) -> None:
     set_num_threads(max(1, min(int(count), int(config.NUMBA_NUM_THREADS))))  # type: ignore[attr-defined]
 
 
-def constants(p: Parameters, ell: float, dy: float, source: bool, diffusivity: float | None,
-              table: ChihatTable | None = None) -> np.ndarray:
+def constants(
+    p: Parameters, ell: float, dy: float, source: bool, diffusivity: float | None, table: ChihatTable | None = None
+) -> np.ndarray:
     """The kernel's scalar inputs: ``p``, the transport (``ell``, a constant ``D`` or NaN),
     ``1/dy^2``, the source switch and the table's range."""
     t = chihat_table(p) if table is None else table
@@ -186,8 +188,9 @@ def _exact_excess(lr: float, c: np.ndarray) -> tuple:
 
 
 @_inline
-def _reciprocal_chihat(q: float, c: np.ndarray, rows: np.ndarray, seg_scale: np.ndarray,
-                       seg_base: np.ndarray, exact: np.ndarray) -> tuple:
+def _reciprocal_chihat(
+    q: float, c: np.ndarray, rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray
+) -> tuple:
     """``w = 1/chihat(|q|)`` and ``dw/dln|q|`` (vft.reciprocal_chihat_flow) at one cell."""
     aq = abs(q)
     if aq > 0.0:
@@ -222,8 +225,17 @@ def _reciprocal_chihat(q: float, c: np.ndarray, rows: np.ndarray, seg_scale: np.
 
 
 @_inline
-def _cell(s: float, chi: float, ratio: float, root: float, c: np.ndarray, rows: np.ndarray,
-          seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray) -> tuple:
+def _cell(
+    s: float,
+    chi: float,
+    ratio: float,
+    root: float,
+    c: np.ndarray,
+    rows: np.ndarray,
+    seg_scale: np.ndarray,
+    seg_base: np.ndarray,
+    exact: np.ndarray,
+) -> tuple:
     """One cell in wall units: ``S, dS/dchi, dS/ds, q, dq/dchi, dq/ds`` (overburden.source, .to_wall)."""
     lam, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi = _rheology(s / ratio, chi, c)
     value, d_chi, d_s = 0.0, 0.0, 0.0
@@ -242,44 +254,87 @@ def _cell(s: float, chi: float, ratio: float, root: float, c: np.ndarray, rows: 
         dnum_dchi = dgamma_dchi * dgamma_factor - dw_factor * dw_dchi - (gamma + noise) * w
         dnum_ds = dgamma_ds * dgamma_factor - dw_factor * dw_ds
         value = root * (rate * num / den)
-        d_chi = root * (c[EPS0] * lam / chi**2 * num / den
-                        + rate * (dnum_dchi * den + num * theta * dw_dchi) / den**2)
+        d_chi = root * (c[EPS0] * lam / chi**2 * num / den + rate * (dnum_dchi * den + num * theta * dw_dchi) / den**2)
         d_s = root * (rate * (dnum_ds * den + num * theta * dw_ds) / den**2) / ratio
     return value, d_chi, d_s, root * q, root * dq_dchi, root * dq_ds / ratio
 
 
 @_inline
-def _fill_cell(i: int, chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
-               rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
-               cells: np.ndarray) -> None:
+def _fill_cell(
+    i: int,
+    chi: np.ndarray,
+    s: float,
+    ratio: np.ndarray,
+    root: np.ndarray,
+    c: np.ndarray,
+    rows: np.ndarray,
+    seg_scale: np.ndarray,
+    seg_base: np.ndarray,
+    exact: np.ndarray,
+    cells: np.ndarray,
+) -> None:
     """``cells[:, i] = _cell(...)``: cell ``i`` of the cell pass (the body of both variants)."""
     (cells[0, i], cells[1, i], cells[2, i], cells[3, i], cells[4, i], cells[5, i]) = _cell(
-        s, chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact)
+        s, chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact
+    )
 
 
 @_jit
-def _cells_serial(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
-                  rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
-                  cells: np.ndarray) -> None:
+def _cells_serial(
+    chi: np.ndarray,
+    s: float,
+    ratio: np.ndarray,
+    root: np.ndarray,
+    c: np.ndarray,
+    rows: np.ndarray,
+    seg_scale: np.ndarray,
+    seg_base: np.ndarray,
+    exact: np.ndarray,
+    cells: np.ndarray,
+) -> None:
     """The cell pass on one thread, the cells in turn."""
     for i in range(chi.size):
         _fill_cell(i, chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
 
 
 @_parallel_jit
-def _cells_parallel(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
-                    rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
-                    cells: np.ndarray) -> None:
+def _cells_parallel(
+    chi: np.ndarray,
+    s: float,
+    ratio: np.ndarray,
+    root: np.ndarray,
+    c: np.ndarray,
+    rows: np.ndarray,
+    seg_scale: np.ndarray,
+    seg_base: np.ndarray,
+    exact: np.ndarray,
+    cells: np.ndarray,
+) -> None:
     """The cell pass with the cells shared among numba's threads (each cell on its own)."""
     for i in prange(chi.size):
         _fill_cell(i, chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
 
 
 @_jit
-def layer_kernel(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray, c: np.ndarray,
-                 rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray,
-                 f: np.ndarray, jacobian: bool, lower: np.ndarray, diag: np.ndarray, upper: np.ndarray,
-                 column: np.ndarray, dq_dchi: np.ndarray, parallel: bool) -> tuple:
+def layer_kernel(
+    chi: np.ndarray,
+    s: float,
+    ratio: np.ndarray,
+    root: np.ndarray,
+    c: np.ndarray,
+    rows: np.ndarray,
+    seg_scale: np.ndarray,
+    seg_base: np.ndarray,
+    exact: np.ndarray,
+    f: np.ndarray,
+    jacobian: bool,
+    lower: np.ndarray,
+    diag: np.ndarray,
+    upper: np.ndarray,
+    column: np.ndarray,
+    dq_dchi: np.ndarray,
+    parallel: bool,
+) -> tuple:
     """Fill ``f`` (the chi rows of ``F``) and, with ``jacobian``, the blocks; return the sums.
 
     ``f, lower, diag, upper, column, dq_dchi`` have N entries (the blocks are
@@ -309,8 +364,14 @@ def layer_kernel(chi: np.ndarray, s: float, ratio: np.ndarray, root: np.ndarray,
     p_col = 0.0  # its column term from the left face
     for i in range(n + 1):
         if i < n:
-            value, d_chi, d_s, q, dqc, dqs = (cells[0, i], cells[1, i], cells[2, i], cells[3, i],
-                                              cells[4, i], cells[5, i])
+            value, d_chi, d_s, q, dqc, dqs = (
+                cells[0, i],
+                cells[1, i],
+                cells[2, i],
+                cells[3, i],
+                cells[4, i],
+                cells[5, i],
+            )
             sum_q += q
             sum_dq_ds += dqs
             aq = abs(q)

@@ -37,6 +37,7 @@ the readable reference the kernel is tested against, and the fallback
 where numba cannot be imported).  :meth:`LayerModel.rate`
 alone computes no derivative.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -198,8 +199,9 @@ class LayerModel:
             return root * value, root * st.q
         return np.zeros_like(chi), root * local_rate(s_loc, chi, self.params).q
 
-    def _assemble(self, u: np.ndarray, t: float, value: np.ndarray, q: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _assemble(
+        self, u: np.ndarray, t: float, value: np.ndarray, q: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``F`` from the source and the rates, with the face diffusivities and differences."""
         chi = u[:-1]
         d_face = self.face_diffusivity(np.abs(q))
@@ -227,14 +229,14 @@ class LayerModel:
         if packed is None or packed[0][0] is not key[0] or packed[0][1:] != key[1:]:
             assert self._compiled is not None
             table = chihat_table(self.params)
-            c = self._compiled.constants(self.params, self.ell, self.grid.dy, self.source_on,
-                                         self.diffusivity, table)
+            c = self._compiled.constants(self.params, self.ell, self.grid.dy, self.source_on, self.diffusivity, table)
             packed = (key, (c, table.rows, table.seg_scale, table.seg_base, table.exact))
             self._packed = packed
         return packed[1]
 
-    def _run_kernel(self, chi: np.ndarray, s: float, f: np.ndarray, jacobian: bool,
-                    blocks: tuple[np.ndarray, ...]) -> tuple[float, float]:
+    def _run_kernel(
+        self, chi: np.ndarray, s: float, f: np.ndarray, jacobian: bool, blocks: tuple[np.ndarray, ...]
+    ) -> tuple[float, float]:
         """The compiled kernel into ``f`` (and ``blocks``: lower, diag, upper, column, dq/dchi),
         its cells on the variant the chooser picks, timed for it; returns the kernel's sums."""
         assert self._compiled is not None
@@ -242,8 +244,9 @@ class LayerModel:
         chooser = self.threads[jacobian]
         variant = chooser.pick()
         start = time.perf_counter()
-        sums = self._compiled.layer_kernel(chi, s, self.pressure.ratio, self.pressure.root, *inputs, f, jacobian,
-                                           *blocks, variant == 1)
+        sums = self._compiled.layer_kernel(
+            chi, s, self.pressure.ratio, self.pressure.root, *inputs, f, jacobian, *blocks, variant == 1
+        )
         chooser.record(variant, time.perf_counter() - start)
         return sums
 
@@ -317,5 +320,6 @@ class LayerModel:
         the stress that carries ``q_b`` plus the row's forcing, whatever ``h``.
         """
         extra = float(self.forcing(t)[1]) if self.forcing is not None else 0.0
-        return self.loading.stress(chi, self.params, s_old, s_guess, h if self.loading.mass else 1.0, extra,
-                                   self.pressure)
+        return self.loading.stress(
+            chi, self.params, s_old, s_guess, h if self.loading.mass else 1.0, extra, self.pressure
+        )

@@ -17,6 +17,7 @@ Under an overburden (:mod:`shearband.model.overburden`) ``q`` is each cell's
 rate in units of ``1/tau_w``, ``sqrt(P) q_loc(s/P, chi)``: every method takes
 the profile as ``pressure`` (None: the uniform layer, ``P = 1``).
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -52,13 +53,20 @@ class Loading:
         """The stress row ``scale (q_b - <q>)``."""
         return self.scale * (self.q_b - mean_q)
 
-    def check(self, chi: np.ndarray, p: Parameters, extra: float = 0.0,
-              pressure: Overburden | None = None) -> None:
+    def check(self, chi: np.ndarray, p: Parameters, extra: float = 0.0, pressure: Overburden | None = None) -> None:
         """Raise :class:`StepFailed` if no stress makes ``chi`` carry the rate ``q_b + extra``
         (rigid only; ``extra`` is a manufactured forcing of the stress row)."""
 
-    def stress(self, chi: np.ndarray, p: Parameters, s_old: float, s_guess: float, h: float,
-               extra: float = 0.0, pressure: Overburden | None = None) -> float:
+    def stress(
+        self,
+        chi: np.ndarray,
+        p: Parameters,
+        s_old: float,
+        s_guess: float,
+        h: float,
+        extra: float = 0.0,
+        pressure: Overburden | None = None,
+    ) -> float:
         """The stress that solves the row of an implicit step at fixed ``chi``::
 
             g(s) = mass (s - s_old) - h (scale (q_b - <q(s, chi)>) + extra) = 0
@@ -106,8 +114,7 @@ class RigidLoading(Loading):
         """The largest ``<q>`` any stress gives (:func:`rigid_capacity`)."""
         return rigid_capacity(chi, p, pressure)
 
-    def check(self, chi: np.ndarray, p: Parameters, extra: float = 0.0,
-              pressure: Overburden | None = None) -> None:
+    def check(self, chi: np.ndarray, p: Parameters, extra: float = 0.0, pressure: Overburden | None = None) -> None:
         target = self.q_b + extra
         q_cap = self.capacity(chi, p, pressure)
         if target >= q_cap:
@@ -115,8 +122,9 @@ class RigidLoading(Loading):
                 f"rigid loading cannot carry q_b = {target:.4g}: the layer's rate saturates at {q_cap:.4g}"
             )
 
-    def carried_stress(self, chi: np.ndarray, p: Parameters, s_guess: float, extra: float = 0.0,
-                       pressure: Overburden | None = None) -> float:
+    def carried_stress(
+        self, chi: np.ndarray, p: Parameters, s_guess: float, extra: float = 0.0, pressure: Overburden | None = None
+    ) -> float:
         """The stress with ``<q(s, chi)> = q_b + extra``."""
         return self.stress(chi, p, s_old=0.0, s_guess=s_guess, h=1.0, extra=extra, pressure=pressure)
 

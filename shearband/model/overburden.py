@@ -20,6 +20,7 @@ and the chain rule gives every derivative: ``d/dchi`` takes the factor
 ``R``, ``d/ds`` the factor ``R/P``.  With ``G = 0``, ``P = R = 1`` exactly,
 so every product and quotient is the uniform model's, bit for bit.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -73,8 +74,7 @@ class Overburden:
         stay local rates (per ``tau(y)``), ``dGamma/ds -> dGamma/ds / P``.
         """
         r, p = self.root, self.ratio
-        return replace(st, q=r * st.q, dq_ds=r * st.dq_ds / p, dq_dchi=r * st.dq_dchi,
-                       dgamma_ds=st.dgamma_ds / p)
+        return replace(st, q=r * st.q, dq_ds=r * st.dq_ds / p, dq_dchi=r * st.dq_dchi, dgamma_ds=st.dgamma_ds / p)
 
     def flow(self, s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> LocalState:
         """The local rheology of every cell at the wall stress ``s``, in wall units (:meth:`to_wall`)."""
@@ -85,8 +85,13 @@ class Overburden:
         ``dS/ds = (R/P) S_loc,s``; ``chihat`` is that of the local rate."""
         src = chi_source(self.local_stress(s), chi, p)
         r = self.root
-        return SourceTerms(value=r * src.value, d_chi=r * src.d_chi, d_s=r * src.d_s / self.ratio,
-                           chihat=src.chihat, local=self.to_wall(src.local))
+        return SourceTerms(
+            value=r * src.value,
+            d_chi=r * src.d_chi,
+            d_s=r * src.d_s / self.ratio,
+            chihat=src.chihat,
+            local=self.to_wall(src.local),
+        )
 
     def capacity(self, chi: np.ndarray, p: Parameters) -> np.ndarray:
         """The most each cell can flow, per ``tau_w``: ``R 2 eps0 C0 Lambda(chi)``."""

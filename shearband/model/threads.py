@@ -14,6 +14,7 @@ one now and then, so it follows a machine whose load changes during a run.
 The choice changes only the time, never a result, so a run is reproducible
 and its resume exact whichever variant ran.
 """
+
 from __future__ import annotations
 
 import math

@@ -20,6 +20,7 @@ where ``alpha_eff`` switches on, near ``L = A/chihat0``, where the segments
 are finest.  :mod:`shearband.physics.vft` reads it for ``chihat(q)``, and
 the compiled kernel (:mod:`shearband.model.kernel`) reads its arrays.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -119,16 +120,16 @@ def _build_table(chihat0: float, chihat1: float, chihatA: float, A: float) -> Ch
         u_checks = starts[seg_c] + width * local_c
         x, dz = _exact_excess(np.exp(np.concatenate([u_nodes, u_checks])), p)
         z = np.log(x)
-        z_nodes, dz_nodes, z_checks = z[: u_nodes.size], dz[: u_nodes.size], z[u_nodes.size:]
+        z_nodes, dz_nodes, z_checks = z[: u_nodes.size], dz[: u_nodes.size], z[u_nodes.size :]
         first, first_c = 0, 0
         retry = []
         for j, k in zip(todo, n):
-            zs, ds = z_nodes[first: first + k + 1], dz_nodes[first: first + k + 1] * (width / k)
+            zs, ds = z_nodes[first : first + k + 1], dz_nodes[first : first + k + 1] * (width / k)
             c = _hermite(zs[:-1], zs[1:], ds[:-1], ds[1:])
             s = np.tile(checks, k)
             rows = c[np.repeat(np.arange(k), checks.size)]
             approx = rows[:, 0] + s * (rows[:, 1] + s * (rows[:, 2] + s * rows[:, 3]))
-            err = np.max(np.abs(approx - z_checks[first_c: first_c + k * checks.size]))
+            err = np.max(np.abs(approx - z_checks[first_c : first_c + k * checks.size]))
             if err > TABLE_TOLERANCE and level[j] < _MAX_LEVEL:
                 retry.append(j)
             else:
@@ -142,8 +143,9 @@ def _build_table(chihat0: float, chihat1: float, chihatA: float, A: float) -> Ch
     return _assemble(u_lo, u_hi, width, starts, coefs, exact)
 
 
-def _assemble(u_lo: float, u_hi: float, width: float, starts: np.ndarray,
-              coefs: list[np.ndarray], exact: np.ndarray) -> ChihatTable:
+def _assemble(
+    u_lo: float, u_hi: float, width: float, starts: np.ndarray, coefs: list[np.ndarray], exact: np.ndarray
+) -> ChihatTable:
     """Rows in ``d = u - u_k`` from the cubics in ``s = d/h`` of every segment."""
     intervals = np.array([c.shape[0] for c in coefs], dtype=float)
     offsets = np.concatenate([[0.0], np.cumsum(intervals)[:-1]])
@@ -160,8 +162,9 @@ def _assemble(u_lo: float, u_hi: float, width: float, starts: np.ndarray,
     seg_scale, seg_base = np.append(scale, scale[-1]), np.append(base, base[-1])
     for a in (rows, seg_scale, seg_base, exact):
         a.flags.writeable = False  # shared by every caller through the cache
-    return ChihatTable(u_lo=u_lo, u_hi=u_hi, seg_width=width, seg_scale=seg_scale,
-                       seg_base=seg_base, rows=rows, exact=exact)
+    return ChihatTable(
+        u_lo=u_lo, u_hi=u_hi, seg_width=width, seg_scale=seg_scale, seg_base=seg_base, rows=rows, exact=exact
+    )
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ reference): chi_ss, s/p and Gamma to 2e-14 relative for every q in
 ``[1e-300, q0)``, limited by the chihat table (1e-13 in ``chihat - chihat0``);
 Gamma below the smallest normal double (tapping, q < ~1e-154) is subnormal or 0.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

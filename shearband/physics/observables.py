@@ -50,6 +50,7 @@ within its stated ``ACCURACY`` of the root search); NaN when there is no
 band, when ``band_rate`` is outside ``[1e-300, q0)`` or when no stable
 steady state exists there.
 """
+
 from __future__ import annotations
 
 import math
@@ -67,8 +68,7 @@ BAND_CONTRAST = 2.0
 #: A value an observable does not have (no band, or no theory at band_rate).
 MISSING = math.nan
 #: The band's measures, which have no value while no band exists.
-BAND_MEASURES = ("band_width", "band_flow_fraction", "band_rate", "band_center", "band_chi",
-                 "band_v", "band_extent")
+BAND_MEASURES = ("band_width", "band_flow_fraction", "band_rate", "band_center", "band_chi", "band_v", "band_extent")
 #: The homogeneous theory at band_rate.
 THEORY_COLUMNS = ("hom_chi_qband", "hom_s_qband", "hom_v_qband")
 #: The observables that may be missing (NaN); every other one is finite.
@@ -194,8 +194,7 @@ def dilation(v: np.ndarray, v_initial: np.ndarray, dy: float) -> float:
     return float(np.sum(v - v_initial) * dy)
 
 
-def band_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray,
-                     v: np.ndarray) -> dict[str, float]:
+def band_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray, v: np.ndarray) -> dict[str, float]:
     """The band's measures of one state (no theory): see the module docstring.
 
     Every value is a float except ``band`` (a bool) and ``band_count`` (an
@@ -203,26 +202,34 @@ def band_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray,
     """
     region = half_maximum_region(y, dy, q)
     obs: dict[str, float] = {"band": region.exists}  # (a bool: an int, to the type checker)
-    obs.update({
-        "band_width": MISSING,
-        "participation_width": participation_width(q, dy),
-        "band_contrast": region.contrast,
-        "band_flow_fraction": MISSING,
-        "band_rate": MISSING,
-        "band_center": MISSING,
-        "band_chi": MISSING,
-        "band_v": MISSING,
-        "mean_chi": float(np.mean(chi)),
-        "band_extent": MISSING,
-        "band_count": region.count if region.exists else 0,
-    })
+    obs.update(
+        {
+            "band_width": MISSING,
+            "participation_width": participation_width(q, dy),
+            "band_contrast": region.contrast,
+            "band_flow_fraction": MISSING,
+            "band_rate": MISSING,
+            "band_center": MISSING,
+            "band_chi": MISSING,
+            "band_v": MISSING,
+            "mean_chi": float(np.mean(chi)),
+            "band_extent": MISSING,
+            "band_count": region.count if region.exists else 0,
+        }
+    )
     if region.exists:
         cells = region.inside
         scaled, _ = _relative(q)
         rate, band_chi, band_v = (float(np.mean(x[cells])) for x in (np.abs(q), chi, v))
-        obs.update(band_width=region.width, band_flow_fraction=float(np.sum(scaled[cells]) / np.sum(scaled)),
-                   band_rate=rate, band_center=region.center, band_chi=band_chi, band_v=band_v,
-                   band_extent=region.extent)
+        obs.update(
+            band_width=region.width,
+            band_flow_fraction=float(np.sum(scaled[cells]) / np.sum(scaled)),
+            band_rate=rate,
+            band_center=region.center,
+            band_chi=band_chi,
+            band_v=band_v,
+            band_extent=region.extent,
+        )
     return obs
 
 
@@ -238,9 +245,16 @@ def theory_at(q: float, params: Parameters) -> tuple[float, float, float] | None
     return steady_table(params)(float(q))
 
 
-def frame_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray, v: np.ndarray,
-                      v_initial: np.ndarray, stress: float,
-                      params: Parameters | None = None) -> dict[str, float]:
+def frame_observables(
+    y: np.ndarray,
+    dy: float,
+    chi: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    v_initial: np.ndarray,
+    stress: float,
+    params: Parameters | None = None,
+) -> dict[str, float]:
     """Every observable of one frame, in the order of the history columns.
 
     ``stress`` is in the frame's own column; without ``params`` the theory
@@ -256,5 +270,6 @@ def frame_observables(y: np.ndarray, dy: float, chi: np.ndarray, q: np.ndarray, 
 
 def finite_or_missing(observables: dict[str, float]) -> bool:
     """Whether every observable is finite, NaN allowed in the :data:`MISSING_COLUMNS` only."""
-    return all(math.isfinite(float(v)) or (k in MISSING_COLUMNS and math.isnan(float(v)))
-               for k, v in observables.items())
+    return all(
+        math.isfinite(float(v)) or (k in MISSING_COLUMNS and math.isnan(float(v))) for k, v in observables.items()
+    )

@@ -13,6 +13,7 @@ Presets (Table I, ``tab:parameters``):
 * tapping states ``off`` (``rho = 0, theta = 0.2``) and ``on``
   (``rho = 5e-4, theta = 0.18``).
 """
+
 from __future__ import annotations
 
 import math
@@ -49,8 +50,21 @@ TAPPING: dict[str, dict[str, float]] = {
 
 #: Parameter names a case or ``--set`` may override.
 PARAMETER_NAMES: tuple[str, ...] = (
-    "s0", "C0", "xi0", "beta", "chihat0", "chihat1", "chihatA", "A", "q0",
-    "eps0", "epsZ", "eps1", "eps_a", "rho", "theta",
+    "s0",
+    "C0",
+    "xi0",
+    "beta",
+    "chihat0",
+    "chihat1",
+    "chihatA",
+    "A",
+    "q0",
+    "eps0",
+    "epsZ",
+    "eps1",
+    "eps_a",
+    "rho",
+    "theta",
 )
 
 
@@ -165,7 +179,7 @@ def _check_compaction(p: Parameters) -> None:
         rule, values = "eps1 chihat0 < 1", ""
     raise ParameterError(
         f"the packing must keep a positive volume in its most compact state ({rule}: eq:V4 as "
-        f"chi -> 0, docs/model.md, \"Parameter ranges\"), got {values}eps1 = {p.eps1!r}, "
+        f'chi -> 0, docs/model.md, "Parameter ranges"), got {values}eps1 = {p.eps1!r}, '
         f"chihat0 = {p.chihat0!r}",
         key=key,
     )
@@ -183,20 +197,21 @@ def validate(p: Parameters) -> None:
     for name, (low, high) in RANGES.items():
         value = getattr(p, name)
         if not low <= value <= high:
-            raise ParameterError(f"must lie in [{low:g}, {high:g}] (docs/model.md, \"Parameter ranges\"), "
-                                 f"got {value!r}", key=name)
+            raise ParameterError(
+                f'must lie in [{low:g}, {high:g}] (docs/model.md, "Parameter ranges"), got {value!r}', key=name
+            )
     if 0.0 < p.rho < MIN_TAPPING:
-        raise ParameterError(f"must be 0 (no tapping) or at least {MIN_TAPPING:g} (docs/model.md, "
-                             f"\"Parameter ranges\"), got {p.rho!r}", key="rho")
+        raise ParameterError(
+            f'must be 0 (no tapping) or at least {MIN_TAPPING:g} (docs/model.md, "Parameter ranges"), got {p.rho!r}',
+            key="rho",
+        )
     if p.chihatA < p.chihat0 + MIN_VFT_WIDTH:
         raise ParameterError(
             f"must exceed chihat0 = {p.chihat0} by at least {MIN_VFT_WIDTH:g} (eq:vft), got {p.chihatA}",
             key="chihatA",
         )
     if not 0.0 <= p.theta < p.chihat0:
-        raise ParameterError(
-            f"must satisfy 0 <= theta < chihat0 = {p.chihat0}, got {p.theta}", key="theta"
-        )
+        raise ParameterError(f"must satisfy 0 <= theta < chihat0 = {p.chihat0}, got {p.theta}", key="theta")
     _check_compaction(p)
 
 
@@ -212,19 +227,13 @@ def make_parameters(
     Unknown preset or parameter names raise :class:`ParameterError`.
     """
     if material not in MATERIALS:
-        raise ParameterError(
-            f"unknown material {material!r} (choose from {', '.join(MATERIALS)})", key="material"
-        )
+        raise ParameterError(f"unknown material {material!r} (choose from {', '.join(MATERIALS)})", key="material")
     if tapping not in TAPPING:
-        raise ParameterError(
-            f"unknown tapping state {tapping!r} (choose from {', '.join(TAPPING)})", key="tapping"
-        )
+        raise ParameterError(f"unknown tapping state {tapping!r} (choose from {', '.join(TAPPING)})", key="tapping")
     values: dict[str, Any] = {**MATERIALS[material], **TAPPING[tapping]}
     for name, value in {**(overrides or {}), **more}.items():
         if name not in PARAMETER_NAMES:
-            raise ParameterError(
-                f"unknown parameter (known: {', '.join(PARAMETER_NAMES)})", key=name
-            )
+            raise ParameterError(f"unknown parameter (known: {', '.join(PARAMETER_NAMES)})", key=name)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(f"must be a number, got {value!r}", key=name)
         values[name] = float(value)

@@ -21,6 +21,7 @@ The derivatives an implicit solver needs are returned by :func:`local_state`
 together with the values, since they share most of the work; :func:`local_rate`
 evaluates the values alone (the same expressions) for a rate without its Jacobian.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

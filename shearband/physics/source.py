@@ -20,6 +20,7 @@ at q0.  Its derivatives have a finite jump there: ``dw/dln q`` tends to
 ``-1/A`` from below and is 0 above (see
 :func:`~shearband.physics.vft.reciprocal_chihat_flow`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -50,8 +51,9 @@ def steady_balance(gamma, chihat_value, xi, chi, p: Parameters):
     return gamma * (chihat_value - chi) - (xi + p.rho) * (chi - p.theta)
 
 
-def _fraction(gamma: np.ndarray, xi: np.ndarray, chi: np.ndarray, w: np.ndarray, p: Parameters
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _fraction(
+    gamma: np.ndarray, xi: np.ndarray, chi: np.ndarray, w: np.ndarray, p: Parameters
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``xi + rho``, ``N = Gamma (1 - chi w) - (xi + rho)(chi - theta) w`` and ``D = 1 - theta w``."""
     noise = xi + p.rho
     num = gamma * (1.0 - chi * w) - noise * (chi - p.theta) * w
@@ -93,14 +95,9 @@ def chi_source(s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> SourceT
     value = rate * num / den
     dgamma_factor = 1.0 - chi * w - st.dxi_dgamma * (chi - p.theta) * w
     dw_factor = st.gamma * chi + noise * (chi - p.theta)
-    dnum_dchi = (
-        st.dgamma_dchi * dgamma_factor - dw_factor * dw_dchi - (st.gamma + noise) * w
-    )
+    dnum_dchi = st.dgamma_dchi * dgamma_factor - dw_factor * dw_dchi - (st.gamma + noise) * w
     dnum_ds = st.dgamma_ds * dgamma_factor - dw_factor * dw_ds
-    d_chi = (
-        p.eps0 * st.lam / chi**2 * num / den
-        + rate * (dnum_dchi * den + num * p.theta * dw_dchi) / den**2
-    )
+    d_chi = p.eps0 * st.lam / chi**2 * num / den + rate * (dnum_dchi * den + num * p.theta * dw_dchi) / den**2
     d_s = rate * (dnum_ds * den + num * p.theta * dw_ds) / den**2
     with np.errstate(divide="ignore"):
         ch = 1.0 / w

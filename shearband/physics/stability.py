@@ -15,6 +15,7 @@ strengthening): every mode decays.  While a compact layer is loaded
 ``dS/dchi > 0`` can hold for a while; the growth of the longest mode over a
 homogeneous path ``(t, s(t), chi(t))`` is ``exp(int sigma dt)``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -23,8 +24,7 @@ from .params import Parameters
 from .source import chi_source
 
 
-def source_slope(s: np.ndarray | float, chi: np.ndarray | float,
-                 params: Parameters) -> tuple[np.ndarray, np.ndarray]:
+def source_slope(s: np.ndarray | float, chi: np.ndarray | float, params: Parameters) -> tuple[np.ndarray, np.ndarray]:
     """``dS/dchi`` at fixed stress, and ``|q|``, of homogeneous states (broadcast)."""
     s, chi = np.broadcast_arrays(np.asarray(s, float), np.asarray(chi, float))
     src = chi_source(s.ravel(), chi.ravel(), params)
@@ -69,8 +69,9 @@ def discrete_k2(k: np.ndarray, dy: float) -> np.ndarray:
     return 2.0 * (1.0 - np.cos(k * dy)) / dy**2
 
 
-def linear_perturbation(t, s, chi, delta0: np.ndarray, y: np.ndarray, dy: float,
-                        params: Parameters, ell: float, c0: float) -> np.ndarray:
+def linear_perturbation(
+    t, s, chi, delta0: np.ndarray, y: np.ndarray, dy: float, params: Parameters, ell: float, c0: float
+) -> np.ndarray:
     """``delta(t_n, y_i)``: a zero-mean perturbation ``delta0`` carried by the linear rates.
 
     Along a homogeneous path ``(t, s(t), chi(t))`` each cosine mode of

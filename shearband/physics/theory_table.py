@@ -44,6 +44,7 @@ One lookup costs some microseconds (two Clenshaw sums of :data:`NODES` terms
 and eq:V4, in plain Python); building a piece costs one vectorized root search at
 its nodes, and again at each halving.
 """
+
 from __future__ import annotations
 
 import bisect

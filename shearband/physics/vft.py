@@ -20,6 +20,7 @@ Two ways to invert it:
   the Newton root, with Newton's method where the table does not hold
   (:mod:`shearband.physics.chihat_table`).
 """
+
 from __future__ import annotations
 
 from typing import Literal, overload

@@ -9,6 +9,7 @@ the reference every faster inversion is held to: the table of
 :func:`shearband.physics.vft.chihat_exact` and the compiled kernel's scalar
 iteration (:mod:`shearband.model.kernel`) follow it step for step.
 """
+
 from __future__ import annotations
 
 from typing import Protocol

@@ -9,6 +9,7 @@
 ``chi_c = 2 eps_a / epsZ``, zero above.  Glass beads have no misalignment
 term (``Parameters.misalignment`` is False).
 """
+
 from __future__ import annotations
 
 import math

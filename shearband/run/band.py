@@ -22,6 +22,7 @@ them, in the band margin ``1 - 2 q_min/q_max`` (zero where the contrast is
 narrowest band are the extreme accepted steps.  A zero-D run (one cell) has
 no band: its crossings stay None.
 """
+
 from __future__ import annotations
 
 import math
@@ -54,7 +55,7 @@ class Sample:
     strain: float
     stress: float
     margin: float  # >= 0 iff a band exists
-    width: float   # band_width
+    width: float  # band_width
 
 
 @dataclass
@@ -100,8 +101,16 @@ class BandEvents:
         return self.last_strain + (0.0 - m0) / (m1 - m0) * (sample.strain - self.last_strain)
 
     # -- resume ---------------------------------------------------------------
-    _SCALARS = ("peak_stress", "peak_stress_strain", "band_start_strain", "band_end_strain",
-                "narrowest_width", "narrowest_strain", "last_strain", "last_margin")
+    _SCALARS = (
+        "peak_stress",
+        "peak_stress_strain",
+        "band_start_strain",
+        "band_end_strain",
+        "narrowest_width",
+        "narrowest_strain",
+        "last_strain",
+        "last_margin",
+    )
 
     def arrays(self) -> dict[str, np.ndarray | float]:
         out: dict[str, np.ndarray | float] = {k: float(getattr(self, k)) for k in self._SCALARS}
@@ -121,6 +130,7 @@ class BandEvents:
 
     def report(self, length: float) -> dict[str, Any]:
         """The section of ``summary.json`` (None for what never happened)."""
+
         def opt(x: float) -> float | None:
             return None if not math.isfinite(x) else float(x)
 
@@ -216,14 +226,14 @@ def band_life_line(band: dict[str, Any] | None, final_strain: float) -> str:
     if not band or band.get("dimension") == "0D":
         return "uniform layer (0D): no band"
     peak = band.get("peak_stress")
-    peak_text = (f"; peak s/p = {peak:.4g} at strain {band['peak_stress_strain']:.3g}"
-                 if peak is not None else "")
+    peak_text = f"; peak s/p = {peak:.4g} at strain {band['peak_stress_strain']:.3g}" if peak is not None else ""
     start = band.get("band_start_strain")
     if start is None:
         return f"no band formed{peak_text}"
     end = band.get("band_end_strain")
-    life = (f"until strain {end:.3g}" if end is not None
-            else f"still alive at strain {final_strain:.3g}")
-    return (f"band from strain {start:.3g} {life}; narrowest W = {band['narrowest_band_width']:.3g} "
-            f"({band['narrowest_band_width_over_L']:.3g} L) at strain {band['narrowest_band_strain']:.3g}"
-            f"{peak_text}")
+    life = f"until strain {end:.3g}" if end is not None else f"still alive at strain {final_strain:.3g}"
+    return (
+        f"band from strain {start:.3g} {life}; narrowest W = {band['narrowest_band_width']:.3g} "
+        f"({band['narrowest_band_width_over_L']:.3g} L) at strain {band['narrowest_band_strain']:.3g}"
+        f"{peak_text}"
+    )

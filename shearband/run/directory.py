@@ -34,6 +34,7 @@ raises the project's errors (:mod:`shearband.errors`); it prints nothing:
 what a caller wants to show goes to the
 :class:`~shearband.run.trackers.Progress` it passes.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -98,8 +99,14 @@ RESUMABLE = ("wall-time limit", "I/O error")
 class RunDirectory:
     """One run's directory: start or resume, run the loop, write the summary."""
 
-    def __init__(self, case: Case, out_dir: Path, max_wall: float | None = None,
-                 progress: Progress | None = None, overrides: Sequence[str] = ()):
+    def __init__(
+        self,
+        case: Case,
+        out_dir: Path,
+        max_wall: float | None = None,
+        progress: Progress | None = None,
+        overrides: Sequence[str] = (),
+    ):
         self.case = case
         self.overrides = tuple(overrides)  # the case's --set texts, kept in the manifest for --resume
         self.out = Path(out_dir)
@@ -151,9 +158,11 @@ class RunDirectory:
         except OSError as exc:
             raise InputError(f"cannot resume: {exc.strerror or exc}", source=where) from None
         if ck.fingerprint != self.fingerprint:
-            raise InputError(f"the case differs from the one {self.out} was started with; "
-                             "run it unchanged to resume, or use --force to start over",
-                             source=self.case.source)
+            raise InputError(
+                f"the case differs from the one {self.out} was started with; "
+                "run it unchanged to resume, or use --force to start over",
+                source=self.case.source,
+            )
         if ck.state.u.shape != (self.sim.grid.cells + 1,):
             raise InputError("cannot resume: the checkpoint does not fit the case", source=where)
         self._check_outputs(ck)
@@ -169,22 +178,25 @@ class RunDirectory:
         analysis = self.analysis_trackers()
         for tracker in analysis:
             prefix = f"{tracker.name}."
-            tracker.restore({k[len(prefix):]: v for k, v in ck.trackers.items() if k.startswith(prefix)})
+            tracker.restore({k[len(prefix) :]: v for k, v in ck.trackers.items() if k.startswith(prefix)})
         if ck.n_frames == self.last + 1:
             return self._already_finished(ck.state, analysis)
         faces = self.sim.output_grid.faces
         try:
-            fields = FieldWriter.reopen(self.out, faces, ck.n_frames, self._series(),
-                                        ck.trackers.get("fields.last_frame"))
-            history = HistoryWriter.reopen(self.out / HISTORY, self.columns, ck.n_frames,
-                                           ck.trackers.get("history.last_row"))
+            fields = FieldWriter.reopen(
+                self.out, faces, ck.n_frames, self._series(), ck.trackers.get("fields.last_frame")
+            )
+            history = HistoryWriter.reopen(
+                self.out / HISTORY, self.columns, ck.n_frames, ck.trackers.get("history.last_row")
+            )
             dataset = self._reopen_dataset(ck)
         except ValueError as exc:
             raise InputError(f"cannot resume: {one_line(str(exc))}", source=str(self.out)) from None
         except OSError as exc:
             raise output_failure(exc) from None
-        return self._run(ck.state, ck.n_frames, analysis, fields, history, dataset,
-                         self._checkpoints(ck.n_frames, analysis))
+        return self._run(
+            ck.state, ck.n_frames, analysis, fields, history, dataset, self._checkpoints(ck.n_frames, analysis)
+        )
 
     def _reopen_dataset(self, ck: Checkpoint) -> FieldsDataset:
         """``fields.nc`` cut to the checkpoint's frames (a new one when it counts none)."""
@@ -199,21 +211,37 @@ class RunDirectory:
         try:
             series = self._series()
             check_series(self.out, series[:n], ck.trackers.get("fields.last_frame"), series=series)
-            check_history(self.out / HISTORY, self.columns, n, ck.trackers.get("history.last_row"),
-                          ck.trackers.get("history.digest"), rows_max=self.last + 1)
+            check_history(
+                self.out / HISTORY,
+                self.columns,
+                n,
+                ck.trackers.get("history.last_row"),
+                ck.trackers.get("history.digest"),
+                rows_max=self.last + 1,
+            )
             if n > 0:
                 check_fields(self.out / FIELDS_NC, n, ck.trackers.get("netcdf.digest"))
         except ValueError as exc:
-            raise InputError(f"cannot resume: {one_line(str(exc))} (the checkpoint counts {n} frames); "
-                             "use --force to start over", source=str(self.out)) from None
+            raise InputError(
+                f"cannot resume: {one_line(str(exc))} (the checkpoint counts {n} frames); use --force to start over",
+                source=str(self.out),
+            ) from None
         except OSError as exc:
             raise InputError(f"cannot resume: {exc.filename}: {exc.strerror}", source=str(self.out)) from None
 
     def _checkpoints(self, n_frames: int, analysis: list[Tracker]) -> CheckpointTracker:
         return CheckpointTracker(self.out, self.fingerprint, self.clock, n_frames, self._evaluations, analysis)
 
-    def _run(self, state: SolverState, first: int, analysis: list[Tracker], fields: FieldWriter,
-             history: HistoryWriter, dataset: FieldsDataset, checkpoints: CheckpointTracker) -> RunOutcome:
+    def _run(
+        self,
+        state: SolverState,
+        first: int,
+        analysis: list[Tracker],
+        fields: FieldWriter,
+        history: HistoryWriter,
+        dataset: FieldsDataset,
+        checkpoints: CheckpointTracker,
+    ) -> RunOutcome:
         files = [FieldsTracker(fields), HistoryTracker(history), DatasetTracker(dataset)]
         checkpoints.trackers = [*analysis, *files]  # what a checkpoint records of the files, to check on resume
         kymograph = KymographTracker(self.out, self._centres())
@@ -224,52 +252,70 @@ class RunDirectory:
         state, status = result.state, result.as_status()
         final = state
         if result.bad_frame:  # report the last frame's state, with the run's counters
-            final = replace(checkpoints.at_frame[0], steps=state.steps, rejected=state.rejected,
-                            newton_iterations=state.newton_iterations)
+            final = replace(
+                checkpoints.at_frame[0],
+                steps=state.steps,
+                rejected=state.rejected,
+                newton_iterations=state.newton_iterations,
+            )
         if status["status"] == "stopped":
             status["resumable"] = status["reason"] in RESUMABLE
         unwritten = self._write_summary(final, status, checkpoints.n_frames, analysis)
         if kymograph.warning:  # told at once only when the run finished (a resume writes it again)
             self._warn(kymograph.warning, tell=status["status"] == "finished")
-        outcome = replace(self._outcome(status, checkpoints.n_frames, final, analysis),
-                          warnings=tuple(self._warnings))
+        outcome = replace(self._outcome(status, checkpoints.n_frames, final, analysis), warnings=tuple(self._warnings))
         if status["status"] == "stopped":
             stop = result.stop
             assert stop is not None
             hint = "; continue with --resume" if status["resumable"] else ""
             if isinstance(stop, OutputFailed):
                 hint = "; fix the cause, then continue with --resume"
-            return replace(outcome, exit_code=stop.exit_code,
-                           message=f"run stopped: {one_line(str(stop))}{unwritten}{hint}")
+            return replace(
+                outcome, exit_code=stop.exit_code, message=f"run stopped: {one_line(str(stop))}{unwritten}{hint}"
+            )
         if unwritten:
-            return replace(outcome, exit_code=OutputFailed.exit_code,
-                           message=f"run {status['status']}, but{unwritten}")
+            return replace(outcome, exit_code=OutputFailed.exit_code, message=f"run {status['status']}, but{unwritten}")
         if status["status"] == "interrupted":
-            return replace(outcome, exit_code=128 + int(status["signal"]),
-                           message=f"interrupted by {status['reason']}; continue with --resume")
+            return replace(
+                outcome,
+                exit_code=128 + int(status["signal"]),
+                message=f"interrupted by {status['reason']}; continue with --resume",
+            )
         return outcome
 
-    def _outcome(self, status: dict[str, Any], n_frames: int, state: SolverState,
-                 analysis: list[Tracker]) -> RunOutcome:
+    def _outcome(
+        self, status: dict[str, Any], n_frames: int, state: SolverState, analysis: list[Tracker]
+    ) -> RunOutcome:
         band = next((t.summary() for t in analysis if t.name == "band"), None)
-        return RunOutcome(status=status["status"], exit_code=0, out_dir=self.out, n_frames=n_frames,
-                          final_state=state, strain=self.sim.strain_at(state.t), band=band,
-                          reason=status.get("reason"), detail=status.get("detail"),
-                          resumable=bool(status.get("resumable", status["status"] == "interrupted")))
+        return RunOutcome(
+            status=status["status"],
+            exit_code=0,
+            out_dir=self.out,
+            n_frames=n_frames,
+            final_state=state,
+            strain=self.sim.strain_at(state.t),
+            band=band,
+            reason=status.get("reason"),
+            detail=status.get("detail"),
+            resumable=bool(status.get("resumable", status["status"] == "interrupted")),
+        )
 
     def _already_finished(self, state: SolverState, analysis: list[Tracker]) -> RunOutcome:
         done = (read_summary(self.out) or {}).get("status") == "finished"
-        outcome = replace(self._outcome({"status": "finished"}, self.last + 1, state, analysis),
-                          nothing_to_do=True)
+        outcome = replace(self._outcome({"status": "finished"}, self.last + 1, state, analysis), nothing_to_do=True)
         if not done:  # killed between the last checkpoint and the summary
             self._warn(write_kymograph_warning(self.out, {}, None))
             outcome = replace(outcome, warnings=tuple(self._warnings))
             unwritten = self._write_summary(state, {"status": "finished"}, self.last + 1, analysis)
             if unwritten:
-                return replace(outcome, exit_code=OutputFailed.exit_code,
-                               message=f"{self.out}: the run has finished, but{unwritten}")
-        return replace(outcome, message=f"{self.out}: the run has already finished ({self.last + 1} frames); "
-                                        "nothing to do")
+                return replace(
+                    outcome,
+                    exit_code=OutputFailed.exit_code,
+                    message=f"{self.out}: the run has finished, but{unwritten}",
+                )
+        return replace(
+            outcome, message=f"{self.out}: the run has already finished ({self.last + 1} frames); nothing to do"
+        )
 
     def _series(self) -> list[float]:
         """The time values ``fields.pvd`` gives the frames: their nominal strains as
@@ -294,26 +340,40 @@ class RunDirectory:
 
     def _evaluations(self) -> dict[str, int]:
         model = self.sim.model
-        return {"rate_evaluations": model.rate_evaluations,
-                "jacobian_evaluations": model.jacobian_evaluations}
+        return {"rate_evaluations": model.rate_evaluations, "jacobian_evaluations": model.jacobian_evaluations}
 
-    def _write_summary(self, state: SolverState, status: dict[str, Any], n_frames: int,
-                       analysis: list[Tracker]) -> str:
+    def _write_summary(self, state: SolverState, status: dict[str, Any], n_frames: int, analysis: list[Tracker]) -> str:
         """Write ``summary.json``; returns "" or, if it could not be written, a clause saying so."""
         status = {k: v for k, v in status.items() if k != "signal"}
         try:
-            atomic_write_json(self.out / SUMMARY,
-                              summary(self.case, self.sim, state, status, self.clock(), n_frames,
-                                      {t.name: s for t in analysis if (s := t.summary()) is not None}),
-                              follow=False)
+            atomic_write_json(
+                self.out / SUMMARY,
+                summary(
+                    self.case,
+                    self.sim,
+                    state,
+                    status,
+                    self.clock(),
+                    n_frames,
+                    {t.name: s for t in analysis if (s := t.summary()) is not None},
+                ),
+                follow=False,
+            )
         except OSError as exc:
             return f" ({output_failure(exc).detail}: {SUMMARY} not written)"
         return ""
 
 
-def run_case(case: Case, out_dir: Path, *, force: bool = False, resume: bool = False,
-             max_wall: float | None = None, progress: Progress | None = None,
-             overrides: Sequence[str] = ()) -> RunOutcome:
+def run_case(
+    case: Case,
+    out_dir: Path,
+    *,
+    force: bool = False,
+    resume: bool = False,
+    max_wall: float | None = None,
+    progress: Progress | None = None,
+    overrides: Sequence[str] = (),
+) -> RunOutcome:
     """Run a validated case into ``out_dir``; returns how it ended (:class:`RunOutcome`).
 
     The directory is locked for the whole run: a second writer is refused
@@ -344,8 +404,9 @@ def run_case(case: Case, out_dir: Path, *, force: bool = False, resume: bool = F
             except OSError as exc:
                 raise output_failure(exc) from None
             if case.q_source != "q":
-                progress.note(f"q_b = {case.loading.q:.6g} from omega = {case.loading.omega} rad/s "
-                              f"(tau = {case.tau:.4g} s)")
+                progress.note(
+                    f"q_b = {case.loading.q:.6g} from omega = {case.loading.omega} rad/s (tau = {case.tau:.4g} s)"
+                )
             with run.interrupts.installed():
                 return run.resume() if resume else run.start()
     finally:
@@ -353,9 +414,16 @@ def run_case(case: Case, out_dir: Path, *, force: bool = False, resume: bool = F
             remove_if_bare(out_dir)
 
 
-def run_case_file(path: str, out_dir: Path, overrides: list[str], *, force: bool = False,
-                  resume: bool = False, max_wall: float | None = None,
-                  progress: Progress | None = None) -> RunOutcome:
+def run_case_file(
+    path: str,
+    out_dir: Path,
+    overrides: list[str],
+    *,
+    force: bool = False,
+    resume: bool = False,
+    max_wall: float | None = None,
+    progress: Progress | None = None,
+) -> RunOutcome:
     """``shearband run``: load and validate, then run (:func:`run_case`).
 
     A resume applies the ``--set`` overrides the run was started with (kept in
@@ -365,5 +433,6 @@ def run_case_file(path: str, out_dir: Path, overrides: list[str], *, force: bool
     if resume:
         overrides = resume_overrides(Path(out_dir), overrides)
     case = load_case(path, overrides)
-    return run_case(case, out_dir, force=force, resume=resume, max_wall=max_wall, progress=progress,
-                    overrides=overrides)
+    return run_case(
+        case, out_dir, force=force, resume=resume, max_wall=max_wall, progress=progress, overrides=overrides
+    )

@@ -6,6 +6,7 @@ after a kill at any instant: a checkpoint of the initial state
 comes first, and each checkpoint is written after the frames and history rows
 it counts (a resume truncates the series to the checkpoint's frame count).
 """
+
 from __future__ import annotations
 
 import json
@@ -39,8 +40,13 @@ def history_columns(observables: dict[str, float]) -> list[str]:
 
 def frame_row(frame: Any) -> dict[str, Any]:
     """A frame's per-frame scalars by column (a ``history.csv`` row, a ``fields.nc`` record)."""
-    return {"frame": frame.index, "time": frame.time, "strain": frame.strain, "stress": frame.stress,
-            **frame.observables}
+    return {
+        "frame": frame.index,
+        "time": frame.time,
+        "strain": frame.strain,
+        "stress": frame.stress,
+        **frame.observables,
+    }
 
 
 def dataset_layout(case: Any, y_faces: np.ndarray, template: Any, n_frames: int) -> Layout:
@@ -51,7 +57,7 @@ def dataset_layout(case: Any, y_faces: np.ndarray, template: Any, n_frames: int)
         "title": "shearband run: compactivity chi(y, t) and plastic rate q(y, t) across a sheared layer",
         "source": f"shearband {__version__}",
         "units_note": "lengths in grain diameters a, times in tau = a sqrt(rho_G / p), stresses over "
-                      "the wall pressure p, rates in 1/tau (docs/model.md, Units and scalings)",
+        "the wall pressure p, rates in 1/tau (docs/model.md, Units and scalings)",
         "case": json.dumps(raw, sort_keys=True, separators=(",", ":"), allow_nan=False),
         "case_fingerprint": case.fingerprint(),
         "material": str(raw.get("material", {}).get("preset", "")),
@@ -87,8 +93,9 @@ class FieldsTracker(Tracker):
         self.writer = writer
 
     def frame(self, frame, state):
-        self.writer.write_frame(frame.index, frame.time, frame.strain, frame.stress, frame.fields,
-                                scalars=frame.observables)
+        self.writer.write_frame(
+            frame.index, frame.time, frame.strain, frame.stress, frame.fields, scalars=frame.observables
+        )
 
     def state_arrays(self):
         return {"last_frame": np.array(self.writer.last_digest, dtype=np.int64)}
@@ -155,8 +162,9 @@ class KymographTracker(Tracker):
     def frame(self, frame, state):
         if self.names is None:
             self.names = _kymograph_fields()
-        kept = {k: np.array(v, dtype=np.float64) for k, v in frame.fields.items()
-                if self.names is None or k in self.names}
+        kept = {
+            k: np.array(v, dtype=np.float64) for k, v in frame.fields.items() if self.names is None or k in self.names
+        }
         self.known[frame.index] = (float(frame.strain), float(frame.time), kept)
 
     def finish(self, state, status):
@@ -171,8 +179,9 @@ def _kymograph_fields() -> tuple[str, ...] | None:
     return tuple(KYMOGRAPH_FIELDS)
 
 
-def write_kymograph_warning(out: Path, known: dict[int, tuple[float, float, dict[str, np.ndarray]]],
-                            y_centres: np.ndarray | None) -> str | None:
+def write_kymograph_warning(
+    out: Path, known: dict[int, tuple[float, float, dict[str, np.ndarray]]], y_centres: np.ndarray | None
+) -> str | None:
     """Write ``out/kymograph.vtr``; None, or a one-line warning saying why it is not written."""
     try:
         from ..io.kymograph import write_kymograph
@@ -208,8 +217,15 @@ class CheckpointTracker(Tracker):
     carries.
     """
 
-    def __init__(self, out: Path, fingerprint: str, clock: Clock, n_frames: int,
-                 evaluations: Callable[[], dict[str, int]], trackers: list[Tracker]):
+    def __init__(
+        self,
+        out: Path,
+        fingerprint: str,
+        clock: Clock,
+        n_frames: int,
+        evaluations: Callable[[], dict[str, int]],
+        trackers: list[Tracker],
+    ):
         self.out = out
         self.fingerprint = fingerprint
         self.clock = clock

@@ -5,6 +5,7 @@
 is a one-line warning (``shearband run`` and ``shearband sweep`` print it),
 never a refusal.
 """
+
 from __future__ import annotations
 
 import math
@@ -26,7 +27,9 @@ def projected_steps_warning(case: Case) -> str | None:
     if not math.isfinite(steps) or steps > ABSURD_STEPS:
         key = "numerics.dt" if n.dt is not None else "numerics.dt_max"
         time = "the run's time" if case.schedule.stepped else "loading.strain / loading.q"
-        return (f"warning: {case.source}: about {steps:.2g} steps ({time} / "
-                f"{key}); the run may not end in any reasonable time (bound it with --max-wall "
-                "or numerics.max_wall)")
+        return (
+            f"warning: {case.source}: about {steps:.2g} steps ({time} / "
+            f"{key}); the run may not end in any reasonable time (bound it with --max-wall "
+            "or numerics.max_wall)"
+        )
     return None

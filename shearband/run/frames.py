@@ -6,6 +6,7 @@ a schedule's steps); :func:`cell_fields` the cell arrays of a state; a
 :class:`Frame` is one saved frame, as the trackers
 (:mod:`shearband.run.trackers`) see it.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -35,8 +36,11 @@ class Frame:
         """Whether every number of the frame is finite, NaN allowed only in the observables'
         MISSING_COLUMNS (no band, no theory; nothing else non-finite may reach the files)."""
         numbers = [self.time, self.strain, self.stress]
-        return (all(math.isfinite(float(x)) for x in numbers) and finite_or_missing(self.observables)
-                and all(bool(np.all(np.isfinite(v))) for v in self.fields.values()))
+        return (
+            all(math.isfinite(float(x)) for x in numbers)
+            and finite_or_missing(self.observables)
+            and all(bool(np.all(np.isfinite(v))) for v in self.fields.values())
+        )
 
 
 def frame_strains(strain: float, every: float, extra: tuple[float, ...] = ()) -> list[float]:

@@ -8,6 +8,7 @@ It is never opened through a symbolic link (``O_NOFOLLOW``).  :class:`RunLock`
 takes the file's name as an argument, so that a sweep directory is locked
 the same way.
 """
+
 from __future__ import annotations
 
 import errno
@@ -41,11 +42,14 @@ class RunLock:
                 holder = _read_pid(fd)
                 os.close(fd)
                 if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                    raise InputError(f"cannot lock the output directory: {exc.strerror}",
-                                     source=str(self.directory)) from None
+                    raise InputError(
+                        f"cannot lock the output directory: {exc.strerror}", source=str(self.directory)
+                    ) from None
                 who = f" (pid {holder})" if holder else ""
-                raise InputError(f"is being written by another shearband process{who}; "
-                                 "wait for it to end or use another --out", source=str(self.directory)) from None
+                raise InputError(
+                    f"is being written by another shearband process{who}; wait for it to end or use another --out",
+                    source=str(self.directory),
+                ) from None
             try:
                 same = os.lstat(self.path).st_ino == os.fstat(fd).st_ino
             except OSError:
@@ -54,12 +58,15 @@ class RunLock:
                 break
             os.close(fd)  # its holder removed it on release: lock the new one
         else:
-            raise InputError("cannot lock the output directory (its lock file keeps changing)",
-                             source=str(self.directory))
+            raise InputError(
+                "cannot lock the output directory (its lock file keeps changing)", source=str(self.directory)
+            )
         if not _holds_a_pid_or_nothing(fd):
             os.close(fd)
-            raise InputError(f"{self.path.name} holds something that is not a shearband lock; "
-                             "move it away or give another --out", source=str(self.directory))
+            raise InputError(
+                f"{self.path.name} holds something that is not a shearband lock; move it away or give another --out",
+                source=str(self.directory),
+            )
         try:  # the pid for a second writer's message (in place: replacing the file would drop the lock)
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
@@ -73,10 +80,12 @@ class RunLock:
             return open_own(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
             if exc.errno == errno.ELOOP:
-                raise InputError(f"{self.path.name} is a symbolic link: {NO_LINKS}",
-                                 source=str(self.directory)) from None
-            raise InputError(f"cannot write in the output directory: {exc.strerror}",
-                             source=str(self.directory)) from None
+                raise InputError(
+                    f"{self.path.name} is a symbolic link: {NO_LINKS}", source=str(self.directory)
+                ) from None
+            raise InputError(
+                f"cannot write in the output directory: {exc.strerror}", source=str(self.directory)
+            ) from None
 
     def release(self) -> None:
         """Remove the lock file (while still holding it) and drop the lock."""

@@ -7,6 +7,7 @@ of it, which names the user's file.  :func:`~shearband.run.directory.run_case`
 returns a :class:`RunOutcome`: how the run ended as the command line tells
 it (exit code, message, warnings), and where its files are.
 """
+
 from __future__ import annotations
 
 import os

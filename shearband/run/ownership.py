@@ -20,6 +20,7 @@
 sweep directory (its manifest :data:`~shearband.io.layout.SWEEP_MANIFEST`) is
 kept the same way.
 """
+
 from __future__ import annotations
 
 import os
@@ -134,14 +135,18 @@ def refuse_odd_kinds(directory: Path, files: Iterable[str], folders: Iterable[st
     for name in files:
         kind = _kind(directory / name)
         if kind not in (None, "file"):
-            raise InputError(f"{name} is {kind}, where shearband writes a file of its own; "
-                             "move it away or give another --out", source=str(directory))
+            raise InputError(
+                f"{name} is {kind}, where shearband writes a file of its own; move it away or give another --out",
+                source=str(directory),
+            )
     for name in folders:
         kind = _kind(directory / name)
         if kind not in (None, "a directory"):
-            raise InputError(f"{name} is {'a file' if kind == 'file' else kind}, where shearband "
-                             "writes a directory of its own; move it away or give another --out",
-                             source=str(directory))
+            raise InputError(
+                f"{name} is {'a file' if kind == 'file' else kind}, where shearband "
+                "writes a directory of its own; move it away or give another --out",
+                source=str(directory),
+            )
 
 
 def _kind(path: Path) -> str | None:
@@ -150,9 +155,15 @@ def _kind(path: Path) -> str | None:
         mode = os.lstat(path).st_mode
     except OSError:
         return None
-    for test, name in ((stat.S_ISREG, "file"), (stat.S_ISDIR, "a directory"), (stat.S_ISLNK, "a symbolic link"),
-                       (stat.S_ISFIFO, "a named pipe"), (stat.S_ISSOCK, "a socket"),
-                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device")):
+    for test, name in (
+        (stat.S_ISREG, "file"),
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISLNK, "a symbolic link"),
+        (stat.S_ISFIFO, "a named pipe"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+    ):
         if test(mode):
             return name
     return "not a regular file"
@@ -218,8 +229,10 @@ def check_out_path(out_dir: Path) -> None:
     limit = _name_max(out_dir.absolute())
     for part in out_dir.parts:
         if len(os.fsencode(part)) > limit:
-            raise InputError(f"the path component {part[:24]!r}... is longer than the {limit} bytes "
-                             "a file name may have", source="--out")
+            raise InputError(
+                f"the path component {part[:24]!r}... is longer than the {limit} bytes a file name may have",
+                source="--out",
+            )
 
 
 def _holds_cwd(directory: Path) -> bool:
@@ -236,8 +249,11 @@ def check_out_dir(out_dir: Path) -> None:
     link, something that is not a directory (for runs and sweeps alike)."""
     check_out_path(out_dir)
     if is_link(out_dir) and not out_dir.exists():
-        raise InputError(f"is a symbolic link to {os.readlink(out_dir)!r}, which does not exist; "
-                         "create its target or give another --out", source=str(out_dir))
+        raise InputError(
+            f"is a symbolic link to {os.readlink(out_dir)!r}, which does not exist; "
+            "create its target or give another --out",
+            source=str(out_dir),
+        )
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError("exists and is not a directory", source=str(out_dir))
 
@@ -255,18 +271,24 @@ def check_directory(out_dir: Path, force: bool, resume: bool) -> None:
     if not out_dir.exists() or not own_entries(out_dir):
         return
     if not force:
-        raise InputError("output directory exists and is not empty; "
-                         "use --force to replace it or --resume to continue it", source=str(out_dir))
+        raise InputError(
+            "output directory exists and is not empty; use --force to replace it or --resume to continue it",
+            source=str(out_dir),
+        )
     if _holds_cwd(out_dir):
-        raise InputError("is the current directory or holds it: --force does not delete there; "
-                         "give a run directory below it", source=str(out_dir))
+        raise InputError(
+            "is the current directory or holds it: --force does not delete there; give a run directory below it",
+            source=str(out_dir),
+        )
     try:
         listed = read_manifest(out_dir)
     except CorruptFile as exc:
         raise InputError(f"{exc}; not deleting anything in it with --force") from None
     if listed is None:
-        raise InputError(f"was not created by shearband run (no {MANIFEST}): "
-                         "not deleting anything in it with --force", source=str(out_dir))
+        raise InputError(
+            f"was not created by shearband run (no {MANIFEST}): not deleting anything in it with --force",
+            source=str(out_dir),
+        )
 
 
 def prepare_directory(out_dir: Path, force: bool, resume: bool, frames: int | None = None) -> None:
@@ -296,8 +318,11 @@ def _refuse_foreign_frames(out_dir: Path, manifest: dict[str, Any], frames: int)
     for entry in sorted(os.listdir(directory)):
         index = frame_index(entry)
         if index is not None and index < frames and entry not in ours:
-            raise InputError(f"{FRAMES_DIR}/{entry} was not written by the run there, and this run would "
-                             "write over it; move it away or give another --out", source=str(out_dir))
+            raise InputError(
+                f"{FRAMES_DIR}/{entry} was not written by the run there, and this run would "
+                "write over it; move it away or give another --out",
+                source=str(out_dir),
+            )
 
 
 def remove_if_bare(out_dir: Path) -> None:

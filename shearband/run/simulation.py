@@ -19,6 +19,7 @@ A uniform layer (no seed) is integrated as one cell (the 0D equations)
 unless ``layer.resolve`` is set; its frames are broadcast to the requested
 cells.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -84,9 +85,16 @@ class Simulation:
         self.output_grid = Grid(case.layer.width, case.layer.cells)
         self.zero_d = cells == 1 and case.layer.cells > 1
         ld, tr = case.loading, case.transport
-        self.model = LayerModel(case.params, self.grid, make_loading(ld.mode, ld.q, ld.mu),
-                                tr.c0, tr.ell, forcing, overburden=case.layer.overburden,
-                                kernel=case.numerics.kernel)
+        self.model = LayerModel(
+            case.params,
+            self.grid,
+            make_loading(ld.mode, ld.q, ld.mu),
+            tr.c0,
+            tr.ell,
+            forcing,
+            overburden=case.layer.overburden,
+            kernel=case.numerics.kernel,
+        )
         n = case.numerics
         self.integrator: Integrator = make_integrator(n.backend, n.stepper, self.model, n.settings())
         assert case.schedule is not None, "a validated case has its schedule"
@@ -137,8 +145,7 @@ class Simulation:
         v0 = self.v_initial if not self.zero_d else np.full(self.output_grid.cells, self.v_initial[0])
         g = self.output_grid
         stress = float(state.u[-1])
-        obs = frame_observables(g.centres, g.dy, fields["chi"], fields["q"], fields["v"], v0, stress,
-                                self.case.params)
+        obs = frame_observables(g.centres, g.dy, fields["chi"], fields["q"], fields["v"], v0, stress, self.case.params)
         obs["steps"] = state.steps
         on_time = self.schedule.stepped and index < len(self.times) and state.t == self.times[index]
         strain = self.strains[index] if on_time else self.strain_at(state.t)  # a step's frame: its strain
@@ -149,8 +156,9 @@ class Simulation:
         return self.schedule.strain_at(t) if self.schedule.stepped else t * self.case.loading.q
 
     @_strict
-    def advance(self, state: SolverState, index: int,
-                on_step: Callable[[SolverState], None] | None = None) -> SolverState:
+    def advance(
+        self, state: SolverState, index: int, on_step: Callable[[SolverState], None] | None = None
+    ) -> SolverState:
         """Carry ``state`` to the time of frame ``index``.
 
         The first frame interval of a new segment of the schedule (``state``
@@ -190,16 +198,17 @@ class Simulation:
             try:
                 u[-1] = self.model.stress_of_step(u[:-1], u[-1], max(u[-1], self.model.params.s0), 1.0, state.t)
             except StepFailed as failure:
-                raise SolverStopped("no stress carries q_b", f"{failure.reason}, at the step to segment {k} "
-                                    f"(strain {self.schedule.segments[k].start:.6g})") from None
+                raise SolverStopped(
+                    "no stress carries q_b",
+                    f"{failure.reason}, at the step to segment {k} (strain {self.schedule.segments[k].start:.6g})",
+                ) from None
         n = self.case.numerics
         first = max(1e-3 * (self.times[index] - self.times[index - 1]), n.dt_min)
         fresh = self.integrator.initial_state(state.t, u, n.dt if n.dt is not None else min(state.dt, first))
         state.u, state.dt, state.history = fresh.u, fresh.dt, fresh.history
 
     @_strict
-    def run(self, trackers: Sequence[Tracker], state: SolverState | None = None,
-            first: int = 0) -> RunResult:
+    def run(self, trackers: Sequence[Tracker], state: SolverState | None = None, first: int = 0) -> RunResult:
         """The run loop: frames ``first ..`` from ``state`` (default: the initial state).
 
         Every tracker sees every accepted step and every frame
@@ -228,8 +237,12 @@ class Simulation:
                 tracker.start(self, state, first)
             for index in range(first, len(self.times)):
                 k = self.frame_segments[index]
-                if (steady is not None and self.schedule.stop_when_steady and index > 0
-                        and steady.settled_by(k, self.schedule.strain_at(self.times[index - 1]))):
+                if (
+                    steady is not None
+                    and self.schedule.stop_when_steady
+                    and index > 0
+                    and steady.settled_by(k, self.schedule.strain_at(self.times[index - 1]))
+                ):
                     steady.stopped_early(k)
                     if k == len(self.schedule.segments) - 1:
                         break  # the last segment has settled: the run ends
@@ -239,8 +252,7 @@ class Simulation:
                 frame = self.frame(index, state)
                 if not frame.is_finite():
                     bad_frame = True
-                    raise SolverStopped("non-finite values", f"in the fields of frame {index} "
-                                        f"at t = {state.t:.6g}")
+                    raise SolverStopped("non-finite values", f"in the fields of frame {index} at t = {state.t:.6g}")
                 for tracker in trackers:
                     tracker.frame(frame, state)
         except SolverStopped as exc:
@@ -250,8 +262,7 @@ class Simulation:
         except OSError as exc:  # a file of a tracker could not be written
             stop = output_failure(exc)
         except NUMERICAL_ERRORS as exc:  # outside a step attempt (frame observables, ...)
-            stop = SolverStopped("numerical failure", f"{numerical_failure(exc).reason} "
-                                 f"at t = {state.t:.6g}")
+            stop = SolverStopped("numerical failure", f"{numerical_failure(exc).reason} at t = {state.t:.6g}")
         for tracker in trackers:
             status = _result(state, stop, interrupt, bad_frame).as_status()
             try:
@@ -262,8 +273,7 @@ class Simulation:
         result = _result(state, stop, interrupt, bad_frame)
         return result if steady is None else replace(result, segments=steady.summary())
 
-    def run_frames(self, on_step: Callable[[SolverState], None] | None = None
-                   ) -> tuple[list[Frame], RunResult]:
+    def run_frames(self, on_step: Callable[[SolverState], None] | None = None) -> tuple[list[Frame], RunResult]:
         """Run the whole case in memory (no files written): its frames and how it ended."""
         frames = FrameCollector()
         trackers: list[Tracker] = [frames] if on_step is None else [frames, StepCallback(on_step)]
@@ -299,8 +309,9 @@ class Simulation:
         }
 
 
-def _result(state: SolverState, stop: SolverStopped | None, interrupt: Interrupted | None,
-            bad_frame: bool) -> RunResult:
+def _result(
+    state: SolverState, stop: SolverStopped | None, interrupt: Interrupted | None, bad_frame: bool
+) -> RunResult:
     if stop is not None:
         return RunResult(state, "stopped", stop.reason, stop.detail, stop=stop, bad_frame=bad_frame)
     if interrupt is not None:

@@ -25,6 +25,7 @@ dilation takes to cover 90 % of its change (interpolated between samples).  For 
 ``a = d(s/p)/d ln q_b`` from the direct jump and ``a - b`` from the settled
 change.  ``summary()`` is ``summary.json["segments"]``.
 """
+
 from __future__ import annotations
 
 import bisect
@@ -59,19 +60,42 @@ SAMPLE_SPACING = 1.0 / 200.0
 DILATION_FRACTION = 0.9
 
 #: Per segment: where it settled, the settled values, its final values, whether it was cut short.
-SEGMENT_KEYS = ("settled_strain", "detected_strain", "stress", "dilation", "band_width",
-                "final_strain", "final_stress", "final_dilation", "final_band_width", "stopped_when_steady")
+SEGMENT_KEYS = (
+    "settled_strain",
+    "detected_strain",
+    "stress",
+    "dilation",
+    "band_width",
+    "final_strain",
+    "final_stress",
+    "final_dilation",
+    "final_band_width",
+    "stopped_when_steady",
+)
 #: Per step (the start of segments 1, 2, ...).
-STEP_KEYS = ("stress_before", "dilation_before", "direct_before", "direct_after",
-             "peak_stress", "peak_stress_strain", "dilation_90_strain")
+STEP_KEYS = (
+    "stress_before",
+    "dilation_before",
+    "direct_before",
+    "direct_after",
+    "peak_stress",
+    "peak_stress_strain",
+    "dilation_90_strain",
+)
 
 
 def _opt(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def settled_at(strains: np.ndarray, values: np.ndarray, floors: np.ndarray, start: float,
-               window: float = WINDOW, tolerance: float = TOLERANCE) -> bool:
+def settled_at(
+    strains: np.ndarray,
+    values: np.ndarray,
+    floors: np.ndarray,
+    start: float,
+    window: float = WINDOW,
+    tolerance: float = TOLERANCE,
+) -> bool:
     """Whether the samples (``strains`` ascending, ``values`` one column per quantity) have
     settled at their last sample, counting from the segment start ``start``."""
     e = float(strains[-1])
@@ -138,9 +162,12 @@ class SteadyTracker(Tracker):
             self._sample(state, force=True)
 
     def state_arrays(self) -> dict[str, np.ndarray | float]:
-        return {"current": float(self.current),
-                "samples": np.asarray(self.samples, float).reshape(-1, 4),
-                "by_segment": self.segments.copy(), "steps": self.steps.copy()}
+        return {
+            "current": float(self.current),
+            "samples": np.asarray(self.samples, float).reshape(-1, 4),
+            "by_segment": self.segments.copy(),
+            "steps": self.steps.copy(),
+        }
 
     def restore(self, arrays: dict[str, Any]) -> None:
         if arrays:
@@ -188,7 +215,7 @@ class SteadyTracker(Tracker):
         first = len(self.samples) - 1  # the window's samples only (the check stays O(window))
         while first > 0 and self.samples[first - 1][0] >= row[0] - WINDOW:
             first -= 1
-        window = np.asarray(self.samples[max(first - 1, 0):])
+        window = np.asarray(self.samples[max(first - 1, 0) :])
         floors = np.array([STRESS_FLOOR, DILATION_FLOOR, self.width_floor])
         if settled_at(window[:, 0], window[:, 1:], floors, seg.start):
             self._settle(seg, np.asarray(self.samples))
@@ -231,8 +258,12 @@ class SteadyTracker(Tracker):
             row = self.measures(state)
             self._close(k, row)
             nxt = segments[k + 1]
-            self.steps[k + 1, :4] = [row[1], row[2], direct_stress(self.sim, state.u, segments[k], state.t),
-                                     direct_stress(self.sim, state.u, nxt, state.t)]
+            self.steps[k + 1, :4] = [
+                row[1],
+                row[2],
+                direct_stress(self.sim, state.u, segments[k], state.t),
+                direct_stress(self.sim, state.u, nxt, state.t),
+            ]
 
     def stopped_early(self, index: int) -> None:
         """Segment ``index`` was cut short once settled (``numerics.stop_when_steady``)."""
@@ -251,28 +282,46 @@ class SteadyTracker(Tracker):
         by_segment = []
         for seg, row in zip(segs, self.segments, strict=True):
             values = dict(zip(SEGMENT_KEYS, row, strict=True))
-            by_segment.append({**seg.describe(), "settled": math.isfinite(values["settled_strain"]),
-                               **{k: _opt(v) for k, v in values.items() if k != "stopped_when_steady"},
-                               "stopped_when_steady": bool(values["stopped_when_steady"])})
+            by_segment.append(
+                {
+                    **seg.describe(),
+                    "settled": math.isfinite(values["settled_strain"]),
+                    **{k: _opt(v) for k, v in values.items() if k != "stopped_when_steady"},
+                    "stopped_when_steady": bool(values["stopped_when_steady"]),
+                }
+            )
         steps = []
         for k in range(1, len(segs)):
             old, new, st = segs[k - 1], segs[k], dict(zip(STEP_KEYS, self.steps[k], strict=True))
             log_ratio = math.log(new.q_b / old.q_b) if new.q_b != old.q_b else math.nan
             jump = st["direct_after"] - st["direct_before"]
             change = self.segments[k, 2] - self.segments[k - 1, 2]
-            steps.append({
-                "strain": new.start, "segment": k, "changed": list(new.changed),
-                "q_before": old.q_b, "q_after": new.q_b,
-                **{key: _opt(v) for key, v in st.items()},
-                "stress_jump": _opt(jump),
-                "a": _opt(jump / log_ratio) if math.isfinite(log_ratio) else None,
-                "stress_settled_change": _opt(change),
-                "a_minus_b": _opt(change / log_ratio) if math.isfinite(log_ratio) else None,
-                "dilation_settled_change": _opt(self.segments[k, 3] - self.segments[k - 1, 3]),
-            })
-        return {"criterion": {"quantities": ["stress", "dilation", "band_width"], "window_strain": WINDOW,
-                              "tolerance_per_strain": TOLERANCE, "stress_floor": STRESS_FLOOR,
-                              "dilation_floor": DILATION_FLOOR, "band_width_floor": self.width_floor,
-                              "dilation_fraction": DILATION_FRACTION},
-                "stop_when_steady": self.schedule.stop_when_steady,
-                "by_segment": by_segment, "steps": steps}
+            steps.append(
+                {
+                    "strain": new.start,
+                    "segment": k,
+                    "changed": list(new.changed),
+                    "q_before": old.q_b,
+                    "q_after": new.q_b,
+                    **{key: _opt(v) for key, v in st.items()},
+                    "stress_jump": _opt(jump),
+                    "a": _opt(jump / log_ratio) if math.isfinite(log_ratio) else None,
+                    "stress_settled_change": _opt(change),
+                    "a_minus_b": _opt(change / log_ratio) if math.isfinite(log_ratio) else None,
+                    "dilation_settled_change": _opt(self.segments[k, 3] - self.segments[k - 1, 3]),
+                }
+            )
+        return {
+            "criterion": {
+                "quantities": ["stress", "dilation", "band_width"],
+                "window_strain": WINDOW,
+                "tolerance_per_strain": TOLERANCE,
+                "stress_floor": STRESS_FLOOR,
+                "dilation_floor": DILATION_FLOOR,
+                "band_width_floor": self.width_floor,
+                "dilation_fraction": DILATION_FRACTION,
+            },
+            "stop_when_steady": self.schedule.stop_when_steady,
+            "by_segment": by_segment,
+            "steps": steps,
+        }

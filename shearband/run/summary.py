@@ -18,6 +18,7 @@ A theory value the steady state does not have (``band_rate`` outside
 a final state whose observables cannot be computed (the summary is written
 however the run ended).
 """
+
 from __future__ import annotations
 
 import math
@@ -44,8 +45,9 @@ def _theory(q: float | None, case: Case) -> dict[str, float] | None:
     return {"q": float(q), "chi_ss": values[0], "s_over_p": values[1], "v_over_v0": values[2]}
 
 
-def _versus(measured: dict[str, Any] | None, case: Case, uniform_dilation: float | None,
-            strain: float | None) -> dict[str, Any] | None:
+def _versus(
+    measured: dict[str, Any] | None, case: Case, uniform_dilation: float | None, strain: float | None
+) -> dict[str, Any] | None:
     """The band's state beside the theory at its own rate."""
     if measured is None or measured.get("band_rate") is None:
         return None
@@ -65,9 +67,15 @@ def _versus(measured: dict[str, Any] | None, case: Case, uniform_dilation: float
     }
 
 
-def summary(case: Case, sim: Simulation, state: SolverState, status: dict[str, Any],
-            wall_time: float, n_frames: int,
-            sections: dict[str, Any] | None = None) -> dict[str, Any]:
+def summary(
+    case: Case,
+    sim: Simulation,
+    state: SolverState,
+    status: dict[str, Any],
+    wall_time: float,
+    n_frames: int,
+    sections: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """The contents of ``summary.json``; ``sections``: {tracker name: its summary()}."""
     sections = dict(sections or {})
     final: dict[str, Any] = {"time": state.t, "strain": sim.strain_at(state.t), "stress": float(state.u[-1])}
@@ -80,47 +88,53 @@ def summary(case: Case, sim: Simulation, state: SolverState, status: dict[str, A
     if not all(math.isfinite(final[k]) for k in ("time", "strain", "stress")):
         final = {k: (v if math.isfinite(v) else None) for k, v in final.items()}
     at_q_b = _theory(case.loading.q, case)
-    uniform_dilation = (case.layer.width * (at_q_b["v_over_v0"] - float(np.mean(sim.v_initial)))
-                        if at_q_b is not None else None)
+    uniform_dilation = (
+        case.layer.width * (at_q_b["v_over_v0"] - float(np.mean(sim.v_initial))) if at_q_b is not None else None
+    )
     band = sections.get("band")
     narrowest = band.get("narrowest") if isinstance(band, dict) else None
     stats: dict[str, Any] = dict(state.stats())
     if case.numerics.stepper == "scipy_bdf":
         stats["newton_iterations_counts"] = "LU factorizations (scipy does not report iterations)"
     model = sim.model
-    return _finite({
-        **status,
-        "version": __version__,
-        "case_file": case.source,
-        "fingerprint": case.fingerprint(),
-        "case": case.raw,
-        "q_b": case.loading.q,
-        "q_source": case.q_source,
-        "model": sim.describe(),
-        "final": final,
-        **sections,
-        "homogeneous_theory": {
-            "at_q_b": at_q_b,
-            "at_band_rate": _theory(final.get("band_rate", math.nan), case),
-            "dilation_uniform_at_q_b": uniform_dilation,
-        },
-        "band_vs_theory": {
-            "narrowest": _versus(narrowest, case, uniform_dilation,
-                                 band.get("narrowest_band_strain") if isinstance(band, dict) and narrowest
-                                 else None),
-            "final": _versus(final, case, uniform_dilation, final["strain"]),
-        },
-        "run": {
-            "backend": case.numerics.backend,
-            "stepper": case.numerics.stepper,
-            "kernel": model.kernel,  # the evaluation that ran (numpy where numba is missing)
-            **stats,
-            "rate_evaluations": model.rate_evaluations,
-            "jacobian_evaluations": model.jacobian_evaluations,
-            "frames": n_frames,
-            "wall_time_s": wall_time,
-        },
-    })
+    return _finite(
+        {
+            **status,
+            "version": __version__,
+            "case_file": case.source,
+            "fingerprint": case.fingerprint(),
+            "case": case.raw,
+            "q_b": case.loading.q,
+            "q_source": case.q_source,
+            "model": sim.describe(),
+            "final": final,
+            **sections,
+            "homogeneous_theory": {
+                "at_q_b": at_q_b,
+                "at_band_rate": _theory(final.get("band_rate", math.nan), case),
+                "dilation_uniform_at_q_b": uniform_dilation,
+            },
+            "band_vs_theory": {
+                "narrowest": _versus(
+                    narrowest,
+                    case,
+                    uniform_dilation,
+                    band.get("narrowest_band_strain") if isinstance(band, dict) and narrowest else None,
+                ),
+                "final": _versus(final, case, uniform_dilation, final["strain"]),
+            },
+            "run": {
+                "backend": case.numerics.backend,
+                "stepper": case.numerics.stepper,
+                "kernel": model.kernel,  # the evaluation that ran (numpy where numba is missing)
+                **stats,
+                "rate_evaluations": model.rate_evaluations,
+                "jacobian_evaluations": model.jacobian_evaluations,
+                "frames": n_frames,
+                "wall_time_s": wall_time,
+            },
+        }
+    )
 
 
 def _finite(value: Any) -> Any:

@@ -19,6 +19,7 @@ arrays and floats, stored in the checkpoint) and takes it back in
 ``restore(arrays)``.  ``summary()`` returns the tracker's section of
 ``summary.json`` (or None).
 """
+
 from __future__ import annotations
 
 import signal
@@ -47,8 +48,18 @@ def _terminating_signals() -> tuple[int, ...]:
     closed pipe fails with ``BrokenPipeError`` instead), not SIGXFSZ (ignored too: a write past
     the file size limit fails with ``EFBIG``, an I/O error), not SIGQUIT and the fault signals
     (SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT, SIGSYS, SIGTRAP), whose core dump is their point."""
-    names = ("SIGUSR2", "SIGALRM", "SIGVTALRM", "SIGPROF", "SIGXCPU", "SIGIO", "SIGPOLL", "SIGPWR",
-             "SIGSTKFLT", "SIGLOST")
+    names = (
+        "SIGUSR2",
+        "SIGALRM",
+        "SIGVTALRM",
+        "SIGPROF",
+        "SIGXCPU",
+        "SIGIO",
+        "SIGPOLL",
+        "SIGPWR",
+        "SIGSTKFLT",
+        "SIGLOST",
+    )
     found = {int(getattr(signal, name)) for name in names if hasattr(signal, name)}
     if hasattr(signal, "SIGRTMIN"):
         found.update(range(int(signal.SIGRTMIN), int(signal.SIGRTMAX) + 1))
@@ -152,8 +163,7 @@ class Progress(Tracker):
     reports, :meth:`note` only when ``verbose``.  The default reports nothing.
     """
 
-    def __init__(self, enabled: bool = False, report: Callable[[str], None] | None = None,
-                 verbose: bool = False):
+    def __init__(self, enabled: bool = False, report: Callable[[str], None] | None = None, verbose: bool = False):
         self.enabled = enabled
         self.report = report
         self.verbose = verbose
@@ -174,8 +184,12 @@ class Progress(Tracker):
             from tqdm import tqdm
 
             self.strain_at = sim.strain_at
-            self.bar = tqdm(total=sim.case.loading.strain, initial=self.strain_at(state.t), unit="strain",
-                            bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} strain [{elapsed}<{remaining}]")
+            self.bar = tqdm(
+                total=sim.case.loading.strain,
+                initial=self.strain_at(state.t),
+                unit="strain",
+                bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} strain [{elapsed}<{remaining}]",
+            )
 
     def step(self, state):
         if self.bar is not None:

@@ -3,6 +3,7 @@
 Importing this package registers the native one-step schemes in
 :mod:`shearband.solvers.registry`.
 """
+
 from __future__ import annotations
 
 from . import explicit, implicit, rosenbrock  # noqa: F401  (register the native schemes)

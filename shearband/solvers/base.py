@@ -10,6 +10,7 @@ and floats), so a checkpoint that stores it continues a run exactly.
 algebraic (``M = 0``): implicit schemes solve it with the rest, explicit
 schemes put the stress that carries ``q_b`` back after each stage.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

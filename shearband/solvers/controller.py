@@ -17,6 +17,7 @@ step grow x4 back to where it failed, and the pair repeats.  The cap lives in
 the history (``regrowth_cap``, ``regrowth_release``), so a resumed run
 continues exactly.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -40,8 +41,13 @@ __all__ = ["NUMERICAL_ERRORS", "Controller", "SolverState", "StepControl", "nume
 #: attempt, retried with a smaller step; anything else (``ValueError``, ``TypeError``, ...)
 #: is a programming error and propagates as one.
 NUMERICAL_ERRORS: tuple[type[BaseException], ...] = (
-    StepFailed, FloatingPointError, ZeroDivisionError, OverflowError, np.linalg.LinAlgError,
-    RuntimeWarning)
+    StepFailed,
+    FloatingPointError,
+    ZeroDivisionError,
+    OverflowError,
+    np.linalg.LinAlgError,
+    RuntimeWarning,
+)
 
 
 def numerical_failure(exc: BaseException) -> StepFailed:
@@ -68,8 +74,7 @@ class SolverState:
     newton_iterations: int = 0
 
     def stats(self) -> dict[str, int]:
-        return {"steps": self.steps, "rejected_steps": self.rejected,
-                "newton_iterations": self.newton_iterations}
+        return {"steps": self.steps, "rejected_steps": self.rejected, "newton_iterations": self.newton_iterations}
 
 
 @dataclass
@@ -106,8 +111,12 @@ class Controller:
         c = self.control
         k = self._exponent()
         err = max(error, 1e-10)
-        factor = c.safety * (dt / float(previous["accepted_dt"])) * (
-            float(previous["accepted_error"]) / err) ** k * err ** (-k)
+        factor = (
+            c.safety
+            * (dt / float(previous["accepted_dt"]))
+            * (float(previous["accepted_error"]) / err) ** k
+            * err ** (-k)
+        )
         return dt * min(c.grow, max(c.shrink, factor))
 
     def advance_to(
@@ -126,15 +135,14 @@ class Controller:
             split = c.dt_fixed is None and remaining < 2.0 * wanted
             dt = remaining if last else (0.5 * remaining if split else wanted)
             if state.t + dt <= state.t:  # the step would not move the clock
-                raise SolverStopped("step size below the time resolution",
-                                    f"dt = {dt:.3g} at t = {state.t:.6g} does not advance time")
+                raise SolverStopped(
+                    "step size below the time resolution", f"dt = {dt:.3g} at t = {state.t:.6g} does not advance time"
+                )
             try:
                 result = self.stepper.attempt(state.t, state.u, dt, state.history)
                 self.stepper.model.check(result.u)
                 if c.dt_fixed is not None and not self.stepper.implicit and result.error > c.explicit_blowup:
-                    raise StepFailed(
-                        f"explicit step unstable: local error {result.error:.3g} x tolerance"
-                    )
+                    raise StepFailed(f"explicit step unstable: local error {result.error:.3g} x tolerance")
             except NUMERICAL_ERRORS as exc:  # an attempt that broke the arithmetic failed, no more
                 failure = numerical_failure(exc)
                 state.rejected += 1
@@ -150,8 +158,9 @@ class Controller:
             if c.dt_fixed is None and result.error > 1.0:
                 state.rejected += 1
                 retries += 1
-                self._retry(state, dt * self._factor(result.error), retries,
-                            f"local error {result.error:.3g} x tolerance")
+                self._retry(
+                    state, dt * self._factor(result.error), retries, f"local error {result.error:.3g} x tolerance"
+                )
                 self._cap_after_rejection(state, dt, failed=False)
                 continue
             retries = 0
@@ -164,15 +173,16 @@ class Controller:
                 proposal = dt * self._factor(result.error)
                 if self.stepper.predictive_control:
                     proposal = min(proposal, self.predictive_step(previous, dt, result.error))
-                    state.history = {**result.history, "accepted_dt": dt,
-                                     "accepted_error": max(1e-2, result.error)}
+                    state.history = {**result.history, "accepted_dt": dt, "accepted_error": max(1e-2, result.error)}
                 if last:  # the step was cut to hit t_end: resume the wanted one, within the ratio bound
                     proposal = min(max(proposal, state.dt), dt * self.stepper.max_step_ratio)
                 proposal = self._capped(state, previous, proposal)
                 if proposal < c.dt_min:  # accepted steps that keep shrinking: stop, do not creep
-                    raise SolverStopped("step size below dt_min",
-                                        f"after an accepted step at t = {state.t:.6g}, the next would be "
-                                        f"{proposal:.3g} < {c.dt_min:.3g}")
+                    raise SolverStopped(
+                        "step size below dt_min",
+                        f"after an accepted step at t = {state.t:.6g}, the next would be "
+                        f"{proposal:.3g} < {c.dt_min:.3g}",
+                    )
                 state.dt = proposal
             if on_step is not None:
                 on_step(state)
@@ -202,9 +212,9 @@ class Controller:
     def _retry(self, state: SolverState, dt: float, retries: int, reason: str) -> None:
         c = self.control
         if dt < c.dt_min:
-            raise SolverStopped("step size below dt_min",
-                                f"{reason} at t = {state.t:.6g}, dt would be {dt:.3g} < {c.dt_min:.3g}")
+            raise SolverStopped(
+                "step size below dt_min", f"{reason} at t = {state.t:.6g}, dt would be {dt:.3g} < {c.dt_min:.3g}"
+            )
         if retries > c.max_retries:
-            raise SolverStopped("too many rejected steps",
-                                f"{retries} in a row at t = {state.t:.6g}: {reason}")
+            raise SolverStopped("too many rejected steps", f"{retries} in a row at t = {state.t:.6g}: {reason}")
         state.dt = dt

@@ -37,6 +37,7 @@ own and not counted; ``rejected`` counts the restarts below.  When CVODE itself 
 from the last accepted step at a quarter of its size, at most
 ``max_retries`` times in a row, then stops with a named reason.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -148,8 +149,9 @@ class Cvode:
             self._failed(exc)
             self._factors = None
 
-    def _psolve(self, t: float, u: np.ndarray, _f: np.ndarray, r: np.ndarray, z: np.ndarray,
-                gamma: float, delta: float, lr: int) -> None:
+    def _psolve(
+        self, t: float, u: np.ndarray, _f: np.ndarray, r: np.ndarray, z: np.ndarray, gamma: float, delta: float, lr: int
+    ) -> None:
         """``P z = r``: ``(M - gamma dF/du) z = M r`` by the bordered LU (O(N))."""
         if self._factors is None:
             z[:] = np.nan
@@ -167,17 +169,26 @@ class Cvode:
     def solver(self, first_step: float) -> CVODE:
         """A CVODE solver of the model whose first step is ``first_step``."""
         c = self.control
-        common = {"method": "BDF", "rtol": self.tol.rtol, "atol": self.tol.atol, "first_step": first_step,
-                  "max_step": c.dt_max if np.isfinite(c.dt_max) else 0.0}
+        common = {
+            "method": "BDF",
+            "rtol": self.tol.rtol,
+            "atol": self.tol.atol,
+            "first_step": first_step,
+            "max_step": c.dt_max if np.isfinite(c.dt_max) else 0.0,
+        }
         if self.linear == "bordered":
             self._jacobian, self._factors = None, None
-            return CVODE(self._rhs, linsolver="gmres", krylov_dim=5,
-                         precond=CVODEPrecond(self._psetup, self._psolve, side="left"),
-                         jactimes=CVODEJacTimes(None, self._jtimes), **common)
+            return CVODE(
+                self._rhs,
+                linsolver="gmres",
+                krylov_dim=5,
+                precond=CVODEPrecond(self._psetup, self._psolve, side="left"),
+                jactimes=CVODEJacTimes(None, self._jtimes),
+                **common,
+            )
         with warnings.catch_warnings():  # the pattern is for SuperLU; scikit-sundae warns jacfn replaces its own
             warnings.filterwarnings("ignore", message="Custom sparse Jacobian", category=UserWarning)
-            return CVODE(self._rhs, linsolver="sparse", sparsity=self.pattern, jacfn=self._jac, nthreads=1,
-                         **common)
+            return CVODE(self._rhs, linsolver="sparse", sparsity=self.pattern, jacfn=self._jac, nthreads=1, **common)
 
     # -- the integrator ----------------------------------------------------------------
     def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState:

@@ -10,6 +10,7 @@ rk23               3      Bogacki-Shampine 3(2), first same as last
 The stress row of rigid loading is algebraic: after every stage the stress
 that solves it is put back (:meth:`_Explicit.consistent`).
 """
+
 from __future__ import annotations
 
 import numpy as np

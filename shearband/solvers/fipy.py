@@ -81,6 +81,7 @@ FiPy is imported only here, so a run with the native backend never loads it.
 The linear solver is the SciPy suite's sparse LU (no PETSc, Trilinos or
 pysparse needed).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -215,8 +216,9 @@ class FipyStepper(BackwardEuler):
         rate, h_then, _ = carried
         return min(1.0, float(rate) * h / float(h_then))
 
-    def _solve(self, chi_old: np.ndarray, s_old: float, h: float, t1: float, guess: np.ndarray,
-               carried: np.ndarray | None) -> tuple[np.ndarray, int, np.ndarray | None]:
+    def _solve(
+        self, chi_old: np.ndarray, s_old: float, h: float, t1: float, guess: np.ndarray, carried: np.ndarray | None
+    ) -> tuple[np.ndarray, int, np.ndarray | None]:
         """Solve ``M (u - u_old) = h F(u, t1)`` by sweeps from ``guess``.
 
         Returns u, the sweep count and the contraction rate to carry to the
@@ -248,8 +250,7 @@ class FipyStepper(BackwardEuler):
             chi_k, s_k = u_k[:-1], float(u_k[-1])
             self.chi.setValue(chi_k)
             self._update_coefficients(chi_k, s_k, f_chi)
-            residual = self.equation.sweep(var=self.chi, dt=h, solver=self.solver,
-                                           residualFn=self._sweep_residual)
+            residual = self.equation.sweep(var=self.chi, dt=h, solver=self.solver, residualFn=self._sweep_residual)
             self.sweeps += 1
             chi_new = np.array(self.chi.value, dtype=float)
             m.check(np.append(chi_new, s_k))
@@ -263,8 +264,10 @@ class FipyStepper(BackwardEuler):
                 rate = ratio if sweep == 2 else max(RATE_DOWN * rate, ratio)
                 carry = np.array([rate, h, 0.0])
                 if delta > NEGLIGIBLE and ratio >= (1.0 if sweep == 2 else 2.0):
-                    raise StepFailed(f"FiPy sweeps did not converge: not contracting at sweep {sweep} "
-                                     f"(change {delta:.3g} after {delta_prev:.3g})")
+                    raise StepFailed(
+                        f"FiPy sweeps did not converge: not contracting at sweep {sweep} "
+                        f"(change {delta:.3g} after {delta_prev:.3g})"
+                    )
             if residual <= self.sweep_tol and change <= self.tol.newton_tol:
                 return g, sweep, carry
             if self.sweep_fraction > 0.0 and delta * min(1.0, rate) <= self.sweep_fraction:
@@ -272,13 +275,13 @@ class FipyStepper(BackwardEuler):
             delta_prev = delta
             u_k = g
         raise StepFailed(
-            f"FiPy sweeps did not converge in {self.max_sweeps} sweeps "
-            f"(residual {residual:.3g}, change {change:.3g})"
+            f"FiPy sweeps did not converge in {self.max_sweeps} sweeps (residual {residual:.3g}, change {change:.3g})"
         )
 
     # -- one step ------------------------------------------------------------
-    def solve(self, u_old: np.ndarray, h: float, t1: float, guess: np.ndarray,
-              history: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, int, dict[str, Any]]:
+    def solve(
+        self, u_old: np.ndarray, h: float, t1: float, guess: np.ndarray, history: dict[str, Any]
+    ) -> tuple[np.ndarray, np.ndarray, int, dict[str, Any]]:
         """The implicit solve of the native scheme by sweeps (:meth:`_solve`); the sweep count as
         iterations, the carried contraction rate into the history."""
         chi_old, s_old = self.model.split(u_old)

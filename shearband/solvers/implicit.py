@@ -12,6 +12,7 @@ bdf2               2      variable-step BDF2 (BE for the first step);
 crank_nicolson     2      M(u1 - u0) = dt/2 (F(u1) + F(u0)); e = 1/5 (u1 - u_pred)
 =================  =====  ===============================================
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -45,8 +46,9 @@ class BackwardEuler(Stepper):
     name = "backward_euler"
     order = 1
 
-    def solve(self, u_old: np.ndarray, h: float, t1: float, guess: np.ndarray,
-              history: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, int, dict[str, Any]]:
+    def solve(
+        self, u_old: np.ndarray, h: float, t1: float, guess: np.ndarray, history: dict[str, Any]
+    ) -> tuple[np.ndarray, np.ndarray, int, dict[str, Any]]:
         """Solve ``M (u - u_old) = h F(u, t1)`` from ``guess``.
 
         Returns ``u``, ``F(u, t1)``, the iterations and what the step adds to its history.
@@ -81,8 +83,9 @@ class BDF2(BackwardEuler):
         if "u_prev" not in history:
             return super().attempt(t, u0, dt, history)
         c0, c1, h = bdf2_coefficients(dt, history["dt_prev"])
-        u1, f1, its, extra = self.solve(c0 * u0 - c1 * history["u_prev"], h, t + dt,
-                                        self.guess(u0, dt, history), history)
+        u1, f1, its, extra = self.solve(
+            c0 * u0 - c1 * history["u_prev"], h, t + dt, self.guess(u0, dt, history), history
+        )
         e = 0.4 * (u1 - self.hermite_predictor(u0, dt, history))
         return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt, **extra}, its)
 

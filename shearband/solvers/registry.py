@@ -18,6 +18,7 @@ scikit-sundae) are imported only when built, and an entry names them in
 missing; the native one-step schemes register when
 :mod:`shearband.solvers` is imported.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -37,8 +38,9 @@ class Integrator(Protocol):
 
     def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState: ...
 
-    def advance_to(self, state: SolverState, t_end: float,
-                   on_step: Callable[[SolverState], None] | None = None) -> SolverState: ...
+    def advance_to(
+        self, state: SolverState, t_end: float, on_step: Callable[[SolverState], None] | None = None
+    ) -> SolverState: ...
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,7 @@ class Entry:
     def missing(self) -> str | None:
         """What is not installed for this integrator, or None::
 
-            "sksundae (not installed: pip install 'shearband[cvode]')"
+        "sksundae (not installed: pip install 'shearband[cvode]')"
         """
         if self.requires is None:
             return None
@@ -95,8 +97,17 @@ def register(backend: str, default: bool = False) -> Callable[[_Scheme], _Scheme
         def build(model: LayerModel, settings: SolverSettings) -> Integrator:
             return Controller(cls(model, settings.tolerances), settings.control)
 
-        add(Entry(backend, cls.name, cls.order, build, default=default,
-                  summary=(cls.__doc__ or "").strip().splitlines()[0], scheme=cls))
+        add(
+            Entry(
+                backend,
+                cls.name,
+                cls.order,
+                build,
+                default=default,
+                summary=(cls.__doc__ or "").strip().splitlines()[0],
+                scheme=cls,
+            )
+        )
         return cls
 
     return decorate
@@ -125,13 +136,11 @@ def default_stepper(backend: str) -> str:
 def entry(backend: str, name: str) -> Entry:
     """The entry of ``(backend, name)``; KeyError naming what exists."""
     if (backend, name) not in REGISTRY:
-        raise KeyError(f"no stepper {name!r} for backend {backend!r} "
-                       f"(known: {', '.join(steppers(backend))})")
+        raise KeyError(f"no stepper {name!r} for backend {backend!r} (known: {', '.join(steppers(backend))})")
     return REGISTRY[(backend, name)]
 
 
-def make_integrator(backend: str, name: str, model: LayerModel,
-                    settings: SolverSettings | None = None) -> Integrator:
+def make_integrator(backend: str, name: str, model: LayerModel, settings: SolverSettings | None = None) -> Integrator:
     """Build the integrator registered as ``(backend, name)`` for ``model`` (default settings if None)."""
     return entry(backend, name).build(model, settings if settings is not None else SolverSettings())
 
@@ -164,11 +173,47 @@ def _fipy(name: str) -> Callable[[LayerModel, SolverSettings], Integrator]:
     return build
 
 
-add(Entry("native", "scipy_bdf", 5, _scipy_bdf, loadings=("elastic",), fixed_step=False,
-          summary="scipy's variable-order BDF (orders 1-5) with the analytic sparse Jacobian"))
-add(Entry("native", "cvode", 5, _cvode, loadings=("elastic",), fixed_step=False, requires=("sksundae", "cvode"),
-          summary="SUNDIALS CVODE's BDF (orders 1-5), Newton on the exact sparse Jacobian (scikit-sundae)"))
-add(Entry("fipy", "backward_euler", 1, _fipy("FipyStepper"), requires=("fipy", "fipy"),
-          summary="backward Euler written with FiPy terms, solved by sweeps"))
-add(Entry("fipy", "bdf2", 2, _fipy("FipyBDF2"), default=True, requires=("fipy", "fipy"),
-          summary="variable-step BDF2 written with FiPy terms, solved by sweeps (backward Euler first)"))
+add(
+    Entry(
+        "native",
+        "scipy_bdf",
+        5,
+        _scipy_bdf,
+        loadings=("elastic",),
+        fixed_step=False,
+        summary="scipy's variable-order BDF (orders 1-5) with the analytic sparse Jacobian",
+    )
+)
+add(
+    Entry(
+        "native",
+        "cvode",
+        5,
+        _cvode,
+        loadings=("elastic",),
+        fixed_step=False,
+        requires=("sksundae", "cvode"),
+        summary="SUNDIALS CVODE's BDF (orders 1-5), Newton on the exact sparse Jacobian (scikit-sundae)",
+    )
+)
+add(
+    Entry(
+        "fipy",
+        "backward_euler",
+        1,
+        _fipy("FipyStepper"),
+        requires=("fipy", "fipy"),
+        summary="backward Euler written with FiPy terms, solved by sweeps",
+    )
+)
+add(
+    Entry(
+        "fipy",
+        "bdf2",
+        2,
+        _fipy("FipyBDF2"),
+        default=True,
+        requires=("fipy", "fipy"),
+        summary="variable-step BDF2 written with FiPy terms, solved by sweeps (backward Euler first)",
+    )
+)

@@ -44,6 +44,7 @@ the solution, where chi <= 0 would fail the step.  Its coefficients are
 given in the original form ``(alpha, Gamma, b, b_hat)`` and transformed once
 (:func:`transformed`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -236,24 +237,39 @@ class Tableau:
 def transformed(alpha: np.ndarray, big_gamma: np.ndarray, b: np.ndarray, b_hat: np.ndarray) -> Tableau:
     """The transformed tableau of ``(alpha_ij, gamma_ij, b, b_hat)`` (``big_gamma`` with its diagonal)::
 
-        a = alpha Gamma^-1,  C = diag(1/gamma) - Gamma^-1,  m = b Gamma^-1,  m_hat = b_hat Gamma^-1
+    a = alpha Gamma^-1,  C = diag(1/gamma) - Gamma^-1,  m = b Gamma^-1,  m_hat = b_hat Gamma^-1
     """
     inv = np.linalg.inv(big_gamma)
     gamma = float(big_gamma[0, 0])
-    return Tableau(gamma, alpha @ inv, np.tril(np.eye(len(b)) / gamma - inv, -1), b @ inv, (b - b_hat) @ inv,
-                   alpha.sum(axis=1), big_gamma.sum(axis=1))
+    return Tableau(
+        gamma,
+        alpha @ inv,
+        np.tril(np.eye(len(b)) / gamma - inv, -1),
+        b @ inv,
+        (b - b_hat) @ inv,
+        alpha.sum(axis=1),
+        big_gamma.sum(axis=1),
+    )
 
 
 _G = 0.435866521508459
 #: ROS34PW2 (Rang & Angermann 2005, Table 2.5): alpha_ij, gamma_ij (diagonal gamma), b, b_hat.
-ROS34PW2_ALPHA = np.array([[0.0, 0.0, 0.0, 0.0],
-                           [0.87173304301691801, 0.0, 0.0, 0.0],
-                           [0.84457060015369423, -0.11299064236484185, 0.0, 0.0],
-                           [0.0, 0.0, 1.0, 0.0]])
-ROS34PW2_GAMMA = np.array([[_G, 0.0, 0.0, 0.0],
-                           [-0.87173304301691801, _G, 0.0, 0.0],
-                           [-0.90338057013044082, 0.054180672388095326, _G, 0.0],
-                           [0.24212380706095346, -1.2232505839045147, 0.54526025533510214, _G]])
+ROS34PW2_ALPHA = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0],
+        [0.87173304301691801, 0.0, 0.0, 0.0],
+        [0.84457060015369423, -0.11299064236484185, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
+    ]
+)
+ROS34PW2_GAMMA = np.array(
+    [
+        [_G, 0.0, 0.0, 0.0],
+        [-0.87173304301691801, _G, 0.0, 0.0],
+        [-0.90338057013044082, 0.054180672388095326, _G, 0.0],
+        [0.24212380706095346, -1.2232505839045147, 0.54526025533510214, _G],
+    ]
+)
 ROS34PW2_B = np.array([0.24212380706095346, -1.2232505839045147, 1.5452602553351020, _G])
 ROS34PW2_B_HAT = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
 

@@ -13,6 +13,7 @@ singular matrix) restarts scipy from the last accepted step at a quarter
 of its size, at most ``max_retries`` times in a row, then stops with the
 named reason.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -63,8 +64,14 @@ class ScipyBDF:
             solver: BDF | None = None
             try:
                 solver = BDF(  # evaluates the rate at the start
-                    self._fun, state.t, state.u, t_end, rtol=self.tol.rtol, atol=self.tol.atol,
-                    jac=self._jac, first_step=first,
+                    self._fun,
+                    state.t,
+                    state.u,
+                    t_end,
+                    rtol=self.tol.rtol,
+                    atol=self.tol.atol,
+                    jac=self._jac,
+                    first_step=first,
                     max_step=c.dt_max if np.isfinite(c.dt_max) else np.inf,
                 )
                 while solver.status == "running":

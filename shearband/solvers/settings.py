@@ -10,6 +10,7 @@ The default of every setting is written here once: the case schema
 classes, and :meth:`shearband.case.specs.NumericsSpec.settings` turns a
 validated case into a :class:`SolverSettings`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

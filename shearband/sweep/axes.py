@@ -6,6 +6,7 @@ lengths before anything is expanded; its values (:meth:`Axis.values`) are
 then made and checked for duplicates in one pass, by what they mean
 (``20`` and ``20.0`` are one number).
 """
+
 from __future__ import annotations
 
 import math
@@ -62,8 +63,11 @@ class Range:
         if integer:
             if not all(whole):
                 odd = values[whole.index(False)]
-                raise InputError(f"{self.kind} = [{show(self.first)}, {show(self.last)}, {self.count}] "
-                                 f"gives {show(odd)}, not an integer", key=where)
+                raise InputError(
+                    f"{self.kind} = [{show(self.first)}, {show(self.last)}, {self.count}] "
+                    f"gives {show(odd)}, not an integer",
+                    key=where,
+                )
             return [int(v) for v in values]
         if isinstance(self.first, int) and isinstance(self.last, int) and all(whole):
             return [int(v) for v in values]
@@ -75,8 +79,10 @@ def range_spec(spec: Mapping, where: str) -> Range:
     kinds = list(spec)
     if len(kinds) != 1 or kinds[0] not in RANGE_KINDS:
         given = ", ".join(clean_name(k) for k in kinds) or "none"
-        raise InputError("a range is a table with one key, log = [first, last, n] or "
-                         f"lin = [first, last, n] (got keys: {given})", key=where)
+        raise InputError(
+            f"a range is a table with one key, log = [first, last, n] or lin = [first, last, n] (got keys: {given})",
+            key=where,
+        )
     kind = kinds[0]
     args = spec[kind]
     if isinstance(args, list) and not args:
@@ -85,19 +91,17 @@ def range_spec(spec: Mapping, where: str) -> Range:
         raise InputError(f"{kind} must be [first, last, n], got {show(args)}", key=where)
     first, last, count = args
     if not (is_number(first) and is_number(last)) or not all(map(math.isfinite, (first, last))):
-        raise InputError(f"{kind} = [first, last, n] needs finite numbers first and last, "
-                         f"got {show(args)}", key=where)
+        raise InputError(f"{kind} = [first, last, n] needs finite numbers first and last, got {show(args)}", key=where)
     if not isinstance(count, int) or is_bool(count):
-        raise InputError(f"{kind} = [first, last, n] needs an integer n, got {describe(count)}",
-                         key=where)
+        raise InputError(f"{kind} = [first, last, n] needs an integer n, got {describe(count)}", key=where)
     if count < 1:
         raise InputError(f"{kind} = [first, last, n] needs n >= 1, got {count}", key=where)
     if kind == "log" and not (first > 0 and last > 0):
-        raise InputError(f"log = [first, last, n] needs first > 0 and last > 0, got {show(args)}",
-                         key=where)
+        raise InputError(f"log = [first, last, n] needs first > 0 and last > 0, got {show(args)}", key=where)
     if count == 1 and first != last:
-        raise InputError(f"{kind} = [{show(first)}, {show(last)}, 1] is one value: give n >= 2 "
-                         "or first == last", key=where)
+        raise InputError(
+            f"{kind} = [{show(first)}, {show(last)}, 1] is one value: give n >= 2 or first == last", key=where
+        )
     return Range(kind, first, last, count)
 
 
@@ -132,9 +136,12 @@ def make_axis(dotted: str, options: Any) -> Axis:
     if isinstance(options, Mapping):
         return Axis(dotted, range_spec(options, where), integer)
     if not isinstance(options, list) or not options:
-        raise InputError("must be a non-empty list of values or a range "
-                         f"({{ log = [first, last, n] }} or {{ lin = [first, last, n] }}), "
-                         f"got {describe(options)}", key=where)
+        raise InputError(
+            "must be a non-empty list of values or a range "
+            f"({{ log = [first, last, n] }} or {{ lin = [first, last, n] }}), "
+            f"got {describe(options)}",
+            key=where,
+        )
     for value in options:
         if isinstance(value, (list, Mapping)):
             raise InputError(f"values must be single values, got {describe(value)}", key=where)

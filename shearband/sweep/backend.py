@@ -14,6 +14,7 @@ pool's initializer, a task pinned to each Dask worker while connecting.
 The in-process executor (one worker) needs none: its one process keeps
 what its first point built.
 """
+
 from __future__ import annotations
 
 import multiprocessing
@@ -99,8 +100,7 @@ class Backend:
 
             from distributed import Client, LocalCluster
         except ImportError:
-            raise InputError("needs dask.distributed (pip install 'shearband[dask]')",
-                             key="--scheduler") from None
+            raise InputError("needs dask.distributed (pip install 'shearband[dask]')", key="--scheduler") from None
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
         try:
             if address == "local":
@@ -108,9 +108,13 @@ class Backend:
 
                 # the workers' statistical profiler samples every 10 ms: not wanted here
                 with dask.config.set({"distributed.worker.profile.enabled": False}):
-                    self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                                processes=True, dashboard_address=None,
-                                                silence_logs=logging.CRITICAL)
+                    self.cluster = LocalCluster(
+                        n_workers=self.workers,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                        silence_logs=logging.CRITICAL,
+                    )
                 self.client = Client(self.cluster, timeout=CONNECT_TIMEOUT_S)
                 self.client.register_plugin(_worker_plugin())
             else:
@@ -118,9 +122,11 @@ class Backend:
                 self.workers = max(1, sum(self.client.nthreads().values()))
         except Exception as exc:  # noqa: BLE001 - any failure to connect is bad input
             self.close()
-            raise InputError(f"cannot reach the Dask scheduler at {address!r} within "
-                             f"{CONNECT_TIMEOUT_S:g} s ({one_line(str(exc)) or type(exc).__name__})",
-                             key="--scheduler") from None
+            raise InputError(
+                f"cannot reach the Dask scheduler at {address!r} within "
+                f"{CONNECT_TIMEOUT_S:g} s ({one_line(str(exc)) or type(exc).__name__})",
+                key="--scheduler",
+            ) from None
         self.stop_event = f"shearband-sweep-stop-{os.getpid()}-{secrets.token_hex(6)}"
         self._warm_dask()
 
@@ -128,8 +134,10 @@ class Backend:
         """One :func:`~shearband.sweep.point.warm_up` task pinned to each Dask worker, awaited."""
         try:
             addresses = list(self.client.scheduler_info().get("workers", {}))
-            futures = [self.client.submit(warm_up, self.warm, workers=[address], allow_other_workers=False,
-                                          pure=False) for address in addresses]
+            futures = [
+                self.client.submit(warm_up, self.warm, workers=[address], allow_other_workers=False, pure=False)
+                for address in addresses
+            ]
             from distributed import wait as dask_wait
 
             dask_wait(futures, timeout=WARM_TIMEOUT_S)
@@ -148,9 +156,12 @@ class Backend:
 
             # spawned, not forked: a worker starts clean (no copied locks, threads or handlers)
             context = multiprocessing.get_context("spawn")
-            self.executor = ProcessPoolExecutor(self.workers, mp_context=context, initializer=worker_init,
-                                                initargs=(os.getpid(), self.warm,
-                                                          max(1, cores_available() // self.workers)))
+            self.executor = ProcessPoolExecutor(
+                self.workers,
+                mp_context=context,
+                initializer=worker_init,
+                initargs=(os.getpid(), self.warm, max(1, cores_available() // self.workers)),
+            )
         return self.executor
 
     def stop(self, running: list[Future]) -> None:

@@ -21,6 +21,7 @@ before that strain, no band) is NaN; a boolean column is ``int8`` with
 ``flag_values``.  Profiles are kept when every point with a ``fields.nc``
 has the same cells (else the global attribute ``profiles`` says why not).
 """
+
 from __future__ import annotations
 
 import csv
@@ -101,8 +102,9 @@ def _strains(points: SweepPoints, table: list[dict[str, str]]) -> list[float]:
     return finals[:1] if len(finals) == 1 else [math.nan]
 
 
-def _profiles(sweep_dir: Path, points: SweepPoints, strains: list[float]
-              ) -> tuple[np.ndarray | None, dict[int, dict[str, np.ndarray]], str]:
+def _profiles(
+    sweep_dir: Path, points: SweepPoints, strains: list[float]
+) -> tuple[np.ndarray | None, dict[int, dict[str, np.ndarray]], str]:
     """``(y, {point: {field: (extract, y)}}, note)`` from the points' ``fields.nc``."""
     y: np.ndarray | None = None
     found: dict[int, dict[str, np.ndarray]] = {}
@@ -139,12 +141,18 @@ def _coordinate(ds: Any, key: str, values: list[Any]) -> None:
     var.setncatts(attributes(key))
 
 
-def _define(ds: Any, grid: Grid, points: SweepPoints, strains: list[float], y: np.ndarray | None,
-            note: str) -> None:
-    ds.setncatts({"Conventions": "CF-1.10", "title": "shearband sweep: observables and profiles over the "
-                  "swept keys", "source": f"shearband {__version__}", "sweep_file": points.source,
-                  "swept_keys": json.dumps(list(grid.keys)), "grid": "product" if grid.product else "points",
-                  "profiles": note or "chi, log10_q over y at the extract strains"})
+def _define(ds: Any, grid: Grid, points: SweepPoints, strains: list[float], y: np.ndarray | None, note: str) -> None:
+    ds.setncatts(
+        {
+            "Conventions": "CF-1.10",
+            "title": "shearband sweep: observables and profiles over the swept keys",
+            "source": f"shearband {__version__}",
+            "sweep_file": points.source,
+            "swept_keys": json.dumps(list(grid.keys)),
+            "grid": "product" if grid.product else "points",
+            "profiles": note or "chi, log10_q over y at the extract strains",
+        }
+    )
     if grid.product:
         for key in grid.keys:
             ds.createDimension(key, len(grid.axes[key]))
@@ -153,8 +161,10 @@ def _define(ds: Any, grid: Grid, points: SweepPoints, strains: list[float], y: n
         ds.createDimension("point", len(grid.values))
         for key in grid.keys:
             var = ds.createVariable(key, str, ("point",))
-            var[:] = np.array([json.dumps(p.get(key)) if not isinstance(p.get(key), str) else p.get(key)
-                               for p in grid.values], dtype=object)
+            var[:] = np.array(
+                [json.dumps(p.get(key)) if not isinstance(p.get(key), str) else p.get(key) for p in grid.values],
+                dtype=object,
+            )
             var.setncatts({**attributes(key), "note": "the point's value (JSON text unless text)"})
     ds.createDimension("extract_strain", len(strains))
     var = ds.createVariable("extract_strain", "f8", ("extract_strain",))
@@ -184,8 +194,13 @@ def sweep_dataset_bytes(sweep_dir: Path) -> bytes | None:
     index = {p.directory: k for k, p in enumerate(points.points)}
     numbers = {c: np.full((*grid.shape, len(strains)), np.nan) for c in observables}
     texts = {c: np.full(grid.shape, "", dtype=object) for c in TEXT_COLUMNS}
-    flags = {c for c in observables if table and all(r.get(c) in ("true", "false", "") for r in table)
-             and any(r.get(c) in ("true", "false") for r in table)}
+    flags = {
+        c
+        for c in observables
+        if table
+        and all(r.get(c) in ("true", "false", "") for r in table)
+        and any(r.get(c) in ("true", "false") for r in table)
+    }
     seen: dict[int, int] = {}
     for row in table:
         k = index.get(row.get("directory", ""))
@@ -215,8 +230,9 @@ def sweep_dataset_bytes(sweep_dir: Path) -> bytes | None:
                 if c in flags:
                     var = ds.createVariable(c, "i1", dims, fill_value=np.int8(-1))
                     var[...] = np.where(np.isnan(numbers[c]), -1, numbers[c]).astype(np.int8)
-                    var.setncatts({**attributes(c), "flag_values": np.array([0, 1], dtype=np.int8),
-                                   "flag_meanings": "false true"})
+                    var.setncatts(
+                        {**attributes(c), "flag_values": np.array([0, 1], dtype=np.int8), "flag_meanings": "false true"}
+                    )
                 else:
                     var = ds.createVariable(c, "f8", dims, fill_value=np.nan)
                     var[...] = numbers[c]

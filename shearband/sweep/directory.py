@@ -17,6 +17,7 @@ starts; ``--resume`` continues what is there.  None of these names, nor a
 point's directory, is followed if it is a symbolic link: the sweep is
 refused instead.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -47,8 +48,13 @@ SWEEP_FILES = (SWEEP_TABLE, SWEEP_POINTS, SWEEP_DATASET)
 
 def sweep_manifest(names: list[str]) -> dict[str, Any]:
     """What a sweep whose points live in ``names`` writes in its directory."""
-    return {"written_by": "shearband", "version": __version__, "kind": "sweep",
-            "files": [*SWEEP_FILES, LOCK, SWEEP_MANIFEST], "points": list(names)}
+    return {
+        "written_by": "shearband",
+        "version": __version__,
+        "kind": "sweep",
+        "files": [*SWEEP_FILES, LOCK, SWEEP_MANIFEST],
+        "points": list(names),
+    }
 
 
 def write_sweep_manifest(out_dir: Path, names: list[str]) -> None:
@@ -64,16 +70,21 @@ def check_sweep_directory(out_dir: Path, force: bool, resume: bool) -> None:
     try:
         manifest = read_manifest(out_dir, SWEEP_MANIFEST)
     except CorruptFile as exc:
-        raise InputError(f"{exc}: not a sweep's manifest; move it away or give another --out",
-                         source=str(out_dir)) from None
+        raise InputError(
+            f"{exc}: not a sweep's manifest; move it away or give another --out", source=str(out_dir)
+        ) from None
     if resume or not own_entries(out_dir, SWEEP_MANIFEST, SWEEP_FILES):
         return
     if not force:
-        raise InputError("output directory exists and is not empty; use --force to replace the "
-                         "sweep or --resume to continue it", source=str(out_dir))
+        raise InputError(
+            "output directory exists and is not empty; use --force to replace the sweep or --resume to continue it",
+            source=str(out_dir),
+        )
     if manifest is None:
-        raise InputError(f"was not created by shearband sweep (no {SWEEP_MANIFEST}): not replacing "
-                         "anything in it with --force", source=str(out_dir))
+        raise InputError(
+            f"was not created by shearband sweep (no {SWEEP_MANIFEST}): not replacing anything in it with --force",
+            source=str(out_dir),
+        )
 
 
 def sweep_point_names(plan: SweepPlan, out_dir: Path, resume: bool) -> list[str]:
@@ -85,13 +96,18 @@ def sweep_point_names(plan: SweepPlan, out_dir: Path, resume: bool) -> list[str]
     try:
         listed = read_sweep_points(out_dir)
     except CorruptFile as exc:
-        raise InputError(f"{exc}: cannot tell where the points are; use --force to start the sweep "
-                         "over or give another --out", source=str(out_dir)) from None
+        raise InputError(
+            f"{exc}: cannot tell where the points are; use --force to start the sweep over or give another --out",
+            source=str(out_dir),
+        ) from None
     if listed is None:
         manifest = read_manifest(out_dir, SWEEP_MANIFEST) or {}
         if manifest.get("points"):
-            raise InputError(f"has no {SWEEP_POINTS} to find its points' directories by; use --force "
-                             "to start the sweep over or give another --out", source=str(out_dir))
+            raise InputError(
+                f"has no {SWEEP_POINTS} to find its points' directories by; use --force "
+                "to start the sweep over or give another --out",
+                source=str(out_dir),
+            )
         return fresh
     by_label = {e.label: e.directory for e in listed.points}
     taken = set(by_label.values())
@@ -108,8 +124,7 @@ def sweep_point_names(plan: SweepPlan, out_dir: Path, resume: bool) -> list[str]
     return names
 
 
-def point_actions(plan: SweepPlan, out_dir: Path, names: list[str], force: bool,
-                  resume: bool) -> list[str]:
+def point_actions(plan: SweepPlan, out_dir: Path, names: list[str], force: bool, resume: bool) -> list[str]:
     """Per point ``"done"``, ``"resume"`` or ``"start"``; raises before anything is created.
 
     With ``resume``, a point whose ``summary.json`` says finished is not taken at its word: it is
@@ -122,17 +137,21 @@ def point_actions(plan: SweepPlan, out_dir: Path, names: list[str], force: bool,
     for point, name in zip(plan.points, names):
         directory = out_dir / name
         if is_link(directory):
-            raise InputError("a point's directory is a symbolic link: shearband does not follow "
-                             "links in a sweep directory; remove it or give another --out",
-                             source=str(directory))
+            raise InputError(
+                "a point's directory is a symbolic link: shearband does not follow "
+                "links in a sweep directory; remove it or give another --out",
+                source=str(directory),
+            )
         if not resume:
             check_directory(directory, force, False)  # with --force: only a run's directory
             actions.append("start")
             continue
         summary = read_summary(directory)
         if summary is not None and summary.get("fingerprint") != point.case.fingerprint():
-            raise InputError(f"was run with another case than sweep point {point.label}; "
-                             "use --force to start the sweep over", source=str(directory))
+            raise InputError(
+                f"was run with another case than sweep point {point.label}; use --force to start the sweep over",
+                source=str(directory),
+            )
         status = (summary or {}).get("status")
         checkpoint = (directory / CHECKPOINT).is_file() and not is_link(directory / CHECKPOINT)
         if status == "stopped" and not (summary or {}).get("resumable"):

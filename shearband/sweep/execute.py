@@ -60,6 +60,7 @@ running; a new pool runs the rest, and ``--resume`` continues the failed
 ones from their checkpoints.  A pool worker whose sweep dies (``kill -9``)
 checkpoints its point and exits (:mod:`shearband.sweep.point`).
 """
+
 from __future__ import annotations
 
 import signal
@@ -108,16 +109,34 @@ def _stop_on_signals(stop: dict[str, int]) -> Iterator[None]:
 
 def _points_json(plan: SweepPlan, names: list[str]) -> dict[str, Any]:
     """``points.json``: per point its directory name, and what it is (label, values, overrides)."""
-    return {"written_by": "shearband", "source": plan.source, "keys": list(plan.keys),
-            "extract_strains": list(plan.extract),
-            "points": [{"directory": name, "index": p.index, "label": p.label, "values": p.values,
-                        "overrides": [f"{k}={label_value(v)}" for k, v in p.values.items()]}
-                       for p, name in zip(plan.points, names)]}
+    return {
+        "written_by": "shearband",
+        "source": plan.source,
+        "keys": list(plan.keys),
+        "extract_strains": list(plan.extract),
+        "points": [
+            {
+                "directory": name,
+                "index": p.index,
+                "label": p.label,
+                "values": p.values,
+                "overrides": [f"{k}={label_value(v)}" for k, v in p.values.items()],
+            }
+            for p, name in zip(plan.points, names)
+        ],
+    }
 
 
-def run_sweep(plan: SweepPlan, out_dir: str | Path, *, force: bool = False, resume: bool = False,
-              workers: int = 1, scheduler: str | None = None,
-              reporter: SweepReporter | None = None) -> SweepResult:
+def run_sweep(
+    plan: SweepPlan,
+    out_dir: str | Path,
+    *,
+    force: bool = False,
+    resume: bool = False,
+    workers: int = 1,
+    scheduler: str | None = None,
+    reporter: SweepReporter | None = None,
+) -> SweepResult:
     """Run every point of ``plan`` into ``out_dir``; returns every point's outcome.
 
     Raises :class:`~shearband.errors.InputError` (nothing created) for a
@@ -160,8 +179,13 @@ def run_sweep(plan: SweepPlan, out_dir: str | Path, *, force: bool = False, resu
         backend.close()
         if created:
             remove_if_bare(out_dir)
-    return SweepResult(directory=out_dir, table=table.path, signal=stop.get("signum"), workers=workers,
-                       points=tuple(table.outcome(i) for i in range(len(plan.points))))
+    return SweepResult(
+        directory=out_dir,
+        table=table.path,
+        signal=stop.get("signum"),
+        workers=workers,
+        points=tuple(table.outcome(i) for i in range(len(plan.points))),
+    )
 
 
 def _record_done(table: SweepTable, index: int) -> PointOutcome:
@@ -171,8 +195,17 @@ def _record_done(table: SweepTable, index: int) -> PointOutcome:
     return table.record(index, 0 if summary.get("status") == "finished" else 3)
 
 
-def _loop(plan: SweepPlan, out_dir: Path, names: list[str], actions: list[str], backend: backends.Backend,
-          table: SweepTable, stop: dict[str, int], reporter: SweepReporter, done: list[PointOutcome]) -> None:
+def _loop(
+    plan: SweepPlan,
+    out_dir: Path,
+    names: list[str],
+    actions: list[str],
+    backend: backends.Backend,
+    table: SweepTable,
+    stop: dict[str, int],
+    reporter: SweepReporter,
+    done: list[PointOutcome],
+) -> None:
     queue = deque(i for i, a in enumerate(actions) if a != "done")
     running: dict[Future, int] = {}
     executor = backend.new_executor()
@@ -189,8 +222,12 @@ def _loop(plan: SweepPlan, out_dir: Path, names: list[str], actions: list[str], 
         while (queue or running) and "signum" not in stop:
             while queue and len(running) < backend.workers and "signum" not in stop:
                 index = queue.popleft()
-                job = {"case": plan.points[index].case, "directory": str(out_dir / names[index]),
-                       "action": actions[index], "stop_event": backend.stop_event}
+                job = {
+                    "case": plan.points[index].case,
+                    "directory": str(out_dir / names[index]),
+                    "action": actions[index],
+                    "stop_event": backend.stop_event,
+                }
                 try:
                     running[executor.submit(run_point, job)] = index
                 except BrokenExecutor:
@@ -204,11 +241,9 @@ def _loop(plan: SweepPlan, out_dir: Path, names: list[str], actions: list[str], 
                     result = future.result()
                 except BrokenExecutor as exc:
                     broken = True
-                    result = {"code": 1, "status": "failed",
-                              "reason": one_line(f"worker process died ({exc})")}
+                    result = {"code": 1, "status": "failed", "reason": one_line(f"worker process died ({exc})")}
                 except Exception as exc:  # noqa: BLE001 - e.g. a task that could not be sent
-                    result = {"code": 1, "status": "failed",
-                              "reason": one_line(f"{type(exc).__name__}: {exc}")}
+                    result = {"code": 1, "status": "failed", "reason": one_line(f"{type(exc).__name__}: {exc}")}
                 finish(index, result)
             if broken and "signum" not in stop:
                 executor = backend.new_executor()
@@ -234,10 +269,17 @@ def _record_stopped(table: SweepTable, index: int, future: Future, signum: int) 
         table.record(index, 128 + signum, "interrupted", str((summary or {}).get("reason", "")))
 
 
-def run_sweep_file(path: str | Path, out_dir: str | Path, overrides: list[str] | tuple[str, ...] = (), *,
-                   force: bool = False, resume: bool = False, workers: int = 1,
-                   scheduler: str | None = None, reporter: SweepReporter | None = None) -> SweepResult:
+def run_sweep_file(
+    path: str | Path,
+    out_dir: str | Path,
+    overrides: list[str] | tuple[str, ...] = (),
+    *,
+    force: bool = False,
+    resume: bool = False,
+    workers: int = 1,
+    scheduler: str | None = None,
+    reporter: SweepReporter | None = None,
+) -> SweepResult:
     """``shearband sweep``: load and validate the sweep (:func:`load_sweep_plan`), then run it."""
     plan = load_sweep_plan(path, overrides)
-    return run_sweep(plan, out_dir, force=force, resume=resume, workers=workers, scheduler=scheduler,
-                     reporter=reporter)
+    return run_sweep(plan, out_dir, force=force, resume=resume, workers=workers, scheduler=scheduler, reporter=reporter)

@@ -35,6 +35,7 @@ key, ``sweep.<key>``, before anything runs.
 :func:`load_sweep_plan` is the one entry point: a file (or a case given as a
 dict) and its overrides in, a validated :class:`SweepPlan` out.
 """
+
 from __future__ import annotations
 
 import copy
@@ -102,11 +103,14 @@ def _split_table(table: Mapping) -> tuple[dict[str, Any], Any]:
             elif isinstance(value, Mapping) and "." not in dotted:
                 walk(value, dotted + ".")  # [sweep.loading] q = [...]
             else:
-                spelling = f"[sweep.{clean_name(prefix[:-1])}] {clean_name(key)}" if prefix else \
-                    f'"{clean_name(dotted)}"'
+                spelling = (
+                    f"[sweep.{clean_name(prefix[:-1])}] {clean_name(key)}" if prefix else f'"{clean_name(dotted)}"'
+                )
                 if dotted in axes:
-                    raise InputError(f"is given twice ({spelled[dotted]} and {spelling}): give each "
-                                     "swept key once", key=f"sweep.{clean_name(dotted)}")
+                    raise InputError(
+                        f"is given twice ({spelled[dotted]} and {spelling}): give each swept key once",
+                        key=f"sweep.{clean_name(dotted)}",
+                    )
                 axes[dotted], spelled[dotted] = value, spelling
 
     walk(table, "")
@@ -117,16 +121,16 @@ def _extract_strains(extract: Any) -> tuple[float, ...]:
     if extract is None:
         return ()
     if not isinstance(extract, Mapping):
-        raise InputError(f"must be a table [sweep.extract] with strains = [...], got "
-                         f"{describe(extract)}", key="sweep.extract")
+        raise InputError(
+            f"must be a table [sweep.extract] with strains = [...], got {describe(extract)}", key="sweep.extract"
+        )
     for key in extract:
         if key != "strains":
             raise InputError("unknown key (known: strains)", key=f"sweep.extract.{clean_name(key)}")
     strains = extract.get("strains")
     where = "sweep.extract.strains"
     if not isinstance(strains, list) or not strains:
-        raise InputError(f"must be a non-empty list of nominal strains, got {describe(strains)}",
-                         key=where)
+        raise InputError(f"must be a non-empty list of nominal strains, got {describe(strains)}", key=where)
     for value in strains:
         if not is_number(value) or not math.isfinite(value):
             raise InputError(f"must hold finite numbers, got {describe(value)}", key=where)
@@ -143,9 +147,11 @@ def _inject_strains(point_data: dict, extract: tuple[float, ...], label: str) ->
         assert strain is not None
         outside = [e for e in extract if not 0.0 < e <= strain]
         if outside:
-            raise InputError(f"{show(outside[0])} is outside (0, loading.strain = {show(strain)}]"
-                             + (f" at sweep point {label}" if label else ""),
-                             key="sweep.extract.strains")
+            raise InputError(
+                f"{show(outside[0])} is outside (0, loading.strain = {show(strain)}]"
+                + (f" at sweep point {label}" if label else ""),
+                key="sweep.extract.strains",
+            )
     output = point_data.get("output", {})
     given = output.get("strains", []) if isinstance(output, Mapping) else []
     if isinstance(given, list) and all(is_number(v) for v in given):
@@ -166,14 +172,15 @@ def _split_overrides(overrides: Iterable[str]) -> tuple[list[tuple[str, Any]], l
     return sweep, rest
 
 
-def _apply_sweep_sets(axes: dict[str, Any], extract: Any,
-                      sets: list[tuple[str, Any]]) -> tuple[dict[str, Any], Any, frozenset[str]]:
+def _apply_sweep_sets(
+    axes: dict[str, Any], extract: Any, sets: list[tuple[str, Any]]
+) -> tuple[dict[str, Any], Any, frozenset[str]]:
     """Replace axes (or the extract strains) by ``--set sweep.*`` values; the changed keys too."""
     changed: set[str] = set()
     for key, value in sets:
         head, _, tail = key.rpartition(".")
         if key.startswith("extract."):
-            extract = {**(extract if isinstance(extract, Mapping) else {}), key[len("extract."):]: value}
+            extract = {**(extract if isinstance(extract, Mapping) else {}), key[len("extract.") :]: value}
         elif head.count(".") == 1 and tail in RANGE_KINDS:
             axes = {**axes, head: {tail: value}}
             key = head
@@ -186,8 +193,7 @@ def _apply_sweep_sets(axes: dict[str, Any], extract: Any,
 # ----------------------------------------------------------------------------- expansion
 
 
-def _expand(data: Mapping, table: Any, sets: list[tuple[str, Any]], source: str,
-            changed: frozenset[str]) -> SweepPlan:
+def _expand(data: Mapping, table: Any, sets: list[tuple[str, Any]], source: str, changed: frozenset[str]) -> SweepPlan:
     if not isinstance(data, Mapping):
         raise InputError(f"a case must be a table of sections, got {describe(data)}", source=source)
     if sets and not isinstance(table, Mapping):
@@ -198,8 +204,7 @@ def _expand(data: Mapping, table: Any, sets: list[tuple[str, Any]], source: str,
         return locate(err, source, changed, SET_SOURCE)
 
     if table is None:
-        raise located(InputError("no [sweep] section (use `shearband run` for a single case)",
-                                 key="sweep"))
+        raise located(InputError("no [sweep] section (use `shearband run` for a single case)", key="sweep"))
     if not isinstance(table, Mapping):
         raise located(InputError(f"must be a section [sweep], got {describe(table)}", key="sweep"))
     try:
@@ -210,8 +215,7 @@ def _expand(data: Mapping, table: Any, sets: list[tuple[str, Any]], source: str,
     except InputError as err:
         raise located(err) from None
     if not raw_axes:
-        raise located(InputError("is empty: give dotted keys with lists of values or ranges",
-                                 key="sweep"))
+        raise located(InputError("is empty: give dotted keys with lists of values or ranges", key="sweep"))
     axes: list[Axis] = []
     for dotted, options in raw_axes.items():
         try:
@@ -219,12 +223,12 @@ def _expand(data: Mapping, table: Any, sets: list[tuple[str, Any]], source: str,
         except InputError as err:
             raise located(err) from None
         if dotted in given:
-            raise InputError(f"{dotted} is swept; override sweep.{clean_name(dotted)} instead",
-                             key=dotted, source=SET_SOURCE)
+            raise InputError(
+                f"{dotted} is swept; override sweep.{clean_name(dotted)} instead", key=dotted, source=SET_SOURCE
+            )
     count = math.prod(a.length for a in axes)  # before any value is made
     if count > MAX_SWEEP_POINTS:
-        raise located(InputError(f"expands to {count} points (at most {MAX_SWEEP_POINTS})",
-                                 key="sweep"))
+        raise located(InputError(f"expands to {count} points (at most {MAX_SWEEP_POINTS})", key="sweep"))
     values: dict[str, list[Any]] = {}
     for axis in axes:
         try:
@@ -261,8 +265,7 @@ def load_sweep_plan(source: str | Path | Mapping, overrides: Iterable[str] = ())
     elif isinstance(source, (str, Path)):
         name, data = str(source), read_toml(source)
     else:
-        raise InputError(f"a case must be a table of sections, got {describe(source)}",
-                         source=DICT_SOURCE)
+        raise InputError(f"a case must be a table of sections, got {describe(source)}", source=DICT_SOURCE)
     table = data.pop("sweep", None)
     sets, rest = _split_overrides(overrides)
     data, changed = overridden(data, rest)

@@ -19,6 +19,7 @@ worker): a small run of :data:`WARM_CASE` in a temporary directory, then
 the tables of each material of the sweep.  Every one of these is kept by
 the process, so no later point of the worker builds them again.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -46,9 +47,11 @@ _PR_SET_PDEATHSIG = 1
 _orphaned = threading.Event()
 #: The small case a worker runs to warm up: Table I sand, a seeded layer of 8 cells, two frames.
 WARM_CASE: dict[str, dict[str, Any]] = {
-    "layer": {"width": 10.0, "cells": 8}, "loading": {"q": 1e-3, "strain": 2e-4},
+    "layer": {"width": 10.0, "cells": 8},
+    "loading": {"q": 1e-3, "strain": 2e-4},
     "initial": {"chi": 0.1, "perturbation": 0.1, "center": 5.0, "width": 2.0},
-    "output": {"every": 1e-4}}
+    "output": {"every": 1e-4},
+}
 
 
 def run_point(job: dict[str, Any]) -> dict[str, Any]:
@@ -58,11 +61,19 @@ def run_point(job: dict[str, Any]) -> dict[str, Any]:
     stop_event = job.get("stop_event")
     progress = StopOnEvent(stop_event) if stop_event else None
     try:
-        outcome = run_case(job["case"], Path(job["directory"]), force=job["action"] == "start",
-                           resume=job["action"] == "resume", progress=progress)
+        outcome = run_case(
+            job["case"],
+            Path(job["directory"]),
+            force=job["action"] == "start",
+            resume=job["action"] == "resume",
+            progress=progress,
+        )
     except Exception as exc:  # noqa: BLE001 - any failure is this point's, not the sweep's
-        result = {"code": getattr(exc, "exit_code", 1), "status": "failed",
-                  "reason": one_line(f"{type(exc).__name__}: {exc}")}
+        result = {
+            "code": getattr(exc, "exit_code", 1),
+            "status": "failed",
+            "reason": one_line(f"{type(exc).__name__}: {exc}"),
+        }
     else:
         code = int(outcome.exit_code)
         reason = one_line(": ".join(str(x) for x in (outcome.reason, outcome.detail) if x))
@@ -145,8 +156,7 @@ def worker_init(parent: int, warm: Sequence[Case] = (), threads: int | None = No
             libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
         except (OSError, AttributeError):
             pass  # the watcher below still notices
-    threading.Thread(target=_watch_parent, args=(parent,), name="shearband-parent-watch",
-                     daemon=True).start()
+    threading.Thread(target=_watch_parent, args=(parent,), name="shearband-parent-watch", daemon=True).start()
     warm_up(warm)
     if _orphaned.is_set():  # the sweep died while this worker warmed up
         os._exit(128 + signal.SIGTERM)

@@ -5,6 +5,7 @@ point LABEL failed: REASON`` (or ``stopped (resumable): REASON`` for a point
 that ``--resume`` continues, e.g. after ``numerics.max_wall``); on a terminal
 a tqdm bar counts the points (the lines are written above it).
 """
+
 from __future__ import annotations
 
 import sys
@@ -43,8 +44,7 @@ class ConsoleReporter(SweepReporter):
 
         for outcome in done:
             self.point(outcome, advance=False)
-        self.progress = tqdm(total=total, initial=len(done), unit="point", disable=not self.bar,
-                             file=sys.stderr)
+        self.progress = tqdm(total=total, initial=len(done), unit="point", disable=not self.bar, file=sys.stderr)
 
     def point(self, outcome: PointOutcome, advance: bool = True) -> None:
         line = point_line(outcome)

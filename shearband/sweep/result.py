@@ -7,6 +7,7 @@ the command line gives for it.  A :class:`SweepReporter` is told each event
 (the default tells nobody: the library prints nothing; the command line
 passes :class:`~shearband.sweep.report.ConsoleReporter`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

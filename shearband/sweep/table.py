@@ -8,6 +8,7 @@ its fingerprint is the point's case).  Cells follow history.csv's convention
 value (no band, no theory at the band's rate, a point not run), ``band`` is
 ``true``/``false``.  See :mod:`shearband.sweep.execute` for the layout of ``DIR``.
 """
+
 from __future__ import annotations
 
 import csv
@@ -27,14 +28,30 @@ from .plan import SweepPlan, SweepPoint
 from .result import PointOutcome
 
 #: Columns of ``sweep.csv`` after the swept keys (history.csv row, then summary.json).
-HISTORY_OBSERVABLES = ["band", "band_width", "participation_width", "band_contrast", "band_flow_fraction",
-                       "band_rate", "band_center", "band_chi", "band_v", "band_extent", "band_count",
-                       "stress", "dilation"]
+HISTORY_OBSERVABLES = [
+    "band",
+    "band_width",
+    "participation_width",
+    "band_contrast",
+    "band_flow_fraction",
+    "band_rate",
+    "band_center",
+    "band_chi",
+    "band_v",
+    "band_extent",
+    "band_count",
+    "stress",
+    "dilation",
+]
 BAND_KEYS = ["peak_stress", "band_start_strain", "band_end_strain"]
-THEORY_COLUMNS = {"hom_chi_qb": ("at_q_b", "chi_ss"), "hom_s_qb": ("at_q_b", "s_over_p"),
-                  "hom_v_qb": ("at_q_b", "v_over_v0"), "hom_chi_qband": ("at_band_rate", "chi_ss"),
-                  "hom_s_qband": ("at_band_rate", "s_over_p"),
-                  "hom_v_qband": ("at_band_rate", "v_over_v0")}
+THEORY_COLUMNS = {
+    "hom_chi_qb": ("at_q_b", "chi_ss"),
+    "hom_s_qb": ("at_q_b", "s_over_p"),
+    "hom_v_qb": ("at_q_b", "v_over_v0"),
+    "hom_chi_qband": ("at_band_rate", "chi_ss"),
+    "hom_s_qband": ("at_band_rate", "s_over_p"),
+    "hom_v_qband": ("at_band_rate", "v_over_v0"),
+}
 OBSERVABLES = ["strain", *HISTORY_OBSERVABLES, *BAND_KEYS, *THEORY_COLUMNS]
 TRAILER = ["status", "wall_time", "reason", "directory"]
 # ----------------------------------------------------------------------------- reading results
@@ -117,8 +134,15 @@ class SweepTable:
         if reason is None:
             reason = stop_reason(summary) if summary is not None and status == "stopped" else ""
         resumable = status == "interrupted" or (status == "stopped" and bool(_dig(summary, "resumable")))
-        outcome = PointOutcome(index=index, label=point.label, directory=directory, status=status,
-                               reason=reason, code=int(code), resumable=resumable)
+        outcome = PointOutcome(
+            index=index,
+            label=point.label,
+            directory=directory,
+            status=status,
+            reason=reason,
+            code=int(code),
+            resumable=resumable,
+        )
         self.outcomes[index] = outcome
         self._done_rows[index] = self._rows(point, outcome, summary)
         return outcome
@@ -126,12 +150,13 @@ class SweepTable:
     def outcome(self, index: int) -> PointOutcome:
         """The recorded outcome of point ``index`` (``pending`` if none)."""
         point = self.plan.points[index]
-        return self.outcomes.get(index) or PointOutcome(index=index, label=point.label,
-                                                        directory=self.out / self.names[index],
-                                                        status="pending")
+        return self.outcomes.get(index) or PointOutcome(
+            index=index, label=point.label, directory=self.out / self.names[index], status="pending"
+        )
 
-    def _rows(self, point: SweepPoint, outcome: PointOutcome | None,
-              summary: dict[str, Any] | None) -> list[dict[str, Any]]:
+    def _rows(
+        self, point: SweepPoint, outcome: PointOutcome | None, summary: dict[str, Any] | None
+    ) -> list[dict[str, Any]]:
         history = _history(self.out / self.names[point.index]) if summary is not None else {}
         status = outcome.status if outcome is not None else "pending"
         reason = outcome.reason if outcome is not None else ""
@@ -142,12 +167,17 @@ class SweepTable:
             row: dict[str, Any] = {**point.values, "strain": strain}
             row.update({k: _history_cell(k, found.get(k)) for k in HISTORY_OBSERVABLES})
             row.update({k: _dig(summary, "band", k) for k in BAND_KEYS})
-            row.update({c: _dig(summary, "homogeneous_theory", *p) for c, p in THEORY_COLUMNS.items()
-                        if c.endswith("_qb")})
+            row.update(
+                {c: _dig(summary, "homogeneous_theory", *p) for c, p in THEORY_COLUMNS.items() if c.endswith("_qb")}
+            )
             # the theory at the band's rate at this strain (empty in history.csv for "none")
             row.update({c: _history_cell(c, found.get(c)) for c in THEORY_COLUMNS if c.endswith("_qband")})
-            row.update(status=status, wall_time=_dig(summary, "run", "wall_time_s"), reason=reason,
-                       directory=self.names[point.index])
+            row.update(
+                status=status,
+                wall_time=_dig(summary, "run", "wall_time_s"),
+                reason=reason,
+                directory=self.names[point.index],
+            )
             rows.append(row)
         return rows
 

@@ -1,4 +1,5 @@
 """Tests of case files: loading, defaults, overrides, validation (sweeps: tests/io/test_sweep_expansion.py)."""
+
 from __future__ import annotations
 
 import json
@@ -134,14 +135,19 @@ def test_defaults(tmp_path: Path) -> None:
     lo = case.loading
     assert (lo.mode, lo.mu, lo.s_initial) == ("elastic", 300.0, 0.0)
     ini = case.initial
-    assert (ini.chi, ini.perturbation, ini.center, ini.width, ini.noise, ini.seed) == (
-        0.1, 0.0, 0.0, 2.0, 0.0, 0)
+    assert (ini.chi, ini.perturbation, ini.center, ini.width, ini.noise, ini.seed) == (0.1, 0.0, 0.0, 2.0, 0.0, 0)
     assert (case.transport.c0, case.transport.ell) == (1.0, 1.0)
     n = case.numerics
     assert (n.backend, n.stepper, n.rtol, n.atol) == ("native", "rodas4p", 1e-4, 1e-8)
     assert (n.dt, n.dt_initial, n.dt_min, n.dt_max) == (None, None, 1e-12, None)
     assert (n.newton_tol, n.max_newton, n.max_sweeps, n.sweep_tol, n.sweep_fraction, n.max_retries) == (
-        1e-10, 12, 50, 1e-8, 0.2, 20)
+        1e-10,
+        12,
+        50,
+        1e-8,
+        0.2,
+        20,
+    )
     assert case.output.every == pytest.approx(1.0 / 50)
     assert case.output.checkpoint_every == case.output.every
     assert case.output.checkpoint_wall == 600.0
@@ -156,20 +162,31 @@ def test_solver_settings_come_from_the_case_and_defaults_are_written_once(tmp_pa
     case = load_case(write(tmp_path, MINIMAL))
     assert case.numerics.settings() == SolverSettings()
     assert SCHEMA["loading"]["mu"].default == ElasticLoading.mu == case.loading.mu
-    given = {"rtol": 1e-5, "atol": 1e-9, "newton_tol": 1e-11, "max_newton": 9, "dt_min": 1e-10,
-             "dt_max": 2.0, "max_retries": 7, "max_sweeps": 11, "sweep_tol": 1e-7, "sweep_fraction": 0.1}
+    given = {
+        "rtol": 1e-5,
+        "atol": 1e-9,
+        "newton_tol": 1e-11,
+        "max_newton": 9,
+        "dt_min": 1e-10,
+        "dt_max": 2.0,
+        "max_retries": 7,
+        "max_sweeps": 11,
+        "sweep_tol": 1e-7,
+        "sweep_fraction": 0.1,
+    }
     case = load_case(write(tmp_path, MINIMAL), [f"numerics.{k}={v}" for k, v in given.items()])
     settings = case.numerics.settings()
-    assert settings == SolverSettings(Tolerances(1e-5, 1e-9, 1e-11, 9),
-                                      StepControl(dt_min=1e-10, dt_max=2.0, max_retries=7),
-                                      Sweeps(max_sweeps=11, sweep_tol=1e-7, sweep_fraction=0.1))
+    assert settings == SolverSettings(
+        Tolerances(1e-5, 1e-9, 1e-11, 9),
+        StepControl(dt_min=1e-10, dt_max=2.0, max_retries=7),
+        Sweeps(max_sweeps=11, sweep_tol=1e-7, sweep_fraction=0.1),
+    )
 
 
 def test_fipy_default_stepper(tmp_path: Path) -> None:
     case = load_case(write(tmp_path, MINIMAL + '[numerics]\nbackend = "fipy"\n'))
     assert case.numerics.stepper == "bdf2"
-    ok = load_case(write(tmp_path, MINIMAL + '[numerics]\nbackend = "fipy"\n'
-                         'stepper = "backward_euler"\n'))
+    ok = load_case(write(tmp_path, MINIMAL + '[numerics]\nbackend = "fipy"\nstepper = "backward_euler"\n'))
     assert ok.numerics.stepper == "backward_euler"
 
 
@@ -195,16 +212,20 @@ def test_omega_conversion(tmp_path: Path) -> None:
     assert case.tau == pytest.approx(350e-6 * math.sqrt(1600 / 7e3))
     assert case.raw["loading"]["q_source"] == "omega"
     assert case.raw["experiment"]["tau"] == pytest.approx(case.tau)
-    custom = load_case(write(tmp_path, "[loading]\nomega = 1.0\nstrain = 1.0\n[experiment]\n"
-                             "grain_size = 1e-4\ngrain_density = 2500\npressure = 1e4\n"
-                             "cell_radius = 0.02\nband_height = 2e-3\n"))
+    custom = load_case(
+        write(
+            tmp_path,
+            "[loading]\nomega = 1.0\nstrain = 1.0\n[experiment]\n"
+            "grain_size = 1e-4\ngrain_density = 2500\npressure = 1e4\n"
+            "cell_radius = 0.02\nband_height = 2e-3\n",
+        )
+    )
     tau = 1e-4 * math.sqrt(2500 / 1e4)
     assert custom.loading.q == pytest.approx(tau * 0.02 / 2e-3)
 
 
 def test_rigid_case_that_can_flow(tmp_path: Path) -> None:
-    case = load_case(write(tmp_path, "[loading]\nq = 1e-4\nstrain = 1\nmode = 'rigid'\n"
-                           "[initial]\nchi = 0.3\n"))
+    case = load_case(write(tmp_path, "[loading]\nq = 1e-4\nstrain = 1\nmode = 'rigid'\n[initial]\nchi = 0.3\n"))
     assert case.loading.rigid
     # chi = 0.1: max rate 2*1.5*2*exp(-10) = 2.72e-4 > 1e-4, still fine
     load_case(write(tmp_path, "[loading]\nq = 1e-4\nstrain = 1\nmode = 'rigid'\n"))
@@ -229,8 +250,7 @@ def test_parse_override_values() -> None:
     assert parse_override("initial.chi=0.1.2") == ("initial", "chi", "0.1.2")
 
 
-@pytest.mark.parametrize("text", ["loading.q", "loadingq=1", "=3", ".q=1", "loading.=1",
-                                  "loading.q="])
+@pytest.mark.parametrize("text", ["loading.q", "loadingq=1", "=3", ".q=1", "loading.=1", "loading.q="])
 def test_parse_override_malformed(text: str) -> None:
     with pytest.raises(InputError) as info:
         parse_override(text)
@@ -239,8 +259,10 @@ def test_parse_override_malformed(text: str) -> None:
 
 def test_overrides_apply(tmp_path: Path) -> None:
     path = write(tmp_path, MINIMAL)
-    case = load_case(path, ["loading.q=2e-3", "numerics.backend=fipy", "layer.resolve=true",
-                            'loading.mode="elastic"', "layer.cells=50"])
+    case = load_case(
+        path,
+        ["loading.q=2e-3", "numerics.backend=fipy", "layer.resolve=true", 'loading.mode="elastic"', "layer.cells=50"],
+    )
     assert case.loading.q == 2e-3 and case.numerics.backend == "fipy"
     assert case.numerics.stepper == "bdf2"  # the fipy default
     assert case.layer.resolve is True and case.layer.cells == 50
@@ -278,8 +300,7 @@ MALFORMED: list[tuple[str, str, str]] = [
     ("no_strain", "[loading]\nq = 1e-3\n", "loading.strain"),
     ("no_rate", "[loading]\nstrain = 1\n", "loading.q"),
     ("q_and_omega", "[loading]\nq = 1e-3\nomega = 1\nstrain = 1\n", "loading.q"),
-    ("experiment_without_omega", OK_LOADING + "[experiment]\npressure = 1e4\n",
-     "experiment.pressure"),
+    ("experiment_without_omega", OK_LOADING + "[experiment]\npressure = 1e4\n", "experiment.pressure"),
     ("string_number", OK_LOADING + '[layer]\nwidth = "wide"\n', "layer.width"),
     ("float_int", OK_LOADING + "[layer]\ncells = 10.5\n", "layer.cells"),
     ("bool_number", "[loading]\nq = 1e-3\nstrain = 1\nmu = true\n", "loading.mu"),
@@ -295,8 +316,7 @@ MALFORMED: list[tuple[str, str, str]] = [
     ("q_above_custom_q0", "[material]\nq0 = 0.5\n[loading]\nq = 0.6\nstrain = 1\n", "loading.q"),
     ("omega_negative", "[loading]\nomega = -1\nstrain = 1\n", "loading.omega"),
     ("omega_too_fast", "[loading]\nomega = 2000\nstrain = 1\n", "loading.omega"),
-    ("experiment_range", "[loading]\nomega = 1\nstrain = 1\n[experiment]\npressure = 0\n",
-     "experiment.pressure"),
+    ("experiment_range", "[loading]\nomega = 1\nstrain = 1\n[experiment]\npressure = 0\n", "experiment.pressure"),
     ("theta_too_big", OK_LOADING + "[tapping]\ntheta = 0.35\n", "tapping.theta"),
     ("rho_negative", OK_LOADING + "[tapping]\nrho = -1\n", "tapping.rho"),
     ("eps0_negative", OK_LOADING + "[material]\neps0 = -1\n", "material.eps0"),
@@ -308,44 +328,37 @@ MALFORMED: list[tuple[str, str, str]] = [
     ("ell_negative", OK_LOADING + "[transport]\nell = -1\n", "transport.ell"),
     ("strain_zero", "[loading]\nq = 1e-3\nstrain = 0\n", "loading.strain"),
     ("mu_negative", "[loading]\nq = 1e-3\nstrain = 1\nmu = -5\n", "loading.mu"),
-    ("s_initial_negative", "[loading]\nq = 1e-3\nstrain = 1\ns_initial = -0.1\n",
-     "loading.s_initial"),
+    ("s_initial_negative", "[loading]\nq = 1e-3\nstrain = 1\ns_initial = -0.1\n", "loading.s_initial"),
     ("mode_unknown", "[loading]\nq = 1e-3\nstrain = 1\nmode = 'plastic'\n", "loading.mode"),
     ("every_above_strain", OK_LOADING + "[output]\nevery = 2.0\n", "output.every"),
-    ("checkpoint_wall_zero", OK_LOADING + "[output]\ncheckpoint_wall = 0\n",
-     "output.checkpoint_wall"),
-    ("checkpoint_every_negative", OK_LOADING + "[output]\ncheckpoint_every = -1\n",
-     "output.checkpoint_every"),
-    ("center_outside", OK_LOADING + "[layer]\nwidth = 10\n[initial]\ncenter = 11\n",
-     "initial.center"),
+    ("checkpoint_wall_zero", OK_LOADING + "[output]\ncheckpoint_wall = 0\n", "output.checkpoint_wall"),
+    ("checkpoint_every_negative", OK_LOADING + "[output]\ncheckpoint_every = -1\n", "output.checkpoint_every"),
+    ("center_outside", OK_LOADING + "[layer]\nwidth = 10\n[initial]\ncenter = 11\n", "initial.center"),
     ("center_negative", OK_LOADING + "[initial]\ncenter = -1\n", "initial.center"),
     ("cells_two", OK_LOADING + "[layer]\ncells = 2\n", "layer.cells"),
     ("width_zero", OK_LOADING + "[layer]\nwidth = 0\n", "layer.width"),
     ("chi_one", OK_LOADING + "[initial]\nchi = 1.0\n", "initial.chi"),
     ("chi_zero", OK_LOADING + "[initial]\nchi = 0\n", "initial.chi"),
-    ("chi_plus_perturbation", OK_LOADING + "[initial]\nchi = 0.6\nperturbation = 0.4\n",
-     "initial.perturbation"),
-    ("perturbation_negative", OK_LOADING + "[initial]\nperturbation = -0.1\n",
-     "initial.perturbation"),
+    ("chi_plus_perturbation", OK_LOADING + "[initial]\nchi = 0.6\nperturbation = 0.4\n", "initial.perturbation"),
+    ("perturbation_negative", OK_LOADING + "[initial]\nperturbation = -0.1\n", "initial.perturbation"),
     ("seed_width_zero", OK_LOADING + "[initial]\nwidth = 0\n", "initial.width"),
     ("noise_negative", OK_LOADING + "[initial]\nnoise = -0.1\n", "initial.noise"),
     ("seed_float", OK_LOADING + "[initial]\nseed = 1.5\n", "initial.seed"),
     ("rigid_too_compact", "[loading]\nq = 1e-3\nstrain = 1\nmode = 'rigid'\n", "loading.mode"),
-    ("dt_and_dt_initial", OK_LOADING + "[numerics]\ndt = 0.1\ndt_initial = 0.01\n",
-     "numerics.dt_initial"),
-    ("dt_max_below_min", OK_LOADING + "[numerics]\ndt_min = 1e-3\ndt_max = 1e-4\n",
-     "numerics.dt_max"),
-    ("scipy_bdf_rigid", "[loading]\nq = 1e-4\nstrain = 1\nmode = 'rigid'\n[initial]\nchi = 0.3\n"
-     "[numerics]\nstepper = 'scipy_bdf'\n", "numerics.stepper"),
-    ("fipy_rodas4p", OK_LOADING + "[numerics]\nbackend = 'fipy'\nstepper = 'rodas4p'\n",
-     "numerics.stepper"),
+    ("dt_and_dt_initial", OK_LOADING + "[numerics]\ndt = 0.1\ndt_initial = 0.01\n", "numerics.dt_initial"),
+    ("dt_max_below_min", OK_LOADING + "[numerics]\ndt_min = 1e-3\ndt_max = 1e-4\n", "numerics.dt_max"),
+    (
+        "scipy_bdf_rigid",
+        "[loading]\nq = 1e-4\nstrain = 1\nmode = 'rigid'\n[initial]\nchi = 0.3\n[numerics]\nstepper = 'scipy_bdf'\n",
+        "numerics.stepper",
+    ),
+    ("fipy_rodas4p", OK_LOADING + "[numerics]\nbackend = 'fipy'\nstepper = 'rodas4p'\n", "numerics.stepper"),
     ("stepper_unknown", OK_LOADING + "[numerics]\nstepper = 'rk45'\n", "numerics.stepper"),
     ("backend_unknown", OK_LOADING + "[numerics]\nbackend = 'gpu'\n", "numerics.backend"),
     ("rtol_one", OK_LOADING + "[numerics]\nrtol = 1\n", "numerics.rtol"),
     ("atol_zero", OK_LOADING + "[numerics]\natol = 0\n", "numerics.atol"),
     ("max_newton_zero", OK_LOADING + "[numerics]\nmax_newton = 0\n", "numerics.max_newton"),
-    ("max_retries_negative", OK_LOADING + "[numerics]\nmax_retries = -1\n",
-     "numerics.max_retries"),
+    ("max_retries_negative", OK_LOADING + "[numerics]\nmax_retries = -1\n", "numerics.max_retries"),
     ("sweep_in_case", OK_LOADING + "[sweep]\n'loading.q' = [1e-3, 2e-3]\n", ": sweep: "),
 ]
 
@@ -421,9 +434,12 @@ def test_apply_changes_does_not_mutate() -> None:
 
 
 def test_initial_profile() -> None:
-    case = case_from_dict({"loading": {"q": 1e-3, "strain": 1.0},
-                           "initial": {"chi": 0.1, "perturbation": 0.1, "center": 20.0,
-                                       "width": 2.0}})
+    case = case_from_dict(
+        {
+            "loading": {"q": 1e-3, "strain": 1.0},
+            "initial": {"chi": 0.1, "perturbation": 0.1, "center": 20.0, "width": 2.0},
+        }
+    )
     y = np.linspace(0.0, 100.0, 1001)
     chi = initial_profile(case.initial, y)
     assert chi[200] == pytest.approx(0.2)
@@ -451,20 +467,54 @@ def test_case_from_dict_same_validation() -> None:
 
 #: The test's own view of each key's kind (an independent oracle).
 KINDS: dict[str, dict[str, str]] = {
-    "material": {"preset": "str", **{k: "float" for k in (
-        "s0", "C0", "xi0", "beta", "chihat0", "chihat1", "chihatA", "A", "q0", "eps0", "epsZ",
-        "eps1", "eps_a")}},
+    "material": {
+        "preset": "str",
+        **{
+            k: "float"
+            for k in (
+                "s0",
+                "C0",
+                "xi0",
+                "beta",
+                "chihat0",
+                "chihat1",
+                "chihatA",
+                "A",
+                "q0",
+                "eps0",
+                "epsZ",
+                "eps1",
+                "eps_a",
+            )
+        },
+    },
     "tapping": {"preset": "str", "rho": "float", "theta": "float"},
     "layer": {"width": "float", "cells": "int", "resolve": "bool"},
-    "loading": {"q": "float", "mode": "str", "mu": "float", "s_initial": "float",
-                "strain": "float"},
-    "initial": {"chi": "float", "perturbation": "float", "center": "float", "width": "float",
-                "noise": "float", "seed": "int"},
+    "loading": {"q": "float", "mode": "str", "mu": "float", "s_initial": "float", "strain": "float"},
+    "initial": {
+        "chi": "float",
+        "perturbation": "float",
+        "center": "float",
+        "width": "float",
+        "noise": "float",
+        "seed": "int",
+    },
     "transport": {"c0": "float", "ell": "float"},
-    "numerics": {"backend": "str", "stepper": "str", "rtol": "float", "atol": "float",
-                 "dt": "float", "dt_min": "float", "dt_max": "float", "newton_tol": "float",
-                 "max_newton": "int", "max_sweeps": "int", "sweep_tol": "float",
-                 "sweep_fraction": "float", "max_retries": "int"},
+    "numerics": {
+        "backend": "str",
+        "stepper": "str",
+        "rtol": "float",
+        "atol": "float",
+        "dt": "float",
+        "dt_min": "float",
+        "dt_max": "float",
+        "newton_tol": "float",
+        "max_newton": "int",
+        "max_sweeps": "int",
+        "sweep_tol": "float",
+        "sweep_fraction": "float",
+        "max_retries": "int",
+    },
     "output": {"every": "float", "checkpoint_every": "float", "checkpoint_wall": "float"},
 }
 
@@ -473,8 +523,7 @@ BASE: dict[str, dict[str, Any]] = {
     "tapping": {"preset": "on", "theta": 0.18},
     "layer": {"width": 50.0, "cells": 60, "resolve": True},
     "loading": {"q": 1e-3, "mode": "elastic", "mu": 300.0, "s_initial": 0.0, "strain": 0.5},
-    "initial": {"chi": 0.15, "perturbation": 0.05, "center": 0.0, "width": 2.0, "noise": 0.0,
-                "seed": 1},
+    "initial": {"chi": 0.15, "perturbation": 0.05, "center": 0.0, "width": 2.0, "noise": 0.0, "seed": 1},
     "transport": {"c0": 1.0, "ell": 1.0},
     "numerics": {"backend": "native", "stepper": "bdf2", "rtol": 1e-4, "atol": 1e-8},
     "output": {"every": 0.01, "checkpoint_wall": 600.0},
@@ -485,8 +534,7 @@ def toml_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") \
-            if math.isinf(value) else repr(value)
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
     if isinstance(value, int):
         return str(value)
     if isinstance(value, str):
@@ -498,8 +546,7 @@ def to_toml(data: dict[str, dict[str, Any]]) -> str:
     lines = []
     for section, table in data.items():
         lines.append(f"[{json.dumps(section)}]")
-        lines.extend(f"{json.dumps(k, ensure_ascii=False)} = {toml_value(v)}"
-                     for k, v in table.items())
+        lines.extend(f"{json.dumps(k, ensure_ascii=False)} = {toml_value(v)}" for k, v in table.items())
     return "\n".join(lines) + "\n"
 
 
@@ -514,10 +561,8 @@ scalars = st.one_of(
 )
 values = st.one_of(scalars, st.lists(scalars, max_size=3))
 mutation = st.one_of(
-    st.tuples(st.just("replace"),
-              st.sampled_from([(s, k) for s, keys in KINDS.items() for k in keys]), values),
-    st.tuples(st.just("unknown_key"), st.sampled_from(list(KINDS)), st.text(NAME_CHARS, min_size=1,
-                                                                             max_size=8)),
+    st.tuples(st.just("replace"), st.sampled_from([(s, k) for s, keys in KINDS.items() for k in keys]), values),
+    st.tuples(st.just("unknown_key"), st.sampled_from(list(KINDS)), st.text(NAME_CHARS, min_size=1, max_size=8)),
     st.tuples(st.just("unknown_section"), st.text(NAME_CHARS, min_size=1, max_size=8), values),
 )
 
@@ -576,8 +621,9 @@ def test_mutated_cases(tmp_path: Path, mutations: list[tuple]) -> None:
 
 
 def test_numpy_scalars_in_dicts() -> None:
-    case = case_from_dict({"loading": {"q": np.float64(1e-3), "strain": 1.0},
-                           "layer": {"cells": np.int64(16), "resolve": np.bool_(True)}})
+    case = case_from_dict(
+        {"loading": {"q": np.float64(1e-3), "strain": 1.0}, "layer": {"cells": np.int64(16), "resolve": np.bool_(True)}}
+    )
     assert case.layer.cells == 16 and type(case.layer.cells) is int
     assert case.layer.resolve is True
     json.dumps(case.raw)
@@ -597,8 +643,9 @@ def test_every_registered_integrator_is_a_valid_stepper_and_no_other():
 
     for (backend, name), entry in registry.REGISTRY.items():
         mode = entry.loadings[0]
-        case = case_from_dict({"loading": {"q": 1e-3, "strain": 1.0, "mode": mode},
-                               "numerics": {"backend": backend, "stepper": name}})
+        case = case_from_dict(
+            {"loading": {"q": 1e-3, "strain": 1.0, "mode": mode}, "numerics": {"backend": backend, "stepper": name}}
+        )
         assert (case.numerics.backend, case.numerics.stepper) == (backend, name)
     with pytest.raises(InputError) as info:
         case_from_dict({"loading": {"q": 1e-3, "strain": 1.0}, "numerics": {"stepper": "rk45"}})

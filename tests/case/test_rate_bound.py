@@ -4,6 +4,7 @@ same bound on the q a ``loading.omega`` converts to.
 ``run --set loading.q=1e-30`` (and 1e-300, ``loading.omega=1e-300``) used to pass ``check`` and then
 stop with exit 3: "step size below the time resolution: dt = 7.13e+10 at t = 1.33333e+27".
 """
+
 from __future__ import annotations
 
 import json
@@ -22,17 +23,22 @@ SMALL = ["--set", "layer.cells=16", "--set", "loading.strain=0.02", "--set", "ou
 Q_PER_OMEGA = 1.673e-4 * 9.5e-3 / 1e-3
 
 
-@pytest.mark.parametrize("setting, key", [
-    (f"loading.q={MIN_RATE * (1 - 1e-9)!r}", "loading.q"),
-    ("loading.q=1e-30", "loading.q"),
-    ("loading.q=1e-300", "loading.q"),
-    ("loading.omega=1e-300", "loading.omega"),
-    (f"loading.omega={0.99 * MIN_RATE / Q_PER_OMEGA!r}", "loading.omega"),
-])
+@pytest.mark.parametrize(
+    "setting, key",
+    [
+        (f"loading.q={MIN_RATE * (1 - 1e-9)!r}", "loading.q"),
+        ("loading.q=1e-30", "loading.q"),
+        ("loading.q=1e-300", "loading.q"),
+        ("loading.omega=1e-300", "loading.omega"),
+        (f"loading.omega={0.99 * MIN_RATE / Q_PER_OMEGA!r}", "loading.omega"),
+    ],
+)
 def test_below_the_slowest_rate_is_refused_with_one_line(capsys, tmp_path, setting, key):
     """check and run refuse it: exit 2, one line naming --set and the key, nothing created."""
-    for argv in (["check", CASE, *SMALL, "--set", setting],
-                 ["run", CASE, *SMALL, "--set", setting, "--out", str(tmp_path / "run"), "--quiet"]):
+    for argv in (
+        ["check", CASE, *SMALL, "--set", setting],
+        ["run", CASE, *SMALL, "--set", setting, "--out", str(tmp_path / "run"), "--quiet"],
+    ):
         assert cli.main(argv) == 2
         out, err = capsys.readouterr()
         assert err.count("\n") == 1 and f"--set: {key}: " in err and "1e-12" in err, err
@@ -47,24 +53,25 @@ def test_a_case_file_below_the_rate_names_the_file(capsys, tmp_path):
     assert err.count("\n") == 1 and f"{case}: loading.q: must be >= 1e-12" in err, err
 
 
-@pytest.mark.parametrize("setting", [f"loading.q={MIN_RATE!r}",
-                                     f"loading.omega={1.0001 * MIN_RATE / Q_PER_OMEGA!r}"])
+@pytest.mark.parametrize("setting", [f"loading.q={MIN_RATE!r}", f"loading.omega={1.0001 * MIN_RATE / Q_PER_OMEGA!r}"])
 def test_the_slowest_rate_runs_to_the_end(capsys, tmp_path, setting):
     """At the bound the small layer runs to its strain (t = 2e10 tau): exit 0, status finished."""
     out = tmp_path / "run"
-    assert cli.main(["run", CASE, *SMALL, "--set", setting, "--out", str(out), "--quiet"]) == 0, \
-        capsys.readouterr().err
+    assert cli.main(["run", CASE, *SMALL, "--set", setting, "--out", str(out), "--quiet"]) == 0, capsys.readouterr().err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "finished" and summary["final"]["strain"] == pytest.approx(0.02)
     assert MIN_RATE <= summary["q_b"] < 1.001 * MIN_RATE
 
 
-@pytest.mark.parametrize("sets, accepted", [
-    (["loading.strain=1e300", "output.every=1e299"], False),  # passed check, then overflowed at t = 0
-    (["loading.strain=1e12", "output.every=1e11"], False),    # t = 1e15 tau
-    ([f"loading.q={MIN_RATE!r}", f"loading.strain={MAX_TIME * MIN_RATE!r}", "output.every=0.5"], True),
-    ([f"loading.q={MIN_RATE!r}", f"loading.strain={MAX_TIME * MIN_RATE * 1.01!r}", "output.every=0.5"], False),
-])
+@pytest.mark.parametrize(
+    "sets, accepted",
+    [
+        (["loading.strain=1e300", "output.every=1e299"], False),  # passed check, then overflowed at t = 0
+        (["loading.strain=1e12", "output.every=1e11"], False),  # t = 1e15 tau
+        ([f"loading.q={MIN_RATE!r}", f"loading.strain={MAX_TIME * MIN_RATE!r}", "output.every=0.5"], True),
+        ([f"loading.q={MIN_RATE!r}", f"loading.strain={MAX_TIME * MIN_RATE * 1.01!r}", "output.every=0.5"], False),
+    ],
+)
 def test_a_run_longer_than_the_clock_resolves_is_refused(capsys, sets, accepted):
     """t = strain/q_b at the end of the run is at most MAX_TIME tau; beyond, one line naming loading.strain."""
     argv = ["check", CASE, *[a for s in sets for a in ("--set", s)]]
@@ -79,6 +86,19 @@ def test_a_schedule_counts_every_segment(capsys):
     steps = str(ROOT / "cases" / "sand_rate_steps.toml")
     assert cli.main(["check", steps, "--set", f"loading.q={MIN_RATE!r}"]) == 0  # 1.5e12 tau, then fast
     capsys.readouterr()
-    assert cli.main(["check", steps, "--set", f"loading.q={MIN_RATE!r}", "--set", "loading.strain=1e12",
-                     "--set", "output.every=1e11"]) == 2
+    assert (
+        cli.main(
+            [
+                "check",
+                steps,
+                "--set",
+                f"loading.q={MIN_RATE!r}",
+                "--set",
+                "loading.strain=1e12",
+                "--set",
+                "output.every=1e11",
+            ]
+        )
+        == 2
+    )
     assert "at the rates of loading.schedule the run lasts t = 1e+15 tau" in capsys.readouterr().err

@@ -1,5 +1,6 @@
 """Case files that are no files: a FIFO (``check`` used to wait for a writer forever), a directory, a
 socket, and an empty name (the error named no file).  Each is one line naming the file, exit 2."""
+
 from __future__ import annotations
 
 import os
@@ -19,8 +20,9 @@ CASE = ROOT / "cases" / "sand_localizing.toml"
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     """``shearband ARGS`` in a child process: a regression that blocks fails by its timeout."""
-    return subprocess.run([sys.executable, "-m", "shearband", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "shearband", *args], cwd=cwd, capture_output=True, text=True, timeout=60
+    )
 
 
 @pytest.mark.parametrize("command", ["check", "run", "sweep"])

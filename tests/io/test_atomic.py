@@ -1,4 +1,5 @@
 """Atomic writes: only onto regular files or new paths; through symlinks; modes kept; user paths named."""
+
 from __future__ import annotations
 
 import errno
@@ -81,13 +82,16 @@ def test_a_directory_that_refuses_files_is_named(tmp_path: Path, monkeypatch) ->
     assert info.value.filename == str(tmp_path)
 
 
-@pytest.mark.parametrize("temp, user", [
-    ("/r/.summary.json.sb123-0123456789ab.tmp", "/r/summary.json"),
-    ("/r/frames/.frame_00003.sb9-abcdef012345.tmp.vtu", "/r/frames/frame_00003.vtu"),
-    ("/r/.notes.tmp", "/r/.notes.tmp"),
-    ("/r/.summary.json.k2j4_x9a.tmp", "/r/.summary.json.k2j4_x9a.tmp"),
-    ("/r/history.csv", "/r/history.csv"),
-])
+@pytest.mark.parametrize(
+    "temp, user",
+    [
+        ("/r/.summary.json.sb123-0123456789ab.tmp", "/r/summary.json"),
+        ("/r/frames/.frame_00003.sb9-abcdef012345.tmp.vtu", "/r/frames/frame_00003.vtu"),
+        ("/r/.notes.tmp", "/r/.notes.tmp"),
+        ("/r/.summary.json.k2j4_x9a.tmp", "/r/.summary.json.k2j4_x9a.tmp"),
+        ("/r/history.csv", "/r/history.csv"),
+    ],
+)
 def test_user_path_of_a_temporary_name(temp: str, user: str) -> None:
     assert atomic.user_path(temp) == user
 
@@ -106,9 +110,11 @@ def test_a_run_file_is_never_written_through_a_link(tmp_path: Path) -> None:
     precious.write_text("mine\n")
     link = tmp_path / "summary.json"
     link.symlink_to(precious)
-    for write in (lambda: atomic.atomic_write_text(link, "x", follow=False),
-                  lambda: atomic.durable_write_at(link, b"x", 0, follow=False),
-                  lambda: atomic.read_own_bytes(link)):
+    for write in (
+        lambda: atomic.atomic_write_text(link, "x", follow=False),
+        lambda: atomic.durable_write_at(link, b"x", 0, follow=False),
+        lambda: atomic.read_own_bytes(link),
+    ):
         with pytest.raises(OSError) as info:
             write()
         assert info.value.errno == errno.ELOOP and str(link) in str(info.value)

@@ -1,4 +1,5 @@
 """Checkpoints are validated on load: a bad one is one line naming the file, exit 2, nothing touched."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -34,8 +35,9 @@ def _spoiled(src: Path, dst: Path, **changes) -> Path:
     ck = read_checkpoint(dst)
     state_changes = {k: v for k, v in changes.items() if k in ("t", "u", "dt", "steps")}
     n_frames = changes.get("n_frames", ck.n_frames)
-    save_checkpoint(dst, replace(ck.state, **state_changes), n_frames, ck.fingerprint, ck.wall_time,
-                    ck.evaluations, ck.trackers)
+    save_checkpoint(
+        dst, replace(ck.state, **state_changes), n_frames, ck.fingerprint, ck.wall_time, ck.evaluations, ck.trackers
+    )
     return dst
 
 
@@ -59,8 +61,20 @@ def _bad(name):
     }[name]
 
 
-@pytest.mark.parametrize("name", ["nan_state", "chi_zero", "dt_zero", "dt_inf", "t_huge", "t_negative",
-                                  "frames_ahead", "frames_too_many", "negative_counter"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "nan_state",
+        "chi_zero",
+        "dt_zero",
+        "dt_inf",
+        "t_huge",
+        "t_negative",
+        "frames_ahead",
+        "frames_too_many",
+        "negative_counter",
+    ],
+)
 def test_a_bad_checkpoint_is_refused_on_resume(stopped, tmp_path: Path, capsys, name: str) -> None:
     case, out = stopped
     changes = _bad(name)(read_checkpoint(out))

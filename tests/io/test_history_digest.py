@@ -1,4 +1,5 @@
 """history.csv's running digest: every row a checkpoint counts is checked, and what may follow it."""
+
 from __future__ import annotations
 
 import zlib
@@ -77,14 +78,33 @@ def test_missing_values_are_empty_cells_and_read_back_as_nan(tmp_path: Path) -> 
 
     path = tmp_path / "history.csv"
     writer = HistoryWriter(path, MISSING_COLUMNS_ROW)
-    writer.append({"frame": 0, "time": 0.0, "band": False, "band_width": float("nan"),
-                   "hom_chi_qband": float("nan"), "band_count": 0})
-    writer.append({"frame": 1, "time": 0.5, "band": True, "band_width": 2.5, "hom_chi_qband": 0.25,
-                   "band_count": 1})
-    writer.append({"frame": 2, "time": 1.0, "band": np.bool_(False), "band_width": np.nan,
-                   "hom_chi_qband": np.nan, "band_count": 0})
-    assert path.read_text().splitlines() == [",".join(MISSING_COLUMNS_ROW), "0,0.0,false,,,0",
-                                             "1,0.5,true,2.5,0.25,1", "2,1.0,false,,,0"]
+    writer.append(
+        {
+            "frame": 0,
+            "time": 0.0,
+            "band": False,
+            "band_width": float("nan"),
+            "hom_chi_qband": float("nan"),
+            "band_count": 0,
+        }
+    )
+    writer.append({"frame": 1, "time": 0.5, "band": True, "band_width": 2.5, "hom_chi_qband": 0.25, "band_count": 1})
+    writer.append(
+        {
+            "frame": 2,
+            "time": 1.0,
+            "band": np.bool_(False),
+            "band_width": np.nan,
+            "hom_chi_qband": np.nan,
+            "band_count": 0,
+        }
+    )
+    assert path.read_text().splitlines() == [
+        ",".join(MISSING_COLUMNS_ROW),
+        "0,0.0,false,,,0",
+        "1,0.5,true,2.5,0.25,1",
+        "2,1.0,false,,,0",
+    ]
     data = read_history(path)
     np.testing.assert_array_equal(data["band"], [0.0, 1.0, 0.0])
     np.testing.assert_array_equal(data["band_width"], [np.nan, 2.5, np.nan])
@@ -101,8 +121,16 @@ def test_missing_values_are_empty_cells_and_read_back_as_nan(tmp_path: Path) -> 
 def test_a_missing_value_column_still_refuses_infinity(tmp_path: Path, value: float) -> None:
     writer = HistoryWriter(tmp_path / "history.csv", MISSING_COLUMNS_ROW)
     with pytest.raises(ValueError, match="band_width"):
-        writer.append({"frame": 0, "time": 0.0, "band": False, "band_width": value,
-                       "hom_chi_qband": float("nan"), "band_count": 0})
+        writer.append(
+            {
+                "frame": 0,
+                "time": 0.0,
+                "band": False,
+                "band_width": value,
+                "hom_chi_qband": float("nan"),
+                "band_count": 0,
+            }
+        )
 
 
 def test_nan_outside_the_missing_value_columns_is_refused(tmp_path: Path) -> None:
@@ -110,9 +138,17 @@ def test_nan_outside_the_missing_value_columns_is_refused(tmp_path: Path) -> Non
     MISSING_COLUMNS; here none)."""
     writer = HistoryWriter(tmp_path / "history.csv", MISSING_COLUMNS_ROW, missing=())
     with pytest.raises(ValueError, match="band_width"):
-        writer.append({"frame": 0, "time": 0.0, "band": False, "band_width": float("nan"),
-                       "hom_chi_qband": 0.5, "band_count": 0})
+        writer.append(
+            {"frame": 0, "time": 0.0, "band": False, "band_width": float("nan"), "hom_chi_qband": 0.5, "band_count": 0}
+        )
     with pytest.raises(ValueError, match="time"):
         HistoryWriter(tmp_path / "h2.csv", MISSING_COLUMNS_ROW).append(
-            {"frame": 0, "time": float("nan"), "band": False, "band_width": float("nan"),
-             "hom_chi_qband": float("nan"), "band_count": 0})
+            {
+                "frame": 0,
+                "time": float("nan"),
+                "band": False,
+                "band_width": float("nan"),
+                "hom_chi_qband": float("nan"),
+                "band_count": 0,
+            }
+        )

@@ -1,4 +1,5 @@
 """``kymograph.vtr``: the frames' fields over (strain, y), read back with pyvista and meshio."""
+
 from __future__ import annotations
 
 from pathlib import Path

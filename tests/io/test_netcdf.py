@@ -1,5 +1,6 @@
 """``fields.nc``: what a run writes (CF layout, the same numbers as history.csv and the VTU
 frames), appends that leave the bytes before them alone, exact resume, torn files refused."""
+
 from __future__ import annotations
 
 import json
@@ -97,15 +98,24 @@ def test_values_equal_history_csv_and_the_vtu_frames(reference: Path) -> None:
 
 # --- the writer ----------------------------------------------------------------------
 def _layout(cells: int = 6) -> Layout:
-    return Layout(np.linspace(0.0, 3.0, cells + 1), ("chi", "q"),
-                  {"frame": "i4", "time": "f8", "strain": "f8", "band": "i1", "steps": "f8",
-                   "band_width": "f8"}, {"title": "test"})
+    return Layout(
+        np.linspace(0.0, 3.0, cells + 1),
+        ("chi", "q"),
+        {"frame": "i4", "time": "f8", "strain": "f8", "band": "i1", "steps": "f8", "band_width": "f8"},
+        {"title": "test"},
+    )
 
 
 def _record(k: int, cells: int = 6) -> tuple[dict, dict]:
     rng = np.random.default_rng(k)
-    values = {"frame": k, "time": 0.5 * k, "strain": 1e-3 * k, "band": k % 2 == 1, "steps": 10 * k,
-              "band_width": np.nan if k == 0 else 0.1 * k}
+    values = {
+        "frame": k,
+        "time": 0.5 * k,
+        "strain": 1e-3 * k,
+        "band": k % 2 == 1,
+        "steps": 10 * k,
+        "band_width": np.nan if k == 0 else 0.1 * k,
+    }
     return values, {"chi": rng.random(cells), "q": rng.random(cells)}
 
 
@@ -119,9 +129,9 @@ def test_an_append_leaves_every_byte_before_it_alone(tmp_path: Path) -> None:
         writer.append(*_record(k))
         after = path.read_bytes()
         sizes.append(len(after))
-        assert after[:NUMRECS.start] == before[:NUMRECS.start]
+        assert after[: NUMRECS.start] == before[: NUMRECS.start]
         assert int.from_bytes(after[NUMRECS], "big") == k + 1
-        assert after[NUMRECS.stop:len(before)] == before[NUMRECS.stop:], f"record {k} rewrote earlier bytes"
+        assert after[NUMRECS.stop : len(before)] == before[NUMRECS.stop :], f"record {k} rewrote earlier bytes"
         before = after
     growth = np.diff(sizes)
     assert np.all(growth == growth[0]) and growth[0] == writer.digest()[2] > 0
@@ -221,8 +231,12 @@ def test_a_file_unlike_the_checkpoint_is_refused(tmp_path: Path, damage: str) ->
 
 # --- a run's resume --------------------------------------------------------------------
 def _spawn(case: Path, out: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "shearband", "run", str(case), "--out", str(out),
-                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "shearband", "run", str(case), "--out", str(out), "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _stop_after_frames(out: Path, proc: subprocess.Popen, signum: int, count: int = 3) -> None:
@@ -241,8 +255,9 @@ def _stop_after_frames(out: Path, proc: subprocess.Popen, signum: int, count: in
 
 
 @pytest.mark.parametrize("signum", [signal.SIGKILL, pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
-def test_a_killed_or_interrupted_run_resumes_to_the_same_file(tmp_path: Path, slow_reference: Path,
-                                                              signum: int) -> None:
+def test_a_killed_or_interrupted_run_resumes_to_the_same_file(
+    tmp_path: Path, slow_reference: Path, signum: int
+) -> None:
     case = write_case(tmp_path, SLOW)
     out = tmp_path / "run"
     proc = _spawn(case, out)

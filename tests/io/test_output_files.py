@@ -1,4 +1,5 @@
 """Tests of shearband.io (atomic, vtk, history): atomic writes, VTU/PVD series, history.csv."""
+
 from __future__ import annotations
 
 import json
@@ -47,9 +48,9 @@ def test_frames_read_back_with_meshio(tmp_path: Path) -> None:
         mesh = meshio.read(tmp_path / "frames" / f"frame_{k:05d}.vtu")
         assert mesh.points.shape == (2 * (N + 1), 3)  # the strip: (0, y_j, 0), then (w, y_j, 0)
         np.testing.assert_array_equal(mesh.points[: N + 1, 1], Y_FACES)
-        np.testing.assert_array_equal(mesh.points[N + 1:, 1], Y_FACES)
+        np.testing.assert_array_equal(mesh.points[N + 1 :, 1], Y_FACES)
         np.testing.assert_array_equal(mesh.points[: N + 1, 0], 0.0)
-        np.testing.assert_array_equal(mesh.points[N + 1:, 0], vtk.STRIP_WIDTH * 2.0)
+        np.testing.assert_array_equal(mesh.points[N + 1 :, 0], vtk.STRIP_WIDTH * 2.0)
         np.testing.assert_array_equal(mesh.points[:, 2], 0.0)
         assert len(mesh.cells) == 1 and mesh.cells[0].type == "quad"
         assert len(mesh.cells[0].data) == N
@@ -199,9 +200,7 @@ def test_a_torn_index_is_rebuilt_from_the_frame_times(tmp_path: Path) -> None:
     assert [float(v) for v in pv.get_reader(pvd).time_values] == times[:2]
 
 
-def test_failed_meshio_write_leaves_no_temp(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_failed_meshio_write_leaves_no_temp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     writer = FieldWriter(tmp_path, Y_FACES)
     write_frames(writer, 1)
     pvd_before = (tmp_path / "fields.pvd").read_bytes()
@@ -279,9 +278,7 @@ def test_history_append_and_reopen_exact(tmp_path: Path) -> None:
     for row in rows:
         history.append(row)
         assert path.read_text().endswith("\n")
-    expected = ["frame,time,stress"] + [
-        f"{r['frame']},{r['time']!r},{r['stress']!r}" for r in rows
-    ]
+    expected = ["frame,time,stress"] + [f"{r['frame']},{r['time']!r},{r['stress']!r}" for r in rows]
     assert path.read_text() == "\n".join(expected) + "\n"
     read = read_history(path)
     assert [{c: read[c][k] for c in COLUMNS} for k in range(4)] == rows

@@ -5,6 +5,7 @@ A short seeded run (40 cells, 5 frames) is written by
 time series ``fields.pvd`` with ``pyvista.get_reader``, and both are checked
 against ``history.csv`` and against each other.
 """
+
 from __future__ import annotations
 
 import os
@@ -59,7 +60,8 @@ def test_one_vtu_per_history_row(out, history, vtus):
     assert len(history) == 5  # strains 0, 0.0025, ..., 0.01
     assert len(vtus) == len(history)
     assert [p.name for p in sorted((out / "frames").glob("*.vtu"))] == [
-        f"frame_{i:05d}.vtu" for i in range(len(history))]
+        f"frame_{i:05d}.vtu" for i in range(len(history))
+    ]
 
 
 def test_vtu_is_a_strip_across_the_layer(vtus):
@@ -68,9 +70,9 @@ def test_vtu_is_a_strip_across_the_layer(vtus):
     for mesh in vtus:
         assert mesh.points.shape == (2 * (CELLS + 1), 3)
         np.testing.assert_allclose(mesh.points[: CELLS + 1, 1], faces, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(mesh.points[CELLS + 1:, 1], faces, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(mesh.points[CELLS + 1 :, 1], faces, rtol=0, atol=1e-12)
         assert np.all(mesh.points[: CELLS + 1, 0] == 0.0)
-        assert np.all(mesh.points[CELLS + 1:, 0] == STRIP_WIDTH * WIDTH)
+        assert np.all(mesh.points[CELLS + 1 :, 0] == STRIP_WIDTH * WIDTH)
         assert np.all(mesh.points[:, 2] == 0.0)
         assert [block.type for block in mesh.cells] == ["quad"]
         quads = mesh.cells[0].data
@@ -102,8 +104,9 @@ def test_vtu_holds_the_cell_arrays_and_field_data_of_its_history_row(vtus, histo
             assert float(mesh.field_data[name][0]) == row[name]  # written with repr: exact
         chi = mesh.cell_data["chi"][0]
         assert float(np.mean(chi)) == pytest.approx(row["mean_chi"], rel=1e-12)
-        np.testing.assert_allclose(mesh.cell_data["log10_q"][0],
-                                   np.log10(np.maximum(np.abs(mesh.cell_data["q"][0]), 1e-30)), rtol=1e-12)
+        np.testing.assert_allclose(
+            mesh.cell_data["log10_q"][0], np.log10(np.maximum(np.abs(mesh.cell_data["q"][0]), 1e-30)), rtol=1e-12
+        )
 
 
 def test_vtu_fields_are_those_of_the_in_memory_run(vtus):
@@ -143,8 +146,14 @@ def test_frame_scalars_and_timestep_of_a_writer(tmp_path):
 
     faces = np.linspace(0.0, 2.0, 4)
     writer = FieldWriter(tmp_path, faces)
-    writer.write_frame(0, 5.0, 0.005, 0.5, {"chi": np.array([0.1, 0.2, 0.3])},
-                       scalars={"band_width": 0.75, "hom_s_qband": float("nan"), "steps": 7})
+    writer.write_frame(
+        0,
+        5.0,
+        0.005,
+        0.5,
+        {"chi": np.array([0.1, 0.2, 0.3])},
+        scalars={"band_width": 0.75, "hom_s_qband": float("nan"), "steps": 7},
+    )
     writer.write_frame(1, 6.0, 0.006, 0.6, {"chi": np.array([0.1, 0.2, 0.3])}, timestep=2.5)
     mesh = meshio.read(tmp_path / "frames" / "frame_00000.vtu")
     assert np.all(mesh.point_data["band_width"] == 0.75) and np.all(mesh.point_data["steps"] == 7.0)

@@ -11,6 +11,7 @@ Well-conditioned: T is diagonally dominant (|diag| >= 3 + |lower| + |upper|)
 and the Schur complement of the corner is kept away from 0, so cond(A) stays
 below ~1e2 and the solves agree to ``1e-12`` relative (rounding is ~cond * eps).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -104,8 +105,7 @@ def test_shifted_is_mass_minus_factor_times_a(rng, n, rigid):
     np.testing.assert_allclose(dense(shifted), expected, rtol=1e-15, atol=1e-15)
     b = rng.normal(size=n + 1)
     x = shifted.solve(b)
-    np.testing.assert_allclose(x, np.linalg.solve(expected, b), rtol=0.0,
-                               atol=1e-11 * np.max(np.abs(x)))
+    np.testing.assert_allclose(x, np.linalg.solve(expected, b), rtol=0.0, atol=1e-11 * np.max(np.abs(x)))
 
 
 @pytest.mark.parametrize("n", SIZES)

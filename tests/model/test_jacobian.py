@@ -30,6 +30,7 @@ error / tolerance measured over all switches and blocks is 0.06 (the
 forcing, whose size adds to the rounding), while dropping any block is an
 O(1) error in its entries.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -72,8 +73,9 @@ class Switch:
     cells: int = CELLS
 
     def model(self, kernel: str = "compiled") -> LayerModel:
-        return LayerModel(self.params, Grid(WIDTH, self.cells), self.loading, c0=1.3, ell=ELL,
-                          kernel=kernel, **self.options)
+        return LayerModel(
+            self.params, Grid(WIDTH, self.cells), self.loading, c0=1.3, ell=ELL, kernel=kernel, **self.options
+        )
 
     def state(self, model: LayerModel) -> np.ndarray:
         return np.append(banded_chi(model.grid, self.amplitude), self.s)
@@ -129,8 +131,10 @@ def central_differences(model: LayerModel, u: np.ndarray, t: float) -> np.ndarra
 def block_masks(n_cells: int) -> dict[str, np.ndarray]:
     """Where each block of the bordered matrix sits in the dense (N+1) x (N+1) matrix."""
     n = n_cells
-    masks = {name: np.zeros((n + 1, n + 1), dtype=bool) for name in
-             ("lower", "diag", "upper", "column", "row", "corner", "outside")}
+    masks = {
+        name: np.zeros((n + 1, n + 1), dtype=bool)
+        for name in ("lower", "diag", "upper", "column", "row", "corner", "outside")
+    }
     idx = np.arange(n)
     masks["diag"][idx, idx] = True
     masks["lower"][idx[1:], idx[:-1]] = True
@@ -155,8 +159,7 @@ def jacobian_mismatch(model: LayerModel, u: np.ndarray, t: float) -> dict[str, f
     tol = RTOL * np.abs(exact) + ROW_ATOL * row_scale[:, None] / scale_u[None, :]
     err = np.abs(approx - exact)
     ratio = np.where(err == 0.0, 0.0, err / np.where(tol > 0.0, tol, 1e-300))
-    return {name: float(np.max(ratio[mask], initial=0.0))
-            for name, mask in block_masks(u.size - 1).items()}
+    return {name: float(np.max(ratio[mask], initial=0.0)) for name, mask in block_masks(u.size - 1).items()}
 
 
 @pytest.mark.parametrize("kernel", ["compiled", "numpy"])
@@ -215,9 +218,14 @@ def test_jacobian_blocks_are_not_negligible_on_the_checked_state():
     _, jac = model.rate_and_jacobian(u, 0.0)
     src = model.source_terms(s, chi)
     big = np.max(np.abs(jac.to_sparse().toarray()[:-1, :-1]), axis=1)
-    for name, values in {"lower": jac.lower[1:], "upper": jac.upper[:-1],
-                         "diag diffusion": jac.diag - src.d_chi, "source d_chi": src.d_chi,
-                         "source d_s": src.d_s, "column": jac.column}.items():
+    for name, values in {
+        "lower": jac.lower[1:],
+        "upper": jac.upper[:-1],
+        "diag diffusion": jac.diag - src.d_chi,
+        "source d_chi": src.d_chi,
+        "source d_s": src.d_s,
+        "column": jac.column,
+    }.items():
         assert np.max(np.abs(values) / big[: values.size]) > 1e-3, name
     assert np.max(np.abs(jac.row)) > 1e-3 * abs(jac.corner) > 0.0
 
@@ -277,4 +285,3 @@ def test_jacobian_test_catches_a_missing_overburden_term(drop, monkeypatch):
         monkeypatch.setattr(ob.Overburden, "to_wall", wrong_to_wall)
     mismatch = jacobian_mismatch(model, u, T_EVAL)  # the patches leave F (q, S) as it is
     assert max(mismatch.values()) > 10.0, mismatch
-

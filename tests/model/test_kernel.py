@@ -22,6 +22,7 @@ error.  The causes: numpy's vectorized ``exp``, ``log``, ``tanh`` and the C
 library's round differently in the last place, and the layer mean ``<q>`` is
 summed in another order.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -47,8 +48,12 @@ CELLS = 16
 ATOL = 1e-12  # of the block's largest entry
 RTOL = 1e-11  # of the entry
 BLOCKS = ("lower", "diag", "upper", "column", "row", "corner")
-OPTIONS = {"plain": {}, "source-off": {"source": False}, "diffusivity": {"diffusivity": 0.3},
-           "overburden": {"overburden": 0.5}}
+OPTIONS = {
+    "plain": {},
+    "source-off": {"source": False},
+    "diffusivity": {"diffusivity": 0.3},
+    "overburden": {"overburden": 0.5},
+}
 SCENES = [(m, t) for m in ("sand", "glass") for t in ("off", "on")]
 
 
@@ -70,8 +75,7 @@ def states(grid: Grid) -> dict[str, tuple[np.ndarray, float]]:
 
 def model(scene: tuple[str, str], options: dict, kernel: str, rigid: bool = False) -> LayerModel:
     loading = RigidLoading(1e-3) if rigid else ElasticLoading(1e-3, 300.0)
-    return LayerModel(make_parameters(*scene), Grid(WIDTH, CELLS), loading, c0=1.3, ell=2.0,
-                      kernel=kernel, **options)
+    return LayerModel(make_parameters(*scene), Grid(WIDTH, CELLS), loading, c0=1.3, ell=2.0, kernel=kernel, **options)
 
 
 def mismatch(a: np.ndarray | float, b: np.ndarray | float) -> float:
@@ -137,8 +141,7 @@ def test_cells_on_threads_give_the_serial_numbers_to_the_last_bit(scene, option)
     grid = Grid(WIDTH, 300)
     runs = {}
     for variant in (0, 1):
-        m = LayerModel(make_parameters(*scene), grid, ElasticLoading(1e-3, 300.0), c0=1.3, ell=2.0,
-                       **OPTIONS[option])
+        m = LayerModel(make_parameters(*scene), grid, ElasticLoading(1e-3, 300.0), c0=1.3, ell=2.0, **OPTIONS[option])
         m.threads = {False: Always(variant), True: Always(variant)}
         runs[variant] = m
     for name, (chi, s) in states(grid).items():
@@ -178,8 +181,9 @@ def test_kernel_inverts_chihat_by_newton_where_the_table_does_not_hold():
     q = np.concatenate([-np.geomspace(1e-300, 1.9, 40), np.geomspace(1e-12, 1.99, 200), [0.0, 2.0, 3.0]])
     w_ref, dw_ref = reciprocal_chihat_flow(q, p)
     for exact in (table.exact, np.ones_like(table.exact)):
-        got = np.array([compiled._reciprocal_chihat(v, c, table.rows, table.seg_scale, table.seg_base, exact)
-                        for v in q])
+        got = np.array(
+            [compiled._reciprocal_chihat(v, c, table.rows, table.seg_scale, table.seg_base, exact) for v in q]
+        )
         np.testing.assert_allclose(got[:, 0], w_ref, rtol=1e-12, atol=0.0)
         np.testing.assert_allclose(got[:, 1], dw_ref, rtol=1e-9, atol=1e-12 * np.max(np.abs(dw_ref)))
 
@@ -224,6 +228,7 @@ LOADING = {"q": 1e-3, "strain": 0.1}
 def test_numerics_kernel_key_reaches_the_model(given, resolved):
     """``numerics.kernel`` (default ``"compiled"``) is the model's evaluation."""
     from shearband.run.simulation import Simulation
+
     numerics = {} if given is None else {"kernel": given}
     case = case_from_dict({"layer": {"width": 10.0, "cells": 8}, "loading": LOADING, "numerics": numerics})
     assert case.numerics.kernel == resolved
@@ -242,6 +247,7 @@ def test_summary_says_which_kernel_ran(numba, monkeypatch):
     """``summary.json`` ``run.kernel``: ``"compiled"``, or ``"numpy"`` where numba is missing."""
     from shearband.run.simulation import Simulation
     from shearband.run.summary import summary
+
     if not numba:
         monkeypatch.setitem(sys.modules, "numba", None)
         monkeypatch.delitem(sys.modules, "shearband.model.kernel")

@@ -8,6 +8,7 @@ other in ``tests/solvers/test_fipy.py``.)
 * ``Simulation.describe()`` (the ``model`` entry of summary.json) names the
   terms a case runs.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -34,13 +35,15 @@ def run(case):
 # --- a seeded layer localizes at the seed -----------------------------------------------
 def seeded_case(center, strain=0.02, cells=CELLS, **numerics):
     """Compact sand (chi = 0.1) with a weak spot (dchi = 0.1, w = 2) at ``center``."""
-    return case_from_dict({
-        "layer": {"width": WIDTH, "cells": cells},
-        "loading": {"q": Q_B, "strain": strain},
-        "initial": {"chi": 0.1, "perturbation": 0.1, "center": center, "width": 2.0},
-        "numerics": numerics,
-        "output": {"every": 0.005},
-    })
+    return case_from_dict(
+        {
+            "layer": {"width": WIDTH, "cells": cells},
+            "loading": {"q": Q_B, "strain": strain},
+            "initial": {"chi": 0.1, "perturbation": 0.1, "center": center, "width": 2.0},
+            "numerics": numerics,
+            "output": {"every": 0.005},
+        }
+    )
 
 
 def test_band_forms_at_a_mid_layer_seed_and_widens():
@@ -83,13 +86,15 @@ def test_wall_band_is_the_mirror_of_the_other_wall():
 # --- FiPy and native backward Euler agree ------------------------------------------------
 # --- the model description ----------------------------------------------------------------
 def describe(material="sand", tapping="off", perturbation=0.1, resolve=False):
-    case = case_from_dict({
-        "material": {"preset": material},
-        "tapping": {"preset": tapping},
-        "layer": {"width": WIDTH, "cells": 40, "resolve": resolve},
-        "loading": {"q": Q_B, "strain": 0.01},
-        "initial": {"chi": 0.1, "perturbation": perturbation, "center": 50.0},
-    })
+    case = case_from_dict(
+        {
+            "material": {"preset": material},
+            "tapping": {"preset": tapping},
+            "layer": {"width": WIDTH, "cells": 40, "resolve": resolve},
+            "loading": {"q": Q_B, "strain": 0.01},
+            "initial": {"chi": 0.1, "perturbation": perturbation, "center": 50.0},
+        }
+    )
     return Simulation(case).describe()
 
 

@@ -24,6 +24,7 @@ of the discrete Laplacian (and its cell sum is 0, so the stress row of the
 Jacobian does not see it), with ``k^2 -> lambda_k = 2 (1 - cos(k dy)) / dy^2``.
 Modes grow iff ``dS/dchi > ell^2 |q| k^2``: the localization criterion.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -60,8 +61,11 @@ def trapezoid(y, x) -> float:
 def cosine_series(y, t):
     """Two no-flux cosine modes, each decaying as exp(-D k^2 t / c0)."""
     k1, k3 = np.pi / DIFF_L, 3.0 * np.pi / DIFF_L
-    return (0.25 + 0.05 * np.cos(k1 * y) * np.exp(-DIFF_D * k1**2 * t / DIFF_C0)
-            + 0.02 * np.cos(k3 * y) * np.exp(-DIFF_D * k3**2 * t / DIFF_C0))
+    return (
+        0.25
+        + 0.05 * np.cos(k1 * y) * np.exp(-DIFF_D * k1**2 * t / DIFF_C0)
+        + 0.02 * np.cos(k3 * y) * np.exp(-DIFF_D * k3**2 * t / DIFF_C0)
+    )
 
 
 def erf_step(y, t):
@@ -193,8 +197,13 @@ def test_steady_growth_rate_from_the_solver(steady_flow, j):
     u0[:-1] += eps * np.cos(k * model.grid.centres)
     amps = [mode_amplitude(model, u0, k)]
     dt = 0.5
-    run_controller(native(model, "backward_euler"), u0, 8 * dt, dt=dt,
-                   on_step=lambda st: amps.append(mode_amplitude(model, st.u, k)))
+    run_controller(
+        native(model, "backward_euler"),
+        u0,
+        8 * dt,
+        dt=dt,
+        on_step=lambda st: amps.append(mode_amplitude(model, st.u, k)),
+    )
     ratios = np.array(amps[1:]) / np.array(amps[:-1])
     sigma_be = (1.0 - 1.0 / ratios) / dt
     assert np.max(np.abs(sigma_be / sigma - 1.0)) < 1e-4
@@ -210,11 +219,12 @@ def test_steady_growth_rate_from_the_solver(steady_flow, j):
         times.append(st.t)
         amps.append(mode_amplitude(model, st.u, k))
 
-    run_controller(native(model, "bdf2", rtol=1e-12, atol=1e-15), u0, 3.0 / abs(sigma),
-                   dt_initial=1e-3, on_step=record)
+    run_controller(native(model, "bdf2", rtol=1e-12, atol=1e-15), u0, 3.0 / abs(sigma), dt_initial=1e-3, on_step=record)
     fitted = np.polyfit(times, np.log(np.abs(amps)), 1)[0]
-    print(f"mode {j}: sigma discrete {sigma:.8f}, continuous {sigma_continuous:.8f}, "
-          f"BE-inverted {sigma_be.mean():.8f}, bdf2 fit {fitted:.8f}")
+    print(
+        f"mode {j}: sigma discrete {sigma:.8f}, continuous {sigma_continuous:.8f}, "
+        f"BE-inverted {sigma_be.mean():.8f}, bdf2 fit {fitted:.8f}"
+    )
     assert abs(fitted / sigma - 1.0) < 1e-4
 
 
@@ -263,14 +273,17 @@ def test_transient_compact_state_localizes(j):
 
 # --------------------------------------------------------------------------- uniform layer
 def uniform_case(material: str, tapping: str, mode: str, resolve: bool, strain: float = 8.0):
-    return case_from_dict({
-        "material": {"preset": material}, "tapping": {"preset": tapping},
-        "layer": {"width": 10.0, "cells": 8, "resolve": resolve},
-        "loading": {"q": 1e-3, "mode": mode, "strain": strain},
-        "initial": {"chi": 0.2},
-        "numerics": {"rtol": 1e-6, "atol": 1e-12},
-        "output": {"every": strain / 2},
-    })
+    return case_from_dict(
+        {
+            "material": {"preset": material},
+            "tapping": {"preset": tapping},
+            "layer": {"width": 10.0, "cells": 8, "resolve": resolve},
+            "loading": {"q": 1e-3, "mode": mode, "strain": strain},
+            "initial": {"chi": 0.2},
+            "numerics": {"rtol": 1e-6, "atol": 1e-12},
+            "output": {"every": strain / 2},
+        }
+    )
 
 
 @pytest.mark.parametrize("resolve", [False, True], ids=["0D", "resolved"])
@@ -304,14 +317,17 @@ def test_uniform_layer_reaches_homogeneous_steady_state(material, tapping, mode,
 # --------------------------------------------------------------------------- conservation
 def band_case(mode: str, stepper: str, rtol: float = 1e-4, strain: float = 0.02, **numerics):
     """A compact sand layer with a weak spot (a band forms): 50 cells on L = 50."""
-    return case_from_dict({
-        "material": {"preset": "sand"}, "tapping": {"preset": "off"},
-        "layer": {"width": 50.0, "cells": 50},
-        "loading": {"q": 1e-3, "mode": mode, "strain": strain},
-        "initial": {"chi": 0.1, "perturbation": 0.1, "center": 25.0, "width": 2.0},
-        "numerics": {"stepper": stepper, "rtol": rtol, **numerics},
-        "output": {"every": strain / 4},
-    })
+    return case_from_dict(
+        {
+            "material": {"preset": "sand"},
+            "tapping": {"preset": "off"},
+            "layer": {"width": 50.0, "cells": 50},
+            "loading": {"q": 1e-3, "mode": mode, "strain": strain},
+            "initial": {"chi": 0.1, "perturbation": 0.1, "center": 25.0, "width": 2.0},
+            "numerics": {"stepper": stepper, "rtol": rtol, **numerics},
+            "output": {"every": strain / 4},
+        }
+    )
 
 
 def record_run(sim: Simulation) -> np.ndarray:
@@ -379,14 +395,15 @@ def test_elastic_plastic_strain_adds_up_with_the_steppers_quadrature(stepper):
         w = dt[1:] / dt[:-1]
         c1 = w * w / (1.0 + 2.0 * w)
         beta = (1.0 + w) / (1.0 + 2.0 * w)
-        balance = np.concatenate([
-            [ds[0] - mu * dt[0] * (q_b - q[1])],
-            ds[1:] - c1 * ds[:-1] - mu * beta * dt[1:] * (q_b - q[2:]),
-        ])
+        balance = np.concatenate(
+            [
+                [ds[0] - mu * dt[0] * (q_b - q[1])],
+                ds[1:] - c1 * ds[:-1] - mu * beta * dt[1:] * (q_b - q[2:]),
+            ]
+        )
     assert np.max(np.abs(balance)) < 1e-9
     if stepper != "bdf2":
-        rule = {"backward_euler": q[1:], "forward_euler": q[:-1],
-                "crank_nicolson": 0.5 * (q[1:] + q[:-1])}[stepper]
+        rule = {"backward_euler": q[1:], "forward_euler": q[:-1], "crank_nicolson": 0.5 * (q[1:] + q[:-1])}[stepper]
         integral = float(np.sum(dt * rule))
         target = q_b * t[-1] - (s[-1] - s[0]) / mu
         print(f"{stepper}: int <q> dt / (q_b t - ds/mu) - 1 = {integral / target - 1.0:.2e}")
@@ -415,8 +432,7 @@ def test_elastic_plastic_strain_trapezoid_bdf2(rtol):
     slope = np.diff(q) / dt
     curvature = np.diff(slope) / (0.5 * (dt[1:] + dt[:-1]))
     estimate = float(np.sum(dt[1:] ** 3 * np.abs(curvature)) / 12.0)
-    print(f"rtol {rtol}: trapezoid discrepancy {abs(integral - target) / target:.2e}, "
-          f"estimate {estimate / target:.2e}")
+    print(f"rtol {rtol}: trapezoid discrepancy {abs(integral - target) / target:.2e}, estimate {estimate / target:.2e}")
     assert abs(integral - target) <= 2.0 * estimate
     assert estimate < 3e-3 * target
 

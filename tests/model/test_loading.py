@@ -17,6 +17,7 @@ Problems (``shearband.model.loading``; ``docs/model.md``, "Loading"):
 * ``make_loading`` builds each mode and refuses an unknown one, naming the
   known modes.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -11,6 +11,7 @@
 * The profile and the case keys: ``P`` at the cell centres; ``layer.overburden``
   and ``experiment.gravity`` (``G = phi rho_G g L a / p``) refused together.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -76,8 +77,10 @@ def test_zero_overburden_is_the_uniform_model_bit_for_bit(tapping, loading):
     assert new.stress_of_step(chi, 0.46, 0.46, 0.1, 0.0) == old.stress_of_step(chi, 0.46, 0.46, 0.1, 0.0)
 
 
-@pytest.mark.parametrize("backend, stepper", [("native", "rodas4p"), ("native", "bdf2"),
-                                             pytest.param("fipy", "bdf2", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "backend, stepper",
+    [("native", "rodas4p"), ("native", "bdf2"), pytest.param("fipy", "bdf2", marks=pytest.mark.slow)],
+)
 def test_zero_overburden_runs_the_same_history(backend, stepper):
     """A short run from a seeded compact layer: every accepted step's ``t`` and ``u`` identical."""
     grid = Grid(20.0, 20)
@@ -174,13 +177,16 @@ def test_gravity_gives_the_overburden():
     assert c.updated({"loading.q": 2e-3}).layer.overburden == pytest.approx(0.023544, rel=1e-14)
 
 
-@pytest.mark.parametrize("sections, key", [
-    ({"layer": {"overburden": 1.0}, "experiment": {"gravity": 9.81}}, "layer.overburden"),
-    ({"experiment": {"packing_fraction": 0.6}}, "experiment.packing_fraction"),
-    ({"experiment": {"gravity": 9.81, "cell_radius": 0.01}}, "experiment.cell_radius"),
-    ({"experiment": {"gravity": 1e4, "pressure": 1.0}}, "experiment.gravity"),
-    ({"experiment": {"gravity": -1.0}}, "experiment.gravity"),
-])
+@pytest.mark.parametrize(
+    "sections, key",
+    [
+        ({"layer": {"overburden": 1.0}, "experiment": {"gravity": 9.81}}, "layer.overburden"),
+        ({"experiment": {"packing_fraction": 0.6}}, "experiment.packing_fraction"),
+        ({"experiment": {"gravity": 9.81, "cell_radius": 0.01}}, "experiment.cell_radius"),
+        ({"experiment": {"gravity": 1e4, "pressure": 1.0}}, "experiment.gravity"),
+        ({"experiment": {"gravity": -1.0}}, "experiment.gravity"),
+    ],
+)
 def test_conflicting_or_bad_gravity_keys_are_refused(sections, key):
     with pytest.raises(InputError, match=key.replace(".", r"\.")):
         case(**sections)
@@ -197,9 +203,14 @@ def test_a_steady_band_ends_at_the_yield_stress_of_the_bulk():
     from shearband.physics.rheology import yield_stress
     from shearband.run.simulation import Simulation
 
-    c = case_from_dict({"layer": {"width": 50.0, "cells": 100, "overburden": 1.0},
-                        "loading": {"q": 1e-3, "strain": 1.0}, "initial": {"chi": 0.1},
-                        "output": {"every": 0.1}})
+    c = case_from_dict(
+        {
+            "layer": {"width": 50.0, "cells": 100, "overburden": 1.0},
+            "loading": {"q": 1e-3, "strain": 1.0},
+            "initial": {"chi": 0.1},
+            "output": {"every": 0.1},
+        }
+    )
     sim = Simulation(c)
     frames, result = sim.run_frames()
     assert result.finished
@@ -219,11 +230,12 @@ def test_check_prints_the_overburden(tmp_path, capsys):
     from shearband.cli import main
 
     path = tmp_path / "g.toml"
-    path.write_text('[layer]\nwidth = 50.0\ncells = 50\n[loading]\nq = 1e-3\nstrain = 0.1\n'
-                    '[experiment]\ngravity = 9.81\n')
+    path.write_text(
+        "[layer]\nwidth = 50.0\ncells = 50\n[loading]\nq = 1e-3\nstrain = 0.1\n[experiment]\ngravity = 9.81\n"
+    )
     assert main(["check", str(path)]) == 0
     assert "overburden G = 0.023544" in capsys.readouterr().out
-    path.write_text('[layer]\nwidth = 50.0\ncells = 50\n[loading]\nq = 1e-3\nstrain = 0.1\n')
+    path.write_text("[layer]\nwidth = 50.0\ncells = 50\n[loading]\nq = 1e-3\nstrain = 0.1\n")
     assert main(["check", str(path)]) == 0
     assert "overburden" not in capsys.readouterr().out
 
@@ -233,8 +245,11 @@ def test_rigid_capacity_counts_the_deeper_cells_faster():
     uniform layer's capacity and that one is refused without the overburden, carried with it."""
     uniform = 2.0 * SAND.eps0 * SAND.C0 * 2.0 * np.exp(-1.0 / 0.1)  # chi = 0.1 everywhere
     q = 1.1 * uniform  # G = 1: <sqrt(P)> = 1.22
-    base = {"layer": {"width": 50.0, "cells": 50}, "initial": {"chi": 0.1},
-            "loading": {"q": q, "strain": 0.1, "mode": "rigid"}}
+    base = {
+        "layer": {"width": 50.0, "cells": 50},
+        "initial": {"chi": 0.1},
+        "loading": {"q": q, "strain": 0.1, "mode": "rigid"},
+    }
     with pytest.raises(InputError, match="loading.mode"):
         case_from_dict(base)
     loaded = case_from_dict({**base, "layer": {**base["layer"], "overburden": 1.0}})
@@ -266,8 +281,12 @@ def test_the_source_is_the_plastic_work_per_wall_time():
 def test_value_only_rates_are_the_flow_rates_bit_for_bit(material, overburden):
     """``LayerModel.rates`` (what the steady tracker samples every step) is ``flow(s, chi).q``
     to the last bit: flowing, jammed, reversed and at rest, at every depth."""
-    m = LayerModel(make_parameters(material, "on" if material == "glass" else "off"), Grid(20.0, 40),
-                   ElasticLoading(1e-3, 100.0), overburden=overburden)
+    m = LayerModel(
+        make_parameters(material, "on" if material == "glass" else "off"),
+        Grid(20.0, 40),
+        ElasticLoading(1e-3, 100.0),
+        overburden=overburden,
+    )
     chi = 0.08 + 0.5 * np.exp(-((m.grid.centres - 8.0) ** 2) / 4.0)
     for s in (0.0, 0.3, 0.46, -0.46, 3.0):
         np.testing.assert_array_equal(m.rates(s, chi), m.flow(s, chi).q)

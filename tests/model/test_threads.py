@@ -7,6 +7,7 @@ timing (it pays for starting the threads).  Small layers and one-thread
 machines never try threads.  The timings here are made up, so each check
 is exact.
 """
+
 from __future__ import annotations
 
 from shearband.model.threads import MIN_PARALLEL_CELLS, FasterOf, Serial, chooser_for
@@ -84,15 +85,17 @@ def test_a_sweep_worker_s_share_of_the_cores_reaches_the_chooser():
     import subprocess
     import sys
 
-    code = ("from shearband.model.threads import limit_kernel_threads, Serial\n"
-            "from shearband.model import kernel\n"
-            "from shearband.model.grid import Grid\n"
-            "from shearband.model.layer import LayerModel\n"
-            "from shearband.model.loading import ElasticLoading\n"
-            "from shearband.physics.params import make_parameters\n"
-            "before = kernel.threads()\n"
-            "limit_kernel_threads(1)\n"
-            "m = LayerModel(make_parameters('sand', 'off'), Grid(50.0, 1000), ElasticLoading(1e-3, 100.0))\n"
-            "print(before, kernel.threads(), type(m.threads[True]).__name__)\n")
+    code = (
+        "from shearband.model.threads import limit_kernel_threads, Serial\n"
+        "from shearband.model import kernel\n"
+        "from shearband.model.grid import Grid\n"
+        "from shearband.model.layer import LayerModel\n"
+        "from shearband.model.loading import ElasticLoading\n"
+        "from shearband.physics.params import make_parameters\n"
+        "before = kernel.threads()\n"
+        "limit_kernel_threads(1)\n"
+        "m = LayerModel(make_parameters('sand', 'off'), Grid(50.0, 1000), ElasticLoading(1e-3, 100.0))\n"
+        "print(before, kernel.threads(), type(m.threads[True]).__name__)\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out[1:] == ["1", "Serial"] and int(out[0]) >= 1

@@ -7,6 +7,7 @@ of ``R(chi) = Gamma (chihat - chi) - (xi + rho)(chi - theta)`` by bisection in
 chi.  ``Gamma = (s/s0) q / (eps0 Lambda)`` is ``eq:q_s`` with ``eq:Gamma``.
 Every float input is taken at its exact binary value.  About 0.3-0.8 s a root.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping

@@ -10,6 +10,7 @@ sub-bands on either side of it.  Measured: band_count = 2 on the frames at
 strain 0.03 and 0.04 (band_width 2.40 and 2.81, band_extent 2.99 and
 3.08), one band at 0.01-0.02 and again from 0.05.
 """
+
 from __future__ import annotations
 
 import json
@@ -24,10 +25,29 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_compact_layer_driven_fast_splits_its_band(tmp_path, capsys):
     out = tmp_path / "run"
-    code = cli.main(["run", str(ROOT / "cases" / "sand_localizing.toml"), "--out", str(out), "--quiet",
-                     "--set", "loading.q=3e-2", "--set", "initial.chi=0.06", "--set", "layer.width=25",
-                     "--set", "layer.cells=100", "--set", "initial.center=12.5",
-                     "--set", "loading.strain=0.06", "--set", "output.every=0.01"])
+    code = cli.main(
+        [
+            "run",
+            str(ROOT / "cases" / "sand_localizing.toml"),
+            "--out",
+            str(out),
+            "--quiet",
+            "--set",
+            "loading.q=3e-2",
+            "--set",
+            "initial.chi=0.06",
+            "--set",
+            "layer.width=25",
+            "--set",
+            "layer.cells=100",
+            "--set",
+            "initial.center=12.5",
+            "--set",
+            "loading.strain=0.06",
+            "--set",
+            "output.every=0.01",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     history = read_history(out / layout.HISTORY)
     count, width, extent = history["band_count"], history["band_width"], history["band_extent"]
@@ -40,6 +60,6 @@ def test_compact_layer_driven_fast_splits_its_band(tmp_path, capsys):
     assert one.any() and (extent[one] == width[one]).all()
     # a band forms as one, splits, and joins again
     first, last = int(split.argmax()), len(split) - 1 - int(split[::-1].argmax())
-    assert one[:first].any() and one[last + 1:].any()
+    assert one[:first].any() and one[last + 1 :].any()
     final = json.loads((out / layout.SUMMARY).read_text())["final"]
     assert final["band_count"] == int(count[-1]) and final["band_extent"] == extent[-1]

@@ -4,6 +4,7 @@ The limits and claims of Lieou et al. 2014 (Sec. II.B and IV) for the
 homogeneous solution of eq:X_ss2 with eq:q_s2, and the root finding that
 produces it.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -224,8 +225,18 @@ def test_several_steady_states():
         assert p.theta < s.chi_ss < ch
         x_ss = (s.gamma * ch + (s.xi + p.rho) * p.theta) / (s.gamma + s.xi + p.rho)
         assert x_ss == pytest.approx(s.chi_ss, rel=1e-12)
-    r = residual(MULTI_Q, np.array([st[0].chi_ss - 1e-3, 0.5 * (st[0].chi_ss + st[1].chi_ss),
-                                    0.5 * (st[1].chi_ss + st[2].chi_ss), st[2].chi_ss + 1e-3]), p)
+    r = residual(
+        MULTI_Q,
+        np.array(
+            [
+                st[0].chi_ss - 1e-3,
+                0.5 * (st[0].chi_ss + st[1].chi_ss),
+                0.5 * (st[1].chi_ss + st[2].chi_ss),
+                st[2].chi_ss + 1e-3,
+            ]
+        ),
+        p,
+    )
     assert r[0] > 0.0 and r[1] < 0.0 and r[2] > 0.0 and r[3] < 0.0
     assert steady_state(MULTI_Q, p) == st[2]
     assert len(steady_states(1e-2, p)[0]) == 1
@@ -234,8 +245,9 @@ def test_several_steady_states():
 def test_cli_notes_several_steady_states(capsys):
     """The CLI reports the most dilated stable state and says on one stderr line that
     there are several; a rate with a single state adds no note."""
-    code = cli.main(["homogeneous", "--material", "sand", "--tapping", "off",
-                     "--set", "theta=0.1", "--q", str(MULTI_Q), "1e-2"])
+    code = cli.main(
+        ["homogeneous", "--material", "sand", "--tapping", "off", "--set", "theta=0.1", "--q", str(MULTI_Q), "1e-2"]
+    )
     out, err = capsys.readouterr()
     assert code == 0
     lines = err.splitlines()
@@ -268,7 +280,7 @@ def test_stress_for_rate_does_not_depend_on_the_batch(scene, rng):
     q_max = 2.0 * scene.eps0 * scene.C0 * 2.0 * np.exp(-1.0 / chi)
     q = q_max * rng.uniform(1e-6, 0.999, 60)
     batch = stress_for_rate(q, chi, scene)
-    alone = np.array([stress_for_rate(q[i:i + 1], chi[i:i + 1], scene)[0] for i in range(q.size)])
+    alone = np.array([stress_for_rate(q[i : i + 1], chi[i : i + 1], scene)[0] for i in range(q.size)])
     order = rng.permutation(q.size)
     shuffled = stress_for_rate(q[order], chi[order], scene)
     assert np.array_equal(batch, alone)

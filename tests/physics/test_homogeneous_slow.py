@@ -5,6 +5,7 @@ steady state per rate in the slow regime, chi_ss monotone there, and the two
 q -> 0 limits of the paper (Sec. II.B) as tested asymptotes: chi_ss ->
 chihat0 without tapping, chi_ss -> theta with tapping.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -28,9 +29,16 @@ SLOW = np.geomspace(Q_LOW, 1e-5, 150)
 @pytest.mark.parametrize(
     "material, tapping, q",
     [
-        ("sand", "off", 1e-300), ("sand", "off", 3.16e-20), ("sand", "off", 6.7e-3), ("sand", "off", 1.5),
-        ("sand", "on", 1e-300), ("sand", "on", 1e-7), ("sand", "on", 1e-3),
-        ("glass", "off", 1e-40), ("glass", "on", 1e-40), ("glass", "on", 1.99),
+        ("sand", "off", 1e-300),
+        ("sand", "off", 3.16e-20),
+        ("sand", "off", 6.7e-3),
+        ("sand", "off", 1.5),
+        ("sand", "on", 1e-300),
+        ("sand", "on", 1e-7),
+        ("sand", "on", 1e-3),
+        ("glass", "off", 1e-40),
+        ("glass", "on", 1e-40),
+        ("glass", "on", 1.99),
     ],
 )
 def test_matches_the_decimal_reference(material, tapping, q):
@@ -118,8 +126,9 @@ def test_slow_limit_with_tapping_asymptote(slow_curves, material):
     p = make_parameters(material, "on")
     window = np.geomspace(1e-11, 1e-8, 7)
     q = np.concatenate([SLOW, window])
-    chi = np.array([st[0].chi_ss for st in slow_curves[material, "on"]]
-                   + [st[0].chi_ss for st in steady_states(window, p)])
+    chi = np.array(
+        [st[0].chi_ss for st in slow_curves[material, "on"]] + [st[0].chi_ss for st in steady_states(window, p)]
+    )
     r = p.rho / (2.0 * p.C0)
     lam = float(stz_density(p.theta))
     k = p.eps0 / (p.epsZ * p.theta)

@@ -4,6 +4,7 @@ Cells of width dy = 1 (centres 0.5, 1.5, ...) unless stated.  Expected
 values are worked out in each docstring from the definitions in
 docs/model.md ("Band observables").
 """
+
 from __future__ import annotations
 
 import math
@@ -213,12 +214,28 @@ def test_frame_observables_theory_at_the_band_rate():
     chi = np.full(n, 0.2)
     v, v0 = np.full(n, 0.9), np.full(n, 0.85)
     obs = frame_observables(y, dy, chi, q, v, v0, 0.5, SAND)
-    assert list(obs) == ["band", "band_width", "participation_width", "band_contrast", "band_flow_fraction",
-                         "band_rate", "band_center", "band_chi", "band_v", "mean_chi", "band_extent",
-                         "band_count", "dilation", "hom_chi_qband", "hom_s_qband", "hom_v_qband"]
+    assert list(obs) == [
+        "band",
+        "band_width",
+        "participation_width",
+        "band_contrast",
+        "band_flow_fraction",
+        "band_rate",
+        "band_center",
+        "band_chi",
+        "band_v",
+        "mean_chi",
+        "band_extent",
+        "band_count",
+        "dilation",
+        "hom_chi_qband",
+        "hom_s_qband",
+        "hom_v_qband",
+    ]
     ss = steady_state(1e-2, SAND)
     assert (obs["hom_chi_qband"], obs["hom_s_qband"], obs["hom_v_qband"]) == pytest.approx(
-        (ss.chi_ss, ss.s_over_p, ss.v_over_v0), rel=ACCURACY)
+        (ss.chi_ss, ss.s_over_p, ss.v_over_v0), rel=ACCURACY
+    )
     assert obs["dilation"] == pytest.approx(0.05 * n * dy, rel=1e-12)
     assert all(math.isfinite(x) for x in obs.values())
     fast = np.full(n, 3.0)
@@ -257,8 +274,17 @@ def test_flow_that_underflows_has_the_band_of_its_shape(scale):
     ref = observe(q)
     obs = observe(q * scale)
     rel = 1e-14 if scale >= 1e-290 else 1e-9  # the cells at 1e-309 are subnormal
-    for key in ("band_width", "band_center", "band_contrast", "participation_width", "band_flow_fraction",
-                "band_chi", "band_v", "band_extent", "band_count"):
+    for key in (
+        "band_width",
+        "band_center",
+        "band_contrast",
+        "participation_width",
+        "band_flow_fraction",
+        "band_chi",
+        "band_v",
+        "band_extent",
+        "band_count",
+    ):
         assert obs[key] == pytest.approx(ref[key], rel=rel), key
     assert obs["band_rate"] == pytest.approx(ref["band_rate"] * scale, rel=rel)
 

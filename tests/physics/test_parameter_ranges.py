@@ -7,6 +7,7 @@ section and key; and the chihat table, the one set-up whose work depends
 on the parameters, is built in bounded work and keeps its accuracy at the
 corners of the ranges of the VFT constants.
 """
+
 from __future__ import annotations
 
 import re
@@ -105,8 +106,9 @@ def test_docs_table_states_the_ranges():
             assert rows[name] == f"`[{low:g}, {high:g}]`", name
 
 
-@pytest.mark.parametrize("setting", ["material.A=1e19", "material.C0=1e-300", "material.q0=1e30",
-                                     "material.chihat1=0", "tapping.rho=20"])
+@pytest.mark.parametrize(
+    "setting", ["material.A=1e19", "material.C0=1e-300", "material.q0=1e30", "material.chihat1=0", "tapping.rho=20"]
+)
 def test_check_refuses_with_one_line_naming_the_key(capsys, setting):
     """``shearband check CASE --set material.A=1e19`` (which used to pass, then hang building
     the chihat table) exits 2 with one line naming the key."""
@@ -121,7 +123,7 @@ def test_case_file_refusal_names_the_file_and_key(capsys, tmp_path):
     """The same refusal from a case file is one line ``FILE: material.A: ...``."""
     text = (ROOT / "cases" / "sand_localizing.toml").read_text()
     case = tmp_path / "case.toml"
-    case.write_text(text.replace('[material]\n', '[material]\nA = 1e19\n', 1))
+    case.write_text(text.replace("[material]\n", "[material]\nA = 1e19\n", 1))
     assert cli.main(["check", str(case)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{case}: material.A: must lie in" in err
@@ -142,8 +144,9 @@ def test_table_at_the_corners_is_bounded_and_accurate(chihat0, chihat1, width, a
     build does bounded work: at most 2.8 s measured over the ranges, docs/model.md) and chihat
     from it is within 1e-13 of the Newton inversion in ln(chihat - chihat0), over every
     u = ln ln(q0/q) of its range; segments the table cannot resolve go to Newton."""
-    p = make_parameters("sand", "off", chihat0=chihat0, chihat1=chihat1, chihatA=chihat0 + width, A=a,
-                        theta=0.5 * chihat0)
+    p = make_parameters(
+        "sand", "off", chihat0=chihat0, chihat1=chihat1, chihatA=chihat0 + width, A=a, theta=0.5 * chihat0
+    )
     table = chihat_table.chihat_table(p)
     assert table.nodes <= MAX_NODES
     u = np.random.default_rng(5).uniform(*chihat_table.TABLE_U_RANGE, 4000)

@@ -4,6 +4,7 @@ state the model can reach, ``eps_a + eps1 chihat0 < 1`` (sand) or ``eps1 chihat0
 With ``eps_a = 5`` (then inside its range) a run finished with ``v = -4`` in every frame, and
 ``homogeneous`` printed ``v_over_v0 = -4.004``.
 """
+
 from __future__ import annotations
 
 import math
@@ -34,8 +35,9 @@ def test_the_least_volume_bounds_every_computed_volume(material, eps1, chihat0):
     """At the edge of the rule (eps_a chosen so that the infimum is about 1e-9), every computed
     V/V0 over chi in (0, 3 chi_c] is at least least_volume(p) > 0; the infimum is approached as chi -> 0."""
     eps_a = (1.0 - eps1 * chihat0) - 1e-9 if material == "sand" else 0.1
-    p = make_parameters(material, "off", eps1=eps1, chihat0=chihat0, chihatA=chihat0 + 0.03,
-                        theta=0.5 * chihat0, eps_a=max(eps_a, 1e-4))
+    p = make_parameters(
+        material, "off", eps1=eps1, chihat0=chihat0, chihatA=chihat0 + 0.03, theta=0.5 * chihat0, eps_a=max(eps_a, 1e-4)
+    )
     floor = least_volume(p)
     assert floor > 0.0
     v = volume(_reachable_chi(p), p)
@@ -43,15 +45,18 @@ def test_the_least_volume_bounds_every_computed_volume(material, eps1, chihat0):
     assert v[0] == pytest.approx(floor, abs=1e-15)
 
 
-@pytest.mark.parametrize("material, overrides, key", [
-    ("sand", {"eps_a": 0.91}, "eps_a"),       # 0.91 + 0.3 * 0.3 = 1
-    ("sand", {"eps_a": 0.95}, "eps_a"),
-    ("sand", {"eps1": 3.001}, "eps1"),        # 0.1 + 0.9003
-    ("sand", {"eps1": 5.0}, "eps1"),
-    ("sand", {"eps_a": 0.6, "eps1": 2.5}, "eps1"),  # the larger term (0.75) is named
-    ("glass", {"eps1": 3.4}, "eps1"),         # 1.02
-    ("glass", {"eps1": 10.0, "chihat0": 0.1, "chihatA": 0.2, "theta": 0.05}, "eps1"),
-])
+@pytest.mark.parametrize(
+    "material, overrides, key",
+    [
+        ("sand", {"eps_a": 0.91}, "eps_a"),  # 0.91 + 0.3 * 0.3 = 1
+        ("sand", {"eps_a": 0.95}, "eps_a"),
+        ("sand", {"eps1": 3.001}, "eps1"),  # 0.1 + 0.9003
+        ("sand", {"eps1": 5.0}, "eps1"),
+        ("sand", {"eps_a": 0.6, "eps1": 2.5}, "eps1"),  # the larger term (0.75) is named
+        ("glass", {"eps1": 3.4}, "eps1"),  # 1.02
+        ("glass", {"eps1": 10.0, "chihat0": 0.1, "chihatA": 0.2, "theta": 0.05}, "eps1"),
+    ],
+)
 def test_violations_of_the_rule_are_refused_naming_the_key(material, overrides, key):
     with pytest.raises(ParameterError) as info:
         make_parameters(material, "off", overrides)
@@ -59,10 +64,15 @@ def test_violations_of_the_rule_are_refused_naming_the_key(material, overrides, 
     assert "positive volume" in info.value.message
 
 
-@pytest.mark.parametrize("material, overrides", [
-    ("sand", {"eps_a": 0.9099}), ("sand", {"eps1": 2.99}), ("glass", {"eps1": 3.33, "eps_a": 1.0}),
-    ("glass", {"eps1": 10.0, "chihat0": 0.0999, "chihatA": 0.2, "theta": 0.05}),
-])
+@pytest.mark.parametrize(
+    "material, overrides",
+    [
+        ("sand", {"eps_a": 0.9099}),
+        ("sand", {"eps1": 2.99}),
+        ("glass", {"eps1": 3.33, "eps_a": 1.0}),
+        ("glass", {"eps1": 10.0, "chihat0": 0.0999, "chihatA": 0.2, "theta": 0.05}),
+    ],
+)
 def test_just_inside_the_rule_is_accepted(material, overrides):
     p = make_parameters(material, "off", overrides)
     assert 0.0 < least_volume(p) < 0.01
@@ -76,14 +86,17 @@ def test_the_homogeneous_volume_is_positive_near_the_rule():
         assert math.isfinite(v) and v > 0.0, (q, v)
 
 
-@pytest.mark.parametrize("argv, named", [
-    (["check", CASE, "--set", "material.eps_a=5"], "--set: material.eps_a: "),
-    (["check", CASE, "--set", "material.eps_a=0.95"], "--set: material.eps_a: the packing must keep"),
-    (["check", CASE, "--set", "material.eps1=5"], "--set: material.eps1: the packing must keep"),
-    (["check", CASE, "--set", "material.eps1=100"], "--set: material.eps1: "),
-    (["homogeneous", "--q", "1e-3", "--set", "eps_a=0.95"], "eps_a: the packing must keep"),
-    (["homogeneous", "--q", "1e-3", "--set", "eps1=5"], "eps1: the packing must keep"),
-])
+@pytest.mark.parametrize(
+    "argv, named",
+    [
+        (["check", CASE, "--set", "material.eps_a=5"], "--set: material.eps_a: "),
+        (["check", CASE, "--set", "material.eps_a=0.95"], "--set: material.eps_a: the packing must keep"),
+        (["check", CASE, "--set", "material.eps1=5"], "--set: material.eps1: the packing must keep"),
+        (["check", CASE, "--set", "material.eps1=100"], "--set: material.eps1: "),
+        (["homogeneous", "--q", "1e-3", "--set", "eps_a=0.95"], "eps_a: the packing must keep"),
+        (["homogeneous", "--q", "1e-3", "--set", "eps1=5"], "eps1: the packing must keep"),
+    ],
+)
 def test_the_cli_refuses_with_one_line_naming_the_key(capsys, argv, named):
     """``check CASE --set material.eps_a=5`` (a run used to finish with v = -4) and
     ``homogeneous --set eps_a=...`` exit 2 with one line naming the key."""

@@ -6,6 +6,7 @@ implicit solver relies on, the stationary orientation bias ``m_eq``, the
 inverse VFT law ``chihat(q)``, the volume law ``eq:V4`` and the Table I
 parameters.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -106,8 +107,9 @@ def test_local_state_derivatives(scene, derivative, value, variable):
         numeric = central_difference(lambda x: getattr(local_state(s, x, scene), value), chi)
         x = chi
     assert np.any(getattr(st, value) != 0.0)
-    assert_derivative(getattr(st, derivative), numeric, getattr(st, value), x,
-                      f"{derivative} ({scene.material}, {scene.tapping})")
+    assert_derivative(
+        getattr(st, derivative), numeric, getattr(st, value), x, f"{derivative} ({scene.material}, {scene.tapping})"
+    )
 
 
 def test_frictional_noise_derivative(scene):
@@ -143,8 +145,9 @@ def test_source_derivatives(scene, derivative, variable):
         numeric = central_difference(lambda x: chi_source(s, x, scene).value, chi)
         x = chi
     assert np.any(src.value > 0.0) and np.any(src.value < 0.0)
-    assert_derivative(getattr(src, derivative), numeric, src.value, x,
-                      f"source {derivative} ({scene.material}, {scene.tapping})")
+    assert_derivative(
+        getattr(src, derivative), numeric, src.value, x, f"source {derivative} ({scene.material}, {scene.tapping})"
+    )
 
 
 def rates_for_vft(p: Parameters) -> np.ndarray:
@@ -451,8 +454,19 @@ def test_volume_eq_V4():
 # --- parameters ------------------------------------------------------------------------
 #: Table I of the paper (tab:parameters) and the text of Sec. IV, transcribed.
 TABLE_I = {
-    "s0": 0.4, "C0": 1.0, "xi0": 1.2, "beta": 20.0, "chihat0": 0.3, "chihat1": 0.02,
-    "chihatA": 0.33, "A": 2.0, "q0": 2.0, "eps0": 1.5, "epsZ": 0.5, "eps1": 0.3, "eps_a": 0.1,
+    "s0": 0.4,
+    "C0": 1.0,
+    "xi0": 1.2,
+    "beta": 20.0,
+    "chihat0": 0.3,
+    "chihat1": 0.02,
+    "chihatA": 0.33,
+    "A": 2.0,
+    "q0": 2.0,
+    "eps0": 1.5,
+    "epsZ": 0.5,
+    "eps1": 0.3,
+    "eps_a": 0.1,
 }
 TAPPING_TABLE = {"off": {"rho": 0.0, "theta": 0.2}, "on": {"rho": 5e-4, "theta": 0.18}}
 
@@ -495,11 +509,26 @@ def test_overrides_by_name():
 @pytest.mark.parametrize(
     "name, value",
     [
-        ("rho", -1e-4), ("q0", -2.0), ("C0", 0.0), ("xi0", -1.0), ("beta", -5.0),
-        ("theta", 0.3), ("theta", 0.35), ("theta", -0.01),
-        ("eps0", 0.0), ("epsZ", -0.5), ("eps1", 0.0), ("eps_a", -0.1),
-        ("chihatA", 0.3), ("chihatA", 0.25), ("chihat0", 0.0), ("chihat1", -0.01),
-        ("s0", float("nan")), ("A", float("inf")), ("s0", "0.4"), ("A", True),
+        ("rho", -1e-4),
+        ("q0", -2.0),
+        ("C0", 0.0),
+        ("xi0", -1.0),
+        ("beta", -5.0),
+        ("theta", 0.3),
+        ("theta", 0.35),
+        ("theta", -0.01),
+        ("eps0", 0.0),
+        ("epsZ", -0.5),
+        ("eps1", 0.0),
+        ("eps_a", -0.1),
+        ("chihatA", 0.3),
+        ("chihatA", 0.25),
+        ("chihat0", 0.0),
+        ("chihat1", -0.01),
+        ("s0", float("nan")),
+        ("A", float("inf")),
+        ("s0", "0.4"),
+        ("A", True),
         ("temperature", 1.0),
     ],
 )

@@ -8,6 +8,7 @@ checked against finite differences on cells below, at and above q0, and the
 layer Jacobian on a state with a band past q0.  Then the runs that reach q0:
 a compact layer driven fast, and a rate sweep of the default scene.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -174,7 +175,8 @@ def test_layer_jacobian_with_a_band_past_q0():
 def fast_case(cells: int) -> dict:
     """Compact sand (chi = 0.1, seed 0.02) driven at q_b = 0.1 through a soft spring (mu = 100)."""
     return {
-        "material": {"preset": "sand"}, "tapping": {"preset": "off"},
+        "material": {"preset": "sand"},
+        "tapping": {"preset": "off"},
         "layer": {"width": 50.0, "cells": cells},
         "loading": {"q": 0.1, "mode": "elastic", "mu": 100.0, "s_initial": 0.0, "strain": 2.0},
         "initial": {"chi": 0.1, "perturbation": 0.02, "center": 25.0, "width": 2.0},
@@ -220,9 +222,10 @@ def test_fast_compact_layer_runs_past_q0_refined():
 
 
 def sweep_point(q_b: float, cells: int, strain: float):
-    case = load_case(CASES / "sand_localizing.toml",
-                     [f"layer.cells={cells}", f"loading.q={q_b!r}", f"loading.strain={strain!r}",
-                      f"output.every={strain / 4!r}"])
+    case = load_case(
+        CASES / "sand_localizing.toml",
+        [f"layer.cells={cells}", f"loading.q={q_b!r}", f"loading.strain={strain!r}", f"output.every={strain / 4!r}"],
+    )
     frames, seen = run_recording(case)
     assert frames[-1].strain == pytest.approx(strain, rel=1e-12)
     assert all(f.is_finite() for f in frames)
@@ -240,8 +243,10 @@ def test_source_value_is_chi_source_without_derivatives(scene):
     """``source_value`` (no derivative) is the ``value`` of ``chi_source`` to the last bit, from
     nothing flowing (s = 0) through q0 and past it (w = 0), at both signs of s."""
     chi = np.concatenate([np.linspace(0.05, 0.5, 10), HOT_CHI])
-    s, c = (a.ravel() for a in np.meshgrid(np.concatenate([-np.geomspace(1e-3, 50.0, 12), [0.0],
-                                                             np.geomspace(1e-3, 50.0, 12)]), chi))
+    s, c = (
+        a.ravel()
+        for a in np.meshgrid(np.concatenate([-np.geomspace(1e-3, 50.0, 12), [0.0], np.geomspace(1e-3, 50.0, 12)]), chi)
+    )
     value, st = source_value(s, c, scene)
     ref = chi_source(s, c, scene)
     np.testing.assert_array_equal(value, ref.value)

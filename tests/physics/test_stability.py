@@ -1,4 +1,5 @@
 """The linear growth rate of perturbations of a uniform layer against the discrete Jacobian."""
+
 from __future__ import annotations
 
 import numpy as np

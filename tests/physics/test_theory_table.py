@@ -1,4 +1,5 @@
 """The tabulated homogeneous steady state against the root search it stands for."""
+
 from __future__ import annotations
 
 import math
@@ -38,8 +39,9 @@ def assert_within_accuracy(got: np.ndarray, exact: np.ndarray) -> float:
 def test_table_matches_the_root_search_over_a_run_s_rates(material: str, tapping: str) -> None:
     """Band rates of runs (1e-6 .. 0.5): every value within ACCURACY of the root search."""
     p = make_parameters(material, tapping)
-    q = np.concatenate([rates_over(p, math.log(math.log(p.q0 / 0.5)), math.log(math.log(p.q0 / 1e-6)),
-                                   48, seed=7), [1e-3, 1e-2, 0.1]])
+    q = np.concatenate(
+        [rates_over(p, math.log(math.log(p.q0 / 0.5)), math.log(math.log(p.q0 / 1e-6)), 48, seed=7), [1e-3, 1e-2, 0.1]]
+    )
     table = SteadyTable(p)
     got = table_values(table, q)
     assert_within_accuracy(got, stable_values(q, p))

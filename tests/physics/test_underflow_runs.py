@@ -6,6 +6,7 @@ stress creep at about 1e-205: every observable of such a state is defined
 finite numbers in history.csv and summary.json.  These used to stop with
 exit 3 (0/0 in participation_width).
 """
+
 from __future__ import annotations
 
 import csv
@@ -33,9 +34,23 @@ def _finite(value) -> bool:
 @pytest.mark.parametrize("rho", ["1e-200", "1e-300"])
 def test_tiny_tapping_runs_to_the_end(tmp_path, capsys, rho):
     out = tmp_path / "run"
-    code = cli.main(["run", str(ROOT / "cases" / "sand_localizing.toml"), "--out", str(out), "--quiet",
-                     "--set", f"tapping.rho={rho}", "--set", "layer.cells=32", "--set", "loading.strain=0.02",
-                     "--set", "output.every=0.01"])
+    code = cli.main(
+        [
+            "run",
+            str(ROOT / "cases" / "sand_localizing.toml"),
+            "--out",
+            str(out),
+            "--quiet",
+            "--set",
+            f"tapping.rho={rho}",
+            "--set",
+            "layer.cells=32",
+            "--set",
+            "loading.strain=0.02",
+            "--set",
+            "output.every=0.01",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 0, err
     with open(out / layout.HISTORY, newline="") as handle:

@@ -6,6 +6,7 @@ the Newton inversion it replaces (``chihat_exact``) and against finite
 differences, on rates spanning every float in (0, q0); ``w = 1/chihat``, what
 the source uses, is checked at and past q0, where no steady state exists.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,8 +33,7 @@ ACCURACY = 1e-12
 
 def dense_rates(p) -> np.ndarray:
     """q from 1e-323 (subnormal) to q0/2, log-spaced, and q0 (1 - d) for d from 1/2 to 1e-16."""
-    q = np.concatenate([np.geomspace(1e-323, 0.5 * p.q0, 200_001),
-                        p.q0 * (1.0 - np.geomspace(0.5, 1e-16, 50_001))])
+    q = np.concatenate([np.geomspace(1e-323, 0.5 * p.q0, 200_001), p.q0 * (1.0 - np.geomspace(0.5, 1e-16, 50_001))])
     assert np.all((q > 0.0) & (q < p.q0))
     return q
 
@@ -44,7 +44,8 @@ def assert_close(actual, desired, rtol: float, atol=0.0) -> None:
     bound = atol + rtol * np.abs(desired)
     worst = int(np.argmax(err - bound))
     assert np.all(err <= bound), (
-        f"{np.asarray(actual).flat[worst]!r} vs {np.asarray(desired).flat[worst]!r} (entry {worst})")
+        f"{np.asarray(actual).flat[worst]!r} vs {np.asarray(desired).flat[worst]!r} (entry {worst})"
+    )
 
 
 def implied_relative_error(ch: np.ndarray, q: np.ndarray, p) -> np.ndarray:

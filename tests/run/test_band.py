@@ -1,4 +1,5 @@
 """Band events of a run: interpolation on synthetic sequences, a real run, and resume."""
+
 from __future__ import annotations
 
 import io
@@ -20,13 +21,13 @@ def feed(events: BandEvents, rows) -> BandEvents:
 
 #: (strain, stress, margin, width): the band appears between 1 and 2, ends between 4 and 5.
 SEQUENCE = [
-    (0.0, 0.10, -1.0, 0.0),   # nothing flows
+    (0.0, 0.10, -1.0, 0.0),  # nothing flows
     (1.0, 0.50, -0.5, 10.0),  # flowing, contrast < 2
-    (2.0, 0.62, 0.5, 3.0),    # band: margin crossed 0 at 1 + 0.5/1.0 = 1.5
-    (3.0, 0.58, 0.8, 2.0),    # narrowest
+    (2.0, 0.62, 0.5, 3.0),  # band: margin crossed 0 at 1 + 0.5/1.0 = 1.5
+    (3.0, 0.58, 0.8, 2.0),  # narrowest
     (4.0, 0.52, 0.2, 4.0),
     (5.0, 0.45, -0.2, 10.0),  # gone: crossed at 4 + 0.2/0.4 = 4.5
-    (6.0, 0.44, -0.3, 1.0),   # narrow but not a band: not the narrowest
+    (6.0, 0.44, -0.3, 1.0),  # narrow but not a band: not the narrowest
 ]
 
 
@@ -92,12 +93,14 @@ def test_resumed_events_equal_uninterrupted(split):
 
 # --------------------------------------------------------------------------- real runs
 def small_case(**initial):
-    return case_from_dict({
-        "layer": {"width": 20.0, "cells": 40},
-        "loading": {"q": 1e-3, "strain": 0.03},
-        "initial": {"chi": 0.1, "perturbation": 0.1, "center": 10.0, **initial},
-        "output": {"every": 0.003},
-    })
+    return case_from_dict(
+        {
+            "layer": {"width": 20.0, "cells": 40},
+            "loading": {"q": 1e-3, "strain": 0.03},
+            "initial": {"chi": 0.1, "perturbation": 0.1, "center": 10.0, **initial},
+            "output": {"every": 0.003},
+        }
+    )
 
 
 def test_tracker_on_a_localizing_run_agrees_with_its_frames():
@@ -147,9 +150,14 @@ def test_tracker_resumed_at_a_frame_gives_the_uninterrupted_result():
 
 def test_zero_d_run_has_no_band():
     """A uniform layer is solved as one cell: peak stress, but never a band."""
-    case = case_from_dict({"layer": {"width": 20.0, "cells": 40},
-                           "loading": {"q": 1e-3, "strain": 0.02},
-                           "initial": {"chi": 0.1}, "output": {"every": 0.01}})
+    case = case_from_dict(
+        {
+            "layer": {"width": 20.0, "cells": 40},
+            "loading": {"q": 1e-3, "strain": 0.02},
+            "initial": {"chi": 0.1},
+            "output": {"every": 0.01},
+        }
+    )
     sim = Simulation(case)
     assert sim.zero_d
     tracker = BandTracker()
@@ -184,9 +192,16 @@ def test_band_life_line_reads_the_summary_section():
     """The one-line report names start, end (or still alive), the narrowest width and the peak."""
     from shearband.run.band import band_life_line
 
-    band = {"dimension": "1D", "peak_stress": 0.6285, "peak_stress_strain": 0.003,
-            "band_start_strain": 0.00135, "band_end_strain": 0.129, "narrowest_band_width": 2.92,
-            "narrowest_band_width_over_L": 0.0292, "narrowest_band_strain": 0.0035}
+    band = {
+        "dimension": "1D",
+        "peak_stress": 0.6285,
+        "peak_stress_strain": 0.003,
+        "band_start_strain": 0.00135,
+        "band_end_strain": 0.129,
+        "narrowest_band_width": 2.92,
+        "narrowest_band_width_over_L": 0.0292,
+        "narrowest_band_strain": 0.0035,
+    }
     line = band_life_line(band, 1.0)
     assert "from strain 0.00135 until strain 0.129" in line
     assert "W = 2.92 (0.0292 L) at strain 0.0035" in line and "peak s/p = 0.6285" in line

@@ -1,4 +1,5 @@
 """Run directories: what --force may delete, the lock, I/O errors, numerical failures, wall-time limit."""
+
 from __future__ import annotations
 
 import errno
@@ -96,8 +97,12 @@ def test_empty_out_is_refused(tmp_path: Path, monkeypatch) -> None:
 
 # --- the lock ----------------------------------------------------------------------
 def _spawn(case: Path, out: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "shearband", "run", str(case), "--out", str(out),
-                             "--quiet", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "shearband", "run", str(case), "--out", str(out), "--quiet", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _wait_for_frames(out: Path, proc: subprocess.Popen, count: int = 2) -> None:
@@ -176,11 +181,13 @@ def _disk_full(monkeypatch, at: int, persistent: bool) -> None:
     monkeypatch.setattr(atomic, "write_and_replace", full)
 
 
-@pytest.mark.parametrize("at, persistent", [(1, False), (2, False), (5, False), (12, False), (-2, False),
-                                           (-1, False), (2, True), (7, True), (-1, True)])
+@pytest.mark.parametrize(
+    "at, persistent",
+    [(1, False), (2, False), (5, False), (12, False), (-2, False), (-1, False), (2, True), (7, True), (-1, True)],
+)
 def test_disk_full_at_any_write_stops_cleanly_and_resumes(
-        tmp_path: Path, reference: Path, write_count: int, monkeypatch, capsys, at: int,
-        persistent: bool) -> None:
+    tmp_path: Path, reference: Path, write_count: int, monkeypatch, capsys, at: int, persistent: bool
+) -> None:
     """ENOSPC at the ``at``-th atomic write (negative: from the last), once or from then on."""
     case = write_case(tmp_path)
     at = at if at > 0 else write_count + 1 + at
@@ -229,11 +236,19 @@ def test_frames_removed_mid_run_names_the_directory(tmp_path: Path, monkeypatch,
 
 
 # --- numerical failures -------------------------------------------------------------
-@pytest.mark.parametrize("error", [np.linalg.LinAlgError("Singular matrix"), OverflowError(34, "Result too large"),
-                                   ZeroDivisionError("float division by zero"), FloatingPointError("overflow"),
-                                   RuntimeWarning("overflow encountered in exp")])
+@pytest.mark.parametrize(
+    "error",
+    [
+        np.linalg.LinAlgError("Singular matrix"),
+        OverflowError(34, "Result too large"),
+        ZeroDivisionError("float division by zero"),
+        FloatingPointError("overflow"),
+        RuntimeWarning("overflow encountered in exp"),
+    ],
+)
 def test_numerical_errors_in_the_solver_are_step_failures(
-        tmp_path: Path, monkeypatch, capsys, error: Exception) -> None:
+    tmp_path: Path, monkeypatch, capsys, error: Exception
+) -> None:
     case = write_case(tmp_path, SMALL.replace("[output]", '[numerics]\nstepper = "bdf2"\n\n[output]'))
     out = tmp_path / "run"
     original = LayerModel.rate_and_jacobian
@@ -258,8 +273,19 @@ def test_numerical_errors_in_the_solver_are_step_failures(
 def test_tiny_rate_is_a_named_stop_not_a_traceback(tmp_path: Path, stepper: str) -> None:
     """q = 1e-300 (steps of 1e292 overflowed the predictor of bdf2) is refused before anything runs:
     below the slowest rate (1e-12) the clock does not resolve the steps."""
-    result = cli("run", write_case(tmp_path), "--out", tmp_path / "run", "--quiet", "--set", "loading.q=1e-300",
-                 "--set", f"numerics.stepper={stepper}", "--max-wall", "20")
+    result = cli(
+        "run",
+        write_case(tmp_path),
+        "--out",
+        tmp_path / "run",
+        "--quiet",
+        "--set",
+        "loading.q=1e-300",
+        "--set",
+        f"numerics.stepper={stepper}",
+        "--max-wall",
+        "20",
+    )
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "loading.q: must be >=" in result.stderr
 
 

@@ -3,6 +3,7 @@ outputs that do not match the checkpoint, hand-edited manifests and checkpoints,
 
 Each case ends in one line on stderr and exit 2, nothing outside the directory touched.
 """
+
 from __future__ import annotations
 
 import errno
@@ -87,7 +88,8 @@ def test_foreign_bookkeeping_names_make_the_directory_not_empty(tmp_path: Path, 
 
 
 def test_frames_linked_to_another_run_are_refused_and_that_run_keeps_its_frames(
-        finished: Path, tmp_path: Path, capsys) -> None:
+    finished: Path, tmp_path: Path, capsys
+) -> None:
     run_a, run_b = copy_of(finished, tmp_path, "runA"), copy_of(finished, tmp_path, "runB")
     before = tree(run_a)
     shutil.rmtree(run_b / FRAMES_DIR)
@@ -111,10 +113,12 @@ def test_a_run_file_that_is_a_link_is_refused(finished: Path, tmp_path: Path, na
     assert elsewhere.read_bytes() == before
 
 
-@pytest.mark.parametrize("name, kind", [(HISTORY, "directory"), (CHECKPOINT, "fifo"), (SUMMARY, "directory"),
-                                        (FRAMES_DIR, "file")])
+@pytest.mark.parametrize(
+    "name, kind", [(HISTORY, "directory"), (CHECKPOINT, "fifo"), (SUMMARY, "directory"), (FRAMES_DIR, "file")]
+)
 def test_a_run_name_of_another_kind_is_refused_before_anything_is_deleted(
-        finished: Path, tmp_path: Path, name: str, kind: str, capsys) -> None:
+    finished: Path, tmp_path: Path, name: str, kind: str, capsys
+) -> None:
     """A directory where history.csv goes (or a file where frames/ goes): one line, nothing deleted."""
     out = copy_of(finished, tmp_path)
     path = out / name
@@ -144,8 +148,13 @@ def test_a_user_s_temporary_looking_files_survive(finished: Path, tmp_path: Path
     (out / FRAMES_DIR / ".frame_00003.x.tmp.vtu").write_text("mine\n")
     assert run(write_case(tmp_path), out, "--force") == 0
     assert run(write_case(tmp_path), out, "--resume") == 0
-    for path in (fresh / ".notes.tmp", out / ".mine.tmp", out / ".summary.json.tmp",
-                 out / ".history.csv.abcdefgh.tmp", out / FRAMES_DIR / ".frame_00003.x.tmp.vtu"):
+    for path in (
+        fresh / ".notes.tmp",
+        out / ".mine.tmp",
+        out / ".summary.json.tmp",
+        out / ".history.csv.abcdefgh.tmp",
+        out / FRAMES_DIR / ".frame_00003.x.tmp.vtu",
+    ):
         assert path.read_text() == "mine\n"
 
 
@@ -204,8 +213,7 @@ def test_deleted_frames_and_a_cut_history_are_named(finished: Path, tmp_path: Pa
 
 
 @pytest.mark.parametrize("what", ["last row", "last frame", "pvd"])
-def test_outputs_that_differ_from_the_checkpoint_are_refused(
-        finished: Path, tmp_path: Path, what: str, capsys) -> None:
+def test_outputs_that_differ_from_the_checkpoint_are_refused(finished: Path, tmp_path: Path, what: str, capsys) -> None:
     out = copy_of(finished, tmp_path)
     if what == "last row":
         text = (out / HISTORY).read_text().splitlines()
@@ -284,9 +292,11 @@ def test_every_checkpoint_array_is_validated(tmp_path: Path, change: str, capsys
     assert run(case, out) == 0  # (its last checkpoint carries the stepper's history)
     with np.load(out / CHECKPOINT) as data:
         u_prev, dt_prev = data["history_u_prev"], data["history_dt_prev"]
-    edit = {"shape": {"history_u_prev": u_prev[:-3]},
-            "negative dt": {"history_dt_prev": -dt_prev},
-            "dtype": {"history_u_prev": u_prev.astype(np.int64)}}[change]
+    edit = {
+        "shape": {"history_u_prev": u_prev[:-3]},
+        "negative dt": {"history_dt_prev": -dt_prev},
+        "dtype": {"history_u_prev": u_prev.astype(np.int64)},
+    }[change]
     _edit_checkpoint(out, **edit)
     capsys.readouterr()
     assert main(["run", str(case), "--out", str(out), "--quiet", "--resume"]) == 2
@@ -309,6 +319,7 @@ def _count_fs_calls(monkeypatch) -> dict[str, int]:
             if calls["n"] > FS_BUDGET:
                 raise AssertionError("--force walks the manifest's frame count")
             return real(*args, **kwargs)
+
         return counted
 
     for name in ("stat", "lstat", "unlink", "listdir"):
@@ -316,8 +327,7 @@ def _count_fs_calls(monkeypatch) -> dict[str, int]:
     return calls
 
 
-def test_a_huge_frame_count_in_the_manifest_does_not_hang_force(finished: Path, tmp_path: Path,
-                                                               monkeypatch) -> None:
+def test_a_huge_frame_count_in_the_manifest_does_not_hang_force(finished: Path, tmp_path: Path, monkeypatch) -> None:
     """--force looks at the frames on disk, not at every index below the manifest's count: a
     count of 1e11 costs the file-system calls that the true count costs (counted, not timed)."""
     honest, out = copy_of(finished, tmp_path, "honest"), copy_of(finished, tmp_path)
@@ -379,8 +389,7 @@ def test_a_full_disk_while_writing_a_frame_names_the_frame(tmp_path: Path, monke
 
 
 # --- a stop always writes summary.json -------------------------------------------------------------
-def test_a_numerical_failure_in_the_observables_still_writes_the_summary(
-        tmp_path: Path, monkeypatch, capsys) -> None:
+def test_a_numerical_failure_in_the_observables_still_writes_the_summary(tmp_path: Path, monkeypatch, capsys) -> None:
     real = simulation.frame_observables
     calls = []
 

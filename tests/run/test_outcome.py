@@ -1,5 +1,6 @@
 """The library's run: ``run_case`` returns a :class:`RunOutcome`, raises the project's errors
 and prints nothing (what a caller wants shown goes to the Progress it passes)."""
+
 from __future__ import annotations
 
 import json
@@ -53,8 +54,12 @@ def test_a_finished_run_returns_its_outcome_and_prints_nothing(tmp_path: Path, c
 def test_a_stopped_run_is_an_outcome_and_a_bad_directory_an_error(tmp_path: Path, capsys) -> None:
     out = tmp_path / "run"
     stopped = run_case_file(str(write_case(tmp_path)), out, [], max_wall=1e-9)
-    assert (stopped.status, stopped.reason, stopped.exit_code, stopped.resumable) == ("stopped", "wall-time limit",
-                                                                                     3, True)
+    assert (stopped.status, stopped.reason, stopped.exit_code, stopped.resumable) == (
+        "stopped",
+        "wall-time limit",
+        3,
+        True,
+    )
     assert stopped.message is not None and stopped.message.startswith("run stopped: wall-time limit")
     with pytest.raises(InputError, match="not empty"):
         run_case_file(str(write_case(tmp_path)), out, [])
@@ -64,7 +69,8 @@ def test_a_stopped_run_is_an_outcome_and_a_bad_directory_an_error(tmp_path: Path
 def test_what_a_run_has_to_say_goes_to_the_progress_it_is_given(tmp_path: Path, capsys) -> None:
     text = SMALL.replace("[output]", "[numerics]\ndt_max = 1e-9\n\n[output]")
     heard: list[str] = []
-    outcome = run_case(load_case(write_case(tmp_path, text)), tmp_path / "run", max_wall=1e-9,
-                       progress=Progress(report=heard.append))
+    outcome = run_case(
+        load_case(write_case(tmp_path, text)), tmp_path / "run", max_wall=1e-9, progress=Progress(report=heard.append)
+    )
     assert outcome.status == "stopped" and capsys.readouterr() == ("", "")
     assert len(heard) == 1 and heard[0].startswith("warning:") and "steps" in heard[0]

@@ -11,6 +11,7 @@
 * A crash in the middle of any file write (simulated in-process) leaves a
   resumable directory.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -71,8 +72,12 @@ class Killed(BaseException):
 @contextlib.contextmanager
 def spawn(case: Path, out: Path) -> Iterator[subprocess.Popen]:
     """``shearband run CASE --out OUT`` in the background; killed if the test leaves it running."""
-    proc = subprocess.Popen([sys.executable, "-m", "shearband", "run", str(case), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shearband", "run", str(case), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         yield proc
     finally:
@@ -239,7 +244,8 @@ def test_sigkill_after_a_checkpoint_between_frames_resumes_exactly(tmp_path: Pat
 
 @pytest.mark.parametrize("evaluations", [23, 61, 99])
 def test_crash_mid_step_with_wall_checkpoints_resumes_exactly(
-        tmp_path: Path, small_ref: Path, monkeypatch, evaluations: int) -> None:
+    tmp_path: Path, small_ref: Path, monkeypatch, evaluations: int
+) -> None:
     """Die inside the k-th evaluation of the model (rate or Jacobian), mid-step:
     the checkpoint of the last accepted step resumes exactly."""
     case, out = write_case(tmp_path, SMALL + WALL), tmp_path / "out"
@@ -252,6 +258,7 @@ def test_crash_mid_step_with_wall_checkpoints_resumes_exactly(
             if calls["n"] == evaluations:
                 raise Killed
             return method(self, u, t)
+
         return wrapped
 
     for name, method in originals.items():
@@ -268,8 +275,17 @@ def test_crash_mid_step_with_wall_checkpoints_resumes_exactly(
 
 
 # --- SIGINT, SIGTERM, SIGHUP, SIGUSR1, and the other signals that would end the process -------
-_SIGNALS = [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGUSR1, signal.SIGUSR2, signal.SIGALRM,
-            signal.SIGXCPU, signal.SIGPROF, signal.SIGRTMIN + 2]
+_SIGNALS = [
+    signal.SIGINT,
+    signal.SIGTERM,
+    signal.SIGHUP,
+    signal.SIGUSR1,
+    signal.SIGUSR2,
+    signal.SIGALRM,
+    signal.SIGXCPU,
+    signal.SIGPROF,
+    signal.SIGRTMIN + 2,
+]
 
 
 @pytest.mark.parametrize("signum, code", [(s, 128 + s) for s in _SIGNALS], ids=[signal_name(s) for s in _SIGNALS])
@@ -325,6 +341,7 @@ def test_signal_in_process_between_frames_resumes_exactly(tmp_path: Path, monkey
             if calls["n"] == halfway:
                 os.kill(os.getpid(), signal.SIGINT)
             return method(self, u, t)
+
         return wrapper
 
     originals = {name: getattr(LayerModel, name) for name in ("rate", "rate_and_jacobian")}
@@ -373,12 +390,17 @@ def test_unstable_explicit_run_stops_with_named_reason(tmp_path: Path) -> None:
     assert_no_nan_anywhere(out)
 
 
-@pytest.mark.parametrize("loading, numerics, reason", [
-    ("", "dt_min = 2.0\n", "step size below dt_min"),
-    ("s_initial = 1.0\n", "stepper = \"bdf2\"\nmax_newton = 1\ndt = 1.0\n", "step failed"),
-], ids=["dt_floor", "newton"])
+@pytest.mark.parametrize(
+    "loading, numerics, reason",
+    [
+        ("", "dt_min = 2.0\n", "step size below dt_min"),
+        ("s_initial = 1.0\n", 'stepper = "bdf2"\nmax_newton = 1\ndt = 1.0\n', "step failed"),
+    ],
+    ids=["dt_floor", "newton"],
+)
 def test_stop_in_the_first_step_keeps_frame_zero(
-        tmp_path: Path, capsys, loading: str, numerics: str, reason: str) -> None:
+    tmp_path: Path, capsys, loading: str, numerics: str, reason: str
+) -> None:
     text = SMALL.replace("strain = 0.02\n", "strain = 0.02\n" + loading) + "\n[numerics]\n" + numerics
     case, out = write_case(tmp_path, text), tmp_path / "out"
     assert main(["run", str(case), "--out", str(out), "--quiet"]) == 3
@@ -393,8 +415,7 @@ def test_stop_in_the_first_step_keeps_frame_zero(
     assert main(["run", str(case), "--out", str(out), "--resume"]) == 3
 
 
-def test_non_finite_fields_stop_the_run_and_keep_the_last_good_frame(
-        tmp_path: Path, monkeypatch, capsys) -> None:
+def test_non_finite_fields_stop_the_run_and_keep_the_last_good_frame(tmp_path: Path, monkeypatch, capsys) -> None:
     """A state the model accepts whose fields are not finite: no frame, no NaN written."""
     case, out = write_case(tmp_path, SMALL), tmp_path / "out"
     original = simulation.cell_fields
@@ -467,7 +488,8 @@ def test_unreadable_checkpoint_is_refused(tmp_path: Path, capsys) -> None:
 # --- a crash inside a file write ---------------------------------------------------------
 @pytest.mark.parametrize("at", [1, 2, 5, 12, 21])
 def test_kill_inside_an_in_place_update_leaves_a_resumable_directory(
-        tmp_path: Path, small_ref: Path, monkeypatch, at: int) -> None:
+    tmp_path: Path, small_ref: Path, monkeypatch, at: int
+) -> None:
     """The ``at``-th in-place update (a history row or the index's new entry) is torn halfway
     by a kill: the resume cuts both files to its checkpoint and continues exactly."""
     case, out = write_case(tmp_path, SMALL), tmp_path / "out"
@@ -505,7 +527,8 @@ def _count_writes(case: Path, out: Path, monkeypatch) -> int:
 
 @pytest.mark.parametrize("at", [*range(1, 11), 17, 24, -2, -1])
 def test_crash_inside_any_write_leaves_a_resumable_directory(
-        tmp_path: Path, small_ref: Path, monkeypatch, at: int) -> None:
+    tmp_path: Path, small_ref: Path, monkeypatch, at: int
+) -> None:
     """The ``at``-th atomic write dies halfway: a partial temporary file (of a process that
     died) stays behind, the target keeps its old content.  Negative: counted from the last write."""
     case, out = write_case(tmp_path, SMALL), tmp_path / "out"

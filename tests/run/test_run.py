@@ -1,6 +1,7 @@
 """Tests of ``shearband run`` and ``shearband check``: the files a run writes,
 refusing to overwrite, and bad input (one line on stderr, exit code 2, no
 traceback, no output directory)."""
+
 from __future__ import annotations
 
 import json
@@ -18,14 +19,44 @@ from shearband.io.checkpoint import read_checkpoint
 from shearband.run.frames import frame_strains
 
 #: The columns of history.csv, as docs/model.md "Band observables" names them.
-COLUMNS = ["frame", "time", "strain", "stress", "band", "band_width", "participation_width", "band_contrast",
-           "band_flow_fraction", "band_rate", "band_center", "band_chi", "band_v", "mean_chi",
-           "band_extent", "band_count", "dilation", "hom_chi_qband", "hom_s_qband", "hom_v_qband", "steps"]
+COLUMNS = [
+    "frame",
+    "time",
+    "strain",
+    "stress",
+    "band",
+    "band_width",
+    "participation_width",
+    "band_contrast",
+    "band_flow_fraction",
+    "band_rate",
+    "band_center",
+    "band_chi",
+    "band_v",
+    "mean_chi",
+    "band_extent",
+    "band_count",
+    "dilation",
+    "hom_chi_qband",
+    "hom_s_qband",
+    "hom_v_qband",
+    "steps",
+]
 
 CASE = SMALL
 #: Columns that may be empty (no band, no theory at the band's rate): NaN when read.
-MAY_BE_EMPTY = {"band_width", "band_flow_fraction", "band_rate", "band_center", "band_chi", "band_v",
-                "band_extent", "hom_chi_qband", "hom_s_qband", "hom_v_qband"}
+MAY_BE_EMPTY = {
+    "band_width",
+    "band_flow_fraction",
+    "band_rate",
+    "band_center",
+    "band_chi",
+    "band_v",
+    "band_extent",
+    "hom_chi_qband",
+    "hom_s_qband",
+    "hom_v_qband",
+}
 
 
 def cell(column: str, text: str) -> float:
@@ -38,6 +69,8 @@ def cell(column: str, text: str) -> float:
         assert column in MAY_BE_EMPTY, column
         return float("nan")
     return float(text)
+
+
 N_FRAMES = len(frame_strains(0.02, 0.002))  # 11
 
 
@@ -74,8 +107,16 @@ def finished(tmp_path_factory) -> tuple[Path, Path]:
 # --- what a run writes ---------------------------------------------------------------
 def test_run_writes_the_expected_files(finished) -> None:
     _, out = finished
-    assert sorted(os.listdir(out)) == [".shearband-run.json", "checkpoint.npz", "fields.nc", "fields.pvd",
-                                       "frames", "history.csv", "kymograph.vtr", "summary.json"]
+    assert sorted(os.listdir(out)) == [
+        ".shearband-run.json",
+        "checkpoint.npz",
+        "fields.nc",
+        "fields.pvd",
+        "frames",
+        "history.csv",
+        "kymograph.vtr",
+        "summary.json",
+    ]
     names = [f"frame_{k:05d}.vtu" for k in range(N_FRAMES)]
     assert sorted(os.listdir(out / "frames")) == names
     assert pvd_files(out) == [f"frames/{n}" for n in names]
@@ -162,8 +203,7 @@ def test_finished_run_without_summary_gets_one_on_resume(tmp_path: Path, capsys)
     assert (out / "kymograph.vtr").read_bytes() == kymograph  # the frames' values, read back exactly
 
 
-def test_a_kymograph_that_cannot_be_written_is_a_warning_not_a_lost_run(tmp_path: Path, monkeypatch,
-                                                                         capsys) -> None:
+def test_a_kymograph_that_cannot_be_written_is_a_warning_not_a_lost_run(tmp_path: Path, monkeypatch, capsys) -> None:
     from shearband.io import kymograph
 
     def broken(*args, **kwargs):
@@ -206,8 +246,7 @@ def test_existing_directory_is_refused_and_untouched(finished) -> None:
 def test_force_replaces_a_previous_run(tmp_path: Path) -> None:
     case = write_case(tmp_path)
     out = tmp_path / "out"
-    assert main(["run", str(case), "--out", str(out), "--quiet",
-                 "--set", "output.every=0.001"]) == 0
+    assert main(["run", str(case), "--out", str(out), "--quiet", "--set", "output.every=0.001"]) == 0
     assert len(os.listdir(out / "frames")) == 21
     assert main(["run", str(case), "--out", str(out), "--quiet", "--force"]) == 0
     assert len(os.listdir(out / "frames")) == N_FRAMES
@@ -342,7 +381,9 @@ def test_resume_uses_the_run_s_own_overrides(tmp_path: Path, capsys) -> None:
     assert len(err) == 1 and "case differs" in err[0]
     assert main(["run", str(case), "--out", str(out), "--resume", "--quiet"]) == 0  # no flags
     assert (out / "history.csv").read_bytes() == (ref / "history.csv").read_bytes()
-    assert json.loads((out / "summary.json").read_text())["fingerprint"] == \
-        json.loads((ref / "summary.json").read_text())["fingerprint"]
+    assert (
+        json.loads((out / "summary.json").read_text())["fingerprint"]
+        == json.loads((ref / "summary.json").read_text())["fingerprint"]
+    )
     (out / "summary.json").unlink()  # as if killed at the very end: the same flag retyped is fine
     assert main(["run", str(case), "--out", str(out), "--resume", "--quiet", "--set", "layer.cells=16"]) == 0

@@ -1,5 +1,6 @@
 """Rate and tapping schedules: validation, the time of a nominal strain, the steps as frames,
 the model switched between segments, and exact resume across a step (through the run directory)."""
+
 from __future__ import annotations
 
 import json
@@ -21,11 +22,15 @@ from shearband.run.simulation import Simulation
 from shearband.solvers.registry import make_integrator
 
 #: SMALL with a rate step up at 0.008, tapping on from 0.011 and the rate back down at 0.014.
-STEPPED = SMALL.replace("strain = 0.02\n", "strain = 0.02\nschedule = [{ strain = 0.008, q = 3e-3 }, "
-                        "{ strain = 0.014, q = 1e-3 }]\n") + """
+STEPPED = (
+    SMALL.replace(
+        "strain = 0.02\n", "strain = 0.02\nschedule = [{ strain = 0.008, q = 3e-3 }, { strain = 0.014, q = 1e-3 }]\n"
+    )
+    + """
 [tapping]
 schedule = [{ strain = 0.011, preset = "on" }]
 """
+)
 STEP_STRAINS = (0.008, 0.011, 0.014)
 
 
@@ -43,28 +48,31 @@ def base_data() -> dict:
 
 
 # --- validation --------------------------------------------------------------------
-@pytest.mark.parametrize(("section", "schedule", "key", "words"), [
-    ("loading", [{"strain": 0.5, "q": 1e-3}, {"strain": 0.2, "q": 1e-2}], "loading.schedule[1].strain", "previous"),
-    ("loading", [{"strain": 0.5, "q": 1e-3}, {"strain": 0.5, "q": 1e-2}], "loading.schedule[1].strain", "previous"),
-    ("loading", [{"strain": 1.0, "q": 1e-3}], "loading.schedule[0].strain", "< loading.strain"),
-    ("loading", [{"strain": 0.0, "q": 1e-3}], "loading.schedule[0].strain", "> 0"),
-    ("loading", [{"strain": 0.1, "q": 1e-3}, {"strain": 0.2, "q": 0.0}], "loading.schedule[1].q", "> 0"),
-    ("loading", [{"strain": 0.1, "q": math.inf}], "loading.schedule[0].q", "finite"),
-    ("loading", [{"strain": 0.1, "q": 1e3}], "loading.schedule[0].q", "q0"),
-    ("loading", [{"strain": 0.1, "q": 1e-13}], "loading.schedule[0].q", "1e-12"),
-    ("loading", [{"strain": 0.1, "q": "fast"}], "loading.schedule[0].q", "number"),
-    ("loading", [{"strain": 0.1}], "loading.schedule[0].q", "q or omega"),
-    ("loading", [{"strain": 0.1, "q": 1e-3, "omega": 1.0}], "loading.schedule[0].q", "q or omega"),
-    ("loading", [{"strain": 0.1, "omega": 1.0}], "loading.schedule[0].omega", "loading.omega"),
-    ("loading", [{"q": 1e-3}], "loading.schedule[0].strain", "missing"),
-    ("loading", [{"strain": 0.1, "q": 1e-3, "rate": 1}], "loading.schedule[0].rate", "unknown key"),
-    ("loading", 3, "loading.schedule", "list of tables"),
-    ("loading", [1, 2], "loading.schedule", "list of tables"),
-    ("tapping", [{"strain": 0.1, "preset": "of"}], "tapping.schedule[0].preset", "did you mean"),
-    ("tapping", [{"strain": 0.1, "rho": -1.0}], "tapping.schedule[0].rho", "must lie"),
-    ("tapping", [{"strain": 0.1, "theta": True}], "tapping.schedule[0].theta", "number"),
-    ("tapping", [{"strain": 2.0, "preset": "on"}], "tapping.schedule[0].strain", "< loading.strain"),
-])
+@pytest.mark.parametrize(
+    ("section", "schedule", "key", "words"),
+    [
+        ("loading", [{"strain": 0.5, "q": 1e-3}, {"strain": 0.2, "q": 1e-2}], "loading.schedule[1].strain", "previous"),
+        ("loading", [{"strain": 0.5, "q": 1e-3}, {"strain": 0.5, "q": 1e-2}], "loading.schedule[1].strain", "previous"),
+        ("loading", [{"strain": 1.0, "q": 1e-3}], "loading.schedule[0].strain", "< loading.strain"),
+        ("loading", [{"strain": 0.0, "q": 1e-3}], "loading.schedule[0].strain", "> 0"),
+        ("loading", [{"strain": 0.1, "q": 1e-3}, {"strain": 0.2, "q": 0.0}], "loading.schedule[1].q", "> 0"),
+        ("loading", [{"strain": 0.1, "q": math.inf}], "loading.schedule[0].q", "finite"),
+        ("loading", [{"strain": 0.1, "q": 1e3}], "loading.schedule[0].q", "q0"),
+        ("loading", [{"strain": 0.1, "q": 1e-13}], "loading.schedule[0].q", "1e-12"),
+        ("loading", [{"strain": 0.1, "q": "fast"}], "loading.schedule[0].q", "number"),
+        ("loading", [{"strain": 0.1}], "loading.schedule[0].q", "q or omega"),
+        ("loading", [{"strain": 0.1, "q": 1e-3, "omega": 1.0}], "loading.schedule[0].q", "q or omega"),
+        ("loading", [{"strain": 0.1, "omega": 1.0}], "loading.schedule[0].omega", "loading.omega"),
+        ("loading", [{"q": 1e-3}], "loading.schedule[0].strain", "missing"),
+        ("loading", [{"strain": 0.1, "q": 1e-3, "rate": 1}], "loading.schedule[0].rate", "unknown key"),
+        ("loading", 3, "loading.schedule", "list of tables"),
+        ("loading", [1, 2], "loading.schedule", "list of tables"),
+        ("tapping", [{"strain": 0.1, "preset": "of"}], "tapping.schedule[0].preset", "did you mean"),
+        ("tapping", [{"strain": 0.1, "rho": -1.0}], "tapping.schedule[0].rho", "must lie"),
+        ("tapping", [{"strain": 0.1, "theta": True}], "tapping.schedule[0].theta", "number"),
+        ("tapping", [{"strain": 2.0, "preset": "on"}], "tapping.schedule[0].strain", "< loading.strain"),
+    ],
+)
 def test_a_bad_schedule_is_one_line_naming_the_entry(section, schedule, key, words) -> None:
     data = base_data()
     data.setdefault(section, {})["schedule"] = schedule
@@ -81,8 +89,7 @@ def test_a_bad_schedule_given_by_set_names_set(tmp_path: Path) -> None:
 
 
 def test_omega_entries_convert_through_the_experiment() -> None:
-    data = {"loading": {"omega": 1.0, "strain": 1.0, "schedule": [{"strain": 0.5, "omega": 3.0}]},
-            "experiment": {}}
+    data = {"loading": {"omega": 1.0, "strain": 1.0, "schedule": [{"strain": 0.5, "omega": 3.0}]}, "experiment": {}}
     case = case_from_dict(data)
     first, second = case.schedule.segments
     assert second.q_b == pytest.approx(3.0 * first.q_b, rel=1e-15) and second.omega == 3.0
@@ -97,8 +104,9 @@ def test_segments_combine_both_schedules(tmp_path: Path) -> None:
     assert [s.params.tapped for s in segs] == [False, False, True, True]
     assert [s.changed for s in segs] == [(), ("q",), ("tapping",), ("q",)]
     # time: the integral of dt = de / q_b, segment by segment
-    assert [s.t_start for s in segs] == pytest.approx([0.0, 0.008 / 1e-3, 8.0 + 0.003 / 3e-3,
-                                                       8.0 + 0.006 / 3e-3], rel=1e-14)
+    assert [s.t_start for s in segs] == pytest.approx(
+        [0.0, 0.008 / 1e-3, 8.0 + 0.003 / 3e-3, 8.0 + 0.006 / 3e-3], rel=1e-14
+    )
 
 
 def test_time_and_strain_are_inverse(tmp_path: Path) -> None:
@@ -111,8 +119,10 @@ def test_time_and_strain_are_inverse(tmp_path: Path) -> None:
 
 def test_without_a_schedule_the_case_and_its_times_are_unchanged(tmp_path: Path) -> None:
     case = load_case(write_case(tmp_path))
-    empty = load_case(write_case(tmp_path, name="empty.toml"),
-                      ["loading.schedule=[]", "tapping.schedule=[]", "numerics.stop_when_steady=false"])
+    empty = load_case(
+        write_case(tmp_path, name="empty.toml"),
+        ["loading.schedule=[]", "tapping.schedule=[]", "numerics.stop_when_steady=false"],
+    )
     assert "schedule" not in case.raw and case.fingerprint() == empty.fingerprint()
     sim = Simulation(case)
     assert sim.times == [e / case.loading.q for e in sim.strains]  # bit for bit the old times
@@ -220,7 +230,7 @@ def same_run(out: Path, reference: Path) -> None:
 
 @pytest.mark.parametrize("stepper", ["rodas4p", "bdf2"])
 def test_resume_across_a_step_is_bit_for_bit(tmp_path: Path, monkeypatch, stepper: str) -> None:
-    case = write_case(tmp_path, STEPPED.replace("[output]", f"[numerics]\nstepper = \"{stepper}\"\n\n[output]"))
+    case = write_case(tmp_path, STEPPED.replace("[output]", f'[numerics]\nstepper = "{stepper}"\n\n[output]'))
     reference = tmp_path / "reference"
     assert run_dir(case, reference) == 0
     sim = Simulation(load_case(case))
@@ -228,8 +238,7 @@ def test_resume_across_a_step_is_bit_for_bit(tmp_path: Path, monkeypatch, steppe
     first_segment = read_checkpoint(reference).state.steps  # (only to know the run has steps)
     assert first_segment > 10
     # stopped on the step's frame, a few steps into the new segment, and just before the step
-    for label, where in (("frame", {"frame": at_step}), ("frame+1", {"frame": at_step + 1}),
-                         ("steps", {"steps": 3})):
+    for label, where in (("frame", {"frame": at_step}), ("frame+1", {"frame": at_step + 1}), ("steps", {"steps": 3})):
         with monkeypatch.context() as patch:
             interrupt_after(patch, **where)
             out = tmp_path / label
@@ -262,10 +271,12 @@ def test_resume_from_a_checkpoint_inside_a_later_segment(tmp_path: Path, monkeyp
 def test_a_step_no_rigid_stress_can_carry_is_a_named_stop(tmp_path: Path) -> None:
     """Rigid drive, a compact layer stepped to a rate above its capacity: stop (exit 3), one line,
     the frames before the step kept."""
-    text = SMALL.replace("strain = 0.02\n", "strain = 0.02\nmode = \"rigid\"\nq = 1e-4\n"
-                         "schedule = [{ strain = 0.004, q = 0.3 }]\n").replace("q = 1e-3\n", "", 1)
-    text = text.replace("perturbation = 0.1", "perturbation = 0.0").replace("[output]", "[numerics]\n"
-                                                                           "stepper = \"bdf2\"\n\n[output]")
+    text = SMALL.replace(
+        "strain = 0.02\n", 'strain = 0.02\nmode = "rigid"\nq = 1e-4\nschedule = [{ strain = 0.004, q = 0.3 }]\n'
+    ).replace("q = 1e-3\n", "", 1)
+    text = text.replace("perturbation = 0.1", "perturbation = 0.0").replace(
+        "[output]", '[numerics]\nstepper = "bdf2"\n\n[output]'
+    )
     case = write_case(tmp_path, text)
     out = tmp_path / "out"
     assert run_dir(case, out) == 3
@@ -296,7 +307,7 @@ def test_a_fixed_step_counts_the_time_of_every_segment(tmp_path: Path) -> None:
     from shearband.case.schema import MAX_STEPS
 
     slow_end = SMALL.replace("strain = 0.02\n", "strain = 0.02\nschedule = [{ strain = 0.001, q = 1e-6 }]\n")
-    path = write_case(tmp_path, slow_end.replace("[output]", "[numerics]\nstepper = \"bdf2\"\n\n[output]"))
+    path = write_case(tmp_path, slow_end.replace("[output]", '[numerics]\nstepper = "bdf2"\n\n[output]'))
     t_end = Simulation(load_case(path)).times[-1]
     dt = 2.0 * t_end / MAX_STEPS  # half the bound's steps over the scheduled time: accepted
     assert load_case(path, [f"numerics.dt={dt!r}"]).numerics.dt == dt

@@ -8,6 +8,7 @@
   refuses more frames than a run may write before building any list;
 * a wall-time limit counts from the simulation's set-up, not from the loop.
 """
+
 from __future__ import annotations
 
 import math
@@ -26,8 +27,11 @@ from shearband.run.outcome import RunResult
 from shearband.run.simulation import Simulation
 from shearband.run.trackers import Tracker, WallTimeLimit
 
-TINY = {"layer": {"width": 20.0, "cells": 16}, "loading": {"q": 1e-3, "strain": 0.01},
-        "initial": {"chi": 0.1, "perturbation": 0.05}}
+TINY = {
+    "layer": {"width": 20.0, "cells": 16},
+    "loading": {"q": 1e-3, "strain": 0.01},
+    "initial": {"chi": 0.1, "perturbation": 0.05},
+}
 
 
 class Recorder(Tracker):
@@ -58,8 +62,11 @@ def test_run_returns_a_result_and_sets_no_attribute():
     assert isinstance(result, RunResult) and result.finished
     assert result.as_status() == {"status": "finished"}
     assert result.state.t == sim.times[-1]
-    assert result.stats == {"steps": result.state.steps, "rejected_steps": result.state.rejected,
-                            "newton_iterations": result.state.newton_iterations}
+    assert result.stats == {
+        "steps": result.state.steps,
+        "rejected_steps": result.state.rejected,
+        "newton_iterations": result.state.newton_iterations,
+    }
     assert result.state.steps > 0 and result.stop is None and not result.bad_frame
     assert vars(sim).keys() == before.keys()
     with pytest.raises(AttributeError):
@@ -73,8 +80,9 @@ def test_a_stop_is_in_the_result_and_the_trackers_finish_with_it():
     result = Simulation(case_from_dict(TINY)).run([recorder])
     assert (result.status, result.reason, result.detail) == ("stopped", "test stop", "at step 3")
     assert isinstance(result.stop, SolverStopped) and result.state.steps == 3
-    assert recorder.finished == result.as_status() == {"status": "stopped", "reason": "test stop",
-                                                       "detail": "at step 3"}
+    assert (
+        recorder.finished == result.as_status() == {"status": "stopped", "reason": "test stop", "detail": "at step 3"}
+    )
 
 
 @pytest.mark.parametrize("caller", ["ignore", "warn"])
@@ -90,8 +98,12 @@ def test_the_floating_point_policy_is_the_simulations(caller):
         assert np.geterr()["over"] == caller  # restored
         assert result.finished and recorder.errstates
         for state in recorder.errstates:
-            assert (state["over"], state["divide"], state["invalid"], state["under"]) == \
-                ("raise", "raise", "raise", "ignore")
+            assert (state["over"], state["divide"], state["invalid"], state["under"]) == (
+                "raise",
+                "raise",
+                "raise",
+                "ignore",
+            )
         assert set(recorder.filters) == {"error"}
         seen: list[str] = []  # advance, an entry point of its own, applies it too
         sim.advance(sim.initial_state(), 1, lambda st: seen.append(np.geterr()["over"]))

@@ -1,5 +1,6 @@
 """The steady-state tracker: its criterion, the settled values, stop_when_steady, and the steps'
 rate-and-state response."""
+
 from __future__ import annotations
 
 import json
@@ -31,7 +32,7 @@ def test_the_criterion_on_an_exponential_relaxation() -> None:
     lam = 0.05
     e = np.arange(0.0, 2.0, 1e-3)
     x = 1.0 + np.exp(-e / lam)
-    first = next(k for k in range(e.size) if settled_at(e[:k + 1], x[:k + 1, None], np.array([STRESS_FLOOR]), 0.0))
+    first = next(k for k in range(e.size) if settled_at(e[: k + 1], x[: k + 1, None], np.array([STRESS_FLOOR]), 0.0))
     # exp(-(e - W)/lam) (1 - exp(-W/lam)) = tol W (1 + exp(-e/lam)), for e
     expected = lam * math.log((math.exp(WINDOW / lam) - 1.0) / (TOLERANCE * WINDOW) - 1.0)
     assert e[first] == pytest.approx(expected, abs=2e-3)
@@ -73,7 +74,8 @@ def test_stop_when_steady_stops_early_with_the_same_settled_values(full_and_stop
         for name in ("stress", "dilation", "band_width"):
             assert ours[name] == pytest.approx(theirs[name], rel=TOLERANCE * WINDOW, abs=1e-12), name
         assert ours["detected_strain"] - ours["start_strain"] == pytest.approx(
-            theirs["detected_strain"] - theirs["start_strain"], abs=0.1)
+            theirs["detected_strain"] - theirs["start_strain"], abs=0.1
+        )
     # a settled segment is carried to its step unchanged: the frames there repeat its state
     first = stopped.segments["by_segment"][0]
     carried = [f for f in short if first["detected_strain"] + 0.06 < f.strain <= first["end_strain"]]

@@ -1,4 +1,5 @@
 """summary.json: the band section, the theory at q_b and at the band's rate, band against theory."""
+
 from __future__ import annotations
 
 import json
@@ -17,12 +18,14 @@ from shearband.run.summary import summary
 
 
 def localizing():
-    return case_from_dict({
-        "layer": {"width": 20.0, "cells": 40},
-        "loading": {"q": 1e-3, "strain": 0.02},
-        "initial": {"chi": 0.1, "perturbation": 0.1, "center": 10.0},
-        "output": {"every": 0.005},
-    })
+    return case_from_dict(
+        {
+            "layer": {"width": 20.0, "cells": 40},
+            "loading": {"q": 1e-3, "strain": 0.02},
+            "initial": {"chi": 0.1, "perturbation": 0.1, "center": 10.0},
+            "output": {"every": 0.005},
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -41,8 +44,7 @@ def test_summary_sets_the_band_beside_the_theory(ran):
     """Every theory value is the steady state at the rate it names (the run's table: within
     its ACCURACY of the root search); the JSON is strict."""
     case, sim, state, tracker = ran
-    out = summary(case, sim, state, {"status": "finished"}, 1.0, len(sim.times),
-                  sections={"band": tracker.summary()})
+    out = summary(case, sim, state, {"status": "finished"}, 1.0, len(sim.times), sections={"band": tracker.summary()})
     json.dumps(out, allow_nan=False)  # what atomic_write_json demands
     assert out["version"] == __version__
     assert out["band"] == tracker.summary()
@@ -54,8 +56,7 @@ def test_summary_sets_the_band_beside_the_theory(ran):
     assert theory["dilation_uniform_at_q_b"] == pytest.approx(expected, rel=1e-9)
     final = out["final"]
     assert final["band"] is True and final["band_count"] >= 1
-    assert theory["at_band_rate"]["chi_ss"] == pytest.approx(
-        steady_state(final["band_rate"], p).chi_ss, rel=ACCURACY)
+    assert theory["at_band_rate"]["chi_ss"] == pytest.approx(steady_state(final["band_rate"], p).chi_ss, rel=ACCURACY)
     assert final["hom_chi_qband"] == pytest.approx(theory["at_band_rate"]["chi_ss"], rel=1e-12)
     narrow = out["band_vs_theory"]["narrowest"]
     band = out["band"]["narrowest"]
@@ -85,8 +86,12 @@ def test_a_summary_of_values_that_are_not_finite_is_still_strict_json(ran, monke
     monkeypatch.setattr(module, "theory_at", lambda q, params: (np.nan, np.inf, 1.0))
     data = summary(case, sim, state, {"status": "finished"}, 1.0, len(sim.times), {"band": tracker.summary()})
     json.dumps(data, allow_nan=False)
-    assert data["homogeneous_theory"]["at_q_b"] == {"q": case.loading.q, "chi_ss": None, "s_over_p": None,
-                                                     "v_over_v0": 1.0}
+    assert data["homogeneous_theory"]["at_q_b"] == {
+        "q": case.loading.q,
+        "chi_ss": None,
+        "s_over_p": None,
+        "v_over_v0": 1.0,
+    }
 
 
 def test_a_state_without_a_band_has_null_band_measures(ran):

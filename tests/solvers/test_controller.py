@@ -24,6 +24,7 @@ scripted stepper whose "error norm" of each attempt is given in advance
   continued from a copy of its state (cap in the history) equals the
   uninterrupted one.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -63,8 +64,7 @@ class ScriptedStepper(Stepper):
     name = "scripted"
     implicit = True
 
-    def __init__(self, errors: list[Any] = (), default: float = 0.5, order: int = 1,
-                 max_step_ratio: float = np.inf):
+    def __init__(self, errors: list[Any] = (), default: float = 0.5, order: int = 1, max_step_ratio: float = np.inf):
         super().__init__(_NoModel(), Tolerances())
         self.script = list(errors)
         self.default = default
@@ -111,12 +111,17 @@ def test_targets_are_hit_exactly(default):
     assert state.rejected == 0
 
 
-@pytest.mark.parametrize("failure", [FloatingPointError("overflow encountered in exp"),
-                                     ZeroDivisionError("float division by zero"),
-                                     OverflowError(34, "Numerical result out of range"),
-                                     np.linalg.LinAlgError("Singular matrix"),
-                                     StepFailed("Newton did not converge")],
-                         ids=lambda e: type(e).__name__)
+@pytest.mark.parametrize(
+    "failure",
+    [
+        FloatingPointError("overflow encountered in exp"),
+        ZeroDivisionError("float division by zero"),
+        OverflowError(34, "Numerical result out of range"),
+        np.linalg.LinAlgError("Singular matrix"),
+        StepFailed("Newton did not converge"),
+    ],
+    ids=lambda e: type(e).__name__,
+)
 def test_a_numerical_failure_is_a_rejected_attempt(failure):
     """Each numerical failure of an attempt is retried with dt / 4, counted as rejected."""
     stepper = ScriptedStepper([failure], default=0.5)
@@ -127,10 +132,17 @@ def test_a_numerical_failure_is_a_rejected_attempt(failure):
     assert state.rejected == 1 and state.t == 0.1
 
 
-@pytest.mark.parametrize("bug", [ValueError("operands could not be broadcast together"),
-                                 TypeError("unsupported operand type(s)"), KeyError("F"),
-                                 IndexError("index 5 is out of bounds"), AttributeError("no 'u_prev'")],
-                         ids=lambda e: type(e).__name__)
+@pytest.mark.parametrize(
+    "bug",
+    [
+        ValueError("operands could not be broadcast together"),
+        TypeError("unsupported operand type(s)"),
+        KeyError("F"),
+        IndexError("index 5 is out of bounds"),
+        AttributeError("no 'u_prev'"),
+    ],
+    ids=lambda e: type(e).__name__,
+)
 def test_a_programming_error_in_a_step_is_not_retried(bug):
     """A ValueError, TypeError, ... inside an attempt propagates as itself after one attempt:
     it is not retried down to dt_min and reported as a numerical stop."""

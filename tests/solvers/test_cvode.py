@@ -24,6 +24,7 @@ formation (W falls from 50 to about 4 and grows again).
 * where scikit-sundae is not installed, ``load_case`` and ``shearband
   check`` refuse the stepper in one line naming the extra.
 """
+
 from __future__ import annotations
 
 import functools
@@ -46,10 +47,17 @@ pytest.importorskip("sksundae")
 from shearband.solvers.cvode import Cvode, bordered_pattern, bordered_values  # noqa: E402
 
 
-def scene(stepper: str = "cvode", rtol: float = 1e-5, cells: int = 60, strain: float = 0.2,
-          mode: str = "elastic", frames: int = 4) -> dict:
+def scene(
+    stepper: str = "cvode",
+    rtol: float = 1e-5,
+    cells: int = 60,
+    strain: float = 0.2,
+    mode: str = "elastic",
+    frames: int = 4,
+) -> dict:
     return {
-        "material": {"preset": "sand"}, "tapping": {"preset": "off"},
+        "material": {"preset": "sand"},
+        "tapping": {"preset": "off"},
         "layer": {"width": 50.0, "cells": cells},
         "loading": {"q": 1e-3, "mode": mode, "mu": 100.0, "strain": strain},
         "initial": {"chi": 0.08, "perturbation": 0.02, "center": 25.0, "width": 2.0},
@@ -109,8 +117,11 @@ def test_both_linear_solvers_agree_with_rodas4p(reference, monkeypatch):
         monkeypatch.setattr(module, "LINEAR", linear)
         sim = Simulation(case_from_dict(scene("cvode", 1e-7, frames=20)))
         frames = sim.run_in_memory()
-        runs[linear] = (np.append(frames[-1].fields["chi"], frames[-1].stress), widths(frames),
-                        sim.model.jacobian_evaluations)
+        runs[linear] = (
+            np.append(frames[-1].fields["chi"], frames[-1].stress),
+            widths(frames),
+            sim.model.jacobian_evaluations,
+        )
         np.testing.assert_allclose(runs[linear][1], w_ref, rtol=1e-3)
         np.testing.assert_allclose(runs[linear][0], u_ref, rtol=1e-4)
     assert not np.array_equal(runs["bordered"][0], runs["sparse"][0])  # two solvers, not one twice
@@ -190,8 +201,9 @@ def test_refused_in_one_line_without_the_extra(tmp_path: Path, monkeypatch, caps
     real = importlib.util.find_spec
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "sksundae" else real(name, *a))
     path = tmp_path / "case.toml"
-    path.write_text('[loading]\nq = 1e-3\nstrain = 0.1\n[initial]\nchi = 0.08\nperturbation = 0.02\n'
-                    '[numerics]\nstepper = "cvode"\n')
+    path.write_text(
+        '[loading]\nq = 1e-3\nstrain = 0.1\n[initial]\nchi = 0.08\nperturbation = 0.02\n[numerics]\nstepper = "cvode"\n'
+    )
     with pytest.raises(InputError) as caught:
         load_case(path)
     message = str(caught.value)

@@ -18,6 +18,7 @@ use FiPy's tight stop (fixed steps get it from the registry; adaptive runs
 set ``sweep_fraction = 0``); the default tolerance-relative stop of
 adaptive runs is tested against it at the end.
 """
+
 from __future__ import annotations
 
 import subprocess
@@ -51,17 +52,25 @@ AGREEMENT = 1e-8
 Q_B = 1e-3
 
 
-def seeded_case(backend: str, mode: str = "elastic", tapping: str = "off", stepper: str = "backward_euler",
-                overburden: float = 0.0, **numerics):
+def seeded_case(
+    backend: str,
+    mode: str = "elastic",
+    tapping: str = "off",
+    stepper: str = "backward_euler",
+    overburden: float = 0.0,
+    **numerics,
+):
     """A 20-grain layer with a weak spot in the middle: a band forms by strain 0.01."""
-    return case_from_dict({
-        "loading": {"q": Q_B, "strain": 0.01, "mode": mode},
-        "tapping": {"preset": tapping},
-        "layer": {"width": 20.0, "cells": 40, "overburden": overburden},
-        "initial": {"chi": 0.1, "perturbation": 0.1, "center": 10.0, "width": 2.0},
-        "numerics": {"backend": backend, "stepper": stepper, **numerics},
-        "output": {"every": 0.0025},
-    })
+    return case_from_dict(
+        {
+            "loading": {"q": Q_B, "strain": 0.01, "mode": mode},
+            "tapping": {"preset": tapping},
+            "layer": {"width": 20.0, "cells": 40, "overburden": overburden},
+            "initial": {"chi": 0.1, "perturbation": 0.1, "center": 10.0, "width": 2.0},
+            "numerics": {"backend": backend, "stepper": stepper, **numerics},
+            "output": {"every": 0.0025},
+        }
+    )
 
 
 def run(case, tight: bool = False):
@@ -74,12 +83,18 @@ def run(case, tight: bool = False):
 
 
 # --- same step sequence, same answer ------------------------------------------------
-@pytest.mark.parametrize("mode, tapping, overburden",
-                         [pytest.param("elastic", "off", 0.0, marks=pytest.mark.slow),  # > 20 s; the others cover it
-                          ("rigid", "off", 0.0), ("elastic", "on", 0.0),
-                          ("elastic", "off", 0.3), ("rigid", "off", 0.3), ("elastic", "on", 0.3)],
-                         ids=["elastic", "rigid", "sand-tapping",
-                              "overburden", "overburden-rigid", "overburden-tapping"])
+@pytest.mark.parametrize(
+    "mode, tapping, overburden",
+    [
+        pytest.param("elastic", "off", 0.0, marks=pytest.mark.slow),  # > 20 s; the others cover it
+        ("rigid", "off", 0.0),
+        ("elastic", "on", 0.0),
+        ("elastic", "off", 0.3),
+        ("rigid", "off", 0.3),
+        ("elastic", "on", 0.3),
+    ],
+    ids=["elastic", "rigid", "sand-tapping", "overburden", "overburden-rigid", "overburden-tapping"],
+)
 def test_fipy_matches_native_backward_euler_on_a_forming_band(mode, tapping, overburden):
     """chi(y) and s at every frame agree to 1e-8 with the same fixed steps (dt = 0.25), also
     under an overburden (G = 0.3: the pressure rises by 30 % from the moving wall to y = 0)."""
@@ -98,8 +113,9 @@ def test_fipy_matches_native_backward_euler_on_a_forming_band(mode, tapping, ove
         assert f.stress == pytest.approx(n.stress, rel=AGREEMENT, abs=0.0)
 
 
-@pytest.mark.parametrize("mode, overburden", [("elastic", 0.0), ("rigid", 0.0), ("elastic", 0.3)],
-                         ids=["elastic", "rigid", "overburden"])
+@pytest.mark.parametrize(
+    "mode, overburden", [("elastic", 0.0), ("rigid", 0.0), ("elastic", 0.3)], ids=["elastic", "rigid", "overburden"]
+)
 def test_fipy_bdf2_matches_native_bdf2_on_a_forming_band(mode, overburden):
     """Adaptive BDF2 (FiPy's tight stop, newton_tol 1e-12): the same accepted steps, frames to 1e-8.
 
@@ -113,11 +129,9 @@ def test_fipy_bdf2_matches_native_bdf2_on_a_forming_band(mode, overburden):
     steps: dict[str, list[tuple[float, float]]] = {"fipy": [], "native": []}
     sims, frames, results = {}, {}, {}
     for backend, record in steps.items():
-        sims[backend] = Simulation(seeded_case(backend, mode, stepper="bdf2", newton_tol=1e-12,
-                                               overburden=overburden))
+        sims[backend] = Simulation(seeded_case(backend, mode, stepper="bdf2", newton_tol=1e-12, overburden=overburden))
         sims[backend].integrator.stepper.sweep_fraction = 0.0  # FiPy: the tight stop (native: no such thing)
-        frames[backend], results[backend] = sims[backend].run_frames(
-            lambda st, rec=record: rec.append((st.t, st.dt)))
+        frames[backend], results[backend] = sims[backend].run_frames(lambda st, rec=record: rec.append((st.t, st.dt)))
     assert isinstance(sims["fipy"].integrator.stepper, FipyBDF2)
     f_state, n_state = results["fipy"].state, results["native"].state
     assert (f_state.steps, f_state.rejected) == (n_state.steps, n_state.rejected)
@@ -160,8 +174,11 @@ def test_fipy_time_order_by_refinement(name, low, high):
             model = forced_model(make_parameters("sand", "on"), field, 8, kind="semidiscrete", mu=10.0, ell=1.0)
             u0 = field.state(model.grid, 0.0)
             if backend == "fipy":
-                settings = SolverSettings(Tolerances(atol=1e-12, newton_tol=1e-12), StepControl(dt_fixed=dt),
-                                          Sweeps(max_sweeps=100, sweep_tol=1e-12))
+                settings = SolverSettings(
+                    Tolerances(atol=1e-12, newton_tol=1e-12),
+                    StepControl(dt_fixed=dt),
+                    Sweeps(max_sweeps=100, sweep_tol=1e-12),
+                )
                 integrator = registry.make_integrator("fipy", name, model, settings)
                 assert integrator.stepper.sweep_fraction == 0.0  # fixed steps: the tight stop
             else:
@@ -192,12 +209,19 @@ def test_registry_builds_both_fipy_steppers_and_bdf2_is_the_default():
         built = registry.make_integrator("fipy", name, model, SolverSettings(sweeps=sweeps))
         assert isinstance(built, Controller) and type(built.stepper) is cls
         assert (built.stepper.max_sweeps, built.stepper.sweep_tol, built.stepper.sweep_fraction) == (7, 1e-9, 0.05)
-        fixed = registry.make_integrator("fipy", name, model,
-                                         SolverSettings(control=StepControl(dt_fixed=0.1), sweeps=sweeps))
+        fixed = registry.make_integrator(
+            "fipy", name, model, SolverSettings(control=StepControl(dt_fixed=0.1), sweeps=sweeps)
+        )
         assert fixed.stepper.sweep_fraction == 0.0  # fixed steps: tight sweeps
     assert FipyBDF2.max_step_ratio == 2.4 and FipyStepper.max_step_ratio == np.inf
-    case = case_from_dict({"loading": {"q": Q_B, "strain": 0.01}, "layer": {"width": 20.0, "cells": 12},
-                           "initial": {"chi": 0.1, "perturbation": 0.1}, "numerics": {"backend": "fipy"}})
+    case = case_from_dict(
+        {
+            "loading": {"q": Q_B, "strain": 0.01},
+            "layer": {"width": 20.0, "cells": 12},
+            "initial": {"chi": 0.1, "perturbation": 0.1},
+            "numerics": {"backend": "fipy"},
+        }
+    )
     assert case.numerics.stepper == "bdf2"
     assert type(Simulation(case).integrator.stepper) is FipyBDF2
 
@@ -212,16 +236,32 @@ def localized_state(grid: Grid) -> np.ndarray:
 def smooth_forcing(grid: Grid, f_s: float = 2e-2):
     def forcing(t):
         return 1e-3 * (1.0 + t) * np.cos(np.pi * grid.centres / grid.width), f_s
+
     return forcing
 
 
 @pytest.mark.parametrize(
     "source, diffusivity, forced, rigid, overburden",
-    [(True, None, False, False, 0.0), (False, None, False, False, 0.0), (False, 0.3, False, False, 0.0),
-     (True, 0.3, False, False, 0.0), (True, None, True, False, 0.0), (True, None, True, True, 0.0),
-     (True, None, False, False, 0.5), (True, None, True, True, 0.5)],
-    ids=["full", "no-source", "linear-diffusion", "constant-D", "forced", "forced-rigid",
-         "overburden", "overburden-forced-rigid"],
+    [
+        (True, None, False, False, 0.0),
+        (False, None, False, False, 0.0),
+        (False, 0.3, False, False, 0.0),
+        (True, 0.3, False, False, 0.0),
+        (True, None, True, False, 0.0),
+        (True, None, True, True, 0.0),
+        (True, None, False, False, 0.5),
+        (True, None, True, True, 0.5),
+    ],
+    ids=[
+        "full",
+        "no-source",
+        "linear-diffusion",
+        "constant-D",
+        "forced",
+        "forced-rigid",
+        "overburden",
+        "overburden-forced-rigid",
+    ],
 )
 def test_one_step_equals_native_backward_euler(source, diffusivity, forced, rigid, overburden):
     """One step from a banded state: u1, the error estimate and the history agree.
@@ -234,8 +274,7 @@ def test_one_step_equals_native_backward_euler(source, diffusivity, forced, rigi
     # the rigid row's forcing shifts the carried rate: keep it below the layer's capacity
     forcing = smooth_forcing(grid, 0.2 * Q_B if rigid else 2e-2) if forced else None
     loading = RigidLoading(Q_B) if rigid else ElasticLoading(Q_B, 300.0)
-    model = LayerModel(p, grid, loading, forcing=forcing, source=source, diffusivity=diffusivity,
-                       overburden=overburden)
+    model = LayerModel(p, grid, loading, forcing=forcing, source=source, diffusivity=diffusivity, overburden=overburden)
     tol = Tolerances(newton_tol=1e-12)
     u0, dt = localized_state(grid), 0.2
     if rigid:
@@ -262,13 +301,15 @@ def test_uniform_layer_reaches_the_homogeneous_steady_state(tight):
     sweeps stop once the iteration error is a fraction of the tolerance).
     """
     q = 1e-2
-    case = case_from_dict({
-        "loading": {"q": q, "strain": 2.5},
-        "layer": {"width": 20.0, "cells": 10, "resolve": True},
-        "initial": {"chi": 0.25},
-        "numerics": {"backend": "fipy"},
-        "output": {"every": 0.5},
-    })
+    case = case_from_dict(
+        {
+            "loading": {"q": q, "strain": 2.5},
+            "layer": {"width": 20.0, "cells": 10, "resolve": True},
+            "initial": {"chi": 0.25},
+            "numerics": {"backend": "fipy"},
+            "output": {"every": 0.5},
+        }
+    )
     sim, frames, _ = run(case, tight)
     assert sim.grid.cells == 10  # resolved: the FiPy grid is used, not the 0D shortcut
     ss = steady_state(q, case.params)
@@ -283,8 +324,7 @@ def test_uniform_layer_reaches_the_homogeneous_steady_state(tight):
 # --- too large a step ------------------------------------------------------------------
 def test_unconverged_sweeps_are_rejected_and_retried():
     """Few sweeps (tight stop) and a huge first step: attempts fail, the controller shrinks dt, the run ends."""
-    case = seeded_case("fipy", dt_initial=2.0, max_sweeps=5).updated({"loading.strain": 0.002,
-                                                                      "output.every": 0.002})
+    case = seeded_case("fipy", dt_initial=2.0, max_sweeps=5).updated({"loading.strain": 0.002, "output.every": 0.002})
     sim = Simulation(case)
     stepper = sim.integrator.stepper
     stepper.sweep_fraction = 0.0
@@ -374,8 +414,10 @@ def test_tolerance_relative_stop_is_cheaper_and_within_a_fraction_of_the_toleran
     args = hardest(attempts)
     tight = FipyBDF2(model, tol).attempt(*args)
     loose = FipyBDF2(model, tol, sweeps=Sweeps(sweep_fraction=SWEEP_FRACTION)).attempt(*args)
-    print(f"{mode}: sweeps {tight.newton_iterations} tight, {loose.newton_iterations} tolerance-relative; "
-          f"difference {wrms(loose.u, tight.u, tol):.3g} x tolerance")
+    print(
+        f"{mode}: sweeps {tight.newton_iterations} tight, {loose.newton_iterations} tolerance-relative; "
+        f"difference {wrms(loose.u, tight.u, tol):.3g} x tolerance"
+    )
     assert tight.newton_iterations >= 6
     assert 2 <= loose.newton_iterations <= tight.newton_iterations // 2
     assert wrms(loose.u, tight.u, tol) <= SWEEP_FRACTION
@@ -387,6 +429,7 @@ def test_the_implicit_positive_slope_cuts_the_tight_sweeps(monkeypatch):
     """The forming band's BDF2 steps, tight stop: the implicit positive source slope takes fewer
     sweeps in all than plain Picard with only ``min(S', 0)`` implicit, to the same u1."""
     from shearband.solvers import fipy
+
     model, tol, attempts = forming_band_attempts()
     results: dict[str, list] = {"implicit slope": [], "explicit slope": []}
     for args, _ in attempts:

@@ -19,6 +19,7 @@ with ``G = 0.5`` (:data:`OVERBURDEN`): ``p`` rises by half from the moving wall
 every cell flowing) and the rate ``sqrt(P) q_loc(s/P, chi)`` varies with ``y``
 through both the field and the pressure.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -55,6 +56,7 @@ OVERBURDEN = 0.5
 def fipy_stepper(model, tol: Tolerances, max_sweeps: int = 100, sweep_tol: float = 1e-11):
     """The FiPy backend's stepper, or skip the test when the backend is not there."""
     from shearband.solvers import fipy as backend
+
     return backend.FipyStepper(model, tol, sweeps=Sweeps(max_sweeps=max_sweeps, sweep_tol=sweep_tol).tight())
 
 
@@ -69,8 +71,10 @@ def assert_second_order(h, errs, label: str) -> list[float]:
     orders = [observed_order(h, errs[:, j]) for j in range(errs.shape[1])]
     for name, order in zip(("chi rms", "chi max", "s"), orders):
         assert abs(order - 2.0) < 0.15, f"{label}: {name} error order {order:.3f} (errors {errs[:, 0]})"
-    print(f"{label}: orders chi rms/max, s = {orders[0]:.3f} {orders[1]:.3f} {orders[2]:.3f}; "
-          f"errors at N = {SPACE_CELLS[-1]}: {errs[-1, 0]:.3g} {errs[-1, 1]:.3g} {errs[-1, 2]:.3g}")
+    print(
+        f"{label}: orders chi rms/max, s = {orders[0]:.3f} {orders[1]:.3f} {orders[2]:.3f}; "
+        f"errors at N = {SPACE_CELLS[-1]}: {errs[-1, 0]:.3g} {errs[-1, 1]:.3g} {errs[-1, 2]:.3g}"
+    )
     return orders
 
 
@@ -96,8 +100,13 @@ def test_manufactured_forcing_is_exact_to_rounding():
         fd = flux_divergence(model, FIELD, y, t)
         scale = np.max(np.abs(chain))
         assert np.max(np.abs(fd - chain)) < 1e-9 * scale
-        mean, _ = quad(lambda z, t=t: float(local_state(FIELD.s(t), FIELD.chi(z, t), PARAMS).q),
-                       0.0, FIELD.width, epsabs=0.0, epsrel=1e-13)
+        mean, _ = quad(
+            lambda z, t=t: float(local_state(FIELD.s(t), FIELD.chi(z, t), PARAMS).q),
+            0.0,
+            FIELD.width,
+            epsabs=0.0,
+            epsrel=1e-13,
+        )
         assert abs(exact_mean_rate(PARAMS, FIELD, t) - mean / FIELD.width) < 1e-12 * mean
 
 
@@ -119,8 +128,9 @@ def test_spatial_order_native_bdf2(overburden):
     h, errs = [], []
     for n in SPACE_CELLS:
         model = forced_model(PARAMS, FIELD, n, overburden=overburden)
-        state = run_controller(native(model, "bdf2", rtol=1e-9, atol=1e-12),
-                               FIELD.state(model.grid, 0.0), SPACE_T, dt_initial=1e-5)
+        state = run_controller(
+            native(model, "bdf2", rtol=1e-9, atol=1e-12), FIELD.state(model.grid, 0.0), SPACE_T, dt_initial=1e-5
+        )
         h.append(model.grid.dy)
         errs.append(errors(model, state.u, FIELD, SPACE_T))
     assert_second_order(h, errs, f"native bdf2 (G = {overburden:g})")
@@ -128,8 +138,7 @@ def test_spatial_order_native_bdf2(overburden):
 
 
 @pytest.mark.parametrize("overburden", [0.0, OVERBURDEN], ids=["uniform", "overburden"])
-@pytest.mark.parametrize(
-    "backend,mode", [("native", "elastic"), ("native", "rigid"), ("fipy", "elastic")])
+@pytest.mark.parametrize("backend,mode", [("native", "elastic"), ("native", "rigid"), ("fipy", "elastic")])
 def test_spatial_order_backward_euler_time_discrete(backend, mode, overburden):
     """Second order in dy with no time error at all (time-discrete MMS).
 
@@ -174,8 +183,9 @@ def time_model(mode: str = "elastic", overburden: float = 0.0):
     8 cells, mu = 10, ell = 1: the stiffest eigenvalue (~5) keeps the explicit
     schemes stable at dt = T/20 = 0.1.
     """
-    return forced_model(PARAMS, TIME_FIELD, TIME_CELLS, kind="semidiscrete", mode=mode, mu=10.0, ell=1.0,
-                        overburden=overburden)
+    return forced_model(
+        PARAMS, TIME_FIELD, TIME_CELLS, kind="semidiscrete", mode=mode, mu=10.0, ell=1.0, overburden=overburden
+    )
 
 
 def final_error(model, u: np.ndarray) -> float:
@@ -270,8 +280,15 @@ def test_time_order_rigid(name):
 
 
 #: Expected slope of log(global error) against log(rtol) under adaptive control.
-PROPORTIONALITY = {"backward_euler": 0.5, "forward_euler": 0.5, "bdf2": 2.0 / 3.0,
-                   "crank_nicolson": 2.0 / 3.0, "rk23": 1.0, "rodas4p": 1.0, "ros34pw2": 1.0}
+PROPORTIONALITY = {
+    "backward_euler": 0.5,
+    "forward_euler": 0.5,
+    "bdf2": 2.0 / 3.0,
+    "crank_nicolson": 2.0 / 3.0,
+    "rk23": 1.0,
+    "rodas4p": 1.0,
+    "ros34pw2": 1.0,
+}
 #: rtol ladders other than 1e-3 .. 1e-6: an order-4 scheme takes ~10 steps at 1e-3 on
 #: this mild problem, most of them the start-up from dt = 1e-4 (pre-asymptotic).
 RTOLS = {"rodas4p": [1e-6, 1e-7, 1e-8, 1e-9]}
@@ -299,8 +316,9 @@ def test_error_estimate_order(name):
     errs = []
     for rtol in rtols:
         model = time_model()
-        state = run_controller(native(model, name, rtol=rtol, atol=1e-3 * rtol),
-                               TIME_FIELD.state(model.grid, 0.0), TIME_T, dt_initial=1e-4)
+        state = run_controller(
+            native(model, name, rtol=rtol, atol=1e-3 * rtol), TIME_FIELD.state(model.grid, 0.0), TIME_T, dt_initial=1e-4
+        )
         errs.append(final_error(model, state.u))
     slope = observed_order(rtols, errs)
     print(f"{name}: adaptive error ~ rtol^{slope:.3f}")
@@ -309,8 +327,9 @@ def test_error_estimate_order(name):
 
 
 @pytest.mark.parametrize("mode", ["elastic", "rigid"])
-@pytest.mark.parametrize("name", ["backward_euler", "bdf2", "rodas4p", "ros34pw2",
-                                  pytest.param("fipy", marks=pytest.mark.slow)])  # fipy: > 20 s
+@pytest.mark.parametrize(
+    "name", ["backward_euler", "bdf2", "rodas4p", "ros34pw2", pytest.param("fipy", marks=pytest.mark.slow)]
+)  # fipy: > 20 s
 def test_time_order_with_overburden(name, mode):
     """The time study of :func:`test_time_order` under the overburden G = 0.5.
 

@@ -16,6 +16,7 @@ Measured (this file's setup): d = 1.6e-1, 7.0e-2, 4.7e-3, 2.2e-5, 5.4e-10,
 on the asymptotic iterations.  A Jacobian missing a block converges at
 best linearly, where ``d_{k+1} / d_k^2`` grows like ``1 / d_k``.
 """
+
 from __future__ import annotations
 
 import numpy as np

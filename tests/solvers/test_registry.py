@@ -20,6 +20,7 @@ Problems (``shearband.solvers.registry``):
 * ``@register`` adds a new scheme under its name with its docstring's
   first line as summary.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -112,8 +113,13 @@ def test_one_step_schemes_are_steppers_with_their_declared_order():
         assert cls.name == name and e.scheme is cls
         assert isinstance(cls.order, int) and cls.order == e.order >= 1
         assert e.summary and e.summary == cls.__doc__.strip().splitlines()[0]
-    assert {n: schemes[n].order for n in ("backward_euler", "bdf2", "crank_nicolson", "forward_euler", "rk23")} \
-        == {"backward_euler": 1, "bdf2": 2, "crank_nicolson": 2, "forward_euler": 1, "rk23": 3}
+    assert {n: schemes[n].order for n in ("backward_euler", "bdf2", "crank_nicolson", "forward_euler", "rk23")} == {
+        "backward_euler": 1,
+        "bdf2": 2,
+        "crank_nicolson": 2,
+        "forward_euler": 1,
+        "rk23": 3,
+    }
 
 
 def test_missing_names_the_module_and_its_extra(monkeypatch):

@@ -4,6 +4,7 @@ Their orders (rodas4p 4, ros34pw2 3 in dt, elastic and rigid, and error ~
 rtol under adaptive control) are checked with every other one-step scheme
 in ``tests/solvers/test_mms.py``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,11 +33,11 @@ from shearband.solvers.rosenbrock import (
 SAND = make_parameters("sand", "off")
 
 
-def scene(cells: int, strain: float, mode: str = "elastic", chi: float = 0.08, seed: float = 0.02,
-          **numerics) -> dict:
+def scene(cells: int, strain: float, mode: str = "elastic", chi: float = 0.08, seed: float = 0.02, **numerics) -> dict:
     """The localizing benchmark scene (L = 50, seed at mid-layer), small."""
     return {
-        "material": {"preset": "sand"}, "tapping": {"preset": "off"},
+        "material": {"preset": "sand"},
+        "tapping": {"preset": "off"},
         "layer": {"width": 50.0, "cells": cells},
         "loading": {"q": 1e-3, "mode": mode, "mu": 100.0, "strain": strain},
         "initial": {"chi": chi, "perturbation": seed, "center": 25.0, "width": 2.0},
@@ -54,8 +55,14 @@ def test_factored_bordered_solves_like_a_dense_solve(rng):
     gives O(1) differences.
     """
     n = 30
-    a = BorderedMatrix(rng.uniform(-1, 1, n), 4.0 + rng.uniform(0, 1, n), rng.uniform(-1, 1, n),
-                       rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), 5.0)
+    a = BorderedMatrix(
+        rng.uniform(-1, 1, n),
+        4.0 + rng.uniform(0, 1, n),
+        rng.uniform(-1, 1, n),
+        rng.uniform(-1, 1, n),
+        rng.uniform(-1, 1, n),
+        5.0,
+    )
     a.lower[0] = a.upper[-1] = 0.0
     dense = a.to_sparse().toarray()
     lu = FactoredBordered(a)
@@ -121,8 +128,9 @@ def test_rigid_loading_is_supported_and_holds_the_constraint(stepper):
     for f in frames[1:]:
         q = local_state(f.stress, f.fields["chi"], SAND).q
         assert abs(np.mean(q) / 1e-3 - 1.0) < 1e-10
-    ref = Simulation(case_from_dict(scene(100, 0.2, mode="rigid", chi=0.1, seed=0.1, stepper="bdf2", rtol=1e-8,
-                                          atol=1e-12))).run_in_memory()
+    ref = Simulation(
+        case_from_dict(scene(100, 0.2, mode="rigid", chi=0.1, seed=0.1, stepper="bdf2", rtol=1e-8, atol=1e-12))
+    ).run_in_memory()
     assert abs(frames[-1].stress / ref[-1].stress - 1.0) < 1e-5
 
 
@@ -171,8 +179,15 @@ def test_ros34pw2_tableau_meets_the_order_conditions():
     g = big_gamma[0, 0]
     beta = alpha + big_gamma - np.diag(np.diag(big_gamma))
     bp, al = beta.sum(axis=1), alpha.sum(axis=1)
-    conditions = lambda w: [w.sum() - 1.0, w @ bp - (0.5 - g), w @ al**2 - 1.0 / 3.0,  # noqa: E731
-                            w @ beta @ bp - (1.0 / 6.0 - g + g * g)]
+
+    def conditions(w):
+        return [
+            w.sum() - 1.0,
+            w @ bp - (0.5 - g),
+            w @ al**2 - 1.0 / 3.0,
+            w @ beta @ bp - (1.0 / 6.0 - g + g * g),
+        ]
+
     assert np.max(np.abs(conditions(b))) < 1e-12
     assert np.max(np.abs(conditions(b_hat)[:2])) < 1e-12
     assert np.max(np.abs(conditions(b_hat)[2:])) > 1e-3

@@ -9,6 +9,7 @@
   bdf2 and backward Euler stay monotone;
 * bdf2 stays stable and accurate at 100x the explicit limit.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -37,8 +38,9 @@ DIFF_LIMIT = DIFF_GRID.dy**2 / (2.0 * DIFF_D)  # c0 = 1
 
 def diffusion_exact(y, t):
     k1, k3 = np.pi / DIFF_L, 3.0 * np.pi / DIFF_L
-    return (0.25 + 0.05 * np.cos(k1 * y) * np.exp(-DIFF_D * k1**2 * t)
-            + 0.02 * np.cos(k3 * y) * np.exp(-DIFF_D * k3**2 * t))
+    return (
+        0.25 + 0.05 * np.cos(k1 * y) * np.exp(-DIFF_D * k1**2 * t) + 0.02 * np.cos(k3 * y) * np.exp(-DIFF_D * k3**2 * t)
+    )
 
 
 def diffusion_model() -> tuple[LayerModel, np.ndarray]:
@@ -64,8 +66,16 @@ def test_forward_euler_diffusion_stability_limit(factor):
     model, u0 = diffusion_model()
     t_end = 400 * DIFF_LIMIT
     spread = []
-    run = lambda: run_controller(native(model, "forward_euler"), u0, t_end, dt=factor * DIFF_LIMIT,  # noqa: E731
-                                 on_step=lambda st: spread.append(np.ptp(st.u[:-1])))
+
+    def run():
+        return run_controller(
+            native(model, "forward_euler"),
+            u0,
+            t_end,
+            dt=factor * DIFF_LIMIT,
+            on_step=lambda st: spread.append(np.ptp(st.u[:-1])),
+        )
+
     if factor > 1.0:
         with pytest.raises(SolverStopped) as stop:
             run()
@@ -91,8 +101,13 @@ def test_forward_euler_adaptive_steps_find_the_limit():
     """
     model, u0 = diffusion_model()
     times = [0.0]
-    state = run_controller(native(model, "forward_euler", rtol=1e-4, atol=1e-8), u0, 400 * DIFF_LIMIT,
-                           dt_initial=10 * DIFF_LIMIT, on_step=lambda st: times.append(st.t))
+    state = run_controller(
+        native(model, "forward_euler", rtol=1e-4, atol=1e-8),
+        u0,
+        400 * DIFF_LIMIT,
+        dt_initial=10 * DIFF_LIMIT,
+        on_step=lambda st: times.append(st.t),
+    )
     steps = np.diff(times) / DIFF_LIMIT
     assert state.rejected > 0
     assert 0.8 < np.median(steps) < 1.25
@@ -109,15 +124,18 @@ def flow_case(stepper: str, dt: float | None = None, rtol: float = 1e-4, mode: s
     numerics = {"stepper": stepper, "rtol": rtol, "atol": 1e-12}
     if dt is not None:
         numerics["dt"] = dt
-    return case_from_dict({
-        "material": {"preset": "sand"}, "tapping": {"preset": "off"},
-        "layer": {"width": 10.0, "cells": 50},
-        "loading": {"q": FLOW_Q, "mode": mode, "strain": 0.5, "s_initial": FLOW_SS.s_over_p},
-        "initial": {"chi": FLOW_SS.chi_ss, "perturbation": 0.01, "center": 5.0, "width": 2.0},
-        "transport": {"ell": 2.0},
-        "numerics": numerics,
-        "output": {"every": 0.05},
-    })
+    return case_from_dict(
+        {
+            "material": {"preset": "sand"},
+            "tapping": {"preset": "off"},
+            "layer": {"width": 10.0, "cells": 50},
+            "loading": {"q": FLOW_Q, "mode": mode, "strain": 0.5, "s_initial": FLOW_SS.s_over_p},
+            "initial": {"chi": FLOW_SS.chi_ss, "perturbation": 0.01, "center": 5.0, "width": 2.0},
+            "transport": {"ell": 2.0},
+            "numerics": numerics,
+            "output": {"every": 0.05},
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -204,14 +222,17 @@ def fipy_flow_case(dt: float | None = None, dt_initial: float | None = None):
         numerics["dt"] = dt
     if dt_initial is not None:
         numerics["dt_initial"] = dt_initial
-    return case_from_dict({
-        "material": {"preset": "sand"}, "tapping": {"preset": "off"},
-        "layer": {"width": 20.0, "cells": 20},
-        "loading": {"q": 1e-2, "mode": "elastic", "strain": 0.2, "s_initial": 0.5},
-        "initial": {"chi": 0.2, "perturbation": 0.02, "center": 10.0, "width": 2.0},
-        "numerics": numerics,
-        "output": {"every": 0.2},
-    })
+    return case_from_dict(
+        {
+            "material": {"preset": "sand"},
+            "tapping": {"preset": "off"},
+            "layer": {"width": 20.0, "cells": 20},
+            "loading": {"q": 1e-2, "mode": "elastic", "strain": 0.2, "s_initial": 0.5},
+            "initial": {"chi": 0.2, "perturbation": 0.02, "center": 10.0, "width": 2.0},
+            "numerics": numerics,
+            "output": {"every": 0.2},
+        }
+    )
 
 
 def test_fipy_sweeps_fail_at_too_large_a_step():
@@ -229,6 +250,7 @@ def test_fipy_sweeps_fail_at_too_large_a_step():
     completes.
     """
     from shearband.solvers import fipy
+
     with pytest.raises(SolverStopped) as stop:
         Simulation(fipy_flow_case(dt=10.0)).run_in_memory()
     assert stop.value.reason == "step failed"

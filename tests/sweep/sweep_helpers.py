@@ -1,4 +1,5 @@
 """What the sweep tests share: a tiny case, its files, and the processes of a sweep."""
+
 from __future__ import annotations
 
 import csv
@@ -99,8 +100,11 @@ def setup_counts() -> dict[str, Any]:
     of loading from its cache), the homogeneous tables it keeps."""
     from shearband.physics import chihat_table
 
-    counts: dict[str, Any] = {"pid": os.getpid(), "modules": set(sys.modules),
-                              "chihat_tables": chihat_table._build_table.cache_info().misses}
+    counts: dict[str, Any] = {
+        "pid": os.getpid(),
+        "modules": set(sys.modules),
+        "chihat_tables": chihat_table._build_table.cache_info().misses,
+    }
     kernel = sys.modules.get("shearband.model.kernel")
     if kernel is not None:
         dispatchers = [f for f in vars(kernel).values() if hasattr(f, "signatures") and hasattr(f, "stats")]

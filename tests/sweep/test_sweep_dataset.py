@@ -1,5 +1,6 @@
 """``sweep.nc``: xarray opens it; the swept keys are its dimensions; its numbers are sweep.csv's
 and the points' fields.nc profiles; what a point does not have is NaN."""
+
 from __future__ import annotations
 
 import math
@@ -16,13 +17,16 @@ from shearband.sweep.execute import run_sweep_file
 
 xr = pytest.importorskip("xarray")
 
-SWEEP = BASE + """\
+SWEEP = (
+    BASE
+    + """\
 [sweep]
 "loading.q" = [1e-3, 2e-3]
 "tapping.preset" = ["off", "on"]
 [sweep.extract]
 strains = [0.002, 0.004]
 """
+)
 
 
 @pytest.fixture(scope="module")

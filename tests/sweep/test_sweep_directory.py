@@ -1,4 +1,5 @@
 """A sweep directory: its manifest and lock, files it did not write, links, and the result object."""
+
 from __future__ import annotations
 
 import json
@@ -57,7 +58,9 @@ def test_another_sweeps_directory_needs_force(tmp_path: Path, capsys) -> None:
     (out / "notes.txt").write_text("kept")
     assert main(["sweep", str(other), "--out", str(out), "--force"]) == 0
     assert [p["label"] for p in json.loads((out / SWEEP_POINTS).read_text())["points"]] == [
-        "initial.chi=0.1", "initial.chi=0.2"]
+        "initial.chi=0.1",
+        "initial.chi=0.2",
+    ]
     assert (out / "notes.txt").read_text() == "kept"
 
 

@@ -1,4 +1,5 @@
 """Sweep plans: the point cap before any value is made, and duplicates refused by what they mean."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -29,6 +30,7 @@ def error(tmp_path: Path, sweep: str) -> str:
 
 def _no_values_made(monkeypatch) -> None:
     """Make every making of an axis's values (a range's or a list's) fail the test."""
+
     def made(*args: Any, **kwargs: Any) -> Any:
         raise AssertionError("an axis's values were made")
 
@@ -36,11 +38,14 @@ def _no_values_made(monkeypatch) -> None:
     monkeypatch.setattr(sweep_axes.Range, "values", made)
 
 
-@pytest.mark.parametrize("axes", [
-    '"initial.chi" = { lin = [0.05, 0.2, 1000000] }',
-    '"initial.chi" = { lin = [0.05, 0.2, 1000000000000] }',
-    '"initial.chi" = { lin = [0.05, 0.2, 1000] }\n"loading.q" = { log = [1e-5, 1e-2, 1000] }',
-])
+@pytest.mark.parametrize(
+    "axes",
+    [
+        '"initial.chi" = { lin = [0.05, 0.2, 1000000] }',
+        '"initial.chi" = { lin = [0.05, 0.2, 1000000000000] }',
+        '"initial.chi" = { lin = [0.05, 0.2, 1000] }\n"loading.q" = { log = [1e-5, 1e-2, 1000] }',
+    ],
+)
 def test_point_cap_is_checked_from_the_axis_lengths_first(tmp_path: Path, axes: str, monkeypatch) -> None:
     """A huge range is refused from its length alone: no value is made (nor checked for duplicates)."""
     _no_values_made(monkeypatch)
@@ -64,23 +69,29 @@ def test_long_lists_are_checked_in_one_pass(tmp_path: Path, monkeypatch) -> None
     assert "sweep.initial.chi: value 0.1 is listed twice" in message
     assert len(looks) == MAX_SWEEP_POINTS  # each value once: no pairwise comparison
     _no_values_made(monkeypatch)
-    data = {"loading": {"q": 1e-3, "strain": 1.0},
-            "sweep": {"initial.chi": [0.1 + 1e-9 * k for k in range(1_000_000)]}}
+    data = {"loading": {"q": 1e-3, "strain": 1.0}, "sweep": {"initial.chi": [0.1 + 1e-9 * k for k in range(1_000_000)]}}
     with pytest.raises(InputError, match="expands to 1000000 points"):
         load_sweep_plan(data)
     assert len(looks) == MAX_SWEEP_POINTS
 
 
-@pytest.mark.parametrize("axes, words", [
-    ('"loading.mu" = [20, 20.0]', "sweep.loading.mu: value 20.0 is listed twice (as 20 and 20.0)"),
-    ('"layer.cells" = [40, 40.0]', "sweep.layer.cells: value 40.0 is listed twice (as 40 and 40.0)"),
-    ('"loading.mu" = [20, 30, 20]', "sweep.loading.mu: value 20 is listed twice"),
-    ('"tapping.preset" = ["on", "on"]', "sweep.tapping.preset: value on is listed twice"),
-    ('"loading.q" = [1e-3]\n[sweep.loading]\nq = [2e-3]',
-     'sweep.loading.q: is given twice ("loading.q" and [sweep.loading] q)'),
-    ('"loading.q" = { log = [1e-4, 1e-2, 3] }\n[sweep.loading.q]\nlin = [1e-4, 1e-2, 3]',
-     "sweep.loading.q: is given twice"),
-])
+@pytest.mark.parametrize(
+    "axes, words",
+    [
+        ('"loading.mu" = [20, 20.0]', "sweep.loading.mu: value 20.0 is listed twice (as 20 and 20.0)"),
+        ('"layer.cells" = [40, 40.0]', "sweep.layer.cells: value 40.0 is listed twice (as 40 and 40.0)"),
+        ('"loading.mu" = [20, 30, 20]', "sweep.loading.mu: value 20 is listed twice"),
+        ('"tapping.preset" = ["on", "on"]', "sweep.tapping.preset: value on is listed twice"),
+        (
+            '"loading.q" = [1e-3]\n[sweep.loading]\nq = [2e-3]',
+            'sweep.loading.q: is given twice ("loading.q" and [sweep.loading] q)',
+        ),
+        (
+            '"loading.q" = { log = [1e-4, 1e-2, 3] }\n[sweep.loading.q]\nlin = [1e-4, 1e-2, 3]',
+            "sweep.loading.q: is given twice",
+        ),
+    ],
+)
 def test_duplicates_are_refused_naming_the_key(tmp_path: Path, axes: str, words: str) -> None:
     assert words in error(tmp_path, axes)
 

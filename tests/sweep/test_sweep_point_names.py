@@ -1,6 +1,7 @@
 """Sweep point directory names: safe characters, distinct, deterministic, sorted as the points;
 ``pNNN`` when long; ``points.json`` as the one map from a name to its point, kept on resume and
 refused in one line when corrupt."""
+
 from __future__ import annotations
 
 import json
@@ -51,14 +52,19 @@ def test_names_are_safe_distinct_deterministic_and_sorted_as_the_points(count: i
 
 
 def test_names_spell_the_swept_values() -> None:
-    names = point_names(["loading.q", "tapping.preset"],
-                        [{"loading.q": 1e-3, "tapping.preset": "off"},
-                         {"loading.q": 0.023544, "tapping.preset": "on"},
-                         {"loading.q": 1e5, "tapping.preset": "off"}])
+    names = point_names(
+        ["loading.q", "tapping.preset"],
+        [
+            {"loading.q": 1e-3, "tapping.preset": "off"},
+            {"loading.q": 0.023544, "tapping.preset": "on"},
+            {"loading.q": 1e5, "tapping.preset": "off"},
+        ],
+    )
     assert names == ["p000_q-1e-3_tapping-off", "p001_q-0.023544_tapping-on", "p002_q-1e5_tapping-off"]
     # two keys with the same last part keep their dotted names
     assert point_names(["initial.width", "layer.width"], [{"initial.width": 2, "layer.width": 50}]) == [
-        "p000_initial.width-2_layer.width-50"]
+        "p000_initial.width-2_layer.width-50"
+    ]
 
 
 def test_long_names_fall_back_to_the_index_alone() -> None:
@@ -74,7 +80,7 @@ def test_long_names_fall_back_to_the_index_alone() -> None:
 # ------------------------------------------------------------------- a sweep directory
 
 
-SWEEP = BASE + "[sweep]\n\"loading.q\" = [1e-4, 1e-3]\n\"tapping.preset\" = [\"off\"]\n"
+SWEEP = BASE + '[sweep]\n"loading.q" = [1e-4, 1e-3]\n"tapping.preset" = ["off"]\n'
 
 
 def _sweep(tmp_path: Path, text: str = SWEEP) -> tuple[Path, Path]:
@@ -127,19 +133,21 @@ def test_resume_keeps_the_names_points_json_gives(tmp_path: Path, capsys) -> Non
     assert [r["status"] for r in table(out)] == ["finished"] * 3
 
 
-@pytest.mark.parametrize("text, what", [
-    ("{not json", "corrupt"),
-    ('{"points": 3}', "no list of points"),
-    ('{"points": [{"directory": "../elsewhere", "label": "a", "values": {}}]}', "plain directory name"),
-    ('{"points": [{"directory": ".hidden", "label": "a", "values": {}}]}', "plain directory name"),
-    ('{"points": [{"directory": "d", "label": "a"}, {"directory": "d", "label": "b"}]}', "two points"),
-    ('{"points": [{"directory": "d", "label": "a"}, {"directory": "e", "label": "a"}]}', "twice"),
-    ('{"points": [{"directory": "d", "label": "a", "index": "x"}]}', "index"),
-    ('{"points": [], "extract_strains": ["x"]}', "extract_strains"),
-    ('{"points": [], "keys": 3}', "keys"),
-])
-def test_a_corrupt_points_json_is_refused_in_one_line(tmp_path: Path, text: str, what: str,
-                                                       capsys) -> None:
+@pytest.mark.parametrize(
+    "text, what",
+    [
+        ("{not json", "corrupt"),
+        ('{"points": 3}', "no list of points"),
+        ('{"points": [{"directory": "../elsewhere", "label": "a", "values": {}}]}', "plain directory name"),
+        ('{"points": [{"directory": ".hidden", "label": "a", "values": {}}]}', "plain directory name"),
+        ('{"points": [{"directory": "d", "label": "a"}, {"directory": "d", "label": "b"}]}', "two points"),
+        ('{"points": [{"directory": "d", "label": "a"}, {"directory": "e", "label": "a"}]}', "twice"),
+        ('{"points": [{"directory": "d", "label": "a", "index": "x"}]}', "index"),
+        ('{"points": [], "extract_strains": ["x"]}', "extract_strains"),
+        ('{"points": [], "keys": 3}', "keys"),
+    ],
+)
+def test_a_corrupt_points_json_is_refused_in_one_line(tmp_path: Path, text: str, what: str, capsys) -> None:
     path, out = _sweep(tmp_path)
     (out / SWEEP_POINTS).write_text(text)
     with pytest.raises(CorruptFile, match=re.escape(what)):
@@ -156,8 +164,7 @@ def test_a_corrupt_points_json_is_refused_in_one_line(tmp_path: Path, text: str,
     assert (out / SWEEP_POINTS).read_text() == text
 
 
-def test_resume_without_points_json_is_refused_where_the_manifest_lists_points(tmp_path: Path,
-                                                                               capsys) -> None:
+def test_resume_without_points_json_is_refused_where_the_manifest_lists_points(tmp_path: Path, capsys) -> None:
     path, out = _sweep(tmp_path)
     (out / SWEEP_POINTS).unlink()
     capsys.readouterr()

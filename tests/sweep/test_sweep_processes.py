@@ -1,5 +1,6 @@
 """A sweep's processes: workers that outlive a killed sweep, Ctrl-C on a local Dask cluster,
 and points that never started."""
+
 from __future__ import annotations
 
 import os
@@ -61,10 +62,8 @@ def test_workers_end_with_a_killed_sweep_and_resume_finishes(tmp_path: Path) -> 
     assert len(workers) >= 2
     proc.kill()
     proc.communicate(timeout=30)
-    assert wait_for(lambda: not any(alive(pid) for pid in workers), 30), \
-        [pid for pid in workers if alive(pid)]
-    resumed = subprocess.run(command + ["--resume"], cwd=ROOT, capture_output=True, text=True,
-                             timeout=300)
+    assert wait_for(lambda: not any(alive(pid) for pid in workers), 30), [pid for pid in workers if alive(pid)]
+    resumed = subprocess.run(command + ["--resume"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert statuses(out) == ["finished"] * 2
 
@@ -76,13 +75,24 @@ def test_sigint_on_a_local_dask_cluster_checkpoints_the_running_point(tmp_path: 
     pytest.importorskip("distributed")
     path = tmp_path / "sweep.toml"
     # 601 frames, some 7 s on an idle core: the half second before the signal leaves the point running
-    path.write_text(SLOW.replace("strain = 0.2", "strain = 3.0") + "[sweep]\n"
-                    '"loading.q" = [1e-4, 1e-3]\n', encoding="utf-8")
+    path.write_text(
+        SLOW.replace("strain = 0.2", "strain = 3.0") + '[sweep]\n"loading.q" = [1e-4, 1e-3]\n', encoding="utf-8"
+    )
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "shearband", "sweep", str(path), "--out", str(out),
-               "--scheduler", "local", "--workers", "1"]
-    proc = subprocess.Popen(command, cwd=ROOT, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    command = [
+        sys.executable,
+        "-m",
+        "shearband",
+        "sweep",
+        str(path),
+        "--out",
+        str(out),
+        "--scheduler",
+        "local",
+        "--workers",
+        "1",
+    ]
+    proc = subprocess.Popen(command, cwd=ROOT, stderr=subprocess.PIPE, text=True, start_new_session=True)
     assert wait_for(lambda: list(out.glob(f"*/{CHECKPOINT}")) or proc.poll() is not None, 120)
     assert proc.poll() is None, "the sweep ended before its first point started"
     time.sleep(0.5)
@@ -93,8 +103,7 @@ def test_sigint_on_a_local_dask_cluster_checkpoints_the_running_point(tmp_path: 
     assert statuses(out) == ["interrupted", "pending"]
     summary = (point_dir(out, "loading.q=0.0001") / "summary.json").read_text()
     assert '"interrupted"' in summary
-    resumed = subprocess.run(command + ["--resume"], cwd=ROOT, capture_output=True, text=True,
-                             timeout=300)
+    resumed = subprocess.run(command + ["--resume"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert statuses(out) == ["finished"] * 2
 
@@ -102,7 +111,7 @@ def test_sigint_on_a_local_dask_cluster_checkpoints_the_running_point(tmp_path: 
 def test_a_point_that_never_started_stays_pending(tmp_path: Path) -> None:
     """A point submitted but not begun when the sweep stops has no files: pending, not interrupted."""
     path = tmp_path / "sweep.toml"
-    path.write_text(SLOW + "[sweep]\n\"loading.q\" = [1e-4, 1e-3]\n", encoding="utf-8")
+    path.write_text(SLOW + '[sweep]\n"loading.q" = [1e-4, 1e-3]\n', encoding="utf-8")
     plan = load_sweep_plan(path)
     table = SweepTable(plan, tmp_path, ["a", "b"])
     (tmp_path / "b").mkdir()

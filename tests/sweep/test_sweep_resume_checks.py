@@ -4,6 +4,7 @@ After a finished sweep, one point's ``history.csv`` deleted and another's
 ``frames/frame_00001.vtu``: ``--resume`` used to exit 0 with both points still
 "finished" in sweep.csv (one with empty band columns) and neither directory repaired.
 """
+
 from __future__ import annotations
 
 import json
@@ -14,7 +15,7 @@ from sweep_helpers import BASE, point_dir, table, write
 from shearband.cli import main
 from shearband.io.layout import FRAMES_DIR, HISTORY, SUMMARY
 
-AXIS = "[sweep]\n\"loading.q\" = [1e-4, 1e-3, 1e-2]\n"
+AXIS = '[sweep]\n"loading.q" = [1e-4, 1e-3, 1e-2]\n'
 
 
 def _summaries(out: Path) -> dict[str, bytes]:
@@ -52,8 +53,11 @@ def test_resume_of_a_whole_finished_sweep_reruns_nothing(tmp_path: Path) -> None
     path = write(tmp_path, BASE + AXIS)
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
-    files = {p: p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != "sweep.csv"
-             and not p.name.startswith(".")}
+    files = {
+        p: p.read_bytes()
+        for p in out.rglob("*")
+        if p.is_file() and p.name != "sweep.csv" and not p.name.startswith(".")
+    }
     assert main(["sweep", str(path), "--out", str(out), "--resume", "--quiet"]) == 0
     assert {p: p.read_bytes() for p in files} == files
     assert all(json.loads(v)["status"] == "finished" for v in _summaries(out).values())

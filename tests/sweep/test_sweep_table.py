@@ -1,4 +1,5 @@
 """sweep.csv follows history.csv's missing-value convention: empty cells, a true/false band column."""
+
 from __future__ import annotations
 
 import math
@@ -26,7 +27,7 @@ def test_sweep_rows_with_and_without_a_band(tmp_path: Path) -> None:
     """A uniform layer (perturbation 0: no band) and a seeded one (a band) at strain 0.004: the
     first row has band false and empty band measures and theory, the second band true and
     every band measure; each cell is the text of its point's history.csv row."""
-    path = write(tmp_path, BASE + "[sweep]\n\"initial.perturbation\" = [0.0, 0.1]\n")
+    path = write(tmp_path, BASE + '[sweep]\n"initial.perturbation" = [0.0, 0.1]\n')
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
     uniform, banded = table(out)

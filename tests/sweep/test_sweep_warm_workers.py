@@ -1,6 +1,7 @@
 """A sweep's worker process sets up once (imports, the compiled kernel, the chihat table of each
 material, the homogeneous theory) before its first point; no point of the worker builds them again.
 Checked by what the worker has imported and built (counters and caches), never by timing."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,13 +20,16 @@ BUILT = ("chihat_tables", "kernel_signatures", "kernel_compiled", "steady_tables
 
 def _plan(tmp_path: Path, rates: str) -> Any:
     """Sand, two chihat1 (two chihat tables), the rates ``rates``: the product of both."""
-    return load_sweep_plan(write(tmp_path, BASE + "[sweep]\n"
-                                 f"\"material.chihat1\" = [0.02, 0.025]\n\"loading.q\" = {rates}\n"))
+    return load_sweep_plan(
+        write(tmp_path, BASE + f'[sweep]\n"material.chihat1" = [0.02, 0.025]\n"loading.q" = {rates}\n')
+    )
 
 
 def _jobs(plan: Any, out: Path, stop_event: str | None = None) -> list[dict[str, Any]]:
-    return [{"case": p.case, "directory": str(out / f"p{p.index}"), "action": "start",
-             "stop_event": stop_event} for p in plan.points]
+    return [
+        {"case": p.case, "directory": str(out / f"p{p.index}"), "action": "start", "stop_event": stop_event}
+        for p in plan.points
+    ]
 
 
 def _check_warm(before: dict[str, Any], after: dict[str, Any]) -> None:
@@ -59,8 +63,10 @@ def test_each_pool_worker_is_warm_before_its_first_point(tmp_path: Path) -> None
     backend = Backend(2, None, warm=[p.case for p in plan.points])
     try:
         executor = backend.new_executor()
-        results = [f.result(timeout=600) for f in
-                   [executor.submit(run_point_counted, job) for job in _jobs(plan, tmp_path / "out")]]
+        results = [
+            f.result(timeout=600)
+            for f in [executor.submit(run_point_counted, job) for job in _jobs(plan, tmp_path / "out")]
+        ]
     finally:
         backend.close()
     per_worker: dict[int, int] = {}
@@ -78,8 +84,10 @@ def test_a_dask_worker_is_warm_before_its_first_point(tmp_path: Path) -> None:
     backend = Backend(1, "local", warm=[p.case for p in plan.points])
     try:
         executor = backend.new_executor()
-        results = [executor.submit(run_point_counted, job).result(timeout=600)
-                   for job in _jobs(plan, tmp_path / "out", backend.stop_event)]
+        results = [
+            executor.submit(run_point_counted, job).result(timeout=600)
+            for job in _jobs(plan, tmp_path / "out", backend.stop_event)
+        ]
     finally:
         backend.close()
     assert results[0][0]["pid"] == results[1][0]["pid"]
