@@ -46,14 +46,17 @@ from .sweep.result import SweepResult
 
 __all__ = [
     "Case",
+    "LinearPrediction",
     "Run",
     "SteadyStates",
     "case_from_dict",
+    "linear_prediction",
     "load_case",
     "load_sweep",
     "run_case",
     "run_sweep",
     "steady_state",
+    "yield_stress",
 ]
 
 
@@ -228,3 +231,82 @@ def steady_state(
         np.array([s.gamma for s in states]),
         np.array([s.v_over_v0 for s in states]),
     )
+
+
+def yield_stress(chi: float | Sequence[float], material: str = "sand", **parameters: float) -> np.ndarray:
+    """The yield stress ``s_y/p`` of the jammed material (no tapping) at compactivity ``chi``.
+
+    The root of ``(s_y/s0) T(s_y, chi) = 1`` (eq:Ts); below it a cell does not
+    flow.  ``parameters`` override Table I.
+    """
+    from .physics.rheology import yield_stress as _yield_stress
+
+    return np.asarray(_yield_stress(np.asarray(chi, dtype=float), make_parameters(material, "off", **parameters)))
+
+
+@dataclass(frozen=True)
+class LinearPrediction:
+    """The linearized prediction of a case's band along its homogeneous (0D) path.
+
+    ``strain`` samples the path (every accepted step of the 0D run); ``banded``
+    is True where the case's initial perturbation, carried by the linear
+    growth rates of its cosine modes, gives a rate profile of band contrast
+    >= 2 (or has grown past the linear range).
+    """
+
+    strain: np.ndarray
+    banded: np.ndarray
+
+    @property
+    def start(self) -> float | None:
+        """The first strain with a band, or None."""
+        return float(self.strain[np.argmax(self.banded)]) if self.banded.any() else None
+
+    @property
+    def end(self) -> float | None:
+        """The first strain after :attr:`start` without a band, or None (the band lasts)."""
+        start = self.start
+        if start is None:
+            return None
+        after = np.flatnonzero(~self.banded & (self.strain > start))
+        return float(self.strain[after[0]]) if after.size else None
+
+    @property
+    def kind(self) -> str:
+        """``"uniform"`` (no band), ``"transient"`` (a band that ends) or ``"persistent"``."""
+        if self.start is None:
+            return "uniform"
+        return "transient" if self.end is not None else "persistent"
+
+
+def linear_prediction(case: Case) -> LinearPrediction:
+    """The linearized prediction for ``case`` (``shearband.physics.stability``).
+
+    The homogeneous path is the case run as one uniform cell at the mean of
+    its initial profile; ``q`` of the perturbed profile is the local rheology
+    at the path's stress.
+    """
+    from .model.initial import initial_profile
+    from .physics.observables import BAND_CONTRAST, contrast
+    from .physics.rheology import local_state
+    from .physics.stability import linear_perturbation
+
+    grid = Grid(case.layer.width, case.layer.cells)
+    chi0 = initial_profile(case.initial, grid.centres)
+    uniform = Simulation(
+        case.updated({"initial.chi": float(np.mean(chi0)), "initial.perturbation": 0.0, "layer.resolve": False})
+    )
+    path = [(0.0, float(uniform.initial_u()[-1]), float(np.mean(chi0)))]
+    uniform.run_in_memory(lambda st: path.append((st.t, float(st.u[-1]), float(st.u[0]))))
+    t, s, chi = map(np.array, zip(*path))
+    p, transport = case.params, case.transport
+    with np.errstate(over="ignore", invalid="ignore"):
+        delta = linear_perturbation(t, s, chi, chi0, grid.centres, grid.dy, p, transport.ell, transport.c0)
+    banded = []
+    for s_n, chi_n, d in zip(s, chi, delta):
+        if not np.all(np.isfinite(d)) or np.max(np.abs(d)) > 0.5 * chi_n:
+            banded.append(True)  # grown past the linear range: localized
+            continue
+        q = np.abs(local_state(s_n, chi_n + d, p).q)
+        banded.append(bool(q.max() > 0.0 and contrast(float(q.min()), float(q.max())) >= BAND_CONTRAST))
+    return LinearPrediction(t * case.loading.q, np.array(banded))
