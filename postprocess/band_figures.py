@@ -3,8 +3,8 @@
     shearband sweep cases/sweeps/band_rate_tapping.toml --out runs/band_rate --workers 2
     python postprocess/band_figures.py runs/band_rate --out figures/band_rate [--strain 0.1] [--format png]
 
-Reads each point's ``history.csv`` and ``summary.json`` (the points and the
-extract strains through ``points.json``).  Writes
+Reads the sweep's ``sweep.nc`` (xarray: W at the extract strains) and
+``points.json``, and each point's ``fields.nc`` and ``summary.json``.  Writes
 
 * ``band_width_vs_rate``: W/L (half-maximum width) against q_b at each
   extract strain (one colour per strain), tapping off (solid, filled) and on
@@ -30,50 +30,46 @@ import numpy as np
 from _common import (
     DOUBLE_COLUMN,
     add_format_argument,
-    band_width_or_nan,
+    band_only,
     legend_outside,
     load_sweep,
     nice_log_ticks,
     save_figure,
     setup_matplotlib,
-    sweep_points_index,
+    sweep_points,
+    sweep_table,
 )
 
-from shearband.physics.homogeneous import steady_states
+from shearband.api import steady_state
 
 TAPPING_COLOURS = {"off": "tab:blue", "on": "tab:orange"}
 #: how each tapping state is drawn in the one width panel: line style and marker face
 TAPPING_STYLES = {"off": ("-", None), "on": ("--", "white")}
 
 
-def theory_curve(params, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    chi, v = np.full(q.size, np.nan), np.full(q.size, np.nan)
-    for i, states in enumerate(steady_states(q, params)):
-        stable = [s for s in states if s.stable]
-        if stable:
-            chi[i], v[i] = stable[-1].chi_ss, stable[-1].v_over_v0
-    return chi, v
+def extract_strains(directory: Path) -> list[float]:
+    """The sweep's extract strains (``points.json``)."""
+    strains = sweep_points(directory)[1].get("extract_strains") or []
+    if not strains:
+        raise SystemExit(f"{directory}: points.json lists no extract strains ([sweep.extract] strains)")
+    return [float(e) for e in strains]
 
 
-def extract_strains(directory: Path, runs) -> list[float]:
-    """The sweep's extract strains (``points.json``), else 0.01, 0.03, 0.1, 0.3 and the shortest run's end."""
-    points = sweep_points_index(directory)
-    if points is not None and points.extract_strains:
-        return list(points.extract_strains)
-    return [0.01, 0.03, 0.1, 0.3, min(r.final_strain for r in runs)]
+def widths(directory: Path, runs: list) -> dict[tuple[str, float], float]:
+    """W/L by (point directory, extract strain) from ``sweep.nc``: NaN where no band exists."""
+    table = sweep_table(directory)
+    length = {r.path.name: r.length for r in runs}
+    return {
+        (str(row.directory), round(float(row.strain), 9)): float(row.band_width) / length[str(row.directory)]
+        for row in table.itertuples()
+        if str(row.directory) in length
+    }
 
 
 def band_value(run, key: str, strain: float) -> float:
-    """``key`` of the band of ``run`` at the history row at ``strain``: NaN where no band exists (or no row)."""
-    k = int(np.argmin(np.abs(run.history["strain"] - strain)))
-    if abs(run.history["strain"][k] - strain) > 1e-9 * max(strain, 1e-12):
-        return math.nan
-    return float(band_width_or_nan(run.history, run.length, key)[k])
-
-
-def width_at(run, strain: float) -> float:
-    """W/L of ``run`` at ``strain``: NaN where no band exists."""
-    return band_value(run, "band_width", strain) / run.length
+    """``key`` of the band of ``run`` at the frame at ``strain``: NaN where no band exists (or no frame)."""
+    k = run.frame_at(strain)
+    return math.nan if k is None else float(band_only(run.history, key)[k])
 
 
 def by_tapping(runs):
@@ -92,7 +88,12 @@ def main() -> None:
     args = parser.parse_args()
     runs = load_sweep(args.sweep)
     groups = by_tapping(runs)
-    strains = extract_strains(args.sweep, runs)
+    strains = extract_strains(args.sweep)
+    table = widths(args.sweep, runs)
+
+    def width_at(run, e: float) -> float:
+        return table.get((run.path.name, round(e, 9)), math.nan)
+
     plt = setup_matplotlib()
 
     # -- width against rate: one panel, colour = strain, line style = tapping; "no band" in a strip below
@@ -147,7 +148,7 @@ def main() -> None:
 
     # -- lifetime against rate
     fig, ax = plt.subplots(figsize=(DOUBLE_COLUMN * 0.55, 3.2), layout="constrained")
-    print("\nband events (strain); events from", "every step" if "from" not in runs[0].band else "frames")
+    print("\nband events (strain), found on every accepted step")
     print(
         f"{'tapping':8s} {'q_b':>9s} {'start':>8s} {'end':>8s} {'lifetime':>9s} {'min W/L':>8s} "
         f"{'at':>7s} {'peak s/p':>9s}"
@@ -190,7 +191,8 @@ def main() -> None:
     )
     for tapping, group in groups.items():
         colour = TAPPING_COLOURS.get(tapping)
-        chi_curve, v_curve = theory_curve(group[0].params, q)
+        theory = steady_state(group[0].material, tapping, q)
+        chi_curve, v_curve = theory.chi_ss, theory.v_over_v0
         ax_chi.semilogx(q, chi_curve, color=colour, lw=1.2, label=f"homogeneous theory, tapping {tapping}")
         ax_v.semilogx(q, v_curve, color=colour, lw=1.2, label=f"homogeneous theory, tapping {tapping}")
         for r in group:
@@ -201,7 +203,7 @@ def main() -> None:
             v_rate = r.at_strain("hom_v_qband", args.strain)
             print(
                 f"{tapping:8s} {r.q_b:9.3g} {rate:10.4g} {chi_b:9.4f} {hom.get('chi_ss', math.nan):11.4f} "
-                f"{chi_rate if chi_rate else math.nan:12.4f} {v_b:8.4f} {v_rate if v_rate else math.nan:8.4f}"
+                f"{chi_rate:12.4f} {v_b:8.4f} {v_rate:8.4f}"
             )
             for ax, value in ((ax_chi, chi_b), (ax_v, v_b)):
                 ax.plot([r.q_b], [value], "o", mfc="white", color=colour)

@@ -3,8 +3,8 @@
     shearband sweep cases/sweeps/band_rate_tapping.toml --out runs/band_rate --workers 2
     python postprocess/band_study.py runs/band_rate --out figures/band_rate [--tapping off] [--format png]
 
-Reads each point's ``history.csv`` and ``summary.json`` (the points through
-``points.json``).  One tapping state per figure, at most six rates q_b, one
+Reads each point's ``fields.nc`` (xarray) and ``summary.json`` (the points
+through ``points.json``).  One tapping state per figure, at most six rates q_b, one
 colour per rate (ordered by q_b, the key beside the axes):
 
 * ``band_study_<tapping>``: (a) the band width W/L and (b) the band's chi
@@ -28,13 +28,11 @@ from _common import (
     DOUBLE_COLUMN,
     SINGLE_COLUMN,
     add_format_argument,
-    band_width_or_nan,
-    legend_outside,
+    band_only,
     load_sweep,
     nice_log_ticks,
     save_figure,
     setup_matplotlib,
-    theory_or_nan,
 )
 
 #: most rates drawn in one figure (more are thinned to every k-th, keeping the ends' order)
@@ -53,11 +51,22 @@ def pick_rates(runs: list, most: int = MAX_RATES) -> list:
     return kept
 
 
-def edge_marker(ax, value: float | None, colour: Any, marker: str = "<") -> None:
-    """A marker at the right edge of ``ax`` at height ``value`` (a limit the curve tends to)."""
-    if value is None or not np.isfinite(value):
-        return
-    ax.plot([1.0], [value], marker, color=colour, transform=ax.get_yaxis_transform(), clip_on=False, ms=5, zorder=5)
+#: width of the strip of limits beside a panel, and where the key starts (axes fractions)
+STRIP, KEY_AT = 0.08, 1.13
+
+
+def limit_strip(ax, limits: list[tuple[float | None, Any]], label: str) -> Any:
+    """A strip beside ``ax`` (same y axis) with one marker per rate, each in its own column."""
+    strip = ax.inset_axes((1.015, 0.0, STRIP, 1.0), sharey=ax)
+    for k, (value, colour) in enumerate(limits):
+        if value is not None and np.isfinite(value):
+            strip.plot([k], [value], "<", color=colour, ms=5)
+    strip.set_xlim(-0.8, len(limits) - 0.2)
+    strip.set_xticks([])
+    strip.tick_params(left=False, labelleft=False)
+    strip.grid(False)
+    strip.set_xlabel(label, fontsize=7, labelpad=3)
+    return strip
 
 
 def main() -> None:
@@ -74,16 +83,17 @@ def main() -> None:
     colours = plt.cm.viridis(np.linspace(0.0, 0.9, len(runs)))
     fig, (ax_w, ax_chi) = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.7), layout="constrained")
     fig_v, ax_v = plt.subplots(figsize=(SINGLE_COLUMN + 1.6, 2.6), layout="constrained")
+    chi_limits, dilation_limits = [], []
     for run, colour in zip(runs, colours):
         h = run.history
         label = f"{run.q_b:.0e}"
-        ax_w.plot(h["strain"], band_width_or_nan(h, run.length) / run.length, color=colour, label=label)
-        ax_chi.plot(h["strain"], band_width_or_nan(h, run.length, "band_chi"), color=colour)
-        ax_chi.plot(h["strain"], theory_or_nan(band_width_or_nan(h, run.length, "hom_chi_qband")), ":", color=colour)
+        ax_w.plot(h["strain"], band_only(h) / run.length, color=colour, label=label)
+        ax_chi.plot(h["strain"], band_only(h, "band_chi"), color=colour)
+        ax_chi.plot(h["strain"], band_only(h, "hom_chi_qband"), ":", color=colour)
         theory = run.summary["homogeneous_theory"]
-        edge_marker(ax_chi, (theory.get("at_q_b") or {}).get("chi_ss"), colour)
+        chi_limits.append(((theory.get("at_q_b") or {}).get("chi_ss"), colour))
         ax_v.plot(h["strain"], h["dilation"], color=colour, label=label)
-        edge_marker(ax_v, theory.get("dilation_uniform_at_q_b"), colour)
+        dilation_limits.append((theory.get("dilation_uniform_at_q_b"), colour))
     for ax in (ax_w, ax_chi, ax_v):
         ax.set_xlabel(r"nominal strain $q_b t$")
         ax.set_xlim(left=0.0)
@@ -92,6 +102,7 @@ def main() -> None:
     ax_w.set_ylabel("band width W / L")
     ax_w.set_title("(a) band width (gaps: no band)", loc="left")
     ax_chi.set_yscale("log")  # the fastest rates' band chi climbs far above the slow ones': all on one scale
+    limit_strip(ax_chi, chi_limits, "at $q_b$")
     nice_log_ticks(ax_chi.yaxis)
     ax_chi.set_ylabel(r"compactivity $\chi$")
     ax_chi.set_title(r"(b) band $\chi$", loc="left")
@@ -100,18 +111,26 @@ def main() -> None:
     styles = [
         (ax_chi.plot([], [], "-", color="0.3")[0], r"band $\chi$"),
         (ax_chi.plot([], [], ":", color="0.3")[0], r"$\chi_{ss}$ at the band's rate"),
-        (ax_chi.plot([], [], "<", color="0.3")[0], r"$\chi_{ss}(q_b)$ (right edge)"),
+        (ax_chi.plot([], [], "<", color="0.3")[0], r"$\chi_{ss}(q_b)$ (strip)"),
     ]
-    legend_outside(
-        ax_chi,
+    ax_chi.legend(
         handles=handles + [h for h, _ in styles],
         labels=labels + [n for _, n in styles],
         title=f"$q_b$ (1/$\\tau$), tapping {args.tapping}",
+        loc="upper left",
+        bbox_to_anchor=(KEY_AT, 1.0),
+        borderaxespad=0.0,
     )
     save_figure(fig, args.out / f"band_study_{args.tapping}", args.format)
     ax_v.set_ylabel("dilation (grain diameters)")
-    ax_v.plot([], [], "<", color="0.3", label="uniform flow at $q_b$")
-    legend_outside(ax_v, title=f"$q_b$ (1/$\\tau$), tapping {args.tapping}")
+    limit_strip(ax_v, dilation_limits, "at $q_b$")
+    ax_v.plot([], [], "<", color="0.3", label="uniform flow at $q_b$ (strip)")
+    ax_v.legend(
+        title=f"$q_b$ (1/$\\tau$), tapping {args.tapping}",
+        loc="upper left",
+        bbox_to_anchor=(KEY_AT, 1.0),
+        borderaxespad=0.0,
+    )
     save_figure(fig_v, args.out / f"dilation_{args.tapping}", args.format)
 
 

@@ -11,13 +11,12 @@ Each run (``summary.json["band"]``) is classified
 
 and drawn at (q_b, chi_i) with the marker of its class, coloured by its
 narrowest W/L.  Beside it, the linearized prediction
-(``shearband.physics.stability.linear_perturbation``): the run's initial
-perturbation, carried along the homogeneous (0D) path of the same case by
-the linear growth rates of its cosine modes, with q evaluated by the local
-rheology at the path's stress; the prediction is "band" while that q
-profile has contrast >= 2, and is classified the same way.  The 0D paths are
-computed here from the sweep file named in ``points.json`` (one cell per
-case, seconds in all).  Writes ``deformation_map.<format>`` and prints both
+(:func:`shearband.api.linear_prediction`): the run's initial perturbation,
+carried along the homogeneous (0D) path of the same case by the linear growth
+rates of its cosine modes; the prediction is "band" while the rate profile
+has contrast >= 2, and is classified the same way.  The cases are those of
+the sweep file named in ``points.json`` (one cell per 0D path, seconds in
+all).  Writes ``deformation_map.<format>`` and prints both
 classifications side by side.
 """
 
@@ -26,23 +25,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-from _common import (
-    add_format_argument,
-    load_sweep,
-    nice_log_ticks,
-    save_figure,
-    setup_matplotlib,
-    sweep_points_index,
-)
+from _common import add_format_argument, load_sweep, nice_log_ticks, save_figure, setup_matplotlib, sweep_points
 
-from shearband.io.layout import SWEEP_POINTS
-from shearband.model.initial import initial_profile
-from shearband.physics.observables import BAND_CONTRAST, contrast
-from shearband.physics.rheology import local_state
-from shearband.physics.stability import linear_perturbation
-from shearband.run.simulation import Simulation
-from shearband.sweep.plan import load_sweep_plan
+from shearband.api import linear_prediction
+from shearband.api import load_sweep as load_sweep_file
 
 MARKERS = {"uniform": "x", "transient": "s", "persistent": "o"}
 
@@ -51,36 +37,6 @@ def classify(start, end) -> str:
     if start is None:
         return "uniform"
     return "transient" if end is not None else "persistent"
-
-
-def predicted(case) -> dict:
-    """The linearized prediction for ``case``: class, start and end strain."""
-    sim = Simulation(case)
-    y, dy = sim.grid.centres, sim.grid.dy
-    chi0 = initial_profile(case.initial, y)
-    uniform = Simulation(
-        case.updated({"initial.chi": float(np.mean(chi0)), "initial.perturbation": 0.0, "layer.resolve": False})
-    )
-    path = [(0.0, float(uniform.initial_u()[-1]), float(np.mean(chi0)))]
-    uniform.run_in_memory(lambda st: path.append((st.t, float(st.u[-1]), float(st.u[0]))))
-    t, s, chi = map(np.array, zip(*path))
-    with np.errstate(over="ignore", invalid="ignore"):
-        delta = linear_perturbation(t, s, chi, chi0, y, dy, case.params, case.transport.ell, case.transport.c0)
-    banded = []
-    for s_n, chi_n, d in zip(s, chi, delta):
-        if not np.all(np.isfinite(d)) or np.max(np.abs(d)) > 0.5 * chi_n:
-            banded.append(True)  # grown past the linear range: the theory says "localized"
-            continue
-        q = np.abs(local_state(s_n, chi_n + d, case.params).q)
-        banded.append(q.max() > 0.0 and contrast(q.min(), q.max()) >= BAND_CONTRAST)
-    banded = np.array(banded)
-    strain = t * case.loading.q
-    start = float(strain[np.argmax(banded)]) if banded.any() else None
-    end = None
-    if start is not None:
-        after = np.flatnonzero(~banded & (strain > start))
-        end = float(strain[after[0]]) if after.size else None
-    return {"class": classify(start, end), "start": start, "end": end}
 
 
 def fmt(x: float | None) -> str:
@@ -95,11 +51,9 @@ def main() -> None:
     add_format_argument(parser)
     args = parser.parse_args()
     runs = load_sweep(args.sweep)
-    points = sweep_points_index(args.sweep)
-    if points is None:
-        raise SystemExit(f"{args.sweep}: no {SWEEP_POINTS} (the sweep file and the points' labels are read from it)")
-    plan = {p.label: p.case for p in load_sweep_plan(points.source).points}
-    labels = {name: label for name, label, _ in points.points}
+    points, index = sweep_points(args.sweep)
+    plan = {p.label: p.case for p in load_sweep_file(index["source"]).points}
+    labels = {p.directory.name: p.label for p in points}
     plt = setup_matplotlib()
     tappings = sorted({r.tapping for r in runs})
     fig, axes = plt.subplots(
@@ -119,7 +73,8 @@ def main() -> None:
             b = r.band
             kind = classify(b.get("band_start_strain"), b.get("band_end_strain"))
             case = plan[labels[r.path.name]]
-            guess = predicted(case)
+            prediction = linear_prediction(case)
+            guess = {"class": prediction.kind, "start": prediction.start, "end": prediction.end}
             agree += guess["class"] == kind
             total += 1
             w = b.get("narrowest_band_width_over_L")

@@ -17,7 +17,9 @@ files, not solver internals):
 * ``fig2_chi_ss.<format>``  chi_ss against q (Fig. 2, ``fig:Xq``)
 * ``fig3_stress.<format>``  s/p against q    (Fig. 3, ``fig:sq``)
 
-all with a logarithmic q axis and four curves keyed beside the axes.
+all with a logarithmic q axis and four curves keyed below the axes; sand is
+drawn wide and light beneath narrow glass lines, so that where the two
+coincide (the stress below q = 1e-3) both remain visible.
 """
 
 from __future__ import annotations
@@ -41,11 +43,12 @@ LABELS = {
     ("glass", "off"): "glass beads, no tapping",
     ("glass", "on"): "glass beads, tapping",
 }
+#: sand wide and light beneath glass drawn narrow: where the two coincide (s/p below q = 1e-3) both show
 STYLES = {
-    ("sand", "off"): {"color": "tab:red", "linestyle": "-"},
-    ("sand", "on"): {"color": "tab:red", "linestyle": "--"},
-    ("glass", "off"): {"color": "tab:blue", "linestyle": "-"},
-    ("glass", "on"): {"color": "tab:blue", "linestyle": "--"},
+    ("sand", "off"): {"color": "tab:red", "linestyle": "-", "linewidth": 3.2, "alpha": 0.55, "zorder": 2},
+    ("sand", "on"): {"color": "tab:red", "linestyle": (0, (3, 1.5)), "linewidth": 3.2, "alpha": 0.55, "zorder": 2},
+    ("glass", "off"): {"color": "tab:blue", "linestyle": "-", "linewidth": 1.2, "zorder": 3},
+    ("glass", "on"): {"color": "tab:blue", "linestyle": (0, (4, 2)), "linewidth": 1.2, "zorder": 3},
 }
 
 
@@ -112,7 +115,7 @@ def draw(curves: dict[tuple[str, str], dict[str, np.ndarray]], out: Path, fmt: s
         fig, ax = plt.subplots(figsize=(SINGLE_COLUMN + 0.6, 3.3), layout="constrained")
         for scene in SCENES:
             c = curves[scene]
-            ax.semilogx(c["q"], c[column], label=LABELS[scene], linewidth=1.8, **STYLES[scene])
+            ax.semilogx(c["q"], c[column], label=LABELS[scene], **STYLES[scene])
         if column == "v_over_v0":
             c = curves["sand", "off"]
             k = int(np.argmin(c[column]))

@@ -4,15 +4,14 @@
     python postprocess/profiles.py runs/band_life --out figures/band_life [--strains 0.01 0.05 0.1 0.2 0.3]
         [--format png]
 
-Takes a sweep directory (every point, found through ``points.json``) or run
-directories.  Reads each run's ``frames/*.vtu``, ``history.csv`` and
-``summary.json``.  Writes ``profiles`` (one row per run: chi, log10 q, V/V0
-against y at the chosen strains; the homogeneous chi_ss(q_b) and
-V/V0(q_b) dashed) and ``band_history`` (stress and W/L against strain, one
-colour per run).  The history holds the frames only, so the stress line is
-sampled at the frames (dots); the peak stress over every accepted step
-(``summary.json``'s ``band.peak_stress``) is drawn as a star, and may lie
-above the sampled line.
+Takes a sweep directory (every point, through ``points.json``) or run
+directories; reads each run's ``fields.nc`` (xarray) and ``summary.json``.
+Writes ``profiles`` (one row per run: chi, log10 q, V/V0 against y at the
+chosen strains; black dashed, one key entry: the homogeneous steady state at
+q_b, chi_ss, log10 q_b and V/V0) and ``band_history`` (stress and W/L
+against strain, one colour per run).  The frames sample the stress; the peak
+over every accepted step (``summary.json`` ``band.peak_stress``) is a star
+and may lie above the sampled line.
 """
 
 from __future__ import annotations
@@ -24,24 +23,15 @@ import numpy as np
 from _common import (
     DOUBLE_COLUMN,
     add_format_argument,
-    band_width_or_nan,
+    band_only,
     legend_outside,
-    load_run,
-    load_sweep,
     nice_log_ticks,
-    read_frames,
+    runs_of,
     save_figure,
     setup_matplotlib,
 )
 
-from shearband.io.layout import SUMMARY
-
-
-def runs_of(paths: list[Path]):
-    runs = []
-    for path in paths:
-        runs.extend([load_run(path)] if (path / SUMMARY).is_file() else load_sweep(path))
-    return runs
+THEORY = dict(color="k", ls="--", lw=0.8)
 
 
 def main() -> None:
@@ -58,65 +48,58 @@ def main() -> None:
     )
     colours = plt.cm.viridis(np.linspace(0.0, 0.9, len(args.strains)))
     for row, run in zip(axes, runs):
-        strains, y, fields = read_frames(run.path)
+        strains = run.history["strain"]
         theory = run.summary["homogeneous_theory"]["at_q_b"] or {}
+        fields = [run.field(name) for name in ("chi", "log10_q", "v")]
         for e, colour in zip(args.strains, colours):
             k = int(np.argmin(np.abs(strains - e)))
-            label = f"strain {strains[k]:.3g}"
-            row[0].plot(y, fields["chi"][k], color=colour, label=label)
-            row[1].plot(y, fields["log10_q"][k], color=colour, label=label)
-            row[2].plot(y, fields["v"][k], color=colour, label=label)
-        for ax, key in ((row[0], "chi_ss"), (row[2], "v_over_v0")):
-            if key in theory:
-                ax.axhline(theory[key], color="k", ls="--", lw=0.8, label="homogeneous theory at q_b")
-        row[1].axhline(np.log10(run.q_b), color="k", ls="--", lw=0.8, label="log10 q_b")
+            for ax, values in zip(row, fields):
+                ax.plot(run.y, values[k], color=colour, label=f"strain {strains[k]:.3g}")
+        for ax, value in (
+            (row[0], theory.get("chi_ss")),
+            (row[1], np.log10(run.q_b)),
+            (row[2], theory.get("v_over_v0")),
+        ):
+            if value is not None:
+                ax.axhline(value, **THEORY)
         for ax, name in zip(row, (r"compactivity $\chi$", r"$\log_{10} q$ ($q$ in 1/$\tau$)", "V/V0")):
             ax.set_ylabel(name)
             if ax in axes[-1]:
                 ax.set_xlabel("y (grain diameters)")
         row[1].set_ylim(np.log10(run.q_b) - 4.0, None)
         row[0].set_title(run.label("q_b", "tapping"), loc="left")
-    # one key for every row, beside the first row's last panel
     handles, names = axes[0][1].get_legend_handles_labels()
-    for handle, name in zip(*axes[0][0].get_legend_handles_labels()):
-        if name.startswith("homogeneous"):
-            handles, names = handles + [handle], names + [name]
+    handles.append(axes[0][0].plot([], [], **THEORY)[0])
+    names.append("homogeneous steady state\nat $q_b$ ($\\chi_{ss}$, $q_b$, V/V0)")
     legend_outside(axes[0][2], handles=handles, labels=names)
     save_figure(fig, args.out / "profiles", args.format)
 
     fig, (ax_s, ax_w) = plt.subplots(1, 2, figsize=(DOUBLE_COLUMN, 2.7), layout="constrained")
-    # the peak comes within the first frames: an inset (in the empty lower right) shows it at full size
-    zoom = ax_s.inset_axes((0.42, 0.1, 0.54, 0.45))
+    zoom = ax_s.inset_axes((0.42, 0.1, 0.54, 0.45))  # the peak comes within the first frames
     peaks = []
     for run in runs:
-        h = run.history
-        label = run.label("q_b", "tapping")
-        (line,) = ax_s.plot(h["strain"], h["stress"], ".-", ms=2.5, label=label)
+        h, b = run.history, run.band
+        (line,) = ax_s.plot(h["strain"], h["stress"], ".-", ms=2.5, label=run.label("q_b", "tapping"))
         colour = line.get_color()
         zoom.plot(h["strain"], h["stress"], ".-", ms=3, color=colour)
-        if run.band.get("peak_stress") is not None and run.band.get("from") != "frames":
-            peaks.append((run.band["peak_stress_strain"], run.band["peak_stress"]))
+        if b.get("peak_stress") is not None:
+            peaks.append((b["peak_stress_strain"], b["peak_stress"]))
             for ax in (ax_s, zoom):
                 ax.plot(*peaks[-1], "*", color=colour, ms=8, zorder=5)
         theory = run.summary["homogeneous_theory"]["at_q_b"]
         if theory:
             ax_s.axhline(theory["s_over_p"], color=colour, ls="--", lw=0.8)
-        ax_w.plot(h["strain"], band_width_or_nan(h, run.length) / run.length, color=colour)
-        ax_w.plot(
-            h["strain"], band_width_or_nan(h, run.length, "participation_width") / run.length, color=colour, ls=":"
-        )
-        b = run.band
+        ax_w.plot(h["strain"], band_only(h) / run.length, color=colour)
+        ax_w.plot(h["strain"], band_only(h, "participation_width") / run.length, color=colour, ls=":")
         print(
             f"{run.path.name}: peak s/p = {b['peak_stress']:.4f} at strain {b['peak_stress_strain']:.4f}; "
             f"band {b['band_start_strain']} .. {b['band_end_strain']}, narrowest W/L = "
-            f"{b['narrowest_band_width_over_L']} at {b['narrowest_band_strain']} ({b.get('from', 'every step')})"
+            f"{b['narrowest_band_width_over_L']} at {b['narrowest_band_strain']}"
         )
-        widths = band_width_or_nan(h, run.length)
         for e in args.strains:
-            k = int(np.argmin(np.abs(h["strain"] - e)))
             print(
                 f"   strain {e:5.3f}: s/p = {run.at_strain('stress', e):.4f}, "
-                f"W/L = {widths[k] / run.length:.3f} (nan: no band), "
+                f"W/L = {run.at_strain('band_width', e) / run.length:.3f} (nan: no band), "
                 f"participation/L = {run.at_strain('participation_width', e) / run.length:.3f}, "
                 f"contrast = {run.at_strain('band_contrast', e):.3g}"
             )

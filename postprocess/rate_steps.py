@@ -4,7 +4,7 @@
     python postprocess/rate_steps.py runs/rate_steps --point material.preset=sand --out figures/rate_steps
         [--format png]
 
-Reads the run's ``history.csv`` (stress, dilation, band width per frame) and
+Reads the run's ``fields.nc`` (xarray: stress, dilation, band width per frame) and
 ``summary.json["segments"]`` (docs/model.md "Schedules and steady state"): per
 segment the rate, the tapping and the settled (or, if unsettled, final)
 stress, dilation and band width; per step the direct effect ``a = d(s/p)/d
@@ -25,15 +25,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from _common import (
-    DOUBLE_COLUMN,
-    add_format_argument,
-    band_width_or_nan,
-    load_run,
-    run_directory,
-    save_figure,
-    setup_matplotlib,
-)
+from _common import DOUBLE_COLUMN, Run, add_format_argument, band_only, run_directory, save_figure, setup_matplotlib
 
 
 def fmt(value, spec: str = ".4g") -> str:
@@ -77,7 +69,7 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     args.run = run_directory(args.run, args.point)
-    run = load_run(args.run)
+    run = Run(args.run)
     segments_info = run.summary.get("segments")
     if not segments_info:
         raise SystemExit(f"{args.run}: summary.json has no 'segments' (a run with a schedule is needed)")
@@ -144,7 +136,7 @@ def main() -> None:
     right.set_ylim(lo * grain_mm, hi * grain_mm)
     right.set_ylabel("dilation (mm)")
     right.grid(False)
-    axes[3].plot(strain, band_width_or_nan(h, run.length), color="tab:green", lw=1)
+    axes[3].plot(strain, band_only(h), color="tab:green", lw=1)
     axes[3].set_ylabel("band width W ($a$)\n(gaps: no band)")
     axes[3].set_xlabel("nominal strain $\\int q_b\\,dt$")
     for s in segments:

@@ -11,7 +11,8 @@ strains 0.01, 0.02, 0.05 are measured
 each against the finest run (N = 12800, rtol 1e-8).  Prints both tables, the
 observed orders ``log2(e_N / e_2N)``, the coarsest N and loosest rtol that
 give the band width to 1 %, and writes ``DIR/refinement.csv`` and
-``DIR/refinement.<format>`` (``--format png|pdf|svg``).
+``DIR/refinement.<format>`` (``--format png|pdf|svg``).  The runs go
+through the public interface (``shearband.run_case``, in memory).
 """
 
 from __future__ import annotations
@@ -21,16 +22,31 @@ import csv
 from pathlib import Path
 
 import numpy as np
-from _common import (
-    DOUBLE_COLUMN,
-    STUDY_STRAINS,
-    add_format_argument,
-    measure_study,
-    save_figure,
-    setup_matplotlib,
-    study_case,
-    ticks_at,
-)
+from _common import DOUBLE_COLUMN, add_format_argument, save_figure, setup_matplotlib, ticks_at
+
+import shearband
+
+ROOT = Path(__file__).resolve().parents[1]
+#: the README's localizing sand case, and the strains of the band's life at which it is compared
+CASE = ROOT / "cases" / "sand_localizing.toml"
+STUDY_STRAINS = (0.01, 0.02, 0.05)
+
+
+def measure(changes: dict[str, float]) -> dict[str, object]:
+    """The case with ``changes`` (frames at :data:`STUDY_STRAINS`): W, band chi and stress there."""
+    sets = [f"loading.strain={max(STUDY_STRAINS)!r}", f"output.strains={list(STUDY_STRAINS)!r}"]
+    case = shearband.load_case(CASE, sets + [f"{k}={v!r}" for k, v in changes.items()])
+    run = shearband.run_case(case)
+    picked = [int(np.argmin(np.abs(run.strain - e))) for e in STUDY_STRAINS]
+    h = run.history
+    return {
+        "cells": case.layer.cells,
+        "rtol": case.numerics.rtol,
+        "band_width": h["band_width"][picked],
+        "band_chi": h["band_chi"][picked],
+        "stress": h["stress"][picked],
+    }
+
 
 CELLS = [100, 200, 400, 800, 1600, 3200, 6400]
 RTOLS = [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7]
@@ -46,8 +62,8 @@ def main() -> None:
     add_format_argument(parser)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    best = measure_study(study_case({"layer.cells": 12800, "numerics.rtol": 1e-8, "numerics.atol": 1e-12}))
-    print(f"finest: N=12800 rtol=1e-8, W at strains {STUDY_STRAINS} = {np.round(best.band_width, 5)}")
+    best = measure({"layer.cells": 12800, "numerics.rtol": 1e-8, "numerics.atol": 1e-12})
+    print(f"finest: N=12800 rtol=1e-8, W at strains {STUDY_STRAINS} = {np.round(best['band_width'], 5)}")
     rows = []
     for kind, values in (("cells", CELLS), ("rtol", RTOLS)):
         for value in values:
@@ -56,22 +72,21 @@ def main() -> None:
                 if kind == "cells"
                 else {"layer.cells": 6400, "numerics.rtol": value, "numerics.atol": value * 1e-4}
             )
-            run = measure_study(study_case(changes))
+            run = measure(changes)
             row = {
                 "refined": kind,
-                "cells": run.cells,
-                "rtol": run.rtol,
-                "band_width_error": rel(run.band_width, best.band_width),
-                "band_chi_error": float(np.max(np.abs(run.band_chi - best.band_chi))),
-                "stress_error": rel(run.stress, best.stress),
-                "wall_time": run.wall_time,
-                **{f"W_{e}": w for e, w in zip(STUDY_STRAINS, run.band_width)},
+                "cells": run["cells"],
+                "rtol": run["rtol"],
+                "band_width_error": rel(run["band_width"], best["band_width"]),
+                "band_chi_error": float(np.max(np.abs(run["band_chi"] - best["band_chi"]))),
+                "stress_error": rel(run["stress"], best["stress"]),
+                **{f"W_{e}": w for e, w in zip(STUDY_STRAINS, run["band_width"])},
             }
             rows.append(row)
             print(
-                f"{kind:5s} N={run.cells:5d} rtol={run.rtol:.0e}  W={np.round(run.band_width, 4)}  "
+                f"{kind:5s} N={row['cells']:5d} rtol={row['rtol']:.0e}  W={np.round(run['band_width'], 4)}  "
                 f"dW/W={row['band_width_error']:.2e}  d(band chi)={row['band_chi_error']:.2e}  "
-                f"ds/s={row['stress_error']:.2e}  {run.wall_time:.2f} s",
+                f"ds/s={row['stress_error']:.2e}",
                 flush=True,
             )
     space = [r for r in rows if r["refined"] == "cells"]

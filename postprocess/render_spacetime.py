@@ -21,10 +21,8 @@ The driving spring carries the elastic part ``s/mu`` (docs/model.md,
 script prints that against the frames' ``u(L)`` as a check of the time
 resolution.
 
-Reads ``fields.pvd`` and ``frames/*.vtu`` (meshio), ``history.csv`` and
-``summary.json``; writes ``layer_strip_<field>_<run>.<fmt>``.  (This script
-drew, until now, a pyvista render of log10 q over (strain, y): the
-kymograph's left panel, without its band edges.)
+Reads ``fields.nc`` (xarray) and ``summary.json``; writes
+``layer_strip_<field>_<run>.<fmt>``.
 """
 
 from __future__ import annotations
@@ -33,15 +31,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from _common import (
-    DOUBLE_COLUMN,
-    add_format_argument,
-    load_run,
-    read_frames,
-    run_directory,
-    save_figure,
-    setup_matplotlib,
-)
+from _common import DOUBLE_COLUMN, Run, add_format_argument, run_directory, save_figure, setup_matplotlib
 
 
 def plastic_strain(times: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -79,16 +69,17 @@ def main() -> None:
     add_format_argument(parser)
     args = parser.parse_args()
     args.run = run_directory(args.run, args.point)
-    run = load_run(args.run)
-    strains, y, fields = read_frames(args.run)
-    times = np.asarray(run.history["time"], dtype=float)[: len(strains)]
+    run = Run(args.run)
+    strains, y = run.history["strain"], run.y
+    fields = {name: run.field(name) for name in ("chi", "q", "log10_q")}
+    times = np.asarray(run.history["time"], dtype=float)
     length = run.length
     dy = length / y.size
     faces = np.linspace(0.0, length, y.size + 1)
     u = displacement(plastic_strain(times, np.abs(fields["q"])), dy)
     loading = run.summary["case"]["loading"]
     elastic = (
-        np.asarray(run.history["stress"], dtype=float)[: len(strains)] / float(loading["mu"])
+        np.asarray(run.history["stress"], dtype=float) / float(loading["mu"])
         if loading.get("mode", "elastic") == "elastic"
         else np.zeros(len(strains))
     )
@@ -104,7 +95,7 @@ def main() -> None:
         values, cmap, label = fields["chi"], "viridis", r"compactivity $\chi$"
         vmin, vmax = float(values[picked].min()), float(values[picked].max())
     else:
-        values = np.maximum(fields["log10_q"], np.log10(max(run.q_b, 1e-300)) - 3.0)
+        values = np.fmax(fields["log10_q"], np.log10(run.q_b) - 3.0)  # NaN (q = 0) at the floor
         cmap, label = "magma", r"$\log_{10} q$ ($q$ in 1/$\tau$)"
         vmin, vmax = float(values[picked].min()), float(values[picked].max())
     plt = setup_matplotlib()

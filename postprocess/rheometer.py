@@ -27,7 +27,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from _common import add_format_argument, load_sweep, save_figure_as, setup_matplotlib
+from _common import add_format_argument, load_sweep, save_figure, setup_matplotlib
 
 from shearband.api import steady_state
 
@@ -41,6 +41,11 @@ def experiment(summary: dict) -> dict[str, float]:
     values = {k: float(given.get(k, v)) for k, v in DEFAULTS.items()}
     values["tau"] = values["grain_size"] * math.sqrt(values["grain_density"] / values["pressure"])
     return values
+
+
+def number(value) -> float:
+    """A summary.json number; null (a value that does not exist) as NaN."""
+    return math.nan if value is None else float(value)
 
 
 def point(run) -> dict:
@@ -59,9 +64,9 @@ def point(run) -> dict:
         "q_b": run.q_b,
         "settled": settled,
         "dilation": dilation,
-        "band": s["final"]["band_contrast"] >= 2.0,
-        "W": float(s["final"]["band_width"]),
-        "strain": float(s["final"]["strain"]),
+        "band": bool(s["final"]["band"]),
+        "W": number(s["final"]["band_width"]),
+        "strain": number(s["final"]["strain"]),
         "L": run.length,
         "cells": int(s["case"]["layer"]["cells"]),
         "exp": exp,
@@ -151,7 +156,7 @@ def main() -> None:
         frameon=False,
     )
     fig.tight_layout(rect=(0, 0, 0.74, 1))
-    save_figure_as(fig, args.out / f"rheometer.{args.format}")
+    save_figure(fig, args.out / "rheometer", args.format)
     print("(* = not settled by the strain cap)")
 
 

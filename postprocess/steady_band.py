@@ -31,7 +31,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from _common import add_format_argument, load_sweep, save_figure_as, setup_matplotlib
+from _common import add_format_argument, load_sweep, save_figure, setup_matplotlib
 
 from shearband.api import steady_state
 
@@ -43,6 +43,11 @@ def pressure(G: float, y: float, length: float) -> float:
     return 1.0 + G * (length - y) / length
 
 
+def number(value) -> float:
+    """A summary.json number; null (a value that does not exist) as NaN."""
+    return math.nan if value is None else float(value)
+
+
 def point(run) -> dict:
     """The end state of one run, with the theory at the band's local rate."""
     s = run.summary
@@ -50,7 +55,7 @@ def point(run) -> dict:
     case = s["case"]
     G = float(case["layer"].get("overburden", 0.0))
     L = run.length
-    band = f["band_contrast"] >= 2.0
+    band = bool(f["band"])
     row = {
         "material": case["material"]["preset"],
         "tapping": run.tapping,
@@ -61,16 +66,16 @@ def point(run) -> dict:
         "band": band,
         "settled": bool(seg["settled"]),
         "settled_strain": seg["settled_strain"],
-        "strain": float(f["strain"]),
-        "W": float(f["band_width"]),
-        "extent": float(f["band_extent"]),
+        "strain": number(f["strain"]),
+        "W": number(f["band_width"]),
+        "extent": number(f["band_extent"]),
         "count": int(f["band_count"]),
-        "center": float(f["band_center"]),
-        "stress": float(f["stress"]),
-        "dilation": float(f["dilation"]),
-        "band_rate": float(f["band_rate"]),
-        "band_chi": float(f["band_chi"]),
-        "band_v": float(f["band_v"]),
+        "center": number(f["band_center"]),
+        "stress": number(f["stress"]),
+        "dilation": number(f["dilation"]),
+        "band_rate": number(f["band_rate"]),
+        "band_chi": number(f["band_chi"]),
+        "band_v": number(f["band_v"]),
         "wall_time": float(s["run"].get("wall_time_s", math.nan)),
     }
     P = pressure(G, row["center"], L)
@@ -101,7 +106,7 @@ def table(rows: list[dict]) -> None:
     print("(* = not settled by the strain cap; W, extent, y_c in grain diameters; q_loc = band_rate / P(y_c)^(1/2))")
 
 
-def width_figure(plt, rows: list[dict], path: Path) -> None:
+def width_figure(plt, rows: list[dict], path: Path, fmt: str) -> None:
     from matplotlib.lines import Line2D
 
     materials = sorted({r["material"] for r in rows}, key=["sand", "glass"].index)
@@ -179,11 +184,11 @@ def width_figure(plt, rows: list[dict], path: Path) -> None:
     ]
     fig.legend(handles=handles, loc="center left", bbox_to_anchor=(0.79, 0.5), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0, 0.79, 1))
-    save_figure_as(fig, path)
+    save_figure(fig, path, fmt)
     plt.close(fig)
 
 
-def theory_figure(plt, rows: list[dict], path: Path) -> None:
+def theory_figure(plt, rows: list[dict], path: Path, fmt: str) -> None:
     materials = sorted({r["material"] for r in rows}, key=["sand", "glass"].index)
     Gs = sorted({r["G"] for r in rows})
     fig, axes = plt.subplots(2, len(materials), figsize=(5.0 * len(materials) + 2.2, 7.0), sharex=True, squeeze=False)
@@ -227,7 +232,7 @@ def theory_figure(plt, rows: list[dict], path: Path) -> None:
         frameon=False,
     )
     fig.tight_layout(rect=(0, 0, 0.80, 1))
-    save_figure_as(fig, path)
+    save_figure(fig, path, fmt)
     plt.close(fig)
 
 
@@ -244,8 +249,8 @@ def main() -> None:
     )
     table(rows)
     plt = setup_matplotlib()
-    width_figure(plt, rows, args.out / f"steady_width.{args.format}")
-    theory_figure(plt, rows, args.out / f"steady_band_theory.{args.format}")
+    width_figure(plt, rows, args.out / "steady_width", args.format)
+    theory_figure(plt, rows, args.out / "steady_band_theory", args.format)
 
 
 if __name__ == "__main__":
