@@ -178,23 +178,31 @@ def against_scipy(records: dict[str, Any]) -> Verdict:
     for key, ours in records.items():
         scene, _, method = key.partition(" ")
         theirs = _cheapest(records, scene, "scipy_mol")
-        if method == "default" and theirs:
+        if method == "default" and theirs and "wall" in theirs and "wall" in ours:
             ratios[scene] = theirs["wall"] / ours["wall"]
     return _ratio_line("integration, scipy_mol / default (wall, within 0.3 % in W)", ratios, 20.0, False)
 
 
 def against_cvode(records: dict[str, Any]) -> Verdict:
-    """Goal 3b: the default at most half of CVODE's time on the project's numpy rate, wall and CPU."""
+    """Goal 3b: the default at most half of CVODE's time on the project's numpy rate, wall and CPU.
+
+    The peer is the faster of CVODE's two linear solvers on the numpy rate (SuperLU_MT, where it
+    runs, and the bordered-LU GMRES).
+    """
     ratios = {}
     for key, ours in records.items():
         scene, _, method = key.partition(" ")
         if method != "default":
             continue
-        peer = _cheapest(records, scene, "cvode numpy sparse") or _cheapest(records, scene, "cvode numpy bordered")
-        if peer:
+        peers = [_cheapest(records, scene, m) for m in ("cvode numpy sparse", "cvode numpy bordered")]
+        peers = [p for p in peers if p and "wall" in p]
+        if peers:
+            peer = min(peers, key=lambda p: p["wall"])
             ratios[f"{scene} wall"] = ours["wall"] / peer["wall"]
             ratios[f"{scene} CPU"] = ours["cpu"] / peer["cpu"]
-    return _ratio_line("integration, default / CVODE on the numpy rate (within 0.3 % in W)", ratios, 0.5, True)
+    return _ratio_line(
+        "integration, default / the faster CVODE on the numpy rate (within 0.3 % in W)", ratios, 0.5, True
+    )
 
 
 def kernel_share(records: dict[str, Any]) -> Verdict:

@@ -6,7 +6,9 @@
 A generated block sits between ``<!-- benchmarks: NAME -->`` and
 ``<!-- /benchmarks: NAME -->``; everything outside the markers is prose and
 left alone.  Each table is made from the newest results file that measured
-it and says which file, machine, load, commit and command.  A results file
+it and says which file, machine, load, commit and command; the verdicts are
+judged from the file's numbers by the rules of ``harness.GOALS`` (the file's
+own ``verdicts`` are what its run printed).  A results file
 that is not one stops the report with one line naming the file and the key
 (exit 2).
 """
@@ -72,16 +74,17 @@ def pct(x: float | None) -> str:
 
 
 def verdicts(results: list[tuple[str, dict[str, Any]]]) -> str:
+    """The newest verdict of each goal, judged from the file's numbers by the current rules of harness.GOALS."""
     rows = []
     for goal, (claim, _) in harness.GOALS.items():
-        found = [(n, d) for n, d in results if goal in d["verdicts"]]
+        judged = [(n, d, harness.verdicts(d["measurements"]).get(goal)) for n, d in results]
+        found = [(n, d, v) for n, d, v in judged if v is not None]
         if not found:
             continue
-        name, data = found[-1]
-        v = data["verdicts"][goal]
-        met = {True: "met", False: "not met", None: "-"}[v["met"]]
+        name, data, v = found[-1]
+        met = {True: "met", False: "not met", None: "-"}[v.met]
         load = f"{data['load']['before'][0]:.1f} / {data['load']['after'][0]:.1f}"
-        rows.append([claim, met, v["line"].replace("|", "/"), f"`{name}`", load, data["size"]])
+        rows.append([claim, met, v.line.replace("|", "/"), f"`{name}`", load, data["size"]])
     return table(["goal", "verdict", "measured", "results file", "load (1 min) before / after", "size"], rows)
 
 
@@ -122,12 +125,20 @@ def kernel_share(name: str, data: dict[str, Any]) -> str:
             [
                 key,
                 ms(r["wall"]),
-                ms(r.get("rate and Jacobian", math.nan)),
+                ms(r.get("compiled kernel", math.nan)),
                 ms(r.get("factor and solve", math.nan)),
                 f"{r['wall'] / r['kernel_wall']:.2f}",
+                ms(r.get("rate and Jacobian methods", math.nan)),
             ]
         )
-    header = ["scene", "integration (in memory)", "in rate and Jacobian", "in factor and solve", "integration / both"]
+    header = [
+        "scene",
+        "integration (in memory)",
+        "in the compiled kernel",
+        "in factorizations and solves",
+        "integration / both",
+        "in the model's rate and Jacobian methods",
+    ]
     return table(header, rows)
 
 
@@ -218,11 +229,14 @@ def fixed_cost(name: str, data: dict[str, Any]) -> str:
 
 
 def rheometer(name: str, data: dict[str, Any]) -> str:
-    rows = [
-        [key, str(r["points"]), ms(r["wall"]), pct(r.get("worst_error"))]
-        for key, r in data["measurements"]["rheometer"].items()
-    ]
-    return table(["side (2 processes)", "points", "wall, whole", "worst W or dilation error"], rows)
+    records = data["measurements"]["rheometer"]
+    rows = [[key, str(r["points"]), ms(r["wall"]), pct(r.get("worst_error"))] for key, r in records.items()]
+    sets = (records.get("shearband sweep") or {}).get("sets") or []
+    run = " ".join(f"`--set {s}`" for s in sets) if sets else "as shipped"
+    return (
+        table(["side (2 processes)", "points", "wall, whole", "worst W or dilation error"], rows)
+        + f"\n\nPoints: {run}."
+    )
 
 
 def baseline(name: str, data: dict[str, Any]) -> str:
