@@ -200,3 +200,19 @@ def test_a_copy_of_the_results_reads_the_same(harness):
     for path in sorted((BENCHMARKS / "results").glob("*.json")):
         data = harness.read_results(path)
         assert data == harness.validate(copy.deepcopy(data), path)
+
+
+@pytest.mark.slow
+def test_a_benchmark_session_writes_a_valid_results_file(harness, tmp_path):
+    """One short benchmark file run by the harness: verdict lines printed, a results file the report reads."""
+    import subprocess
+
+    pytest.importorskip("pytest_benchmark")
+    cmd = [sys.executable, "-m", "pytest", str(BENCHMARKS / "bench_theory.py"), "--results", str(tmp_path)]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert "theory table: 2 measurement(s)" in done.stdout
+    [path] = list(tmp_path.glob("*.json"))
+    data = harness.read_results(path)
+    assert set(data["measurements"]["theory_table"]) == {"root search", "table"}
+    assert data["command"].startswith("python -m pytest") and data["load"]["before"]
