@@ -42,7 +42,7 @@ DISTRIBUTION = {
     "sksundae": "scikit-sundae",
 }
 #: Extras that install other extras of the package itself.
-COMPOSITE = {"all", "test"}
+COMPOSITE = {"all", "test", "bench"}
 
 
 def requirements(extra: str | None = None) -> list[Requirement]:
