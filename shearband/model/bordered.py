@@ -5,10 +5,12 @@
     A = [ T    c ]     T: N x N tridiagonal (lower, diag, upper)
         [ r^T  d ]     c: column, r: row, d: corner
 
-A solve costs O(N): one banded LU of T with two right-hand sides, then the
-Schur complement of the corner (block elimination / bordering)::
+A solve costs O(N) by block elimination (bordering): the LU of T (LAPACK
+``dgttrf``, partial pivoting), ``x2 = T^-1 c`` and the Schur complement
+``sigma = d - r.x2`` once (:meth:`BorderedMatrix.factor`), then per
+right-hand side ``(f, g)``::
 
-    T x1 = f,  T x2 = c,  (d - r.x2) z = g - r.x1,  x = x1 - x2 z.
+    T x1 = f,  z = (g - r.x1) / sigma,  x = [x1 - x2 z, z].
 """
 
 from __future__ import annotations
@@ -17,7 +19,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.linalg import solve_banded
+from scipy.linalg.lapack import dgttrf, dgttrs
+
+from ..errors import StepFailed
 
 if TYPE_CHECKING:
     from scipy.sparse import csc_matrix
@@ -60,29 +64,13 @@ class BorderedMatrix:
         out[-1] = float(self.row @ x) + self.corner * z
         return out
 
+    def factor(self) -> BorderedLU:
+        """The LU of ``T`` and the bordering, for many solves in O(N) each."""
+        return BorderedLU(self)
+
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """Solve ``A x = rhs`` in O(N) by banded LU and bordering."""
-        n = self.diag.size
-        bands = np.zeros((3, n))
-        bands[0, 1:] = self.upper[:-1]
-        bands[1] = self.diag
-        bands[2, :-1] = self.lower[1:]
-        both = solve_banded(
-            (1, 1),
-            bands,
-            np.column_stack([rhs[:n], self.column]),
-            overwrite_ab=True,
-            overwrite_b=True,
-            check_finite=False,
-        )
-        x1, x2 = both[:, 0], both[:, 1]
-        # Elementwise sums, not BLAS dots: threaded dots cost milliseconds on long vectors.
-        r1, r2 = np.sum(self.row[:, None] * both, axis=0)
-        z = (rhs[n] - r1) / (self.corner - r2)
-        out = np.empty(n + 1)
-        out[:n] = x1 - x2 * z
-        out[n] = z
-        return out
+        """Solve ``A x = rhs`` in O(N) (one :meth:`factor`, one solve)."""
+        return self.factor().solve(rhs)
 
     def to_sparse(self) -> csc_matrix:
         """The same matrix in CSC form (for scipy's stiff integrators)."""
@@ -94,3 +82,53 @@ class BorderedMatrix:
         cols = np.concatenate([tri.col, np.full(n, n), np.arange(n), [n]])
         vals = np.concatenate([tri.data, self.column, self.row, [self.corner]])
         return csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
+
+
+class BorderedLU:
+    """A :class:`BorderedMatrix` factored: ``T = LU`` (``dgttrf``), ``x2 = T^-1 c``, ``sigma = d - r.x2``.
+
+    Raises :class:`~shearband.errors.StepFailed` if ``T`` or ``sigma`` is singular or not finite.
+    """
+
+    def __init__(self, a: BorderedMatrix):
+        n = a.diag.size
+        self._dense: np.ndarray | None = None
+        self._lu: tuple[np.ndarray, ...] | None = None
+        if n < 3:  # one or two cells (the 0D equations; LAPACK's dgttrf wants three): T itself
+            self._dense = np.diag(a.diag) + np.diag(a.lower[1:], -1) + np.diag(a.upper[:-1], 1)
+            singular = not np.isfinite(self._dense).all() or np.linalg.det(self._dense) == 0.0
+        else:
+            dl, d, du, du2, ipiv, info = dgttrf(a.lower[1:], a.diag, a.upper[:-1])
+            self._lu = (dl, d, du, du2, ipiv)
+            singular = info != 0 or not np.isfinite(d).all()
+        if singular:
+            raise StepFailed("singular matrix")
+        self.row = a.row
+        self.x2 = self._tri(a.column)
+        # Elementwise sums, not BLAS dots: threaded dots cost milliseconds on long vectors.
+        self.sigma = float(a.corner - (self.row * self.x2).sum())
+        if not np.isfinite(self.sigma) or self.sigma == 0.0:
+            raise StepFailed("singular matrix (stress row)")
+
+    def _tri(self, f: np.ndarray) -> np.ndarray:
+        """``T^-1 f``."""
+        if self._lu is None:
+            assert self._dense is not None
+            if self._dense.shape == (1, 1):
+                return f / self._dense[0]
+            return np.linalg.solve(self._dense, f)
+        x, info = dgttrs(*self._lu, f)
+        if info != 0:
+            raise StepFailed("tridiagonal solve failed")
+        return x
+
+    def solve(self, rhs: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``A^-1 rhs`` (into ``out`` if given; ``rhs`` is left alone)."""
+        n = self.x2.size
+        x1 = self._tri(rhs[:n])
+        z = (rhs[n] - float((self.row * x1).sum())) / self.sigma
+        if out is None:
+            out = np.empty(n + 1)
+        np.subtract(x1, self.x2 * z, out=out[:n])
+        out[n] = z
+        return out

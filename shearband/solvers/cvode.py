@@ -5,7 +5,7 @@ Newton iterations on ``I - gamma M^-1 dF/du``.  Two linear solvers
 (``linear``; :data:`LINEAR` by default):
 
 * ``"bordered"`` (the default): GMRES whose preconditioner is the O(N)
-  bordered LU (:class:`~shearband.solvers.rosenbrock.FactoredBordered`) of
+  bordered LU (:meth:`~shearband.model.bordered.BorderedMatrix.factor`) of
   ``M - gamma dF/du`` at the Jacobian of the last set-up, and whose
   Jacobian-vector products use that same Jacobian, so that GMRES converges
   in one iteration: a modified Newton with a stale Jacobian, as CVODE's
@@ -48,11 +48,10 @@ from scipy.sparse import csc_matrix
 from sksundae.cvode import CVODE, CVODEJacTimes, CVODEPrecond  # type: ignore[import-untyped]
 
 from ..errors import SolverStopped, StepFailed
-from ..model.bordered import BorderedMatrix
+from ..model.bordered import BorderedLU, BorderedMatrix
 from ..model.layer import LayerModel
 from .base import Tolerances
 from .controller import NUMERICAL_ERRORS, SolverState, StepControl, numerical_failure
-from .rosenbrock import FactoredBordered
 
 #: CVODE's linear solvers here: GMRES preconditioned by the bordered LU, or SuperLU_MT.
 LINEAR_SOLVERS = ("bordered", "sparse")
@@ -99,7 +98,7 @@ class Cvode:
             raise ValueError(f"linear must be one of {', '.join(LINEAR_SOLVERS)}, got {linear!r}")
         self.linear = linear
         self._jacobian: BorderedMatrix | None = None
-        self._factors: FactoredBordered | None = None
+        self._factors: BorderedLU | None = None
         if not model.differential[-1]:
             raise ValueError("cvode supports elastic loading only")
         self.model = model
@@ -144,7 +143,7 @@ class Cvode:
                 jnew[0] = 1
             else:
                 jnew[0] = 0
-            self._factors = FactoredBordered(self._jacobian.shifted(self.model.mass, gamma))
+            self._factors = self._jacobian.shifted(self.model.mass, gamma).factor()
         except NUMERICAL_ERRORS as exc:
             self._failed(exc)
             self._factors = None

@@ -6,7 +6,7 @@ ROS34PW2, the cheaper step for loose tolerances (:class:`Ros34PW2`).
 A Rosenbrock step needs no Newton iteration: every stage is one linear solve
 with the same matrix ``E = M/(gamma h) - J`` (``J = dF/du`` at the start
 of the step), so a step costs one Jacobian, one O(N) factorization of the
-bordered matrix (:class:`FactoredBordered`) and six solves and rate
+bordered matrix (:meth:`~shearband.model.bordered.BorderedMatrix.factor`) and six solves and rate
 evaluations.  In the form of Hairer & Wanner (*Solving ODEs II*, IV.7,
 with a mass matrix, the form of their code RODAS), with ``U_1 = u0``::
 
@@ -51,7 +51,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.linalg.lapack import dgttrf, dgttrs
 
 from ..errors import StepFailed
 from ..model.bordered import BorderedMatrix
@@ -78,49 +77,6 @@ C = (
 )
 TIMES = (0.0, 0.75, 0.21, 0.63, 1.0, 1.0)
 D = (0.25, -0.5, -0.023504, -0.0362, 0.0, 0.0)
-
-
-class FactoredBordered:
-    """LU factors of a tridiagonal-plus-border matrix, for many solves in O(N) each.
-
-    For ``[[T, c], [r^T, d]]`` (see :class:`~shearband.model.bordered.BorderedMatrix`):
-    ``T = LU`` (LAPACK ``dgttrf``, partial pivoting), ``x2 = T^-1 c`` and the
-    Schur complement ``sigma = d - r.x2`` once; then each solve is
-    ``x1 = T^-1 f``, ``z = (g - r.x1) / sigma``, ``x = [x1 - x2 z, z]``.
-    """
-
-    def __init__(self, a: BorderedMatrix):
-        if a.diag.size == 1:  # one cell (the 0D equations): T is a number
-            d, info = a.diag.copy(), int(a.diag[0] == 0.0)
-            self._lu = None
-        else:
-            dl, d, du, du2, ipiv, info = dgttrf(a.lower[1:], a.diag, a.upper[:-1])
-            self._lu = (dl, d, du, du2, ipiv)
-        if info != 0 or not np.all(np.isfinite(d)):
-            raise StepFailed("singular stage matrix")
-        self._d = d
-        self.row = a.row
-        self.x2 = self._tri(a.column)
-        self.sigma = float(a.corner - np.sum(self.row * self.x2))
-        if not np.isfinite(self.sigma) or self.sigma == 0.0:
-            raise StepFailed("singular stage matrix (stress row)")
-
-    def _tri(self, f: np.ndarray) -> np.ndarray:
-        if self._lu is None:
-            return f / self._d
-        x, info = dgttrs(*self._lu, f)
-        if info != 0:
-            raise StepFailed("stage solve failed")
-        return x
-
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        n = self.x2.size
-        x1 = self._tri(rhs[:n])
-        z = (rhs[n] - float(np.sum(self.row * x1))) / self.sigma
-        out = np.empty(n + 1)
-        out[:n] = x1 - self.x2 * z
-        out[n] = z
-        return out
 
 
 class _Rosenbrock(Stepper):
@@ -192,7 +148,7 @@ class Rodas4P(_Rosenbrock):
         if not np.all(np.isfinite(f0)):
             raise StepFailed("non-finite rate")
         gh = GAMMA * h
-        lu = FactoredBordered(jac.shifted(m.mass, gh))  # gamma h E
+        lu = jac.shifted(m.mass, gh).factor()  # gamma h E
         ft = self._time_derivative(t, h)
         k: list[np.ndarray] = []
         u_stage = u0
@@ -292,7 +248,7 @@ class Ros34PW2(_Rosenbrock):
         if not np.all(np.isfinite(f0)):
             raise StepFailed("non-finite rate")
         gh = tab.gamma * h
-        lu = FactoredBordered(jac.shifted(m.mass, gh))  # gamma h E
+        lu = jac.shifted(m.mass, gh).factor()  # gamma h E
         ft = self._time_derivative(t, h)
         k: list[np.ndarray] = []
         for i in range(tab.m.size):

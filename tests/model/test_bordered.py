@@ -2,10 +2,12 @@
 
 Problem: for random, well-conditioned bordered matrices ``A = [[T, c], [r^T, d]]``
 of sizes N + 1 = 2 (one cell, the 0D case) to 41, ``BorderedMatrix.solve``
-must return ``numpy.linalg.solve(A, b)``, ``to_sparse`` must
-be ``A``, and ``shifted(mass, h)`` must be ``diag(mass) - h A``
+and every solve of one ``factor()`` must return ``numpy.linalg.solve(A, b)``,
+``to_sparse`` must be ``A``, and ``shifted(mass, h)`` must be ``diag(mass) - h A``
 (with a zero mass in the stress row too, as for rigid loading).  The unused
 ends ``lower[0]`` and ``upper[N-1]`` hold garbage: no method may read them.
+A singular ``T`` or Schur complement is a failed step (``StepFailed``), not
+a NaN.
 
 Well-conditioned: T is diagonally dominant (|diag| >= 3 + |lower| + |upper|)
 and the Schur complement of the corner is kept away from 0, so cond(A) stays
@@ -17,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from shearband.errors import StepFailed
 from shearband.model.bordered import BorderedMatrix
 
 SIZES = [1, 2, 3, 5, 12, 40]
@@ -72,6 +75,42 @@ def test_solve_matches_dense_solve(rng, n):
         expected = np.linalg.solve(m, b)
         np.testing.assert_allclose(x, expected, rtol=0.0, atol=1e-12 * np.max(np.abs(expected)))
         np.testing.assert_allclose(m @ x, b, rtol=0.0, atol=1e-12 * np.max(np.abs(b)))
+
+
+@pytest.mark.parametrize("n", SIZES)
+def test_one_factorization_solves_many_right_hand_sides(rng, n):
+    """``factor()`` once, then five solves (two into a given ``out``): each is the dense solve to 1e-12.
+
+    A wrong pivot order, Schur complement or border sign gives O(1) differences.
+    """
+    a = random_bordered(rng, n)
+    m = dense(a)
+    lu = a.factor()
+    out = np.empty(n + 1)
+    for k in range(5):
+        b = rng.normal(size=n + 1)
+        x = lu.solve(b, out=out) if k % 2 else lu.solve(b)
+        assert (x is out) == bool(k % 2)
+        expected = np.linalg.solve(m, b)
+        np.testing.assert_allclose(x, expected, rtol=0.0, atol=1e-12 * np.max(np.abs(expected)))
+
+
+@pytest.mark.parametrize("n", [1, 2, 12])
+@pytest.mark.parametrize("where", ["tridiagonal", "stress row"])
+def test_a_singular_matrix_is_a_failed_step(rng, n, where):
+    """``T`` with a zero first row (bordering needs ``T`` regular), or a zero last row of ``A``
+    (Schur complement 0): StepFailed, in ``factor`` and in ``solve``."""
+    a = random_bordered(rng, n)
+    if where == "tridiagonal":
+        a.diag[0] = a.upper[0] = 0.0
+        assert np.linalg.matrix_rank(dense(a)[:n, :n]) == n - 1
+    else:
+        a = BorderedMatrix(a.lower, a.diag, a.upper, a.column, np.zeros(n), 0.0)
+        assert np.linalg.matrix_rank(dense(a)) == n
+    with pytest.raises(StepFailed, match="singular matrix"):
+        a.factor()
+    with pytest.raises(StepFailed, match="singular matrix"):
+        a.solve(rng.normal(size=n + 1))
 
 
 @pytest.mark.parametrize("n", SIZES)

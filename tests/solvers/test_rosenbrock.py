@@ -1,8 +1,9 @@
-"""The Rosenbrock schemes rodas4p and ros34pw2: linear algebra, tableau, L-stability, rigid loading, exact resume.
+"""The Rosenbrock schemes rodas4p and ros34pw2: tableau, L-stability, rigid loading, exact resume.
 
 Their orders (rodas4p 4, ros34pw2 3 in dt, elastic and rigid, and error ~
 rtol under adaptive control) are checked with every other one-step scheme
-in ``tests/solvers/test_mms.py``.
+in ``tests/solvers/test_mms.py``; the bordered LU of the stage matrix in
+``tests/model/test_bordered.py``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ from mms import native, run_controller
 from run_helpers import resume_between_frames
 
 from shearband.case.validation import case_from_dict
-from shearband.model.bordered import BorderedMatrix
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
 from shearband.model.loading import ElasticLoading
@@ -26,7 +26,6 @@ from shearband.solvers.rosenbrock import (
     ROS34PW2_B,
     ROS34PW2_B_HAT,
     ROS34PW2_GAMMA,
-    FactoredBordered,
     Ros34PW2,
 )
 
@@ -44,33 +43,6 @@ def scene(cells: int, strain: float, mode: str = "elastic", chi: float = 0.08, s
         "numerics": {"stepper": "rodas4p", **numerics},
         "output": {"every": strain / 4},
     }
-
-
-def test_factored_bordered_solves_like_a_dense_solve(rng):
-    """One factorization, several right-hand sides: each solve equals numpy's dense solve.
-
-    A random tridiagonal-plus-border matrix (diagonal 4 + U[0, 1], off-diagonals
-    and border U[-1, 1]), N = 30; relative difference below 1e-12 for three
-    right-hand sides.  A wrong pivot order, Schur complement or border sign
-    gives O(1) differences.
-    """
-    n = 30
-    a = BorderedMatrix(
-        rng.uniform(-1, 1, n),
-        4.0 + rng.uniform(0, 1, n),
-        rng.uniform(-1, 1, n),
-        rng.uniform(-1, 1, n),
-        rng.uniform(-1, 1, n),
-        5.0,
-    )
-    a.lower[0] = a.upper[-1] = 0.0
-    dense = a.to_sparse().toarray()
-    lu = FactoredBordered(a)
-    for _ in range(3):
-        b = rng.normal(size=n + 1)
-        x = lu.solve(b)
-        ref = np.linalg.solve(dense, b)
-        assert np.max(np.abs(x - ref)) < 1e-12 * np.max(np.abs(ref))
 
 
 def diffusion_model() -> LayerModel:
