@@ -24,18 +24,12 @@ and ``atol``.  CVODE's global error on the benchmark scene is some 100 rtol
 (rodas4p's about 1 rtol), so it needs a tighter rtol than rodas4p for the
 same accuracy.
 
-Only elastic loading: CVODE has no mass matrix for the algebraic stress
-row of rigid loading.  CVODE keeps its own step history (Nordsieck array,
-order) that cannot be saved, so, as :mod:`shearband.solvers.scipy_bdf`,
-this integrator restarts at every output frame: an uninterrupted run and a
-run resumed from a frame checkpoint take the same steps.
-
-A rate or Jacobian that fails (a floating-point error, chi <= 0 in a
-Newton iterate) is returned to CVODE as NaN, which fails its Newton
-iteration: CVODE retries the step smaller.  Those retries are CVODE's
-own and not counted; ``rejected`` counts the restarts below.  When CVODE itself gives up, the integrator restarts
-from the last accepted step at a quarter of its size, at most
-``max_retries`` times in a row, then stops with a named reason.
+Only elastic loading, and a restart at every output frame and wherever
+CVODE gives up, as :mod:`shearband.solvers.restarting` says.  A rate or
+Jacobian that fails (a floating-point error, chi <= 0 in a Newton iterate)
+is returned to CVODE as NaN, which fails its Newton iteration: CVODE
+retries the step smaller.  Those retries are CVODE's own and not counted;
+``rejected`` counts the restarts.
 """
 
 from __future__ import annotations
@@ -47,11 +41,12 @@ import numpy as np
 from scipy.sparse import csc_matrix
 from sksundae.cvode import CVODE, CVODEJacTimes, CVODEPrecond  # type: ignore[import-untyped]
 
-from ..errors import SolverStopped, StepFailed
+from ..errors import StepFailed
 from ..model.bordered import BorderedLU, BorderedMatrix
 from ..model.layer import LayerModel
-from .base import Tolerances
-from .controller import NUMERICAL_ERRORS, SolverState, StepControl, numerical_failure
+from .controller import NUMERICAL_ERRORS, SolverState, numerical_failure
+from .restarting import Restarting
+from .settings import StepControl, Tolerances
 
 #: CVODE's linear solvers here: GMRES preconditioned by the bordered LU, or SuperLU_MT.
 LINEAR_SOLVERS = ("bordered", "sparse")
@@ -85,26 +80,19 @@ def bordered_values(jac: BorderedMatrix) -> np.ndarray:
     return np.concatenate([jac.lower[1:], jac.diag, jac.upper[:-1], jac.column, jac.row, [jac.corner]])
 
 
-class Cvode:
-    """Adapter with the :class:`~shearband.solvers.controller.Controller` interface."""
+class Cvode(Restarting):
+    """CVODE with the :class:`~shearband.solvers.controller.Controller` interface."""
 
     name = "cvode"
-    implicit = True
-    exact_midsegment_restart = False
 
     def __init__(self, model: LayerModel, tol: Tolerances, control: StepControl, linear: str | None = None):
         linear = LINEAR if linear is None else linear
         if linear not in LINEAR_SOLVERS:
             raise ValueError(f"linear must be one of {', '.join(LINEAR_SOLVERS)}, got {linear!r}")
+        super().__init__(model, tol, control)
         self.linear = linear
         self._jacobian: BorderedMatrix | None = None
         self._factors: BorderedLU | None = None
-        if not model.differential[-1]:
-            raise ValueError("cvode supports elastic loading only")
-        self.model = model
-        self.tol = tol
-        self.control = control
-        self.inv_mass = 1.0 / model.mass
         n = model.grid.cells
         self.pattern, self._order = bordered_pattern(n)
         #: ``1/M`` of each value's row, in CSC order
@@ -190,43 +178,26 @@ class Cvode:
             return CVODE(self._rhs, linsolver="sparse", sparsity=self.pattern, jacfn=self._jac, nthreads=1, **common)
 
     # -- the integrator ----------------------------------------------------------------
-    def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState:
-        return SolverState(t=t, u=u.copy(), dt=dt, history={})
-
-    def advance_to(
-        self, state: SolverState, t_end: float, on_step: Callable[[SolverState], None] | None = None
-    ) -> SolverState:
-        c = self.control
-        first = min(state.dt, t_end - state.t)
-        retries = 0
+    def integrate(
+        self, state: SolverState, t_end: float, first: float, on_step: Callable[[SolverState], None] | None
+    ) -> None:
+        solver = self.solver(first)
+        self.failure = None
+        start = solver.init_step(state.t, state.u)
+        evaluations = int(start.nfev)
         while state.t < t_end:
-            solver = self.solver(first)
+            result = solver.step(t_end, method="onestep", tstop=t_end)
+            if not result.success:
+                cause = f" after {self.failure}" if self.failure else ""
+                raise StepFailed(f"CVODE: {result.message.rstrip('.')}{cause}")
+            u = np.asarray(result.y, dtype=float).reshape(-1)
+            self.model.check(u)
+            t_new = t_end if result.status == _TSTOP_RETURN else float(np.ravel(result.t)[0])
+            state.dt = t_new - state.t if t_new > state.t else state.dt
+            state.t, state.u = t_new, u.copy()
+            state.steps += 1
+            state.newton_iterations += int(result.nfev) - evaluations
+            evaluations = int(result.nfev)
             self.failure = None
-            start = solver.init_step(state.t, state.u)
-            evaluations = int(start.nfev)
-            try:
-                while state.t < t_end:
-                    result = solver.step(t_end, method="onestep", tstop=t_end)
-                    if not result.success:
-                        cause = f" after {self.failure}" if self.failure else ""
-                        raise StepFailed(f"CVODE: {result.message.rstrip('.')}{cause}")
-                    u = np.asarray(result.y, dtype=float).reshape(-1)
-                    self.model.check(u)
-                    t_new = t_end if result.status == _TSTOP_RETURN else float(np.ravel(result.t)[0])
-                    state.dt = t_new - state.t if t_new > state.t else state.dt
-                    state.t, state.u = t_new, u.copy()
-                    state.steps += 1
-                    state.newton_iterations += int(result.nfev) - evaluations
-                    evaluations = int(result.nfev)
-                    self.failure = None
-                    retries = 0
-                    if on_step is not None:
-                        on_step(state)
-            except StepFailed as failure:
-                state.rejected += 1
-                retries += 1
-                first = 0.25 * max(state.dt, c.dt_min)
-                if retries > c.max_retries or first < c.dt_min:
-                    raise SolverStopped("step failed", f"{failure.reason} at t = {state.t:.6g}") from None
-                first = min(first, t_end - state.t)
-        return state
+            if on_step is not None:
+                on_step(state)
