@@ -1,9 +1,4 @@
-"""Integrators of the layer: one-step schemes, the step controller, scipy's BDF, FiPy.
+"""Integrators of the layer: one-step schemes, the step controller, scipy's BDF, CVODE, FiPy.
 
-Importing this package registers the native one-step schemes in
-:mod:`shearband.solvers.registry`.
+:mod:`shearband.solvers.registry` lists them all by backend and name.
 """
-
-from __future__ import annotations
-
-from . import explicit, implicit, rosenbrock  # noqa: F401  (register the native schemes)

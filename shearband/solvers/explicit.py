@@ -16,7 +16,6 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Stepper, StepResult
-from .registry import register
 
 
 class _Explicit(Stepper):
@@ -46,7 +45,6 @@ class _Explicit(Stepper):
         return u, self.f_of(self.model.rate(u, t))
 
 
-@register("native")
 class ForwardEuler(_Explicit):
     """``u1 = u0 + dt f(u0)``; error ``dt/2 (f1 - f0)``.
 
@@ -64,7 +62,6 @@ class ForwardEuler(_Explicit):
         return StepResult(u1, self.error_norm(e, u0, u1), {"F": big_f1})
 
 
-@register("native")
 class RK23(_Explicit):
     """Bogacki-Shampine 3(2) with first-same-as-last."""
 

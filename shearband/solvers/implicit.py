@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 
 from .base import Stepper, StepResult
-from .registry import register
 
 
 def bdf2_coefficients(dt: float, dt_prev: float) -> tuple[float, float, float]:
@@ -33,7 +32,6 @@ def bdf2_coefficients(dt: float, dt_prev: float) -> tuple[float, float, float]:
     return (1.0 + w) ** 2 / (1.0 + 2.0 * w), w * w / (1.0 + 2.0 * w), dt * (1.0 + w) / (1.0 + 2.0 * w)
 
 
-@register("native")
 class BackwardEuler(Stepper):
     """``M (u1 - u0) = dt F(u1, t + dt)``; error ``dt/2 (f1 - f0)``.
 
@@ -62,7 +60,6 @@ class BackwardEuler(Stepper):
         return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt, **extra}, its)
 
 
-@register("native")
 class BDF2(BackwardEuler):
     """Variable-step BDF2, ``omega = dt / dt_prev``::
 
@@ -90,7 +87,6 @@ class BDF2(BackwardEuler):
         return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt, **extra}, its)
 
 
-@register("native")
 class CrankNicolson(Stepper):
     """The trapezoidal rule ``M (u1 - u0) = dt/2 (F(u1) + F(u0))``.
 

@@ -1,35 +1,33 @@
-"""Every integrator of the layer, registered by backend and name.
+"""Every integrator of the layer, in one table by backend and name.
 
 A case picks one with ``[numerics] backend`` and ``stepper``; the case
-schema reads the valid names, defaults and restrictions from here, so a new
-scheme is one class with a ``@register(backend)`` decorator::
-
-    @register("native")
-    class MyScheme(Stepper):
-        name = "my_scheme"
-        ...
+schema reads the valid names, defaults and restrictions from
+:data:`REGISTRY`, so a new scheme is one class and one row of the table.
 
 A one-step scheme (a :class:`~shearband.solvers.base.Stepper`) is driven by
-the step :class:`~shearband.solvers.controller.Controller`; an integrator
-with a loop of its own (scipy's BDF, SUNDIALS CVODE) registers a ``build``
-of its own.  Modules whose import is slow or that an extra installs (FiPy,
-scikit-sundae) are imported only when built, and an entry names them in
-``requires`` so that validation refuses it in one line where they are
-missing; the native one-step schemes register when
-:mod:`shearband.solvers` is imported.
+the step :class:`~shearband.solvers.controller.Controller` (its row is
+:func:`one_step`, which takes name, order and summary from the class); an
+integrator with a loop of its own (scipy's BDF, SUNDIALS CVODE) has a
+``build`` of its own.  Modules whose import is slow or that an extra
+installs (FiPy, scikit-sundae) are imported only when built, and an entry
+names them in ``requires`` so that validation refuses it in one line where
+they are missing.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol, TypeVar
+from typing import Protocol
 
 import numpy as np
 
 from ..model.layer import LayerModel
 from .base import Stepper
 from .controller import Controller, SolverState
+from .explicit import RK23, ForwardEuler
+from .implicit import BDF2, BackwardEuler, CrankNicolson
+from .rosenbrock import Rodas4P, Ros34PW2
 from .settings import SolverSettings
 
 
@@ -78,39 +76,14 @@ class Entry:
         return f"{module} (not installed: pip install 'shearband[{extra}]')"
 
 
-REGISTRY: dict[tuple[str, str], Entry] = {}
+def one_step(backend: str, cls: type[Stepper], default: bool = False) -> Entry:
+    """The entry of a one-step scheme under the step controller: name, order and summary of ``cls``."""
 
+    def build(model: LayerModel, settings: SolverSettings) -> Integrator:
+        return Controller(cls(model, settings.tolerances), settings.control)
 
-def add(entry: Entry) -> Entry:
-    """Register ``entry`` under ``(backend, name)``."""
-    REGISTRY[(entry.backend, entry.name)] = entry
-    return entry
-
-
-_Scheme = TypeVar("_Scheme", bound=type[Stepper])
-
-
-def register(backend: str, default: bool = False) -> Callable[[_Scheme], _Scheme]:
-    """Class decorator: register a one-step scheme under the step controller."""
-
-    def decorate(cls: _Scheme) -> _Scheme:
-        def build(model: LayerModel, settings: SolverSettings) -> Integrator:
-            return Controller(cls(model, settings.tolerances), settings.control)
-
-        add(
-            Entry(
-                backend,
-                cls.name,
-                cls.order,
-                build,
-                default=default,
-                summary=(cls.__doc__ or "").strip().splitlines()[0],
-                scheme=cls,
-            )
-        )
-        return cls
-
-    return decorate
+    summary = (cls.__doc__ or "").strip().splitlines()[0]
+    return Entry(backend, cls.name, cls.order, build, default=default, summary=summary, scheme=cls)
 
 
 def backends() -> tuple[str, ...]:
@@ -173,47 +146,52 @@ def _fipy(name: str) -> Callable[[LayerModel, SolverSettings], Integrator]:
     return build
 
 
-add(
-    Entry(
-        "native",
-        "scipy_bdf",
-        5,
-        _scipy_bdf,
-        loadings=("elastic",),
-        fixed_step=False,
-        summary="scipy's variable-order BDF (orders 1-5) with the analytic sparse Jacobian",
+#: Every integrator, by ``(backend, name)``.
+REGISTRY: dict[tuple[str, str], Entry] = {
+    (e.backend, e.name): e
+    for e in (
+        one_step("native", ForwardEuler),
+        one_step("native", RK23),
+        one_step("native", BackwardEuler),
+        one_step("native", BDF2),
+        one_step("native", CrankNicolson),
+        one_step("native", Rodas4P, default=True),
+        one_step("native", Ros34PW2),
+        Entry(
+            "native",
+            "scipy_bdf",
+            5,
+            _scipy_bdf,
+            loadings=("elastic",),
+            fixed_step=False,
+            summary="scipy's variable-order BDF (orders 1-5) with the analytic sparse Jacobian",
+        ),
+        Entry(
+            "native",
+            "cvode",
+            5,
+            _cvode,
+            loadings=("elastic",),
+            fixed_step=False,
+            requires=("sksundae", "cvode"),
+            summary="SUNDIALS CVODE's BDF (orders 1-5), Newton on the exact sparse Jacobian (scikit-sundae)",
+        ),
+        Entry(
+            "fipy",
+            "backward_euler",
+            1,
+            _fipy("FipyStepper"),
+            requires=("fipy", "fipy"),
+            summary="backward Euler written with FiPy terms, solved by sweeps",
+        ),
+        Entry(
+            "fipy",
+            "bdf2",
+            2,
+            _fipy("FipyBDF2"),
+            default=True,
+            requires=("fipy", "fipy"),
+            summary="variable-step BDF2 written with FiPy terms, solved by sweeps (backward Euler first)",
+        ),
     )
-)
-add(
-    Entry(
-        "native",
-        "cvode",
-        5,
-        _cvode,
-        loadings=("elastic",),
-        fixed_step=False,
-        requires=("sksundae", "cvode"),
-        summary="SUNDIALS CVODE's BDF (orders 1-5), Newton on the exact sparse Jacobian (scikit-sundae)",
-    )
-)
-add(
-    Entry(
-        "fipy",
-        "backward_euler",
-        1,
-        _fipy("FipyStepper"),
-        requires=("fipy", "fipy"),
-        summary="backward Euler written with FiPy terms, solved by sweeps",
-    )
-)
-add(
-    Entry(
-        "fipy",
-        "bdf2",
-        2,
-        _fipy("FipyBDF2"),
-        default=True,
-        requires=("fipy", "fipy"),
-        summary="variable-step BDF2 written with FiPy terms, solved by sweeps (backward Euler first)",
-    )
-)
+}

@@ -55,7 +55,6 @@ import numpy as np
 from ..errors import StepFailed
 from ..model.bordered import BorderedMatrix
 from .base import Stepper, StepResult
-from .registry import register
 
 #: RODAS4P in the transformed variables: gamma, the a_ij and C_ij (row i = stage i+1),
 #: the stage times c_i and the time-derivative weights d_i.
@@ -132,7 +131,6 @@ class _Rosenbrock(Stepper):
         return u1
 
 
-@register("native", default=True)
 class Rodas4P(_Rosenbrock):
     """RODAS4P: Rosenbrock, order 4 (embedded 3), stiffly accurate, one factorization per step."""
 
@@ -230,7 +228,6 @@ ROS34PW2_B = np.array([0.24212380706095346, -1.2232505839045147, 1.5452602553351
 ROS34PW2_B_HAT = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
 
 
-@register("native")
 class Ros34PW2(_Rosenbrock):
     """ROS34PW2: Rosenbrock-W, order 3 (embedded 2), stiffly accurate, four stages per step."""
 

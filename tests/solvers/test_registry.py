@@ -17,8 +17,10 @@ Problems (``shearband.solvers.registry``):
   naming the module and the extra, only where the module is not found;
 * the integrators with loops of their own (scipy_bdf, cvode) end a run
   whose rate always fails (a floating-point error) with a named stop;
-* ``@register`` adds a new scheme under its name with its docstring's
-  first line as summary.
+* the table holds exactly the integrators a case may name, with their
+  loadings, fixed-step support and extras;
+* a row made by ``one_step`` takes the scheme's name, order and its
+  docstring's first line as summary, and builds a step controller.
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import shearband.solvers  # noqa: F401  (registers the native schemes)
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
 from shearband.model.loading import make_loading
@@ -160,11 +161,29 @@ def test_a_loop_of_its_own_stops_by_name_when_the_rate_always_fails(name, monkey
     assert state.steps == 0 and state.rejected > 1
 
 
-def test_register_adds_a_scheme_that_builds_a_controller(monkeypatch):
-    """``@register("test")`` on a Stepper subclass makes an entry whose build drives it with a Controller."""
-    monkeypatch.setattr(registry, "REGISTRY", dict(registry.REGISTRY))
+def test_the_table_lists_every_integrator_once():
+    """The (backend, name) rows, with the loadings, fixed steps and extras a case is checked against."""
+    table = {key: (e.loadings, e.fixed_step, e.requires, e.scheme is not None) for key, e in registry.REGISTRY.items()}
+    both, elastic = ("elastic", "rigid"), ("elastic",)
+    assert table == {
+        ("native", "forward_euler"): (both, True, None, True),
+        ("native", "rk23"): (both, True, None, True),
+        ("native", "backward_euler"): (both, True, None, True),
+        ("native", "bdf2"): (both, True, None, True),
+        ("native", "crank_nicolson"): (both, True, None, True),
+        ("native", "rodas4p"): (both, True, None, True),
+        ("native", "ros34pw2"): (both, True, None, True),
+        ("native", "scipy_bdf"): (elastic, False, None, False),
+        ("native", "cvode"): (elastic, False, ("sksundae", "cvode"), False),
+        ("fipy", "backward_euler"): (both, True, ("fipy", "fipy"), False),
+        ("fipy", "bdf2"): (both, True, ("fipy", "fipy"), False),
+    }
+    assert all(key == (e.backend, e.name) and e.summary for key, e in registry.REGISTRY.items())
 
-    @registry.register("test", default=True)
+
+def test_a_one_step_row_builds_a_controller(monkeypatch):
+    """``one_step("test", Dummy)`` in the table: an entry whose build drives the scheme with a Controller."""
+
     class Dummy(Stepper):
         """A scheme that exists only in this test.
 
@@ -174,6 +193,8 @@ def test_register_adds_a_scheme_that_builds_a_controller(monkeypatch):
         name = "dummy"
         order = 3
 
+    row = registry.one_step("test", Dummy, default=True)
+    monkeypatch.setattr(registry, "REGISTRY", {**registry.REGISTRY, ("test", "dummy"): row})
     e = registry.entry("test", "dummy")
     assert (e.order, e.default, e.scheme, e.summary) == (3, True, Dummy, "A scheme that exists only in this test.")
     assert registry.steppers("test") == ("dummy",) and registry.default_stepper("test") == "dummy"
