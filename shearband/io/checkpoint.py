@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..solvers.controller import SolverState
+from ..solvers.state import History, SolverState
 from .atomic import atomic_write_bytes, read_own_bytes
 from .layout import CHECKPOINT
 
@@ -28,8 +28,8 @@ VERSION = 1
 _STATE_SHAPED = ("F", "u_prev")
 #: Stepper history arrays of a fixed shape.
 _FIXED_SHAPES = {"sweep_rate": (3,)}
-#: Stepper history scalars that must be positive (step sizes, an error ratio).
-_POSITIVE = ("dt_prev", "accepted_dt", "accepted_error")
+#: Stepper history scalars that must be positive (step sizes, an error ratio, the regrowth cap).
+_POSITIVE = ("dt_prev", "accepted_dt", "accepted_error", "regrowth_cap", "regrowth_release")
 
 
 @dataclass
@@ -72,7 +72,7 @@ def save_checkpoint(
         "evaluation_names": np.array(list(evaluations), dtype=str),
         "evaluation_counts": np.array(list(evaluations.values()), dtype=np.int64),
     }
-    for prefix, entries in (("history_", state.history), ("tracker_", trackers or {})):
+    for prefix, entries in (("history_", state.history.entries()), ("tracker_", trackers or {})):
         for key, value in entries.items():
             value = np.asarray(value)
             if value.dtype.kind not in "biuf":
@@ -107,7 +107,7 @@ def read_checkpoint(out_dir: Path) -> Checkpoint:
                 t=float(data["t"]),
                 u=data["u"].copy(),
                 dt=float(data["dt"]),
-                history=history,
+                history=History.from_entries(history),
                 steps=steps,
                 rejected=rejected,
                 newton_iterations=newton,
@@ -150,7 +150,7 @@ def _intrinsic_problem(ck: Checkpoint) -> str | None:
         return "a counter is negative"
     if not (math.isfinite(ck.wall_time) and ck.wall_time >= 0.0):
         return f"wall time {ck.wall_time!r} is not a finite time >= 0"
-    for key, value in st.history.items():  # (tracker entries may hold NaN: "not yet seen")
+    for key, value in st.history.entries().items():  # (tracker entries may hold NaN: "not yet seen")
         problem = _history_problem(key, np.asarray(value), st.u.shape)
         if problem:
             return f"stepper history entry {key!r} {problem}"

@@ -13,7 +13,6 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -76,8 +75,7 @@ def dataset_layout(case: Any, y_faces: np.ndarray, template: Any, n_frames: int)
 
 def snapshot(state: SolverState) -> SolverState:
     """An independent copy of ``state`` (the controller replaces, never edits, its arrays)."""
-    history = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in state.history.items()}
-    return replace(state, u=state.u.copy(), history=history)
+    return state.copy()
 
 
 class FieldsTracker(Tracker):

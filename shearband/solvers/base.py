@@ -2,9 +2,11 @@
 
 A stepper is a small class that attempts one step and estimates its local
 error; step-size control lives in :mod:`shearband.solvers.controller`, and
-the schemes are registered by name in :mod:`shearband.solvers.registry`.
-Everything a stepper needs from earlier steps is in ``history`` (plain arrays
-and floats), so a checkpoint that stores it continues a run exactly.
+the schemes are listed by name in :mod:`shearband.solvers.registry`.
+Everything a stepper needs from earlier steps is in the
+:class:`~shearband.solvers.state.StepperHistory` its last attempt returned
+(plain arrays and floats), so a checkpoint that stores it continues a run
+exactly.
 
 ``f = F/M`` on the differential rows; the stress row of rigid loading is
 algebraic (``M = 0``): implicit schemes solve it with the rest, explicit
@@ -14,13 +16,14 @@ schemes put the stress that carries ``q_b`` back after each stage.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
 from ..errors import StepFailed
 from ..model.layer import LayerModel
 from .settings import Tolerances
+from .state import StepperHistory
 
 __all__ = ["StepResult", "Stepper", "Tolerances"]
 
@@ -31,7 +34,7 @@ class StepResult:
 
     u: np.ndarray
     error: float
-    history: dict[str, Any]
+    history: StepperHistory
     newton_iterations: int = 0
 
 
@@ -59,9 +62,9 @@ class Stepper:
         m = self.model
         return np.where(m.differential, big_f / np.where(m.differential, m.mass, 1.0), 0.0)
 
-    def start(self, t: float, u: np.ndarray) -> dict[str, Any]:
+    def start(self, t: float, u: np.ndarray) -> StepperHistory:
         """History at the initial state (the rate there)."""
-        return {"F": self.model.rate(u, t)}
+        return StepperHistory(F=self.model.rate(u, t))
 
     def error_norm(self, e: np.ndarray, u0: np.ndarray, u1: np.ndarray) -> float:
         """Weighted RMS norm of a local error over the differential rows."""
@@ -94,7 +97,7 @@ class Stepper:
             last = size
         raise StepFailed(f"Newton did not converge in {self.tol.max_newton} iterations")
 
-    def guess(self, u0: np.ndarray, dt: float, history: dict[str, Any]) -> np.ndarray:
+    def guess(self, u0: np.ndarray, dt: float, history: StepperHistory) -> np.ndarray:
         """Newton's first iterate: extrapolation from the last two states, else ``u0``.
 
         Without history the iterate is ``u0`` itself, not the explicit Euler
@@ -103,18 +106,20 @@ class Stepper:
         -12 for s = 0.45 at 100x the limit) and Newton, started there,
         diverges although it converges from ``u0`` in a few iterations.
         """
-        if "u_prev" in history:
-            g = u0 + (dt / history["dt_prev"]) * (u0 - history["u_prev"])
+        if history.u_prev is not None and history.dt_prev is not None:
+            g = u0 + (dt / history.dt_prev) * (u0 - history.u_prev)
             if np.all(np.isfinite(g)) and np.all(g[:-1] > 0.0):
                 return g
         return u0.copy()
 
-    def hermite_predictor(self, u0: np.ndarray, dt: float, history: dict[str, Any]) -> np.ndarray:
+    def hermite_predictor(self, u0: np.ndarray, dt: float, history: StepperHistory) -> np.ndarray:
         """Quadratic through u_prev and u0 with slope f0 at u0, evaluated dt ahead."""
-        h0 = history["dt_prev"]
-        f0 = self.f_of(history["F"])
-        a = (history["u_prev"] - u0 + f0 * h0) / h0**2
+        assert history.F is not None and history.u_prev is not None and history.dt_prev is not None
+        h0 = history.dt_prev
+        f0 = self.f_of(history.F)
+        a = (history.u_prev - u0 + f0 * h0) / h0**2
         return u0 + f0 * dt + a * dt * dt
 
-    def attempt(self, t: float, u0: np.ndarray, dt: float, history: dict[str, Any]) -> StepResult:
+    def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
+        """One step of ``dt`` from ``(t, u0)``, given the history of the last accepted step."""
         raise NotImplementedError

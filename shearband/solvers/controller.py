@@ -13,22 +13,24 @@ attempt of size ``dt_r`` caps the accepted steps that follow at
 ``regrowth_cap dt_r``, the cap grows by ``regrowth_rate`` per accepted step
 and is lifted once it passes ``dt_r`` (:class:`StepControl`).  Without it a
 failure (chi <= 0 in a stage) is retried at dt/4, the error test lets the
-step grow x4 back to where it failed, and the pair repeats.  The cap lives in
-the history (``regrowth_cap``, ``regrowth_release``), so a resumed run
-continues exactly.
+step grow x4 back to where it failed, and the pair repeats.
+
+The controller's memory (the cap, the last accepted step of the predictive
+limit) is its own :class:`~shearband.solvers.state.ControlHistory`, kept in
+the state's history beside the stepper's, so a resumed run continues exactly.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..errors import SolverStopped, StepFailed
 from .base import Stepper
 from .settings import StepControl
+from .state import ControlHistory, History, SolverState
 
 __all__ = ["NUMERICAL_ERRORS", "Controller", "SolverState", "StepControl", "numerical_failure"]
 
@@ -62,28 +64,12 @@ def numerical_failure(exc: BaseException) -> StepFailed:
 
 
 @dataclass
-class SolverState:
-    """Everything needed to continue a run exactly."""
-
-    t: float
-    u: np.ndarray
-    dt: float
-    history: dict[str, Any]
-    steps: int = 0
-    rejected: int = 0
-    newton_iterations: int = 0
-
-    def stats(self) -> dict[str, int]:
-        return {"steps": self.steps, "rejected_steps": self.rejected, "newton_iterations": self.newton_iterations}
-
-
-@dataclass
 class Controller:
     stepper: Stepper
     control: StepControl = field(default_factory=StepControl)
 
     def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState:
-        return SolverState(t=t, u=u.copy(), dt=dt, history=self.stepper.start(t, u))
+        return SolverState(t=t, u=u.copy(), dt=dt, history=History(self.stepper.start(t, u)))
 
     def _exponent(self) -> float:
         p = self.stepper.estimate_order
@@ -96,26 +82,23 @@ class Controller:
             return grow
         return min(grow, max(c.shrink, c.safety * error ** (-self._exponent())))
 
-    def predictive_step(self, previous: dict[str, Any], dt: float, error: float) -> float:
+    def predictive_step(self, previous: ControlHistory, dt: float, error: float) -> float:
         """Gustafsson's predictive limit on the next step (as in RODAS and RADAU5)::
 
             dt_new = safety dt (dt / dt_acc) (err_acc / err)^k err^-k,   k = 1/(estimate order + 1)
 
         with ``dt_acc``, ``err_acc`` the previous accepted step and its error
-        (kept in the history as ``accepted_dt``, ``accepted_error``, so a
+        (``accepted_dt``, ``accepted_error`` of the controller's history, so a
         resumed run continues exactly).  It damps the oscillation of the
         elementary rule, which grows the step until a rejection and repeats.
         """
-        if "accepted_dt" not in previous:
+        if previous.accepted_dt is None or previous.accepted_error is None:
             return np.inf
         c = self.control
         k = self._exponent()
         err = max(error, 1e-10)
         factor = (
-            c.safety
-            * (dt / float(previous["accepted_dt"]))
-            * (float(previous["accepted_error"]) / err) ** k
-            * err ** (-k)
+            c.safety * (dt / float(previous.accepted_dt)) * (float(previous.accepted_error) / err) ** k * err ** (-k)
         )
         return dt * min(c.grow, max(c.shrink, factor))
 
@@ -139,7 +122,7 @@ class Controller:
                     "step size below the time resolution", f"dt = {dt:.3g} at t = {state.t:.6g} does not advance time"
                 )
             try:
-                result = self.stepper.attempt(state.t, state.u, dt, state.history)
+                result = self.stepper.attempt(state.t, state.u, dt, state.history.stepper)
                 self.stepper.model.check(result.u)
                 if c.dt_fixed is not None and not self.stepper.implicit and result.error > c.explicit_blowup:
                     raise StepFailed(f"explicit step unstable: local error {result.error:.3g} x tolerance")
@@ -164,19 +147,14 @@ class Controller:
                 self._cap_after_rejection(state, dt, failed=False)
                 continue
             retries = 0
-            previous = state.history
             state.t = t_end if last else state.t + dt
             state.u = result.u
-            state.history = result.history
             state.steps += 1
-            if c.dt_fixed is None:
-                proposal = dt * self._factor(result.error)
-                if self.stepper.predictive_control:
-                    proposal = min(proposal, self.predictive_step(previous, dt, result.error))
-                    state.history = {**result.history, "accepted_dt": dt, "accepted_error": max(1e-2, result.error)}
-                if last:  # the step was cut to hit t_end: resume the wanted one, within the ratio bound
-                    proposal = min(max(proposal, state.dt), dt * self.stepper.max_step_ratio)
-                proposal = self._capped(state, previous, proposal)
+            if c.dt_fixed is not None:
+                state.history = History(result.history)
+            else:
+                proposal, control = self._next_step(state.history.control, dt, result.error, last, state.dt)
+                state.history = History(result.history, control)
                 if proposal < c.dt_min:  # accepted steps that keep shrinking: stop, do not creep
                     raise SolverStopped(
                         "step size below dt_min",
@@ -188,26 +166,46 @@ class Controller:
                 on_step(state)
         return state
 
+    def _next_step(
+        self, previous: ControlHistory, dt: float, error: float, last: bool, wanted: float
+    ) -> tuple[float, ControlHistory]:
+        """The step after an accepted one of ``dt`` with ``error``, and the controller's history then.
+
+        ``last``: the step was cut to hit the target, so the ``wanted`` one resumes
+        (within the ratio bound); ``previous``: the history before the step.
+        """
+        control = ControlHistory()
+        proposal = dt * self._factor(error)
+        if self.stepper.predictive_control:
+            proposal = min(proposal, self.predictive_step(previous, dt, error))
+            control = ControlHistory(accepted_dt=dt, accepted_error=max(1e-2, error))
+        if last:
+            proposal = min(max(proposal, wanted), dt * self.stepper.max_step_ratio)
+        return self._capped(previous, control, proposal)
+
     def _cap_after_rejection(self, state: SolverState, dt: float, failed: bool) -> None:
-        """Record the regrowth cap of a rejected attempt of size ``dt`` in the history."""
+        """Record the regrowth cap of a rejected attempt of size ``dt`` in the controller's history."""
         c = self.control
         if c.regrowth_cap is None or not (failed or c.cap_after_error):
             return
-        state.history = {**state.history, "regrowth_cap": c.regrowth_cap * dt, "regrowth_release": dt}
+        control = replace(state.history.control, regrowth_cap=c.regrowth_cap * dt, regrowth_release=dt)
+        state.history = replace(state.history, control=control)
 
-    def _capped(self, state: SolverState, previous: dict[str, Any], proposal: float) -> float:
-        """``proposal`` within the regrowth cap of ``previous``; the grown cap into ``state.history``.
+    def _capped(
+        self, previous: ControlHistory, control: ControlHistory, proposal: float
+    ) -> tuple[float, ControlHistory]:
+        """``proposal`` within the regrowth cap of ``previous``, and ``control`` with the grown cap.
 
         The cap bounds the next step, then grows by ``regrowth_rate``; once
         it passes the rejected step (``regrowth_release``) it is dropped.
         """
-        if "regrowth_cap" not in previous:
-            return proposal
-        cap, release = float(previous["regrowth_cap"]), float(previous["regrowth_release"])
+        if previous.regrowth_cap is None or previous.regrowth_release is None:
+            return proposal, control
+        cap, release = float(previous.regrowth_cap), float(previous.regrowth_release)
         grown = cap * self.control.regrowth_rate
         if grown <= release:
-            state.history = {**state.history, "regrowth_cap": grown, "regrowth_release": release}
-        return min(proposal, max(cap, self.control.dt_min))
+            control = replace(control, regrowth_cap=grown, regrowth_release=release)
+        return min(proposal, max(cap, self.control.dt_min)), control
 
     def _retry(self, state: SolverState, dt: float, retries: int, reason: str) -> None:
         c = self.control

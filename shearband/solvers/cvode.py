@@ -44,9 +44,10 @@ from sksundae.cvode import CVODE, CVODEJacTimes, CVODEPrecond  # type: ignore[im
 from ..errors import StepFailed
 from ..model.bordered import BorderedLU, BorderedMatrix
 from ..model.layer import LayerModel
-from .controller import NUMERICAL_ERRORS, SolverState, numerical_failure
+from .controller import NUMERICAL_ERRORS, numerical_failure
 from .restarting import Restarting
 from .settings import StepControl, Tolerances
+from .state import SolverState
 
 #: CVODE's linear solvers here: GMRES preconditioned by the bordered LU, or SuperLU_MT.
 LINEAR_SOLVERS = ("bordered", "sparse")

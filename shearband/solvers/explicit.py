@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Stepper, StepResult
+from .state import StepperHistory
 
 
 class _Explicit(Stepper):
@@ -36,8 +37,13 @@ class _Explicit(Stepper):
         u[-1] = m.stress_of_step(u[:-1], u[-1], u[-1], 1.0, t)
         return u
 
-    def start(self, t, u):
-        return {"F": self.model.rate(self.consistent(u, t), t)}
+    def start(self, t: float, u: np.ndarray) -> StepperHistory:
+        return StepperHistory(F=self.model.rate(self.consistent(u, t), t))
+
+    def first_stage(self, history: StepperHistory) -> np.ndarray:
+        """``f`` at the step's start: the rate the last step ended with (first same as last)."""
+        assert history.F is not None, "an explicit scheme starts from the rate of the last step"
+        return self.f_of(history.F)
 
     def stage(self, t: float, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.model.check(u)
@@ -54,12 +60,12 @@ class ForwardEuler(_Explicit):
     name = "forward_euler"
     order = 1
 
-    def attempt(self, t, u0, dt, history):
-        f0 = self.f_of(history["F"])
+    def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
+        f0 = self.first_stage(history)
         u1, f1 = self.stage(t + dt, u0 + dt * f0)
         e = 0.5 * dt * (f1 - f0)
         big_f1 = f1 * self.model.mass
-        return StepResult(u1, self.error_norm(e, u0, u1), {"F": big_f1})
+        return StepResult(u1, self.error_norm(e, u0, u1), StepperHistory(F=big_f1))
 
 
 class RK23(_Explicit):
@@ -68,10 +74,10 @@ class RK23(_Explicit):
     name = "rk23"
     order = 3
 
-    def attempt(self, t, u0, dt, history):
-        k1 = self.f_of(history["F"])
+    def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
+        k1 = self.first_stage(history)
         _, k2 = self.stage(t + 0.5 * dt, u0 + 0.5 * dt * k1)
         _, k3 = self.stage(t + 0.75 * dt, u0 + 0.75 * dt * k2)
         u1, k4 = self.stage(t + dt, u0 + dt * (2.0 / 9.0 * k1 + 1.0 / 3.0 * k2 + 4.0 / 9.0 * k3))
         e = dt * (-5.0 / 72.0 * k1 + 1.0 / 12.0 * k2 + 1.0 / 9.0 * k3 - 1.0 / 8.0 * k4)
-        return StepResult(u1, self.error_norm(e, u0, u1), {"F": k4 * self.model.mass})
+        return StepResult(u1, self.error_norm(e, u0, u1), StepperHistory(F=k4 * self.model.mass))

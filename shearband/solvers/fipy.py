@@ -84,8 +84,6 @@ pysparse needed).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from fipy import (
     CellVariable,
@@ -102,6 +100,7 @@ from ..model.layer import LayerModel
 from .base import Tolerances
 from .implicit import BDF2, BackwardEuler
 from .settings import Sweeps
+from .state import StepperHistory
 
 #: Relative tolerance (on ||b||) of FiPy's LU solve with iterative refinement:
 #: far below any sweep tolerance, so the linear solve never limits agreement.
@@ -280,13 +279,13 @@ class FipyStepper(BackwardEuler):
 
     # -- one step ------------------------------------------------------------
     def solve(
-        self, u_old: np.ndarray, h: float, t1: float, guess: np.ndarray, history: dict[str, Any]
-    ) -> tuple[np.ndarray, np.ndarray, int, dict[str, Any]]:
+        self, u_old: np.ndarray, h: float, t1: float, guess: np.ndarray, history: StepperHistory
+    ) -> tuple[np.ndarray, np.ndarray, int, StepperHistory]:
         """The implicit solve of the native scheme by sweeps (:meth:`_solve`); the sweep count as
         iterations, the carried contraction rate into the history."""
         chi_old, s_old = self.model.split(u_old)
-        u1, sweeps, carry = self._solve(chi_old, s_old, h, t1, guess, history.get("sweep_rate"))
-        return u1, self.model.rate(u1, t1), sweeps, ({} if carry is None else {"sweep_rate": carry})
+        u1, sweeps, carry = self._solve(chi_old, s_old, h, t1, guess, history.sweep_rate)
+        return u1, self.model.rate(u1, t1), sweeps, StepperHistory(sweep_rate=carry)
 
 
 class FipyBDF2(FipyStepper, BDF2):

@@ -15,11 +15,12 @@ crank_nicolson     2      M(u1 - u0) = dt/2 (F(u1) + F(u0)); e = 1/5 (u1 - u_pre
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import replace
 
 import numpy as np
 
 from .base import Stepper, StepResult
+from .state import StepperHistory
 
 
 def bdf2_coefficients(dt: float, dt_prev: float) -> tuple[float, float, float]:
@@ -38,26 +39,28 @@ class BackwardEuler(Stepper):
     The implicit equation is solved by :meth:`solve` (Newton here; FiPy's
     sweeps in :class:`~shearband.solvers.fipy.FipyStepper`), so a backend
     that solves it otherwise inherits the scheme, its error estimate and its
-    history unchanged.
+    history unchanged (plus what its solve keeps, :meth:`solve`).
     """
 
     name = "backward_euler"
     order = 1
 
     def solve(
-        self, u_old: np.ndarray, h: float, t1: float, guess: np.ndarray, history: dict[str, Any]
-    ) -> tuple[np.ndarray, np.ndarray, int, dict[str, Any]]:
+        self, u_old: np.ndarray, h: float, t1: float, guess: np.ndarray, history: StepperHistory
+    ) -> tuple[np.ndarray, np.ndarray, int, StepperHistory]:
         """Solve ``M (u - u_old) = h F(u, t1)`` from ``guess``.
 
-        Returns ``u``, ``F(u, t1)``, the iterations and what the step adds to its history.
+        Returns ``u``, ``F(u, t1)``, the iterations and what the solve keeps in the
+        history (Newton: nothing; the scheme adds ``F``, ``u_prev`` and ``dt_prev``).
         """
         u1, f1, its = self.newton(guess, self.model.mass * u_old, h, t1)
-        return u1, f1, its, {}
+        return u1, f1, its, StepperHistory()
 
-    def attempt(self, t, u0, dt, history):
-        u1, f1, its, extra = self.solve(u0, dt, t + dt, self.guess(u0, dt, history), history)
-        e = 0.5 * dt * (self.f_of(f1) - self.f_of(history["F"]))
-        return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt, **extra}, its)
+    def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
+        assert history.F is not None, "an implicit step's error estimate needs the rate at its start"
+        u1, f1, its, solved = self.solve(u0, dt, t + dt, self.guess(u0, dt, history), history)
+        e = 0.5 * dt * (self.f_of(f1) - self.f_of(history.F))
+        return StepResult(u1, self.error_norm(e, u0, u1), replace(solved, F=f1, u_prev=u0, dt_prev=dt), its)
 
 
 class BDF2(BackwardEuler):
@@ -76,15 +79,13 @@ class BDF2(BackwardEuler):
     order = 2
     max_step_ratio = 2.4
 
-    def attempt(self, t, u0, dt, history):
-        if "u_prev" not in history:
+    def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
+        if history.u_prev is None or history.dt_prev is None:
             return super().attempt(t, u0, dt, history)
-        c0, c1, h = bdf2_coefficients(dt, history["dt_prev"])
-        u1, f1, its, extra = self.solve(
-            c0 * u0 - c1 * history["u_prev"], h, t + dt, self.guess(u0, dt, history), history
-        )
+        c0, c1, h = bdf2_coefficients(dt, history.dt_prev)
+        u1, f1, its, solved = self.solve(c0 * u0 - c1 * history.u_prev, h, t + dt, self.guess(u0, dt, history), history)
         e = 0.4 * (u1 - self.hermite_predictor(u0, dt, history))
-        return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt, **extra}, its)
+        return StepResult(u1, self.error_norm(e, u0, u1), replace(solved, F=f1, u_prev=u0, dt_prev=dt), its)
 
 
 class CrankNicolson(Stepper):
@@ -97,13 +98,14 @@ class CrankNicolson(Stepper):
     name = "crank_nicolson"
     order = 2
 
-    def attempt(self, t, u0, dt, history):
+    def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
+        assert history.F is not None, "the trapezoidal rule needs the rate at the step's start"
         m = self.model
-        f0 = history["F"]
+        f0 = history.F
         r = m.mass * u0 + 0.5 * dt * f0
         u1, f1, its = self.newton(self.guess(u0, dt, history), r, 0.5 * dt, t + dt)
-        if "u_prev" in history:
+        if history.u_prev is not None:
             e = 0.2 * (u1 - self.hermite_predictor(u0, dt, history))
         else:
             e = 0.5 * dt * (self.f_of(f1) - self.f_of(f0))
-        return StepResult(u1, self.error_norm(e, u0, u1), {"F": f1, "u_prev": u0, "dt_prev": dt}, its)
+        return StepResult(u1, self.error_norm(e, u0, u1), StepperHistory(F=f1, u_prev=u0, dt_prev=dt), its)

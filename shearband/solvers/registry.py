@@ -24,11 +24,12 @@ import numpy as np
 
 from ..model.layer import LayerModel
 from .base import Stepper
-from .controller import Controller, SolverState
+from .controller import Controller
 from .explicit import RK23, ForwardEuler
 from .implicit import BDF2, BackwardEuler, CrankNicolson
 from .rosenbrock import Rodas4P, Ros34PW2
 from .settings import SolverSettings
+from .state import SolverState
 
 
 class Integrator(Protocol):

@@ -19,8 +19,9 @@ import numpy as np
 
 from ..errors import SolverStopped
 from ..model.layer import LayerModel
-from .controller import NUMERICAL_ERRORS, SolverState, numerical_failure
+from .controller import NUMERICAL_ERRORS, numerical_failure
 from .settings import StepControl, Tolerances
+from .state import SolverState
 
 
 class Restarting:
@@ -39,7 +40,7 @@ class Restarting:
         self.inv_mass = 1.0 / model.mass
 
     def initial_state(self, t: float, u: np.ndarray, dt: float) -> SolverState:
-        return SolverState(t=t, u=u.copy(), dt=dt, history={})
+        return SolverState(t=t, u=u.copy(), dt=dt)
 
     def integrate(
         self, state: SolverState, t_end: float, first: float, on_step: Callable[[SolverState], None] | None

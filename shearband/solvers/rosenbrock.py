@@ -31,8 +31,8 @@ forcing (the layer itself is autonomous): a central difference of it.
 
 The Jacobian is evaluated afresh at every step (kept only for the retries
 of a rejected step, from the same state), so a step depends on
-``(t, u0, dt)`` alone; the history holds only the controller's last
-accepted step and error, and a resumed run is exact.
+``(t, u0, dt)`` alone: the stepper keeps no history (the controller keeps
+its last accepted step and error), and a resumed run is exact.
 
 ROS34PW2 (Rang & Angermann 2005) is the same kind of step with four stages:
 order 3 with an embedded order-2 solution, stiffly accurate and L-stable,
@@ -48,13 +48,13 @@ given in the original form ``(alpha, Gamma, b, b_hat)`` and transformed once
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from ..errors import StepFailed
 from ..model.bordered import BorderedMatrix
 from .base import Stepper, StepResult
+from .state import StepperHistory
 
 #: RODAS4P in the transformed variables: gamma, the a_ij and C_ij (row i = stage i+1),
 #: the stage times c_i and the time-derivative weights d_i.
@@ -83,8 +83,8 @@ class _Rosenbrock(Stepper):
 
     predictive_control = True
 
-    def start(self, t: float, u: np.ndarray) -> dict[str, Any]:
-        return {}
+    def start(self, t: float, u: np.ndarray) -> StepperHistory:
+        return StepperHistory()
 
     def _rate_and_jacobian(self, u0: np.ndarray, t: float) -> tuple[np.ndarray, BorderedMatrix]:
         """``F`` and ``J`` at the step's start, kept for the retries of a rejected step.
@@ -114,7 +114,7 @@ class _Rosenbrock(Stepper):
         if np.any(u[:-1] <= 0.0):
             raise StepFailed("stage left chi > 0")
 
-    def attempt(self, t, u0, dt, history):
+    def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
         try:
             return self._attempt(t, u0, dt)
         except (FloatingPointError, ArithmeticError) as err:  # a wild stage under np.seterr(raise)
@@ -167,7 +167,7 @@ class Rodas4P(_Rosenbrock):
                 rhs += (h * D[i]) * ft
             k.append(lu.solve(gh * rhs))
         u1 = self._on_constraint(u_stage + k[5], t + h)
-        return StepResult(u1, self.error_norm(k[5], u0, u1), {}, 1)
+        return StepResult(u1, self.error_norm(k[5], u0, u1), StepperHistory(), 1)
 
 
 @dataclass(frozen=True)
@@ -265,4 +265,4 @@ class Ros34PW2(_Rosenbrock):
         u1 = u0 + tab.m @ stages
         error = tab.e @ stages
         u1 = self._on_constraint(u1, t + h)
-        return StepResult(u1, self.error_norm(error, u0, u1), {}, 1)
+        return StepResult(u1, self.error_norm(error, u0, u1), StepperHistory(), 1)

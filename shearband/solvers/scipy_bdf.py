@@ -20,8 +20,8 @@ from scipy.integrate import BDF
 from scipy.sparse import csc_matrix
 
 from ..errors import StepFailed
-from .controller import SolverState
 from .restarting import Restarting
+from .state import SolverState
 
 
 class ScipyBDF(Restarting):

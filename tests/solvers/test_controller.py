@@ -40,6 +40,7 @@ from shearband.physics.params import make_parameters
 from shearband.solvers.base import Stepper, StepResult, Tolerances
 from shearband.solvers.controller import Controller, StepControl
 from shearband.solvers.implicit import BDF2
+from shearband.solvers.state import StepperHistory
 
 
 class _NoModel:
@@ -72,15 +73,15 @@ class ScriptedStepper(Stepper):
         self.max_step_ratio = max_step_ratio
         self.attempts: list[tuple[float, float]] = []
 
-    def start(self, t: float, u: np.ndarray) -> dict[str, Any]:
-        return {}
+    def start(self, t: float, u: np.ndarray) -> StepperHistory:
+        return StepperHistory()
 
-    def attempt(self, t: float, u0: np.ndarray, dt: float, history: dict[str, Any]) -> StepResult:
+    def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
         self.attempts.append((t, dt))
         err = self.script.pop(0) if self.script else self.default
         if isinstance(err, Exception):
             raise err
-        return StepResult(u0 + dt, float(err), {}, 0)
+        return StepResult(u0 + dt, float(err), StepperHistory(), 0)
 
 
 def run(stepper: ScriptedStepper, targets: list[float], dt0: float = 0.01, **control):
@@ -316,7 +317,7 @@ def test_an_error_rejection_caps_unless_told_not_to():
 
 def test_the_cap_lives_in_the_history_and_a_copy_of_the_state_continues_exactly():
     """Targets every 0.025 after a failure at dt = 0.01, the cap growing 2 % a step: it outlives the first
-    target and is in ``state.history`` there.
+    target and is in the controller's part of ``state.history`` there (none of it in the stepper's).
 
     A run stopped at t = 0.025 (cap active) and continued from a deep copy
     of its state by a new controller and stepper ends where the
@@ -332,7 +333,7 @@ def test_the_cap_lives_in_the_history_and_a_copy_of_the_state_continues_exactly(
     ctl = Controller(ScriptedStepper([StepFailed("non-finite values")], default=0.0), StepControl(regrowth_rate=1.02))
     state = ctl.initial_state(0.0, np.zeros(1), 0.01)
     ctl.advance_to(state, targets[0])
-    assert "regrowth_cap" in state.history
+    assert state.history.control.regrowth_cap is not None and state.history.stepper == StepperHistory()
     copied = copy.deepcopy(state)
     fresh = Controller(ScriptedStepper(default=0.0), StepControl(regrowth_rate=1.02))
     for t_end in targets[1:]:

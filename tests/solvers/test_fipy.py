@@ -286,8 +286,8 @@ def test_one_step_equals_native_backward_euler(source, diffusivity, forced, rigi
     assert np.max(np.abs(b.u - u0) / u0) > 1e-4  # the step does something
     np.testing.assert_allclose(b.u, a.u, rtol=1e-10, atol=0.0)
     assert b.error == pytest.approx(a.error, rel=1e-8)
-    np.testing.assert_allclose(b.history["F"], a.history["F"], rtol=1e-6, atol=1e-12)
-    assert b.history["dt_prev"] == dt and b.history["u_prev"] is u0
+    np.testing.assert_allclose(b.history.F, a.history.F, rtol=1e-6, atol=1e-12)
+    assert b.history.dt_prev == dt and b.history.u_prev is u0
     assert b.newton_iterations >= 2
 
 
@@ -383,8 +383,8 @@ def forming_band_attempts(mode: str = "elastic"):
 
     def recording_attempt(t, u0, dt, history):
         result = attempt(t, u0, dt, history)
-        if "u_prev" in history:
-            attempts.append(((t, u0.copy(), dt, dict(history)), result.newton_iterations))
+        if history.u_prev is not None:
+            attempts.append(((t, u0.copy(), dt, history), result.newton_iterations))
         return result
 
     stepper.attempt = recording_attempt
@@ -481,7 +481,7 @@ def test_resume_between_frames_is_exact_with_the_carried_sweep_rate(tmp_path):
     through ``save_checkpoint``/``read_checkpoint`` and a new Simulation (a fresh FiPy stepper),
     ends bit for bit where the uninterrupted default run does."""
     state, mid, resumed = resume_between_frames(seeded_case("fipy", stepper="bdf2"), 12, tmp_path)
-    assert "sweep_rate" in mid.history
+    assert mid.history.stepper.sweep_rate is not None
     assert resumed.steps > 12
     assert np.array_equal(resumed.u, state.u)
     assert (resumed.dt, resumed.steps, resumed.rejected) == (state.dt, state.steps, state.rejected)

@@ -111,13 +111,13 @@ def test_resume_from_a_checkpoint_between_frames_is_exact(tmp_path):
 
     The localizing scene on 60 cells to strain 0.05.  The uninterrupted run
     records its state after step 25 (between frames, the predictive
-    controller's memory in the history); that state goes through
+    controller's memory in its history); that state goes through
     ``save_checkpoint``/``read_checkpoint`` and a new Simulation (a fresh
     stepper, no cached Jacobian) continues it to the end.  u, dt and the
     step counts must be identical.
     """
     state, mid, resumed = resume_between_frames(case_from_dict(scene(60, 0.05)), 25, tmp_path)
-    assert "accepted_dt" in mid.history
+    assert mid.history.control.accepted_dt is not None
     assert np.array_equal(resumed.u, state.u)
     assert resumed.dt == state.dt
     assert (resumed.steps, resumed.rejected) == (state.steps, state.rejected)
@@ -130,7 +130,7 @@ def test_resume_with_the_regrowth_cap_active_is_exact(tmp_path, stepper):
     in the history and the resumed run ends bit for bit where the uninterrupted one does."""
     case = case_from_dict(scene(60, 0.5, stepper=stepper, rtol=0.1, atol=1e-5))
     state, mid, resumed = resume_between_frames(case, 6, tmp_path)
-    assert "regrowth_cap" in mid.history and state.rejected > 0
+    assert mid.history.control.regrowth_cap is not None and state.rejected > 0
     assert np.array_equal(resumed.u, state.u)
     assert resumed.dt == state.dt
     assert (resumed.steps, resumed.rejected) == (state.steps, state.rejected)
