@@ -1,53 +1,30 @@
-"""Rosenbrock (linearly implicit) schemes: RODAS4P (order 4, six stages) and ROS34PW2 (order 3, four).
+"""Rosenbrock (linearly implicit) schemes: one loop, each scheme its tableau.
 
-Both are stiffly accurate and L-stable; RODAS4P is described first, then
-ROS34PW2, the cheaper step for loose tolerances (:class:`Ros34PW2`).
+In the transformed variables of Hairer & Wanner (*Solving ODEs II*, IV.7,
+with a mass matrix, the form of their code RODAS), a step of ``s`` stages is::
 
-A Rosenbrock step needs no Newton iteration: every stage is one linear solve
-with the same matrix ``E = M/(gamma h) - J`` (``J = dF/du`` at the start
-of the step), so a step costs one Jacobian, one O(N) factorization of the
-bordered matrix (:meth:`~shearband.model.bordered.BorderedMatrix.factor`) and six solves and rate
-evaluations.  In the form of Hairer & Wanner (*Solving ODEs II*, IV.7,
-with a mass matrix, the form of their code RODAS), with ``U_1 = u0``::
+    (M/(gamma h) - J) k_i = F(t + alpha_i h, u0 + sum_{j<i} a_ij k_j) + M sum_{j<i} (C_ij / h) k_j
+                            + h gamma_i dF/dt,                                        i = 1..s
+    u1 = u0 + sum_i m_i k_i,      local error  sum_i e_i k_i
 
-    E k_i = F(t + c_i h, U_i) + M sum_{j<i} (C_ij / h) k_j + h d_i dF/dt,    i = 1..6
-    U_i   = u0 + sum_{j<i} a_ij k_j   (i = 2..5),     U_6 = U_5 + k_5,     u1 = U_6 + k_6
-
-``U_5`` and ``U_6`` sit at ``t + h``; ``U_6`` is the order-3 embedded
-solution and ``u1`` the order-4 one.  The scheme is stiffly accurate
-(``u1`` is the last stage), hence L-stable and fit for the index-1 system
-of rigid loading, whose algebraic stress row (``M = 0``) is solved with the
-stages; the stress of ``u1`` is then put back on the constraint
-``<q(s, chi)> = q_b`` (linear stages meet it only to the local error).
-The local error estimate is ``k_6 = u1 - U_6``: the step advances
-with the order-4 solution, so the step-size exponent is ``1/4``
-(``estimate_order`` 3), and the controller adds Gustafsson's predictive
-limit (``predictive_control``).
-
-Coefficients: RODAS4P (Steinebach 1995), the RODAS form with the order
-conditions of the Prothero-Robinson model added, which keeps order 4 on
-stiff semi-discretized PDEs.  ``dF/dt`` comes only from a manufactured
-forcing (the layer itself is autonomous): a central difference of it.
+with ``J = dF/du`` at the start: one Jacobian, one O(N) factorization of
+the bordered matrix and ``s`` solves per step, no Newton iteration.  Both
+schemes are stiffly accurate (``u1`` is the last stage), hence L-stable and
+fit for the index-1 system of rigid loading, whose algebraic stress row
+(``M = 0``) is solved with the stages; the stress of ``u1`` is then put back
+on the constraint ``<q(s, chi)> = q_b``.  The controller adds Gustafsson's
+predictive limit.  ``dF/dt`` comes only from a manufactured forcing (the
+layer is autonomous): a central difference of it.
 
 The Jacobian is evaluated afresh at every step (kept only for the retries
 of a rejected step, from the same state), so a step depends on
-``(t, u0, dt)`` alone: the stepper keeps no history (the controller keeps
-its last accepted step and error), and a resumed run is exact.
-
-ROS34PW2 (Rang & Angermann 2005) is the same kind of step with four stages:
-order 3 with an embedded order-2 solution, stiffly accurate and L-stable,
-order 3 also for index-1 DAEs (the rigid stress row), and a W-method (its
-order holds with an inexact Jacobian).  A step costs one Jacobian and three
-further rate evaluations instead of five; its stage coefficients are small
-(|a_ij| <= 2.3 against 16 in RODAS4P), so the stages stray less far from
-the solution, where chi <= 0 would fail the step.  Its coefficients are
-given in the original form ``(alpha, Gamma, b, b_hat)`` and transformed once
-(:func:`transformed`).
+``(t, u0, dt)`` alone and a resumed run is exact.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -56,17 +33,75 @@ from ..model.bordered import BorderedMatrix
 from .base import Stepper, StepResult
 from .state import StepperHistory
 
-#: RODAS4P in the transformed variables: gamma, the a_ij and C_ij (row i = stage i+1),
-#: the stage times c_i and the time-derivative weights d_i.
-GAMMA = 0.25
-A = (
+
+@dataclass(frozen=True)
+class Tableau:
+    """A Rosenbrock method in the transformed variables, its order and its source.
+
+    ``a`` and ``c`` strictly lower (row i = stage i), the step weights ``m``,
+    the error weights ``e = m - m_hat``, ``gamma``, the stage times
+    ``alpha`` and the time-derivative weights ``gamma_i``; the local error is
+    ``O(h^(estimate_order + 1))``.
+    """
+
+    gamma: float
+    a: np.ndarray
+    c: np.ndarray
+    m: np.ndarray
+    e: np.ndarray
+    alpha: np.ndarray
+    gamma_i: np.ndarray
+    order: int
+    estimate_order: int
+    citation: str
+
+
+def transformed(
+    alpha: np.ndarray,
+    big_gamma: np.ndarray,
+    b: np.ndarray,
+    b_hat: np.ndarray,
+    order: int,
+    estimate_order: int,
+    citation: str,
+) -> Tableau:
+    """The tableau of ``(alpha_ij, gamma_ij, b, b_hat)`` (``big_gamma`` with its diagonal)::
+
+    a = alpha Gamma^-1,  C = diag(1/gamma) - Gamma^-1,  m = b Gamma^-1,  m_hat = b_hat Gamma^-1
+    """
+    inv = np.linalg.inv(big_gamma)
+    gamma = float(big_gamma[0, 0])
+    return Tableau(
+        gamma,
+        alpha @ inv,
+        np.tril(np.eye(len(b)) / gamma - inv, -1),
+        b @ inv,
+        (b - b_hat) @ inv,
+        alpha.sum(axis=1),
+        big_gamma.sum(axis=1),
+        order,
+        estimate_order,
+        citation,
+    )
+
+
+def _strictly_lower(rows: tuple[tuple[float, ...], ...]) -> np.ndarray:
+    """The square matrix whose row i starts with ``rows[i]`` (zeros elsewhere)."""
+    out = np.zeros((len(rows), len(rows)))
+    for i, row in enumerate(rows):
+        out[i, : len(row)] = row
+    return out
+
+
+#: RODAS4P's a_ij (stages 1-5) and C_ij (stages 1-6), as published in the transformed variables.
+_RODAS4P_A = (
     (),
     (3.0,),
     (1.831036793486759, 0.4955183967433795),
     (2.304376582692669, -0.05249275245743001, -1.176798761832782),
     (-7.170454962423024, -4.741636671481785, -16.31002631330971, -1.062004044111401),
 )
-C = (
+_RODAS4P_C = (
     (),
     (-12.0,),
     (-8.791795173947035, -2.207865586973518),
@@ -74,13 +109,69 @@ C = (
     (34.19095006749676, 15.49671153725963, 54.74760875964130, 14.16005392148534),
     (34.62605830930532, 15.30084976114473, 56.99955578662667, 18.40807009793095, -5.714285714285717),
 )
-TIMES = (0.0, 0.75, 0.21, 0.63, 1.0, 1.0)
-D = (0.25, -0.5, -0.023504, -0.0362, 0.0, 0.0)
+#: RODAS4P: order 4 with an embedded order 3, six stages; the order conditions of the
+#: Prothero-Robinson model added keep order 4 on stiff semi-discretized PDEs.  In the RODAS
+#: form the last two stages sit at t + h: U_6 = U_5 + k_5 is the embedded solution and
+#: u1 = U_6 + k_6, so the error estimate is k_6.
+RODAS4P = Tableau(
+    gamma=0.25,
+    a=_strictly_lower((*_RODAS4P_A, (*_RODAS4P_A[-1], 1.0))),
+    c=_strictly_lower(_RODAS4P_C),
+    m=np.array([*_RODAS4P_A[-1], 1.0, 1.0]),
+    e=np.eye(6)[5],
+    alpha=np.array([0.0, 0.75, 0.21, 0.63, 1.0, 1.0]),
+    gamma_i=np.array([0.25, -0.5, -0.023504, -0.0362, 0.0, 0.0]),
+    order=4,
+    estimate_order=3,
+    citation="Steinebach (1995), Order-reduction of ROW-methods for DAEs and method of lines applications, "
+    "Preprint 1741, TH Darmstadt",
+)
+
+_G = 0.435866521508459
+#: ROS34PW2 (Rang & Angermann 2005, Table 2.5): alpha_ij, gamma_ij (diagonal gamma), b, b_hat.
+ROS34PW2_ALPHA = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0],
+        [0.87173304301691801, 0.0, 0.0, 0.0],
+        [0.84457060015369423, -0.11299064236484185, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
+    ]
+)
+ROS34PW2_GAMMA = np.array(
+    [
+        [_G, 0.0, 0.0, 0.0],
+        [-0.87173304301691801, _G, 0.0, 0.0],
+        [-0.90338057013044082, 0.054180672388095326, _G, 0.0],
+        [0.24212380706095346, -1.2232505839045147, 0.54526025533510214, _G],
+    ]
+)
+ROS34PW2_B = np.array([0.24212380706095346, -1.2232505839045147, 1.5452602553351020, _G])
+ROS34PW2_B_HAT = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
+#: ROS34PW2: order 3 with an embedded order 2, four stages, order 3 also for index-1 DAEs
+#: (the rigid stress row), and a W-method (its order holds with an inexact Jacobian).  Its
+#: stage coefficients are small (|a_ij| <= 2.3 against 16 in RODAS4P), so the stages stray
+#: less far from the solution, where chi <= 0 would fail the step.
+ROS34PW2 = transformed(
+    ROS34PW2_ALPHA,
+    ROS34PW2_GAMMA,
+    ROS34PW2_B,
+    ROS34PW2_B_HAT,
+    order=3,
+    estimate_order=2,
+    citation="Rang & Angermann (2005), New Rosenbrock W-methods of order 3 for partial differential "
+    "algebraic equations of index 1, BIT 45, 761-787",
+)
 
 
-class _Rosenbrock(Stepper):
-    """What the Rosenbrock steppers share: the cached start, dF/dt, the stage checks."""
+def combination(weights: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """``sum_j weights_j k_j``, summed in order (rounding as a loop's; no threaded BLAS)."""
+    return np.einsum("j,jk->k", weights, k)
 
+
+class Rosenbrock(Stepper):
+    """The Rosenbrock step of :attr:`tableau`: one factorization per step, one solve per stage."""
+
+    tableau: ClassVar[Tableau]
     predictive_control = True
 
     def start(self, t: float, u: np.ndarray) -> StepperHistory:
@@ -108,10 +199,11 @@ class _Rosenbrock(Stepper):
         hi, lo = forcing(t + delta), forcing(t - delta)
         return np.append(hi[0] - lo[0], hi[1] - lo[1]) / (2.0 * delta)
 
-    def _stage_state(self, u: np.ndarray) -> None:
-        if not np.all(np.isfinite(u)):
+    @staticmethod
+    def _stage_state(u: np.ndarray) -> None:
+        if not np.isfinite(u).all():
             raise StepFailed("non-finite stage values")
-        if np.any(u[:-1] <= 0.0):
+        if (u[:-1] <= 0.0).any():
             raise StepFailed("stage left chi > 0")
 
     def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
@@ -121,7 +213,27 @@ class _Rosenbrock(Stepper):
             raise StepFailed(f"floating-point error in a stage ({err})") from None
 
     def _attempt(self, t: float, u0: np.ndarray, dt: float) -> StepResult:
-        raise NotImplementedError
+        m, tab, h = self.model, self.tableau, dt
+        f0, jac = self._rate_and_jacobian(u0, t)
+        if not np.isfinite(f0).all():
+            raise StepFailed("non-finite rate")
+        gh = tab.gamma * h
+        lu = jac.shifted(m.mass, gh).factor()  # gamma h (M/(gamma h) - J)
+        ft = self._time_derivative(t, h)
+        k = np.empty((tab.m.size, u0.size))
+        for i in range(tab.m.size):
+            if i == 0:
+                rhs = f0
+            else:
+                u_stage = u0 + combination(tab.a[i, :i], k[:i])
+                self._stage_state(u_stage)
+                big_f = m.rate(u_stage, t + tab.alpha[i] * h)
+                rhs = big_f + m.mass * combination(tab.c[i, :i] / h, k[:i])
+            if ft is not None and tab.gamma_i[i] != 0.0:
+                rhs = rhs + (h * tab.gamma_i[i]) * ft
+            lu.solve(gh * rhs, out=k[i])
+        u1 = self._on_constraint(u0 + combination(tab.m, k), t + h)
+        return StepResult(u1, self.error_norm(combination(tab.e, k), u0, u1), StepperHistory(), 1)
 
     def _on_constraint(self, u1: np.ndarray, t1: float) -> np.ndarray:
         """Rigid loading: the stress of ``u1`` that carries q_b at its chi (the stages meet it to the local error)."""
@@ -131,138 +243,19 @@ class _Rosenbrock(Stepper):
         return u1
 
 
-class Rodas4P(_Rosenbrock):
+class Rodas4P(Rosenbrock):
     """RODAS4P: Rosenbrock, order 4 (embedded 3), stiffly accurate, one factorization per step."""
 
     name = "rodas4p"
-    order = 4
-    #: order of the local error estimate's leading term is dt^(estimate_order + 1)
-    estimate_order = 3
-
-    def _attempt(self, t: float, u0: np.ndarray, dt: float) -> StepResult:
-        m = self.model
-        h = dt
-        f0, jac = self._rate_and_jacobian(u0, t)
-        if not np.all(np.isfinite(f0)):
-            raise StepFailed("non-finite rate")
-        gh = GAMMA * h
-        lu = jac.shifted(m.mass, gh).factor()  # gamma h E
-        ft = self._time_derivative(t, h)
-        k: list[np.ndarray] = []
-        u_stage = u0
-        for i in range(6):
-            if i == 0:
-                big_f = f0
-            else:
-                if i < 5:
-                    u_stage = u0 + sum(a * kj for a, kj in zip(A[i], k))
-                else:  # U_6 = U_5 + k_5: the embedded solution
-                    u_stage = u_stage + k[4]
-                self._stage_state(u_stage)
-                big_f = m.rate(u_stage, t + TIMES[i] * h)
-            rhs = big_f.copy()
-            if i:
-                rhs += m.mass * sum((c / h) * kj for c, kj in zip(C[i], k))
-            if ft is not None and D[i] != 0.0:
-                rhs += (h * D[i]) * ft
-            k.append(lu.solve(gh * rhs))
-        u1 = self._on_constraint(u_stage + k[5], t + h)
-        return StepResult(u1, self.error_norm(k[5], u0, u1), StepperHistory(), 1)
+    tableau = RODAS4P
+    order = RODAS4P.order
+    estimate_order = RODAS4P.estimate_order
 
 
-@dataclass(frozen=True)
-class Tableau:
-    """A Rosenbrock method in the transformed variables of Hairer & Wanner (IV.7).
-
-    ``a`` and ``c`` (strictly lower, row i = stage i), the step weights ``m``
-    and the error weights ``e = m - m_hat``, ``gamma``, the stage times
-    ``alpha_i`` and the time-derivative weights ``gamma_i``.
-    """
-
-    gamma: float
-    a: np.ndarray
-    c: np.ndarray
-    m: np.ndarray
-    e: np.ndarray
-    alpha: np.ndarray
-    gamma_i: np.ndarray
-
-
-def transformed(alpha: np.ndarray, big_gamma: np.ndarray, b: np.ndarray, b_hat: np.ndarray) -> Tableau:
-    """The transformed tableau of ``(alpha_ij, gamma_ij, b, b_hat)`` (``big_gamma`` with its diagonal)::
-
-    a = alpha Gamma^-1,  C = diag(1/gamma) - Gamma^-1,  m = b Gamma^-1,  m_hat = b_hat Gamma^-1
-    """
-    inv = np.linalg.inv(big_gamma)
-    gamma = float(big_gamma[0, 0])
-    return Tableau(
-        gamma,
-        alpha @ inv,
-        np.tril(np.eye(len(b)) / gamma - inv, -1),
-        b @ inv,
-        (b - b_hat) @ inv,
-        alpha.sum(axis=1),
-        big_gamma.sum(axis=1),
-    )
-
-
-_G = 0.435866521508459
-#: ROS34PW2 (Rang & Angermann 2005, Table 2.5): alpha_ij, gamma_ij (diagonal gamma), b, b_hat.
-ROS34PW2_ALPHA = np.array(
-    [
-        [0.0, 0.0, 0.0, 0.0],
-        [0.87173304301691801, 0.0, 0.0, 0.0],
-        [0.84457060015369423, -0.11299064236484185, 0.0, 0.0],
-        [0.0, 0.0, 1.0, 0.0],
-    ]
-)
-ROS34PW2_GAMMA = np.array(
-    [
-        [_G, 0.0, 0.0, 0.0],
-        [-0.87173304301691801, _G, 0.0, 0.0],
-        [-0.90338057013044082, 0.054180672388095326, _G, 0.0],
-        [0.24212380706095346, -1.2232505839045147, 0.54526025533510214, _G],
-    ]
-)
-ROS34PW2_B = np.array([0.24212380706095346, -1.2232505839045147, 1.5452602553351020, _G])
-ROS34PW2_B_HAT = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
-
-
-class Ros34PW2(_Rosenbrock):
+class Ros34PW2(Rosenbrock):
     """ROS34PW2: Rosenbrock-W, order 3 (embedded 2), stiffly accurate, four stages per step."""
 
     name = "ros34pw2"
-    order = 3
-    estimate_order = 2
-    tableau = transformed(ROS34PW2_ALPHA, ROS34PW2_GAMMA, ROS34PW2_B, ROS34PW2_B_HAT)
-
-    def _attempt(self, t: float, u0: np.ndarray, dt: float) -> StepResult:
-        """``(M/(gamma h) - J) k_i = F(t + alpha_i h, u0 + sum a_ij k_j) + M sum (C_ij/h) k_j + h gamma_i dF/dt``,
-        ``u1 = u0 + sum m_i k_i``, error ``sum e_i k_i``."""
-        m, tab = self.model, self.tableau
-        h = dt
-        f0, jac = self._rate_and_jacobian(u0, t)
-        if not np.all(np.isfinite(f0)):
-            raise StepFailed("non-finite rate")
-        gh = tab.gamma * h
-        lu = jac.shifted(m.mass, gh).factor()  # gamma h E
-        ft = self._time_derivative(t, h)
-        k: list[np.ndarray] = []
-        for i in range(tab.m.size):
-            if i == 0:
-                big_f = f0
-            else:
-                u_stage = u0 + sum(a * kj for a, kj in zip(tab.a[i, :i], k))
-                self._stage_state(u_stage)
-                big_f = m.rate(u_stage, t + tab.alpha[i] * h)
-            rhs = big_f.copy()
-            if i:
-                rhs += m.mass * sum((c / h) * kj for c, kj in zip(tab.c[i, :i], k))
-            if ft is not None:
-                rhs += (h * tab.gamma_i[i]) * ft
-            k.append(lu.solve(gh * rhs))
-        stages = np.array(k)
-        u1 = u0 + tab.m @ stages
-        error = tab.e @ stages
-        u1 = self._on_constraint(u1, t + h)
-        return StepResult(u1, self.error_norm(error, u0, u1), StepperHistory(), 1)
+    tableau = ROS34PW2
+    order = ROS34PW2.order
+    estimate_order = ROS34PW2.estimate_order
