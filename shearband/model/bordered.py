@@ -96,7 +96,7 @@ class BorderedLU:
         self._lu: tuple[np.ndarray, ...] | None = None
         if n < 3:  # one or two cells (the 0D equations; LAPACK's dgttrf wants three): T itself
             self._dense = np.diag(a.diag) + np.diag(a.lower[1:], -1) + np.diag(a.upper[:-1], 1)
-            singular = not np.isfinite(self._dense).all() or np.linalg.det(self._dense) == 0.0
+            singular = not np.isfinite(self._dense).all() or (n == 1 and a.diag[0] == 0.0)
         else:
             dl, d, du, du2, ipiv, info = dgttrf(a.lower[1:], a.diag, a.upper[:-1])
             self._lu = (dl, d, du, du2, ipiv)
@@ -116,7 +116,10 @@ class BorderedLU:
             assert self._dense is not None
             if self._dense.shape == (1, 1):
                 return f / self._dense[0]
-            return np.linalg.solve(self._dense, f)
+            try:
+                return np.linalg.solve(self._dense, f)
+            except np.linalg.LinAlgError:
+                raise StepFailed("singular matrix") from None
         x, info = dgttrs(*self._lu, f)
         if info != 0:
             raise StepFailed("tridiagonal solve failed")

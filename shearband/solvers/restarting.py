@@ -1,13 +1,11 @@
 """Integrators with a loop of their own (scipy's BDF, SUNDIALS CVODE), restarted where they fail.
 
-Such an integrator keeps a step history it cannot save (Nordsieck array,
-order), so it starts afresh at every output frame: an uninterrupted run and
-a run resumed from a frame checkpoint take the same steps.  When it fails
-(a rate, Jacobian or factorization that breaks, or the integrator giving
-up) it restarts from the last accepted step at a quarter of its size, at
-most ``max_retries`` times in a row, then stops with the named reason.
-Both solve ``du/dt = M^-1 F(u, t)``: elastic loading only (neither has a
-mass matrix for the algebraic stress row of rigid loading).
+Their step history (Nordsieck array, order) cannot be saved, so they start
+afresh at every output frame (a run resumed from a frame checkpoint takes the
+same steps) and, after a failure, from the last accepted step at a quarter of
+its size, at most ``max_retries`` times in a row before a named stop.  Both
+solve ``du/dt = M^-1 F``: elastic loading only (no mass matrix for the
+algebraic stress row of rigid loading).
 """
 
 from __future__ import annotations

@@ -1,18 +1,10 @@
-"""What a run carries from one step to the next: the state, and who remembers what.
+"""What a run carries from one step to the next: :class:`SolverState` and its :class:`History`.
 
-:class:`SolverState` is the time, the unknowns, the next step size, the
-counters and a :class:`History` of two parts, each written by one owner:
-
-* :class:`StepperHistory`, returned by the one-step scheme's ``attempt`` and
-  read by its next one (the rate at the state, the previous state and step,
-  FiPy's contraction rate);
-* :class:`ControlHistory`, written by the step controller
-  (:mod:`shearband.solvers.controller`) only: the last accepted step and
-  error of the predictive limit, the regrowth cap after a rejection.
-
-Every entry is a float or a float array (None: not kept), saved to and read
-from ``checkpoint.npz`` under its field name by :meth:`History.entries` and
-:meth:`History.from_entries`, so a resumed run continues bit for bit.
+The history has two parts, each written by one owner: the
+:class:`StepperHistory` a one-step scheme returns from ``attempt`` and reads
+at its next one, and the :class:`ControlHistory` of the step controller.
+Every entry is a float or a float array (None: not kept), saved in
+``checkpoint.npz`` under its name, so a resumed run continues bit for bit.
 """
 
 from __future__ import annotations
