@@ -203,7 +203,7 @@ class Rosenbrock(Stepper):
     def _stage_state(u: np.ndarray) -> None:
         if not np.isfinite(u).all():
             raise StepFailed("non-finite stage values")
-        if (u[:-1] <= 0.0).any():
+        if u[:-1].min() <= 0.0:
             raise StepFailed("stage left chi > 0")
 
     def attempt(self, t: float, u0: np.ndarray, dt: float, history: StepperHistory) -> StepResult:
