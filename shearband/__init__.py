@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 #: The Python interface (:mod:`shearband.api`), imported on first use so that
 #: ``import shearband`` and the command line stay light.

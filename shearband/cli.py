@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from .case.validation import Case
     from .sweep.result import PointOutcome
 
-from . import __version__
+from ._version import __version__
 from .cli_homogeneous import HOMOGENEOUS_COLUMNS, MAX_RATES, MIN_RATE, homogeneous
 from .console import Signalled, drop_stdout, final_line, signals_end, stdout_named
 from .errors import InputError, OutputFailed, ShearbandError, one_line

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..io.checkpoint import save_checkpoint
 from ..io.history import HistoryWriter
 from ..io.layout import KYMOGRAPH

@@ -29,7 +29,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .. import __version__
+from .._version import __version__
 from ..errors import InputError
 from ..io.atomic import atomic_write_json, is_link, remove_temp_files, temp_target
 from ..io.layout import (

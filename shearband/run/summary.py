@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..case.validation import Case
 from ..physics.observables import theory_at
 from ..solvers.controller import NUMERICAL_ERRORS, SolverState
