@@ -6,8 +6,8 @@ from pathlib import Path
 
 from run_helpers import cli
 
-from shearband import keys
 from shearband.case.schema import SCHEMA
+from shearband.cli import keys
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "keys.md"
 

@@ -220,3 +220,37 @@ def test_license_and_citation_match_the_package():
     assert re.search(rf"^version: {re.escape(shearband.__version__)}$", citation, re.M)
     assert "doi: 10.1103/PhysRevE.90.032204" in citation
     assert re.search(rf"^## {re.escape(shearband.__version__)}\b", (ROOT / "CHANGELOG.md").read_text(), re.M)
+
+
+#: The old import paths of 0.1 and the modules now behind them (kept for one release).
+OLD_PATHS = {
+    "shearband.view": "shearband.cli.view",
+    "shearband.keys": "shearband.cli.keys",
+    "shearband.console": "shearband.cli.console",
+    "shearband.cli_homogeneous": "shearband.cli.homogeneous",
+}
+
+
+@pytest.mark.parametrize("old, new", sorted(OLD_PATHS.items()))
+def test_an_old_import_path_warns_and_is_the_new_module(old: str, new: str) -> None:
+    import importlib
+
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=rf"{re.escape(old)} is deprecated .*import {re.escape(new)}"):
+        module = importlib.import_module(old)
+    assert module is importlib.import_module(new)
+    assert getattr(importlib.import_module(old.rpartition(".")[0]), old.rpartition(".")[2]) is module
+
+
+def test_the_console_script_and_python_m_run_the_command_line() -> None:
+    """``shearband = "shearband.cli:main"`` names a function, and ``python -m shearband`` calls it."""
+    import importlib
+
+    from shearband.cli import main
+
+    module, _, name = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]["shearband"].partition(
+        ":"
+    )
+    assert getattr(importlib.import_module(module), name) is main
+    main_module = (PACKAGE / "__main__.py").read_text()
+    assert "from .cli import main" in main_module and "sys.exit(main())" in main_module

@@ -18,9 +18,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from shearband import view
 from shearband.case.validation import case_from_dict
-from shearband.cli import main
+from shearband.cli import main, view
 from shearband.io.history import read_history
 from shearband.run.directory import run_case
 

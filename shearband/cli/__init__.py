@@ -27,13 +27,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from .case.validation import Case
-    from .sweep.result import PointOutcome
+    from ..case.validation import Case
+    from ..sweep.result import PointOutcome
 
-from ._version import __version__
-from .cli_homogeneous import HOMOGENEOUS_COLUMNS, MAX_RATES, MIN_RATE, homogeneous
+from .._version import __version__
+from ..errors import InputError, OutputFailed, ShearbandError, one_line
 from .console import Signalled, drop_stdout, final_line, signals_end, stdout_named
-from .errors import InputError, OutputFailed, ShearbandError, one_line
+from .homogeneous import HOMOGENEOUS_COLUMNS, MAX_RATES, MIN_RATE
+from .homogeneous import homogeneous as homogeneous_command
 
 
 class _Parser(argparse.ArgumentParser):
@@ -116,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a Table I parameter (repeatable; names and ranges in docs/model.md)",
     )
     hom.add_argument("--out", metavar="FILE.csv", help="write the CSV here instead of stdout")
-    hom.set_defaults(handler=homogeneous)
+    hom.set_defaults(handler=homogeneous_command)
 
     run = commands.add_parser("run", help="run a case: fields, history and summary into DIR")
     _add_case_options(run)
@@ -200,9 +201,9 @@ def _run(args: argparse.Namespace) -> int:
     """``shearband run``: a line on stderr if the run did not finish; else, unless ``--quiet``, one
     line on stdout (the directory, the frames, the band's life), on a terminal or not.  The
     progress bar is only drawn on a terminal."""
-    from .run.band import band_life_line
-    from .run.directory import run_case_file
-    from .run.trackers import Progress
+    from ..run.band import band_life_line
+    from ..run.directory import run_case_file
+    from ..run.trackers import Progress
 
     progress = Progress(enabled=not args.quiet and sys.stderr.isatty(), report=_say, verbose=not args.quiet)
     outcome = run_case_file(
@@ -237,12 +238,12 @@ def _case_line(case: Case) -> str:
 def _check(args: argparse.Namespace) -> int:
     """``shearband check``: validate a case file, or a sweep file and every one of its points,
     without running anything; one ``ok`` line (and one line per point of a sweep) on stdout."""
-    from .case.reading import read_toml
-    from .case.validation import load_case
-    from .run.forecast import projected_steps_warning
+    from ..case.reading import read_toml
+    from ..case.validation import load_case
+    from ..run.forecast import projected_steps_warning
 
     if "sweep" in read_toml(args.case) or any(text.strip().startswith("sweep.") for text in args.set):
-        from .sweep.plan import load_sweep_plan
+        from ..sweep.plan import load_sweep_plan
 
         plan = load_sweep_plan(args.case, args.set)
         n = len(plan.points)
@@ -272,9 +273,9 @@ def _keys(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     """``shearband sweep``: a line per point that did not finish, a bar on a terminal, the result's code."""
-    from .run.trackers import signal_name
-    from .sweep.execute import run_sweep_file
-    from .sweep.report import ConsoleReporter
+    from ..run.trackers import signal_name
+    from ..sweep.execute import run_sweep_file
+    from ..sweep.report import ConsoleReporter
 
     reporter = ConsoleReporter(bar=not args.quiet and sys.stderr.isatty())
     result = run_sweep_file(
@@ -380,7 +381,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         drop_stdout()
         return 128 + signal.SIGPIPE
     except OSError as err:
-        from .io.atomic import user_path
+        from ..io.atomic import user_path
 
         where = f"{user_path(err.filename)}: " if err.filename else ""
         print(f"shearband: error: I/O error: {where}{err.strerror or err}", file=sys.stderr)
@@ -397,12 +398,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("shearband: interrupted", file=sys.stderr)
         return 130
     except Signalled as stop:
-        from .run.trackers import signal_name
+        from ..run.trackers import signal_name
 
         print(f"shearband: interrupted by {signal_name(stop.signum)}", file=sys.stderr)
         return 128 + stop.signum
     finally:
-        from .io.atomic import remove_own_temps
+        from ..io.atomic import remove_own_temps
 
         remove_own_temps()  # (none is left unless the process is being torn down mid-write)
 

@@ -1,0 +1,97 @@
+"""The command line's dealings with its process: stop signals outside a run, stdout in a pipe.
+
+* :func:`signals_end`: outside a run or a sweep (which handle them
+  themselves), the stop signals end a command as an exception
+  (:class:`Signalled`), so that its temporary files are removed and its exit
+  is 128 + N.
+* :func:`final_line`: the one line a finished command prints on stdout; a
+  reader that has gone (``| head``) or a full disk costs the line, never the
+  result (:func:`drop_stdout`); :func:`stdout_named` names stdout in the
+  error of a command whose output is its result.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+from collections.abc import Iterator
+
+
+def final_line(text: str) -> None:
+    """The one line a finished command prints on stdout (in a pipe too: ``| tail``, a batch log).
+
+    A reader that has gone (``| head -0``) costs the line, never the result: the exit
+    code stays the command's, with nothing on stderr.
+    """
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        drop_stdout()
+    except OSError as exc:  # (a full disk under a batch log): said on stderr, the result stands
+        print(
+            f"shearband: warning: the final line could not be written to stdout ({exc.strerror or exc})",
+            file=sys.stderr,
+        )
+        drop_stdout()
+
+
+#: Commands whose output on stdout is their result (their errors writing it name stdout).
+PRINTING = ("homogeneous", "check", "keys")
+
+
+@contextlib.contextmanager
+def stdout_named(command: str) -> Iterator[None]:
+    """An ``OSError`` without a file name in a command of :data:`PRINTING` is one writing stdout
+    (a full disk): it names ``stdout`` (a reader gone stays ``BrokenPipeError``)."""
+    if command not in PRINTING:
+        yield
+        return
+    try:
+        yield
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        if exc.filename is not None:
+            raise
+        drop_stdout()
+        raise OSError(exc.errno, exc.strerror or str(exc), "stdout") from None
+
+
+def drop_stdout() -> None:
+    """Point stdout at the null device once its reader has gone (so that the interpreter's last
+    flush fails silently too)."""
+    with contextlib.suppress(OSError, ValueError):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+class Signalled(BaseException):
+    """A stop signal (SIGTERM, SIGHUP, SIGUSR1, ...) during a command without a run loop
+    (``homogeneous``, ``check``, ``keys``)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def signals_end(command: str) -> Iterator[None]:
+    """Outside a run or a sweep (which handle them themselves), the stop signals
+    (:func:`~shearband.run.trackers.stop_signals` but SIGINT, which is ``KeyboardInterrupt``) end
+    the command as an exception: its temporary files are removed and the exit is 128 + N."""
+    if command not in ("homogeneous", "check", "keys"):
+        yield
+        return
+    from ..run.trackers import stop_signals
+
+    def handler(signum: int, _frame: object) -> None:
+        raise Signalled(signum)
+
+    previous = {s: signal.signal(s, handler) for s in stop_signals() if s != signal.SIGINT}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
