@@ -12,8 +12,8 @@ from ..model.grid import cell_centres
 from ..model.initial import initial_profile
 from ..model.loading import rigid_capacity
 from ..model.overburden import Overburden
+from ..model.schedule import Schedule
 from ..physics.params import Parameters
-from .schedule import Schedule
 from .schema import MAX_OUTPUT_VALUES, MAX_STEPS, MAX_TIME
 from .specs import InitialSpec, LayerSpec, LoadingSpec, NumericsSpec, OutputSpec
 

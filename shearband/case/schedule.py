@@ -16,25 +16,23 @@ Each entry sets its quantity from its nominal strain on (``q`` or, with
 ``rho``, ``theta`` for the tapping: an entry without a preset starts from the
 case's ``tapping.preset``).  The strains of one schedule are strictly
 increasing, in ``(0, loading.strain)``.  The two schedules together cut the
-run into :class:`Segment` s, each with one ``q_b`` and one set of
+run into :class:`~shearband.model.schedule.Segment` s, each with one ``q_b`` and one set of
 :class:`~shearband.physics.params.Parameters`.
 
-Nominal strain is ``int q_b dt``: with ``q_b`` piecewise constant, segment
-``k`` starts at time ``t_k`` and strain ``e_k``, and a strain ``e`` of it is
-reached at ``t = t_k + (e - e_k)/q_k`` (:meth:`Schedule.time_at`).  Without
-a schedule there is one segment, ``t = e/q_b`` and ``e = t q_b`` exactly as
-before.
+This module reads and checks the two schedules and builds the run's
+:class:`~shearband.model.schedule.Schedule` (the segments and the mapping
+between time and nominal strain live there, beside the model the run steps).
 """
 
 from __future__ import annotations
 
-import bisect
 import math
+import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 from ..errors import CrossKeyError, InputError, ParameterError
+from ..model import schedule as _model
 from ..physics.params import TAPPING, Parameters, make_parameters
 from .messages import clean_name, describe, show
 from .schema import MATERIAL_KEYS, MIN_RATE, Field
@@ -46,88 +44,6 @@ LOADING_ENTRY_KEYS = ("strain", "q", "omega")
 TAPPING_ENTRY_KEYS = ("strain", "preset", "rho", "theta")
 #: Most entries a schedule may hold.
 MAX_ENTRIES = 1000
-
-
-@dataclass(frozen=True)
-class Segment:
-    """A stretch of the run with one rate and one tapping state.
-
-    ``start``/``end``: nominal strains; ``t_start``: the time (tau) it starts
-    at; ``changed``: what changed at its start (``"q"``, ``"tapping"``; empty
-    for the first segment); ``omega``: the rotation rate when ``q_b`` came
-    from one.
-    """
-
-    index: int
-    start: float
-    end: float
-    t_start: float
-    q_b: float
-    params: Parameters
-    changed: tuple[str, ...] = ()
-    omega: float | None = None
-
-    def describe(self) -> dict[str, Any]:
-        """JSON-ready description (for ``summary.json``)."""
-        p = self.params
-        return {
-            "index": self.index,
-            "start_strain": self.start,
-            "end_strain": self.end,
-            "start_time": self.t_start,
-            "q_b": self.q_b,
-            "omega": self.omega,
-            "tapping": {"preset": p.tapping, "rho": p.rho, "theta": p.theta},
-            "changed": list(self.changed),
-        }
-
-
-@dataclass(frozen=True)
-class Schedule:
-    """The segments of a run (one when the case has no schedule) and the steady-state option."""
-
-    segments: tuple[Segment, ...]
-    stop_when_steady: bool = False
-
-    @property
-    def stepped(self) -> bool:
-        """Whether the run has more than one segment."""
-        return len(self.segments) > 1
-
-    @property
-    def duration(self) -> float:
-        """How long the run lasts (tau): the end of its last segment (``loading.strain / q_b``
-        without steps)."""
-        last = self.segments[-1]
-        return last.t_start + (last.end - last.start) / last.q_b
-
-    @property
-    def step_strains(self) -> tuple[float, ...]:
-        """The nominal strains at which a segment starts (each is a frame)."""
-        return tuple(s.start for s in self.segments[1:])
-
-    def _by_strain(self, strain: float) -> Segment:
-        """The segment whose interval ``(start, end]`` holds ``strain`` (the first for 0)."""
-        k = max(bisect.bisect_left([s.start for s in self.segments], strain) - 1, 0)
-        return self.segments[k]
-
-    def segment_at_time(self, t: float) -> Segment:
-        """The segment whose time interval ``(t_start, t_end]`` holds ``t`` (the first for 0).
-
-        A state exactly at a step's time belongs to the segment that ends there.
-        """
-        k = max(bisect.bisect_left([s.t_start for s in self.segments], t) - 1, 0)
-        return self.segments[k]
-
-    def time_at(self, strain: float) -> float:
-        """The time (tau) at which the nominal strain ``strain`` is reached."""
-        seg = self._by_strain(strain)
-        return seg.t_start + (strain - seg.start) / seg.q_b
-
-    def strain_at(self, t: float) -> float:
-        """The nominal strain ``int q_b dt`` at time ``t``."""
-        seg = self.segment_at_time(t)
-        return seg.start + (t - seg.t_start) * seg.q_b
 
 
 def _entries(value: Any, key: str) -> tuple[dict[str, Any], ...]:
@@ -237,7 +153,7 @@ def _tapping_states(entries: tuple[dict[str, Any], ...], params: Parameters, bas
 
 def build_schedule(
     values: dict[str, dict[str, Any]], loading: LoadingSpec, params: Parameters, experiment: ExperimentSpec | None
-) -> Schedule:
+) -> _model.Schedule:
     """The segments of a case from its ``loading.schedule`` and ``tapping.schedule``."""
     total = loading.strain
     rate_entries = _entries(values["loading"].get("schedule"), "loading.schedule")
@@ -248,11 +164,11 @@ def build_schedule(
     tap_at = dict(zip(_strains(tap_entries, "tapping.schedule", total), taps, strict=True))
     stop = bool(values["numerics"].get("stop_when_steady", False))
     q, omega, p = loading.q, loading.omega, params
-    segments: list[Segment] = []
+    segments: list[_model.Segment] = []
     start, t_start = 0.0, 0.0
     changed: tuple[str, ...] = ()
     for e in sorted({*rate_at, *tap_at}):
-        segments.append(Segment(len(segments), start, e, t_start, q, p, changed, omega))
+        segments.append(_model.Segment(len(segments), start, e, t_start, q, p, changed, omega))
         t_start = t_start + (e - start) / q
         changed = tuple(name for name, at in (("q", rate_at), ("tapping", tap_at)) if e in at)
         if e in rate_at:
@@ -260,15 +176,28 @@ def build_schedule(
         if e in tap_at:
             p = tap_at[e]
         start = e
-    segments.append(Segment(len(segments), start, total, t_start, q, p, changed, omega))
+    segments.append(_model.Segment(len(segments), start, total, t_start, q, p, changed, omega))
     if not all(math.isfinite(s.t_start) for s in segments):
         raise InputError("the schedule's times overflow", key="loading.schedule")
-    return Schedule(tuple(segments), stop)
+    return _model.Schedule(tuple(segments), stop)
 
 
-def schedule_raw(schedule: Schedule) -> dict[str, Any] | None:
+def schedule_raw(schedule: _model.Schedule) -> dict[str, Any] | None:
     """The resolved schedule for the case's ``raw`` (None without one, so the fingerprint of a
     case without a schedule is unchanged)."""
     if not schedule.stepped and not schedule.stop_when_steady:
         return None
     return {"segments": [s.describe() for s in schedule.segments], "stop_when_steady": schedule.stop_when_steady}
+
+
+def __getattr__(name: str) -> Any:
+    """``Schedule`` and ``Segment`` at their old path, for one release (removed in 0.3.0)."""
+    if name in ("Schedule", "Segment"):
+        warnings.warn(
+            f"shearband.case.schedule.{name} is deprecated and will be removed in shearband 0.3.0: "
+            f"import it from shearband.model.schedule",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(_model, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

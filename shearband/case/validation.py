@@ -32,6 +32,7 @@ from typing import Any
 
 from ..errors import CrossKeyError, InputError, ParameterError
 from ..model.overburden import MAX_OVERBURDEN
+from ..model.schedule import Schedule
 from ..physics.params import Parameters, make_parameters
 from ..solvers import registry
 from .limits import check_duration, check_rigid, check_size, check_steps, frame_count
@@ -44,7 +45,7 @@ from .reading import (
     parse_override,
     read_toml,
 )
-from .schedule import Schedule, build_schedule, schedule_raw
+from .schedule import build_schedule, schedule_raw
 from .schema import (
     DEFAULT_STEPPER,
     KNOWN_STEPPERS,

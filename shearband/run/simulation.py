@@ -32,13 +32,13 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from ..case.schedule import Schedule
 from ..case.validation import Case
 from ..errors import OutputFailed, SolverStopped, StepFailed
 from ..model.grid import Grid
 from ..model.initial import initial_profile
 from ..model.layer import Forcing, LayerModel
 from ..model.loading import make_loading
+from ..model.schedule import Schedule
 from ..physics.observables import frame_observables
 from ..physics.volume import volume
 from ..solvers.controller import NUMERICAL_ERRORS, SolverState, numerical_failure

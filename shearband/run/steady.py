@@ -35,9 +35,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..case.schedule import Schedule, Segment
 from ..errors import StepFailed
 from ..model.loading import RigidLoading
+from ..model.schedule import Schedule, Segment
 from ..physics.observables import dilation, half_maximum_region
 from ..physics.volume import volume
 from ..solvers.controller import NUMERICAL_ERRORS, SolverState

@@ -109,6 +109,25 @@ def test_segments_combine_both_schedules(tmp_path: Path) -> None:
     )
 
 
+def test_the_case_builds_the_model_s_schedule(tmp_path: Path) -> None:
+    """The case layer builds it from the file; the schedule itself is the model's (the run asks it)."""
+    from shearband.model.schedule import Schedule, Segment
+
+    schedule = stepped_case(tmp_path).schedule
+    assert type(schedule) is Schedule and all(type(s) is Segment for s in schedule.segments)
+
+
+@pytest.mark.parametrize("name", ["Schedule", "Segment"])
+def test_the_old_path_of_the_schedule_warns(name: str) -> None:
+    import shearband.case.schedule as old
+    import shearband.model.schedule as new
+
+    with pytest.warns(DeprecationWarning, match=f"shearband.case.schedule.{name} is deprecated"):
+        assert getattr(old, name) is getattr(new, name)
+    with pytest.raises(AttributeError):
+        old.NoSuchName  # noqa: B018
+
+
 def test_time_and_strain_are_inverse(tmp_path: Path) -> None:
     schedule = stepped_case(tmp_path).schedule
     for e in np.linspace(0.0, 0.02, 37):
