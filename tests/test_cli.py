@@ -26,6 +26,7 @@ def test_version_is_the_installed_distribution_s(capsys):
     assert shearband.__version__ == version("shearband")
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("quiet", [False, True])
 def test_run_on_a_terminal_shows_progress_and_the_band_s_life_unless_quiet(tmp_path: Path, quiet: bool) -> None:
     out = tmp_path / "out"
@@ -38,6 +39,7 @@ def test_run_on_a_terminal_shows_progress_and_the_band_s_life_unless_quiet(tmp_p
         assert "band" in seen.split(life, 1)[1]
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("signum", [signal.SIGUSR1, signal.SIGHUP, signal.SIGTERM])
 def test_a_signal_during_homogeneous_out_leaves_no_temporary_file(tmp_path: Path, signum: int) -> None:
     """``homogeneous --out`` streams into a temporary file: a signal ends it (128 + N) and removes it."""
@@ -75,3 +77,103 @@ def test_view_is_a_command_with_its_help(capsys):
     assert stop.value.code == 0
     for word in ("paraview_view.py", "--screenshot", "--strain", "--no-open", "pvbatch", "pyvista"):
         assert word in out
+
+
+COMMANDS = ("homogeneous", "run", "check", "keys", "schema", "sweep", "view")
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_command_s_help_has_a_description_and_its_exit_codes(command: str, capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main([command, "--help"])
+    out = capsys.readouterr().out
+    assert stop.value.code == 0
+    usage, description = out.split("\n\n")[:2]
+    assert usage.startswith(f"usage: shearband {command}") and len(description.strip()) > 20
+    assert "exit codes:" in out and "  0    done" in out
+    if command in ("run", "check", "sweep", "schema"):
+        assert "shearband keys" in out
+
+
+def test_the_positionals_are_named_for_what_they_take_and_the_options_say_their_defaults(capsys) -> None:
+    helps = {}
+    for command in ("run", "check", "sweep"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        helps[command] = capsys.readouterr().out
+    assert "CASE_OR_SWEEP" in helps["check"] and "sweep file" in helps["check"]
+    assert "\n  SWEEP " in helps["sweep"] and "[sweep] table" in helps["sweep"]
+    assert "\n  CASE " in helps["run"]
+    for command in ("run", "sweep"):
+        assert "no final line on stdout" in " ".join(helps[command].split())
+    assert "(default: 1)" in " ".join(helps["sweep"].split())
+
+
+def test_a_stopped_run_s_line_has_the_error_prefix(tmp_path: Path, capsys) -> None:
+    """Every line of a command that fails starts ``shearband: error:`` (a run stopped by its wall time too)."""
+    out = tmp_path / "out"
+    code = main(["run", str(write_case(tmp_path)), "--out", str(out), "--max-wall", "1e-9", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 3 and err and all(line.startswith("shearband: error: ") for line in err), err
+
+
+def test_a_ctrl_c_before_the_command_starts_is_one_line(monkeypatch, capsys) -> None:
+    """A Ctrl-C while the command line is still being set up (imports, the parser) is exit 130 and
+    one line, never a traceback."""
+    import shearband.cli as cli
+
+    def interrupted() -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    try:
+        code = main(["keys"])
+    except KeyboardInterrupt:
+        pytest.fail("the KeyboardInterrupt escaped main()")
+    assert code == 130 and capsys.readouterr().err == "shearband: error: interrupted\n"
+
+
+def _closed(stream: str, *args: str) -> subprocess.CompletedProcess:
+    """``shearband ARGS`` started with its stdout (``>&-``) or stderr (``2>&-``) closed."""
+    redirect = ">&-" if stream == "stdout" else "2>&-"
+    command = " ".join([sys.executable, "-m", "shearband", *args]) + f" {redirect}"
+    return subprocess.run(["bash", "-c", command], capture_output=True, text=True, timeout=120)
+
+
+CASE_FILE = str(Path(__file__).resolve().parent.parent / "cases" / "sand_localizing.toml")
+
+
+@pytest.mark.system
+@pytest.mark.parametrize("args", [("check", CASE_FILE), ("homogeneous", "--q", "1e-3"), ("keys",)])
+def test_a_closed_stdout_is_an_io_error_of_one_line(args) -> None:
+    done = _closed("stdout", *args)
+    assert done.returncode == 4, done.stderr
+    assert done.stderr.startswith("shearband: error: I/O error: stdout") and done.stderr.count("\n") == 1
+
+
+@pytest.mark.system
+@pytest.mark.parametrize(
+    "args, code",
+    [(("check", CASE_FILE), 0), (("homogeneous", "--q", "1e-3"), 0), (("check", "/no/such/case.toml"), 2)],
+)
+def test_a_closed_stderr_costs_no_traceback_and_no_stdout(args, code) -> None:
+    done = _closed("stderr", *args)
+    assert done.returncode == code
+    assert "Traceback" not in done.stdout and "error" not in done.stdout
+    assert bool(done.stdout) == (code == 0)
+
+
+@pytest.mark.system
+def test_a_ctrl_c_at_the_start_is_one_line() -> None:
+    """SIGINT 0.3 s after start (the imports): one line, exit 130 (or done before it arrived)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shearband", "check", CASE_FILE],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert "Traceback" not in err, err
+    assert (proc.returncode, err) in ((130, "shearband: error: interrupted\n"), (0, "")), (proc.returncode, err)

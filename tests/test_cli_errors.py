@@ -105,9 +105,9 @@ def test_max_wall_must_be_positive(tmp_path: Path, capsys) -> None:
 @pytest.mark.parametrize(
     "argv, expected",
     [
-        (["frob"], "shearband: error: argument command: invalid choice"),
+        (["frob"], "shearband: error: argument COMMAND: invalid choice"),
         (["run", "x.toml", "--out", "y", "--bogus"], "shearband: error: unrecognized arguments: --bogus"),
-        (["run", "--out", "x"], "shearband: error: shearband run: the following arguments are required: case"),
+        (["run", "--out", "x"], "shearband: error: shearband run: the following arguments are required: CASE"),
     ],
 )
 def test_usage_errors_name_the_command_once(capsys, argv: list[str], expected: str) -> None:

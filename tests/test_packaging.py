@@ -139,7 +139,9 @@ def third_party(names: set[str]) -> set[str]:
 
 #: Modules of the package that need an extra, with that extra: imported only when used.
 OPTIONAL_MODULES = {"shearband.solvers.fipy": "fipy", "shearband.solvers.cvode": "cvode"}
-MODULES = {module_name(p): imports(p) for p in sorted(PACKAGE.rglob("*.py"))}
+#: Package data that is Python run by ParaView's own interpreter (it imports ``paraview``, never installed by pip).
+PARAVIEW_SCRIPTS = {"shearband.cli.paraview_state"}
+MODULES = {module_name(p): imports(p) for p in sorted(PACKAGE.rglob("*.py")) if module_name(p) not in PARAVIEW_SCRIPTS}
 
 
 def test_lower_bounds_are_the_pinned_minimum_versions():
@@ -254,3 +256,18 @@ def test_the_console_script_and_python_m_run_the_command_line() -> None:
     assert getattr(importlib.import_module(module), name) is main
     main_module = (PACKAGE / "__main__.py").read_text()
     assert "from .cli import main" in main_module and "sys.exit(main())" in main_module
+
+
+def test_the_paraview_state_ships_with_the_package_and_imports_paraview_only_inside() -> None:
+    """The state's code is package data of shearband.cli (read through importlib.resources, as from
+    a wheel); it imports ``paraview`` only inside its functions, so the package's own Python can
+    import it without ParaView."""
+    from importlib import resources
+
+    import shearband.cli.paraview_state as state
+    from shearband.cli import view
+
+    (name,) = PARAVIEW_SCRIPTS
+    eager, lazy = imports(PACKAGE / "cli" / "paraview_state.py")
+    assert name == state.__name__ and "paraview" not in third_party(eager) and "paraview" in third_party(lazy)
+    assert resources.files("shearband.cli").joinpath(view.STATE).is_file()

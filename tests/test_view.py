@@ -19,7 +19,8 @@ import pytest
 from PIL import Image
 
 from shearband.case.validation import case_from_dict
-from shearband.cli import main, view
+from shearband.cli import main, paraview_state, view
+from shearband.io import layout
 from shearband.io.history import read_history
 from shearband.run.directory import run_case
 
@@ -70,17 +71,61 @@ def test_the_shown_strain_is_the_narrowest_band_s(run_dir: Path) -> None:
     assert view.prepare(run_dir).strain == expected
 
 
-def test_the_script_holds_the_run_s_numbers(run_dir: Path) -> None:
+def script_settings(text: str) -> dict:
+    """The ``SETTINGS = {...}`` the writer appended to the state's code."""
+    import ast
+
+    (assignment,) = [
+        node
+        for node in ast.parse(text).body
+        if isinstance(node, ast.Assign) and [getattr(n, "id", None) for n in node.targets] == ["SETTINGS"]
+    ]
+    return ast.literal_eval(assignment.value)
+
+
+def test_the_script_is_the_state_s_code_with_the_run_s_settings(run_dir: Path) -> None:
     setup = view.prepare(run_dir)
-    script = view.write_script(setup)
+    script = view.write_script(setup, (1200, 800))
     assert script == run_dir / "paraview_view.py"
     text = script.read_text()
     compile(text, str(script), "exec")
-    assert "@" not in text.replace("%g x strain", "")
-    assert f"CHI_RANGE = {setup.chi_range!r}" in text
-    assert f"LOG10_Q_RANGE = {setup.log10_q_range!r}" in text
-    assert f"RUN_DIR = {str(run_dir.resolve())!r}" in text
-    assert f"STRAIN = {setup.strain!r}" in text
+    code = (Path(paraview_state.__file__)).read_text()
+    assert text.startswith(code.rstrip())
+    settings = script_settings(text)
+    assert settings["files"] == {"pvd": layout.PVD, "history": layout.HISTORY, "kymograph": layout.KYMOGRAPH}
+    assert tuple(settings["chi_range"]) == setup.chi_range and tuple(settings["log10_q_range"]) == setup.log10_q_range
+    assert settings["run_dir"] == str(run_dir.resolve()) and settings["strain"] == setup.strain
+    assert settings["strain_span"] == [setup.strains[0], setup.strains[-1]] and settings["resolution"] == [1200, 800]
+    assert settings["kymograph_scale"] * (setup.strains[-1] - setup.strains[0]) == pytest.approx(
+        view.KYMOGRAPH_WIDTH * setup.length
+    )
+
+
+def test_the_state_s_code_takes_the_run_s_file_names_from_the_layout() -> None:
+    """The file names are the layout's, given in the settings: the state's code types none of them."""
+    code = Path(paraview_state.__file__).read_text()
+    for name in (layout.PVD, layout.HISTORY, layout.KYMOGRAPH, layout.FRAMES_DIR + "/"):
+        assert name not in code, name
+
+
+def test_the_state_s_helpers_run_without_paraview(tmp_path: Path) -> None:
+    """Its arguments, the directory a moved run is found in, and the kymograph's strain labels."""
+    settings = {"strain": 0.5, "resolution": [1600, 1000], "files": {"pvd": "fields.pvd"}, "run_dir": "/gone"}
+    assert paraview_state.parse_arguments([], settings) == (None, 0.5, (1600, 1000))
+    assert paraview_state.parse_arguments(
+        ["--screenshot", "a.png", "--strain", "0.2", "--size", "800x600"], settings
+    ) == (
+        "a.png",
+        0.2,
+        (800, 600),
+    )
+    (tmp_path / "fields.pvd").write_text("")
+    assert paraview_state.run_directory(settings, str(tmp_path / "paraview_view.py")) == str(tmp_path)
+    assert paraview_state.run_directory(settings, None) == "/gone"
+    assert paraview_state.nice_ticks(0.0, 1.0) == [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
+    assert paraview_state.nice_ticks(0.0, 0.02) == [0.0, 0.005, 0.01, 0.015, 0.02]
+    assert paraview_state.nice_ticks(0.3, 2.9) == [0.5, 1.0, 1.5, 2.0, 2.5]
+    assert paraview_state.nice_ticks(1.0, 1.0) == [1.0]
 
 
 def _pyvista_renders() -> bool:
@@ -167,10 +212,17 @@ CHECK = textwrap.dedent("""
     from paraview.simple import PlotDataOverTime
     over_time = servermanager.Fetch(PlotDataOverTime(Input=FindSource("fields.pvd"))).GetBlock(0).GetRowData()
     print("OVERTIME", repr([over_time.GetArray(n).GetValue(3) for n in ("Time", "avg(stress)")]))
+    # the markers of the strain shown follow the time slider
+    later = scene.TimeKeeper.TimestepValues[2]
+    scene.AnimationTime = later
+    line = servermanager.Fetch(FindSource("strain shown (kymograph)"))
+    rows = servermanager.Fetch(FindSource("strain shown (curves)"))
+    print("MARKER", repr((later, line.GetPoint(0)[0], line.GetPoint(1)[0], rows.GetColumnByName("strain").GetValue(0))))
 """)
 
 
 @pytest.mark.slow  # 20-60 s: pvbatch under xvfb-run
+@pytest.mark.system
 @needs_paraview
 def test_pvbatch_reads_the_run_and_renders_the_view(run_dir: Path, tmp_path: Path) -> None:
     """ParaView itself: the time steps are the strains, the colour ranges the run's, the strip and
@@ -208,18 +260,36 @@ def test_pvbatch_reads_the_run_and_renders_the_view(run_dir: Path, tmp_path: Pat
     assert int(lines["ROWS"]) == len(history["strain"])
     assert eval(lines["KYMOGRAPH"]) == (len(history["strain"]), CELLS, 1)
     assert eval(lines["OVERTIME"]) == [history["strain"][3], history["stress"][3]]  # Plot Data Over Time
+    later, *marked = eval(lines["MARKER"])
+    assert later == history["strain"][2] and marked == [later] * 3
     image = Image.open(png)
     assert image.size == view.RESOLUTION
     assert len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 100
 
 
 @pytest.mark.slow
+@pytest.mark.system
 @needs_paraview
-def test_the_cli_renders_with_pvbatch(run_dir: Path, tmp_path: Path, capsys) -> None:
+@pytest.mark.parametrize("size", [(1600, 1000), (1000, 640)])
+def test_the_cli_renders_with_pvbatch_at_its_size(run_dir: Path, tmp_path: Path, capsys, size) -> None:
     png = tmp_path / "cli.png"
-    assert main(["view", str(run_dir), "--screenshot", str(png)]) == 0
+    assert main(["view", str(run_dir), "--screenshot", str(png), "--size", f"{size[0]}x{size[1]}"]) == 0
     out = capsys.readouterr().out
-    assert "(pvbatch)" in out and Image.open(png).size == view.RESOLUTION
+    assert f"screenshot {png} (pvbatch)" in out and Image.open(png).size == size
+
+
+@pytest.mark.slow
+@pytest.mark.system
+@needs_paraview
+def test_a_screenshot_path_without_png_suffix_is_the_file_written_and_named(
+    run_dir: Path, tmp_path: Path, capsys
+) -> None:
+    """pvbatch renders beside the target; the file written is PATH itself, and the message names it."""
+    shot = tmp_path / "shot"
+    assert main(["view", str(run_dir), "--screenshot", str(shot)]) == 0
+    out = capsys.readouterr().out
+    assert f"screenshot {shot} (pvbatch)" in out
+    assert shot.read_bytes().startswith(view.PNG_SIGNATURE) and sorted(os.listdir(tmp_path)) == ["shot"]
 
 
 def test_without_paraview_nor_pyvista_a_screenshot_is_a_one_line_error(
@@ -238,5 +308,113 @@ def test_without_paraview_nor_pyvista_a_screenshot_is_a_one_line_error(
     monkeypatch.setattr(builtins, "__import__", no_pyvista)
     assert main(["view", str(run_dir), "--screenshot", str(tmp_path / "x.png")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert "pyvista is not installed" in err[-1] and "--screenshot" in err[-1]
+    assert "pyvista cannot be imported" in err[-1] and "--screenshot" in err[-1]
+    assert err[-1].startswith("shearband: error: ")
     assert not (tmp_path / "x.png").exists()
+
+
+# --- the screenshot's target -------------------------------------------------------------------
+
+
+def _state(path: Path) -> tuple:
+    """What a refused target must keep: its kind, inode, size and (for a file) its bytes."""
+    info = os.lstat(path)
+    content = path.read_bytes() if path.is_file() and not path.is_symlink() else None
+    return (info.st_mode, info.st_ino, info.st_size, content)
+
+
+def _targets(tmp_path: Path) -> dict[str, Path]:
+    import stat
+
+    made = {}
+    made["notes.txt"] = tmp_path / "notes.txt"
+    made["notes.txt"].write_text("notes\n")
+    made["fake.png"] = tmp_path / "fake.png"
+    made["fake.png"].write_text("not an image\n")
+    made["fifo"] = tmp_path / "fifo"
+    os.mkfifo(made["fifo"])
+    made["directory"] = tmp_path / "directory"
+    made["directory"].mkdir()
+    real = tmp_path / "real.png"
+    real.write_bytes(view.PNG_SIGNATURE + b"\0" * 8)
+    made["link.png"] = tmp_path / "link.png"
+    made["link.png"].symlink_to(real)
+    if os.geteuid() == 0:  # a device node of our own (the null device's numbers), never the system's
+        made["device"] = tmp_path / "device"
+        os.mknod(made["device"], stat.S_IFCHR | 0o600, os.makedev(1, 3))
+    return made
+
+
+@pytest.mark.parametrize("kind", ["notes.txt", "fake.png", "fifo", "directory", "link.png", "device"])
+def test_a_screenshot_never_replaces_what_is_not_a_png_file(run_dir: Path, tmp_path: Path, capsys, kind) -> None:
+    """A FIFO, device, directory, link or a file that is not a PNG is refused with one line, exit 2,
+    and left exactly as it was (and nothing is written beside it)."""
+    targets = _targets(tmp_path)
+    if kind not in targets:
+        pytest.skip("making a device node needs root")
+    target = targets[kind]
+    before = {p.name: _state(p) for p in tmp_path.iterdir()}
+    assert main(["view", str(run_dir), "--screenshot", str(target)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("shearband: error: ") and str(target) in err
+    assert {p.name: _state(p) for p in tmp_path.iterdir()} == before
+
+
+def test_a_screenshot_into_a_missing_directory_is_refused(run_dir: Path, tmp_path: Path, capsys) -> None:
+    assert main(["view", str(run_dir), "--screenshot", str(tmp_path / "no" / "shot.png")]) == 2
+    assert "does not exist" in capsys.readouterr().err and not (tmp_path / "no").exists()
+
+
+@needs_pyvista_rendering
+def test_a_screenshot_replaces_a_png_file_whole(run_dir: Path, tmp_path: Path, monkeypatch, capsys) -> None:
+    """An existing PNG is replaced (its mode kept) by a whole new image; no temporary is left."""
+    monkeypatch.setattr(view.shutil, "which", lambda name: None)
+    png = tmp_path / "old.png"
+    png.write_bytes(view.PNG_SIGNATURE + b"old")
+    png.chmod(0o640)
+    assert main(["view", str(run_dir), "--screenshot", str(png), "--size", "800x500"]) == 0
+    assert f"screenshot {png} (pyvista" in capsys.readouterr().out
+    assert Image.open(png).size == (800, 500) and (png.stat().st_mode & 0o777) == 0o640
+    assert sorted(os.listdir(tmp_path)) == ["old.png"]
+
+
+def test_a_malformed_fields_pvd_is_called_malformed(run_dir: Path, tmp_path: Path, capsys) -> None:
+    broken = tmp_path / "run"
+    shutil.copytree(run_dir, broken)
+    (broken / "fields.pvd").write_text("<VTKFile garbage")
+    assert main(["view", str(broken), "--no-open"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "malformed" in err and "no frame yet" not in err
+
+
+def test_a_size_that_is_not_two_numbers_is_refused(run_dir: Path, capsys) -> None:
+    assert main(["view", str(run_dir), "--size", "big", "--no-open"]) == 2
+    assert "--size" in capsys.readouterr().err
+
+
+def _fake_paraview(monkeypatch, display: str | None) -> list:
+    """ParaView "installed" (a path on PATH) and a display or none; the processes started, recorded."""
+    started: list = []
+    monkeypatch.setattr(view.shutil, "which", lambda name: f"/opt/pv/{name}" if name == "paraview" else None)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if display is None:
+        monkeypatch.delenv("DISPLAY", raising=False)
+    else:
+        monkeypatch.setenv("DISPLAY", display)
+    monkeypatch.setattr(subprocess, "Popen", lambda argv, **kw: started.append(argv))
+    return started
+
+
+def test_view_without_a_display_says_why_paraview_did_not_open(run_dir: Path, monkeypatch, capsys) -> None:
+    started = _fake_paraview(monkeypatch, None)
+    assert main(["view", str(run_dir)]) == 0
+    err = capsys.readouterr().err.strip()
+    assert not started and err.count("\n") == 0 and "no display" in err and "DISPLAY" in err
+
+
+def test_opening_paraview_explains_its_welcome_dialog(run_dir: Path, monkeypatch, capsys) -> None:
+    started = _fake_paraview(monkeypatch, ":0")
+    assert main(["view", str(run_dir)]) == 0
+    out = capsys.readouterr().out
+    assert started == [["/opt/pv/paraview", f"--script={run_dir / 'paraview_view.py'}"]]
+    assert "Welcome dialog" in out

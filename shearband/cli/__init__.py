@@ -7,24 +7,27 @@
                           [--set NAME=VALUE ...] [--out FILE.csv]
     shearband run CASE.toml --out DIR [--set section.key=VALUE ...] [--force | --resume]
                   [--max-wall SECONDS]
-    shearband check CASE.toml [--set section.key=VALUE ...]
+    shearband check CASE_OR_SWEEP.toml [--set section.key=VALUE ...]
     shearband keys [--markdown]
+    shearband schema
     shearband sweep SWEEP.toml --out DIR [--set ...] [--workers N] [--force | --resume]
                     [--scheduler ADDRESS|local]
-    shearband view DIR [--screenshot PATH] [--strain S] [--no-open]
+    shearband view DIR [--screenshot PATH] [--size WIDTHxHEIGHT] [--strain S] [--no-open]
 
 Errors in the input are one line on stderr and exit code 2; a run that stops
-early exits with code 3, an I/O error with code 4 (see :mod:`shearband.errors`).
+early exits with code 3, an I/O error with code 4 (see :mod:`shearband.errors`);
+every line of a command that fails starts ``shearband: error:``.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from ..case.validation import Case
@@ -32,9 +35,19 @@ if TYPE_CHECKING:
 
 from .._version import __version__
 from ..errors import InputError, OutputFailed, ShearbandError, one_line
-from .console import Signalled, drop_stdout, final_line, signals_end, stdout_named
+from .console import (
+    ERROR_PREFIX,
+    PRINTING,
+    Signalled,
+    drop_stdout,
+    final_line,
+    reopen_closed_streams,
+    signals_end,
+    stdout_named,
+)
 from .homogeneous import HOMOGENEOUS_COLUMNS, MAX_RATES, MIN_RATE
 from .homogeneous import homogeneous as homogeneous_command
+from .paraview_state import RESOLUTION
 
 
 class _Parser(argparse.ArgumentParser):
@@ -58,29 +71,69 @@ def _seconds(text: str) -> float:
     return value
 
 
-def _add_case_options(sub: argparse.ArgumentParser) -> None:
-    sub.add_argument("case", help="case file (TOML)")
+#: What every command's help ends with: where the keys are, and the exit codes.
+KEYS_POINTER = "Every case key, with its type, default, units and meaning: shearband keys (docs/keys.md)."
+EXIT_CODES = {
+    0: "done",
+    2: "bad input: one line on stderr naming the file and key (or option)",
+    3: "a run stopped early (resumable with --resume) or a numerical failure",
+    4: "an I/O error (a file or directory that cannot be written)",
+    130: "interrupted (Ctrl-C); 128+N: ended by signal N",
+}
+
+
+def _epilog(codes: Sequence[int], extra: str = "", keys: bool = True) -> str:
+    """A command's help epilog: ``extra``, the pointer to ``shearband keys`` and its exit codes."""
+    lines = [extra, ""] if extra else []
+    if keys:
+        lines += [KEYS_POINTER, ""]
+    lines.append("exit codes:")
+    lines += [f"  {code:<4} {EXIT_CODES[code]}" for code in codes]
+    return "\n".join(lines)
+
+
+def _command(
+    commands: Any, name: str, summary: str, description: str, codes: Sequence[int], extra: str = "", keys: bool = True
+) -> argparse.ArgumentParser:
+    """A subcommand with its one-line summary, description and epilog (keys, exit codes)."""
+    return commands.add_parser(
+        name,
+        help=summary,
+        description=description,
+        epilog=_epilog(codes, extra, keys),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+
+
+def _add_overrides(sub: argparse.ArgumentParser) -> None:
     sub.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="SECTION.KEY=VALUE",
-        help="override one case entry (repeatable)",
+        help="override one case entry (repeatable; the keys: shearband keys)",
     )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="shearband", description="Shear localization in granular fault gouge.")
-    parser.add_argument("--version", action="version", version=f"shearband {__version__}")
-    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    hom = commands.add_parser(
-        "homogeneous",
-        help="homogeneous steady state against rate (CSV)",
+    parser = _Parser(
+        prog="shearband",
+        description="Shear localization in granular fault gouge: the STZ compactivity across a sheared layer.",
+        epilog=_epilog((0, 2, 3, 4, 130), "Each command's own help: shearband COMMAND --help."),
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="The paper's homogeneous steady state (eq:X_ss2 with eq:q_s2, V/V0 by eq:V4),\n"
+    )
+    parser.add_argument("--version", action="version", version=f"shearband {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+
+    hom = _command(
+        commands,
+        "homogeneous",
+        "homogeneous steady state against rate (CSV)",
+        "The paper's homogeneous steady state (eq:X_ss2 with eq:q_s2, V/V0 by eq:V4),\n"
         'one CSV row per imposed rate q (docs/model.md, "Homogeneous steady state").',
-        epilog=HOMOGENEOUS_COLUMNS,
+        (0, 2, 4, 130),
+        HOMOGENEOUS_COLUMNS,
+        keys=False,
     )
     hom.add_argument(
         "--material",
@@ -119,13 +172,22 @@ def build_parser() -> argparse.ArgumentParser:
     hom.add_argument("--out", metavar="FILE.csv", help="write the CSV here instead of stdout")
     hom.set_defaults(handler=homogeneous_command)
 
-    run = commands.add_parser("run", help="run a case: fields, history and summary into DIR")
-    _add_case_options(run)
-    run.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    run = _command(
+        commands,
+        "run",
+        "run a case: fields, history and summary into DIR",
+        "Run one case file (TOML) into the run directory DIR: the frames (fields.pvd and\n"
+        "frames/, fields.nc), history.csv, kymograph.vtr, checkpoint.npz and summary.json.\n"
+        "A progress bar on a terminal; one line on stdout when the run finished.",
+        (0, 2, 3, 4, 130),
+    )
+    run.add_argument("case", metavar="CASE", help="a case file (TOML)")
+    _add_overrides(run)
+    run.add_argument("--out", required=True, metavar="DIR", help="the run directory")
     mode = run.add_mutually_exclusive_group()
-    mode.add_argument("--force", action="store_true", help="replace an existing output directory")
+    mode.add_argument("--force", action="store_true", help="replace an existing run directory")
     mode.add_argument("--resume", action="store_true", help="continue from the last checkpoint in DIR")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--quiet", action="store_true", help="no progress bar, and no final line on stdout")
     run.add_argument(
         "--max-wall",
         type=_seconds,
@@ -134,52 +196,103 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.set_defaults(handler=_run)
 
-    check = commands.add_parser(
-        "check", help="validate a case file (or a sweep file and each of its points) without running it"
+    check = _command(
+        commands,
+        "check",
+        "validate a case file (or a sweep file and each of its points) without running it",
+        "Validate a case file, or a sweep file and every one of its points, as run and sweep\n"
+        "would, without running anything: one 'ok' line on stdout (and one per point).",
+        (0, 2, 4, 130),
     )
-    _add_case_options(check)
+    check.add_argument(
+        "case",
+        metavar="CASE_OR_SWEEP",
+        help="a case file (TOML), or a sweep file (a case file with a [sweep] table)",
+    )
+    _add_overrides(check)
     check.set_defaults(handler=_check)
 
-    keys = commands.add_parser(
+    keys = _command(
+        commands,
         "keys",
-        help="every case key with its type, default and accepted values",
-        description="Every key of a case file with its type, default and the values "
-        "it accepts on its own, from the schema check enforces.",
+        "every case key with its type, default, accepted values, units and meaning",
+        "Every key of a case file with its type, default, the values it accepts on its own,\n"
+        "its units and its meaning, from the schema check enforces.",
+        (0, 4),
+        keys=False,
     )
     keys.add_argument("--markdown", action="store_true", help="as the Markdown table of docs/keys.md")
     keys.set_defaults(handler=_keys)
 
-    sweep = commands.add_parser("sweep", help="run every point of a sweep file")
-    _add_case_options(sweep)
+    schema = _command(
+        commands,
+        "schema",
+        "the JSON Schema of a case file (for editors: taplo, VS Code)",
+        "Print the JSON Schema (draft 2020-12) of a case file, from the schema check\n"
+        "enforces, so that TOML editors complete and check case files: save it (for example\n"
+        "as shearband.schema.json) and point taplo or VS Code's Even Better TOML to it\n"
+        '(a "#:schema ./shearband.schema.json" line at the top of a case file does both).\n'
+        "Rules between keys (loading.q < q0, ...) are check's.",
+        (0, 4),
+    )
+    schema.set_defaults(handler=_schema)
+
+    sweep = _command(
+        commands,
+        "sweep",
+        "run every point of a sweep file",
+        "Run every point of a sweep file (a case file with a [sweep] table of keys and their\n"
+        "values) into DIR: one run directory per point, sweep.csv and sweep.nc.",
+        (0, 2, 3, 4, 130),
+    )
+    sweep.add_argument(
+        "case", metavar="SWEEP", help="a sweep file: a case file (TOML) with a [sweep] table (docs/model.md)"
+    )
+    _add_overrides(sweep)
     sweep.add_argument("--out", required=True, metavar="DIR", help="one run directory per point, sweep.csv")
     sweep.add_argument(
-        "--workers", type=int, default=1, metavar="N", help="points run at once (capped at the cores available)"
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="points run at once, capped at the cores available (default: %(default)s)",
     )
     sweep_mode = sweep.add_mutually_exclusive_group()
     sweep_mode.add_argument(
         "--force", action="store_true", help="rerun every point, replacing its directory when it starts"
     )
     sweep_mode.add_argument("--resume", action="store_true", help="skip finished points, continue interrupted ones")
-    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar, and no final line on stdout")
     sweep.add_argument(
         "--scheduler", metavar="ADDRESS", help="run the points on a Dask cluster ('local': a LocalCluster of N workers)"
     )
     sweep.set_defaults(handler=_sweep)
 
-    view = commands.add_parser(
+    view = _command(
+        commands,
         "view",
-        help="write DIR/paraview_view.py, a ParaView view of a run, and open it",
-        description="Write DIR/paraview_view.py (a ParaView Python state: chi and log10 q across the layer "
-        "with the strain as the time slider, chi and log10 q over y, the kymograph, stress and "
-        "band width against strain; colour ranges fixed to the whole run's) and, with a display "
-        "and ParaView installed, open it in ParaView.",
+        "write DIR/paraview_view.py, a ParaView view of a run, and open it",
+        "Write DIR/paraview_view.py (a ParaView Python state: chi and log10 q across the layer\n"
+        "with the strain as the time slider, chi and log10 q over y, the kymograph, stress and\n"
+        "band width against strain, a marker of the strain shown; colour ranges the whole\n"
+        "run's) and, with a display and ParaView installed, open it in ParaView (which shows\n"
+        "its Welcome dialog first: close it and the view appears).",
+        (0, 2, 4, 130),
+        keys=False,
     )
     view.add_argument("dir", metavar="DIR", help="a run directory (shearband run --out DIR)")
     view.add_argument(
         "--screenshot",
         metavar="PATH",
-        help="render the view into PATH (PNG) instead of opening it: with pvbatch (under "
-        "xvfb-run without a display) where ParaView is installed, else with pyvista",
+        help="render the view into PATH (a new file, or a PNG file it replaces) instead of opening it: "
+        "with pvbatch (under xvfb-run without a display) where ParaView is installed, else with pyvista",
+    )
+    view.add_argument(
+        "--size",
+        type=_size,
+        default="x".join(str(n) for n in RESOLUTION),
+        metavar="WIDTHxHEIGHT",
+        help="the screenshot's size in pixels (default: %(default)s)",
     )
     view.add_argument(
         "--strain",
@@ -193,8 +306,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _say(text: str) -> None:
-    """One line on stderr, as the command line reports."""
+    """One line on stderr, as the command line reports (a notice, a warning)."""
     print(f"shearband: {text}", file=sys.stderr)
+
+
+def _fail(text: str) -> None:
+    """The line on stderr of a command that ends with a non-zero exit: every such line has one prefix."""
+    print(f"{ERROR_PREFIX}{text}", file=sys.stderr)
+
+
+def _size(text: str) -> tuple[int, int]:
+    """``--size WIDTHxHEIGHT``: two whole numbers of pixels, each 200 to 8000."""
+    width, sep, height = text.lower().partition("x")
+    try:
+        size = (int(width), int(height))
+    except ValueError:
+        size = (0, 0)
+    if not sep or not all(200 <= n <= 8000 for n in size):
+        raise InputError(f"expects WIDTHxHEIGHT in pixels (each 200 to 8000), got {text!r}", source="--size")
+    return size
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -217,7 +347,8 @@ def _run(args: argparse.Namespace) -> int:
     )
     if outcome.message:
         where = str(outcome.out_dir)
-        _say(outcome.message if outcome.message.startswith(where) else f"{where}: {outcome.message}")
+        line = outcome.message if outcome.message.startswith(where) else f"{where}: {outcome.message}"
+        (_fail if outcome.exit_code else _say)(line)
     elif outcome.status == "finished" and not args.quiet:
         final_line(
             f"shearband: {outcome.out_dir}: finished, {outcome.n_frames} frames to strain "
@@ -264,10 +395,20 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _keys(args: argparse.Namespace) -> int:
-    """``shearband keys``: the case keys (:mod:`shearband.keys`) on stdout."""
+    """``shearband keys``: the case keys (:mod:`shearband.cli.keys`) on stdout."""
     from . import keys
 
     sys.stdout.write(keys.markdown() if args.markdown else keys.text())
+    return 0
+
+
+def _schema(args: argparse.Namespace) -> int:
+    """``shearband schema``: the JSON Schema of a case file (:func:`shearband.cli.keys.json_schema`) on stdout."""
+    import json
+
+    from . import keys
+
+    sys.stdout.write(json.dumps(keys.json_schema(), indent=2) + "\n")
     return 0
 
 
@@ -289,7 +430,7 @@ def _sweep(args: argparse.Namespace) -> int:
         reporter=reporter,
     )
     if result.signal is not None:
-        _say(
+        _fail(
             f"{result.directory}: sweep interrupted by {signal_name(result.signal)} ({result.done} of "
             f"{len(result.points)} points done); continue with --resume"
         )
@@ -299,14 +440,20 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _view(args: argparse.Namespace) -> int:
-    """``shearband view``: write the state, then render it (``--screenshot``) or open it."""
+    """``shearband view``: write the state, then render it (``--screenshot``) or open it.
+
+    The screenshot's path is checked before anything is written (only a new file or a PNG file is
+    replaced, :func:`~shearband.cli.view.screenshot_target`); the image is rendered beside it and
+    moved onto it whole.
+    """
     import os
     import subprocess
 
     from . import view
 
+    png = view.screenshot_target(args.screenshot) if args.screenshot is not None else None
     setup = view.prepare(Path(args.dir), args.strain)
-    script = view.write_script(setup)
+    script = view.write_script(setup, args.size)
     tools = view.paraview_tools()
     print(f"shearband: wrote {script} (open it: paraview --script={script})")
     if tools["paraview"] is None and tools["pvpython"] is None:
@@ -314,21 +461,19 @@ def _view(args: argparse.Namespace) -> int:
             "ParaView is not installed (no paraview or pvpython on PATH): the script is written; "
             "install ParaView >= 5.10 to open it"
         )
-    if args.screenshot:
-        png = Path(args.screenshot)
-        why = view.render_paraview(script, png, tools)
-        if why is None:
-            print(f"shearband: screenshot {png} (pvbatch)")
-            return 0
-        try:
-            view.render_pyvista(setup, png)
-        except ImportError:
-            raise InputError(
-                f"cannot render: {why}, and pyvista is not installed (pip install 'shearband[viz]')",
-                source="--screenshot",
-            ) from None
-        print(f"shearband: screenshot {png} (pyvista, off screen: {why})")
-    elif not args.no_open and tools["paraview"] is not None and os.environ.get("DISPLAY"):
+    if png is not None:
+        how = view.render_screenshot(setup, script, png, tools, args.size)
+        print(f"shearband: screenshot {png} ({how})")
+    elif args.no_open:
+        pass
+    elif tools["paraview"] is None:
+        pass  # (said above, or only pvpython: the state is for the GUI)
+    elif not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+        _say(
+            "ParaView not opened: there is no display here (DISPLAY is not set); open the state where there "
+            f"is one (paraview --script={script}), or render it here (--screenshot view.png)"
+        )
+    else:
         subprocess.Popen(
             [tools["paraview"], f"--script={script}"],
             stdin=subprocess.DEVNULL,
@@ -336,7 +481,10 @@ def _view(args: argparse.Namespace) -> int:
             stderr=subprocess.DEVNULL,
             start_new_session=True,
         )
-        print(f"shearband: opened {script} in ParaView")
+        print(
+            f"shearband: opened {script} in ParaView; it shows its Welcome dialog first: close it "
+            '(or tick "Don\'t show this again") and the view appears'
+        )
     return 0
 
 
@@ -360,22 +508,28 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Floating-point trouble (overflow, division by zero, invalid operations)
     raises instead of warning, so that it ends as a step failure or a one-line
-    error, never as a warning on stderr.
+    error, never as a warning on stderr.  Everything but this module's own
+    imports happens inside the handlers: a Ctrl-C at any moment is one line.
+    A closed stdout or stderr is the null device (a command whose result is
+    its stdout then fails, exit 4).
     """
-    import warnings
-
-    import numpy as np
-
-    parser = build_parser()
     try:
+        closed = reopen_closed_streams()
+        import warnings
+
+        import numpy as np
+
+        parser = build_parser()
         with np.errstate(all="raise", under="ignore"), warnings.catch_warnings():
             warnings.simplefilter("error", RuntimeWarning)
             args = parser.parse_args(argv)
             _check_out(args)
+            if "stdout" in closed and args.command in PRINTING:
+                raise OSError(errno.EBADF, "is closed (the command's result is its output)", "stdout")
             with signals_end(args.command), stdout_named(args.command):
                 return int(args.handler(args))
     except ShearbandError as err:
-        print(f"shearband: error: {one_line(str(err))}", file=sys.stderr)
+        _fail(one_line(str(err)))
         return err.exit_code
     except BrokenPipeError:  # the reader of stdout has gone (``| head``): as if killed by SIGPIPE
         drop_stdout()
@@ -384,23 +538,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         from ..io.atomic import user_path
 
         where = f"{user_path(err.filename)}: " if err.filename else ""
-        print(f"shearband: error: I/O error: {where}{err.strerror or err}", file=sys.stderr)
+        _fail(f"I/O error: {where}{err.strerror or err}")
         return OutputFailed.exit_code
     except (ArithmeticError, RuntimeWarning, RecursionError, MemoryError) as err:
         text = one_line(str(err)) or type(err).__name__
-        print(
-            f"shearband: error: numerical failure ({type(err).__name__}: {text}); "
-            "the input is outside the range the model handles",
-            file=sys.stderr,
-        )
+        _fail(f"numerical failure ({type(err).__name__}: {text}); the input is outside the range the model handles")
         return 3
     except KeyboardInterrupt:
-        print("shearband: interrupted", file=sys.stderr)
+        _fail("interrupted")
         return 130
     except Signalled as stop:
         from ..run.trackers import signal_name
 
-        print(f"shearband: interrupted by {signal_name(stop.signum)}", file=sys.stderr)
+        _fail(f"interrupted by {signal_name(stop.signum)}")
         return 128 + stop.signum
     finally:
         from ..io.atomic import remove_own_temps

@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import signal
 import sys
@@ -38,7 +39,28 @@ def final_line(text: str) -> None:
 
 
 #: Commands whose output on stdout is their result (their errors writing it name stdout).
-PRINTING = ("homogeneous", "check", "keys")
+PRINTING = ("homogeneous", "check", "keys", "schema")
+#: What starts every line of a command that fails.
+ERROR_PREFIX = "shearband: error: "
+
+
+def reopen_closed_streams() -> tuple[str, ...]:
+    """Make a stdout or stderr the process was started without (``>&-``, ``2>&-``) the null device,
+    so that nothing writes to a stream that is not there; returns the names of those streams."""
+    closed = []
+    for name in ("stdout", "stderr"):
+        stream = getattr(sys, name)
+        if stream is not None:
+            try:
+                os.fstat(stream.fileno())
+                continue
+            except (io.UnsupportedOperation, AttributeError):
+                continue  # a stream without a descriptor (in memory): there
+            except (OSError, ValueError):
+                pass  # its descriptor was closed
+        setattr(sys, name, open(os.devnull, "w", encoding="utf-8"))  # (for the process's life)
+        closed.append(name)
+    return tuple(closed)
 
 
 @contextlib.contextmanager
@@ -69,7 +91,7 @@ def drop_stdout() -> None:
 
 class Signalled(BaseException):
     """A stop signal (SIGTERM, SIGHUP, SIGUSR1, ...) during a command without a run loop
-    (``homogeneous``, ``check``, ``keys``)."""
+    (``homogeneous``, ``check``, ``keys``, ``schema``, ``view``)."""
 
     def __init__(self, signum: int):
         super().__init__(signum)
@@ -81,7 +103,7 @@ def signals_end(command: str) -> Iterator[None]:
     """Outside a run or a sweep (which handle them themselves), the stop signals
     (:func:`~shearband.run.trackers.stop_signals` but SIGINT, which is ``KeyboardInterrupt``) end
     the command as an exception: its temporary files are removed and the exit is 128 + N."""
-    if command not in ("homogeneous", "check", "keys"):
+    if command not in (*PRINTING, "view"):
         yield
         return
     from ..run.trackers import stop_signals

@@ -25,9 +25,12 @@ lists) is written first.
 from __future__ import annotations
 
 import os
+import pprint
 import shutil
+import stat
 import subprocess
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -39,13 +42,16 @@ from ..io.history import read_history
 from ..io.kymograph import read_frame, read_kymograph, write_kymograph
 from ..io.layout import HISTORY, KYMOGRAPH, PVD, frame_entry
 from ..io.vtk import STRIP_WIDTH, read_pvd
+from .paraview_state import RESOLUTION
 
 #: The state's file name, beside the run's files.
 SCRIPT = "paraview_view.py"
+#: The state's code, package data beside this module (the run's settings are appended to it).
+STATE = "paraview_state.py"
 #: Decades of ``log10_q`` the colour range spans at most (below: the low colour).
 LOG10_Q_DECADES = 8.0
-#: Size of a screenshot in pixels.
-RESOLUTION = (1600, 1000)
+#: The kymograph's drawn width over its height (the layer's thickness).
+KYMOGRAPH_WIDTH = 0.8
 
 
 @dataclass(frozen=True)
@@ -58,6 +64,7 @@ class ViewSetup:
     length: float
     chi_range: tuple[float, float]
     log10_q_range: tuple[float, float]
+    curves_range: tuple[float, float]
     strain: float
 
 
@@ -73,22 +80,43 @@ def _range(values: np.ndarray, decades: float | None = None) -> tuple[float, flo
     return (low, high) if high > low else (low - 0.5, high + 0.5)
 
 
-def shown_strain(run_dir: Path, strains: tuple[float, ...], length: float) -> float:
-    """The frame strain of the narrowest band in ``history.csv`` (rows with a band), else the last."""
+#: The columns of ``history.csv`` the view reads.
+_HISTORY_COLUMNS = ("strain", "stress", "band", "band_width", "band_contrast")
+
+
+def _history(run_dir: Path) -> dict[str, np.ndarray] | None:
+    """``history.csv`` as arrays (None where it cannot be read: the view then shows less)."""
     try:
-        history = read_history(run_dir / HISTORY)
-        width = np.asarray(history["band_width"], dtype=float)
-        has = np.isfinite(width) & (width > 0.0) & (width < length * (1.0 - 1e-9))
-        if "band" in history:
-            has &= np.asarray(history["band"], dtype=float) > 0.5
-        if "band_contrast" in history:
-            has &= np.asarray(history["band_contrast"], dtype=float) >= 2.0
-        has &= np.arange(width.size) < len(strains)
-    except (OSError, ValueError, KeyError):
+        table = read_history(run_dir / HISTORY)
+        return {name: np.asarray(table[name], dtype=float) for name in _HISTORY_COLUMNS if name in table}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def shown_strain(history: dict[str, np.ndarray] | None, strains: tuple[float, ...], length: float) -> float:
+    """The frame strain of the narrowest band in ``history.csv`` (rows with a band), else the last."""
+    if history is None or "band_width" not in history:
         return strains[-1]
+    width = history["band_width"]
+    has = np.isfinite(width) & (width > 0.0) & (width < length * (1.0 - 1e-9))
+    if "band" in history:
+        has &= history["band"] > 0.5
+    if "band_contrast" in history:
+        has &= history["band_contrast"] >= 2.0
+    has &= np.arange(width.size) < len(strains)
     if not np.any(has):
         return strains[-1]
     return strains[int(np.flatnonzero(has)[np.argmin(width[has])])]
+
+
+def curves_range(history: dict[str, np.ndarray] | None) -> tuple[float, float]:
+    """The axis of the stress and W/L curves: from 0 (or the lowest stress) to 1 (W/L's top) or a
+    little above the highest stress."""
+    stress = history.get("stress") if history is not None else None
+    if stress is None or not np.any(np.isfinite(stress)):
+        return 0.0, 1.0
+    low, high = min(0.0, float(np.nanmin(stress))), float(np.nanmax(stress))
+    return low, max(1.0, high + 0.05 * (high - low))
 
 
 def prepare(run_dir: Path, strain: float | None = None) -> ViewSetup:
@@ -97,11 +125,13 @@ def prepare(run_dir: Path, strain: float | None = None) -> ViewSetup:
     run_dir = Path(run_dir)
     pvd = run_dir / PVD
     try:
-        entries, _ = read_pvd(pvd)
+        entries, whole = read_pvd(pvd)
     except FileNotFoundError:
         raise InputError("no fields.pvd: not a run directory", source=str(run_dir)) from None
     except ValueError as exc:
         raise InputError(str(exc), source=str(pvd)) from None
+    if not entries and not whole:
+        raise InputError("is malformed: not the collection of frames a run writes", source=str(pvd))
     if not entries:
         raise InputError("lists no frame yet", source=str(pvd))
     try:
@@ -121,8 +151,9 @@ def prepare(run_dir: Path, strain: float | None = None) -> ViewSetup:
         except ValueError as exc:
             raise InputError(f"cannot write the kymograph: {exc}", source=str(kymograph)) from None
     length = float(faces[-1] - faces[0])
+    history = _history(run_dir)
     if strain is None:
-        strain = shown_strain(run_dir, strains, length)
+        strain = shown_strain(history, strains, length)
     elif not (strains[0] <= strain <= strains[-1]):
         raise InputError(
             f"{strain!r} is outside the run's strains {strains[0]!r} .. {strains[-1]!r}", source="--strain"
@@ -134,39 +165,54 @@ def prepare(run_dir: Path, strain: float | None = None) -> ViewSetup:
         length,
         _range(fields["chi"]),
         _range(fields["log10_q"], LOG10_Q_DECADES),
+        curves_range(history),
         float(strain),
     )
 
 
-def script_text(setup: ViewSetup) -> str:
-    """The ParaView Python state of ``setup``'s run (the template with the run's numbers)."""
-    values = {
-        "RUN_DIR": repr(str(setup.run_dir.resolve())),
-        "CHI_RANGE": repr(setup.chi_range),
-        "LOG10_Q_RANGE": repr(setup.log10_q_range),
-        "STRAIN": repr(setup.strain),
-        "LENGTH": repr(setup.length),
-        "Y_LOW": repr(setup.y_low),
-        "STRIP": repr(STRIP_WIDTH),
-        "KYMOGRAPH_SCALE": repr(kymograph_scale(setup)),
-        "RESOLUTION": repr(list(RESOLUTION)),
+def settings(setup: ViewSetup, resolution: tuple[int, int] = RESOLUTION) -> dict[str, Any]:
+    """What the state needs of ``setup``'s run: its file names (:mod:`shearband.io.layout`), extent,
+    colour ranges and the curves' axis, the strain shown first and the screenshot's size."""
+    return {
+        "run_dir": str(setup.run_dir.resolve()),
+        "files": {"pvd": PVD, "history": HISTORY, "kymograph": KYMOGRAPH},
+        "chi_range": list(setup.chi_range),
+        "log10_q_range": list(setup.log10_q_range),
+        "curves_range": list(setup.curves_range),
+        "strain": setup.strain,
+        "strain_span": [setup.strains[0], setup.strains[-1]],
+        "length": setup.length,
+        "y_low": setup.y_low,
+        "strip": STRIP_WIDTH,
+        "kymograph_scale": kymograph_scale(setup),
+        "resolution": list(resolution),
     }
-    text = TEMPLATE
-    for key, value in values.items():
-        text = text.replace(f"@{key}@", value)
-    return text
+
+
+def script_text(setup: ViewSetup, resolution: tuple[int, int] = RESOLUTION) -> str:
+    """The ParaView Python state of ``setup``'s run: the state's code (:data:`STATE`, package data)
+    with the run's settings and the call of its ``main`` appended."""
+    code = resources.files(__package__).joinpath(STATE).read_text(encoding="utf-8")
+    return (
+        f"{code.rstrip()}\n\n\n"
+        "# The run this state shows (written by `shearband view`).\n"
+        "import sys  # noqa: E402\n\n"
+        f"SETTINGS = {pprint.pformat(settings(setup, resolution), sort_dicts=False)}\n\n"
+        'main(SETTINGS, sys.argv[1:], globals().get("__file__"))\n'
+    )
 
 
 def kymograph_scale(setup: ViewSetup) -> float:
-    """The power of ten closest to ``L / strain span``: the kymograph's strain is drawn times it."""
+    """The factor the kymograph's strain is drawn times, so that it is drawn :data:`KYMOGRAPH_WIDTH`
+    as wide as the layer is thick (for display only: its axis is labelled in strain)."""
     span = max(setup.strains[-1] - setup.strains[0], 1e-12)
-    return float(10.0 ** round(np.log10(setup.length / span)))
+    return float(KYMOGRAPH_WIDTH * setup.length / span)
 
 
-def write_script(setup: ViewSetup) -> Path:
+def write_script(setup: ViewSetup, resolution: tuple[int, int] = RESOLUTION) -> Path:
     """Write ``paraview_view.py`` beside the run's files; returns its path."""
     target = setup.run_dir / SCRIPT
-    atomic.atomic_write_text(target, script_text(setup), follow=False)
+    atomic.atomic_write_text(target, script_text(setup, resolution), follow=False)
     return target
 
 
@@ -175,8 +221,9 @@ def paraview_tools() -> dict[str, str | None]:
     return {name: shutil.which(name) for name in ("paraview", "pvpython", "pvbatch", "xvfb-run")}
 
 
-def display_prefix(tools: dict[str, str | None]) -> list[str] | None:
-    """What runs pvbatch with a display: nothing where there is one, else ``xvfb-run`` (None: neither).
+def display_prefix(tools: dict[str, str | None], size: tuple[int, int] = RESOLUTION) -> list[str] | None:
+    """What runs pvbatch with a display: nothing where there is one, else ``xvfb-run`` with a screen
+    larger than ``size`` (None: neither).
 
     ``xvfb-run -a`` takes the first free X server number from its start, 99
     unless given: two renders started at the same moment can both take the
@@ -189,23 +236,112 @@ def display_prefix(tools: dict[str, str | None]) -> list[str] | None:
     if tools.get("xvfb-run") is None:
         return None
     start = 99 + os.getpid() % 4000
-    return [str(tools["xvfb-run"]), "-a", "-n", str(start), "-s", "-screen 0 1920x1200x24"]
+    screen = f"-screen 0 {max(1920, size[0] + 64)}x{max(1200, size[1] + 64)}x24"
+    return [str(tools["xvfb-run"]), "-a", "-n", str(start), "-s", screen]
 
 
-def batch_command(script: Path, png: Path, tools: dict[str, str | None]) -> list[str] | None:
+def batch_command(
+    script: Path, png: Path, tools: dict[str, str | None], size: tuple[int, int] = RESOLUTION
+) -> list[str] | None:
     """The command that renders ``script``'s view into ``png`` with pvbatch (None: cannot)."""
-    prefix = display_prefix(tools)
+    prefix = display_prefix(tools, size)
     if tools.get("pvbatch") is None or prefix is None:
         return None
-    return [*prefix, str(tools["pvbatch"]), str(script), "--screenshot", str(png)]
+    return [*prefix, str(tools["pvbatch"]), str(script), "--screenshot", str(png), "--size", f"{size[0]}x{size[1]}"]
 
 
-def render_paraview(script: Path, png: Path, tools: dict[str, str | None]) -> str | None:
-    """Render with pvbatch; None if done, else why not (one line)."""
-    command = batch_command(script, png, tools)
+#: The first bytes of every PNG file.
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _is_png(path: Path) -> bool:
+    """Whether the regular file ``path`` is empty or starts as a PNG file does (not followed if a link)."""
+    try:
+        head = atomic.read_own_bytes(path)[: len(PNG_SIGNATURE)]
+    except OSError:
+        return False
+    return head in (b"", PNG_SIGNATURE)
+
+
+def screenshot_target(text: str) -> Path:
+    """``--screenshot PATH`` checked before anything is written: a path that does not exist yet (in a
+    directory that does), or a regular PNG file this command may replace.  Anything else (a
+    directory, device, pipe, socket, link, or a file that is not a PNG) is refused with one line
+    (exit 2) and left as it is."""
+    path = Path(text)
+    if not text.strip():
+        raise InputError("is empty: give the path of the PNG file to write", source="--screenshot")
+    try:
+        info = os.lstat(path)
+    except FileNotFoundError:
+        info = None
+    except OSError as exc:
+        raise InputError(f"cannot be checked ({exc.strerror or exc})", source=text) from None
+    if info is not None:
+        if stat.S_ISLNK(info.st_mode):
+            raise InputError("is a symbolic link: give the path of a PNG file (a link is not replaced)", source=text)
+        if not stat.S_ISREG(info.st_mode):
+            kind = next((name for test, name in _KINDS if test(info.st_mode)), "not a regular file")
+            raise InputError(f"is {kind}: the screenshot replaces only a PNG file (give a file path)", source=text)
+        if path.suffix.lower() != ".png" or not _is_png(path):
+            raise InputError(
+                "is a file that is not a PNG image: the screenshot replaces only a PNG file (give a new path)",
+                source=text,
+            )
+    parent = path.parent
+    if not parent.is_dir():
+        raise InputError(f"cannot be written: the directory {str(parent)!r} does not exist", source=text)
+    return path
+
+
+#: What :func:`screenshot_target` calls each kind of file it refuses.
+_KINDS = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a named pipe"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def render_screenshot(
+    setup: ViewSetup, script: Path, png: Path, tools: dict[str, str | None], size: tuple[int, int] = RESOLUTION
+) -> str:
+    """Render the view into ``png`` (checked by :func:`screenshot_target`): with pvbatch where it runs,
+    else with pyvista, into a file beside ``png`` that is moved onto it once it is a whole PNG.
+    Returns how it was rendered; ``InputError`` (one line) if neither could."""
+    tmp = png.parent / atomic.temp_name(png.name, ".png")
+    try:
+        why = render_paraview(script, tmp, tools, size)
+        how = "pvbatch"
+        if why is not None:
+            try:
+                render_pyvista(setup, tmp, size)
+            except ImportError as exc:
+                raise InputError(
+                    f"cannot render: {why}, and pyvista cannot be imported ({exc}; pip install 'shearband[viz]')",
+                    source="--screenshot",
+                ) from None
+            how = f"pyvista, off screen: {why}"
+        if not _is_png(tmp) or tmp.stat().st_size == 0:
+            raise InputError(f"cannot render: {how} wrote no PNG image", source="--screenshot")
+        screenshot_target(str(png))  # (still a new path or a PNG file)
+        mode = stat.S_IMODE(os.lstat(png).st_mode) if png.exists() else None
+        if mode is not None:
+            os.chmod(tmp, mode)
+        os.replace(tmp, png)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return how
+
+
+def render_paraview(
+    script: Path, png: Path, tools: dict[str, str | None], size: tuple[int, int] = RESOLUTION
+) -> str | None:
+    """Render with pvbatch into ``png`` (a new path); None if done, else why not (one line)."""
+    command = batch_command(script, png, tools, size)
     if command is None:
         return "pvbatch (or, without a display, xvfb-run) not found"
-    png.unlink(missing_ok=True)
     try:
         done = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)
     except (OSError, subprocess.TimeoutExpired) as exc:
@@ -230,7 +366,7 @@ def _bar(title: str, position_x: float = 0.82) -> Any:
     }
 
 
-def render_pyvista(setup: ViewSetup, png: Path) -> None:
+def render_pyvista(setup: ViewSetup, png: Path, size: tuple[int, int] = RESOLUTION) -> None:
     """The view, rendered off screen with pyvista into ``png``: the strips and the kymograph as
     in ParaView, ``chi`` over ``y`` and the stress against strain."""
     import pyvista as pv
@@ -241,7 +377,7 @@ def render_pyvista(setup: ViewSetup, png: Path) -> None:
     frame = reader.read()[0]
     strains, y, fields, _ = read_kymograph(run / KYMOGRAPH)
     history = read_history(run / HISTORY)
-    plotter = pv.Plotter(off_screen=True, shape=(2, 2), window_size=list(RESOLUTION), border=False)
+    plotter = pv.Plotter(off_screen=True, shape=(2, 2), window_size=list(size), border=False)
     plotter.subplot(0, 0)
     plotter.add_mesh(
         frame.copy(),
@@ -284,162 +420,3 @@ def render_pyvista(setup: ViewSetup, png: Path) -> None:
         plotter.add_chart(chart)
     plotter.screenshot(str(png))
     plotter.close()
-
-
-#: The ParaView Python state (``@NAME@``: the run's numbers, filled in by :func:`script_text`).
-TEMPLATE = r'''# ParaView state of a shearband run, written by `shearband view`.
-# Open:   paraview --script=paraview_view.py     (or File > Load State, ParaView >= 5.10)
-# Render: pvbatch paraview_view.py --screenshot view.png [--strain S]
-# Views: chi and log10 q across the layer at the strain of the time slider (the series' time value
-# is the nominal strain), chi and log10 q over y, the kymograph (log10 q over strain and y),
-# the stress s/p and the band width W/L against strain (history.csv; no band: a gap).
-# Colour ranges: the whole run's (fixed; log10 q at most 8 decades below its highest value).
-import os
-import sys
-
-from paraview.simple import (AnnotateTimeFilter, AssignViewToLayout, CellCenters, ColorBy, CreateLayout,
-                             CreateView, GetActiveViewOrCreate, GetAnimationScene, GetColorTransferFunction,
-                             GetLayout, GetOpacityTransferFunction, GetScalarBar, PVDReader,
-                             ProgrammableSource, Render, SaveScreenshot, SetActiveView, Show, Text,
-                             Transform, XMLRectilinearGridReader)
-
-RUN_DIR = @RUN_DIR@
-_here = os.path.dirname(os.path.abspath(globals().get("__file__", "") or "."))
-if os.path.isfile(os.path.join(_here, "fields.pvd")):
-    RUN_DIR = _here  # the directory moved with its state
-CHI_RANGE = @CHI_RANGE@
-LOG10_Q_RANGE = @LOG10_Q_RANGE@
-STRAIN = @STRAIN@  # the strain shown first
-LENGTH = @LENGTH@  # L, grain diameters
-Y_LOW = @Y_LOW@
-STRIP = @STRIP@ * LENGTH  # the strip's width
-KYMOGRAPH_SCALE = @KYMOGRAPH_SCALE@  # strain stretched about to L for display (the x labels: scale x strain)
-RESOLUTION = @RESOLUTION@
-args = sys.argv[1:]
-SCREENSHOT = args[args.index("--screenshot") + 1] if "--screenshot" in args else None
-if "--strain" in args:
-    STRAIN = float(args[args.index("--strain") + 1])
-
-
-def fixed_colours(name, value_range, preset):
-    lut = GetColorTransferFunction(name)
-    lut.ApplyPreset(preset, True)
-    lut.AutomaticRescaleRangeMode = "Never"
-    lut.RescaleTransferFunction(*value_range)
-    GetOpacityTransferFunction(name).RescaleTransferFunction(*value_range)
-    return lut
-
-
-def colour(display, view, association, name, title):
-    ColorBy(display, (association, name))
-    display.SetScalarBarVisibility(view, True)
-    bar = GetScalarBar(GetColorTransferFunction(name), view)
-    bar.Title, bar.ComponentTitle = title, ""
-    bar.TitleFontSize, bar.LabelFontSize, bar.RangeLabelFormat = 16, 14, "%-#.3g"
-
-
-fields = PVDReader(registrationName="fields.pvd", FileName=os.path.join(RUN_DIR, "fields.pvd"))
-right = Transform(registrationName="log10_q strip", Input=fields)
-right.Transform = "Transform"
-right.Transform.Translate = [2.0 * STRIP, 0.0, 0.0]
-centres = CellCenters(registrationName="cell centres", Input=fields)
-kymograph = XMLRectilinearGridReader(registrationName="kymograph.vtr",
-                                     FileName=[os.path.join(RUN_DIR, "kymograph.vtr")])
-history = ProgrammableSource(registrationName="history.csv")
-history.OutputDataSetType = "vtkTable"
-history.Script = """
-import csv, math, os
-import numpy as np
-from vtk.numpy_interface import dataset_adapter as dsa
-with open(os.path.join(%r, "history.csv"), newline="") as handle:
-    rows = list(csv.DictReader(handle))
-def column(name):
-    return np.array([float(r[name]) if r.get(name, "") not in ("", None) else math.nan for r in rows])
-strain, stress, width = column("strain"), column("stress"), column("band_width")
-band = (width > 0) & (width < %r * (1 - 1e-9))
-if rows and "band" in rows[0]:
-    band &= np.array([r["band"].strip().lower() in ("1", "1.0", "true") for r in rows])
-if rows and "band_contrast" in rows[0]:
-    band &= column("band_contrast") >= 2.0
-table = dsa.WrapDataObject(output)
-table.RowData.append(strain, "strain")
-table.RowData.append(stress, "stress")
-table.RowData.append(np.where(band, width / %r, math.nan), "W_over_L")
-""" % (RUN_DIR, LENGTH, LENGTH)
-
-# the GUI's own first layout and view when there is one (CreateLayout can hang in a starting GUI)
-strips = GetActiveViewOrCreate("RenderView")
-layout = GetLayout(strips)
-if layout is None:
-    layout = CreateLayout(name="shearband")
-    AssignViewToLayout(view=strips, layout=layout, hint=0)
-layout.SplitHorizontal(0, 0.5)  # the view in cell 0 moves to cell 1, then to cell 3
-layout.SplitVertical(1, 0.55)
-layout.SplitVertical(2, 0.55)
-strips.OrientationAxesVisibility = 0
-strips.InteractionMode = "2D"
-left_display = Show(fields, strips)
-right_display = Show(right, strips)
-colour(left_display, strips, "CELLS", "chi", "chi")
-colour(right_display, strips, "CELLS", "log10_q", "log10 q")
-strain_label = AnnotateTimeFilter(registrationName="strain", Input=fields)
-strain_label.Format = "strain = {time:.4g}   (left: chi, right: log10 q)"
-Show(strain_label, strips).FontSize = 16
-
-profiles = CreateView("XYChartView")
-AssignViewToLayout(view=profiles, layout=layout, hint=4)
-profile = Show(centres, profiles)
-profile.UseIndexForXAxis = 0
-profile.XArrayName = "Points_Y"
-profile.SeriesVisibility = ["chi", "log10_q"]
-profile.SeriesPlotCorner = ["chi", "0", "log10_q", "1"]
-profile.SeriesLabel = ["chi", "chi", "log10_q", "log10 q (right)"]
-profiles.ChartTitle = "chi and log10 q over y"
-profiles.BottomAxisTitle, profiles.LeftAxisTitle, profiles.RightAxisTitle = "y (grain diameters)", "chi", "log10 q"
-profiles.LeftAxisUseCustomRange = profiles.RightAxisUseCustomRange = 1
-profiles.LeftAxisRangeMinimum, profiles.LeftAxisRangeMaximum = CHI_RANGE
-profiles.RightAxisRangeMinimum, profiles.RightAxisRangeMaximum = LOG10_Q_RANGE
-profiles.BottomAxisUseCustomRange = 1
-profiles.BottomAxisRangeMinimum, profiles.BottomAxisRangeMaximum = Y_LOW, Y_LOW + LENGTH
-
-image = CreateView("RenderView")
-AssignViewToLayout(view=image, layout=layout, hint=5)
-image.OrientationAxesVisibility = 0
-image.InteractionMode = "2D"
-image_display = Show(kymograph, image)
-image_display.Scale = [KYMOGRAPH_SCALE, 1.0, 1.0]
-colour(image_display, image, "POINTS", "log10_q", "log10 q")
-grid = image_display.DataAxesGrid
-grid.GridAxesVisibility = 1
-grid.XTitle, grid.YTitle = "%g x strain" % KYMOGRAPH_SCALE, "y (grain diameters)"
-grid.XTitleFontSize = grid.YTitleFontSize = 16
-grid.XLabelFontSize = grid.YLabelFontSize = 14
-title = Text(registrationName="kymograph title", Text="kymograph: log10 q over strain and y")
-Show(title, image).FontSize = 16
-
-curves = CreateView("XYChartView")
-AssignViewToLayout(view=curves, layout=layout, hint=6)
-curve = Show(history, curves)
-curve.UseIndexForXAxis = 0
-curve.XArrayName = "strain"
-curve.SeriesVisibility = ["stress", "W_over_L"]
-curve.SeriesPlotCorner = ["stress", "0", "W_over_L", "1"]
-curve.SeriesLabel = ["stress", "stress s/p", "W_over_L", "band width W/L (right)"]
-curves.ChartTitle = "stress and band width against strain"
-curves.BottomAxisTitle, curves.LeftAxisTitle, curves.RightAxisTitle = "strain", "s/p", "W/L"
-curves.RightAxisUseCustomRange = 1
-curves.RightAxisRangeMinimum, curves.RightAxisRangeMaximum = 0.0, 1.0
-
-fixed_colours("chi", CHI_RANGE, "Viridis (matplotlib)")
-fixed_colours("log10_q", LOG10_Q_RANGE, "Inferno (matplotlib)")
-scene = GetAnimationScene()
-scene.UpdateAnimationUsingDataTimeSteps()
-scene.AnimationTime = STRAIN
-for view in (strips, image):
-    view.ResetCamera(False)
-    view.CameraParallelProjection = 1
-SetActiveView(strips)
-Render(strips)
-if SCREENSHOT:
-    SaveScreenshot(SCREENSHOT, layout, SaveAllViews=1, ImageResolution=RESOLUTION)
-'''

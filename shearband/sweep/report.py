@@ -1,6 +1,6 @@
 """The command line's :class:`~shearband.sweep.result.SweepReporter`: lines on stderr, a bar.
 
-Each point that ends without finishing is one line, ``shearband: sweep
+Each point that ends without finishing is one line, ``shearband: error: sweep
 point LABEL failed: REASON`` (or ``stopped (resumable): REASON`` for a point
 that ``--resume`` continues, e.g. after ``numerics.max_wall``); on a terminal
 a tqdm bar counts the points (the lines are written above it).
@@ -20,8 +20,8 @@ def point_line(outcome: PointOutcome) -> str | None:
         return None
     why = outcome.reason or f"exit code {outcome.code}"
     if outcome.status == "stopped" and outcome.resumable:
-        return f"shearband: sweep point {outcome.label} stopped (resumable): {why}"
-    return f"shearband: sweep point {outcome.label} failed: {why}"
+        return f"shearband: error: sweep point {outcome.label} stopped (resumable): {why}"
+    return f"shearband: error: sweep point {outcome.label} failed: {why}"
 
 
 class ConsoleReporter(SweepReporter):

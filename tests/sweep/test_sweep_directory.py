@@ -149,7 +149,7 @@ def test_run_sweep_returns_a_result_and_prints_nothing(tmp_path: Path, capsys) -
     assert [r["status"] for r in table(out)] == ["stopped", "finished"]
     assert main(["sweep", str(path), "--out", str(out), "--force"]) == 3
     line = one_error_line(capsys)
-    assert line.startswith("shearband: sweep point numerics.max_wall=1e-09 stopped (resumable): ")
+    assert line.startswith("shearband: error: sweep point numerics.max_wall=1e-09 stopped (resumable): ")
     assert "failed" not in line
 
 
