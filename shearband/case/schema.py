@@ -99,7 +99,7 @@ class Field:
     is the value used when the key is absent: ``None`` means "no value" (the
     key is optional and resolved elsewhere), :data:`REQUIRED` that the key
     must be given.  ``gt``/``ge``/``lt``/``le`` are bounds; ``choices`` the
-    allowed strings.
+    allowed strings; ``units`` and ``doc`` what ``shearband keys`` says of the key.
     """
 
     kind: str
@@ -111,6 +111,10 @@ class Field:
     le: float | None = None
     #: said after a range error (the accepted range and why), if any
     hint: str = ""
+    #: the unit of the value (CF/UDUNITS-style as :mod:`shearband.io.units`; "1": dimensionless,
+    #: "": text or a choice), and what the key means, in a line (``shearband keys``, the JSON Schema)
+    units: str = ""
+    doc: str = ""
 
     def coerce(self, value: Any, key: str) -> Any:
         """``value`` checked for type (ints become floats for float keys)."""
@@ -179,83 +183,123 @@ def _i(default: Any = None, **kw: Any) -> Field:
     return Field("int", default, **kw)
 
 
+#: Units and meaning of the Table I entries ``[material]`` and ``[tapping]`` may override
+#: (docs/model.md, "Parameters"; stresses over p, volumes in grain volumes, rates in 1/tau).
+TABLE_I: dict[str, tuple[str, str]] = {
+    "s0": ("1", "minimum flow stress s0/p"),
+    "C0": ("1", "STZ transition rate C0"),
+    "xi0": ("1", "maximum frictional noise (eq:xi)"),
+    "beta": ("1", "frictional noise parameter (eq:xi)"),
+    "chihat0": ("1", "steady compactivity chihat as q -> 0 (eq:vft)"),
+    "chihat1": ("1", "VFT parameter chihat1 (eq:vft)"),
+    "chihatA": ("1", "VFT parameter chihatA (eq:vft)"),
+    "A": ("1", "VFT activation A (eq:vft)"),
+    "q0": ("1", "VFT critical rate q0 (eq:vft); every rate q < q0"),
+    "eps0": ("1", "plastic core volume per STZ"),
+    "epsZ": ("1", "excess volume per STZ"),
+    "eps1": ("1", "volume expansion coefficient (eq:V4)"),
+    "eps_a": ("1", "misalignment defect volume (eq:V4)"),
+    "rho": ("1/tau", "tapping strength rho (0: no tapping)"),
+    "theta": ("1", "tapping compactivity theta"),
+}
+_LENGTH, _RATE, _NONE = "grain_diameter", "1/tau", "1"
+
+
 #: Sections and keys of a case file, in the order they are checked.
 SCHEMA: dict[str, dict[str, Field]] = {
     "material": {
-        "preset": Field("str", "sand", choices=tuple(MATERIALS)),  # Table I material
-        **{name: _f(None) for name in MATERIAL_KEYS},  # override Table I entries
+        "preset": Field("str", "sand", choices=tuple(MATERIALS), doc="Table I material"),
+        **{name: _f(None, units=TABLE_I[name][0], doc=TABLE_I[name][1]) for name in MATERIAL_KEYS},
     },
     "tapping": {
-        "preset": Field("str", "off", choices=tuple(TAPPING)),  # tapping state
-        "rho": _f(None),  # tapping strength override
-        "theta": _f(None),  # tapping compactivity override
-        "schedule": Field("tables", ()),  # [{ strain, preset/rho/theta }]: the tapping from a strain on
+        "preset": Field("str", "off", choices=tuple(TAPPING), doc="tapping state (Table I)"),
+        "rho": _f(None, units=TABLE_I["rho"][0], doc=TABLE_I["rho"][1]),
+        "theta": _f(None, units=TABLE_I["theta"][0], doc=TABLE_I["theta"][1]),
+        "schedule": Field("tables", (), doc="[{ strain, preset/rho/theta }]: the tapping from a strain on"),
     },
     "layer": {
-        "width": _f(100.0, ge=MIN_LENGTH, le=MAX_LENGTH, hint=LENGTH_HINT),  # layer width L, grain diameters
-        "cells": _i(400, ge=3, le=MAX_CELLS),  # number of cells N
-        "resolve": Field("bool", False),  # integrate a uniform layer on all cells
-        # G: p(y) = p_w [1 + G (L - y)/L], the pressure growing below the moving wall y = L
-        "overburden": _f(None, ge=0.0, le=MAX_OVERBURDEN, hint=f"accepted: 0 to {MAX_OVERBURDEN:g}"),
+        "width": _f(100.0, ge=MIN_LENGTH, le=MAX_LENGTH, hint=LENGTH_HINT, units=_LENGTH, doc="layer width L"),
+        "cells": _i(400, ge=3, le=MAX_CELLS, units=_NONE, doc="number of cells N"),
+        "resolve": Field("bool", False, doc="integrate a uniform layer on all cells"),
+        "overburden": _f(
+            None,
+            ge=0.0,
+            le=MAX_OVERBURDEN,
+            hint=f"accepted: 0 to {MAX_OVERBURDEN:g}",
+            units=_NONE,
+            doc="overburden G: p(y) = p_w [1 + G (L - y)/L], growing below the moving wall y = L",
+        ),
     },
     "loading": {
-        "q": _f(None, ge=MIN_RATE, hint=RATE_HINT),  # nominal strain rate q_b (MIN_RATE <= q < q0)
-        "omega": _f(None, gt=0.0),  # rotation rate, rad/s (instead of q)
-        "mode": Field("str", "elastic", choices=MODES),  # wall drive
-        "mu": _f(ElasticLoading.mu, gt=0.0),  # elastic modulus of the drive
-        "s_initial": _f(0.0, ge=0.0, le=MAX_STRESS),  # initial stress s/p
-        "strain": _f(REQUIRED, gt=0.0),  # nominal strain q_b*t to run to
-        "schedule": Field("tables", ()),  # [{ strain, q or omega }]: the rate from a strain on
+        "q": _f(None, ge=MIN_RATE, hint=RATE_HINT, units=_RATE, doc="nominal strain rate q_b (below q0)"),
+        "omega": _f(None, gt=0.0, units="rad/s", doc="rotation rate of the cell (instead of q; needs [experiment])"),
+        "mode": Field("str", "elastic", choices=MODES, doc="wall drive"),
+        "mu": _f(ElasticLoading.mu, gt=0.0, units=_NONE, doc="elastic modulus of the drive over p"),
+        "s_initial": _f(0.0, ge=0.0, le=MAX_STRESS, units=_NONE, doc="initial stress s/p"),
+        "strain": _f(REQUIRED, gt=0.0, units=_NONE, doc="nominal strain q_b t the run goes to"),
+        "schedule": Field("tables", (), doc="[{ strain, q or omega }]: the rate from a strain on"),
     },
     "experiment": {
-        "grain_size": _f(350e-6, gt=0.0),  # m
-        "grain_density": _f(1600.0, gt=0.0),  # kg/m^3
-        "pressure": _f(7e3, gt=0.0),  # Pa
-        "cell_radius": _f(9.5e-3, gt=0.0),  # m
-        "band_height": _f(1e-3, gt=0.0),  # m
-        "gravity": _f(None, ge=0.0, le=1e4),  # m/s^2: the overburden G = phi rho_G g L a / p
-        "packing_fraction": _f(0.6, gt=0.0, lt=1.0),  # phi, of the overburden's weight
+        "grain_size": _f(350e-6, gt=0.0, units="m", doc="grain diameter a"),
+        "grain_density": _f(1600.0, gt=0.0, units="kg/m^3", doc="grain density rho_G"),
+        "pressure": _f(7e3, gt=0.0, units="Pa", doc="pressure p on the moving wall"),
+        "cell_radius": _f(9.5e-3, gt=0.0, units="m", doc="radius of the cell (omega to q_b)"),
+        "band_height": _f(1e-3, gt=0.0, units="m", doc="height of the sheared band in the cell (omega to q_b)"),
+        "gravity": _f(None, ge=0.0, le=1e4, units="m/s^2", doc="gravity of the overburden: G = phi rho_G g L a / p"),
+        "packing_fraction": _f(0.6, gt=0.0, lt=1.0, units=_NONE, doc="packing fraction phi (the overburden's weight)"),
     },
     "initial": {
-        "chi": _f(0.1, gt=0.0, lt=1.0),  # initial compactivity chi_i
-        "perturbation": _f(0.0, ge=0.0),  # Gaussian seed amplitude dchi
-        "center": _f(0.0, ge=0.0),  # seed centre y_c (0 <= y_c <= layer.width)
-        "width": _f(2.0, ge=MIN_LENGTH, le=MAX_LENGTH, hint=LENGTH_HINT),  # seed width w
-        "noise": _f(0.0, ge=0.0),  # random perturbation amplitude
-        "seed": _i(0, ge=0),  # random seed of the noise
+        "chi": _f(0.1, gt=0.0, lt=1.0, units=_NONE, doc="initial compactivity chi_i"),
+        "perturbation": _f(0.0, ge=0.0, units=_NONE, doc="Gaussian seed amplitude dchi"),
+        "center": _f(0.0, ge=0.0, units=_LENGTH, doc="seed centre y_c (0 <= y_c <= layer.width)"),
+        "width": _f(2.0, ge=MIN_LENGTH, le=MAX_LENGTH, hint=LENGTH_HINT, units=_LENGTH, doc="seed width w"),
+        "noise": _f(0.0, ge=0.0, units=_NONE, doc="random perturbation amplitude"),
+        "seed": _i(0, ge=0, units=_NONE, doc="random seed of the noise"),
     },
     "transport": {
-        "c0": _f(1.0, gt=0.0),  # diffusion prefactor
-        # diffusion length, grain diameters
-        "ell": _f(1.0, gt=0.0, le=MAX_LENGTH, hint=f"accepted: up to {MAX_LENGTH:g} grain diameters"),
+        "c0": _f(1.0, gt=0.0, units=_NONE, doc="diffusion prefactor c0"),
+        "ell": _f(
+            1.0,
+            gt=0.0,
+            le=MAX_LENGTH,
+            hint=f"accepted: up to {MAX_LENGTH:g} grain diameters",
+            units=_LENGTH,
+            doc="diffusion length ell (diffusivity ell^2 |q|)",
+        ),
     },
     "numerics": {
-        "backend": Field("str", "native", choices=BACKENDS),
-        "stepper": Field("str", None, choices=KNOWN_STEPPERS),
+        "backend": Field("str", "native", choices=BACKENDS, doc="solver back end"),
+        "stepper": Field("str", None, choices=KNOWN_STEPPERS, doc="time stepper"),
         # how the native rate and Jacobian are evaluated: the compiled kernel (numpy where numba
         # cannot be imported; summary.json run.kernel says which ran) or the numpy reference
-        "kernel": Field("str", "compiled", choices=KERNELS),
-        "rtol": _f(Tolerances.rtol, gt=0.0, lt=1.0),
-        "atol": _f(Tolerances.atol, gt=0.0),
-        "dt": _f(None, gt=0.0),  # fixed step (no adaptation)
-        "dt_initial": _f(None, gt=0.0),
-        "dt_min": _f(StepControl.dt_min, gt=0.0),
-        "dt_max": _f(None, gt=0.0),
-        "newton_tol": _f(Tolerances.newton_tol, gt=0.0),
-        "max_newton": _i(Tolerances.max_newton, ge=1),
-        "max_sweeps": _i(Sweeps.max_sweeps, ge=1),  # fipy only
-        "sweep_tol": _f(Sweeps.sweep_tol, gt=0.0),  # fipy only
+        "kernel": Field("str", "compiled", choices=KERNELS, doc="native rate and Jacobian: compiled or numpy"),
+        "rtol": _f(Tolerances.rtol, gt=0.0, lt=1.0, units=_NONE, doc="relative local error tolerance per step"),
+        "atol": _f(Tolerances.atol, gt=0.0, units=_NONE, doc="absolute local error tolerance per step"),
+        "dt": _f(None, gt=0.0, units="tau", doc="fixed step (no adaptation)"),
+        "dt_initial": _f(None, gt=0.0, units="tau", doc="first step"),
+        "dt_min": _f(StepControl.dt_min, gt=0.0, units="tau", doc="smallest step before the run stops"),
+        "dt_max": _f(None, gt=0.0, units="tau", doc="largest step"),
+        "newton_tol": _f(Tolerances.newton_tol, gt=0.0, units=_NONE, doc="Newton iteration tolerance"),
+        "max_newton": _i(Tolerances.max_newton, ge=1, units=_NONE, doc="Newton iterations per step at most"),
+        "max_sweeps": _i(Sweeps.max_sweeps, ge=1, units=_NONE, doc="FiPy sweeps per step at most (fipy only)"),
+        "sweep_tol": _f(Sweeps.sweep_tol, gt=0.0, units=_NONE, doc="FiPy sweep residual tolerance (fipy only)"),
         # fipy only: adaptive sweeps stop at this fraction of the error tolerance; 0: at sweep_tol, newton_tol
-        "sweep_fraction": _f(Sweeps.sweep_fraction, ge=0.0, lt=1.0),
-        "max_retries": _i(StepControl.max_retries, ge=0, le=1000),
-        "max_wall": _f(None, gt=0.0),  # wall-clock seconds per run or resume (no limit by default)
-        "stop_when_steady": Field("bool", False),  # end a segment (the run) once it has settled
+        "sweep_fraction": _f(
+            Sweeps.sweep_fraction,
+            ge=0.0,
+            lt=1.0,
+            units=_NONE,
+            doc="FiPy sweeps stop at this fraction of the error tolerance (fipy only; 0: at sweep_tol)",
+        ),
+        "max_retries": _i(StepControl.max_retries, ge=0, le=1000, units=_NONE, doc="retries of a failed step"),
+        "max_wall": _f(None, gt=0.0, units="s", doc="wall-clock seconds per run or resume (no limit by default)"),
+        "stop_when_steady": Field("bool", False, doc="end a segment (the run) once it has settled"),
     },
     "output": {
-        "every": _f(None, gt=0.0),  # strain between frames (default strain/50)
-        "checkpoint_every": _f(None, gt=0.0),  # strain between checkpoints (default every)
-        "checkpoint_wall": _f(600.0, gt=0.0),  # seconds between checkpoints
-        "strains": Field("floats", (), gt=0.0),  # extra frames at exactly these strains
+        "every": _f(None, gt=0.0, units=_NONE, doc="strain between frames (default loading.strain/50)"),
+        "checkpoint_every": _f(None, gt=0.0, units=_NONE, doc="strain between checkpoints (default output.every)"),
+        "checkpoint_wall": _f(600.0, gt=0.0, units="s", doc="wall-clock seconds between checkpoints"),
+        "strains": Field("floats", (), gt=0.0, units=_NONE, doc="extra frames at exactly these strains"),
     },
 }
 
