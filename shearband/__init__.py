@@ -14,26 +14,14 @@ from __future__ import annotations
 
 from typing import Any
 
+from ._public import API
 from ._version import __version__
 
-#: The Python interface (:mod:`shearband.api`), imported on first use so that
-#: ``import shearband`` and the command line stay light.
-_API = (
-    "Case",
-    "Run",
-    "SteadyStates",
-    "case_from_dict",
-    "load_case",
-    "load_sweep",
-    "run_case",
-    "run_sweep",
-    "steady_state",
-)
-__all__ = ["__version__", *_API]
+__all__ = ["__version__", *API]
 
 
 def __getattr__(name: str) -> Any:
-    if name in _API:
+    if name in API:
         from . import api
 
         return getattr(api, name)
@@ -41,4 +29,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_API))
+    return sorted(set(globals()) | set(API))

@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from .case.validation import Case, case_from_dict
+from ._public import API
+from .case.validation import Case
 from .case.validation import load_case as _load_case
 from .io.history import read_history
 from .io.layout import frame_path
@@ -44,17 +45,7 @@ from .sweep.execute import run_sweep as _run_sweep
 from .sweep.plan import SweepPlan, load_sweep_plan
 from .sweep.result import SweepResult
 
-__all__ = [
-    "Case",
-    "Run",
-    "SteadyStates",
-    "case_from_dict",
-    "load_case",
-    "load_sweep",
-    "run_case",
-    "run_sweep",
-    "steady_state",
-]
+__all__ = list(API)
 
 
 def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:

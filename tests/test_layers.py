@@ -20,7 +20,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / "shearband"
 LAYERS = ("physics", "model", "solvers", "case", "io", "run", "sweep")
 #: Top-level modules below every layer, and beside the command line.
-BASE = ("errors", "_version", "_deprecated")
+BASE = ("errors", "_version", "_deprecated", "_public")
 TOP = ("api", "cli")
 #: Circles known to be under removal, each as the set of its modules; a new circle, or one of
 #: these that has gone (so its entry must go too), fails.

@@ -105,14 +105,12 @@ def _command(
     )
 
 
-def _add_overrides(sub: argparse.ArgumentParser) -> None:
-    sub.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override one case entry (repeatable; the keys: shearband keys)",
-    )
+def _add_overrides(
+    sub: argparse.ArgumentParser,
+    metavar: str = "SECTION.KEY=VALUE",
+    what: str = "override one case entry (repeatable; the keys: shearband keys)",
+) -> None:
+    sub.add_argument("--set", action="append", default=[], metavar=metavar, help=what)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -162,13 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("QMIN", "QMAX", "N"),
         help=f"N log-spaced rates from QMIN to QMAX, both in [{MIN_RATE:g}, q0), 1 <= N <= {MAX_RATES:.0e}",
     )
-    hom.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override a Table I parameter (repeatable; names and ranges in docs/model.md)",
-    )
+    _add_overrides(hom, "NAME=VALUE", "override a Table I parameter (repeatable; names and ranges in docs/model.md)")
     hom.add_argument("--out", metavar="FILE.csv", help="write the CSV here instead of stdout")
     hom.set_defaults(handler=homogeneous_command)
 

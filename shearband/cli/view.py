@@ -280,9 +280,7 @@ def screenshot_target(text: str) -> Path:
     if info is not None:
         if stat.S_ISLNK(info.st_mode):
             raise InputError("is a symbolic link: give the path of a PNG file (a link is not replaced)", source=text)
-        if not stat.S_ISREG(info.st_mode):
-            kind = next((name for test, name in _KINDS if test(info.st_mode)), "not a regular file")
-            raise InputError(f"is {kind}: the screenshot replaces only a PNG file (give a file path)", source=text)
+        atomic.writable_target(path, follow=False)  # a directory, device, pipe or socket: one line
         if path.suffix.lower() != ".png" or not _is_png(path):
             raise InputError(
                 "is a file that is not a PNG image: the screenshot replaces only a PNG file (give a new path)",
@@ -292,16 +290,6 @@ def screenshot_target(text: str) -> Path:
     if not parent.is_dir():
         raise InputError(f"cannot be written: the directory {str(parent)!r} does not exist", source=text)
     return path
-
-
-#: What :func:`screenshot_target` calls each kind of file it refuses.
-_KINDS = (
-    (stat.S_ISDIR, "a directory"),
-    (stat.S_ISCHR, "a character device"),
-    (stat.S_ISBLK, "a block device"),
-    (stat.S_ISFIFO, "a named pipe"),
-    (stat.S_ISSOCK, "a socket"),
-)
 
 
 def render_screenshot(

@@ -1,0 +1,14 @@
+"""The names of the Python interface, listed once: :mod:`shearband.api` defines them and the
+package exports them (imported on first use, so that ``import shearband`` stays light)."""
+
+API: tuple[str, ...] = (
+    "Case",
+    "Run",
+    "SteadyStates",
+    "case_from_dict",
+    "load_case",
+    "load_sweep",
+    "run_case",
+    "run_sweep",
+    "steady_state",
+)
