@@ -56,6 +56,7 @@ MARKER_LINE = (
 from vtkmodules.vtkCommonCore import vtkPoints
 from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
 points = vtkPoints()
+points.SetDataTypeToDouble()
 points.InsertNextPoint(shown, {y_low!r}, {z!r})
 points.InsertNextPoint(shown, {y_high!r}, {z!r})
 lines = vtkCellArray()

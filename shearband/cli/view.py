@@ -391,8 +391,15 @@ def render_pyvista(setup: ViewSetup, png: Path, size: tuple[int, int] = RESOLUTI
     grid = pv.RectilinearGrid(strains * scale, y, [0.0])
     grid.point_data["log10_q"] = fields["log10_q"].T.ravel()
     plotter.add_mesh(grid, scalars="log10_q", cmap="inferno", clim=setup.log10_q_range, scalar_bar_args=_bar("log10 q"))
-    plotter.add_text(f"kymograph: log10 q over {scale:g} x strain and y", font_size=12)
-    plotter.show_grid(xtitle=f"{scale:g} x strain", ytitle="y", font_size=10)
+    plotter.add_text("kymograph: log10 q over strain and y", font_size=12)
+    plotter.show_bounds(  # labelled in strain (the grid is drawn stretched)
+        grid="back",
+        axes_ranges=[float(strains[0]), float(strains[-1]), float(y[0]), float(y[-1]), 0.0, 0.0],
+        xtitle="strain",
+        ytitle="y",
+        font_size=10,
+        fmt="%.3g",
+    )
     plotter.view_xy()
     centres = 0.5 * (
         np.asarray(frame.points[: frame.n_cells + 1, 1])[1:] + np.asarray(frame.points[: frame.n_cells + 1, 1])[:-1]
