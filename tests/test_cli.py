@@ -164,16 +164,20 @@ def test_a_closed_stderr_costs_no_traceback_and_no_stdout(args, code) -> None:
 
 
 @pytest.mark.system
-def test_a_ctrl_c_at_the_start_is_one_line() -> None:
-    """SIGINT 0.3 s after start (the imports): one line, exit 130 (or done before it arrived)."""
+@pytest.mark.parametrize("delay", [0.3, 0.45, 0.6])
+def test_a_ctrl_c_at_the_start_is_one_line(delay: float) -> None:
+    """SIGINT 0.3 to 0.6 s after start (the imports, numpy's among them, or the check itself): one
+    line, exit 130 (or done before it arrived)."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "shearband", "check", CASE_FILE],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(0.3)
+    time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert "Traceback" not in err, err
-    assert (proc.returncode, err) in ((130, "shearband: error: interrupted\n"), (0, "")), (proc.returncode, err)
+    # (130, or killed by SIGINT as Python ends some interrupted runs: the shell sees 130 either way)
+    interrupted = proc.returncode in (130, -signal.SIGINT) and err == "shearband: error: interrupted\n"
+    assert interrupted or (proc.returncode, err) == (0, ""), (proc.returncode, err)

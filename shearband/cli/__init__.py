@@ -41,6 +41,7 @@ from .console import (
     Signalled,
     drop_stdout,
     final_line,
+    interrupts_deferred,
     reopen_closed_streams,
     signals_end,
     stdout_named,
@@ -506,12 +507,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     its stdout then fails, exit 4).
     """
     try:
-        closed = reopen_closed_streams()
-        import warnings
+        with interrupts_deferred():
+            closed = reopen_closed_streams()
+            import warnings
 
-        import numpy as np
+            import numpy as np
 
-        parser = build_parser()
+            parser = build_parser()
         with np.errstate(all="raise", under="ignore"), warnings.catch_warnings():
             warnings.simplefilter("error", RuntimeWarning)
             args = parser.parse_args(argv)

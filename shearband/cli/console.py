@@ -17,6 +17,7 @@ import io
 import os
 import signal
 import sys
+import threading
 from collections.abc import Iterator
 
 
@@ -80,6 +81,26 @@ def stdout_named(command: str) -> Iterator[None]:
             raise
         drop_stdout()
         raise OSError(exc.errno, exc.strerror or str(exc), "stdout") from None
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """A Ctrl-C (SIGINT) while the command line imports its modules is held until they are imported,
+    then raised as ``KeyboardInterrupt`` (a signal that lands inside a C extension's import, numpy's,
+    turns into an ``ImportError`` there)."""
+    if threading.current_thread() is not threading.main_thread() or (
+        signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield
+        return
+    held: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, _frame: held.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if held:
+        raise KeyboardInterrupt
 
 
 def drop_stdout() -> None:
