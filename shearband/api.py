@@ -39,6 +39,7 @@ from .run.files import history_columns
 from .run.frames import Frame
 from .run.outcome import RunOutcome
 from .run.simulation import Simulation
+from .run.steady import SteadyTracker, wants_steady
 from .run.trackers import FrameCollector
 from .sweep.execute import run_sweep as _run_sweep
 from .sweep.plan import SweepPlan, load_sweep_plan
@@ -165,7 +166,8 @@ def run_case(
 def _run_in_memory(case: Case) -> Run:
     sim = Simulation(case)
     frames, band = FrameCollector(), BandTracker()
-    result = sim.run([frames, band])
+    steady = [SteadyTracker()] if wants_steady(sim.schedule) else []  # (numerics.stop_when_steady)
+    result = sim.run([*steady, frames, band])
     return Run(
         case,
         result.status,

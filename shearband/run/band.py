@@ -27,22 +27,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from ..physics.observables import (
-    band_margin,
-    band_observables,
-    dilation,
-    half_maximum_region,
-)
-from ..physics.volume import volume
-from ..solvers.controller import SolverState
+from ..physics.observables import band_observables
+from .context import RunContext, Signal
+from .context import Sample as StepSample
 from .trackers import Tracker
-
-if TYPE_CHECKING:
-    from .simulation import Simulation
 
 #: the band's measures kept at its narrowest instant
 NARROWEST_KEYS = ("band_width", "band_rate", "band_chi", "band_v", "stress", "dilation")
@@ -161,39 +153,25 @@ class BandTracker(Tracker):
         self.length: float | None = None
         self.zero_d = False
 
-    def start(self, sim: Simulation, state: SolverState, first: int) -> None:
-        """Take the case; sample ``state`` unless a restore has already seen it."""
-        self.params = sim.case.params
-        self.strain_at = sim.strain_at
-        self.grid = sim.grid
-        self.model = sim.model
-        self.length = sim.case.layer.width
-        self.zero_d = sim.grid.cells == 1
-        self.v_initial = sim.v_initial
+    def start(self, context: RunContext, sample: StepSample, first: int) -> Signal:
+        """Take the case; sample the first state unless a restore has already seen it."""
+        self.grid = context.grid
+        self.length = context.case.layer.width
+        self.zero_d = context.grid.cells == 1
         if not self._restored:
             self.events = BandEvents()
-            self.step(state)
+            self.step(sample)
+        return None
 
-    def _sample(self, state: SolverState) -> tuple[Sample, np.ndarray, np.ndarray, float]:
-        chi, s = state.u[:-1], float(state.u[-1])
-        q = self.model.flow(s, chi).q
-        strain = self.strain_at(state.t)
-        if self.zero_d:  # one cell: uniform, never a band
-            width = self.length if q[0] != 0.0 and self.length is not None else 0.0
-            return Sample(strain, s, -1.0, width), chi, q, s
-        g = self.grid
-        region = half_maximum_region(g.centres, g.dy, q)
-        return Sample(strain, s, band_margin(region.q_min, region.q_max), region.width), chi, q, s
-
-    def step(self, state: SolverState) -> None:
-        sample, chi, q, s = self._sample(state)
-        if self.events.add(sample):
+    def step(self, sample: StepSample) -> Signal:
+        margin = -1.0 if self.zero_d else sample.band_margin  # one cell: uniform, never a band
+        if self.events.add(Sample(sample.strain, sample.stress, margin, sample.band_width)):
             g = self.grid
-            v = volume(chi, self.params)
-            obs = band_observables(g.centres, g.dy, chi, q, v)
-            obs["stress"] = s
-            obs["dilation"] = dilation(v, self.v_initial, g.dy)
+            obs = band_observables(g.centres, g.dy, sample.chi, sample.q, sample.v)
+            obs["stress"] = sample.stress
+            obs["dilation"] = sample.dilation
             self.events.narrowest = {k: float(obs[k]) for k in NARROWEST_KEYS}
+        return None
 
     def state_arrays(self) -> dict[str, np.ndarray | float]:
         arrays = self.events.arrays()

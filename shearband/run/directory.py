@@ -126,7 +126,7 @@ class RunDirectory:
 
     def analysis_trackers(self) -> list[Tracker]:
         """Trackers whose results go into ``summary.json``: the band's life, the segments' settling."""
-        return [BandTracker(), SteadyTracker(self.sim)]
+        return [BandTracker(), SteadyTracker()]
 
     # -- lifecycle -----------------------------------------------------------
     def start(self) -> RunOutcome:
@@ -135,9 +135,8 @@ class RunDirectory:
         self.clock = Clock(0.0)
         analysis = self.analysis_trackers()
         checkpoints = self._checkpoints(0, analysis)
-        checkpoints.sim = self.sim
         try:
-            checkpoints.save((state, self._evaluations(), {}))  # resumable from here on
+            checkpoints.save((state, self.sim.evaluations()), {})  # resumable from here on
             # (a resume writes it if a kill came first)
             _write_manifest(self.out, run_manifest(len(self.sim.times), self.overrides))
             fields = FieldWriter(self.out, self.sim.output_grid.faces)
@@ -171,9 +170,7 @@ class RunDirectory:
         except OSError as exc:
             raise output_failure(exc) from None
         self._remove_leftovers()
-        for name, count in ck.evaluations.items():
-            if hasattr(self.sim.model, name):
-                setattr(self.sim.model, name, count)
+        self.sim.count_evaluations_from(ck.evaluations)
         self.clock = Clock(ck.wall_time)
         analysis = self.analysis_trackers()
         for tracker in analysis:
@@ -230,7 +227,7 @@ class RunDirectory:
             raise InputError(f"cannot resume: {exc.filename}: {exc.strerror}", source=str(self.out)) from None
 
     def _checkpoints(self, n_frames: int, analysis: list[Tracker]) -> CheckpointTracker:
-        return CheckpointTracker(self.out, self.fingerprint, self.clock, n_frames, self._evaluations, analysis)
+        return CheckpointTracker(self.out, self.fingerprint, self.clock, n_frames, self.sim.evaluations, analysis)
 
     def _run(
         self,
@@ -301,6 +298,7 @@ class RunDirectory:
         )
 
     def _already_finished(self, state: SolverState, analysis: list[Tracker]) -> RunOutcome:
+        self.sim.use_segment(self.sim.schedule.segment_at_time(state.t).index)  # (its final frame's model)
         done = (read_summary(self.out) or {}).get("status") == "finished"
         outcome = replace(self._outcome({"status": "finished"}, self.last + 1, state, analysis), nothing_to_do=True)
         if not done:  # killed between the last checkpoint and the summary
@@ -337,10 +335,6 @@ class RunDirectory:
     def _remove_leftovers(self) -> None:
         """Temporary files of writes that a kill cut short (the writers clean frames/)."""
         remove_temp_files(self.out, (*RUN_FILES, MANIFEST))
-
-    def _evaluations(self) -> dict[str, int]:
-        model = self.sim.model
-        return {"rate_evaluations": model.rate_evaluations, "jacobian_evaluations": model.jacobian_evaluations}
 
     def _write_summary(self, state: SolverState, status: dict[str, Any], n_frames: int, analysis: list[Tracker]) -> str:
         """Write ``summary.json``; returns "" or, if it could not be written, a clause saying so."""

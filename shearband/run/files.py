@@ -13,7 +13,6 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +26,8 @@ from ..io.netcdf import FieldsDataset
 from ..io.netcdf_records import Layout, column_kind
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
+from .context import RunContext, Sample, Signal
+from .frames import Frame
 from .trackers import Tracker
 
 #: Columns of ``history.csv`` that come before the frame's observables.
@@ -74,12 +75,6 @@ def dataset_layout(case: Any, y_faces: np.ndarray, template: Any, n_frames: int)
     return Layout(np.asarray(y_faces, dtype=np.float64), tuple(template.fields), columns, attributes)
 
 
-def snapshot(state: SolverState) -> SolverState:
-    """An independent copy of ``state`` (the controller replaces, never edits, its arrays)."""
-    history = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in state.history.items()}
-    return replace(state, u=state.u.copy(), history=history)
-
-
 class FieldsTracker(Tracker):
     """Every frame's cell fields into ``frames/*.vtu``, listed in ``fields.pvd``.
 
@@ -92,10 +87,11 @@ class FieldsTracker(Tracker):
     def __init__(self, writer: FieldWriter):
         self.writer = writer
 
-    def frame(self, frame, state):
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
         self.writer.write_frame(
             frame.index, frame.time, frame.strain, frame.stress, frame.fields, scalars=frame.observables
         )
+        return None
 
     def state_arrays(self):
         return {"last_frame": np.array(self.writer.last_digest, dtype=np.int64)}
@@ -117,8 +113,9 @@ class HistoryTracker(Tracker):
     def state_arrays(self):
         return {"last_row": self.writer.last_values(), "digest": self.writer.digest()}
 
-    def frame(self, frame, state):
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
         self.writer.append(frame_row(frame))
+        return None
 
 
 class DatasetTracker(Tracker):
@@ -137,8 +134,9 @@ class DatasetTracker(Tracker):
     def state_arrays(self):
         return {"digest": self.writer.digest()}
 
-    def frame(self, frame, state):
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
         self.writer.append(frame_row(frame), frame.fields)
+        return None
 
 
 class KymographTracker(Tracker):
@@ -159,15 +157,16 @@ class KymographTracker(Tracker):
         self.warning: str | None = None
         self.names: tuple[str, ...] | None = None
 
-    def frame(self, frame, state):
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
         if self.names is None:
             self.names = _kymograph_fields()
         kept = {
             k: np.array(v, dtype=np.float64) for k, v in frame.fields.items() if self.names is None or k in self.names
         }
         self.known[frame.index] = (float(frame.strain), float(frame.time), kept)
+        return None
 
-    def finish(self, state, status):
+    def finish(self, sample: Sample, status: dict[str, Any]) -> None:
         self.warning = write_kymograph_warning(self.out, self.known, self.y_centres)
 
 
@@ -205,6 +204,10 @@ class Clock:
         return self.before + time.perf_counter() - self.started
 
 
+#: What a checkpoint holds besides the trackers' state: the solver state and the model's evaluations.
+Point = tuple[SolverState, dict[str, int]]
+
+
 class CheckpointTracker(Tracker):
     """``checkpoint.npz`` on its schedules, and the last good state at the end.
 
@@ -214,7 +217,8 @@ class CheckpointTracker(Tracker):
     the end of the run the last accepted state is kept (the last frame's state
     when that one is not a valid restart point or its frame was bad).
     ``trackers`` are the other trackers whose ``state_arrays`` the checkpoint
-    carries.
+    carries: taken when a checkpoint is written (and at each frame, for the
+    end of a run that keeps the last frame's state), never on every step.
     """
 
     def __init__(
@@ -234,49 +238,56 @@ class CheckpointTracker(Tracker):
         self.trackers = trackers
         self.last_wall = time.perf_counter()
 
-    def start(self, sim, state, first):
-        self.sim = sim
-        self.exact = sim.exact_restart_anywhere
-        self.last = len(sim.times) - 1
-        self.every = sim.case.output.checkpoint_every
-        self.wall_every = sim.case.output.checkpoint_wall
-        self.accepted = self.at_frame = self.point(state)
-
-    def point(self, state: SolverState) -> tuple[SolverState, dict[str, int], dict[str, Any]]:
-        return snapshot(state), self.evaluations(), self._tracker_arrays()
+    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
+        self.strains = context.strains
+        self.exact = context.exact_restart_anywhere
+        self.last = context.last
+        self.every = context.case.output.checkpoint_every
+        self.wall_every = context.case.output.checkpoint_wall
+        self.accepted: Point = (sample.state.copy(), self.evaluations())
+        self.at_frame = (*self.accepted, self._tracker_arrays())
+        return None
 
     def _tracker_arrays(self) -> dict[str, Any]:
         return {f"{t.name}.{k}": v for t in self.trackers if t.name for k, v in t.state_arrays().items()}
 
-    def save(self, point: tuple[SolverState, dict[str, int], dict[str, Any]]) -> None:
-        state, evaluations, arrays = point
+    def save(self, point: Point, arrays: dict[str, Any] | None = None) -> None:
+        """Write ``point`` with the trackers' ``arrays`` (default: their state now)."""
+        state, evaluations = point
+        arrays = self._tracker_arrays() if arrays is None else arrays
         save_checkpoint(self.out, state, self.n_frames, self.fingerprint, self.clock(), evaluations, arrays)
         self.last_wall = time.perf_counter()
 
     def _wall_due(self) -> bool:
         return time.perf_counter() - self.last_wall >= self.wall_every
 
-    def step(self, state):
-        self.accepted = self.point(state)
+    def step(self, sample: Sample) -> Signal:
+        self.accepted = (sample.state.copy(), self.evaluations())
         if self.exact and self._wall_due():
             self.save(self.accepted)
+        return None
 
-    def frame(self, frame, state):
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
         self.n_frames = frame.index + 1
-        self.accepted = self.at_frame = self.point(state)
+        self.accepted = (sample.state.copy(), self.evaluations())
+        self.at_frame = (*self.accepted, self._tracker_arrays())
         if self._due(frame.index):
-            self.save(self.at_frame)
+            self.save(self.accepted, self.at_frame[2])
+        return None
 
     def _due(self, index: int) -> bool:
         if index in (0, self.last):
             return True
-        strains = self.sim.strains
         slot = lambda e: math.floor(e / self.every * (1.0 + 1e-9))  # noqa: E731
-        return slot(strains[index]) > slot(strains[index - 1]) or self._wall_due()
+        return slot(self.strains[index]) > slot(self.strains[index - 1]) or self._wall_due()
 
-    def kept(self, bad_frame: bool = False) -> tuple[SolverState, dict[str, int], dict[str, Any]]:
-        """What the run keeps: the last accepted state, or the last frame's."""
-        return self.accepted if self.exact and not bad_frame else self.at_frame
+    def kept_state(self, bad_frame: bool = False) -> SolverState:
+        """The state the run keeps: the last accepted one, or the last frame's."""
+        return self.accepted[0] if self.exact and not bad_frame else self.at_frame[0]
 
-    def finish(self, state, status):
-        self.save(self.kept(bool(status.get("bad_frame"))))
+    def finish(self, sample: Sample, status: dict[str, Any]) -> None:
+        if self.exact and not status.get("bad_frame"):
+            self.save(self.accepted)
+        else:
+            state, evaluations, arrays = self.at_frame
+            self.save((state, evaluations), arrays)

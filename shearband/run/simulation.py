@@ -32,21 +32,25 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from ..case.schedule import Schedule
+from ..case.schedule import Schedule, Segment
 from ..case.validation import Case
 from ..errors import OutputFailed, SolverStopped, StepFailed
 from ..model.grid import Grid
 from ..model.initial import initial_profile
 from ..model.layer import Forcing, LayerModel
-from ..model.loading import make_loading
+from ..model.loading import Loading, make_loading
 from ..physics.observables import frame_observables
 from ..physics.volume import volume
 from ..solvers.controller import NUMERICAL_ERRORS, SolverState, numerical_failure
 from ..solvers.registry import Integrator, make_integrator
+from .context import EndSegment, RunContext, Sample, Signal, StepState, read_only
 from .frames import Frame, cell_fields, frame_strains
 from .outcome import RunResult, output_failure
-from .steady import SteadyTracker
+from .steady import SteadyTracker, wants_steady
 from .trackers import FrameCollector, Interrupted, StepCallback, Tracker
+
+#: The model's counters of evaluations, summed over a run's segments.
+EVALUATIONS = ("rate_evaluations", "jacobian_evaluations")
 
 
 @contextlib.contextmanager
@@ -74,47 +78,86 @@ def _strict(method: _F) -> _F:
 
 
 class Simulation:
-    """The model, integrator and frame schedule of one case."""
+    """The frame schedule of one case, its model and integrator per segment, and the loop.
+
+    ``model`` and ``integrator`` are those of the segment being integrated
+    (:attr:`segment`): each segment gets a model and an integrator of its own,
+    built fresh when the run enters it (:meth:`use_segment`), never a model
+    changed in place.  :attr:`context` is what the trackers see.
+    """
 
     def __init__(self, case: Case, forcing: Forcing | None = None):
         #: ``time.perf_counter()`` when the set-up began: a wall-time limit counts from here
         self.started = time.perf_counter()
         self.case = case
+        self.forcing = forcing
         cells = case.effective_cells
         self.grid = Grid(case.layer.width, cells)
         self.output_grid = Grid(case.layer.width, case.layer.cells)
         self.zero_d = cells == 1 and case.layer.cells > 1
-        ld, tr = case.loading, case.transport
-        self.model = LayerModel(
-            case.params,
-            self.grid,
-            make_loading(ld.mode, ld.q, ld.mu),
-            tr.c0,
-            tr.ell,
-            forcing,
-            overburden=case.layer.overburden,
-            kernel=case.numerics.kernel,
-        )
-        n = case.numerics
-        self.integrator: Integrator = make_integrator(n.backend, n.stepper, self.model, n.settings())
         assert case.schedule is not None, "a validated case has its schedule"
         #: the run's segments (rate and tapping schedules): each step is a frame
         self.schedule: Schedule = case.schedule
         steps = self.schedule.step_strains
         extra = tuple(sorted({*case.output.strains, *steps})) if steps else case.output.strains
-        self.strains = frame_strains(ld.strain, case.output.every, extra)
+        self.strains = frame_strains(case.loading.strain, case.output.every, extra)
         self.times = [self.schedule.time_at(e) for e in self.strains]
         #: the segment each frame's interval (times[i-1], times[i]] lies in
         self.frame_segments = [self.schedule.segment_at_time(t).index for t in self.times]
         #: the segment the model and integrator are set up for
         self.segment = 0
+        self.model = self.model_for(self.schedule.segments[0])
+        n = case.numerics
+        self.integrator: Integrator = make_integrator(n.backend, n.stepper, self.model, n.settings())
+        #: evaluations of the models of the segments left behind (and of a run before a resume)
+        self._evaluations_before = dict.fromkeys(EVALUATIONS, 0)
         self.chi_initial = initial_profile(case.initial, self.grid.centres)
-        self.v_initial = volume(self.chi_initial, case.params)
+        self.v_initial = read_only(volume(self.chi_initial, case.params))
+        self.context = RunContext(
+            case=case,
+            grid=self.grid,
+            output_grid=self.output_grid,
+            zero_d=self.zero_d,
+            schedule=self.schedule,
+            times=tuple(self.times),
+            strains=tuple(self.strains),
+            frame_segments=tuple(self.frame_segments),
+            v_initial=self.v_initial,
+            started=self.started,
+            exact_restart_anywhere=bool(getattr(self.integrator, "exact_midsegment_restart", True)),
+            _current=lambda: self.segment,
+            _model_for=lambda segment, loading: self.model_for(segment, loading, forced=False),
+        )
+
+    def model_for(self, segment: Segment, loading: Loading | None = None, forced: bool = True) -> LayerModel:
+        """A new model of ``segment``: its ``q_b`` and parameters, the case's drive (or ``loading``),
+        and the simulation's manufactured forcing if ``forced``."""
+        case = self.case
+        ld = case.loading
+        return LayerModel(
+            segment.params,
+            self.grid,
+            loading if loading is not None else make_loading(ld.mode, segment.q_b, ld.mu),
+            case.transport.c0,
+            case.transport.ell,
+            self.forcing if forced else None,
+            overburden=case.layer.overburden,
+            kernel=case.numerics.kernel,
+        )
 
     @property
     def exact_restart_anywhere(self) -> bool:
         """Whether a checkpoint between frames continues bit for bit."""
-        return getattr(self.integrator, "exact_midsegment_restart", True)
+        return self.context.exact_restart_anywhere
+
+    def evaluations(self) -> dict[str, int]:
+        """The run's evaluations of F and J (every segment's model, and those before a resume)."""
+        return {k: self._evaluations_before[k] + int(getattr(self.model, k)) for k in EVALUATIONS}
+
+    def count_evaluations_from(self, counts: dict[str, int]) -> None:
+        """Count the evaluations on from ``counts`` (a resumed run's checkpoint)."""
+        for k in EVALUATIONS:
+            self._evaluations_before[k] = int(counts.get(k, 0)) - int(getattr(self.model, k))
 
     def initial_u(self) -> np.ndarray:
         chi = self.chi_initial.copy()
@@ -138,10 +181,11 @@ class Simulation:
 
     @_strict
     def frame(self, index: int, state: SolverState) -> Frame:
-        """The frame of ``state``, on the output grid."""
+        """The frame of ``state``, on the output grid (its arrays read-only)."""
         fields = cell_fields(self.model, state.u)
         if self.zero_d:
             fields = {k: np.full(self.output_grid.cells, v[0]) for k, v in fields.items()}
+        fields = {k: read_only(v) for k, v in fields.items()}
         v0 = self.v_initial if not self.zero_d else np.full(self.output_grid.cells, self.v_initial[0])
         g = self.output_grid
         stress = float(state.u[-1])
@@ -153,7 +197,11 @@ class Simulation:
 
     def strain_at(self, t: float) -> float:
         """The nominal strain at time ``t``: ``int q_b dt`` (``q_b t`` without a schedule, bit for bit)."""
-        return self.schedule.strain_at(t) if self.schedule.stepped else t * self.case.loading.q
+        return self.context.strain_at(t)
+
+    def sample(self, state: SolverState) -> Sample:
+        """What the trackers see of ``state``, with the current segment's model."""
+        return Sample(self.context, state, self.model.rates, self.model.params)
 
     @_strict
     def advance(
@@ -173,12 +221,13 @@ class Simulation:
         return self.integrator.advance_to(state, self.times[index], on_step)
 
     def use_segment(self, k: int) -> None:
-        """Set the model to segment ``k``'s ``q_b`` and parameters, with an integrator for it."""
+        """Integrate segment ``k`` from now on: a model of its ``q_b`` and parameters, with an
+        integrator of its own (both new; the evaluations of the one left are kept in the count)."""
         if k == self.segment:
             return
-        seg = self.schedule.segments[k]
-        self.model.loading = replace(self.model.loading, q_b=seg.q_b)
-        self.model.params = seg.params
+        for name in EVALUATIONS:
+            self._evaluations_before[name] += int(getattr(self.model, name))
+        self.model = self.model_for(self.schedule.segments[k])
         n = self.case.numerics
         self.integrator = make_integrator(n.backend, n.stepper, self.model, n.settings())
         self.segment = k
@@ -211,50 +260,55 @@ class Simulation:
     def run(self, trackers: Sequence[Tracker], state: SolverState | None = None, first: int = 0) -> RunResult:
         """The run loop: frames ``first ..`` from ``state`` (default: the initial state).
 
-        Every tracker sees every accepted step and every frame
-        (:mod:`shearband.run.trackers`), and at the end ``finish(state,
-        status)`` with :meth:`RunResult.as_status` (plus ``"bad_frame": True``
-        after a frame with non-finite values).  A frame with non-finite values
-        is not passed on: the run stops there.  Numerical failures, OS errors
-        of a tracker's files and interrupts end the run as a :class:`RunResult`;
-        anything else (a programming error) propagates.
+        Every tracker sees the context, a sample of every accepted step and of
+        every frame (:mod:`shearband.run.trackers`), and at the end
+        ``finish(sample, status)`` with :meth:`RunResult.as_status` (plus
+        ``"bad_frame": True`` after a frame with non-finite values).  A
+        tracker's :class:`~shearband.run.context.EndSegment` carries the state
+        through the rest of its segment (or ends the run in the last one).  A
+        frame with non-finite values is not passed on: the run stops there.
+        Numerical failures, OS errors of a tracker's files and interrupts end
+        the run as a :class:`RunResult`; anything else (a programming error)
+        propagates.
         """
         state = self.initial_state() if state is None else state
-        steady = next((t for t in trackers if isinstance(t, SteadyTracker)), None)
-        if steady is None and (self.schedule.stepped or self.schedule.stop_when_steady):
-            steady = SteadyTracker()
-            trackers = [steady, *trackers]
+        self.use_segment(self.schedule.segment_at_time(state.t).index)
+        last_segment = len(self.schedule.segments) - 1
+        ending: set[int] = set()  # the segments trackers ended, for the next frame interval
         bad_frame = False
         stop: SolverStopped | None = None
         interrupt: Interrupted | None = None
 
+        def heed(signal: Signal) -> None:
+            if isinstance(signal, EndSegment):
+                ending.add(signal.index)
+
         def on_step(st: SolverState) -> None:
+            sample = self.sample(st)
             for tracker in trackers:
-                tracker.step(st)
+                heed(tracker.step(sample))
 
         try:
+            sample = self.sample(state)
             for tracker in trackers:
-                tracker.start(self, state, first)
+                heed(tracker.start(self.context, sample, first))
             for index in range(first, len(self.times)):
                 k = self.frame_segments[index]
-                if (
-                    steady is not None
-                    and self.schedule.stop_when_steady
-                    and index > 0
-                    and steady.settled_by(k, self.schedule.strain_at(self.times[index - 1]))
-                ):
-                    steady.stopped_early(k)
-                    if k == len(self.schedule.segments) - 1:
-                        break  # the last segment has settled: the run ends
-                    state.t = self.times[index]  # carried, settled, to the next frame (not integrated)
+                ended = k in ending
+                ending.clear()
+                if ended:
+                    if k == last_segment:
+                        break  # the last segment is over: the run ends
+                    state.t = self.times[index]  # carried to the next frame (not integrated)
                 else:
                     self.advance(state, index, on_step)
                 frame = self.frame(index, state)
                 if not frame.is_finite():
                     bad_frame = True
                     raise SolverStopped("non-finite values", f"in the fields of frame {index} at t = {state.t:.6g}")
+                sample = self.sample(state)
                 for tracker in trackers:
-                    tracker.frame(frame, state)
+                    heed(tracker.frame(frame, sample))
         except SolverStopped as exc:
             stop = exc
         except Interrupted as exc:
@@ -263,27 +317,34 @@ class Simulation:
             stop = output_failure(exc)
         except NUMERICAL_ERRORS as exc:  # outside a step attempt (frame observables, ...)
             stop = SolverStopped("numerical failure", f"{numerical_failure(exc).reason} at t = {state.t:.6g}")
+        final = self.sample(state)
         for tracker in trackers:
             status = _result(state, stop, interrupt, bad_frame).as_status()
             try:
-                tracker.finish(state, {**status, "bad_frame": True} if bad_frame else status)
+                tracker.finish(final, {**status, "bad_frame": True} if bad_frame else status)
             except OSError as exc:  # e.g. the last checkpoint on a full disk: the earlier one stays
                 if stop is None or not isinstance(stop, OutputFailed):
                     stop = output_failure(exc)
-        result = _result(state, stop, interrupt, bad_frame)
-        return result if steady is None else replace(result, segments=steady.summary())
+        return _result(state, stop, interrupt, bad_frame)
 
-    def run_frames(self, on_step: Callable[[SolverState], None] | None = None) -> tuple[list[Frame], RunResult]:
-        """Run the whole case in memory (no files written): its frames and how it ended."""
+    def run_frames(self, on_step: Callable[[StepState], None] | None = None) -> tuple[list[Frame], RunResult]:
+        """Run the whole case in memory (no files written): its frames and how it ended.
+
+        A schedule's segments (and ``numerics.stop_when_steady``) are followed by a
+        :class:`~shearband.run.steady.SteadyTracker`, whose report is the result's ``segments``.
+        """
         frames = FrameCollector()
         trackers: list[Tracker] = [frames] if on_step is None else [frames, StepCallback(on_step)]
-        result = self.run(trackers)
-        return frames.frames, result
+        steady = SteadyTracker() if wants_steady(self.schedule) else None
+        result = self.run([steady, *trackers] if steady is not None else trackers)
+        return frames.frames, result if steady is None else replace(result, segments=steady.summary())
 
-    def run_in_memory(self, on_step: Callable[[SolverState], None] | None = None) -> list[Frame]:
+    def run_in_memory(self, on_step: Callable[[StepState], None] | None = None) -> list[Frame]:
         """Run the whole case and return its frames (no files written).
 
-        Raises the :class:`SolverStopped` that stopped the run, if one did.
+        ``on_step`` is called after every accepted step with its read-only
+        :class:`~shearband.run.context.StepState`.  Raises the
+        :class:`SolverStopped` that stopped the run, if one did.
         """
         frames, result = self.run_frames(on_step)
         if result.stop is not None:

@@ -29,7 +29,6 @@ change.  ``summary()`` is ``summary.json["segments"]``.
 from __future__ import annotations
 
 import bisect
-import copy
 import math
 from typing import TYPE_CHECKING, Any
 
@@ -38,14 +37,12 @@ import numpy as np
 from ..case.schedule import Schedule, Segment
 from ..errors import StepFailed
 from ..model.loading import RigidLoading
-from ..physics.observables import dilation, half_maximum_region
-from ..physics.volume import volume
-from ..solvers.controller import NUMERICAL_ERRORS, SolverState
+from ..solvers.controller import NUMERICAL_ERRORS
+from .context import EndSegment, RunContext, Sample, Signal
 from .trackers import Tracker
 
 if TYPE_CHECKING:
     from .frames import Frame
-    from .simulation import Simulation
 
 #: Relative change per unit strain below which a quantity counts as settled.
 TOLERANCE = 1e-3
@@ -108,13 +105,16 @@ def settled_at(
     return bool(np.all(change <= tolerance * window * scale))
 
 
-def direct_stress(sim: Simulation, u: np.ndarray, seg: Segment, t: float) -> float:
+def wants_steady(schedule: Schedule) -> bool:
+    """Whether a run of ``schedule`` needs a :class:`SteadyTracker` to run as the case asks
+    (a schedule's steps, or ``numerics.stop_when_steady``)."""
+    return schedule.stepped or schedule.stop_when_steady
+
+
+def direct_stress(context: RunContext, u: np.ndarray, seg: Segment, t: float) -> float:
     """The stress that carries ``seg``'s ``q_b`` (with its tapping) at the frozen chi of ``u``
-    (NaN if none does)."""
-    model = copy.copy(sim.model)
-    model.loading = RigidLoading(seg.q_b)
-    model.params = seg.params
-    model.forcing = None
+    (NaN if none does): the stress row of a rigid drive, on a model of its own."""
+    model = context.model_for(seg, RigidLoading(seg.q_b))
     s = float(u[-1])
     try:
         return float(model.stress_of_step(u[:-1], 0.0, max(s, seg.params.s0), 1.0, t))
@@ -125,22 +125,27 @@ def direct_stress(sim: Simulation, u: np.ndarray, seg: Segment, t: float) -> flo
 
 
 class SteadyTracker(Tracker):
-    """Settling of each segment and the response to each step (see the module docstring)."""
+    """Settling of each segment and the response to each step (see the module docstring).
+
+    With ``numerics.stop_when_steady`` it returns :class:`~shearband.run.context.EndSegment`
+    after a frame (or at a resume's start) when the next frame interval lies in a segment that
+    has settled by then; the loop carries that segment to its end without integrating it.
+    """
 
     name = "segments"
 
-    def __init__(self, sim: Simulation | None = None) -> None:
+    def __init__(self) -> None:
         self._restored: dict[str, Any] | None = None
         self.bound = False
-        if sim is not None:
-            self._bind(sim)
+        #: the segment this tracker asked the loop to end for the next frame interval
+        self._ending: int | None = None
 
     # -- set-up and resume ------------------------------------------------------
-    def _bind(self, sim: Simulation) -> None:
-        self.sim = sim
-        self.schedule: Schedule = sim.schedule
+    def _bind(self, context: RunContext) -> None:
+        self.context = context
+        self.schedule: Schedule = context.schedule
         self.spacing = SAMPLE_SPACING * WINDOW
-        self.width_floor = sim.grid.dy if sim.grid.cells > 1 else 0.0
+        self.width_floor = context.grid.dy if context.grid.cells > 1 else 0.0
         n = len(self.schedule.segments)
         self.current = 0
         self.samples: list[list[float]] = []
@@ -155,11 +160,12 @@ class SteadyTracker(Tracker):
             self.steps = np.asarray(a["steps"], float).reshape(n, len(STEP_KEYS)).copy()
         self.bound = True
 
-    def start(self, sim: Simulation, state: SolverState, first: int) -> None:
-        """Take the run's schedule; sample ``state`` unless a restore has already seen it."""
-        self._bind(sim)
+    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
+        """Take the run's schedule; sample the first state unless a restore has already seen it."""
+        self._bind(context)
         if self._restored is None:
-            self._sample(state, force=True)
+            self._sample(sample, force=True)
+        return self._verdict(first)
 
     def state_arrays(self) -> dict[str, np.ndarray | float]:
         return {
@@ -173,21 +179,12 @@ class SteadyTracker(Tracker):
         if arrays:
             self._restored = arrays
             if self.bound:
-                self._bind(self.sim)
+                self._bind(self.context)
 
     # -- sampling ----------------------------------------------------------------
-    def measures(self, state: SolverState) -> list[float]:
-        """``[strain, stress, dilation, band width]`` of ``state`` (with the model's current segment)."""
-        sim = self.sim
-        chi, s = sim.model.split(state.u)
-        q = sim.model.rates(s, chi)  # (only q and v: a frame's other fields are not needed here)
-        g = sim.grid
-        if g.cells > 1:
-            width = half_maximum_region(g.centres, g.dy, q).width
-        else:
-            width = g.width if q[0] != 0.0 else 0.0
-        dil = dilation(volume(chi, sim.model.params), sim.v_initial, g.dy)
-        return [self.schedule.strain_at(state.t), s, dil, float(width)]
+    def measures(self, sample: Sample) -> list[float]:
+        """``[strain, stress, dilation, band width]`` of a sample."""
+        return [self.schedule.strain_at(sample.t), sample.stress, sample.dilation, sample.band_width]
 
     def settled(self, index: int) -> bool:
         """Whether segment ``index`` has settled."""
@@ -195,17 +192,31 @@ class SteadyTracker(Tracker):
 
     def settled_by(self, index: int, strain: float) -> bool:
         """Whether segment ``index`` had settled at a sample no later than ``strain``."""
-        return self.segments[index, 1] <= strain
+        return bool(self.segments[index, 1] <= strain)
 
-    def _sample(self, state: SolverState, force: bool = False) -> None:
-        seg = self.schedule.segment_at_time(state.t)
+    def _verdict(self, index: int) -> Signal:
+        """:class:`EndSegment` for frame interval ``index`` (from frame ``index - 1`` to frame
+        ``index``) if the run stops settled segments and that interval's segment had settled by
+        frame ``index - 1``."""
+        context = self.context
+        self._ending = None
+        if not self.schedule.stop_when_steady or not 0 < index <= context.last:
+            return None
+        k = context.frame_segments[index]
+        if not self.settled_by(k, self.schedule.strain_at(context.times[index - 1])):
+            return None
+        self._ending = k
+        return EndSegment(k)
+
+    def _sample(self, sample: Sample, force: bool = False) -> None:
+        seg = self.schedule.segment_at_time(sample.t)
         if seg.index != self.current:  # the first sample of a new segment
             self.current, self.samples = seg.index, []
         if self.settled(seg.index):
             return
-        if not force and self.samples and self.schedule.strain_at(state.t) - self.samples[-1][0] < self.spacing:
+        if not force and self.samples and self.schedule.strain_at(sample.t) - self.samples[-1][0] < self.spacing:
             return
-        row = self.measures(state)
+        row = self.measures(sample)
         if self.samples and row[0] <= self.samples[-1][0]:
             return
         self.samples.append(row)
@@ -247,32 +258,40 @@ class SteadyTracker(Tracker):
     def _close(self, index: int, row: list[float]) -> None:
         self.segments[index, 5:9] = row
 
-    def step(self, state: SolverState) -> None:
-        self._sample(state)
+    def step(self, sample: Sample) -> Signal:
+        self._sample(sample)
+        return None
 
-    def frame(self, frame: Frame, state: SolverState) -> None:
-        self._sample(state, force=True)
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
+        if self._ending is not None and self._ending == self.context.frame_segments[frame.index]:
+            self.stopped_early(self._ending)  # the loop carried this frame: the segment was cut short
+        self._sample(sample, force=True)
         segments = self.schedule.segments
-        k = self.schedule.segment_at_time(state.t).index
-        if k + 1 < len(segments) and state.t == segments[k + 1].t_start:  # the step's frame
-            row = self.measures(state)
+        k = self.schedule.segment_at_time(sample.t).index
+        if k + 1 < len(segments) and sample.t == segments[k + 1].t_start:  # the step's frame
+            row = self.measures(sample)
             self._close(k, row)
             nxt = segments[k + 1]
+            u = np.asarray(sample.state.u)
             self.steps[k + 1, :4] = [
                 row[1],
                 row[2],
-                direct_stress(self.sim, state.u, segments[k], state.t),
-                direct_stress(self.sim, state.u, nxt, state.t),
+                direct_stress(self.context, u, segments[k], sample.t),
+                direct_stress(self.context, u, nxt, sample.t),
             ]
+        return self._verdict(frame.index + 1)
 
     def stopped_early(self, index: int) -> None:
         """Segment ``index`` was cut short once settled (``numerics.stop_when_steady``)."""
         self.segments[index, SEGMENT_KEYS.index("stopped_when_steady")] = 1.0
 
-    def finish(self, state: SolverState, status: dict[str, Any]) -> None:
-        k = self.schedule.segment_at_time(state.t).index
-        if math.isnan(self.segments[k, 5]) and status.get("status") == "finished":
-            self._close(k, self.measures(state))
+    def finish(self, sample: Sample, status: dict[str, Any]) -> None:
+        finished = status.get("status") == "finished"
+        if finished and self._ending == len(self.schedule.segments) - 1:
+            self.stopped_early(self._ending)  # the loop ended the run there
+        k = self.schedule.segment_at_time(sample.t).index
+        if math.isnan(self.segments[k, 5]) and finished:
+            self._close(k, self.measures(sample))
 
     # -- report ----------------------------------------------------------------
     def summary(self) -> dict[str, Any] | None:

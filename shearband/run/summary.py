@@ -128,8 +128,7 @@ def summary(
                 "stepper": case.numerics.stepper,
                 "kernel": model.kernel,  # the evaluation that ran (numpy where numba is missing)
                 **stats,
-                "rate_evaluations": model.rate_evaluations,
-                "jacobian_evaluations": model.jacobian_evaluations,
+                **sim.evaluations(),
                 "frames": n_frames,
                 "wall_time_s": wall_time,
             },

@@ -1,23 +1,26 @@
 """Trackers: what the run loop does besides stepping, each on its own schedule.
 
 The loop (:meth:`shearband.run.simulation.Simulation.run`) advances the
-state frame by frame and calls every tracker:
+state frame by frame and calls every tracker with the read-only
+:class:`~shearband.run.context.RunContext` and a
+:class:`~shearband.run.context.Sample` of the state (:mod:`shearband.run.context`):
 
-* ``start(sim, state, first)`` once, before the first step (``first`` is the
-  index of the first frame still to be made: 0, or the frame a resume
+* ``start(context, sample, first)`` once, before the first step (``first`` is
+  the index of the first frame still to be made: 0, or the frame a resume
   continues from);
-* ``step(state)`` after every accepted step (progress, interrupts,
+* ``step(sample)`` after every accepted step (progress, interrupts,
   wall-clock checkpoints, events between frames);
-* ``frame(frame, state)`` after frame ``frame.index`` is computed (files,
-  history rows, frame-scheduled checkpoints);
-* ``finish(state, status)`` once at the end, however the run ended.
+* ``frame(frame, sample)`` after frame ``frame.index`` is computed (files,
+  frame-scheduled checkpoints);
+* ``finish(sample, status)`` once at the end, however the run ended.
 
-A tracker may raise :class:`~shearband.errors.SolverStopped` or
-:class:`Interrupted` from ``step`` or ``frame`` to end the run.  A tracker
-whose state must survive a resume exposes it as ``state_arrays()`` (numeric
-arrays and floats, stored in the checkpoint) and takes it back in
-``restore(arrays)``.  ``summary()`` returns the tracker's section of
-``summary.json`` (or None).
+``start``, ``step`` and ``frame`` may return a signal
+(:class:`~shearband.run.context.EndSegment`); any hook but ``finish`` may raise
+:class:`~shearband.errors.SolverStopped` or :class:`Interrupted` to end the run.
+A tracker whose state must survive a resume exposes it as ``state_arrays()``
+(numeric arrays and floats, which a checkpoint takes when it is written) and
+takes it back in ``restore(arrays)``.  ``summary()`` returns the tracker's
+section of ``summary.json`` (or None).
 """
 
 from __future__ import annotations
@@ -31,11 +34,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import SolverStopped
-from ..solvers.controller import SolverState
+from .context import RunContext, Sample, Signal, StepState
 
 if TYPE_CHECKING:
     from .frames import Frame
-    from .simulation import Simulation
 
 
 #: Signals that always end a run cleanly (checkpoint, summary, lock released, exit 128 + signal).
@@ -110,16 +112,19 @@ class Tracker:
     #: key of the tracker's section in ``summary.json`` and its checkpoint arrays
     name: str = ""
 
-    def start(self, sim: Simulation, state: SolverState, first: int) -> None:
+    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
         """Called once before the first step."""
+        return None
 
-    def step(self, state: SolverState) -> None:
+    def step(self, sample: Sample) -> Signal:
         """Called after every accepted step."""
+        return None
 
-    def frame(self, frame: Frame, state: SolverState) -> None:
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
         """Called after frame ``frame.index`` has been computed."""
+        return None
 
-    def finish(self, state: SolverState, status: dict[str, Any]) -> None:
+    def finish(self, sample: Sample, status: dict[str, Any]) -> None:
         """Called once when the run ends, however it ended."""
 
     def state_arrays(self) -> dict[str, np.ndarray | float]:
@@ -140,18 +145,21 @@ class FrameCollector(Tracker):
     def __init__(self) -> None:
         self.frames: list[Frame] = []
 
-    def frame(self, frame, state):
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
         self.frames.append(frame)
+        return None
 
 
 class StepCallback(Tracker):
-    """Calls ``callback(state)`` after every accepted step."""
+    """Calls ``callback(state)`` after every accepted step, with the step's read-only
+    :class:`~shearband.run.context.StepState` (``t``, ``u``, ``dt``, counters, ``stats()``)."""
 
-    def __init__(self, callback):
+    def __init__(self, callback: Callable[[StepState], None]):
         self.callback = callback
 
-    def step(self, state):
-        self.callback(state)
+    def step(self, sample: Sample) -> Signal:
+        self.callback(sample.state)
+        return None
 
 
 class Progress(Tracker):
@@ -179,25 +187,26 @@ class Progress(Tracker):
         if self.verbose:
             self.warn(text)
 
-    def start(self, sim, state, first):
+    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
         if self.enabled:
             from tqdm import tqdm
 
-            self.strain_at = sim.strain_at
             self.bar = tqdm(
-                total=sim.case.loading.strain,
-                initial=self.strain_at(state.t),
+                total=context.case.loading.strain,
+                initial=sample.strain,
                 unit="strain",
                 bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} strain [{elapsed}<{remaining}]",
             )
+        return None
 
-    def step(self, state):
+    def step(self, sample: Sample) -> Signal:
         if self.bar is not None:
-            self.bar.n = min(self.strain_at(state.t), self.bar.total)
-            self.bar.set_postfix(steps=state.steps, refresh=False)
+            self.bar.n = min(sample.strain, self.bar.total)
+            self.bar.set_postfix(steps=sample.state.steps, refresh=False)
             self.bar.refresh() if self.bar.n >= self.bar.total else self.bar.update(0)
+        return None
 
-    def finish(self, state, status):
+    def finish(self, sample: Sample, status: dict[str, Any]) -> None:
         if self.bar is not None:
             self.bar.close()
 
@@ -210,29 +219,33 @@ class WallTimeLimit(Tracker):
     state the run continues from (``--resume``), exactly as after a signal.
     """
 
-    def __init__(self, limit: float, clock=None):
+    def __init__(self, limit: float, clock: Callable[[], float] | None = None):
         import time
 
         self.limit = float(limit)
         self.clock = clock or time.perf_counter
-        self.from_setup = clock is None  # count from the simulation's set-up (Simulation.started)
+        self.from_setup = clock is None  # count from the simulation's set-up (RunContext.started)
         self.started = self.clock()
+        self.last = 0
 
-    def start(self, sim, state, first):
-        self.started = sim.started if self.from_setup else self.clock()
-        self.last = len(sim.times) - 1
+    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
+        self.started = context.started if self.from_setup else self.clock()
+        self.last = context.last
+        return None
 
-    def _check(self, state: SolverState) -> None:
+    def _check(self, sample: Sample) -> None:
         spent = self.clock() - self.started
         if spent >= self.limit:
-            raise SolverStopped("wall-time limit", f"{self.limit:g} s of wall time spent, at t = {state.t:.6g}")
+            raise SolverStopped("wall-time limit", f"{self.limit:g} s of wall time spent, at t = {sample.t:.6g}")
 
-    def step(self, state):
-        self._check(state)
+    def step(self, sample: Sample) -> Signal:
+        self._check(sample)
+        return None
 
-    def frame(self, frame, state):
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
         if frame.index < self.last:  # the last frame finishes the run
-            self._check(state)
+            self._check(sample)
+        return None
 
 
 class InterruptFlag(Tracker):
@@ -246,6 +259,7 @@ class InterruptFlag(Tracker):
 
     def __init__(self) -> None:
         self.signum: int | None = None
+        self.last = 0
 
     @contextmanager
     def installed(self) -> Iterator[InterruptFlag]:
@@ -253,7 +267,7 @@ class InterruptFlag(Tracker):
             yield self
             return
 
-        def handler(signum, _frame):
+        def handler(signum: int, _frame: Any) -> None:
             self.signum = signum
 
         previous = {s: signal.signal(s, handler) for s in stop_signals()}
@@ -267,12 +281,15 @@ class InterruptFlag(Tracker):
         if self.signum is not None:
             raise Interrupted(self.signum)
 
-    def start(self, sim, state, first):
-        self.last = len(sim.times) - 1
+    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
+        self.last = context.last
+        return None
 
-    def step(self, state):
+    def step(self, sample: Sample) -> Signal:
         self.check()
+        return None
 
-    def frame(self, frame, state):
+    def frame(self, frame: Frame, sample: Sample) -> Signal:
         if frame.index < self.last:  # a signal during the last frame lets the run finish
             self.check()
+        return None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import io
 import math
 
@@ -9,8 +10,10 @@ import numpy as np
 import pytest
 
 from shearband.case.validation import case_from_dict
+from shearband.errors import SolverStopped
 from shearband.run.band import BandEvents, BandTracker, Sample
 from shearband.run.simulation import Simulation
+from shearband.run.trackers import FrameCollector, Tracker
 
 
 def feed(events: BandEvents, rows) -> BandEvents:
@@ -103,6 +106,17 @@ def small_case(**initial):
     )
 
 
+class StopAtFrame(Tracker):
+    """Stops the run after frame ``index`` (its other trackers have seen that frame)."""
+
+    def __init__(self, index: int):
+        self.index = index
+
+    def frame(self, frame, sample):
+        if frame.index == self.index:
+            raise SolverStopped("test stop", f"after frame {frame.index}")
+
+
 def test_tracker_on_a_localizing_run_agrees_with_its_frames():
     """The events seen on every step bracket what the frames show.
 
@@ -112,13 +126,9 @@ def test_tracker_on_a_localizing_run_agrees_with_its_frames():
     the peak stress is at least every frame's stress.
     """
     sim = Simulation(small_case())
-    tracker = BandTracker()
-    state = sim.initial_state()
-    tracker.start(sim, state, 0)
-    frames = [sim.frame(0, state)]
-    for index in range(1, len(sim.times)):
-        sim.advance(state, index, tracker.step)
-        frames.append(sim.frame(index, state))
+    tracker, collector = BandTracker(), FrameCollector()
+    assert sim.run([tracker, collector]).finished
+    frames = collector.frames
     report = tracker.summary()
     banded = [f for f in frames if f.observables["band_contrast"] >= 2.0]
     assert banded, "the case must localize"
@@ -132,18 +142,14 @@ def test_tracker_on_a_localizing_run_agrees_with_its_frames():
 
 
 def test_tracker_resumed_at_a_frame_gives_the_uninterrupted_result():
-    """Tracker A sees every step; B the steps to frame 4, then C restored from B's arrays."""
-    sim = Simulation(small_case())
+    """Tracker A sees the whole run; B the run to frame 4, then C, restored from B's arrays,
+    the rest from frame 4's state in a new simulation."""
     a, b, c = BandTracker(), BandTracker(), BandTracker()
-    state = sim.initial_state()
-    a.start(sim, state, 0)
-    b.start(sim, state, 0)
-    for index in range(1, len(sim.times)):
-        if index == 5:
-            c.restore(roundtrip(b.state_arrays()))
-            c.start(sim, state, index)
-        second = b if index < 5 else c
-        sim.advance(state, index, lambda st, second=second: (a.step(st), second.step(st)))
+    assert Simulation(small_case()).run([a]).finished
+    stopped = Simulation(small_case()).run([b, StopAtFrame(4)])
+    assert stopped.reason == "test stop" and stopped.state.steps > 0
+    c.restore(roundtrip(b.state_arrays()))
+    assert Simulation(small_case()).run([c], copy.deepcopy(stopped.state), 5).finished
     assert c.summary() == a.summary()
     assert a.summary()["band_start_strain"] is not None
 
@@ -161,10 +167,7 @@ def test_zero_d_run_has_no_band():
     sim = Simulation(case)
     assert sim.zero_d
     tracker = BandTracker()
-    state = sim.initial_state()
-    tracker.start(sim, state, 0)
-    for index in range(1, len(sim.times)):
-        sim.advance(state, index, tracker.step)
+    assert sim.run([tracker]).finished
     report = tracker.summary()
     assert report["dimension"] == "0D"
     assert report["band_start_strain"] is None and report["narrowest_band_width"] is None
@@ -174,12 +177,8 @@ def test_zero_d_run_has_no_band():
 
 def test_restore_of_nothing_starts_afresh_and_a_finished_run_reports_without_start():
     """Empty arrays (the checkpoint before the first step) are ignored; arrays alone give the summary."""
-    sim = Simulation(small_case())
     a = BandTracker()
-    state = sim.initial_state()
-    a.start(sim, state, 0)
-    for index in range(1, 4):
-        sim.advance(state, index, a.step)
+    Simulation(small_case()).run([a, StopAtFrame(3)])
     fresh = BandTracker()
     fresh.restore({})
     assert fresh.summary() is None  # never saw the case

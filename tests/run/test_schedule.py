@@ -200,15 +200,15 @@ def interrupt_after(monkeypatch, steps: int | None = None, frame: int | None = N
     """The run is interrupted (as by SIGTERM) after accepted step ``steps`` or after frame ``frame``."""
     original_step, original_frame = trackers.InterruptFlag.step, trackers.InterruptFlag.frame
 
-    def step(self, state):
-        if steps is not None and state.steps == steps:
+    def step(self, sample):
+        if steps is not None and sample.state.steps == steps:
             raise trackers.Interrupted(signal.SIGTERM)
-        original_step(self, state)
+        return original_step(self, sample)
 
-    def on_frame(self, fr, state):
+    def on_frame(self, fr, sample):
         if frame is not None and fr.index == frame:
             raise trackers.Interrupted(signal.SIGTERM)
-        original_frame(self, fr, state)
+        return original_frame(self, fr, sample)
 
     monkeypatch.setattr(trackers.InterruptFlag, "step", step)
     monkeypatch.setattr(trackers.InterruptFlag, "frame", on_frame)

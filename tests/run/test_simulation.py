@@ -43,13 +43,13 @@ class Recorder(Tracker):
         self.finished: dict | None = None
         self.stop_at = stop_at
 
-    def step(self, state):
+    def step(self, sample):
         self.errstates.append(np.geterr())
         self.filters.append(next((f[0] for f in warnings.filters if f[2] is RuntimeWarning), None))
-        if self.stop_at is not None and state.steps >= self.stop_at:
-            raise SolverStopped("test stop", f"at step {state.steps}")
+        if self.stop_at is not None and sample.state.steps >= self.stop_at:
+            raise SolverStopped("test stop", f"at step {sample.state.steps}")
 
-    def finish(self, state, status):
+    def finish(self, sample, status):
         self.finished = dict(status)
 
 

@@ -33,11 +33,9 @@ def ran():
     case = localizing()
     sim = Simulation(case)
     tracker = BandTracker()
-    state = sim.initial_state()
-    tracker.start(sim, state, 0)
-    for index in range(1, len(sim.times)):
-        sim.advance(state, index, tracker.step)
-    return case, sim, state, tracker
+    result = sim.run([tracker])
+    assert result.finished
+    return case, sim, result.state, tracker
 
 
 def test_summary_sets_the_band_beside_the_theory(ran):
