@@ -147,3 +147,52 @@ def history_cell_ok(column: str, value: str | None) -> bool:
         return value is not None and math.isfinite(float(value))
     except ValueError:
         return False
+
+
+#: The columns of the small stores of :func:`small_store` (LEAD first, as a run's).
+STORE_COLUMNS = {
+    "frame": "i4",
+    "time": "f8",
+    "strain": "f8",
+    "stress": "f8",
+    "band": "i1",
+    "band_width": "f8",
+    "steps": "f8",
+}
+
+
+def store_values(k: int) -> dict[str, Any]:
+    """Distinct, non-round columns of record ``k`` (a missing band width at 0)."""
+    return {
+        "frame": k,
+        "time": 10.0 * k + 1.0 / 3.0,
+        "strain": 0.01 * k + 1e-17 * k,
+        "stress": 0.5 + k / 7.0,
+        "band": k % 2 == 1,
+        "band_width": math.nan if k == 0 else 0.1 * k + 1e-13,
+        "steps": 10 * k,
+    }
+
+
+def store_fields(k: int, cells: int) -> dict[str, Any]:
+    """Distinct, non-round fields of record ``k`` (``log10_q`` for the kymograph)."""
+    import numpy as np
+
+    c = np.arange(cells, dtype=np.float64)
+    return {"chi": 0.1 + c / 3.0 + k * 1e-3, "log10_q": -np.sqrt(c + 2.0 + k), "q": c + k}
+
+
+def small_store(path: Path, records: int, y_faces: Any = None, attributes: dict | None = None) -> Any:
+    """A ``fields.nc`` at ``path`` with ``records`` records of :func:`store_values` and
+    :func:`store_fields` (cells from ``y_faces``, default 6 equal cells)."""
+    import numpy as np
+
+    from shearband.io.netcdf import FieldsDataset
+    from shearband.io.record import Layout
+
+    faces = np.linspace(0.0, 3.0, 7) if y_faces is None else np.asarray(y_faces, dtype=np.float64)
+    layout = Layout(faces, ("chi", "log10_q", "q"), dict(STORE_COLUMNS), attributes or {"title": "test"})
+    store = FieldsDataset(path, layout)
+    for k in range(records):
+        store.append(store_values(k), store_fields(k, layout.cells))
+    return store

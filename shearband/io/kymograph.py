@@ -8,16 +8,17 @@ are the frames' cell fields (``chi``, ``log10_q``, ...): the value at node
 point array ``time`` holds each frame's time (tau).  Field data
 ``run_frames`` is how many frames the run had written when it was made.
 
-It is written when a run ends, however it ended (from the frames written,
-:class:`KymographTracker` in :mod:`shearband.run.files`), atomically; the
-frames a tracker did not see (those before a resume) are read back from
-their files.  Arrays are stored as zlib-compressed base64 (one block, a
-``UInt64`` header), which VTK, ParaView and pyvista read.
+It is an export of the store: written when a run ends, however it ended,
+from the records of ``fields.nc`` (:class:`KymographWriter`), atomically.
+Arrays are stored as zlib-compressed base64 (one block, a ``UInt64``
+header), which VTK, ParaView and pyvista read.
 """
 
 from __future__ import annotations
 
 import base64
+import os
+import re
 import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -26,15 +27,14 @@ import meshio
 import numpy as np
 
 from . import atomic
-from .layout import KYMOGRAPH, PVD, frame_entry
+from .layout import FIELDS_NC, KYMOGRAPH, PVD
+from .record import Record, RecordSource
 from .vtk import read_pvd
 
 #: The fields a kymograph holds.
 KYMOGRAPH_FIELDS = ("chi", "log10_q")
 #: Values per array above which a kymograph holds fewer frames than the run (evenly spread).
 MAX_VALUES = 4_000_000
-#: One frame of a kymograph: ``(strain, time, {field: cell values})``.
-Column = tuple[float, float, Mapping[str, np.ndarray]]
 
 
 def _encoded(values: np.ndarray) -> str:
@@ -112,43 +112,79 @@ def columns(n_frames: int, n_cells: int) -> list[int]:
     return sorted({int(round(k)) for k in np.linspace(0, n_frames - 1, most)})
 
 
-def write_kymograph(
-    run_dir: Path, known: Mapping[int, Column] | None = None, y_centres: np.ndarray | None = None
-) -> Path | None:
-    """Write ``run_dir/kymograph.vtr`` from the frames ``fields.pvd`` lists (None: it lists none).
+def kymograph_text(source: RecordSource, count: int) -> str:
+    """The ``.vtr`` text of the first ``count`` records of ``source`` (:func:`columns` of them)."""
+    layout = source.layout
+    picks = columns(count, layout.cells)
+    values = source.values(count)
+    strains = [float(values[k]["strain"]) for k in picks]
+    times = [float(values[k]["time"]) for k in picks]
+    fields = {name: source.rows(name, picks) for name in KYMOGRAPH_FIELDS}
+    return kymograph_xml(strains, times, layout.y_centres, fields, count)
 
-    ``known`` holds columns already in memory (frame index -> ``(strain, time, fields)``) with
-    ``y_centres`` the cells' centres; every other frame is read from its file.  Raises
-    ``ValueError`` if a listed frame is missing or unreadable, ``OSError`` if the write fails.
+
+def write_kymograph(run_dir: Path, source: RecordSource | None = None, count: int | None = None) -> Path | None:
+    """Write ``run_dir/kymograph.vtr`` from the first ``count`` records of ``source`` (None: it has none).
+
+    By default ``source`` is the run's ``fields.nc`` and ``count`` the frames
+    ``fields.pvd`` lists (every record if there is no index).  Raises
+    ``ValueError`` if the store is missing or unreadable, ``OSError`` if the write fails.
     """
+    from .netcdf import FieldsDataset
+
     run_dir = Path(run_dir)
-    entries, _ = read_pvd(run_dir / PVD)
-    known = known or {}
-    if not entries:
+    if source is None:
+        source = FieldsDataset.existing(run_dir / FIELDS_NC)
+        if count is None:
+            try:
+                count = min(len(read_pvd(run_dir / PVD)[0]), source.records)
+            except FileNotFoundError:
+                count = source.records
+    if count is None or count <= 0:
         return None
-    n_cells = len(y_centres) if y_centres is not None else None
-    if n_cells is None:
-        faces, _, _ = read_frame(run_dir / frame_entry(0))
-        n_cells = faces.size - 1
-    strains, times = [], []
-    fields: dict[str, list[np.ndarray]] = {name: [] for name in KYMOGRAPH_FIELDS}
-    for k in columns(len(entries), n_cells):
-        if k in known and y_centres is not None:
-            strain, time, arrays = known[k]
-        else:
-            faces, arrays, scalars = read_frame(run_dir / frame_entry(k))
-            if y_centres is None:
-                y_centres = 0.5 * (faces[1:] + faces[:-1])
-            strain, time = scalars["strain"], scalars["time"]
-        strains.append(strain)
-        times.append(time)
-        for name in KYMOGRAPH_FIELDS:
-            fields[name].append(arrays[name])
-    assert y_centres is not None
     target = run_dir / KYMOGRAPH
-    xml = kymograph_xml(strains, times, y_centres, {k: np.array(v) for k, v in fields.items()}, len(entries))
-    atomic.atomic_write_text(target, xml, follow=False)
+    atomic.atomic_write_text(target, kymograph_text(source, count), follow=False)
     return target
+
+
+_FRAMES_RE = re.compile(r'<DataArray type="Int64" Name="run_frames" NumberOfTuples="1" format="ascii">(\d+)<')
+
+
+def kymograph_frames(path: Path) -> int | None:
+    """How many frames of its run ``kymograph.vtr`` was made of (None: no such file of ours)."""
+    try:
+        fd = atomic.open_own(path)
+    except OSError:
+        return None
+    try:
+        head = os.pread(fd, 1024, 0).decode("ascii", "replace")
+    finally:
+        os.close(fd)
+    match = _FRAMES_RE.search(head)
+    return int(match[1]) if match else None
+
+
+class KymographWriter:
+    """``kymograph.vtr`` as an export of the store: written when the run ends (:meth:`finish`) from
+    the records the run made, and by :meth:`sync` when it is not of the records counted."""
+
+    at_end = True
+
+    def __init__(self, run_dir: Path):
+        self.path = Path(run_dir) / KYMOGRAPH
+
+    def sync(self, source: RecordSource, count: int, force: bool = False) -> list[str]:
+        if count <= 0 or (not force and kymograph_frames(self.path) == count):
+            return []
+        atomic.remove_temp_files(self.path.parent, [KYMOGRAPH])
+        self.finish(source, count)
+        return [KYMOGRAPH]
+
+    def append(self, record: Record) -> None:
+        """A record changes nothing before the run ends."""
+
+    def finish(self, source: RecordSource, count: int) -> None:
+        write_kymograph(self.path.parent, source, count)
 
 
 def _decoded(text: str) -> np.ndarray:

@@ -1,16 +1,19 @@
 """Every name in a run directory and a sweep directory, written once.
 
-A run directory (``shearband run CASE --out DIR``)::
+A run directory (``shearband run CASE --out DIR``): the run itself ::
 
-    DIR/fields.pvd              the ParaView collection (one entry per complete frame)
-    DIR/frames/frame_NNNNN.vtu  one frame's fields
-    DIR/history.csv             one row per frame
-    DIR/kymograph.vtr           the fields over (strain, y), written when the run ends
     DIR/fields.nc               every frame's fields and scalars in one netCDF file (docs/data.md)
     DIR/checkpoint.npz          the state to resume from
     DIR/summary.json            how the run ended
     DIR/.shearband-run.json     the manifest: what the run owns here
     DIR/.shearband.lock         held while a process writes DIR
+
+and the exports written from ``fields.nc`` (:mod:`shearband.io.record`)::
+
+    DIR/history.csv             one row per frame
+    DIR/fields.pvd              the ParaView collection (one entry per complete frame)
+    DIR/frames/frame_NNNNN.vtu  one frame's fields
+    DIR/kymograph.vtr           the fields over (strain, y), written when the run ends
 
 A sweep directory (``shearband sweep SWEEP --out DIR``)::
 

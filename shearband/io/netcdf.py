@@ -1,4 +1,4 @@
-"""``fields.nc``: every frame of a run in one self-describing netCDF file (CF-1.10).
+"""``fields.nc``: the store of a run, every frame in one self-describing netCDF file (CF-1.10).
 
 Layout (docs/data.md)::
 
@@ -8,39 +8,36 @@ Layout (docs/data.md)::
     scalars:     time(strain), stress(strain), ...   the history columns
     attributes:  Conventions = "CF-1.10", the resolved case (JSON) and its key scalars
 
-What a record holds and how its bytes lie (:class:`Layout`, the dataset's
-definition, packing a record) is :mod:`shearband.io.netcdf_records`.
-Every variable has ``units`` and ``long_name`` from :mod:`shearband.io.units`;
-a float with no value is NaN (``_FillValue = NaN``), a boolean column is
-``int8`` with ``flag_values`` (xarray reads it back as bool).
+What a record holds is :class:`~shearband.io.record.Layout` and
+:class:`~shearband.io.record.Record`.  Every variable has ``units`` and
+``long_name`` from :mod:`shearband.io.units`; a float with no value is NaN
+(``_FillValue = NaN``), a boolean column is ``int8`` with ``flag_values``
+(xarray reads it back as bool).
 
 Format and crash safety
 -----------------------
 The file is netCDF-3 64-bit offset (``NETCDF3_64BIT_OFFSET``), written
-through the netCDF4 library.  Its layout is fixed by the format: the header
-(written once, when the file is made), then the fixed variables, then one
-record per frame, each of the same size, appended at the end of the file.
-After the header is written, appending a record changes only the end of the
-file and the header's record count (4 bytes at offset 4).  So:
+through the netCDF4 library: the header (written once, when the file is
+made), then the fixed variables, then one record per frame, each of the same
+size, appended at the end.  So:
 
 * a new file (header, ``y``, no record) is made aside and installed
   atomically (:func:`shearband.io.atomic.atomic_write_bytes`);
-* :meth:`FieldsDataset.append` writes one record at the end and the record
-  count, and fsyncs: O(1) per frame, the bytes before the record unchanged.
-  It packs the record's bytes itself where a record the library wrote when
-  the file was made shows it packs them as the library does (about 1 ms a
-  frame instead of about 12 through the library at N = 200); else the
-  library writes it, and any padding it writes past the record is cut;
+* :meth:`FieldsDataset.append` writes one record through the library, which
+  writes the record's bytes before the header's record count (it rewrites the
+  header when the file is closed), so a reader never sees a count that covers
+  a record not yet written; the file is then cut to its last record (the
+  library may pad it to a page) and fsynced.  An append that fails is undone:
+  the file is cut back and its count restored;
 * :meth:`FieldsDataset.digest` is ``[records, begin, record size, crc32]``,
-  the CRC-32 of the file's bytes up to its last record with the record count
-  read as zero, kept as a running value (each record is read back once), which
-  a checkpoint records after the record is durable;
+  the CRC-32 of the file up to its last record with the record count read as
+  zero (a running value: each record is read back once), which a checkpoint
+  records after the record is durable;
 * :meth:`FieldsDataset.reopen` (a resume) checks the file's first
-  ``n_frames`` records against that digest and cuts it there in place (the
-  file truncated, the record count set): a record torn by a kill, or records
-  written after the checkpoint, go.  A file that does not match (missing,
-  torn inside what the checkpoint counts, edited) is refused
-  (:func:`check_fields`, ``ValueError``), and nothing is written.
+  ``n_frames`` records against that digest and cuts it there in place: a
+  record torn by a kill, or records written after the checkpoint, go.  A file
+  that does not match is refused (:func:`check_fields`, ``ValueError``), and
+  nothing is written.
 
 The records kept are byte for byte those first written, so a resumed run's
 file equals an uninterrupted run's.
@@ -48,19 +45,24 @@ file equals an uninterrupted run's.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import tempfile
 import warnings
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import atomic
-from .netcdf_records import Layout, define, pack, put
+from .record import LEAD, Layout, Record, make_record
+from .units import COORDINATES, attributes
+
+__all__ = ["FORMAT", "NUMRECS", "FieldsDataset", "Layout", "check_fields", "netcdf4_module", "read_fields"]
 
 #: The netCDF format of ``fields.nc``.
 FORMAT = "NETCDF3_64BIT_OFFSET"
@@ -83,16 +85,40 @@ def netcdf4_module() -> Any:
     return netCDF4
 
 
-def _made(path: Path, layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]) -> int:
-    """Write a whole file with ``records`` at ``path``; returns its size."""
-    ds = netcdf4_module().Dataset(path, "w", format=FORMAT)
-    try:
-        define(ds, layout)
-        for index, (values, fields) in enumerate(records):
-            put(ds, layout, index, values, fields)
-    finally:
-        ds.close()
-    return path.stat().st_size
+def define(ds: Any, layout: Layout) -> None:
+    """Dimensions, variables and attributes of a new dataset (``strain`` first: the coordinate)."""
+    ds.set_fill_off()
+    for key, value in {"Conventions": "CF-1.10", **layout.attributes}.items():
+        ds.setncattr(key, value)
+    ds.createDimension("strain", None)
+    ds.createDimension("y", layout.cells)
+    ds.createDimension("nv", 2)
+    strain = ds.createVariable("strain", layout.columns["strain"], ("strain",))
+    strain.setncatts({**attributes("strain"), "axis": "T"})
+    y = ds.createVariable("y", "f8", ("y",))
+    y.setncatts({**attributes("y"), "axis": "Y", "bounds": "y_bounds"})
+    ds.createVariable("y_bounds", "f8", ("y", "nv")).setncatts({"units": COORDINATES["y_bounds"].units})
+    for name in layout.fields:
+        ds.createVariable(name, "f8", ("strain", "y"), fill_value=np.nan).setncatts(attributes(name))
+    for name, kind in layout.columns.items():
+        if name == "strain":
+            continue
+        var = ds.createVariable(name, kind, ("strain",), fill_value=np.nan if kind == "f8" else None)
+        extra: dict[str, Any] = {}
+        if kind == "i1":
+            extra = {"flag_values": np.array([0, 1], dtype=np.int8), "flag_meanings": "false true", "dtype": "bool"}
+        var.setncatts({**attributes(name), **extra})
+    faces = np.asarray(layout.y_faces, dtype=np.float64)
+    y[:] = 0.5 * (faces[:-1] + faces[1:])
+    ds["y_bounds"][:] = np.column_stack([faces[:-1], faces[1:]])
+
+
+def put(ds: Any, layout: Layout, index: int, record: Record) -> None:
+    """Record ``index``: every column and field, through the library."""
+    for name, kind in layout.columns.items():
+        ds[name][index] = np.asarray(record.values[name], dtype=np.float64 if kind == "f8" else None).astype(kind)
+    for name in layout.fields:
+        ds[name][index, :] = record.fields[name]
 
 
 #: Strains of two marker records, whose big-endian bytes occur nowhere else in a file: where
@@ -100,49 +126,32 @@ def _made(path: Path, layout: Layout, records: Sequence[tuple[Mapping[str, Any],
 _MARKERS = (-1.2345678901234567e-300, -7.654321098765433e-299)
 
 
-def _probe(layout: Layout) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """A record with a different value in every variable (the second marker record)."""
-    values: dict[str, Any] = {"strain": _MARKERS[1]}
-    for i, (name, kind) in enumerate(layout.columns.items()):
-        if name != "strain":
-            values[name] = bool(i % 2) if kind == "i1" else (i + 1 if kind == "i4" else i + 1.5)
-    return values, {name: np.full(layout.cells, j + 1.25) for j, name in enumerate(layout.fields)}
+def _made(layout: Layout) -> tuple[bytes, int, int]:
+    """``(bytes, begin, record size)`` of a new ``fields.nc`` of ``layout`` (no record), made by the
+    library in a private temporary directory.
 
-
-def _in_memory(
-    layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]] = ()
-) -> tuple[bytes, int, int, bytes | None]:
-    """``(bytes, begin, record size, template)`` of a whole ``fields.nc`` with ``records``,
-    made in a private temporary directory (the library's in-memory files keep their buffer's size).
-
-    The file is made with two marker records after ``records``: ``strain``, the first record
-    variable, holds :data:`_MARKERS`, whose bytes are searched for, which tells where the
-    records begin and how long one is.  The file sizes would not: the library may end a file
-    short of where its records begin (it aligns the record section) or pad it past its last
-    record (to a page's end, with a header of some kilobytes).  The bytes returned end at the
-    last of ``records``, the record count in the header set to theirs.
-
-    The second marker record holds a different value in every variable (:func:`_probe`):
-    where :func:`~shearband.io.netcdf_records.pack` of those values over the first marker record gives that record byte
-    for byte, ``template`` is the first marker record, and records are appended without the
-    library; else it is None (the library writes each record).
+    The file is made with two marker records (``strain``, the first record
+    variable, holds :data:`_MARKERS`), whose bytes are searched for: that tells
+    where the records begin and how long one is, which the file's size would
+    not (the library may end a file short of where its records begin, or pad
+    it to a page).  The bytes returned end where the records begin.
     """
     blank = {name: np.full(layout.cells, np.nan) for name in layout.fields}
-    probe = _probe(layout)
     with tempfile.TemporaryDirectory(prefix="shearband-nc-") as scratch:
         path = Path(scratch) / "fields.nc"
-        _made(path, layout, [*records, ({"strain": _MARKERS[0]}, blank), probe])
+        ds = netcdf4_module().Dataset(path, "w", format=FORMAT)
+        try:
+            define(ds, layout)
+            for index, strain in enumerate(_MARKERS):
+                put(ds, layout, index, make_record(layout, {"strain": strain}, blank))
+        finally:
+            ds.close()
         data = path.read_bytes()
     found = [data.find(np.array(m, dtype=">f8").tobytes()) for m in _MARKERS]
-    size = found[1] - found[0]
-    begin = found[0] - len(records) * size
-    if found[0] < 0 or size <= 0 or begin <= NUMRECS.stop:
+    begin, size = found[0], found[1] - found[0]
+    if begin <= NUMRECS.stop or size != layout.record_size:
         raise RuntimeError(f"fields.nc: unexpected layout ({len(data)} bytes, records of {size} from {begin})")
-    end = found[0]
-    first = data[end : end + size]
-    packed = pack(layout, first, *probe) if layout.record_size == size else None
-    template = first if packed == data[found[1] : found[1] + size] else None
-    return data[: NUMRECS.start] + len(records).to_bytes(4, "big") + data[NUMRECS.stop : end], begin, size, template
+    return data[: NUMRECS.start] + b"\0\0\0\0" + data[NUMRECS.stop : begin], begin, size
 
 
 def _blank_count(data: bytes) -> bytes:
@@ -158,22 +167,18 @@ def _io_error(exc: Exception, path: Path) -> OSError:
 
 
 class FieldsDataset:
-    """Write ``fields.nc``: a new file with no record, then one record per frame.
-
-    ``FieldsDataset(path, layout)`` makes the file (atomically, replacing any
-    file there); :meth:`reopen` continues a resumed run's.
+    """``fields.nc``: a new file with no record (``FieldsDataset(path, layout)``, replacing any
+    file there), then one record per frame (:meth:`append`); :meth:`reopen` continues a
+    resumed run's file, :meth:`existing` reads a finished one.  It is also the
+    :class:`~shearband.io.record.RecordSource` the exports are written from.
     """
 
     def __init__(self, path: Path, layout: Layout):
-        self._install(Path(path), layout, [])
-
-    def _install(
-        self, path: Path, layout: Layout, records: Sequence[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]
-    ) -> None:
-        data, self.begin, self.record_size, self._template = _in_memory(layout, records)
-        atomic.atomic_write_bytes(path, data, follow=False)
-        self.path, self.layout, self.records = path, layout, len(records)
-        self._crc = zlib.crc32(_blank_count(data))
+        self.path, self.layout = Path(path), layout
+        data, self.begin, self.record_size = _made(layout)
+        atomic.atomic_write_bytes(self.path, data, follow=False)
+        self.records, self.writable = 0, True
+        self._crc = zlib.crc32(data)
 
     @classmethod
     def reopen(cls, path: Path, layout: Layout, n_frames: int, digest: Any) -> FieldsDataset:
@@ -186,68 +191,74 @@ class FieldsDataset:
         """
         path = Path(path)
         records, begin, size, crc = check_fields(path, n_frames, digest)
-        end = begin + records * size
         fd = atomic.open_own(path, os.O_WRONLY)
         try:
-            os.ftruncate(fd, end)
-            os.pwrite(fd, records.to_bytes(4, "big"), NUMRECS.start)
-            os.fsync(fd)
+            _cut(fd, begin + records * size, records)
         except OSError as exc:
             raise atomic.named(exc, path) from None
         finally:
             os.close(fd)
         self = cls.__new__(cls)
-        self.path, self.layout, self.records = path, layout, records
+        self.path, self.layout, self.records, self.writable = path, layout, records, True
         self.begin, self.record_size, self._crc = begin, size, crc
-        _, begin_new, size_new, template = _in_memory(layout)
-        self._template = template if (begin_new, size_new) == (begin, size) else None
+        return self
+
+    @classmethod
+    def existing(cls, path: Path) -> FieldsDataset:
+        """The records of an existing ``fields.nc``, to read (its layout from the file itself);
+        ``ValueError`` if it is missing or not a ``fields.nc``."""
+        path = Path(path)
+        with _reading(path) as ds:
+            layout = _layout_of(ds, path)
+            records = len(ds.dimensions["strain"])
+        self = cls.__new__(cls)
+        self.path, self.layout, self.records, self.writable = path, layout, records, False
+        self.begin = self.record_size = self._crc = -1
         return self
 
     def digest(self) -> np.ndarray:
         """``[records, begin, record size, crc32]`` of the file so far (int64; see :func:`check_fields`)."""
         return np.array([self.records, self.begin, self.record_size, self._crc], dtype=np.int64)
 
-    def append(self, values: Mapping[str, Any], fields: Mapping[str, np.ndarray]) -> None:
-        """Append one record (a frame's columns and fields) at the end of the file, durably.
+    def append(self, values: Mapping[str, Any], fields: Mapping[str, np.ndarray]) -> Record:
+        """Append one record (a frame's columns and fields) at the end of the file, durably, and
+        return it as stored.
 
-        The record's bytes are packed here and written with the record count
-        (:func:`~shearband.io.netcdf_records.pack`, where :func:`_in_memory` found it gives the library's
-        bytes), else through the library, which may write the page that holds
-        the record whole and pad the file to the page's end (the file is cut
-        back to its last record).  The bytes before the record are not
-        changed; ``OSError`` (naming the file) if the file cannot be written
-        or did not grow by one record.
+        ``ValueError`` (nothing written) if the values do not fit the layout;
+        ``OSError`` naming the file if it cannot be written or did not grow by
+        one record, after which the file is as it was before the call.
         """
+        if not self.writable:
+            raise ValueError(f"{self.path} was opened to be read")
+        record = make_record(self.layout, values, fields)
         start = self.begin + self.records * self.record_size
         end = start + self.record_size
-        packed = None if self._template is None else pack(self.layout, self._template, values, fields)
         fd = atomic.open_own(self.path, os.O_RDWR)  # a regular file, not a link
         try:
-            if packed is None:
-                self._library_append(values, fields)
-            else:
-                try:
-                    os.pwrite(fd, packed, start)
-                    os.pwrite(fd, (self.records + 1).to_bytes(4, "big"), NUMRECS.start)
-                except OSError as exc:
-                    raise atomic.named(exc, self.path) from None
-            length = os.fstat(fd).st_size
-            if length < end:
-                raise OSError(
-                    errno.EIO,
-                    f"did not grow by one record ({length - start} bytes, not {self.record_size})",
-                    str(self.path),
-                )
-            if length > end:
-                os.ftruncate(fd, end)
-            os.fsync(fd)
-            record = packed if packed is not None else os.pread(fd, self.record_size, start)
+            try:
+                self._library_append(record)
+                length = os.fstat(fd).st_size
+                if length < end:
+                    raise OSError(
+                        errno.EIO,
+                        f"did not grow by one record ({length - start} bytes, not {self.record_size})",
+                        str(self.path),
+                    )
+                if length > end:  # the library pads to its page: cut back to the record
+                    os.ftruncate(fd, end)
+                os.fsync(fd)
+                data = os.pread(fd, self.record_size, start)
+            except OSError as exc:
+                with contextlib.suppress(OSError):  # the append undone: the records before it alone
+                    _cut(fd, start, self.records)
+                raise atomic.named(exc, self.path) from None
         finally:
             os.close(fd)
-        self._crc = zlib.crc32(record, self._crc)
+        self._crc = zlib.crc32(data, self._crc)
         self.records += 1
+        return record
 
-    def _library_append(self, values: Mapping[str, Any], fields: Mapping[str, np.ndarray]) -> None:
+    def _library_append(self, record: Record) -> None:
         netcdf4 = netcdf4_module()
         try:
             ds = netcdf4.Dataset(self.path, "a")
@@ -256,11 +267,81 @@ class FieldsDataset:
         try:
             try:
                 ds.set_fill_off()
-                put(ds, self.layout, self.records, values, fields)
+                put(ds, self.layout, self.records, record)
             finally:
                 ds.close()
         except (OSError, RuntimeError) as exc:
             raise _io_error(exc, self.path) from None
+
+    # -- reading (the exports' source) ---------------------------------------------
+    def values(self, count: int) -> list[dict[str, Any]]:
+        """The columns of the first ``count`` records, typed as :class:`~shearband.io.record.Record` has them."""
+        layout = self.layout
+        with _reading(self.path) as ds:
+            arrays = {name: np.asarray(ds[name][:count]) for name in layout.columns}
+        return [{name: layout.typed(name, arrays[name][k]) for name in layout.columns} for k in range(count)]
+
+    def record(self, index: int) -> Record:
+        """Record ``index`` as it was stored."""
+        layout = self.layout
+        with _reading(self.path) as ds:
+            values = {name: np.asarray(ds[name][index])[()] for name in layout.columns}
+            fields = {name: np.asarray(ds[name][index, :], dtype=np.float64) for name in layout.fields}
+        return make_record(layout, values, fields)
+
+    def rows(self, name: str, indices: Sequence[int]) -> np.ndarray:
+        """Field ``name`` of the records ``indices`` (ascending), shape ``(len(indices), cells)``."""
+        out = np.empty((len(indices), self.layout.cells))
+        with _reading(self.path) as ds:
+            var = ds[name]
+            for row, k in enumerate(indices):
+                out[row] = var[k, :]
+        return out
+
+
+def _cut(fd: int, end: int, records: int) -> None:
+    """Cut the file ``fd`` at ``end`` with ``records`` counted, durably."""
+    os.ftruncate(fd, end)
+    os.pwrite(fd, records.to_bytes(4, "big"), NUMRECS.start)
+    os.fsync(fd)
+
+
+@contextmanager
+def _reading(path: Path) -> Iterator[Any]:
+    """``path`` open to read through the library (values as stored: no masks, NaN stays NaN);
+    ``ValueError`` if it is missing or not netCDF, a link included."""
+    if atomic.is_link(path) or not path.is_file():
+        raise ValueError(f"{path} is missing" if not atomic.is_link(path) else f"{path} is a symbolic link")
+    try:
+        ds = netcdf4_module().Dataset(path, "r")
+    except (OSError, RuntimeError) as exc:
+        raise ValueError(f"{path} is not a readable netCDF file ({exc})") from None
+    try:
+        ds.set_auto_mask(False)
+        yield ds
+    except (RuntimeError, IndexError, KeyError, OSError) as exc:  # (a file torn or edited inside)
+        raise ValueError(f"{path} is not readable as a fields.nc ({type(exc).__name__}: {exc})") from None
+    finally:
+        ds.close()
+
+
+def _layout_of(ds: Any, path: Path) -> Layout:
+    """The layout of an open ``fields.nc`` (its columns in :data:`~shearband.io.record.LEAD` order first)."""
+    try:
+        bounds = np.asarray(ds["y_bounds"][:], dtype=np.float64)
+        per_frame = [n for n, v in ds.variables.items() if v.dimensions == ("strain",)]
+        fields = tuple(n for n, v in ds.variables.items() if v.dimensions == ("strain", "y"))
+    except (KeyError, IndexError) as exc:
+        raise ValueError(f"{path} is not a fields.nc of shearband ({exc})") from None
+    if not set(LEAD) <= set(per_frame) or not fields or bounds.ndim != 2:
+        raise ValueError(f"{path} is not a fields.nc of shearband (no {', '.join(LEAD)} or no fields)")
+    order = [*LEAD, *(n for n in per_frame if n not in LEAD)]
+    columns = {n: ds[n].dtype.str[1:] for n in order}  # (i1, i4 or f8: what define() writes)
+    if not set(columns.values()) <= {"i1", "i4", "f8"}:
+        raise ValueError(f"{path} is not a fields.nc of shearband (a column of type {columns})")
+    faces = np.append(bounds[:, 0], bounds[-1, 1])
+    attrs = {k: ds.getncattr(k) for k in ds.ncattrs() if k != "Conventions"}
+    return Layout(faces, fields, columns, attrs)
 
 
 def check_fields(path: Path, n_frames: int, digest: Any) -> tuple[int, int, int, int]:
@@ -298,16 +379,9 @@ def check_fields(path: Path, n_frames: int, digest: Any) -> tuple[int, int, int,
 
 
 def read_fields(path: Path) -> dict[str, np.ndarray]:
-    """Every variable of ``fields.nc`` as a numpy array (masked values as NaN), read with netCDF4.
+    """Every variable of ``fields.nc`` as a numpy array (NaN where a float has no value).
 
-    ``OSError``/``ValueError`` if the file is missing or not netCDF.
+    ``ValueError`` if the file is missing or not netCDF.
     """
-    try:
-        ds = netcdf4_module().Dataset(Path(path), "r")
-    except (OSError, RuntimeError) as exc:
-        raise ValueError(f"{path} is not a readable netCDF file ({exc})") from None
-    try:
-        ds.set_auto_mask(False)
+    with _reading(Path(path)) as ds:
         return {name: np.array(var[...]) for name, var in ds.variables.items()}
-    finally:
-        ds.close()

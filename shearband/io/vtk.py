@@ -16,7 +16,9 @@ against the strain; ``time``, ``strain`` and ``stress`` are field data too.
 The index is updated only after its new frame is complete, so it only
 ever lists complete frames; the update replaces its closing tags with the
 new entry and the tags, leaving the entries already on disk alone, so a
-frame costs the same however many came before.
+frame costs the same however many came before.  The series is an export of
+the store (``fields.nc``): :meth:`FieldWriter.sync` rebuilds what of it is
+missing or damaged from the store's records.
 
 Library notes
 -------------
@@ -35,15 +37,16 @@ import errno
 import math
 import os
 import re
-import zlib
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import meshio
 import numpy as np
 
 from . import atomic
 from .layout import FRAMES_DIR, PVD, frame_entry, frame_index, frame_name
+from .record import Record, RecordSource
 
 FIELD_NAMES = ("time", "strain", "stress")
 #: Width of the strip, as a fraction of the layer's thickness L.
@@ -75,7 +78,7 @@ def _insert_field_data(vtu: bytes, values: Mapping[str, float]) -> bytes:
 
 
 class FieldWriter:
-    """Write the cell fields of a run as a time series of VTU frames.
+    """Write the cell fields of a run as a time series of VTU frames (an export of the store).
 
     Frames go to ``out_dir/frames/frame_{index:05d}.vtu``; the collection
     ``out_dir/fields.pvd`` lists frames ``0 .. n_frames-1`` with their times.
@@ -87,19 +90,31 @@ class FieldWriter:
         series: it writes an empty ``fields.pvd`` and removes shearband's
         temporary files in ``out_dir/frames``, but no frame file (a previous
         run's are deleted by ``--force`` as its manifest lists them; any other
-        is not the run's to delete).  Use :meth:`reopen` to continue a series.
+        is not the run's to delete).  :meth:`attach` writes nothing, for
+        :meth:`sync` to bring the series to the store's records.
     y_faces : numpy.ndarray
         The N+1 increasing face coordinates of the layer.  The mesh is a
         strip of N quads (see the module's docstring).
+    limit : int, optional
+        How many frames the run writes: a frame file of a higher index is not
+        the run's, and :meth:`sync` leaves it alone.
     """
 
-    def __init__(self, out_dir: Path, y_faces: np.ndarray):
-        self._setup(out_dir, y_faces)
-        self._frames: list[tuple[int, float, str]] = []
-        self._write_pvd()
-        self._remove_unlisted(0)
+    at_end = False
 
-    def _setup(self, out_dir: Path, y_faces: np.ndarray) -> None:
+    def __init__(self, out_dir: Path, y_faces: np.ndarray, limit: int | None = None):
+        self._setup(out_dir, y_faces, limit)
+        self._write_pvd()
+        self._remove_temps()
+
+    @classmethod
+    def attach(cls, out_dir: Path, y_faces: np.ndarray, limit: int | None = None) -> FieldWriter:
+        """A writer of the series in ``out_dir`` that has written nothing yet."""
+        self = cls.__new__(cls)
+        self._setup(out_dir, y_faces, limit)
+        return self
+
+    def _setup(self, out_dir: Path, y_faces: np.ndarray, limit: int | None) -> None:
         y = np.asarray(y_faces, dtype=np.float64)
         if y.ndim != 1 or y.size < 2:
             raise ValueError("y_faces must be a 1D array of at least 2 face coordinates")
@@ -108,6 +123,7 @@ class FieldWriter:
         self.out_dir = Path(out_dir)
         self.frames_dir = self.out_dir / FRAMES_DIR
         self.pvd_path = self.out_dir / PVD
+        self.limit = limit
         self.frames_dir.mkdir(parents=True, exist_ok=True)
         if atomic.is_link(self.frames_dir):
             raise OSError(
@@ -115,54 +131,9 @@ class FieldWriter:
                 "is a symbolic link (shearband does not follow links in a run directory)",
                 str(self.frames_dir),
             )
-        #: ``(size, crc32)`` of the last frame file (what a checkpoint records of it).
-        self.last_digest: tuple[int, int] = (0, 0)
+        self._frames: list[tuple[int, float, str]] = []
         self._points, self._quads = strip_mesh(y)
         self.n_cells = self._quads.shape[0]
-
-    @classmethod
-    def reopen(
-        cls,
-        out_dir: Path,
-        y_faces: np.ndarray,
-        n_frames: int,
-        times: list[float] | None = None,
-        digest: tuple[int, int] | None = None,
-    ) -> FieldWriter:
-        """Continue the series in ``out_dir`` after its first ``n_frames`` frames.
-
-        ``times`` are the series' time values (a run's: its frames' nominal
-        strains).  The frame list is read from ``fields.pvd`` or, given the
-        frames' ``times``, made from them (so that an index torn by a kill during its
-        update does not matter: its complete entries must still list the
-        ``n_frames`` frames at those times); the index is rewritten whole, and
-        later frames (with ``times``: only those of the series, below
-        ``len(times)``; a frame file past the series is not the run's),
-        unlisted frame files and leftover temporary files are deleted.
-        ``digest`` is the ``(size, crc32)`` of the last kept frame file as a
-        checkpoint recorded it.  Raises ``ValueError`` if
-        ``fields.pvd`` lists fewer than ``n_frames`` frames (or other times),
-        is malformed, a kept frame file is missing (or a link), or the last
-        one is not the file the checkpoint recorded.
-        """
-        self = cls.__new__(cls)
-        self._setup(out_dir, y_faces)
-        if n_frames < 0:
-            raise ValueError(f"n_frames must be >= 0, got {n_frames}")
-        if times is not None:
-            frames = [(k, float(times[k]), frame_entry(k)) for k in range(min(n_frames, len(times)))]
-        else:
-            frames = self._read_pvd() if self.pvd_path.exists() else []
-        if len(frames) < n_frames:
-            raise ValueError(f"{self.pvd_path} lists {len(frames)} frames, need {n_frames}")
-        self._frames = frames[:n_frames]
-        if times is not None:
-            self.last_digest = check_series(self.out_dir, [t for _, t, _ in self._frames], digest)
-        else:
-            self.last_digest = check_series(self.out_dir, None, digest, n_frames)
-        self._write_pvd()
-        self._remove_unlisted(None if times is None else len(times))
-        return self
 
     @property
     def n_frames(self) -> int:
@@ -178,13 +149,52 @@ class FieldWriter:
         """Path of the VTU file of frame ``index``."""
         return self.frames_dir / frame_name(index)
 
+    # -- the export interface (shearband.io.record.Export) --------------------------------
+    def sync(self, source: RecordSource, count: int, force: bool = False) -> list[str]:
+        """Make the series hold the first ``count`` records of ``source``: a frame file that is
+        missing, not a regular file, incomplete or not of its record's time, strain and stress
+        is written again (every one with ``force``); later frames of the run's (below
+        ``limit``), unlisted and temporary files go; ``fields.pvd`` is rewritten unless it lists
+        exactly those frames.  Returns the files written (relative to ``out_dir``)."""
+        values = source.values(count)
+        self._frames = [(k, float(v["strain"]), frame_entry(k)) for k, v in enumerate(values)]
+        self._remove_unlisted()
+        written = []
+        for k, v in enumerate(values):
+            if force or not _is_frame_of(self.frame_path(k), v):
+                if atomic.is_link(self.frame_path(k)):
+                    self.frame_path(k).unlink()  # (the link, never its target)
+                r = source.record(k)
+                self._write_file(k, r.time, r.strain, r.stress, r.fields, r.observables)
+                written.append(frame_entry(k))
+        text = self._pvd_text()
+        try:
+            same = not force and atomic.read_own_bytes(self.pvd_path) == text.encode("utf-8")
+        except OSError:
+            same = False
+        if same:
+            self._pvd_body = len(text.encode("utf-8")) - len(PVD_TAIL)
+        else:
+            self._write_pvd()
+            written.append(PVD)
+        return written
+
+    def append(self, record: Record) -> None:
+        """Write the record's frame and list it (:meth:`write_frame`)."""
+        self.write_frame(
+            record.index, record.time, record.strain, record.stress, record.fields, scalars=record.observables
+        )
+
+    def finish(self, source: RecordSource, count: int) -> None:
+        """Nothing is left to write when a run ends."""
+
     def write_frame(
         self,
         index: int,
         time: float,
         strain: float,
         stress: float,
-        cell_data: dict[str, np.ndarray],
+        cell_data: Mapping[str, np.ndarray],
         scalars: Mapping[str, float] | None = None,
         timestep: float | None = None,
     ) -> Path:
@@ -206,13 +216,37 @@ class FieldWriter:
         if int(index) != index or index != self.n_frames:
             raise ValueError(f"frame index {index} is not the next one ({self.n_frames})")
         index = int(index)
+        label = strain if timestep is None else timestep
+        if timestep is not None and not math.isfinite(float(timestep)):  # (strain: checked with the frame)
+            raise ValueError(f"frame {index}: timestep is not finite ({timestep!r})")
+        target = self._write_file(index, time, strain, stress, cell_data, scalars)
+        entry = (index, float(label), frame_entry(index))
+        tail = (_pvd_entry(*entry[1:]) + PVD_TAIL).encode("utf-8")
+        try:  # in place of the closing tags: the entries already on disk are not rewritten
+            atomic.durable_write_at(self.pvd_path, tail, self._pvd_body, follow=False)
+        except BaseException:
+            target.unlink(missing_ok=True)
+            raise
+        self._pvd_body += len(tail) - len(PVD_TAIL)
+        self._frames.append(entry)
+        return target
+
+    # -- internals ----------------------------------------------------------
+    def _write_file(
+        self,
+        index: int,
+        time: float,
+        strain: float,
+        stress: float,
+        cell_data: Mapping[str, np.ndarray],
+        scalars: Mapping[str, float] | None,
+    ) -> Path:
+        """Check a frame's numbers (``ValueError``, nothing written) and write its file."""
         fields = dict(zip(FIELD_NAMES, (time, strain, stress)))
-        fields["timestep"] = strain if timestep is None else timestep
         for name, value in fields.items():
             if not math.isfinite(float(value)):
                 raise ValueError(f"frame {index}: {name} is not finite ({value!r})")
             fields[name] = float(value)
-        label = fields.pop("timestep")
         point_values = dict(fields)
         for name, value in (scalars or {}).items():  # NaN allowed: "none" (no band, no theory)
             if not isinstance(name, str) or not _NAME_RE.match(name) or name in fields:
@@ -231,27 +265,15 @@ class FieldWriter:
             if not np.all(np.isfinite(array)):
                 raise ValueError(f"frame {index}: cell array {name!r} has non-finite values")
             arrays[name] = [np.ascontiguousarray(array)]
-
-        target = self.frame_path(index)
         n_points = self._points.shape[0]
         point_data = {name: np.full(n_points, value) for name, value in point_values.items()}
         mesh = meshio.Mesh(self._points, [("quad", self._quads)], point_data=point_data, cell_data=arrays)
-        digest = self._write_vtu(target, mesh, fields)
-        entry = (index, label, frame_entry(index))
-        tail = (_pvd_entry(*entry[1:]) + PVD_TAIL).encode("utf-8")
-        try:  # in place of the closing tags: the entries already on disk are not rewritten
-            atomic.durable_write_at(self.pvd_path, tail, self._pvd_body, follow=False)
-        except BaseException:
-            target.unlink(missing_ok=True)
-            raise
-        self._pvd_body += len(tail) - len(PVD_TAIL)
-        self._frames.append(entry)
-        self.last_digest = digest
+        target = self.frame_path(index)
+        self._write_vtu(target, mesh, fields)
         return target
 
-    # -- internals ----------------------------------------------------------
-    def _write_vtu(self, target: Path, mesh: meshio.Mesh, fields: Mapping[str, float]) -> tuple[int, int]:
-        """Write one frame file atomically; returns its ``(size, crc32)``."""
+    def _write_vtu(self, target: Path, mesh: meshio.Mesh, fields: Mapping[str, float]) -> None:
+        """Write one frame file atomically."""
         fd, tmp = atomic.make_temp(target)
         os.close(fd)
         try:
@@ -264,42 +286,60 @@ class FieldWriter:
         except BaseException:
             atomic.drop_temp(tmp)
             raise
-        return _digest(data)
+
+    def _pvd_text(self) -> str:
+        return PVD_HEAD + "".join(_pvd_entry(time, name) for _, time, name in self._frames) + PVD_TAIL
 
     def _write_pvd(self) -> None:
-        """The whole index, atomically (a new series or a resume)."""
-        body = PVD_HEAD + "".join(_pvd_entry(time, name) for _, time, name in self._frames)
-        atomic.atomic_write_text(self.pvd_path, body + PVD_TAIL, follow=False)
-        self._pvd_body = len(body.encode("utf-8"))
+        """The whole index, atomically (a new series or a sync)."""
+        text = self._pvd_text()
+        atomic.atomic_write_text(self.pvd_path, text, follow=False)
+        self._pvd_body = len(text.encode("utf-8")) - len(PVD_TAIL)
 
-    def _read_pvd(self) -> list[tuple[int, float, str]]:
-        """The frames ``fields.pvd`` lists, from a whole file (``ValueError`` if torn or malformed)."""
-        entries, whole = read_pvd(self.pvd_path)
-        if not whole:
-            raise ValueError(f"{self.pvd_path} is not a whole VTK collection file")
-        frames = []
-        for index, (timestep, name) in enumerate(entries):
-            if name != frame_entry(index):
-                raise ValueError(f"{self.pvd_path}: entry {index} is {name!r}, not {frame_entry(index)!r}")
-            try:
-                frames.append((index, float(timestep), name))
-            except ValueError:
-                raise ValueError(f"{self.pvd_path}: entry {index} has a bad timestep") from None
-        return frames
-
-    def _remove_unlisted(self, limit: int | None) -> None:
-        """Delete the frame files of index below ``limit`` (None: any) that ``fields.pvd`` does
-        not list, and the temporary files of frames."""
+    def _remove_unlisted(self) -> None:
+        """Delete the frame files (of index below ``limit``) that the series does not list, and the
+        temporary files of frames and of the index."""
         listed = {Path(name).name for _, _, name in self._frames}
         stray = [
             e
             for e in os.listdir(self.frames_dir)
-            if (k := frame_index(e)) is not None and (limit is None or k < limit) and e not in listed
+            if (k := frame_index(e)) is not None and (self.limit is None or k < self.limit) and e not in listed
         ]
         for entry in stray:
             (self.frames_dir / entry).unlink(missing_ok=True)  # (a link: the link, never its target)
+        self._remove_temps()
+
+    def _remove_temps(self) -> None:
         atomic.remove_temp_files(self.frames_dir, lambda name: frame_index(name) is not None)
         atomic.remove_temp_files(self.out_dir, [PVD])
+
+
+#: The head of a frame file this module writes, up to its field data's ``time``, ``strain``, ``stress``.
+_HEAD_RE = re.compile(
+    rb'<FieldData>\n<DataArray type="Float64" Name="time" NumberOfTuples="1" format="ascii">([^<]*)</DataArray>\n'
+    rb'<DataArray type="Float64" Name="strain" NumberOfTuples="1" format="ascii">([^<]*)</DataArray>\n'
+    rb'<DataArray type="Float64" Name="stress" NumberOfTuples="1" format="ascii">([^<]*)</DataArray>\n'
+)
+_VTU_TAIL = b"</VTKFile>\n"
+
+
+def _is_frame_of(path: Path, values: Mapping[str, Any]) -> bool:
+    """Whether ``path`` is a whole frame file (a regular file, not a link) whose field data are
+    the ``time``, ``strain`` and ``stress`` of ``values`` (read from its first and last bytes)."""
+    try:
+        fd = atomic.open_own(path)
+    except OSError:
+        return False
+    try:
+        size = os.fstat(fd).st_size
+        head, tail = os.pread(fd, 2048, 0), os.pread(fd, len(_VTU_TAIL), max(size - len(_VTU_TAIL), 0))
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+    match = _HEAD_RE.search(head)
+    expected = tuple(repr(float(values[k])).encode("ascii") for k in FIELD_NAMES)
+    return tail == _VTU_TAIL and match is not None and match.groups() == expected
 
 
 def strip_mesh(y_faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -338,70 +378,3 @@ def read_pvd(path: Path) -> tuple[list[tuple[str, str]], bool]:
         entries.append((match[1], match[2]))
         position = match.end()
     return entries, text[position:] == PVD_TAIL
-
-
-def check_series(
-    out_dir: Path,
-    times: list[float] | None,
-    digest: tuple[int, int] | None = None,
-    n_frames: int | None = None,
-    series: list[float] | None = None,
-) -> tuple[int, int]:
-    """Check, writing nothing, that ``out_dir`` holds the first frames of a series.
-
-    With ``times`` (the time values of the ``len(times)`` frames to check,
-    a run's nominal strains), the
-    complete entries of ``fields.pvd`` must list those frames at those times
-    (a torn tail after them does not matter); without, ``n_frames`` frames
-    are checked on disk only.  With ``series`` (the time values of every frame the
-    run writes), entries after those may only be the next frames' at their
-    times, and an index that lists the whole series must be whole, with
-    nothing after it.  Every frame file must be a regular file, and the last
-    one must have the ``(size, crc32)`` ``digest`` if one is given.  Returns
-    the last frame's digest (``(0, 0)`` for no frames); raises ``ValueError``
-    naming what is missing or different.
-    """
-    out_dir = Path(out_dir)
-    count = len(times) if times is not None else int(n_frames or 0)
-    pvd = out_dir / PVD
-    if count == 0 and series is None:
-        return (0, 0)
-    if times is not None:
-        try:
-            listed, whole = read_pvd(pvd)
-        except FileNotFoundError:
-            if count == 0:
-                return (0, 0)
-            raise ValueError(f"{pvd} is missing") from None
-        if len(listed) < count:
-            raise ValueError(f"{pvd} lists {len(listed)} frames, need {count}")
-        expected = list(series) if series is not None else list(times)
-        if len(listed) > len(expected) and series is not None:
-            raise ValueError(f"{pvd} lists {len(listed)} frames, more than the run's {len(expected)}")
-        for index, ((timestep, file), time) in enumerate(zip(listed, expected)):
-            if file != frame_entry(index) or timestep != repr(float(time)):
-                raise ValueError(
-                    f"{pvd}: entry {index} is {file!r} at t = {timestep}, "
-                    f"not {frame_entry(index)!r} at t = {float(time)!r}"
-                )
-        if series is not None and count == len(series) and not whole:
-            raise ValueError(f"{pvd} holds more than the run's {count} entries and closing tags")
-    if count == 0:
-        return (0, 0)
-    for index in range(count):
-        if not _is_file(out_dir / frame_entry(index)):
-            raise ValueError(f"frame {index} ({frame_entry(index)}) is missing")
-    last = _digest(atomic.read_own_bytes(out_dir / frame_entry(count - 1)))
-    if digest is not None and tuple(int(v) for v in digest) != last:
-        raise ValueError(f"frame {count - 1} ({frame_entry(count - 1)}) is not the one the checkpoint recorded")
-    return last
-
-
-def _digest(data: bytes) -> tuple[int, int]:
-    """``(size, crc32)`` of a frame file's bytes."""
-    return len(data), zlib.crc32(data)
-
-
-def _is_file(path: Path) -> bool:
-    """A regular file, not a link to one."""
-    return path.is_file() and not path.is_symlink()

@@ -1,17 +1,23 @@
 """``shearband run``: a case to files, safe against kills, bad input and other writers.
 
-Writes into the output directory (the names: :mod:`shearband.io.layout`):
+Writes into the output directory (the names: :mod:`shearband.io.layout`)
+the run itself:
 
-* ``fields.pvd`` + ``frames/frame_NNNNN.vtu`` (ParaView time series),
-* ``history.csv`` (one row per frame),
 * ``fields.nc`` (every frame's fields and scalars in one netCDF file,
-  :mod:`shearband.io.netcdf`; one record appended per frame),
-* ``kymograph.vtr`` (the fields over strain and y, written when the run
-  ends, however it ends; a failure to write it is a warning, never a lost run),
+  :mod:`shearband.io.netcdf`; one record appended per frame), the store
+  every other file of frames is written from,
 * ``checkpoint.npz`` (to resume), ``summary.json`` (how the run ended),
 * ``.shearband-run.json`` (what the run owns there) and, while a process
   writes the directory, ``.shearband.lock`` (see :mod:`shearband.run.ownership`
-  and :mod:`shearband.run.lock`).
+  and :mod:`shearband.run.lock`);
+
+and the exports of the store, each record written to them as it is stored:
+
+* ``history.csv`` (one row per frame),
+* ``fields.pvd`` + ``frames/frame_NNNNN.vtu`` (ParaView time series) and
+  ``kymograph.vtr`` (the fields over strain and y, written when the run
+  ends, however it ends; a failure to write it is a warning, never a lost
+  run), unless ``output.vtk = false``.
 
 The case is validated before the directory is created.  The loop is
 :meth:`~shearband.run.simulation.Simulation.run`; the files are written by
@@ -22,9 +28,10 @@ current step with a checkpoint; a solver
 failure or the wall-time limit stops it with a named reason (exit 3), an OS
 error while writing with reason ``"I/O error"`` (exit 4); either way every
 frame so far and the last good state are kept, and ``summary.json`` says
-whether ``--resume`` continues.  A resume first checks the directory's
-frames, ``history.csv`` (every row), ``fields.pvd`` and ``fields.nc`` (its
-digest) against the checkpoint, cuts them to the checkpoint's frames, and
+whether ``--resume`` continues.  A resume checks ``fields.nc`` against the
+checkpoint (its digest: a store that differs is refused, exit 2), cuts it to
+the checkpoint's frames, then brings the exports to those records: what is
+missing, damaged or past them is written again or removed, not refused.  It
 needs no ``--set``: the manifest keeps the run's.
 ``--force`` deletes only the files a run's manifest lists, never a directory
 without one, the current directory or one above it.
@@ -42,36 +49,22 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..case.validation import Case, load_case
 from ..errors import InputError, OutputFailed, one_line
 from ..io.atomic import atomic_write_json, remove_temp_files
 from ..io.checkpoint import Checkpoint, check_fits, read_checkpoint
-from ..io.history import HistoryWriter, check_history
-from ..io.layout import (
-    CHECKPOINT,
-    FIELDS_NC,
-    HISTORY,
-    MANIFEST,
-    RUN_FILES,
-    SUMMARY,
-    read_summary,
-)
-from ..io.netcdf import FieldsDataset, Layout, check_fields
-from ..io.vtk import FieldWriter, check_series
+from ..io.layout import CHECKPOINT, FIELDS_NC, FRAMES_DIR, MANIFEST, RUN_FILES, SUMMARY, read_summary
+from ..io.netcdf import FieldsDataset, check_fields
+from ..io.record import Export, Layout
 from ..solvers.controller import SolverState
 from .band import BandTracker
 from .files import (
     CheckpointTracker,
     Clock,
-    DatasetTracker,
-    FieldsTracker,
-    HistoryTracker,
-    KymographTracker,
+    StoreTracker,
     dataset_layout,
-    history_columns,
-    write_kymograph_warning,
+    export_warning,
+    exports,
 )
 from .forecast import projected_steps_warning
 from .lock import RunLock
@@ -118,7 +111,6 @@ class RunDirectory:
         self.fingerprint = case.fingerprint()
         self.last = len(self.sim.times) - 1
         self.template = self.sim.frame(0, self.sim.initial_state())
-        self.columns = history_columns(self.template.observables)
 
     def layout(self) -> Layout:
         """What the run's ``fields.nc`` holds (its fields and columns, as frame 0 has them)."""
@@ -128,6 +120,11 @@ class RunDirectory:
         """Trackers whose results go into ``summary.json``: the band's life, the segments' settling."""
         return [BandTracker(), SteadyTracker()]
 
+    def exports(self, layout: Layout) -> list[Export]:
+        """The exports of this run's store: ``history.csv`` and, unless ``output.vtk = false``,
+        the VTU/PVD series and the kymograph."""
+        return exports(self.out, layout, vtk=True, limit=len(self.sim.times))
+
     # -- lifecycle -----------------------------------------------------------
     def start(self) -> RunOutcome:
         state = self.sim.initial_state()
@@ -135,17 +132,19 @@ class RunDirectory:
         self.clock = Clock(0.0)
         analysis = self.analysis_trackers()
         checkpoints = self._checkpoints(0, analysis)
+        layout = self.layout()
         try:
             checkpoints.save((state, self.sim.evaluations()), {})  # resumable from here on
             # (a resume writes it if a kill came first)
             _write_manifest(self.out, run_manifest(len(self.sim.times), self.overrides))
-            fields = FieldWriter(self.out, self.sim.output_grid.faces)
-            history = HistoryWriter(self.out / HISTORY, self.columns)
-            dataset = FieldsDataset(self.out / FIELDS_NC, self.layout())
+            store = FieldsDataset(self.out / FIELDS_NC, layout)
+            chosen = self.exports(layout)
+            for export in chosen:
+                export.sync(store, 0)
         except OSError as exc:  # nothing computed yet: leave nothing behind
             remove_listed(self.out, run_manifest(len(self.sim.times)))
             raise output_failure(exc) from None
-        return self._run(state, 0, analysis, fields, history, dataset, checkpoints)
+        return self._run(state, 0, analysis, store, chosen, checkpoints)
 
     def resume(self) -> RunOutcome:
         where = str(self.out / CHECKPOINT)
@@ -164,7 +163,7 @@ class RunDirectory:
             )
         if ck.state.u.shape != (self.sim.grid.cells + 1,):
             raise InputError("cannot resume: the checkpoint does not fit the case", source=where)
-        self._check_outputs(ck)
+        self._check_store(ck)
         try:
             _write_manifest(self.out, run_manifest(len(self.sim.times), self.overrides))
         except OSError as exc:
@@ -176,46 +175,26 @@ class RunDirectory:
         for tracker in analysis:
             prefix = f"{tracker.name}."
             tracker.restore({k[len(prefix) :]: v for k, v in ck.trackers.items() if k.startswith(prefix)})
-        if ck.n_frames == self.last + 1:
-            return self._already_finished(ck.state, analysis)
-        faces = self.sim.output_grid.faces
+        n, layout = ck.n_frames, self.layout()
         try:
-            fields = FieldWriter.reopen(
-                self.out, faces, ck.n_frames, self._series(), ck.trackers.get("fields.last_frame")
-            )
-            history = HistoryWriter.reopen(
-                self.out / HISTORY, self.columns, ck.n_frames, ck.trackers.get("history.last_row")
-            )
-            dataset = self._reopen_dataset(ck)
-        except ValueError as exc:
+            if n == 0:
+                store = FieldsDataset(self.out / FIELDS_NC, layout)
+            else:
+                store = FieldsDataset.reopen(self.out / FIELDS_NC, layout, n, ck.trackers.get("netcdf.digest"))
+            chosen = self.exports(layout)
+            rebuilt = [name for e in chosen if not e.at_end for name in e.sync(store, n)]
+        except ValueError as exc:  # (checked above: only if the file changed since)
             raise InputError(f"cannot resume: {one_line(str(exc))}", source=str(self.out)) from None
         except OSError as exc:
             raise output_failure(exc) from None
-        return self._run(
-            ck.state, ck.n_frames, analysis, fields, history, dataset, self._checkpoints(ck.n_frames, analysis)
-        )
+        if n == self.last + 1:
+            return self._already_finished(ck.state, analysis, store, chosen, rebuilt)
+        return self._run(ck.state, n, analysis, store, chosen, self._checkpoints(n, analysis))
 
-    def _reopen_dataset(self, ck: Checkpoint) -> FieldsDataset:
-        """``fields.nc`` cut to the checkpoint's frames (a new one when it counts none)."""
-        path = self.out / FIELDS_NC
-        if ck.n_frames == 0:
-            return FieldsDataset(path, self.layout())
-        return FieldsDataset.reopen(path, self.layout(), ck.n_frames, ck.trackers.get("netcdf.digest"))
-
-    def _check_outputs(self, ck: Checkpoint) -> None:
-        """The frames, ``fields.pvd`` and ``history.csv`` hold what ``ck`` counts (else exit 2)."""
+    def _check_store(self, ck: Checkpoint) -> None:
+        """``fields.nc`` holds the records ``ck`` counts, byte for byte (else exit 2, nothing written)."""
         n = ck.n_frames
         try:
-            series = self._series()
-            check_series(self.out, series[:n], ck.trackers.get("fields.last_frame"), series=series)
-            check_history(
-                self.out / HISTORY,
-                self.columns,
-                n,
-                ck.trackers.get("history.last_row"),
-                ck.trackers.get("history.digest"),
-                rows_max=self.last + 1,
-            )
             if n > 0:
                 check_fields(self.out / FIELDS_NC, n, ck.trackers.get("netcdf.digest"))
         except ValueError as exc:
@@ -223,8 +202,6 @@ class RunDirectory:
                 f"cannot resume: {one_line(str(exc))} (the checkpoint counts {n} frames); use --force to start over",
                 source=str(self.out),
             ) from None
-        except OSError as exc:
-            raise InputError(f"cannot resume: {exc.filename}: {exc.strerror}", source=str(self.out)) from None
 
     def _checkpoints(self, n_frames: int, analysis: list[Tracker]) -> CheckpointTracker:
         return CheckpointTracker(self.out, self.fingerprint, self.clock, n_frames, self.sim.evaluations, analysis)
@@ -234,15 +211,13 @@ class RunDirectory:
         state: SolverState,
         first: int,
         analysis: list[Tracker],
-        fields: FieldWriter,
-        history: HistoryWriter,
-        dataset: FieldsDataset,
+        store: FieldsDataset,
+        chosen: list[Export],
         checkpoints: CheckpointTracker,
     ) -> RunOutcome:
-        files = [FieldsTracker(fields), HistoryTracker(history), DatasetTracker(dataset)]
-        checkpoints.trackers = [*analysis, *files]  # what a checkpoint records of the files, to check on resume
-        kymograph = KymographTracker(self.out, self._centres())
-        trackers = [*analysis, *files, kymograph, checkpoints, self.progress, self.interrupts]
+        stored = StoreTracker(store, chosen)
+        checkpoints.trackers = [*analysis, stored]  # the store's digest, to check on resume
+        trackers = [*analysis, stored, checkpoints, self.progress, self.interrupts]
         if self.max_wall is not None:
             trackers.append(WallTimeLimit(self.max_wall))
         result = self.sim.run(trackers, state, first)
@@ -250,7 +225,7 @@ class RunDirectory:
         final = state
         if result.bad_frame:  # report the last frame's state, with the run's counters
             final = replace(
-                checkpoints.at_frame[0],
+                checkpoints.kept_state(bad_frame=True),
                 steps=state.steps,
                 rejected=state.rejected,
                 newton_iterations=state.newton_iterations,
@@ -258,8 +233,8 @@ class RunDirectory:
         if status["status"] == "stopped":
             status["resumable"] = status["reason"] in RESUMABLE
         unwritten = self._write_summary(final, status, checkpoints.n_frames, analysis)
-        if kymograph.warning:  # told at once only when the run finished (a resume writes it again)
-            self._warn(kymograph.warning, tell=status["status"] == "finished")
+        if stored.warning:  # told at once only when the run finished (a resume writes it again)
+            self._warn(stored.warning, tell=status["status"] == "finished")
         outcome = replace(self._outcome(status, checkpoints.n_frames, final, analysis), warnings=tuple(self._warnings))
         if status["status"] == "stopped":
             stop = result.stop
@@ -297,33 +272,39 @@ class RunDirectory:
             resumable=bool(status.get("resumable", status["status"] == "interrupted")),
         )
 
-    def _already_finished(self, state: SolverState, analysis: list[Tracker]) -> RunOutcome:
+    def _already_finished(
+        self,
+        state: SolverState,
+        analysis: list[Tracker],
+        store: FieldsDataset,
+        chosen: list[Export],
+        rebuilt: list[str],
+    ) -> RunOutcome:
+        """A resume of a finished run: the exports brought to the store (those written at the end
+        too), and the summary if a kill came before it."""
         self.sim.use_segment(self.sim.schedule.segment_at_time(state.t).index)  # (its final frame's model)
         done = (read_summary(self.out) or {}).get("status") == "finished"
-        outcome = replace(self._outcome({"status": "finished"}, self.last + 1, state, analysis), nothing_to_do=True)
+        count = self.last + 1
+        sample = self.sim.sample(state)
+        for tracker in analysis:  # (restored: they see the run, but no step and no frame of it)
+            tracker.start(self.sim.context, sample, count)
+        for export in (e for e in chosen if e.at_end):
+            try:
+                rebuilt += export.sync(store, count)
+            except Exception as exc:  # noqa: BLE001 - told as a warning, as at the end of a run
+                self._warn(export_warning(export, exc, store))
+        outcome = replace(self._outcome({"status": "finished"}, count, state, analysis), nothing_to_do=True)
+        outcome = replace(outcome, warnings=tuple(self._warnings))
         if not done:  # killed between the last checkpoint and the summary
-            self._warn(write_kymograph_warning(self.out, {}, None))
-            outcome = replace(outcome, warnings=tuple(self._warnings))
-            unwritten = self._write_summary(state, {"status": "finished"}, self.last + 1, analysis)
+            unwritten = self._write_summary(state, {"status": "finished"}, count, analysis)
             if unwritten:
                 return replace(
                     outcome,
                     exit_code=OutputFailed.exit_code,
                     message=f"{self.out}: the run has finished, but{unwritten}",
                 )
-        return replace(
-            outcome, message=f"{self.out}: the run has already finished ({self.last + 1} frames); nothing to do"
-        )
-
-    def _series(self) -> list[float]:
-        """The time values ``fields.pvd`` gives the frames: their nominal strains as
-        :meth:`Simulation.frame` computes them (the schedule's, else ``q_b t``, bit for bit)."""
-        sim = self.sim
-        return [sim.strains[i] if sim.schedule.stepped else sim.strain_at(t) for i, t in enumerate(sim.times)]
-
-    def _centres(self) -> np.ndarray:
-        faces = np.asarray(self.sim.output_grid.faces, dtype=np.float64)
-        return 0.5 * (faces[1:] + faces[:-1])
+        said = f"; rebuilt from {FIELDS_NC}: {rebuilt_text(rebuilt)}" if rebuilt else "; nothing to do"
+        return replace(outcome, message=f"{self.out}: the run has already finished ({count} frames){said}")
 
     def _warn(self, text: str | None, tell: bool = True) -> None:
         """A warning that does not stop the run: to the outcome and (``tell``) the progress."""
@@ -356,6 +337,13 @@ class RunDirectory:
         except OSError as exc:
             return f" ({output_failure(exc).detail}: {SUMMARY} not written)"
         return ""
+
+
+def rebuilt_text(names: Sequence[str]) -> str:
+    """What a resume rebuilt, in a few words: ``history.csv, fields.pvd, 3 frames``."""
+    frames = [n for n in names if n.startswith(f"{FRAMES_DIR}/")]
+    others = [n for n in names if n not in frames]
+    return ", ".join([*others, *([f"{len(frames)} frame{'s' if len(frames) != 1 else ''}"] if frames else [])])
 
 
 def run_case(

@@ -1,10 +1,14 @@
-"""Trackers that fill a run directory: fields, history, ``fields.nc``, the kymograph, checkpoints.
+"""Trackers that fill a run directory: the store ``fields.nc`` with its exports, and checkpoints.
 
-Each file is written atomically (history rows and the index's new entries
-are appended in place), and in an order that keeps the directory resumable
-after a kill at any instant: a checkpoint of the initial state
-comes first, and each checkpoint is written after the frames and history rows
-it counts (a resume truncates the series to the checkpoint's frame count).
+``fields.nc``, ``checkpoint.npz`` and ``summary.json`` are the run; the
+VTU/PVD series, ``history.csv`` and ``kymograph.vtr`` are exports, written
+from each record as it is stored (:class:`StoreTracker`) and rebuilt from
+the store on a resume (:mod:`shearband.io.record`).  Each file is written
+atomically (records, history rows and the index's new entries are appended
+in place), and in an order that keeps the directory resumable after a kill
+at any instant: a checkpoint of the initial state comes first, and each
+checkpoint is written after the records it counts (a resume cuts the store
+to the checkpoint's frame count and brings the exports to it).
 """
 
 from __future__ import annotations
@@ -21,9 +25,10 @@ import numpy as np
 from .. import __version__
 from ..io.checkpoint import save_checkpoint
 from ..io.history import HistoryWriter
-from ..io.layout import KYMOGRAPH
+from ..io.kymograph import KymographWriter
+from ..io.layout import HISTORY
 from ..io.netcdf import FieldsDataset
-from ..io.netcdf_records import Layout, column_kind
+from ..io.record import LEAD, Export, Layout, column_kind
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
 from .context import RunContext, Sample, Signal
@@ -31,11 +36,11 @@ from .frames import Frame
 from .trackers import Tracker
 
 #: Columns of ``history.csv`` that come before the frame's observables.
-HISTORY_LEAD = ["frame", "time", "strain", "stress"]
+HISTORY_LEAD = list(LEAD)
 
 
 def history_columns(observables: dict[str, float]) -> list[str]:
-    """The columns of ``history.csv`` for frames with these observables."""
+    """The columns of ``history.csv`` (and of ``fields.nc``) for frames with these observables."""
     return HISTORY_LEAD + list(observables)
 
 
@@ -75,122 +80,70 @@ def dataset_layout(case: Any, y_faces: np.ndarray, template: Any, n_frames: int)
     return Layout(np.asarray(y_faces, dtype=np.float64), tuple(template.fields), columns, attributes)
 
 
-class FieldsTracker(Tracker):
-    """Every frame's cell fields into ``frames/*.vtu``, listed in ``fields.pvd``.
-
-    A checkpoint records the size and CRC-32 of the last frame file
-    (``fields.last_frame``), which a resume checks the file against.
-    """
-
-    name = "fields"
-
-    def __init__(self, writer: FieldWriter):
-        self.writer = writer
-
-    def frame(self, frame: Frame, sample: Sample) -> Signal:
-        self.writer.write_frame(
-            frame.index, frame.time, frame.strain, frame.stress, frame.fields, scalars=frame.observables
-        )
-        return None
-
-    def state_arrays(self):
-        return {"last_frame": np.array(self.writer.last_digest, dtype=np.int64)}
+def exports(out: Path, layout: Layout, vtk: bool = True, csv: bool = True, limit: int | None = None) -> list[Export]:
+    """The exports of a run directory written from its store: ``history.csv`` (``csv``), the
+    VTU/PVD series and ``kymograph.vtr`` (``vtk``; ``limit``: the frames the run writes)."""
+    chosen: list[Export] = []
+    if csv:
+        chosen.append(HistoryWriter.attach(out / HISTORY, [*layout.columns]))
+    if vtk:
+        chosen += [FieldWriter.attach(out, layout.y_faces, limit), KymographWriter(out)]
+    return chosen
 
 
-class HistoryTracker(Tracker):
-    """One row of ``history.csv`` per frame.
+class StoreTracker(Tracker):
+    """Each frame into the store, ``fields.nc`` (one record), then into every export from that
+    record (:func:`exports`); at the end of the run the exports written then (the kymograph).
 
-    A checkpoint records the last row's values (``history.last_row``) and the
-    file's running digest (``history.digest``: rows, size, CRC-32), which a
-    resume checks the file against.
-    """
-
-    name = "history"
-
-    def __init__(self, writer: HistoryWriter):
-        self.writer = writer
-
-    def state_arrays(self):
-        return {"last_row": self.writer.last_values(), "digest": self.writer.digest()}
-
-    def frame(self, frame: Frame, sample: Sample) -> Signal:
-        self.writer.append(frame_row(frame))
-        return None
-
-
-class DatasetTracker(Tracker):
-    """One record of ``fields.nc`` per frame (its columns and fields).
-
-    A checkpoint records the file's digest (``netcdf.digest``: records,
-    where they begin, their size, CRC-32), which a resume checks the file
-    against before cutting it to the checkpoint's frames.
+    A checkpoint records the store's digest (``netcdf.digest``: records, where
+    they begin, their size, CRC-32), which a resume checks ``fields.nc``
+    against before cutting it to the checkpoint's frames and bringing the
+    exports to them.  A failure to write an export at the end (the
+    kymograph) does not stop or fail the run: it is kept in :attr:`warning`
+    (one line), which the run reports.
     """
 
     name = "netcdf"
 
-    def __init__(self, writer: FieldsDataset):
-        self.writer = writer
-
-    def state_arrays(self):
-        return {"digest": self.writer.digest()}
-
-    def frame(self, frame: Frame, sample: Sample) -> Signal:
-        self.writer.append(frame_row(frame), frame.fields)
-        return None
-
-
-class KymographTracker(Tracker):
-    """``kymograph.vtr`` when the run ends, however it ended
-    (:func:`shearband.io.kymograph.write_kymograph`), from the frames this process made
-    (kept in memory, the kymograph's fields only) and the earlier ones read from their files.
-
-    A failure to write it does not stop or fail the run: it is kept in :attr:`warning`
-    (one line), which the run reports.
-    """
-
-    name = ""  # nothing to checkpoint: the frames on disk are the kymograph's source
-
-    def __init__(self, out: Path, y_centres: np.ndarray):
-        self.out = out
-        self.y_centres = np.asarray(y_centres, dtype=np.float64)
-        self.known: dict[int, tuple[float, float, dict[str, np.ndarray]]] = {}
+    def __init__(self, store: FieldsDataset, exports: list[Export]):
+        self.store = store
+        self.exports = exports
+        #: frames stored and exported, and the store's digest after them
+        self.written = store.records
+        self.digest = store.digest()
         self.warning: str | None = None
-        self.names: tuple[str, ...] | None = None
+
+    def state_arrays(self) -> dict[str, np.ndarray | float]:
+        return {"digest": self.digest}
 
     def frame(self, frame: Frame, sample: Sample) -> Signal:
-        if self.names is None:
-            self.names = _kymograph_fields()
-        kept = {
-            k: np.array(v, dtype=np.float64) for k, v in frame.fields.items() if self.names is None or k in self.names
-        }
-        self.known[frame.index] = (float(frame.strain), float(frame.time), kept)
+        record = self.store.append(frame_row(frame), frame.fields)
+        for export in self.exports:
+            export.append(record)
+        self.written, self.digest = frame.index + 1, self.store.digest()
         return None
 
     def finish(self, sample: Sample, status: dict[str, Any]) -> None:
-        self.warning = write_kymograph_warning(self.out, self.known, self.y_centres)
+        self.warning = finish_exports(self.store, self.written, self.exports)
 
 
-def _kymograph_fields() -> tuple[str, ...] | None:
-    try:
-        from ..io.kymograph import KYMOGRAPH_FIELDS
-    except ImportError:
-        return None
-    return tuple(KYMOGRAPH_FIELDS)
+def finish_exports(store: FieldsDataset, count: int, chosen: list[Export]) -> str | None:
+    """End the exports of ``count`` records: None, or a one-line warning saying what was not
+    written (the run's data are kept whatever an export's end does)."""
+    warning = None
+    for export in chosen:
+        try:
+            export.finish(store, count)
+        except Exception as exc:  # noqa: BLE001 - a file written from the store can always be written again
+            warning = warning or export_warning(export, exc, store)
+    return warning
 
 
-def write_kymograph_warning(
-    out: Path, known: dict[int, tuple[float, float, dict[str, np.ndarray]]], y_centres: np.ndarray | None
-) -> str | None:
-    """Write ``out/kymograph.vtr``; None, or a one-line warning saying why it is not written."""
-    try:
-        from ..io.kymograph import write_kymograph
-
-        write_kymograph(out, known, y_centres)
-    except Exception as exc:  # noqa: BLE001 - the run's data are kept whatever the kymograph does
-        detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        text = " ".join(f"{type(exc).__name__}: {detail}".split())
-        return f"warning: {out / KYMOGRAPH} not written ({text})"
-    return None
+def export_warning(export: Export, exc: Exception, store: FieldsDataset) -> str:
+    """The one-line warning of an export that could not be written."""
+    detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+    text = " ".join(f"{type(exc).__name__}: {detail}".split())
+    return f"warning: {getattr(export, 'path', store.path.parent)} not written ({text})"
 
 
 class Clock:

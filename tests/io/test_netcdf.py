@@ -15,7 +15,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 import pytest
-from run_helpers import SMALL, cli, pvd_entries, write_case
+from run_helpers import SMALL, STORE_COLUMNS, cli, pvd_entries, small_store, store_fields, store_values, write_case
 
 from shearband.cli import main
 from shearband.io.checkpoint import read_checkpoint
@@ -162,25 +162,89 @@ def test_a_large_header_where_the_library_pads_its_pages(tmp_path: Path, header:
 
 
 @pytest.mark.parametrize("cells", [1, 6, 203])
-def test_records_packed_here_are_the_library_s_byte_for_byte(tmp_path: Path, cells: int) -> None:
-    """Records appended without the library (packed here) make the same file, byte for byte,
-    as the library writing each one: int8, int32 and float64 columns, NaN, odd cell counts,
-    a kilobyte header; and a reopened file keeps packing."""
-    base = _layout(cells)
-    layout = Layout(base.y_faces, base.fields, base.columns, {"case": "x" * 1500})
-    fast, slow = FieldsDataset(tmp_path / "fast.nc", layout), FieldsDataset(tmp_path / "slow.nc", layout)
-    assert fast._template is not None, "the packer was not confirmed by the library's record"
-    slow._template = None  # through the library
-    for k in range(4):
-        fast.append(*_record(k, cells))
-        slow.append(*_record(k, cells))
-    assert (tmp_path / "fast.nc").read_bytes() == (tmp_path / "slow.nc").read_bytes()
-    np.testing.assert_array_equal(fast.digest(), slow.digest())
-    again = FieldsDataset.reopen(tmp_path / "fast.nc", layout, 4, fast.digest())
-    assert again._template is not None
-    again.append(*_record(4, cells))
-    slow.append(*_record(4, cells))
-    assert (tmp_path / "fast.nc").read_bytes() == (tmp_path / "slow.nc").read_bytes()
+def test_a_record_read_back_is_the_one_stored(tmp_path: Path, cells: int) -> None:
+    """int8, int32 and float64 columns, NaN, an integer count stored as a float, odd cell
+    counts: a record read back (and the layout of the file) is what was stored."""
+    path = tmp_path / FIELDS_NC
+    faces = np.linspace(0.0, 3.0, cells + 1) ** 1.5
+    writer = small_store(path, 0, faces)
+    stored = [writer.append(store_values(k), store_fields(k, cells)) for k in range(4)]
+    other = FieldsDataset.existing(path)
+    assert other.records == 4
+    assert other.layout.columns == STORE_COLUMNS and list(other.layout.columns) == list(STORE_COLUMNS)
+    assert other.layout.fields == ("chi", "log10_q", "q") and np.array_equal(other.layout.y_faces, faces)
+    for k, record in enumerate(stored):
+        back = other.record(k)
+        assert {n: type(v) for n, v in back.values.items()} == {n: type(v) for n, v in record.values.items()}
+        assert str(back.values) == str(record.values)  # (NaN alike)
+        assert type(back.values["steps"]) is int and type(back.values["band"]) is bool
+        for name in record.fields:
+            np.testing.assert_array_equal(back.fields[name], record.fields[name])
+    assert [v["frame"] for v in other.values(4)] == [0, 1, 2, 3]
+    np.testing.assert_array_equal(other.rows("chi", [1, 3]), [stored[1].fields["chi"], stored[3].fields["chi"]])
+    with pytest.raises(ValueError, match="read"):
+        other.append(store_values(4), store_fields(4, cells))
+
+
+def test_a_failed_append_is_undone(tmp_path: Path, monkeypatch) -> None:
+    """The library fails halfway through a record (some variables written, the file closed with
+    the new count): the file is cut back and its count restored, byte for byte; the next append
+    makes the file an uninterrupted writer makes."""
+    from shearband.io import netcdf
+
+    path, whole = tmp_path / FIELDS_NC, tmp_path / "whole.nc"
+    writer, other = FieldsDataset(path, _layout()), FieldsDataset(whole, _layout())
+    for k in range(3):
+        writer.append(*_record(k))
+        other.append(*_record(k))
+    before, digest = path.read_bytes(), writer.digest()
+    original = netcdf.put
+
+    def failing(ds, layout, index, record):
+        ds["chi"][index, :] = record.fields["chi"]
+        ds["time"][index] = record.values["time"]
+        raise RuntimeError("NetCDF: Disk quota exceeded")
+
+    monkeypatch.setattr(netcdf, "put", failing)
+    with pytest.raises(OSError, match=FIELDS_NC):
+        writer.append(*_record(3))
+    monkeypatch.setattr(netcdf, "put", original)
+    assert path.read_bytes() == before and int.from_bytes(before[NUMRECS], "big") == 3
+    np.testing.assert_array_equal(writer.digest(), digest)
+    for k in range(3, 5):
+        writer.append(*_record(k))
+        other.append(*_record(k))
+    assert path.read_bytes() == whole.read_bytes()
+
+
+def test_a_reader_never_sees_a_torn_record(tmp_path: Path) -> None:
+    """xarray opening fields.nc again and again while a run appends to it: every record it
+    sees is whole (chi > 0 in every cell, the strains increasing, the record's time and
+    strain those of its frame)."""
+    case = write_case(tmp_path, SMALL.replace("every = 0.002", "every = 0.0005").replace("cells = 40", "cells = 200"))
+    out = tmp_path / "run"
+    proc = _spawn(case, out)
+    seen = 0
+    try:
+        deadline = time.monotonic() + 120
+        while proc.poll() is None and time.monotonic() < deadline:
+            try:
+                ds = xr.open_dataset(out / FIELDS_NC, decode_times=False, cache=False).load()
+            except (OSError, ValueError, RuntimeError):  # not made yet, or mid-install
+                continue
+            n = ds.sizes["strain"]
+            if n:
+                chi = ds["chi"].values
+                assert np.all(np.isfinite(chi)) and np.all(chi > 0.0), f"a torn record among {n}"
+                assert np.all(np.diff(ds["strain"].values) > 0.0)
+                np.testing.assert_array_equal(ds["frame"].values, np.arange(n))
+                seen = max(seen, n)
+            ds.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
+    assert proc.returncode == 0 and seen >= 10, (proc.returncode, seen)
 
 
 def test_reopen_cuts_to_the_checkpoint_and_continues_byte_for_byte(tmp_path: Path) -> None:

@@ -10,6 +10,7 @@ import meshio
 import numpy as np
 import pytest
 import pyvista as pv
+from run_helpers import small_store, store_values
 
 from shearband.io import atomic, vtk
 from shearband.io.atomic import atomic_write_json, atomic_write_text
@@ -91,8 +92,8 @@ def test_pvd_timestep_round_trips_exactly(tmp_path: Path) -> None:
     awkward = [0.1 + 0.2, 1e-300, 123456.789012345678]
     for k, t in enumerate(awkward):
         writer.write_frame(k, 0.0, t, 0.0, frame_data(k))
-    reopened = FieldWriter.reopen(tmp_path, Y_FACES, 3)
-    assert [t for _, t, _ in reopened.frames] == awkward
+    entries, whole = vtk.read_pvd(tmp_path / "fields.pvd")
+    assert whole and [float(t) for t, _ in entries] == awkward
     assert f'timestep="{awkward[0]!r}"' in (tmp_path / "fields.pvd").read_text()
 
 
@@ -186,18 +187,21 @@ def test_a_frame_costs_the_same_however_many_came_before(tmp_path: Path, monkeyp
     assert len(read_history(tmp_path / "history.csv")["frame"]) == 40
 
 
-def test_a_torn_index_is_rebuilt_from_the_frame_times(tmp_path: Path) -> None:
-    """A kill during the in-place update leaves a torn fields.pvd; reopening with the times rebuilds it."""
+def test_a_torn_index_is_rebuilt_from_the_store(tmp_path: Path) -> None:
+    """A kill during the in-place update leaves a torn fields.pvd; a sync from the store writes
+    it again (the frames, whole, are left alone)."""
+    store = small_store(tmp_path / "fields.nc", 3, Y_FACES)
     writer = FieldWriter(tmp_path, Y_FACES)
-    write_frames(writer, 3)
+    for k in range(3):
+        writer.append(store.record(k))
     pvd = tmp_path / "fields.pvd"
-    pvd.write_bytes(pvd.read_bytes()[:-30])  # torn: no closing tags
-    with pytest.raises(ValueError):
-        FieldWriter.reopen(tmp_path, Y_FACES, 3)
-    times = [frame_scalars(k)[1] for k in range(3)]
-    reopened = FieldWriter.reopen(tmp_path, Y_FACES, 2, times)
-    assert reopened.n_frames == 2
-    assert [float(v) for v in pv.get_reader(pvd).time_values] == times[:2]
+    whole = pvd.read_bytes()
+    pvd.write_bytes(whole[:-30])  # torn: no closing tags
+    assert not vtk.read_pvd(pvd)[1]
+    assert FieldWriter.attach(tmp_path, Y_FACES).sync(store, 3) == ["fields.pvd"]
+    assert pvd.read_bytes() == whole
+    times = [store_values(k)["strain"] for k in range(3)]
+    assert [float(v) for v in pv.get_reader(pvd).time_values] == times
 
 
 def test_failed_meshio_write_leaves_no_temp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -216,45 +220,57 @@ def test_failed_meshio_write_leaves_no_temp(tmp_path: Path, monkeypatch: pytest.
     assert (tmp_path / "fields.pvd").read_bytes() == pvd_before
 
 
-def test_reopen_and_truncate(tmp_path: Path) -> None:
+def test_sync_cuts_the_series_to_the_store_and_keeps_what_is_not_the_run_s(tmp_path: Path) -> None:
+    """Frames of the run past the records counted go, with temporary files of frames and of the
+    index; a frame-named file past the run's frames (``limit``) and a user's files stay. The
+    series then continues frame by frame."""
+    store = small_store(tmp_path / "fields.nc", 5, Y_FACES)
     writer = FieldWriter(tmp_path, Y_FACES)
-    write_frames(writer, 5)
+    for k in range(5):
+        writer.append(store.record(k))
     frames = tmp_path / "frames"
     (frames / ".frame_00005.sb1-0123456789ab.tmp.vtu").write_text("half")
-    (frames / "frame_00009.vtu").write_text("stray")
+    (frames / "frame_00009.vtu").write_text("stray, past the run")
     (tmp_path / ".fields.pvd.sb1-0123456789ab.tmp").write_text("half")
     (tmp_path / ".notes.tmp").write_text("a user's")
     (frames / "notes.txt").write_text("keep me")
+    before = {k: (frames / f"frame_{k:05d}.vtu").read_bytes() for k in range(3)}
 
-    reopened = FieldWriter.reopen(tmp_path, Y_FACES, 3)
-    assert reopened.n_frames == 3
-    assert listing(frames) == ["frame_00000.vtu", "frame_00001.vtu", "frame_00002.vtu", "notes.txt"]
-    assert listing(tmp_path) == [".notes.tmp", "fields.pvd", "frames"]
+    synced = FieldWriter.attach(tmp_path, Y_FACES, limit=8)
+    assert synced.sync(store, 3) == ["fields.pvd"]
+    assert listing(frames) == ["frame_00000.vtu", "frame_00001.vtu", "frame_00002.vtu", "frame_00009.vtu", "notes.txt"]
+    assert listing(tmp_path) == [".notes.tmp", "fields.nc", "fields.pvd", "frames"]
+    assert all((frames / f"frame_{k:05d}.vtu").read_bytes() == before[k] for k in range(3))
     reader = pv.get_reader(tmp_path / "fields.pvd")
-    assert list(reader.time_values) == [frame_scalars(k)[1] for k in range(3)]
-
-    new_data = {"chi": np.full(N, 0.25), "q": np.full(N, 4.0)}
-    reopened.write_frame(3, 42.0, 0.5, 0.75, new_data)
-    assert reopened.n_frames == 4
-    mesh = meshio.read(frames / "frame_00003.vtu")
-    np.testing.assert_array_equal(mesh.cell_data["chi"][0], new_data["chi"])
-    assert mesh.field_data["time"].tolist() == [42.0]
-    assert pv.get_reader(tmp_path / "fields.pvd").time_values[-1] == 0.5
-
-    again = FieldWriter.reopen(tmp_path, Y_FACES, 1)
-    assert again.n_frames == 1
-    assert listing(frames) == ["frame_00000.vtu", "notes.txt"]
-    assert len(pv.get_reader(tmp_path / "fields.pvd").time_values) == 1
+    assert list(reader.time_values) == [store_values(k)["strain"] for k in range(3)]
+    synced.append(store.record(3))
+    assert synced.n_frames == 4 and len(pv.get_reader(tmp_path / "fields.pvd").time_values) == 4
 
 
-def test_reopen_needs_enough_frames(tmp_path: Path) -> None:
+@pytest.mark.parametrize("damage", ["missing", "torn", "another frame's", "a link"])
+def test_sync_writes_a_damaged_frame_again_byte_for_byte(tmp_path: Path, damage: str) -> None:
+    store = small_store(tmp_path / "fields.nc", 4, Y_FACES)
     writer = FieldWriter(tmp_path, Y_FACES)
-    write_frames(writer, 2)
-    with pytest.raises(ValueError, match="lists 2 frames"):
-        FieldWriter.reopen(tmp_path, Y_FACES, 3)
-    (tmp_path / "frames" / "frame_00001.vtu").unlink()
-    with pytest.raises(ValueError, match="missing"):
-        FieldWriter.reopen(tmp_path, Y_FACES, 2)
+    for k in range(4):
+        writer.append(store.record(k))
+    frames = tmp_path / "frames"
+    expected = {name: (frames / name).read_bytes() for name in listing(frames)}
+    target = frames / "frame_00002.vtu"
+    if damage == "missing":
+        target.unlink()
+    elif damage == "torn":
+        target.write_bytes(expected["frame_00002.vtu"][:-50])
+    elif damage == "another frame's":
+        target.write_bytes(expected["frame_00001.vtu"])
+    else:
+        (tmp_path / "elsewhere.vtu").write_bytes(expected["frame_00002.vtu"])
+        target.unlink()
+        target.symlink_to(tmp_path / "elsewhere.vtu")
+    assert FieldWriter.attach(tmp_path, Y_FACES).sync(store, 4) == ["frames/frame_00002.vtu"]
+    assert {name: (frames / name).read_bytes() for name in listing(frames)} == expected
+    assert not target.is_symlink()
+    if damage == "a link":  # the link replaced, its target left as it was
+        assert (tmp_path / "elsewhere.vtu").read_bytes() == expected["frame_00002.vtu"]
 
 
 def test_new_writer_starts_empty_series(tmp_path: Path) -> None:
@@ -270,7 +286,7 @@ def test_new_writer_starts_empty_series(tmp_path: Path) -> None:
 COLUMNS = ["frame", "time", "stress"]
 
 
-def test_history_append_and_reopen_exact(tmp_path: Path) -> None:
+def test_history_append_exact(tmp_path: Path) -> None:
     path = tmp_path / "history.csv"
     history = HistoryWriter(path, COLUMNS)
     assert path.read_text() == "frame,time,stress\n"
@@ -282,23 +298,11 @@ def test_history_append_and_reopen_exact(tmp_path: Path) -> None:
     assert path.read_text() == "\n".join(expected) + "\n"
     read = read_history(path)
     assert [{c: read[c][k] for c in COLUMNS} for k in range(4)] == rows
-
-    (tmp_path / ".history.csv.sb1-0123456789ab.tmp").write_text("frame,ti")
-    reopened = HistoryWriter.reopen(path, COLUMNS, 2)
-    assert listing(tmp_path) == ["history.csv"]
-    assert path.read_text() == "\n".join(expected[:3]) + "\n"
-    assert path.read_text().splitlines()[2].startswith("1,")  # the frame stays an integer
-    reopened.append({"frame": np.int64(7), "time": np.float64(1e-310), "stress": 2})
+    history.append({"frame": np.int64(7), "time": np.float64(1e-310), "stress": 2})
     assert path.read_text().splitlines()[-1] == "7,1e-310,2"
-
     data = read_history(path)
     assert list(data) == COLUMNS
-    np.testing.assert_array_equal(data["time"], [rows[0]["time"], rows[1]["time"], 1e-310])
-    np.testing.assert_array_equal(data["frame"], [0.0, 1.0, 7.0])
-    with pytest.raises(ValueError, match="rows"):
-        HistoryWriter.reopen(path, COLUMNS, 4)
-    with pytest.raises(ValueError, match="header"):
-        HistoryWriter.reopen(path, ["frame", "time"], 1)
+    np.testing.assert_array_equal(data["frame"], [0.0, 1.0, 2.0, 3.0, 7.0])
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), -np.inf])

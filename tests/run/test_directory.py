@@ -17,17 +17,16 @@ import pytest
 from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
 
 from shearband.cli import main
-from shearband.io import atomic
+from shearband.io import atomic, vtk
 from shearband.io.checkpoint import read_checkpoint
 from shearband.io.layout import FIELDS_NC, LOCK, MANIFEST
 from shearband.model.layer import LayerModel
-from shearband.run import files
 from shearband.run.frames import frame_strains
 from shearband.run.lock import RunLock
 
 FRAMES = len(frame_strains(0.02, 0.002))  # 11
-#: SMALL with a step cap: thousands of steps, long enough for a second process to meet it.
-SLOW = SMALL.replace("[output]", "[numerics]\ndt_max = 0.005\n\n[output]")
+#: SMALL with a step cap: some 20 000 steps, long enough for a second process to meet it.
+SLOW = SMALL.replace("[output]", "[numerics]\ndt_max = 0.001\n\n[output]")
 
 
 def run(case: Path, out: Path, *extra: str) -> int:
@@ -202,7 +201,7 @@ def test_disk_full_at_any_write_stops_cleanly_and_resumes(
     assert len(lines) == 1 and "No space left on device" in err and ".tmp" not in err, err
     assert "Traceback" not in err
     if not out.exists():  # failed before anything was computed: nothing left behind
-        assert at <= 5  # checkpoint, manifest, fields.pvd, history.csv, fields.nc
+        assert at <= 5  # checkpoint, manifest, fields.nc, history.csv, fields.pvd
         assert run(case, out) == 0
     else:
         summary = out / "summary.json"
@@ -215,19 +214,20 @@ def test_disk_full_at_any_write_stops_cleanly_and_resumes(
     assert history_rows(out) == history_rows(reference)
     assert pvd_entries(out) == pvd_entries(reference)
     assert (out / FIELDS_NC).read_bytes() == (reference / FIELDS_NC).read_bytes()
+    assert tree(out / "frames") == tree(reference / "frames")
 
 
 def test_frames_removed_mid_run_names_the_directory(tmp_path: Path, monkeypatch, capsys) -> None:
     case = write_case(tmp_path)
     out = tmp_path / "run"
-    original = files.FieldsTracker.frame
+    original = vtk.FieldWriter.append
 
-    def vanishing(self, frame, state):
-        if frame.index == 4:
+    def vanishing(self, record):
+        if record.index == 4:
             shutil.rmtree(out / "frames")
-        original(self, frame, state)
+        original(self, record)
 
-    monkeypatch.setattr(files.FieldsTracker, "frame", vanishing)
+    monkeypatch.setattr(vtk.FieldWriter, "append", vanishing)
     capsys.readouterr()
     assert run(case, out) == 4
     err = capsys.readouterr().err
@@ -327,17 +327,20 @@ def test_resume_where_q_b_t_and_the_strain_grid_differ_in_the_last_digit(tmp_pat
     ref, out = tmp_path / "ref", tmp_path / "run"
     flags = ("--set", "loading.q=3e-3")
     assert run(case, ref, *flags) == 0
-    original = files.FieldsTracker.frame
+    original = vtk.FieldWriter.append
 
-    def full_at_nine(self, frame, state):
-        if frame.index == 9:
+    def full_at_nine(self, record):
+        if record.index == 9:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        original(self, frame, state)
+        original(self, record)
 
-    monkeypatch.setattr(files.FieldsTracker, "frame", full_at_nine)
+    monkeypatch.setattr(vtk.FieldWriter, "append", full_at_nine)
     assert run(case, out, *flags) == 4
     monkeypatch.undo()
     assert read_checkpoint(out).n_frames == 9
     assert run(case, out, "--resume") == 0
     assert pvd_entries(out) == pvd_entries(ref)
     assert (out / FIELDS_NC).read_bytes() == (ref / FIELDS_NC).read_bytes()
+    assert tree(out).keys() == tree(ref).keys()
+    for name in ("history.csv", "fields.pvd", "kymograph.vtr", *(f"frames/frame_{k:05d}.vtu" for k in range(FRAMES))):
+        assert (out / name).read_bytes() == (ref / name).read_bytes(), name

@@ -19,7 +19,7 @@ from run_helpers import SMALL, cli, history_rows, tree, write_case
 
 from shearband.cli import main
 from shearband.io import vtk
-from shearband.io.layout import CHECKPOINT, FRAMES_DIR, HISTORY, LOCK, MANIFEST, PVD, SUMMARY
+from shearband.io.layout import CHECKPOINT, FIELDS_NC, FRAMES_DIR, HISTORY, LOCK, MANIFEST, PVD, SUMMARY
 from shearband.run import simulation
 from shearband.run.frames import frame_strains
 
@@ -182,90 +182,89 @@ def test_force_does_not_write_over_a_frame_the_run_did_not_write(finished: Path,
     assert tree(out) == before
 
 
-# --- resume checks the directory against the checkpoint --------------------------------------
-def test_a_finished_checkpoint_in_a_partial_directory_is_refused(finished: Path, tmp_path: Path, capsys) -> None:
-    case = write_case(tmp_path)
-    out = tmp_path / "partial"
-    assert run(case, out) == 0
+# --- resume checks the store against the checkpoint, and rebuilds the exports from it ------------
+def same_summary(out: Path, finished: Path) -> None:
+    ours, theirs = (json.loads((d / SUMMARY).read_text()) for d in (out, finished))
+    for data in (ours, theirs):
+        data["run"].pop("wall_time_s")
+        data.pop("case_file")
+    assert ours == theirs
+
+
+def test_a_partial_directory_of_a_finished_run_is_rebuilt(finished: Path, tmp_path: Path, capsys) -> None:
+    """Frames deleted, history.csv cut and no summary: the resume writes them again from fields.nc,
+    byte for byte, and says what it rebuilt; the summary is the run's own."""
+    out = copy_of(finished, tmp_path, "partial")
     for k in range(5, FRAMES):
         (out / FRAMES_DIR / f"frame_{k:05d}.vtu").unlink()
     rows = history_rows(out)
     (out / HISTORY).write_text("\n".join(",".join(r) for r in rows[:6]) + "\n")
     (out / SUMMARY).unlink()
     capsys.readouterr()
-    assert run(case, out, "--resume") == 2
-    one_line(capsys, "frame 5", "missing", f"{FRAMES} frames")
-    assert not (out / SUMMARY).exists()
+    assert run(write_case(tmp_path), out, "--resume") == 0
+    one_line(capsys, "already finished", f"rebuilt from {FIELDS_NC}", HISTORY, f"{FRAMES - 5} frames")
+    assert {k: v for k, v in tree(out).items() if k != SUMMARY} == {
+        k: v for k, v in tree(finished).items() if k != SUMMARY
+    }
+    same_summary(out, finished)
 
 
-def test_deleted_frames_and_a_cut_history_are_named(finished: Path, tmp_path: Path, capsys) -> None:
+@pytest.mark.parametrize(
+    "what", ["last row", "appended row", "edited row 1", "edited header", "last frame", "torn frame", "pvd", "pvd+"]
+)
+def test_exports_that_differ_from_the_store_are_rebuilt(finished: Path, tmp_path: Path, what: str, capsys) -> None:
+    """An export edited, cut, swapped or extended: the resume names it and writes it again from the
+    store; every file is then the finished run's (the summary untouched)."""
     out = copy_of(finished, tmp_path)
     rows = history_rows(out)
-    (out / HISTORY).write_text("\n".join(",".join(r) for r in rows[:5]) + "\n")
-    summary = (out / SUMMARY).read_bytes()
-    assert run(write_case(tmp_path), out, "--resume") == 2
-    one_line(capsys, HISTORY, "4 rows")
-    for k in range(1, 11):
-        (out / FRAMES_DIR / f"frame_{k:05d}.vtu").unlink()
-    assert run(write_case(tmp_path), out, "--resume") == 2
-    one_line(capsys, "frame 1 ", "missing")
-    assert (out / SUMMARY).read_bytes() == summary
-
-
-@pytest.mark.parametrize("what", ["last row", "last frame", "pvd"])
-def test_outputs_that_differ_from_the_checkpoint_are_refused(finished: Path, tmp_path: Path, what: str, capsys) -> None:
-    out = copy_of(finished, tmp_path)
+    last = f"{FRAMES_DIR}/frame_{FRAMES - 1:05d}.vtu"
     if what == "last row":
-        text = (out / HISTORY).read_text().splitlines()
-        text[-1] = text[-1][:-1] + ("1" if text[-1][-1] != "1" else "2")
-        (out / HISTORY).write_text("\n".join(text) + "\n")
-        needle = HISTORY
-    elif what == "last frame":
-        shutil.copy(out / FRAMES_DIR / "frame_00000.vtu", out / FRAMES_DIR / f"frame_{FRAMES - 1:05d}.vtu")
-        needle = f"frame {FRAMES - 1}"
-    else:
-        text = (out / PVD).read_text()
-        (out / PVD).write_text(text.replace('file="frames/frame_00003.vtu"', 'file="frames/frame_00004.vtu"'))
-        needle = PVD
-    assert run(write_case(tmp_path), out, "--resume") == 2
-    one_line(capsys, needle, "cannot resume")
-
-
-@pytest.mark.parametrize("edit", ["appended row", "appended frame row", "edited row 1", "edited header"])
-def test_a_finished_run_s_history_is_checked_whole(finished: Path, tmp_path: Path, edit: str, capsys) -> None:
-    """Every row of history.csv, not only the last, is what the run wrote."""
-    out = copy_of(finished, tmp_path)
-    rows = history_rows(out)
-    if edit == "appended row":
-        rows.append(["1", "2", "3"])
-    elif edit == "appended frame row":
+        rows[-1][-1] = str(int(rows[-1][-1]) + 1)
+    elif what == "appended row":
         rows.append([str(FRAMES), *rows[-1][1:]])
-    elif edit == "edited row 1":
+    elif what == "edited row 1":
         stress = rows[0].index("stress")
         rows[1][stress] = repr(float(rows[1][stress]) + 0.125)
-    else:
+    elif what == "edited header":
         rows[0][-1] = rows[0][-1] + " "
-    (out / HISTORY).write_text("\n".join(",".join(r) for r in rows) + "\n")
-    before = tree(out)
-    assert run(write_case(tmp_path), out, "--resume") == 2
-    one_line(capsys, HISTORY, "cannot resume")
-    assert tree(out) == before
-
-
-@pytest.mark.parametrize("edit", ["an entry added", "text after the closing tags"])
-def test_a_finished_run_s_index_is_checked_whole(finished: Path, tmp_path: Path, edit: str, capsys) -> None:
-    out = copy_of(finished, tmp_path)
-    text = (out / PVD).read_text()
-    if edit == "an entry added":
-        last = text.splitlines()[-3] + "\n"  # the last frame's entry, listed twice
-        text = text.replace("</Collection>", last + "</Collection>")
+    elif what == "last frame":
+        shutil.copy(out / FRAMES_DIR / "frame_00000.vtu", out / last)
+    elif what == "torn frame":
+        (out / last).write_bytes((out / last).read_bytes()[:-100])
     else:
-        text += "<!-- mine -->\n"
-    (out / PVD).write_text(text)
-    before = tree(out)
-    assert run(write_case(tmp_path), out, "--resume") == 2
-    one_line(capsys, PVD, "cannot resume")
-    assert tree(out) == before
+        text = (out / PVD).read_text()
+        if what == "pvd":
+            text = text.replace('file="frames/frame_00003.vtu"', 'file="frames/frame_00004.vtu"')
+        else:
+            text += "<!-- mine -->\n"
+        (out / PVD).write_text(text)
+    if what.endswith(("row", "row 1", "header")):
+        (out / HISTORY).write_text("\n".join(",".join(r) for r in rows) + "\n")
+    needle = HISTORY if "row" in what or "header" in what else (PVD if "pvd" in what else "1 frame")
+    capsys.readouterr()
+    assert run(write_case(tmp_path), out, "--resume") == 0
+    one_line(capsys, "already finished", "rebuilt", needle)
+    assert tree(out) == tree(finished)
+
+
+def test_a_store_unlike_the_checkpoint_is_refused_and_nothing_written(finished: Path, tmp_path: Path, capsys) -> None:
+    """fields.nc is the run: a counted record edited (or the file cut) is a refused resume (one
+    line naming it, exit 2), and no file is written, the exports included."""
+    for damage in ("edit", "cut", "missing"):
+        out = copy_of(finished, tmp_path, damage)
+        data = (out / FIELDS_NC).read_bytes()
+        if damage == "edit":
+            (out / FIELDS_NC).write_bytes(data[:-40] + bytes([data[-40] ^ 1]) + data[-39:])
+        elif damage == "cut":
+            (out / FIELDS_NC).write_bytes(data[: len(data) // 2])
+        else:
+            (out / FIELDS_NC).unlink()
+        (out / HISTORY).unlink()  # an export that would be rebuilt: it is not
+        before = tree(out)
+        capsys.readouterr()
+        assert run(write_case(tmp_path), out, "--resume") == 2
+        one_line(capsys, FIELDS_NC, "cannot resume", "--force")
+        assert tree(out) == before
 
 
 def test_a_resume_of_a_whole_directory_still_says_finished(finished: Path, tmp_path: Path, capsys) -> None:

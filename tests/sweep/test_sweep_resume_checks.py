@@ -1,8 +1,9 @@
-"""``sweep --resume`` checks a finished point's outputs as ``run --resume`` does.
+"""``sweep --resume`` brings a finished point's outputs to its store as ``run --resume`` does.
 
 After a finished sweep, one point's ``history.csv`` deleted and another's
-``frames/frame_00001.vtu``: ``--resume`` used to exit 0 with both points still
-"finished" in sweep.csv (one with empty band columns) and neither directory repaired.
+``frames/frame_00001.vtu``: ``--resume`` writes both again from the points'
+``fields.nc`` (the points stay finished, their summaries untouched); a point
+whose ``fields.nc`` no longer matches its checkpoint fails, with a reason.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 from sweep_helpers import BASE, point_dir, table, write
 
 from shearband.cli import main
-from shearband.io.layout import FRAMES_DIR, HISTORY, SUMMARY
+from shearband.io.layout import FIELDS_NC, FRAMES_DIR, HISTORY, SUMMARY
 
 AXIS = '[sweep]\n"loading.q" = [1e-4, 1e-3, 1e-2]\n'
 
@@ -22,27 +23,30 @@ def _summaries(out: Path) -> dict[str, bytes]:
     return {p.parent.name: p.read_bytes() for p in out.glob(f"*/{SUMMARY}")}
 
 
-def test_resume_refuses_finished_points_whose_outputs_are_gone(tmp_path: Path, capsys) -> None:
+def test_resume_rebuilds_the_exports_of_finished_points_and_refuses_a_torn_store(tmp_path: Path, capsys) -> None:
     path = write(tmp_path, BASE + AXIS)
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
     before = _summaries(out)
-    (point_dir(out, "loading.q=0.0001") / HISTORY).unlink()
-    (point_dir(out, "loading.q=0.001") / FRAMES_DIR / "frame_00001.vtu").unlink()
+    history = point_dir(out, "loading.q=0.0001") / HISTORY
+    frame = point_dir(out, "loading.q=0.001") / FRAMES_DIR / "frame_00001.vtu"
+    kept = {history: history.read_bytes(), frame: frame.read_bytes()}
+    history.unlink()
+    frame.unlink()
+    assert main(["sweep", str(path), "--out", str(out), "--resume", "--quiet"]) == 0
+    assert {p: p.read_bytes() for p in kept} == kept
+    assert all(r["status"] == "finished" for r in table(out))
+    assert _summaries(out) == before  # nothing is said finished anew
+    store = point_dir(out, "loading.q=0.01") / FIELDS_NC
+    store.write_bytes(store.read_bytes()[:-8])  # a counted record cut
     capsys.readouterr()
     assert main(["sweep", str(path), "--out", str(out), "--resume", "--quiet"]) == 3
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and "Traceback" not in "".join(err), err
-    assert "loading.q=0.0001 failed" in err[0] and "cannot resume" in err[0] and HISTORY in err[0]
-    assert "loading.q=0.001 failed" in err[1] and "cannot resume" in err[1] and "frame_00001" in err[1]
+    assert len(err) == 1 and "loading.q=0.01 failed" in err[0] and "cannot resume" in err[0] and FIELDS_NC in err[0]
     rows = {r["loading.q"]: r for r in table(out)}
-    assert rows["0.0001"]["status"] == "failed" and HISTORY in rows["0.0001"]["reason"]
-    assert rows["0.001"]["status"] == "failed" and "frame_00001" in rows["0.001"]["reason"]
-    assert rows["0.01"]["status"] == "finished" and rows["0.01"]["reason"] == ""
-    assert _summaries(out) == before  # nothing is said finished anew, nothing rewritten
-    # the directories stay as they were: a later --resume says the same
-    assert main(["sweep", str(path), "--out", str(out), "--resume", "--quiet"]) == 3
-    # --force starts the broken points over; then every point is whole and finished
+    assert rows["0.01"]["status"] == "failed" and FIELDS_NC in rows["0.01"]["reason"]
+    assert rows["0.0001"]["status"] == rows["0.001"]["status"] == "finished"
+    # --force starts the broken point over; then every point is whole and finished
     assert main(["sweep", str(path), "--out", str(out), "--force", "--quiet"]) == 0
     assert main(["sweep", str(path), "--out", str(out), "--resume", "--quiet"]) == 0
     assert all(r["status"] == "finished" for r in table(out))
