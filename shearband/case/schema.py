@@ -256,6 +256,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "checkpoint_every": _f(None, gt=0.0),  # strain between checkpoints (default every)
         "checkpoint_wall": _f(600.0, gt=0.0),  # seconds between checkpoints
         "strains": Field("floats", (), gt=0.0),  # extra frames at exactly these strains
+        # write the VTU/PVD frames and the kymograph (ParaView's files); false: fields.nc and
+        # history.csv only (`shearband export RUN --vtk` writes them later from fields.nc)
+        "vtk": Field("bool", True),
     },
 }
 

@@ -134,12 +134,14 @@ class NumericsSpec:
 class OutputSpec:
     """Output cadence: ``every`` and ``checkpoint_every`` in nominal strain,
     ``checkpoint_wall`` in wall-clock seconds; ``strains``: extra frames at
-    exactly these nominal strains (sorted, each in (0, strain])."""
+    exactly these nominal strains (sorted, each in (0, strain]); ``vtk``:
+    whether the VTU/PVD frames and the kymograph are written."""
 
     every: float
     checkpoint_every: float
     checkpoint_wall: float
     strains: tuple[float, ...] = ()
+    vtk: bool = True
 
 
 @dataclass(frozen=True)

@@ -424,7 +424,11 @@ def _output(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> OutputSp
             involved=("output.every", "loading.strain", "output.strains"),
         )
     return OutputSpec(
-        every=every, checkpoint_every=checkpoint_every, checkpoint_wall=ov["checkpoint_wall"], strains=strains
+        every=every,
+        checkpoint_every=checkpoint_every,
+        checkpoint_wall=ov["checkpoint_wall"],
+        strains=strains,
+        vtk=ov["vtk"],
     )
 
 
@@ -456,7 +460,7 @@ def validate(data: Any, source: str = "<dict>") -> Case:
         "initial": asdict(initial),
         "transport": asdict(transport),
         "numerics": asdict(numerics),
-        "output": asdict(output),
+        "output": {k: v for k, v in asdict(output).items() if k != "vtk" or not v},  # (the default: unsaid)
     }
     if experiment is not None:
         raw["experiment"] = {**asdict(experiment), "tau": experiment.tau}

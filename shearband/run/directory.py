@@ -123,7 +123,7 @@ class RunDirectory:
     def exports(self, layout: Layout) -> list[Export]:
         """The exports of this run's store: ``history.csv`` and, unless ``output.vtk = false``,
         the VTU/PVD series and the kymograph."""
-        return exports(self.out, layout, vtk=True, limit=len(self.sim.times))
+        return exports(self.out, layout, vtk=self.case.output.vtk, limit=len(self.sim.times))
 
     # -- lifecycle -----------------------------------------------------------
     def start(self) -> RunOutcome:
