@@ -16,31 +16,22 @@ What a record holds is :class:`~shearband.io.record.Layout` and
 
 Format and crash safety
 -----------------------
-The file is netCDF-3 64-bit offset (``NETCDF3_64BIT_OFFSET``), written
-through the netCDF4 library: the header (written once, when the file is
-made), then the fixed variables, then one record per frame, each of the same
-size, appended at the end.  So:
+netCDF-3 64-bit offset (``NETCDF3_64BIT_OFFSET``), written through the
+netCDF4 library: the header, the fixed variables, then one record per frame,
+each of the same size, at the end of the file.
 
-* a new file (header, ``y``, no record) is made aside and installed
-  atomically (:func:`shearband.io.atomic.atomic_write_bytes`);
-* :meth:`FieldsDataset.append` writes one record through the library, which
-  writes the record's bytes before the header's record count (it rewrites the
-  header when the file is closed), so a reader never sees a count that covers
-  a record not yet written; the file is then cut to its last record (the
-  library may pad it to a page) and fsynced.  An append that fails is undone:
-  the file is cut back and its count restored;
-* :meth:`FieldsDataset.digest` is ``[records, begin, record size, crc32]``,
-  the CRC-32 of the file up to its last record with the record count read as
-  zero (a running value: each record is read back once), which a checkpoint
-  records after the record is durable;
-* :meth:`FieldsDataset.reopen` (a resume) checks the file's first
-  ``n_frames`` records against that digest and cuts it there in place: a
-  record torn by a kill, or records written after the checkpoint, go.  A file
-  that does not match is refused (:func:`check_fields`, ``ValueError``), and
-  nothing is written.
-
-The records kept are byte for byte those first written, so a resumed run's
-file equals an uninterrupted run's.
+* A new file (header, ``y``, no record) is made aside and installed atomically.
+* :meth:`FieldsDataset.append` writes a record through the library, which
+  writes the record's bytes before it rewrites the header's record count (at
+  close): a reader never sees a count that covers a record not yet written.
+  The file is then cut to its last record (the library may pad it to a page)
+  and fsynced; a failed append is undone (the file cut back, its count restored).
+* :meth:`FieldsDataset.digest`, ``[records, begin, record size, crc32]``
+  (the CRC-32 of the file up to its last record, the count read as zero), is
+  what a checkpoint records; :meth:`FieldsDataset.reopen` (a resume) checks
+  the file against it (:func:`check_fields`: ``ValueError``, nothing written,
+  if it differs) and cuts what came after.  The records kept are byte for byte
+  those first written, so a resumed run's file equals an uninterrupted run's.
 """
 
 from __future__ import annotations

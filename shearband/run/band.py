@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..physics.observables import band_observables
-from .context import RunContext, Signal
+from .context import RunContext
 from .context import Sample as StepSample
 from .trackers import Tracker
 
@@ -153,7 +153,7 @@ class BandTracker(Tracker):
         self.length: float | None = None
         self.zero_d = False
 
-    def start(self, context: RunContext, sample: StepSample, first: int) -> Signal:
+    def start(self, context: RunContext, sample: StepSample, first: int) -> None:
         """Take the case; sample the first state unless a restore has already seen it."""
         self.grid = context.grid
         self.length = context.case.layer.width
@@ -161,9 +161,8 @@ class BandTracker(Tracker):
         if not self._restored:
             self.events = BandEvents()
             self.step(sample)
-        return None
 
-    def step(self, sample: StepSample) -> Signal:
+    def step(self, sample: StepSample) -> None:
         margin = -1.0 if self.zero_d else sample.band_margin  # one cell: uniform, never a band
         if self.events.add(Sample(sample.strain, sample.stress, margin, sample.band_width)):
             g = self.grid
@@ -171,7 +170,6 @@ class BandTracker(Tracker):
             obs["stress"] = sample.stress
             obs["dilation"] = sample.dilation
             self.events.narrowest = {k: float(obs[k]) for k in NARROWEST_KEYS}
-        return None
 
     def state_arrays(self) -> dict[str, np.ndarray | float]:
         arrays = self.events.arrays()

@@ -31,7 +31,7 @@ from ..io.netcdf import FieldsDataset
 from ..io.record import LEAD, Export, Layout, column_kind
 from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
-from .context import RunContext, Sample, Signal
+from .context import RunContext, Sample
 from .frames import Frame
 from .trackers import Tracker
 
@@ -116,12 +116,11 @@ class StoreTracker(Tracker):
     def state_arrays(self) -> dict[str, np.ndarray | float]:
         return {"digest": self.digest}
 
-    def frame(self, frame: Frame, sample: Sample) -> Signal:
+    def frame(self, frame: Frame, sample: Sample) -> None:
         record = self.store.append(frame_row(frame), frame.fields)
         for export in self.exports:
             export.append(record)
         self.written, self.digest = frame.index + 1, self.store.digest()
-        return None
 
     def finish(self, sample: Sample, status: dict[str, Any]) -> None:
         self.warning = finish_exports(self.store, self.written, self.exports)
@@ -191,7 +190,7 @@ class CheckpointTracker(Tracker):
         self.trackers = trackers
         self.last_wall = time.perf_counter()
 
-    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
+    def start(self, context: RunContext, sample: Sample, first: int) -> None:
         self.strains = context.strains
         self.exact = context.exact_restart_anywhere
         self.last = context.last
@@ -199,7 +198,6 @@ class CheckpointTracker(Tracker):
         self.wall_every = context.case.output.checkpoint_wall
         self.accepted: Point = (sample.state.copy(), self.evaluations())
         self.at_frame = (*self.accepted, self._tracker_arrays())
-        return None
 
     def _tracker_arrays(self) -> dict[str, Any]:
         return {f"{t.name}.{k}": v for t in self.trackers if t.name for k, v in t.state_arrays().items()}
@@ -214,19 +212,17 @@ class CheckpointTracker(Tracker):
     def _wall_due(self) -> bool:
         return time.perf_counter() - self.last_wall >= self.wall_every
 
-    def step(self, sample: Sample) -> Signal:
+    def step(self, sample: Sample) -> None:
         self.accepted = (sample.state.copy(), self.evaluations())
         if self.exact and self._wall_due():
             self.save(self.accepted)
-        return None
 
-    def frame(self, frame: Frame, sample: Sample) -> Signal:
+    def frame(self, frame: Frame, sample: Sample) -> None:
         self.n_frames = frame.index + 1
         self.accepted = (sample.state.copy(), self.evaluations())
         self.at_frame = (*self.accepted, self._tracker_arrays())
         if self._due(frame.index):
             self.save(self.accepted, self.at_frame[2])
-        return None
 
     def _due(self, index: int) -> bool:
         if index in (0, self.last):

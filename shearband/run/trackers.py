@@ -114,15 +114,12 @@ class Tracker:
 
     def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
         """Called once before the first step."""
-        return None
 
     def step(self, sample: Sample) -> Signal:
         """Called after every accepted step."""
-        return None
 
     def frame(self, frame: Frame, sample: Sample) -> Signal:
         """Called after frame ``frame.index`` has been computed."""
-        return None
 
     def finish(self, sample: Sample, status: dict[str, Any]) -> None:
         """Called once when the run ends, however it ended."""
@@ -145,9 +142,8 @@ class FrameCollector(Tracker):
     def __init__(self) -> None:
         self.frames: list[Frame] = []
 
-    def frame(self, frame: Frame, sample: Sample) -> Signal:
+    def frame(self, frame: Frame, sample: Sample) -> None:
         self.frames.append(frame)
-        return None
 
 
 class StepCallback(Tracker):
@@ -157,9 +153,8 @@ class StepCallback(Tracker):
     def __init__(self, callback: Callable[[StepState], None]):
         self.callback = callback
 
-    def step(self, sample: Sample) -> Signal:
+    def step(self, sample: Sample) -> None:
         self.callback(sample.state)
-        return None
 
 
 class Progress(Tracker):
@@ -187,7 +182,7 @@ class Progress(Tracker):
         if self.verbose:
             self.warn(text)
 
-    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
+    def start(self, context: RunContext, sample: Sample, first: int) -> None:
         if self.enabled:
             from tqdm import tqdm
 
@@ -197,14 +192,12 @@ class Progress(Tracker):
                 unit="strain",
                 bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} strain [{elapsed}<{remaining}]",
             )
-        return None
 
-    def step(self, sample: Sample) -> Signal:
+    def step(self, sample: Sample) -> None:
         if self.bar is not None:
             self.bar.n = min(sample.strain, self.bar.total)
             self.bar.set_postfix(steps=sample.state.steps, refresh=False)
             self.bar.refresh() if self.bar.n >= self.bar.total else self.bar.update(0)
-        return None
 
     def finish(self, sample: Sample, status: dict[str, Any]) -> None:
         if self.bar is not None:
@@ -228,24 +221,21 @@ class WallTimeLimit(Tracker):
         self.started = self.clock()
         self.last = 0
 
-    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
+    def start(self, context: RunContext, sample: Sample, first: int) -> None:
         self.started = context.started if self.from_setup else self.clock()
         self.last = context.last
-        return None
 
     def _check(self, sample: Sample) -> None:
         spent = self.clock() - self.started
         if spent >= self.limit:
             raise SolverStopped("wall-time limit", f"{self.limit:g} s of wall time spent, at t = {sample.t:.6g}")
 
-    def step(self, sample: Sample) -> Signal:
+    def step(self, sample: Sample) -> None:
         self._check(sample)
-        return None
 
-    def frame(self, frame: Frame, sample: Sample) -> Signal:
+    def frame(self, frame: Frame, sample: Sample) -> None:
         if frame.index < self.last:  # the last frame finishes the run
             self._check(sample)
-        return None
 
 
 class InterruptFlag(Tracker):
@@ -281,15 +271,12 @@ class InterruptFlag(Tracker):
         if self.signum is not None:
             raise Interrupted(self.signum)
 
-    def start(self, context: RunContext, sample: Sample, first: int) -> Signal:
+    def start(self, context: RunContext, sample: Sample, first: int) -> None:
         self.last = context.last
-        return None
 
-    def step(self, sample: Sample) -> Signal:
+    def step(self, sample: Sample) -> None:
         self.check()
-        return None
 
-    def frame(self, frame: Frame, sample: Sample) -> Signal:
+    def frame(self, frame: Frame, sample: Sample) -> None:
         if frame.index < self.last:  # a signal during the last frame lets the run finish
             self.check()
-        return None
