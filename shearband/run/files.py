@@ -235,8 +235,10 @@ class CheckpointTracker(Tracker):
         return self.accepted[0] if self.exact and not bad_frame else self.at_frame[0]
 
     def finish(self, sample: Sample, status: dict[str, Any]) -> None:
+        state, evaluations, arrays = self.at_frame
         if self.exact and not status.get("bad_frame"):
             self.save(self.accepted)
+        elif status.get("status") == "finished":  # the last frame ended the run: the trackers' state now is its
+            self.save((state, evaluations))
         else:
-            state, evaluations, arrays = self.at_frame
             self.save((state, evaluations), arrays)

@@ -268,6 +268,22 @@ def test_resume_from_a_checkpoint_inside_a_later_segment(tmp_path: Path, monkeyp
     same_run(out, reference)
 
 
+@pytest.mark.parametrize("stepper", ["rodas4p", "scipy_bdf"])
+def test_a_finished_run_that_lost_its_summary_gets_its_own_back(tmp_path: Path, stepper: str) -> None:
+    """Killed between the last checkpoint and summary.json: --resume writes the summary the run
+    wrote, the segments' settling and the steps' response included (all but the wall time)."""
+    case = write_case(tmp_path, STEPPED.replace("[output]", f'[numerics]\nstepper = "{stepper}"\n\n[output]'))
+    out = tmp_path / "out"
+    assert run_dir(case, out) == 0
+    expected = json.loads((out / "summary.json").read_text())
+    (out / "summary.json").unlink()
+    assert run_dir(case, out, "--resume") == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for data in (expected, summary):
+        data["run"].pop("wall_time_s")
+    assert summary == expected and summary["segments"]["by_segment"][-1]["final_stress"] is not None
+
+
 def test_a_step_no_rigid_stress_can_carry_is_a_named_stop(tmp_path: Path) -> None:
     """Rigid drive, a compact layer stepped to a rate above its capacity: stop (exit 3), one line,
     the frames before the step kept."""
