@@ -107,39 +107,58 @@ class RunContext:
 
 
 class StepState:
-    """The solver state of one sample, read-only: ``t``, ``u``, ``dt``, the counters and the
-    stepper's ``history`` (arrays that cannot be written through)."""
+    """The run's solver state, read-only: ``t``, ``u``, ``dt``, the counters and the stepper's
+    ``history`` (arrays that cannot be written through), as they are when read: in a hook,
+    the state of the step (or frame) the hook is called for."""
 
-    __slots__ = ("t", "u", "dt", "steps", "rejected", "newton_iterations", "_history")
+    __slots__ = ("_state",)
 
     def __init__(self, state: SolverState):
-        self.t = float(state.t)
-        self.u = read_only(state.u)
-        self.dt = float(state.dt)
-        self.steps = int(state.steps)
-        self.rejected = int(state.rejected)
-        self.newton_iterations = int(state.newton_iterations)
-        self._history = state.history  # (the controller replaces its history, never edits it)
+        self._state = state
+
+    @property
+    def t(self) -> float:
+        return float(self._state.t)
+
+    @property
+    def dt(self) -> float:
+        return float(self._state.dt)
+
+    @property
+    def steps(self) -> int:
+        return int(self._state.steps)
+
+    @property
+    def rejected(self) -> int:
+        return int(self._state.rejected)
+
+    @property
+    def newton_iterations(self) -> int:
+        return int(self._state.newton_iterations)
+
+    @property
+    def u(self) -> np.ndarray:
+        return read_only(self._state.u)
 
     @property
     def history(self) -> Mapping[str, Any]:
-        return MappingProxyType({k: read_only(v) if isinstance(v, np.ndarray) else v for k, v in self._history.items()})
+        items = self._state.history.items()
+        return MappingProxyType({k: read_only(v) if isinstance(v, np.ndarray) else v for k, v in items})
 
     def stats(self) -> dict[str, int]:
-        return {"steps": self.steps, "rejected_steps": self.rejected, "newton_iterations": self.newton_iterations}
+        return self._state.stats()
 
     def copy(self) -> SolverState:
-        """An independent :class:`SolverState` of this sample (for a checkpoint)."""
-        history = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._history.items()}
-        return SolverState(
-            self.t, np.array(self.u), self.dt, history, self.steps, self.rejected, self.newton_iterations
-        )
+        """An independent :class:`SolverState` of the state now (for a checkpoint)."""
+        st = self._state
+        history = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in st.history.items()}
+        return SolverState(st.t, st.u.copy(), st.dt, history, st.steps, st.rejected, st.newton_iterations)
 
 
 class Sample:
-    """One state as every tracker sees it: ``t``, ``strain``, ``state`` (read-only) and, computed
-    once on first use, ``q`` of every cell, the band's region and measures, the volume and the
-    dilation.
+    """One state as every tracker sees it: ``t``, ``strain``, ``chi``, ``stress``, the solver's
+    ``state`` (read-only) and, computed once on first use, ``q`` of every cell, the band's region
+    and measures, the volume and the dilation.
 
     ``rates`` is the model's ``q`` of ``(s, chi)`` and ``params`` its parameters, those of the
     segment the state was reached in.
@@ -154,18 +173,19 @@ class Sample:
     ):
         self.context = context
         self.state = StepState(state)
-        self.t = self.state.t
+        self.t = float(state.t)
         self.strain = context.strain_at(self.t)
+        self._u = read_only(state.u)  # (the step's own, whatever the state does later)
         self._rates = rates
         self._params = params
 
     @property
     def chi(self) -> np.ndarray:
-        return self.state.u[:-1]
+        return self._u[:-1]
 
     @property
     def stress(self) -> float:
-        return float(self.state.u[-1])
+        return float(self._u[-1])
 
     @cached_property
     def q(self) -> np.ndarray:

@@ -71,6 +71,8 @@ def test_the_context_and_the_samples_cannot_be_written(tmp_path: Path) -> None:
     with pytest.raises(TypeError):
         sample.state.history["F"] = None  # type: ignore[index]
     assert not hasattr(context, "model") and not hasattr(sample, "model")
+    with pytest.raises(ValueError, match="read-only"):  # a script's on_step sees the same
+        Simulation(case_from_dict(TINY)).run_in_memory(lambda st: st.u.__setitem__(0, 1.0))
 
 
 def test_q_is_computed_once_per_sample_however_many_trackers_read_it(monkeypatch) -> None:
