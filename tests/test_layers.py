@@ -26,7 +26,6 @@ TOP = ("api", "cli")
 #: these that has gone (so its entry must go too), fails.
 KNOWN_CIRCLES: tuple[frozenset[str], ...] = (
     frozenset({"model.layer", "model.threads"}),
-    frozenset({"run.simulation", "run.steady", "run.trackers"}),
 )
 
 

@@ -300,6 +300,12 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "checkpoint_every": _f(None, gt=0.0, units=_NONE, doc="strain between checkpoints (default output.every)"),
         "checkpoint_wall": _f(600.0, gt=0.0, units="s", doc="wall-clock seconds between checkpoints"),
         "strains": Field("floats", (), gt=0.0, units=_NONE, doc="extra frames at exactly these strains"),
+        "vtk": Field(
+            "bool",
+            True,
+            units=_NONE,
+            doc="write the VTU/PVD frames and kymograph.vtr for ParaView (false: `shearband export RUN --vtk` later)",
+        ),
     },
 }
 

@@ -219,15 +219,15 @@ def interrupt_after(monkeypatch, steps: int | None = None, frame: int | None = N
     """The run is interrupted (as by SIGTERM) after accepted step ``steps`` or after frame ``frame``."""
     original_step, original_frame = trackers.InterruptFlag.step, trackers.InterruptFlag.frame
 
-    def step(self, state):
-        if steps is not None and state.steps == steps:
+    def step(self, sample):
+        if steps is not None and sample.state.steps == steps:
             raise trackers.Interrupted(signal.SIGTERM)
-        original_step(self, state)
+        return original_step(self, sample)
 
-    def on_frame(self, fr, state):
+    def on_frame(self, fr, sample):
         if frame is not None and fr.index == frame:
             raise trackers.Interrupted(signal.SIGTERM)
-        original_frame(self, fr, state)
+        return original_frame(self, fr, sample)
 
     monkeypatch.setattr(trackers.InterruptFlag, "step", step)
     monkeypatch.setattr(trackers.InterruptFlag, "frame", on_frame)
@@ -285,6 +285,22 @@ def test_resume_from_a_checkpoint_inside_a_later_segment(tmp_path: Path, monkeyp
     assert sim.schedule.segment_at_time(ck.state.t).index == 2 and ck.state.t not in sim.times
     assert run_dir(case, out, "--resume") == 0
     same_run(out, reference)
+
+
+@pytest.mark.parametrize("stepper", ["rodas4p", "scipy_bdf"])
+def test_a_finished_run_that_lost_its_summary_gets_its_own_back(tmp_path: Path, stepper: str) -> None:
+    """Killed between the last checkpoint and summary.json: --resume writes the summary the run
+    wrote, the segments' settling and the steps' response included (all but the wall time)."""
+    case = write_case(tmp_path, STEPPED.replace("[output]", f'[numerics]\nstepper = "{stepper}"\n\n[output]'))
+    out = tmp_path / "out"
+    assert run_dir(case, out) == 0
+    expected = json.loads((out / "summary.json").read_text())
+    (out / "summary.json").unlink()
+    assert run_dir(case, out, "--resume") == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for data in (expected, summary):
+        data["run"].pop("wall_time_s")
+    assert summary == expected and summary["segments"]["by_segment"][-1]["final_stress"] is not None
 
 
 def test_a_step_no_rigid_stress_can_carry_is_a_named_stop(tmp_path: Path) -> None:
