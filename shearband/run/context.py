@@ -142,7 +142,8 @@ class StepState:
 
     @property
     def history(self) -> Mapping[str, Any]:
-        items = self._state.history.items()
+        """The stepper's and the controller's entries by name, read-only."""
+        items = self._state.history.entries().items()
         return MappingProxyType({k: read_only(v) if isinstance(v, np.ndarray) else v for k, v in items})
 
     def stats(self) -> dict[str, int]:
@@ -150,9 +151,7 @@ class StepState:
 
     def copy(self) -> SolverState:
         """An independent :class:`SolverState` of the state now (for a checkpoint)."""
-        st = self._state
-        history = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in st.history.items()}
-        return SolverState(st.t, st.u.copy(), st.dt, history, st.steps, st.rejected, st.newton_iterations)
+        return self._state.copy()
 
 
 class Sample:
