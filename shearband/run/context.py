@@ -23,10 +23,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..case.schedule import Schedule, Segment
 from ..case.validation import Case
 from ..model.grid import Grid
 from ..model.loading import Loading
+from ..model.schedule import Schedule, Segment
 from ..physics.observables import BandRegion, band_margin, dilation, half_maximum_region
 from ..physics.params import Parameters
 from ..physics.volume import volume
