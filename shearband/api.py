@@ -28,6 +28,8 @@ import numpy as np
 
 from .case.validation import Case, case_from_dict
 from .case.validation import load_case as _load_case
+from .inference.fit import run_fit as fit
+from .inference.result import FitResult
 from .io.history import read_history
 from .io.layout import frame_path
 from .model.grid import Grid
@@ -48,7 +50,9 @@ __all__ = [
     "Case",
     "Run",
     "SteadyStates",
+    "FitResult",
     "case_from_dict",
+    "fit",
     "load_case",
     "load_sweep",
     "run_case",

@@ -12,6 +12,7 @@
     shearband sweep SWEEP.toml --out DIR [--set ...] [--workers N] [--force | --resume]
                     [--scheduler ADDRESS|local]
     shearband view DIR [--screenshot PATH] [--strain S] [--no-open]
+    shearband fit FIT.toml --out DIR [--force | --resume] [--workers N] [--scheduler ADDRESS] [--quiet]
 
 Errors in the input are one line on stderr and exit code 2; a run that stops
 early exits with code 3, an I/O error with code 4 (see :mod:`shearband.errors`).
@@ -188,6 +189,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     view.add_argument("--no-open", action="store_true", help="write the script only; do not start ParaView")
     view.set_defaults(handler=_view)
+
+    from .inference.command import add_parser as add_fit_parser
+
+    add_fit_parser(commands)
     return parser
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "shearband"
-LAYERS = ("physics", "model", "solvers", "case", "io", "run", "sweep")
+LAYERS = ("physics", "model", "solvers", "case", "io", "run", "sweep", "inference")
 MODULES = sorted(p for p in PACKAGE.rglob("*.py") if len(p.relative_to(PACKAGE).parts) == 2)
 
 

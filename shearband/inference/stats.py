@@ -1,0 +1,166 @@
+"""Uncertainties and diagnostics: the least-squares covariance, what the data leave unconstrained,
+and the convergence of a Markov chain (R-hat, effective sample size).
+
+**Covariance** (least squares): with ``J`` the Jacobian of the normalized residuals in
+internal coordinates at the optimum, ``C_z = (J^T J)^-1`` (by the singular value
+decomposition: a direction whose singular value is below :data:`RANK_TOL` of the
+largest is not determined, and every parameter with weight on it has an infinite
+standard error), then ``C = D C_z D s2`` with ``D = diag(dv/dz)`` and ``s2`` the reduced
+chi-square (the data's scatter sets the scale, as ``scipy.optimize.curve_fit``
+does by default).  The 95 % interval is ``v +- t_{0.975, dof} sigma`` (Student's t:
+``s2`` is estimated from ``dof`` residuals).
+
+**Unconstrained** (docs/fitting.md, "Honest answers"): a parameter with a correlation
+beyond :data:`MAX_CORRELATION` with another, a standard error larger than its
+bounds' span, or an undetermined direction.
+
+**Chains**: split R-hat (Gelman et al., BDA3 eq. 11.4, each walker's chain halved)
+and the effective sample size from the integrated autocorrelation time of the
+chain averaged over walkers (``emcee.autocorr.integrated_time``), or ArviZ's
+rank-normalized ``rhat`` and ``ess`` where ArviZ is installed.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats as scipy_stats
+
+from .parameters import FreeParameter
+
+#: A singular value below this fraction of the largest is an undetermined direction.
+RANK_TOL = 1e-10
+#: A correlation beyond this (in absolute value) leaves the pair unconstrained.
+MAX_CORRELATION = 0.99
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Standard errors, correlations and 95 % intervals of the parameters, and which are unconstrained."""
+
+    standard_error: np.ndarray
+    covariance: np.ndarray
+    correlation: np.ndarray
+    interval: np.ndarray  # (k, 2)
+    unconstrained: tuple[str, ...]
+    warnings: tuple[str, ...]
+
+
+def covariance(jacobian: np.ndarray, slopes: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(C, undetermined)``: the covariance of the values whose ``dv/dz`` are ``slopes`` (``inf``
+    along undetermined directions) and, per parameter, whether an undetermined direction has weight on it."""
+    k = len(slopes)
+    _, s, vt = np.linalg.svd(jacobian, full_matrices=False)
+    good = s > RANK_TOL * (s[0] if len(s) and s[0] > 0 else 1.0)
+    inv = np.zeros_like(s)
+    inv[good] = 1.0 / s[good] ** 2
+    cz = (vt.T * inv) @ vt
+    undetermined = np.zeros(k, bool)
+    for j in np.nonzero(~good)[0]:
+        undetermined |= np.abs(vt[j]) > 1e-6
+    if len(s) < k:  # fewer residuals than parameters
+        undetermined[:] = True
+    c = cz * np.outer(slopes, slopes) * scale
+    c[undetermined, :] = np.inf
+    c[:, undetermined] = np.inf
+    return c, undetermined
+
+
+def correlation(c: np.ndarray) -> np.ndarray:
+    se = np.sqrt(np.diag(c))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = c / np.outer(se, se)
+    r[~np.isfinite(r)] = np.nan
+    np.fill_diagonal(r, 1.0)
+    return r
+
+
+def judge(
+    parameters: Sequence[FreeParameter],
+    best: np.ndarray,
+    se: np.ndarray,
+    corr: np.ndarray,
+    undetermined: np.ndarray | None = None,
+) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The parameters the data leave unconstrained, and one warning per reason (naming them)."""
+    names = [p.key for p in parameters]
+    bad: set[str] = set()
+    lines = []
+    if undetermined is not None and np.any(undetermined):
+        found = [n for n, u in zip(names, undetermined) if u]
+        bad.update(found)
+        lines.append(f"the data do not determine {', '.join(found)} (a combination of them leaves the fit unchanged)")
+    for i in range(len(parameters)):
+        for j in range(i + 1, len(parameters)):
+            if np.isfinite(corr[i, j]) and abs(corr[i, j]) > MAX_CORRELATION:
+                bad.update((names[i], names[j]))
+                lines.append(
+                    f"{names[i]} and {names[j]} are correlated by {corr[i, j]:+.4f}: the data constrain a "
+                    "combination of them, not each"
+                )
+    for p, v, e in zip(parameters, best, se):
+        if np.isfinite(e) and e > p.span:
+            bad.add(p.key)
+            lines.append(f"{p.key}: standard error {e:.3g} exceeds its bounds' span {p.span:.3g}")
+        if np.isclose(p.internal(v), 0.0, atol=1e-9) or np.isclose(p.internal(v), 1.0, atol=1e-9):
+            lines.append(f"{p.key} = {v:.6g} sits at its bound: the optimum lies outside the bounds, or at them")
+    ordered = tuple(n for n in names if n in bad)
+    return ordered, tuple(lines)
+
+
+def least_squares_uncertainty(
+    jacobian: np.ndarray, z: np.ndarray, best: np.ndarray, parameters: Sequence[FreeParameter], scale: float, dof: int
+) -> Uncertainty:
+    slopes = np.array([float(p.slope(zi)) for p, zi in zip(parameters, z)])
+    c, undetermined = covariance(jacobian, slopes, scale)
+    se = np.sqrt(np.diag(c))
+    corr = correlation(c)
+    t = float(scipy_stats.t.ppf(0.975, dof)) if dof > 0 else np.inf
+    interval = np.column_stack([best - t * se, best + t * se])
+    unconstrained, lines = judge(parameters, best, se, corr, undetermined)
+    return Uncertainty(se, c, corr, interval, unconstrained, lines)
+
+
+# ----------------------------------------------------------------------------- chains
+
+
+def split_rhat(chain: np.ndarray) -> np.ndarray:
+    """Split R-hat per parameter of ``chain`` ``(steps, walkers, k)``."""
+    n = chain.shape[0] // 2
+    halves = np.concatenate([chain[:n], chain[n : 2 * n]], axis=1)  # (n, 2 walkers, k)
+    means = halves.mean(axis=0)
+    w = halves.var(axis=0, ddof=1).mean(axis=0)
+    b = n * means.var(axis=0, ddof=1)
+    var = (n - 1) / n * w + b / n
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sqrt(var / w)
+
+
+def effective_samples(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(ess, tau)`` per parameter: ``steps * walkers / tau`` with tau the integrated autocorrelation time."""
+    import emcee
+
+    tau = np.asarray(emcee.autocorr.integrated_time(chain, quiet=True), dtype=float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return chain.shape[0] * chain.shape[1] / tau, tau
+
+
+def arviz_diagnostics(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """ArviZ's rank-normalized split R-hat and bulk ESS, or None without ArviZ."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import arviz
+    except ImportError:
+        return None
+    draws = np.swapaxes(chain, 0, 1)  # (chains = walkers, draws, k)
+    data = arviz.convert_to_dataset({"theta": draws})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rhat = np.asarray(arviz.rhat(data)["theta"].values, dtype=float)
+        ess = np.asarray(arviz.ess(data)["theta"].values, dtype=float)
+    return rhat, ess
