@@ -34,6 +34,7 @@ from ..case.validation import Case
 from ..errors import InputError
 from ..io.atomic import atomic_write_json
 from ..io.layout import CorruptFile, read_json, read_summary
+from ..sweep.axes import label_value
 from ..sweep.execute import run_sweep
 from ..sweep.plan import SweepPlan, SweepPoint
 from ..sweep.result import SweepReporter
@@ -151,7 +152,7 @@ class LayerModel(Model):
         points = []
         for i, fp in enumerate(prints):
             case, values = wanted[fp]
-            label = ",".join(f"{k}={values[k]!r}" for k in keys if k in values)
+            label = ",".join(f"{k}={label_value(values[k])}" for k in keys if k in values)
             points.append(
                 SweepPoint(index=i, label=label, values={k: values[k] for k in keys if k in values}, case=case)
             )
@@ -165,7 +166,7 @@ class LayerModel(Model):
         self.sweeps += 1
         self.started += len(points)
         for fp, outcome in zip(prints, result.points):
-            if outcome.ended:
+            if outcome.status == "finished" or (outcome.status == "stopped" and not outcome.resumable):
                 self.index[fp] = {
                     "directory": str(outcome.directory.relative_to(self.out_dir)),
                     "status": outcome.status,

@@ -22,6 +22,7 @@ rank-normalized ``rhat`` and ``ess`` where ArviZ is installed.
 
 from __future__ import annotations
 
+import logging
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -143,10 +144,14 @@ def effective_samples(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(ess, tau)`` per parameter: ``steps * walkers / tau`` with tau the integrated autocorrelation time."""
     import emcee
 
-    tau = np.asarray(emcee.autocorr.integrated_time(chain, quiet=True), dtype=float)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return chain.shape[0] * chain.shape[1] / tau, tau
+    log = logging.getLogger("emcee")
+    level = log.level
+    log.setLevel(logging.ERROR)  # (a short chain is judged by min_ess, not by emcee's warning)
+    try:
+        tau = np.asarray(emcee.autocorr.integrated_time(chain, quiet=True), dtype=float)
+    finally:
+        log.setLevel(level)
+    return chain.shape[0] * chain.shape[1] / tau, tau
 
 
 def arviz_diagnostics(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
