@@ -16,7 +16,6 @@ change, since the thickness of glass alone leaves theta and s0 correlated beyond
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 from helpers import TABLE_I, fill_with_model, tapping_sets, write_fit
 
