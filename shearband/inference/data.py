@@ -231,10 +231,12 @@ def read_data(
             value = table[i, j]
             column = names[index[role]]
             if not math.isfinite(value):
-                raise InputError(f"{row_names[i]}, column {column}: must be finite, got {value!r}", source=source)
+                raise InputError(
+                    f"{row_names[i]}, column {column}: must be finite, got {float(value)!r}", source=source
+                )
             if role == SIGMA and not value > 0.0:
-                raise InputError(f"{row_names[i]}, column {column}: must be > 0, got {value!r}", source=source)
+                raise InputError(f"{row_names[i]}, column {column}: must be > 0, got {float(value)!r}", source=source)
             if role in CONTROLS and not value > 0.0:
-                raise InputError(f"{row_names[i]}, column {column}: must be > 0, got {value!r}", source=source)
+                raise InputError(f"{row_names[i]}, column {column}: must be > 0, got {float(value)!r}", source=source)
     x = table[:, 0] * CONTROLS[control][control_unit]
     return DataTable(source, control, observable, unit, x, table[:, 1].copy(), table[:, 2].copy(), row_names)

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import chi2 as chi2_distribution
 
 from ..errors import InputError
 from ..run.lock import RunLock
@@ -31,6 +32,8 @@ from .result import FitResult
 from .spec import FitSpec, load_fit
 from .stats import covariance, least_squares_uncertainty
 
+#: A chi-square above this quantile of its distribution is warned of.
+IMPROBABLE = 0.999
 #: Points of the figure's curve per data set (homogeneous model).
 CURVE_POINTS = 80
 
@@ -93,6 +96,12 @@ def _fit(spec: FitSpec, model: Model, out: Path | None) -> FitResult:
     uncertainty = least_squares_uncertainty(optimum.jacobian, optimum.z, best, parameters, scale, dof)
     status, message = optimum.status, optimum.message
     warnings = list(uncertainty.warnings)
+    if dof > 0 and chi2 > float(chi2_distribution.ppf(IMPROBABLE, dof)):
+        warnings.append(
+            f"reduced chi-square {chi2 / dof:.3g} is improbable for {dof} degrees of freedom (p < {1 - IMPROBABLE:g}): "
+            "the model does not describe the data within their uncertainties, or the fit stopped in a local "
+            "minimum (try another start)"
+        )
     if dof == 0:
         warnings.append("as many free parameters as data points: no degrees of freedom, no scatter to scale by")
     posterior = None

@@ -70,6 +70,7 @@ KEYS: dict[str, tuple[str, ...]] = {
         "seed",
         "max_rhat",
         "min_ess",
+        "moves",
     ),
 }
 #: The defaults of [method] (diff_step: per model).
@@ -84,6 +85,7 @@ METHOD_DEFAULTS: dict[str, Any] = {
     "seed": 0,
     "max_rhat": 1.01,
     "min_ess": 400,
+    "moves": "de",
 }
 #: The finite-difference step in internal coordinates (a fraction of the bounds' span): the
 #: homogeneous steady state is solved to a few ulps; a layer's settled values carry the
@@ -106,6 +108,7 @@ class Method:
     seed: int
     max_rhat: float
     min_ess: float
+    moves: str = "de"
 
 
 @dataclass(frozen=True)
@@ -206,6 +209,8 @@ def _method(raw: Any, model: str, source: str) -> Method:
     _number(values["max_rhat"], "method.max_rhat", source)
     if not values["max_rhat"] > 1.0:
         raise InputError(f"must be > 1, got {show(values['max_rhat'])}", key="method.max_rhat", source=source)
+    if values["moves"] not in ("de", "stretch"):
+        raise InputError(f"must be 'de' or 'stretch', got {show(values['moves'])}", key="method.moves", source=source)
     burn = values["burn"] if values["burn"] is not None else values["steps"] // 4
     _number(burn, "method.burn", source, integer=True)
     if not 0 <= burn < values["steps"]:
@@ -222,6 +227,7 @@ def _method(raw: Any, model: str, source: str) -> Method:
         seed=int(values["seed"]),
         max_rhat=float(values["max_rhat"]),
         min_ess=float(values["min_ess"]),
+        moves=str(values["moves"]),
     )
 
 
@@ -310,8 +316,7 @@ def _rates(case: Case, table: DataTable) -> np.ndarray:
             q[i] = case.updated({key: float(x), "loading.schedule": None}).loading.q
         except InputError as err:
             raise InputError(
-                f"{table.rows[i]}, column {table.control}: {err.message}"
-                + (" (the rate q_b the case converts it to)" if table.control == "omega" else ""),
+                f"{table.rows[i]}, column {table.control}: {err.message}",
                 source=table.path,
             ) from None
     return q
