@@ -26,7 +26,6 @@ from .parameters import values
 from .spec import Method
 from .stats import arviz_diagnostics, correlation, effective_samples, split_rhat
 
-
 #: emcee's proposals by ``method.moves``: differential evolution (80 %) with its snooker
 #: variant (20 %), which mixed 2.5 times faster than the stretch move on the coverage
 #: check's posterior (integrated autocorrelation time 9 against 22 steps), or the stretch move.

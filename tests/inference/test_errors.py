@@ -112,7 +112,8 @@ def test_bad_data_is_one_line_naming_file_row_and_column(tmp_path, capsys, text,
         ),
         (
             {"material.xi0": {"start": 1.0, "bound": [0.5, 2.0]}},
-            "parameters.\"material.xi0\".bound: unknown key (known: start, bounds, scale, prior, data); did you mean 'bounds'?",
+            'parameters."material.xi0".bound: unknown key (known: start, bounds, scale, prior, data); '
+            "did you mean 'bounds'?",
         ),
     ],
     ids=["out-of-range", "cross-rule", "start", "not-homogeneous", "control", "unknown-key", "misspelt"],
@@ -143,7 +144,8 @@ def test_unknown_section_and_band_width_of_the_homogeneous_model(tmp_path, capsy
     )
     fit = write_fit(tmp_path / "w", [{"file": "w.csv", "observable": "band_width", "unit": "a"}], XI0)
     assert refused(capsys, fit, tmp_path) == (
-        f"{fit}: data[0].observable: band_width is predicted by the layer model only (the homogeneous theory has no band)"
+        f"{fit}: data[0].observable: band_width is predicted by the layer model only "
+        "(the homogeneous theory has no band)"
     )
 
 
