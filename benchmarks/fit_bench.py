@@ -37,7 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "inference"))
 
-from helpers import SCENE, TABLE_I, fill_with_model, tapping_sets, write_fit  # noqa: E402
+from fit_helpers import SCENE, TABLE_I, fill_with_model, tapping_sets, write_fit  # noqa: E402
 
 from shearband.inference.fit import run_fit  # noqa: E402
 from shearband.inference.layer import LayerModel  # noqa: E402

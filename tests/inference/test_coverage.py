@@ -18,7 +18,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from helpers import TABLE_I, tapping_sets, write_fit
+from fit_helpers import TABLE_I, tapping_sets, write_fit
 
 from shearband.inference.fit import run_fit
 from shearband.inference.spec import load_fit

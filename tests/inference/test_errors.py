@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import OMEGA, tapping_sets, write_fit
+from fit_helpers import OMEGA, tapping_sets, write_fit
 
 from shearband.cli import main
 from shearband.errors import InputError

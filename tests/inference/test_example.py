@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from helpers import ROOT
+from fit_helpers import ROOT
 
 from shearband.cli import main
 

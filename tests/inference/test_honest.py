@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import TABLE_I, fill_with_model, tapping_sets, write_fit
+from fit_helpers import TABLE_I, fill_with_model, tapping_sets, write_fit
 
 from shearband.cli import main
 from shearband.inference.fit import run_fit

@@ -14,7 +14,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import SCENE, write_fit
+from fit_helpers import SCENE, write_fit
 
 from shearband.cli import main
 from shearband.inference.fit import run_fit

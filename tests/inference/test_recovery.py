@@ -17,7 +17,7 @@ change, since the thickness of glass alone leaves theta and s0 correlated beyond
 from __future__ import annotations
 
 import pytest
-from helpers import TABLE_I, fill_with_model, tapping_sets, write_fit
+from fit_helpers import TABLE_I, fill_with_model, tapping_sets, write_fit
 
 from shearband.inference.fit import run_fit
 from shearband.inference.spec import load_fit
