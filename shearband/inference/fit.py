@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.stats import chi2 as chi2_distribution
+from scipy.stats import qmc
 
 from ..errors import InputError
 from ..run.lock import RunLock
@@ -22,7 +23,7 @@ from ..run.ownership import remove_if_bare
 from ..sweep.result import SweepReporter
 from .homogeneous import HomogeneousModel
 from .layer import LayerModel
-from .least_squares import fit_least_squares
+from .least_squares import Optimum, fit_least_squares
 from .mcmc import sample
 from .models import Model
 from .objective import Objective
@@ -82,15 +83,50 @@ def run_fit(
             remove_if_bare(out)
 
 
+def _best_of_starts(objective: Objective, spec: FitSpec, z0: np.ndarray) -> tuple[Optimum, float, list[dict]]:
+    """Least squares from the start values and from ``method.starts - 1`` more (scrambled Halton
+    points in the bounds, seeded by ``method.seed``); the optimum of lowest chi-square among the
+    converged ones (or among all if none converged), its chi-square, and a record per start."""
+    zs = [z0]
+    if spec.method.starts > 1:
+        halton = qmc.Halton(len(z0), scramble=True, seed=spec.method.seed)
+        zs += list(halton.random(spec.method.starts - 1))
+    records: list[dict] = []
+    found: list[tuple[Optimum, float]] = []
+    for i, z in enumerate(zs):
+        values = [float(p.value(zi)) for p, zi in zip(spec.parameters, z)]
+        try:
+            optimum = fit_least_squares(objective, spec.method, np.asarray(z, float))
+        except InputError as err:
+            if i == 0:
+                raise
+            records.append({"start": values, "converged": False, "chi_square": None, "status": err.message})
+            continue
+        predictions = objective.predictions(optimum.z[None, :])
+        chi2 = float(objective.chi_square(predictions)[0])
+        found.append((optimum, chi2))
+        records.append(
+            {
+                "start": values,
+                "value": [float(p.value(zi)) for p, zi in zip(spec.parameters, optimum.z)],
+                "converged": optimum.converged,
+                "chi_square": chi2,
+                "status": optimum.status,
+            }
+        )
+    converged = [f for f in found if f[0].converged] or found
+    optimum, chi2 = min(converged, key=lambda f: f[1])
+    return optimum, chi2, records
+
+
 def _fit(spec: FitSpec, model: Model, out: Path | None) -> FitResult:
     started = time.perf_counter()
     objective = Objective(spec, model)
     parameters = spec.parameters
     z0 = internals(parameters, np.array([p.start for p in parameters]))
-    optimum = fit_least_squares(objective, spec.method, z0)
+    optimum, chi2, starts = _best_of_starts(objective, spec, z0)
     best = np.array([float(p.value(z)) for p, z in zip(parameters, optimum.z)])
     predictions = objective.predictions(optimum.z[None, :])[0]
-    chi2 = float(objective.chi_square(predictions[None, :])[0])
     dof = spec.dof
     scale = chi2 / dof if dof > 0 else 1.0
     uncertainty = least_squares_uncertainty(optimum.jacobian, optimum.z, best, parameters, scale, dof)
@@ -125,6 +161,15 @@ def _fit(spec: FitSpec, model: Model, out: Path | None) -> FitResult:
                 + ", ".join(sorted(model.unsettled)[:5])
                 + (" ..." if len(model.unsettled) > 5 else "")
             )
+    if len(starts) > 1:
+        chosen = min(range(len(starts)), key=lambda i: starts[i]["chi_square"] if starts[i]["converged"] else np.inf)
+        distinct = sorted({float(f"{s['chi_square']:.4g}") for s in starts if s["converged"]})
+        if len(distinct) > 1:
+            warnings.append(
+                f"the {len(starts)} starts ended at {len(distinct)} different optima (chi-squares "
+                + ", ".join(f"{c:.4g}" for c in distinct[:6])
+                + f"); the best is reported (start {chosen})"
+            )
     result = FitResult(
         spec=spec,
         status=status,
@@ -141,6 +186,7 @@ def _fit(spec: FitSpec, model: Model, out: Path | None) -> FitResult:
         posterior=posterior,
         out_dir=out,
         directories=directories,
+        starts=starts,
     )
     result.wall_time = time.perf_counter() - started
     if out is not None:

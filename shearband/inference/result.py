@@ -58,6 +58,8 @@ class FitResult:
     posterior: Posterior | None = None
     out_dir: Path | None = None
     directories: list[str | None] | None = None
+    #: one record per least-squares start (``method.starts``)
+    starts: list[dict] = field(default_factory=list)
 
     @property
     def dof(self) -> int:
@@ -159,6 +161,7 @@ class FitResult:
             "warnings": self.warnings,
             "unconstrained": list(u.unconstrained),
             "model_counters": self.counters,
+            "starts": self.starts,
             "data": data,
         }
         if self.posterior is not None:

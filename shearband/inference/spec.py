@@ -71,6 +71,7 @@ KEYS: dict[str, tuple[str, ...]] = {
         "max_rhat",
         "min_ess",
         "moves",
+        "starts",
     ),
 }
 #: The defaults of [method] (diff_step: per model).
@@ -86,6 +87,7 @@ METHOD_DEFAULTS: dict[str, Any] = {
     "max_rhat": 1.01,
     "min_ess": 400,
     "moves": "de",
+    "starts": 1,
 }
 #: The finite-difference step in internal coordinates (a fraction of the bounds' span): the
 #: homogeneous steady state is solved to a few ulps; a layer's settled values carry the
@@ -109,6 +111,7 @@ class Method:
     max_rhat: float
     min_ess: float
     moves: str = "de"
+    starts: int = 1
 
 
 @dataclass(frozen=True)
@@ -193,7 +196,7 @@ def _method(raw: Any, model: str, source: str) -> Method:
             key="method.name",
             source=source,
         )
-    for key in ("max_iterations", "walkers", "steps", "thin", "min_ess"):
+    for key in ("max_iterations", "walkers", "steps", "thin", "min_ess", "starts"):
         _number(values[key], f"method.{key}", source, integer=key != "min_ess", positive=True)
     _number(values["seed"], "method.seed", source, integer=True)
     if values["seed"] < 0:
@@ -228,6 +231,7 @@ def _method(raw: Any, model: str, source: str) -> Method:
         max_rhat=float(values["max_rhat"]),
         min_ess=float(values["min_ess"]),
         moves=str(values["moves"]),
+        starts=int(values["starts"]),
     )
 
 

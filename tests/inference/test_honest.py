@@ -132,3 +132,15 @@ def test_volume_parameters_reuse_the_steady_state_exactly(tmp_path):
     assert model.solves == 4 and model.reused == 2  # two data sets; the second row reuses both
     fresh = np.array([HomogeneousModel(spec).predict(v[None, :])[0] for v in V])
     np.testing.assert_array_equal(kept, fresh)
+
+
+def test_several_starts_report_the_best_and_every_end(tmp_path):
+    spec = glass_fit(
+        tmp_path, {"material.eps1": {"start": 0.6, "bounds": [0.05, 1.0]}}, method={"starts": 3, "seed": 2}
+    )
+    result = run_fit(spec)
+    assert len(result.starts) == 3 and result.starts[0]["start"] == [0.6]
+    assert all(s["converged"] for s in result.starts)
+    assert result.chi_square == pytest.approx(min(s["chi_square"] for s in result.starts), rel=1e-12)
+    assert len({round(s["value"][0], 6) for s in result.starts}) == 1  # eps1 enters linearly: one optimum
+    assert not any("different optima" in w for w in result.warnings)
