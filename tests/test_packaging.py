@@ -40,6 +40,8 @@ DISTRIBUTION = {
     "netCDF4": "netcdf4",
     "xarray": "xarray",
     "sksundae": "scikit-sundae",
+    "emcee": "emcee",
+    "arviz": "arviz",
 }
 #: Extras that install other extras of the package itself.
 COMPOSITE = {"all", "test"}
@@ -196,6 +198,7 @@ def test_every_lazy_import_is_in_an_extra():
         ("viz", {"matplotlib", "pyvista"}),
         ("dask", {"distributed"}),
         ("cvode", {"scikit-sundae"}),
+        ("fit", {"emcee", "arviz"}),
     ],
 )
 def test_the_heavy_packages_are_extras(extra, brings):
