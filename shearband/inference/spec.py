@@ -78,7 +78,6 @@ KEYS: dict[str, tuple[str, ...]] = {
 METHOD_DEFAULTS: dict[str, Any] = {
     "name": "least_squares",
     "max_iterations": 200,
-    "tolerance": 1e-8,
     "walkers": 32,
     "steps": 2000,
     "burn": None,
@@ -93,6 +92,9 @@ METHOD_DEFAULTS: dict[str, Any] = {
 #: homogeneous steady state is solved to a few ulps; a layer's settled values carry the
 #: settling tolerance (1e-3 per unit strain), so its Jacobian needs a step far above it.
 DIFF_STEP = {"homogeneous": 1e-6, "layer": 0.02}
+#: least squares' ftol, xtol and gtol: the layer's settled values resolve steps of about 1e-4
+#: of a parameter's span (a smaller tolerance spends runs on steps below what they resolve).
+TOLERANCE = {"homogeneous": 1e-8, "layer": 1e-4}
 
 
 @dataclass(frozen=True)
@@ -186,7 +188,7 @@ def _number(value: Any, key: str, source: str, *, integer: bool = False, positiv
 
 def _method(raw: Any, model: str, source: str) -> Method:
     given = _check_keys(raw if raw is not None else {}, KEYS["method"], "method", source)
-    values = {**METHOD_DEFAULTS, "diff_step": DIFF_STEP[model], **given}
+    values = {**METHOD_DEFAULTS, "diff_step": DIFF_STEP[model], "tolerance": TOLERANCE[model], **given}
     name = values["name"]
     if name not in METHODS:
         raise InputError(f"must be one of {', '.join(METHODS)}, got {show(name)}", key="method.name", source=source)
