@@ -9,9 +9,9 @@ passes every walker of a half-ensemble at once (``vectorize=True``): one model c
 per half step (``method.moves``: see :data:`MOVES`).  ``method.steps`` steps of ``method.walkers`` walkers, the first
 ``method.burn`` discarded, every ``method.thin``-th kept.
 
-Convergence: split R-hat of every parameter at most ``method.max_rhat`` and its
-effective sample size at least ``method.min_ess`` (ArviZ's rank-normalized ones where
-ArviZ is installed, :mod:`~shearband.inference.stats` otherwise); a chain that misses
+Convergence: the rank-normalized split R-hat of every parameter at most
+``method.max_rhat`` and its bulk effective sample size at least ``method.min_ess``
+(:func:`~shearband.inference.stats.chain_diagnostics`, ArviZ's algorithms); a chain that misses
 either is the status ``not_converged`` (exit 3), naming the diagnostic.
 """
 
@@ -24,7 +24,7 @@ import numpy as np
 from .objective import Objective
 from .parameters import values
 from .spec import Method
-from .stats import arviz_diagnostics, correlation, effective_samples, split_rhat
+from .stats import chain_diagnostics, correlation, effective_samples
 
 #: emcee's proposals by ``method.moves``: differential evolution (80 %) with its snooker
 #: variant (20 %), which mixed 2.5 times faster than the stretch move on the coverage
@@ -50,7 +50,7 @@ class Posterior:
     ess: np.ndarray
     tau: np.ndarray
     acceptance: float
-    diagnostics: str  # "arviz" or "shearband"
+    diagnostics: str
     converged: bool
     message: str
     evaluations: int
@@ -89,13 +89,8 @@ def sample(objective: Objective, method: Method, z: np.ndarray, cov_z: np.ndarra
     chain = values(objective.spec.parameters, chain_z)  # (steps, walkers, k)
     logp = sampler.get_log_prob(discard=method.burn, thin=method.thin).reshape(-1)
     flat = chain.reshape(-1, k)
-    found = arviz_diagnostics(chain)
-    ess, tau = effective_samples(chain)
-    if found is not None:
-        rhat, ess = found
-        how = "arviz"
-    else:
-        rhat, how = split_rhat(chain), "shearband"
+    _, tau = effective_samples(chain)
+    rhat, ess = chain_diagnostics(chain)
     cov = np.cov(flat, rowvar=False).reshape(k, k)
     problems = []
     names = [p.key for p in objective.spec.parameters]
@@ -122,7 +117,7 @@ def sample(objective: Objective, method: Method, z: np.ndarray, cov_z: np.ndarra
         ess=np.asarray(ess, float),
         tau=np.asarray(tau, float),
         acceptance=float(np.mean(sampler.acceptance_fraction)),
-        diagnostics=how,
+        diagnostics="rank-normalized split R-hat, bulk ESS (Vehtari et al. 2021)",
         converged=converged,
         message=message,
         evaluations=calls["n"],

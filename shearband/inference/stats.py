@@ -14,16 +14,16 @@ does by default).  The 95 % interval is ``v +- t_{0.975, dof} sigma`` (Student's
 beyond :data:`MAX_CORRELATION` with another, a standard error larger than its
 bounds' span, or an undetermined direction.
 
-**Chains**: split R-hat (Gelman et al., BDA3 eq. 11.4, each walker's chain halved)
-and the effective sample size from the integrated autocorrelation time of the
-chain averaged over walkers (``emcee.autocorr.integrated_time``), or ArviZ's
-rank-normalized ``rhat`` and ``ess`` where ArviZ is installed.
+**Chains** (each walker a chain): the rank-normalized split R-hat and the bulk
+effective sample size of Vehtari et al. (2021), the algorithms of ArviZ's ``rhat`` and
+``ess`` (tests/inference/test_mcmc.py compares the two where ArviZ is installed; this
+module does not import ArviZ, whose import alone took 5-30 s here), and emcee's
+integrated autocorrelation time per parameter.
 """
 
 from __future__ import annotations
 
 import logging
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -128,16 +128,74 @@ def least_squares_uncertainty(
 # ----------------------------------------------------------------------------- chains
 
 
-def split_rhat(chain: np.ndarray) -> np.ndarray:
-    """Split R-hat per parameter of ``chain`` ``(steps, walkers, k)``."""
-    n = chain.shape[0] // 2
-    halves = np.concatenate([chain[:n], chain[n : 2 * n]], axis=1)  # (n, 2 walkers, k)
-    means = halves.mean(axis=0)
-    w = halves.var(axis=0, ddof=1).mean(axis=0)
-    b = n * means.var(axis=0, ddof=1)
-    var = (n - 1) / n * w + b / n
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.sqrt(var / w)
+def _split(draws: np.ndarray) -> np.ndarray:
+    """``(chains, draws)`` to ``(2 chains, draws/2)``: each chain's halves."""
+    half = draws.shape[1] // 2
+    return np.vstack([draws[:, :half], draws[:, -half:]])
+
+
+def _z_scale(draws: np.ndarray) -> np.ndarray:
+    """Rank normalization: pooled ranks through the normal quantile, ``(r - 3/8)/(S + 1/4)``."""
+    ranks = scipy_stats.rankdata(draws, method="average").reshape(draws.shape)
+    return scipy_stats.norm.ppf((ranks - 0.375) / (draws.size + 0.25))
+
+
+def _rhat(draws: np.ndarray) -> float:
+    n = draws.shape[1]
+    between = n * np.var(draws.mean(axis=1), ddof=1)
+    within = np.mean(np.var(draws, axis=1, ddof=1))
+    return float(np.sqrt((between / within + n - 1) / n))
+
+
+def _autocovariance(draws: np.ndarray) -> np.ndarray:
+    """Each chain's (biased) autocovariance at every lag, by FFT."""
+    n = draws.shape[1]
+    m = 2 ** int(np.ceil(np.log2(2 * n)))
+    centred = draws - draws.mean(axis=1, keepdims=True)
+    f = np.fft.rfft(centred, n=m, axis=1)
+    return np.fft.irfft(f * np.conjugate(f), n=m, axis=1)[:, :n] / n
+
+
+def _ess(draws: np.ndarray) -> float:
+    """The effective sample size of ``(chains, draws)`` by Geyer's initial monotone sequence."""
+    chains, n = draws.shape
+    acov = _autocovariance(draws)
+    mean_var = np.mean(acov[:, 0]) * n / (n - 1.0)
+    var_plus = mean_var * (n - 1.0) / n + (np.var(draws.mean(axis=1), ddof=1) if chains > 1 else 0.0)
+    rho = np.zeros(n)
+    even, odd = 1.0, 1.0 - (mean_var - np.mean(acov[:, 1])) / var_plus
+    rho[0], rho[1] = even, odd
+    t = 1
+    while t < n - 3 and even + odd > 0.0:  # initial positive sequence
+        even = 1.0 - (mean_var - np.mean(acov[:, t + 1])) / var_plus
+        odd = 1.0 - (mean_var - np.mean(acov[:, t + 2])) / var_plus
+        if even + odd >= 0.0:
+            rho[t + 1], rho[t + 2] = even, odd
+        t += 2
+    last = t - 2
+    if even > 0.0:
+        rho[last + 1] = even
+    t = 1
+    while t <= last - 2:  # made monotone
+        if rho[t + 1] + rho[t + 2] > rho[t - 1] + rho[t]:
+            rho[t + 1] = rho[t + 2] = 0.5 * (rho[t - 1] + rho[t])
+        t += 2
+    total = chains * n
+    tau = -1.0 + 2.0 * np.sum(rho[: last + 1]) + np.sum(rho[last + 1 : last + 2])
+    return float(total / max(tau, 1.0 / np.log10(total)))
+
+
+def chain_diagnostics(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rank-normalized split R-hat (the larger of the bulk's and the folded tail's) and bulk
+    effective sample size per parameter of ``chain`` ``(steps, walkers, k)``, each walker a chain
+    (Vehtari, Gelman, Simpson, Carpenter and Buerkner, Bayesian Analysis 16, 667, 2021)."""
+    rhat, ess = [], []
+    for i in range(chain.shape[2]):
+        draws = _split(chain[:, :, i].T)
+        folded = np.abs(draws - np.median(draws))
+        rhat.append(max(_rhat(_z_scale(draws)), _rhat(_z_scale(folded))))
+        ess.append(_ess(_z_scale(draws)))
+    return np.array(rhat), np.array(ess)
 
 
 def effective_samples(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,20 +210,3 @@ def effective_samples(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     finally:
         log.setLevel(level)
     return chain.shape[0] * chain.shape[1] / tau, tau
-
-
-def arviz_diagnostics(chain: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """ArviZ's rank-normalized split R-hat and bulk ESS, or None without ArviZ."""
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            import arviz
-    except ImportError:
-        return None
-    draws = np.swapaxes(chain, 0, 1)  # (chains = walkers, draws, k)
-    data = arviz.convert_to_dataset({"theta": draws})
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        rhat = np.asarray(arviz.rhat(data)["theta"].values, dtype=float)
-        ess = np.asarray(arviz.ess(data)["theta"].values, dtype=float)
-    return rhat, ess
