@@ -191,9 +191,9 @@ def _fit(spec: FitSpec, model: Model, out: Path | None) -> FitResult:
     result.wall_time = time.perf_counter() - started
     if out is not None:
         curves = []
-        for d in spec.datasets:
+        for index, d in enumerate(spec.datasets):
             x = np.geomspace(d.table.x.min(), d.table.x.max(), CURVE_POINTS)
-            y = model.curve(best, d, x) if d.table.x.min() < d.table.x.max() else None
+            y = model.curve(best, index, x) if d.table.x.min() < d.table.x.max() else None
             curves.append(None if y is None else (x, y))
         write_outputs(result, out, curves)
     return result

@@ -76,19 +76,17 @@ class HomogeneousModel(Model):
         names = {key.rpartition(".")[2]: value for key, value in self.changes(v, d).items()}
         return d.case.params.with_values(**names) if names else d.case.params
 
-    def state(self, p: Parameters, index: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(chi_ss, s/p, V/V0)`` at the rates ``q`` of data set ``index``."""
+    def state(self, p: Parameters, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(chi_ss, s/p, V/V0)`` at the rates of data set ``index``."""
         key = (index, _dynamic_key(p))
-        kept = self._kept.get(key) if len(q) == len(self.datasets[index].q) else None
+        kept = self._kept.get(key)
         if kept is None:
-            out = stable_values(q, p)
+            out = stable_values(self.datasets[index].q, p)
             self.solves += 1
-            chi, s = out[:, 0], out[:, 1]
-            if len(q) == len(self.datasets[index].q):
-                self._kept[key] = (chi, s)
-                while len(self._kept) > KEPT:
-                    self._kept.popitem(last=False)
-            return chi, s, out[:, 2]
+            self._kept[key] = (out[:, 0], out[:, 1])
+            while len(self._kept) > KEPT:
+                self._kept.popitem(last=False)
+            return out[:, 0], out[:, 1], out[:, 2]
         self.reused += 1
         self._kept.move_to_end(key)
         chi, s = kept
@@ -114,7 +112,7 @@ class HomogeneousModel(Model):
             except ParameterError as err:
                 self.fail(f"parameters outside their ranges ({err.key}: {err.message})")
                 return np.full(self.rows, np.nan)
-            chi, s, vol = self.state(p, i, d.q)
+            chi, s, vol = self.state(p, i)
             if not np.all(np.isfinite(chi)):
                 self.fail(f"no stable steady state at some rate of data set {d.name}")
                 return np.full(self.rows, np.nan)
@@ -126,8 +124,9 @@ class HomogeneousModel(Model):
         self.evaluations += len(V)
         return np.array([self.predict_one(v) for v in V])
 
-    def curve(self, v: Sequence[float] | np.ndarray, d: DataSet, x: np.ndarray) -> np.ndarray | None:
-        """The model's curve at control values ``x`` (rad/s or 1/tau) of data set ``d``, mapped as the data."""
+    def curve(self, v: Sequence[float] | np.ndarray, index: int, x: np.ndarray) -> np.ndarray | None:
+        """The model's curve at control values ``x`` (rad/s or 1/tau) of data set ``index``, mapped as the data."""
+        d = self.datasets[index]
         try:
             p = self.parameters_of(v, d)
         except ParameterError:
@@ -135,7 +134,6 @@ class HomogeneousModel(Model):
         to_q = float(d.q[0] / d.table.x[0])  # q_b is proportional to omega (docs/model.md)
         q = np.asarray(x, dtype=float) * to_q
         out = stable_values(q, p)
-        index = self.datasets.index(d)
         values = self.observable(d, out[:, 0], out[:, 1], out[:, 2], self.factors[index])
         if d.reference is None:
             return values

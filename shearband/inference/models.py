@@ -82,8 +82,8 @@ class Model:
         """Predictions ``(m, rows)`` for the parameter sets ``V`` ``(m, k)``."""
         raise NotImplementedError
 
-    def curve(self, v: Sequence[float] | np.ndarray, d: DataSet, x: np.ndarray) -> np.ndarray | None:
-        """The model at the control values ``x`` of data set ``d`` (for the figure), or None
+    def curve(self, v: Sequence[float] | np.ndarray, index: int, x: np.ndarray) -> np.ndarray | None:
+        """The model at the control values ``x`` of data set ``index`` (for the figure), or None
         if the model has no cheap curve (the layer: its points are its runs)."""
         return None
 
