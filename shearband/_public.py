@@ -3,10 +3,12 @@ package exports them (imported on first use, so that ``import shearband`` stays 
 
 API: tuple[str, ...] = (
     "Case",
+    "FitResult",
     "LinearPrediction",
     "Run",
     "SteadyStates",
     "case_from_dict",
+    "fit",
     "linear_prediction",
     "load_case",
     "load_sweep",

@@ -29,6 +29,8 @@ import numpy as np
 from ._public import API
 from .case.validation import Case
 from .case.validation import load_case as _load_case
+from .inference.fit import run_fit as fit
+from .inference.result import FitResult
 from .io.history import read_history
 from .io.layout import frame_path
 from .model.grid import Grid

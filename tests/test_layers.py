@@ -18,15 +18,13 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "shearband"
-LAYERS = ("physics", "model", "solvers", "case", "io", "run", "sweep")
+LAYERS = ("physics", "model", "solvers", "case", "io", "run", "sweep", "inference")
 #: Top-level modules below every layer, and beside the command line.
 BASE = ("errors", "_version", "_deprecated", "_public")
 TOP = ("api", "cli")
 #: Circles known to be under removal, each as the set of its modules; a new circle, or one of
 #: these that has gone (so its entry must go too), fails.
-KNOWN_CIRCLES: tuple[frozenset[str], ...] = (
-    frozenset({"model.layer", "model.threads"}),
-)
+KNOWN_CIRCLES: tuple[frozenset[str], ...] = (frozenset({"model.layer", "model.threads"}),)
 
 
 def module_name(path: Path) -> str:

@@ -13,6 +13,8 @@
     shearband sweep SWEEP.toml --out DIR [--set ...] [--workers N] [--force | --resume]
                     [--scheduler ADDRESS|local]
     shearband view DIR [--screenshot PATH] [--size WIDTHxHEIGHT] [--strain S] [--no-open]
+    shearband export DIR [--vtk] [--csv]
+    shearband fit FIT.toml --out DIR [--force | --resume] [--workers N] [--scheduler ADDRESS] [--quiet]
 
 Errors in the input are one line on stderr and exit code 2; a run that stops
 early exits with code 3, an I/O error with code 4 (see :mod:`shearband.errors`);
@@ -295,6 +297,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     view.add_argument("--no-open", action="store_true", help="write the script only; do not start ParaView")
     view.set_defaults(handler=_view)
+
+    export = _command(
+        commands,
+        "export",
+        "rebuild a run's VTU/PVD series, kymograph and history.csv from its fields.nc",
+        "Write the exports of the run in DIR again from its store, fields.nc: the VTU/PVD\n"
+        "series and kymograph.vtr (--vtk) and history.csv (--csv); both without either flag.\n"
+        "For a run made with output.vtk = false, or whose exports were removed or damaged.",
+        (0, 2, 4, 130),
+        keys=False,
+    )
+    export.add_argument("dir", metavar="DIR", help="a run directory (shearband run --out DIR)")
+    export.add_argument("--vtk", action="store_true", help="the VTU/PVD series and kymograph.vtr")
+    export.add_argument("--csv", action="store_true", help="history.csv")
+    export.set_defaults(handler=_export)
+
+    from ..inference.command import add_parser as add_fit_parser
+
+    add_fit_parser(commands)
     return parser
 
 
@@ -478,6 +499,16 @@ def _view(args: argparse.Namespace) -> int:
             f"shearband: opened {script} in ParaView; it shows its Welcome dialog first: close it "
             '(or tick "Don\'t show this again") and the view appears'
         )
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    """``shearband export``: the run's exports written again from its ``fields.nc``; one line on stdout."""
+    from ..run.export import export_run
+
+    both = not (args.vtk or args.csv)
+    written = export_run(Path(args.dir), vtk=args.vtk or both, csv=args.csv or both)
+    print(f"shearband: {args.dir}: wrote {len(written)} file{'s' if len(written) != 1 else ''} from fields.nc")
     return 0
 
 

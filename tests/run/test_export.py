@@ -184,3 +184,27 @@ def test_a_failed_write_is_an_output_failure_naming_the_file(runs, tmp_path: Pat
         export_run(out, vtk=False)
     one_line(err, str(out / HISTORY), "No space left on device")
     assert (out / HISTORY).read_bytes() == (vtk / HISTORY).read_bytes()
+
+
+def test_the_export_command_writes_what_its_flags_name(runs, tmp_path: Path, capsys) -> None:
+    """``shearband export DIR --vtk`` writes the VTK files of a run without them (exit 0, one line),
+    ``--csv`` only history.csv, and no flag both."""
+    _, novtk = runs
+    out = copy(novtk, tmp_path)
+    (out / HISTORY).unlink()
+    assert main(["export", str(out), "--vtk"]) == 0
+    assert (out / PVD).is_file() and (out / KYMOGRAPH).is_file() and not (out / HISTORY).exists()
+    assert capsys.readouterr().out.strip().endswith("from fields.nc")
+    assert main(["export", str(out), "--csv"]) == 0
+    assert (out / HISTORY).is_file()
+    both = copy(novtk, tmp_path / "both")
+    (both / HISTORY).unlink()
+    assert main(["export", str(both)]) == 0
+    assert (both / PVD).is_file() and (both / HISTORY).is_file()
+
+
+def test_the_export_command_refuses_what_is_not_a_run_in_one_line(tmp_path: Path, capsys) -> None:
+    (tmp_path / "notes").mkdir()
+    assert main(["export", str(tmp_path / "notes")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("shearband: error:") and "notes" in err[0]
