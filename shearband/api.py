@@ -29,8 +29,8 @@ import numpy as np
 from ._public import API
 from .case.validation import Case
 from .case.validation import load_case as _load_case
-from .inference.fit import run_fit as fit
-from .inference.result import FitResult
+from .inference.fit import run_fit
+from .inference.result import FitResult as FitResult
 from .io.history import read_history
 from .io.layout import frame_path
 from .model.grid import Grid
@@ -49,6 +49,9 @@ from .sweep.plan import SweepPlan, load_sweep_plan
 from .sweep.result import SweepResult
 
 __all__ = list(API)
+
+#: ``shearband.fit(...)``: a fit file to a :class:`FitResult` (:mod:`shearband.inference`, docs/fitting.md).
+fit = run_fit
 
 
 def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:
