@@ -16,7 +16,8 @@ from shearband.io import units
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs" / "keys.md"
-CASES = sorted((ROOT / "cases").rglob("*.toml"))
+#: Every case and sweep file shipped (fit files, which name a base case, are not case files).
+CASES = sorted(p for p in (ROOT / "cases").rglob("*.toml") if "model" not in tomllib.loads(p.read_text()))
 
 
 def test_every_schema_key_is_listed_once_with_its_units_default_range_and_meaning() -> None:
