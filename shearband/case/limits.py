@@ -17,26 +17,29 @@ from .schedule import Schedule
 from .schema import MAX_OUTPUT_VALUES, MAX_STEPS, MAX_TIME
 from .specs import InitialSpec, LayerSpec, LoadingSpec, NumericsSpec, OutputSpec
 
+#: The keys a run's time is made of (``experiment``: the conversion of ``loading.omega`` to q).
+RUN_TIME_KEYS = ("loading.strain", "loading.q", "loading.omega", "loading.schedule", "experiment")
+
 
 def check_steps(numerics: NumericsSpec, schedule: Schedule) -> None:
-    """Refuse a fixed step that implies more than :data:`MAX_STEPS` steps over the run's time
-    (every segment of a schedule counted).
-
-    (A small step cap ``numerics.dt_max`` only bounds the steps from below:
-    it is warned about when a run starts, and bounded by the wall-time limit.)
-    """
-    if numerics.dt is None:
+    """Refuse a step that implies more than :data:`MAX_STEPS` steps over the run's time (every
+    segment of a schedule counted): a fixed ``numerics.dt``, or a cap ``numerics.dt_max``, below
+    which the run takes at least that many steps."""
+    fixed = numerics.dt is not None
+    step = numerics.dt if fixed else numerics.dt_max
+    if step is None:
         return
+    key = "numerics.dt" if fixed else "numerics.dt_max"
     t_end = schedule.duration
-    steps = t_end / numerics.dt
+    steps = t_end / step
     if not steps <= MAX_STEPS:
         what = "the run's time" if schedule.stepped else "loading.strain / loading.q"
+        at_least, at_most = ("", "") if fixed else (" at least", " at most")
         raise CrossKeyError(
-            f"{what} / numerics.dt = {steps:.3g} steps ({t_end:.3g} tau "
-            f"in steps of {numerics.dt:.3g}) is more than a run may take ({MAX_STEPS:.0e}); "
-            "raise numerics.dt",
-            key="numerics.dt",
-            involved=("numerics.dt", "loading.strain", "loading.q", "loading.omega", "loading.schedule"),
+            f"{what} / {key} = {steps:.3g} steps{at_least} ({t_end:.3g} tau in steps of{at_most} "
+            f"{step:.3g}) is more than a run may take ({MAX_STEPS:.0e}); raise {key}",
+            key=key,
+            involved=(key, *RUN_TIME_KEYS),
         )
 
 
@@ -50,7 +53,7 @@ def check_duration(schedule: Schedule) -> None:
             f"({MAX_TIME:.0e} tau: beyond it the clock, one double, no longer resolves the "
             "steps); lower loading.strain or raise the rate",
             key="loading.strain",
-            involved=("loading.strain", "loading.q", "loading.omega", "loading.schedule"),
+            involved=RUN_TIME_KEYS,
         )
 
 

@@ -13,7 +13,7 @@ import math
 from ..case.validation import Case
 
 #: Projected steps above which a run is warned about before it starts.
-ABSURD_STEPS = 1e7
+ABSURD_STEPS = 1e6
 
 
 def projected_steps_warning(case: Case) -> str | None:

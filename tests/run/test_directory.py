@@ -309,7 +309,7 @@ def test_wall_time_limit_stops_resumably_and_the_resume_is_exact(tmp_path: Path,
 
 
 def test_case_key_max_wall_and_the_absurd_step_warning(tmp_path: Path) -> None:
-    text = SMALL.replace("[output]", "[numerics]\ndt_max = 1e-9\nmax_wall = 0.5\n\n[output]")
+    text = SMALL.replace("[output]", "[numerics]\ndt_max = 1e-5\nmax_wall = 0.5\n\n[output]")
     result = cli("run", write_case(tmp_path, text), "--out", tmp_path / "run", "--quiet")
     assert result.returncode == 3
     lines = result.stderr.splitlines()

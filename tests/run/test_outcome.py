@@ -67,7 +67,7 @@ def test_a_stopped_run_is_an_outcome_and_a_bad_directory_an_error(tmp_path: Path
 
 
 def test_what_a_run_has_to_say_goes_to_the_progress_it_is_given(tmp_path: Path, capsys) -> None:
-    text = SMALL.replace("[output]", "[numerics]\ndt_max = 1e-9\n\n[output]")
+    text = SMALL.replace("[output]", "[numerics]\ndt_max = 1e-5\n\n[output]")
     heard: list[str] = []
     outcome = run_case(
         load_case(write_case(tmp_path, text)), tmp_path / "run", max_wall=1e-9, progress=Progress(report=heard.append)

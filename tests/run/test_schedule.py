@@ -323,8 +323,8 @@ def test_the_absurd_step_warning_counts_every_segment(tmp_path: Path) -> None:
     from shearband.run.forecast import ABSURD_STEPS, projected_steps_warning
 
     slow_end = SMALL.replace("strain = 0.02\n", "strain = 0.02\nschedule = [{ strain = 0.001, q = 1e-6 }]\n")
-    case = load_case(write_case(tmp_path, slow_end), ["numerics.dt_max=1e-3"])
-    assert 0.02 / 1e-3 / 1e-3 < ABSURD_STEPS < case.schedule.duration / 1e-3
+    case = load_case(write_case(tmp_path, slow_end), ["numerics.dt_max=1e-2"])
+    assert 0.02 / 1e-3 / 1e-2 < ABSURD_STEPS < case.schedule.duration / 1e-2
     warning = projected_steps_warning(case)
     assert warning is not None and "the run's time" in warning
-    assert projected_steps_warning(load_case(write_case(tmp_path, SMALL), ["numerics.dt_max=1e-3"])) is None
+    assert projected_steps_warning(load_case(write_case(tmp_path, SMALL), ["numerics.dt_max=1e-2"])) is None
