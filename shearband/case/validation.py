@@ -269,11 +269,15 @@ def _loading(
         experiment = ExperimentSpec(**values["experiment"])
         q = experiment.q_from_omega(omega)
         if not MIN_RATE <= q < params.q0:
+            if q >= params.q0:
+                bound = f"must be < q0 = {params.q0:g} (material.q0: at and above it eq:vft has no chihat)"
+            else:
+                bound = (
+                    f"must be >= {MIN_RATE:g} (slower, t = strain/q_b outgrows the steps the clock "
+                    "resolves in double precision)"
+                )
             raise CrossKeyError(
-                f"gives q = tau*cell_radius*omega/band_height = {q:.4g} "
-                f"(tau = {experiment.tau:.4g} s), which must be in [{MIN_RATE:g}, q0 = "
-                f"{params.q0:g}) (slower, t = strain/q_b outgrows the steps the clock "
-                "resolves in double precision)",
+                f"gives q = tau*cell_radius*omega/band_height = {q:.4g} (tau = {experiment.tau:.4g} s), which {bound}",
                 key="loading.omega",
                 involved=("loading.omega", "experiment", "material.q0", "material.preset"),
             )

@@ -102,3 +102,20 @@ def test_a_schedule_counts_every_segment(capsys):
         == 2
     )
     assert "at the rates of loading.schedule the run lasts t = 1e+15 tau" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "omega, bound, reason",
+    [
+        (2.0 / Q_PER_OMEGA * 1.5, "must be < q0 = 2", "eq:vft has no chihat"),
+        (0.5 * MIN_RATE / Q_PER_OMEGA, "must be >= 1e-12", "outgrows the steps the clock resolves"),
+    ],
+)
+def test_an_omega_out_of_range_is_told_the_bound_it_broke(capsys, omega, bound, reason):
+    """A rotation rate too fast is told q0 and why, not the slowest rate's reason (the clock)."""
+    assert cli.main(["check", CASE, *SMALL, "--set", f"loading.omega={omega!r}"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--set: loading.omega: gives q = " in err and f"which {bound} (" in err, err
+    assert reason in err
+    other = "clock" if "q0" in bound else "q0"
+    assert other not in err, err
