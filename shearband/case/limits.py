@@ -70,7 +70,7 @@ def check_size(layer: LayerSpec, output: OutputSpec, loading: LoadingSpec) -> No
             f"layer.cells x frames = {values:.3g} cell values is more than a run may "
             f"write ({MAX_OUTPUT_VALUES:.0e}); lower layer.cells or raise output.every",
             key="layer.cells",
-            involved=("layer.cells", "output.every", "loading.strain"),
+            involved=("layer.cells", "output.every", "loading.strain", "output.strains"),
         )
 
 
@@ -87,12 +87,6 @@ def check_rigid(loading: LoadingSpec, params: Parameters, layer: LayerSpec, init
             f"its maximum average plastic rate 2*eps0*C0*mean(Lambda(chi_0)) is {max_rate:.4g} "
             f"at any stress (raise initial.chi, lower the rate or use mode = 'elastic')",
             key="loading.mode",
-            involved=(
-                "loading.mode",
-                "loading.q",
-                "loading.omega",
-                "initial.chi",
-                "initial.perturbation",
-                "initial.noise",
-            ),
+            # the capacity reads the initial profile on the layer's cells, the pressure and the material
+            involved=("loading.mode", "loading.q", "loading.omega", "experiment", "initial", "layer", "material"),
         )

@@ -233,8 +233,18 @@ def _printed(dotted: str) -> str:
 
 
 def _changes(key: str, changed: frozenset[str]) -> bool:
-    printed = {_printed(c) for c in changed}
-    return bool(key) and (key in printed or any(c.startswith(key + ".") or key.startswith(c + "[") for c in printed))
+    return _changed_key(key, changed) is not None
+
+
+def _changed_key(key: str, changed: frozenset[str]) -> str | None:
+    """The changed key that ``key`` names (``key`` itself, a key of a section ``key``, or the
+    table ``key`` is an entry of: ``loading.schedule`` for ``loading.schedule[2].q``), or None."""
+    if not key:
+        return None
+    printed = sorted(_printed(c) for c in changed)
+    if key in printed or any(key.startswith(c + "[") for c in printed):
+        return key
+    return next((c for c in printed if c.startswith(key + ".")), None)
 
 
 def locate(err: InputError, source: str, changed: frozenset[str], changed_source: str) -> InputError:
@@ -251,7 +261,7 @@ def locate(err: InputError, source: str, changed: frozenset[str], changed_source
     key = err.key or ""
     hit = _changes(key, changed)
     if not hit:
-        involved = [k for k in getattr(err, "involved", ()) if _changes(k, changed)]
+        involved = [c for k in getattr(err, "involved", ()) if (c := _changed_key(k, changed)) is not None]
         if involved:
             hit = True
             located.key = involved[0]

@@ -222,8 +222,9 @@ def _sections(data: Any) -> dict[str, dict[str, Any]]:
 def _parameters(values: dict[str, dict[str, Any]]) -> Parameters:
     overrides = {k: values["material"][k] for k in MATERIAL_KEYS if values["material"][k] is not None}
     overrides.update({k: values["tapping"][k] for k in TAPPING_KEYS if values["tapping"][k] is not None})
+    material, tapping = values["material"]["preset"], values["tapping"]["preset"]
     try:
-        return make_parameters(values["material"]["preset"], values["tapping"]["preset"], overrides)
+        return make_parameters(material, tapping, overrides)
     except ParameterError as err:
         name = err.key or ""
         if name in ("material", "tapping"):
@@ -232,7 +233,19 @@ def _parameters(values: dict[str, dict[str, Any]]) -> Parameters:
             key = f"tapping.{name}"
         else:
             key = f"material.{name}"
-        raise ParameterError(err.message, key=key) from None
+        if name in overrides and not _valid_alone(material, tapping, name, overrides[name]):
+            raise ParameterError(err.message, key=key) from None
+        # a rule between parameters (theta < chihat0, ...): it reads every one of them
+        raise CrossKeyError(err.message, key=key, involved=(key, "material", "tapping")) from None
+
+
+def _valid_alone(material: str, tapping: str, name: str, value: Any) -> bool:
+    """Whether the presets with only ``name = value`` changed are valid parameters."""
+    try:
+        make_parameters(material, tapping, {name: value})
+    except ParameterError:
+        return False
+    return True
 
 
 def _loading(

@@ -246,9 +246,17 @@ def _expand(data: Mapping, table: Any, sets: list[tuple[str, Any]], source: str,
         except InputError as err:
             key = f"sweep.{err.key}" if err.key in changes else err.key
             message = err.message if label in err.message else f"at sweep point {label}: {err.message}"
-            raise located(type(err)(message, key=key)) from None
+            raise located(_reworded(err, message, key)) from None
         points.append(SweepPoint(index=index, label=label, values=changes, case=case))
     return SweepPlan(source=source, keys=tuple(values), points=tuple(points), extract=extract)
+
+
+def _reworded(err: InputError, message: str, key: str | None) -> InputError:
+    """``err`` with another message and key, the rest kept (a rule's involved keys)."""
+    point = copy.copy(err)
+    point.message, point.key = message, key
+    point.args = (str(point),)
+    return point
 
 
 def load_sweep_plan(source: str | Path | Mapping, overrides: Iterable[str] = ()) -> SweepPlan:
