@@ -14,11 +14,16 @@ raise the project's errors (:mod:`shearband.errors`) instead of printing::
 A run in memory and a run into a directory give the same history (the
 directory's is read back from ``history.csv``).  Floating-point errors raise
 inside a run whatever numpy's global settings are: the simulation sets its
-own policy.  See ``docs/api.md``.
+own policy.  The arguments are checked as the command line checks its own:
+a wrong type raises :class:`ArgumentError` (an ``InputError`` and a
+``TypeError``), a bad value (an empty path, a negative ``max_wall``) an
+``InputError``, each one line naming the argument.  See ``docs/api.md``.
 """
 
 from __future__ import annotations
 
+import math
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,8 +31,10 @@ from typing import Any
 
 import numpy as np
 
+from .case.messages import describe
 from .case.validation import Case, case_from_dict
 from .case.validation import load_case as _load_case
+from .errors import InputError
 from .io.history import read_history
 from .io.layout import frame_path
 from .model.grid import Grid
@@ -45,6 +52,7 @@ from .sweep.plan import SweepPlan, load_sweep_plan
 from .sweep.result import SweepResult
 
 __all__ = [
+    "ArgumentError",
     "Case",
     "Run",
     "SteadyStates",
@@ -57,13 +65,77 @@ __all__ = [
 ]
 
 
+class ArgumentError(InputError, TypeError):
+    """An argument of the wrong type: one line naming it, as the command line's errors."""
+
+
+def _file_name(value: Any, name: str) -> Path:
+    """A path argument: a non-empty ``str`` or ``os.PathLike`` of one."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if not isinstance(value, str):
+        raise ArgumentError(f"must be a file name (str or pathlib.Path), got {describe(value)}", source=name)
+    if not value.strip():
+        raise InputError("is empty: give a directory (or file) name", source=name)
+    return Path(value)
+
+
+def _overrides(overrides: Iterable[str] | None) -> list[str]:
+    """``--set``-style texts: a list (or other iterable) of ``"section.key=VALUE"`` strings."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, (str, bytes)) or not isinstance(overrides, Iterable):
+        raise ArgumentError(
+            f"must be a list of 'section.key=VALUE' strings, got {describe(overrides)}", source="overrides"
+        )
+    texts = list(overrides)
+    for text in texts:
+        if not isinstance(text, str):
+            raise ArgumentError(
+                f"must be a list of 'section.key=VALUE' strings, got {describe(text)} among them", source="overrides"
+            )
+    return texts
+
+
+def _flag(value: Any, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise ArgumentError(f"must be True or False, got {describe(value)}", source=name)
+    return value
+
+
+def _seconds(value: Any, name: str) -> float | None:
+    """A wall-time limit: None, or a positive finite number of seconds (as ``--max-wall``)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ArgumentError(f"must be a number of seconds, got {describe(value)}", source=name)
+    if not (math.isfinite(value) and value > 0.0):
+        raise InputError(f"must be a positive finite number of seconds, got {value!r}", source=name)
+    return float(value)
+
+
+def _directory_modes(force: Any, resume: Any) -> tuple[bool, bool]:
+    force, resume = _flag(force, "force"), _flag(resume, "resume")
+    if force and resume:
+        raise InputError("force and resume exclude each other: give one")
+    return force, resume
+
+
 def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:
     """A case file and ``--set``-style overrides (``"section.key=VALUE"``) to a validated :class:`Case`.
 
     Raises :class:`~shearband.errors.InputError` (one line naming the file
     and the key) for a case that ``shearband check`` would refuse.
     """
-    return _load_case(str(path), list(overrides))
+    return _load_case(str(_file_name(path, "path")), _overrides(overrides))
+
+
+def _load_sweep(path: Any, texts: list[str], name: str) -> SweepPlan:
+    if isinstance(path, Mapping):
+        return load_sweep_plan(path, texts)
+    if not isinstance(path, (str, os.PathLike)):
+        raise ArgumentError(f"must be a sweep file's name or a dict of sections, got {describe(path)}", source=name)
+    return load_sweep_plan(_file_name(path, name), texts)
 
 
 @dataclass(frozen=True)
@@ -143,23 +215,36 @@ def run_case(
 ) -> Run:
     """Run a case, in memory (``out=None``) or into a run directory, as ``shearband run`` does.
 
-    ``case`` is a validated :class:`Case` or the path of a case file (with
-    ``overrides``).  A run that stops (a solver failure, the wall-time
-    limit) returns with ``status == "stopped"`` and what it computed; bad
-    input or an unusable directory raise :class:`~shearband.errors.InputError`.
+    ``case`` is a validated :class:`Case`, the path of a case file (with
+    ``overrides``) or a case as a dict of sections (:func:`case_from_dict`).
+    A run that stops (a solver failure, the wall-time limit) returns with
+    ``status == "stopped"`` and what it computed; bad input or an unusable
+    directory raise :class:`~shearband.errors.InputError`.
     """
-    if not isinstance(case, Case):
-        case = load_case(case, overrides)
-    elif tuple(overrides):
-        raise TypeError("overrides apply to a case file; a Case is already resolved")
-    if out is None:
-        if force or resume or max_wall is not None:
-            raise TypeError("force, resume and max_wall apply to a run directory (give out=...)")
+    texts = _overrides(overrides)
+    force, resume = _directory_modes(force, resume)
+    limit = _seconds(max_wall, "max_wall")
+    directory = None if out is None else _file_name(out, "out")
+    if directory is None and (force or resume or limit is not None):
+        raise ArgumentError("force, resume and max_wall apply to a run directory (give out=...)", source="out")
+    if isinstance(case, Mapping):
+        if texts:
+            raise ArgumentError("apply to a case file; a dict is given whole", source="overrides")
+        case = case_from_dict(case)
+    elif not isinstance(case, Case):
+        if not isinstance(case, (str, os.PathLike)):
+            raise ArgumentError(
+                f"must be a Case, a case file's name or a dict of sections, got {describe(case)}", source="case"
+            )
+        case = _load_case(str(_file_name(case, "case")), texts)
+    elif texts:
+        raise ArgumentError("apply to a case file; a Case is already resolved", source="overrides")
+    if directory is None:
         return _run_in_memory(case)
-    outcome = _run_into(case, Path(out), force=force, resume=resume, max_wall=max_wall)
+    outcome = _run_into(case, directory, force=force, resume=resume, max_wall=limit)
     history = read_history(outcome.history_path)
     y = Grid(case.layer.width, case.layer.cells).centres
-    return Run(case, outcome.status, history, outcome.band, y, outcome.reason, Path(out), outcome)
+    return Run(case, outcome.status, history, outcome.band, y, outcome.reason, directory, outcome)
 
 
 def _run_in_memory(case: Case) -> Run:
@@ -178,8 +263,8 @@ def _run_in_memory(case: Case) -> Run:
 
 
 def load_sweep(path: str | Path | Mapping[str, Any], overrides: Iterable[str] = ()) -> SweepPlan:
-    """A sweep file (a case with a ``[sweep]`` table) to its validated points."""
-    return load_sweep_plan(path, list(overrides))
+    """A sweep file (a case with a ``[sweep]`` table, or such a case as a dict) to its validated points."""
+    return _load_sweep(path, _overrides(overrides), "path")
 
 
 def run_sweep(
@@ -192,10 +277,24 @@ def run_sweep(
     resume: bool = False,
     scheduler: str | None = None,
 ) -> SweepResult:
-    """Run every point of a sweep into ``out/<point>/``, as ``shearband sweep`` does (``sweep.csv`` included)."""
+    """Run every point of a sweep into ``out/<point>/``, as ``shearband sweep`` does (``sweep.csv`` included).
+
+    ``plan`` is a :class:`SweepPlan` or what :func:`load_sweep` takes (with ``overrides``).
+    """
+    texts = _overrides(overrides)
+    force, resume = _directory_modes(force, resume)
+    if isinstance(workers, bool) or not isinstance(workers, int):
+        raise ArgumentError(f"must be an integer, got {describe(workers)}", source="workers")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise ArgumentError(
+            f"must be a Dask scheduler's address (a str) or None, got {describe(scheduler)}", source="scheduler"
+        )
+    directory = _file_name(out, "out")
     if not isinstance(plan, SweepPlan):
-        plan = load_sweep(plan, overrides)
-    return _run_sweep(plan, Path(out), force=force, resume=resume, workers=workers, scheduler=scheduler)
+        plan = _load_sweep(plan, texts, "plan")
+    elif texts:
+        raise ArgumentError("apply to a sweep file; a SweepPlan is already resolved", source="overrides")
+    return _run_sweep(plan, directory, force=force, resume=resume, workers=workers, scheduler=scheduler)
 
 
 @dataclass(frozen=True)

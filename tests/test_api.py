@@ -102,3 +102,70 @@ def test_steady_state_is_the_command_lines(capsys):
     rows = [line.split(",") for line in capsys.readouterr().out.strip().splitlines()[1:]]
     np.testing.assert_array_equal(theory.chi_ss, [float(r[1]) for r in rows])
     np.testing.assert_array_equal(theory.v_over_v0, [float(r[4]) for r in rows])
+
+
+SAND = ROOT / "cases" / "sand_localizing.toml"
+SWEEP = ROOT / "cases" / "sweeps" / "sand_rate_sweep.toml"
+
+
+@pytest.mark.parametrize(
+    "call, names",
+    [
+        (lambda: shearband.load_case(123), "path: must be a file name"),
+        (lambda: shearband.load_case(None), "path: must be a file name (str or pathlib.Path), got None"),
+        (lambda: shearband.load_case(SAND, "loading.q=1e-3"), "overrides: must be a list of 'section.key=VALUE'"),
+        (lambda: shearband.load_case(SAND, [1]), "overrides: must be a list"),
+        (lambda: shearband.run_case(5), "case: must be a Case, a case file's name or a dict"),
+        (lambda: shearband.run_case(SAND, out=123), "out: must be a file name"),
+        (lambda: shearband.run_case(SAND, out=b"run"), "out: must be a file name"),
+        (lambda: shearband.run_case(SAND, out="run", max_wall="10"), "max_wall: must be a number of seconds"),
+        (lambda: shearband.run_case(SAND, out="run", force="no"), "force: must be True or False"),
+        (lambda: shearband.load_sweep(5), "path: must be a sweep file's name"),
+        (lambda: shearband.run_sweep(5, "out"), "plan: must be a sweep file's name"),
+        (lambda: shearband.run_sweep(SWEEP, None), "out: must be a file name"),
+        (lambda: shearband.run_sweep(SWEEP, "out", workers="2"), "workers: must be an integer"),
+        (lambda: shearband.run_sweep(SWEEP, "out", workers=2.5), "workers: must be an integer"),
+        (lambda: shearband.run_sweep(SWEEP, "out", workers=True), "workers: must be an integer"),
+        (lambda: shearband.run_sweep(SWEEP, "out", scheduler=5), "scheduler: must be a Dask scheduler's address"),
+    ],
+)
+def test_a_wrong_type_is_one_line_naming_the_argument(tmp_path, monkeypatch, call, names):
+    """A wrong type is an InputError (and a TypeError) of one line naming the argument, never a
+    TypeError from deep inside (``overrides="a=b"`` used to be read letter by letter, a bytes
+    ``out`` to fail in pathlib); nothing is created."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(shearband.api.ArgumentError) as caught:
+        call()
+    text = str(caught.value)
+    assert isinstance(caught.value, InputError) and isinstance(caught.value, TypeError)
+    assert text.startswith(names) and "\n" not in text, text
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "call, names",
+    [
+        (lambda: shearband.load_case(""), "path: is empty"),
+        (lambda: shearband.run_case(SAND, out=""), "out: is empty"),  # used to write into the current directory
+        (lambda: shearband.run_sweep(SWEEP, ""), "out: is empty"),
+        (lambda: shearband.run_case(SAND, out="run", max_wall=-1), "max_wall: must be a positive finite number"),
+        (lambda: shearband.run_case(SAND, out="run", max_wall=float("nan")), "max_wall: must be a positive"),
+        (lambda: shearband.run_case(SAND, out="run", force=True, resume=True), "force and resume exclude"),
+        (lambda: shearband.run_sweep(SWEEP, "out", force=True, resume=True), "force and resume exclude"),
+    ],
+)
+def test_a_bad_value_is_refused_as_the_command_line_refuses_it(tmp_path, monkeypatch, call, names):
+    """A negative or NaN max_wall used to run (stopped at once, or with no limit at all)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.txt").write_text("a user's file\n")
+    with pytest.raises(InputError) as caught:
+        call()
+    assert str(caught.value).startswith(names) and "\n" not in str(caught.value), str(caught.value)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]
+
+
+def test_a_case_given_as_a_dict_runs(tmp_path):
+    data = {"layer": {"cells": 20}, "loading": {"q": 1e-3, "strain": 0.004}, "output": {"every": 0.002}}
+    assert shearband.run_case(data).finished
+    with pytest.raises(TypeError, match="overrides"):
+        shearband.run_case(data, overrides=["loading.q=1e-4"])

@@ -36,6 +36,8 @@ def is_bool(value: Any) -> bool:
 
 def describe(value: Any) -> str:
     """What kind of value this is, for 'must be a number, got ...' messages."""
+    if value is None:
+        return "None"
     if is_bool(value):
         return f"a boolean ({show(bool(value))})"
     if isinstance(value, int):
