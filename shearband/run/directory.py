@@ -79,6 +79,7 @@ from .outcome import RunOutcome, output_failure
 from .ownership import (
     check_directory,
     prepare_directory,
+    refuse_sweep_point,
     remove_if_bare,
     remove_listed,
     resume_overrides,
@@ -373,6 +374,7 @@ def run_case(
     max_wall: float | None = None,
     progress: Progress | None = None,
     overrides: Sequence[str] = (),
+    sweep_point: bool = False,
 ) -> RunOutcome:
     """Run a validated case into ``out_dir``; returns how it ended (:class:`RunOutcome`).
 
@@ -383,12 +385,16 @@ def run_case(
     raises :class:`~shearband.errors.InputError`; an OS error before the
     run starts :class:`~shearband.errors.OutputFailed`.  ``overrides``: the
     ``--set`` texts the case was made with, kept in the manifest for a resume
-    (:func:`run_case_file`).
+    (:func:`run_case_file`).  A point's directory of a running sweep is refused
+    (:func:`~shearband.run.ownership.refuse_sweep_point`) unless ``sweep_point``: the run is
+    that sweep's.
     """
     out_dir = Path(out_dir)
     progress = progress if progress is not None else Progress()
     run = RunDirectory(case, out_dir, max_wall=max_wall, progress=progress, overrides=overrides)
     check_directory(out_dir, force, resume)
+    if not sweep_point:
+        refuse_sweep_point(out_dir)
     warning = projected_steps_warning(case)
     if warning:
         progress.warn(warning)

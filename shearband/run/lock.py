@@ -105,6 +105,30 @@ class RunLock:
         self.release()
 
 
+def lock_holder(directory: Path, name: str = LOCK) -> tuple[bool, int | None]:
+    """Whether another open file holds the lock ``directory/name``, and the pid its file gives.
+
+    A lock file that is absent (its writer removed it) or not ours is not held; one left by a
+    killed writer is found free.  The probe takes a shared lock for an instant, never waits.
+    """
+    try:
+        fd = open_own(directory / name)
+    except OSError:
+        return False, None
+    try:
+        if not _holds_a_pid_or_nothing(fd):
+            return False, None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                return True, _read_pid(fd)
+            return False, None
+        return False, None
+    finally:
+        os.close(fd)  # (drops the shared lock, if taken)
+
+
 def _read_pid(fd: int) -> int | None:
     try:
         text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()

@@ -38,11 +38,12 @@ from ..io.layout import (
     LOCK,
     MANIFEST,
     RUN_FILES,
+    SWEEP_MANIFEST,
     CorruptFile,
     frame_index,
     read_manifest,
 )
-from .lock import NO_LINKS, is_lock
+from .lock import NO_LINKS, is_lock, lock_holder
 
 
 def run_manifest(n_frames: int, overrides: Sequence[str] = ()) -> dict[str, Any]:
@@ -83,6 +84,27 @@ def _override_key(text: str) -> str:
     left, sep, _ = text.partition("=")
     section, dot, key = left.strip().partition(".")
     return f"{section.strip()}.{key.strip()}" if sep and dot else text
+
+
+def refuse_sweep_point(out_dir: Path) -> None:
+    """Refuse a run into a point's directory of a sweep that is running (it holds the sweep
+    directory's lock): the sweep gathers what its points wrote there."""
+    out = Path(os.path.realpath(out_dir))  # (through a link too)
+    try:
+        manifest = read_manifest(out.parent, SWEEP_MANIFEST)
+    except CorruptFile:
+        return
+    points = (manifest or {}).get("points")
+    if not isinstance(points, list) or out.name not in points:
+        return
+    held, pid = lock_holder(out.parent)
+    if held:
+        who = f" (pid {pid})" if pid else ""
+        raise InputError(
+            f"is a point of the sweep in {out.parent}, which is running{who}: its points are the "
+            "sweep's while it runs; wait for it to end or give another --out",
+            source=str(out_dir),
+        )
 
 
 def write_manifest(directory: Path, content: dict[str, Any], name: str = MANIFEST) -> None:

@@ -19,7 +19,9 @@ together), the keys share one dimension ``point`` instead, each key a
 coordinate along it.  A value a point does not have (not run, stopped
 before that strain, no band) is NaN; a boolean column is ``int8`` with
 ``flag_values``.  Profiles are kept when every point with a ``fields.nc``
-has the same cells (else the global attribute ``profiles`` says why not).
+has the same cells (else the global attribute ``profiles`` says why not);
+a ``fields.nc`` written by another case than its point's (its
+``case_fingerprint``) is not gathered.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import io
 import json
 import math
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -102,16 +104,34 @@ def _strains(points: SweepPoints, table: list[dict[str, str]]) -> list[float]:
     return finals[:1] if len(finals) == 1 else [math.nan]
 
 
+def fields_fingerprint(path: Path) -> str | None:
+    """The fingerprint of the case a ``fields.nc`` was written by (its ``case_fingerprint``
+    attribute), or None if it has none or cannot be read."""
+    try:
+        ds = netcdf4_module().Dataset(Path(path), "r")
+    except (OSError, RuntimeError):
+        return None
+    try:
+        value = ds.getncattr("case_fingerprint") if "case_fingerprint" in ds.ncattrs() else None
+    finally:
+        ds.close()
+    return value if isinstance(value, str) else None
+
+
 def _profiles(
-    sweep_dir: Path, points: SweepPoints, strains: list[float]
+    sweep_dir: Path, points: SweepPoints, strains: list[float], fingerprints: Mapping[str, str]
 ) -> tuple[np.ndarray | None, dict[int, dict[str, np.ndarray]], str]:
-    """``(y, {point: {field: (extract, y)}}, note)`` from the points' ``fields.nc``."""
+    """``(y, {point: {field: (extract, y)}}, note)`` from the points' ``fields.nc`` (each only
+    if it was written by the point's case, where ``fingerprints`` gives the point's)."""
     y: np.ndarray | None = None
     found: dict[int, dict[str, np.ndarray]] = {}
     for k, entry in enumerate(points.points):
         path = sweep_dir / entry.directory / FIELDS_NC
         if not path.is_file() or atomic.is_link(path):
             continue
+        expected = fingerprints.get(entry.directory)
+        if expected is not None and fields_fingerprint(path) != expected:
+            continue  # another case's run: not this point's profile
         try:
             data = read_fields(path)
         except (OSError, ValueError):
@@ -177,8 +197,12 @@ def _define(ds: Any, grid: Grid, points: SweepPoints, strains: list[float], y: n
         var.setncatts({**attributes("y"), "axis": "Y"})
 
 
-def sweep_dataset_bytes(sweep_dir: Path) -> bytes | None:
-    """The bytes of ``sweep.nc`` for ``sweep_dir`` (None: it has no ``points.json``)."""
+def sweep_dataset_bytes(sweep_dir: Path, fingerprints: Mapping[str, str] | None = None) -> bytes | None:
+    """The bytes of ``sweep.nc`` for ``sweep_dir`` (None: it has no ``points.json``).
+
+    ``fingerprints``: each point's case fingerprint by its directory's name; a ``fields.nc``
+    of another case is left out (its profiles NaN).
+    """
     netCDF4 = netcdf4_module()
 
     sweep_dir = Path(sweep_dir)
@@ -189,7 +213,7 @@ def sweep_dataset_bytes(sweep_dir: Path) -> bytes | None:
     keys = [k for k in points.keys if k]
     grid = Grid(keys, [p.values for p in points.points])
     strains = _strains(points, table)
-    y, profiles, note = _profiles(sweep_dir, points, strains)
+    y, profiles, note = _profiles(sweep_dir, points, strains, fingerprints or {})
     observables = [c for c in columns if c not in (*keys, *TEXT_COLUMNS)]
     index = {p.directory: k for k, p in enumerate(points.points)}
     numbers = {c: np.full((*grid.shape, len(strains)), np.nan) for c in observables}
@@ -251,12 +275,13 @@ def sweep_dataset_bytes(sweep_dir: Path) -> bytes | None:
         return path.read_bytes()
 
 
-def write_sweep_dataset(sweep_dir: Path) -> Path | None:
+def write_sweep_dataset(sweep_dir: Path, fingerprints: Mapping[str, str] | None = None) -> Path | None:
     """Write ``sweep_dir/sweep.nc`` atomically (never through a link); None if there are no points.
 
-    ``CorruptFile``/``ValueError`` for an unreadable ``points.json``, ``OSError`` if the write fails.
+    ``fingerprints`` as for :func:`sweep_dataset_bytes`.  ``CorruptFile``/``ValueError`` for an
+    unreadable ``points.json``, ``OSError`` if the write fails.
     """
-    data = sweep_dataset_bytes(Path(sweep_dir))
+    data = sweep_dataset_bytes(Path(sweep_dir), fingerprints)
     if data is None:
         return None
     target = Path(sweep_dir) / SWEEP_DATASET

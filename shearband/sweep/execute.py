@@ -19,6 +19,12 @@
   and the points' chi and log10 q profiles at the extract strains
   (:mod:`shearband.sweep.dataset`), written when the invocation ends.
 
+The point directories are the sweep's while it runs: a run into one is
+refused (:func:`~shearband.run.ownership.refuse_sweep_point`), and before
+anything is gathered a point whose directory holds another case's run (its
+``summary.json`` or ``fields.nc``, by their case fingerprint) fails, named,
+and none of that run's numbers reach ``sweep.csv`` or ``sweep.nc``.
+
 Directories are named ``p003_q-1e-3_tapping-off``: the point's index and its
 swept values, in ``[A-Za-z0-9_.-]`` only (``pNNN`` alone when a name would
 be long; :func:`~shearband.io.layout.point_names`); ``points.json`` maps each
@@ -85,7 +91,7 @@ from .directory import check_sweep_directory, point_actions, sweep_point_names, 
 from .plan import SweepPlan, load_sweep_plan
 from .point import run_point
 from .result import PointOutcome, SweepReporter, SweepResult
-from .table import SweepTable, point_summary
+from .table import SweepTable, foreign_files, point_summary
 
 
 @contextmanager
@@ -121,6 +127,7 @@ def _points_json(plan: SweepPlan, names: list[str]) -> dict[str, Any]:
                 "label": p.label,
                 "values": p.values,
                 "overrides": [f"{k}={label_value(v)}" for k, v in p.values.items()],
+                "fingerprint": p.case.fingerprint(),
             }
             for p, name in zip(plan.points, names)
         ],
@@ -173,8 +180,11 @@ def run_sweep(
             table.write()
             with _stop_on_signals(stop):
                 _loop(plan, out_dir, names, actions, backend, table, stop, reporter, done)
+            for outcome in _disown_foreign(table):
+                reporter.point(outcome)
             table.write()
-            write_sweep_dataset(out_dir)  # sweep.nc: however the invocation ended
+            fingerprints = {name: p.case.fingerprint() for p, name in zip(plan.points, names)}
+            write_sweep_dataset(out_dir, fingerprints)  # sweep.nc: however the invocation ended
     finally:
         backend.close()
         if created:
@@ -186,6 +196,20 @@ def run_sweep(
         workers=workers,
         points=tuple(table.outcome(i) for i in range(len(plan.points))),
     )
+
+
+def _disown_foreign(table: SweepTable) -> list[PointOutcome]:
+    """Fail the points whose directory holds another case's run (written there after the point
+    ended), before anything is gathered from them; their new outcomes."""
+    failed = []
+    for index, outcome in sorted(table.outcomes.items()):
+        if outcome.status == "failed":
+            continue
+        foreign = foreign_files(outcome.directory, table.plan.points[index].case)
+        if foreign:
+            reason = f"its directory holds a run of another case (its {foreign}): not gathered"
+            failed.append(table.record(index, 3, "failed", reason))
+    return failed
 
 
 def _record_done(table: SweepTable, index: int) -> PointOutcome:

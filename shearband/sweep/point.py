@@ -67,6 +67,7 @@ def run_point(job: dict[str, Any]) -> dict[str, Any]:
             force=job["action"] == "start",
             resume=job["action"] == "resume",
             progress=progress,
+            sweep_point=True,
         )
     except Exception as exc:  # noqa: BLE001 - any failure is this point's, not the sweep's
         result = {

@@ -21,9 +21,10 @@ import numpy as np
 
 from ..case.validation import Case
 from ..errors import one_line
-from ..io.atomic import atomic_write_text
+from ..io.atomic import atomic_write_text, is_link
 from ..io.history import read_history
-from ..io.layout import HISTORY, SWEEP_TABLE, read_summary
+from ..io.layout import FIELDS_NC, HISTORY, SUMMARY, SWEEP_TABLE, read_summary
+from .dataset import fields_fingerprint
 from .plan import SweepPlan, SweepPoint
 from .result import PointOutcome
 
@@ -63,6 +64,22 @@ def point_summary(directory: Path, case: Case) -> dict[str, Any] | None:
     if summary is None or summary.get("fingerprint") != case.fingerprint():
         return None
     return summary
+
+
+def foreign_files(directory: Path, case: Case) -> str:
+    """What in a point's directory was written by another case than the point's (its
+    ``summary.json``, its ``fields.nc``: ``"summary.json and fields.nc"``), or ""."""
+    fingerprint = case.fingerprint()
+    foreign = []
+    summary = read_summary(directory)
+    if summary is not None and summary.get("fingerprint") != fingerprint:
+        foreign.append(SUMMARY)
+    fields = directory / FIELDS_NC
+    if fields.is_file() and not is_link(fields):
+        written_by = fields_fingerprint(fields)
+        if written_by is not None and written_by != fingerprint:
+            foreign.append(FIELDS_NC)
+    return " and ".join(foreign)
 
 
 def stop_reason(summary: dict[str, Any]) -> str:
@@ -130,6 +147,11 @@ class SweepTable:
         point = self.plan.points[index]
         directory = self.out / self.names[index]
         summary = point_summary(directory, point.case)
+        if status is None and summary is None:  # the run ended without a summary of this case
+            status = "failed"
+            if reason is None:
+                other = read_summary(directory) is not None
+                reason = f"its {SUMMARY} is another case's" if other else f"it left no {SUMMARY}"
         status = status or _dig(summary, "status") or "failed"
         if reason is None:
             reason = stop_reason(summary) if summary is not None and status == "stopped" else ""
