@@ -40,6 +40,21 @@ CONNECT_TIMEOUT_S = 5.0
 WARM_TIMEOUT_S = 120.0
 
 
+def _end_children(terminate: bool = False) -> None:
+    """Wait up to :data:`GRACE_S` seconds for this process's pool workers to end (``terminate``:
+    send each SIGTERM first), then kill what is left."""
+    children = multiprocessing.active_children()
+    if terminate:
+        for child in children:
+            child.terminate()
+    deadline = time.monotonic() + GRACE_S
+    for child in children:
+        child.join(max(0.0, deadline - time.monotonic()))
+        if child.is_alive():
+            child.kill()
+            child.join()
+
+
 def cores_available() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -81,11 +96,20 @@ class Backend:
 
     ``warm``: the sweep's cases, whose materials each worker process sets up
     before its first point (:func:`~shearband.sweep.point.warm_up`).
+    ``stopping``: whether the sweep has been told to stop (connecting to Dask
+    then waits no longer for its workers to warm up).
     """
 
-    def __init__(self, workers: int, scheduler: str | None, warm: Sequence[Case] = ()):
+    def __init__(
+        self,
+        workers: int,
+        scheduler: str | None,
+        warm: Sequence[Case] = (),
+        stopping: Callable[[], bool] = lambda: False,
+    ):
         self.workers, self.scheduler = workers, scheduler
         self.warm = tuple(warm)
+        self.stopping = stopping
         self.client: Any = None
         self.cluster: Any = None
         self.executor: Executor | None = None
@@ -112,7 +136,7 @@ class Backend:
                         n_workers=self.workers,
                         threads_per_worker=1,
                         processes=True,
-                        dashboard_address=None,
+                        dashboard_address=":0",  # (None still binds 8787, and warns if it is taken)
                         silence_logs=logging.CRITICAL,
                     )
                 self.client = Client(self.cluster, timeout=CONNECT_TIMEOUT_S)
@@ -128,21 +152,28 @@ class Backend:
                 key="--scheduler",
             ) from None
         self.stop_event = f"shearband-sweep-stop-{os.getpid()}-{secrets.token_hex(6)}"
-        self._warm_dask()
+        if not self.stopping():
+            self._warm_dask()
 
     def _warm_dask(self) -> None:
-        """One :func:`~shearband.sweep.point.warm_up` task pinned to each Dask worker, awaited."""
+        """One :func:`~shearband.sweep.point.warm_up` task pinned to each Dask worker, awaited
+        (until :data:`WARM_TIMEOUT_S`, or the sweep is told to stop)."""
         try:
             addresses = list(self.client.scheduler_info().get("workers", {}))
             futures = [
                 self.client.submit(warm_up, self.warm, workers=[address], allow_other_workers=False, pure=False)
                 for address in addresses
             ]
-            from distributed import wait as dask_wait
-
-            dask_wait(futures, timeout=WARM_TIMEOUT_S)
+            deadline = time.monotonic() + WARM_TIMEOUT_S
+            while not all(f.done() for f in futures) and time.monotonic() < deadline and not self.stopping():
+                time.sleep(0.05)
         except Exception:  # noqa: BLE001 - a worker left cold pays its set-up with its first point
             pass
+
+    @property
+    def in_process(self) -> bool:
+        """Whether the points run in this process (one worker, no Dask)."""
+        return self.client is None and self.workers == 1
 
     def new_executor(self) -> Executor:
         if self.executor is not None and self.client is None:  # a broken pool is replaced
@@ -164,6 +195,16 @@ class Backend:
             )
         return self.executor
 
+    def retire(self) -> None:
+        """End a broken pool: its workers, sent SIGTERM by the pool, checkpoint their points and
+        exit (what is left after :data:`GRACE_S` seconds is killed), so that the points' files
+        say how they ended before the next pool starts."""
+        executor, self.executor = self.executor, None
+        if executor is None or self.client is not None:
+            return
+        executor.shutdown(wait=False, cancel_futures=True)
+        _end_children()
+
     def stop(self, running: list[Future]) -> None:
         """Cancel queued points, ask the ``running`` ones to checkpoint, end our processes."""
         if self.client is not None:
@@ -178,15 +219,7 @@ class Backend:
             for future in running:
                 future.cancel()  # succeeds only for a point that has not started
             self.executor.shutdown(wait=False, cancel_futures=True)
-            children = multiprocessing.active_children()
-            for child in children:
-                child.terminate()
-            deadline = time.monotonic() + GRACE_S
-            for child in children:
-                child.join(max(0.0, deadline - time.monotonic()))
-                if child.is_alive():
-                    child.kill()
-                    child.join()
+            _end_children(terminate=True)
         self.close()
 
     def close(self) -> None:

@@ -59,18 +59,25 @@ cancelled (they stay ``pending``), the running ones are asked to checkpoint
 (SIGTERM to the pool's workers; on Dask an event the points poll) and
 record themselves ``interrupted``; what is left after
 :data:`~shearband.sweep.backend.GRACE_S` seconds is killed.  The exit code is
-128 + the signal number, and ``--resume`` continues.  A remote Dask
-cluster's workers must see ``DIR`` (a shared file system).  A worker process
-that dies (killed, out of memory) fails the points it and its pool were
-running; a new pool runs the rest, and ``--resume`` continues the failed
-ones from their checkpoints.  A pool worker whose sweep dies (``kill -9``)
-checkpoints its point and exits (:mod:`shearband.sweep.point`).
+128 + the signal number, and ``--resume`` continues.  A stop is seen however
+early it comes: while the sweep is read or connects (it then ends before it
+creates anything), while a worker warms up (the worker ends, its point stays
+``pending``), while a point sets up (it checkpoints before its first step).
+A remote Dask cluster's workers must see ``DIR`` (a shared file system);
+Dask's own warnings are not shown.  A worker process that dies (killed, out
+of memory) fails the point it was running; the points its pool stopped with
+it (checkpointed) continue in a new pool, which runs the rest, and
+``--resume`` continues the failed ones from their checkpoints.  A pool
+worker whose sweep dies (``kill -9``) checkpoints its point and exits
+(:mod:`shearband.sweep.point`).
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
+import warnings
 from collections import deque
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Future, wait
@@ -80,7 +87,7 @@ from typing import Any
 
 from ..errors import InputError, one_line
 from ..io.atomic import atomic_write_json
-from ..io.layout import CHECKPOINT, SWEEP_POINTS
+from ..io.layout import CHECKPOINT, SUMMARY, SWEEP_POINTS
 from ..run.lock import RunLock
 from ..run.ownership import remove_if_bare
 from ..run.trackers import stop_signals
@@ -89,21 +96,21 @@ from .axes import label_value
 from .dataset import write_sweep_dataset
 from .directory import check_sweep_directory, point_actions, sweep_point_names, write_sweep_manifest
 from .plan import SweepPlan, load_sweep_plan
-from .point import run_point
+from .point import StopRequest, run_point
 from .result import PointOutcome, SweepReporter, SweepResult
 from .table import SweepTable, foreign_files, point_summary
 
 
 @contextmanager
-def _stop_on_signals(stop: dict[str, int]) -> Iterator[None]:
-    """The stop signals (every one that would end the process, as for a run) set
-    ``stop['signum']`` (the loop stops at its next turn)."""
+def _stop_on_signals(stop: StopRequest) -> Iterator[None]:
+    """The stop signals (every one that would end the process, as for a run) set ``stop``:
+    the sweep stops at its next turn, and a point it runs in this process at its next step."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handler(signum: int, _frame: Any) -> None:
-        stop.setdefault("signum", signum)
+        stop.request(signum)
 
     previous = {s: signal.signal(s, handler) for s in stop_signals()}
     try:
@@ -148,10 +155,33 @@ def run_sweep(
 
     Raises :class:`~shearband.errors.InputError` (nothing created) for a
     directory the sweep may not write, another process writing it, bad
-    ``workers`` or an unreachable scheduler.
+    ``workers`` or an unreachable scheduler.  A stop signal from here on
+    stops the sweep (see the module docstring).
     """
+    stop = StopRequest()
+    with _stop_on_signals(stop):
+        return _run_sweep(plan, Path(out_dir), force, resume, workers, scheduler, reporter, stop)
+
+
+@contextmanager
+def _quiet_dask() -> Iterator[None]:
+    """Dask's own warnings (a port taken, a large graph) are not the user's: not shown."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", module=r"(distributed|dask)(\..*)?$")
+        yield
+
+
+def _run_sweep(
+    plan: SweepPlan,
+    out_dir: Path,
+    force: bool,
+    resume: bool,
+    workers: int,
+    scheduler: str | None,
+    reporter: SweepReporter | None,
+    stop: StopRequest,
+) -> SweepResult:
     reporter = reporter if reporter is not None else SweepReporter()
-    out_dir = Path(out_dir)
     if workers < 1:
         raise InputError(f"must be >= 1, got {workers}", key="--workers")
     if force and resume:
@@ -163,10 +193,34 @@ def run_sweep(
     if scheduler in (None, "local") and workers > cores:
         reporter.workers_capped(workers, cores)
         workers = cores
-    # connects before anything is created; each worker warms up once for the points' cases
-    backend = backends.Backend(workers, scheduler, warm=[p.case for p in plan.points])
+    with _quiet_dask():
+        # connects before anything is created; each worker warms up once for the points' cases
+        backend = backends.Backend(
+            workers, scheduler, warm=[p.case for p in plan.points], stopping=lambda: stop.signum is not None
+        )
+        try:
+            if stop.signum is not None:  # stopped before anything was created: nothing is
+                table = SweepTable(plan, out_dir, names)
+                for index in (i for i, a in enumerate(actions) if a == "done"):
+                    _record_done(table, index)
+            else:
+                table = _run_in(plan, out_dir, force, resume, backend, stop, reporter)
+        finally:
+            backend.close()
+    return _result(table, stop, workers)
+
+
+def _run_in(
+    plan: SweepPlan,
+    out_dir: Path,
+    force: bool,
+    resume: bool,
+    backend: backends.Backend,
+    stop: StopRequest,
+    reporter: SweepReporter,
+) -> SweepTable:
+    """The sweep in its directory, locked: names, manifest, the points, then what is gathered."""
     created = not out_dir.exists()
-    stop: dict[str, int] = {}
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         with RunLock(out_dir):
@@ -178,23 +232,25 @@ def run_sweep(
             table = SweepTable(plan, out_dir, names)
             done = [_record_done(table, index) for index, a in enumerate(actions) if a == "done"]
             table.write()
-            with _stop_on_signals(stop):
-                _loop(plan, out_dir, names, actions, backend, table, stop, reporter, done)
+            _loop(plan, out_dir, names, actions, backend, table, stop, reporter, done)
             for outcome in _disown_foreign(table):
                 reporter.point(outcome)
             table.write()
             fingerprints = {name: p.case.fingerprint() for p, name in zip(plan.points, names)}
             write_sweep_dataset(out_dir, fingerprints)  # sweep.nc: however the invocation ended
+            return table
     finally:
-        backend.close()
         if created:
             remove_if_bare(out_dir)
+
+
+def _result(table: SweepTable, stop: StopRequest, workers: int) -> SweepResult:
     return SweepResult(
-        directory=out_dir,
+        directory=table.out,
         table=table.path,
-        signal=stop.get("signum"),
+        signal=stop.signum,
         workers=workers,
-        points=tuple(table.outcome(i) for i in range(len(plan.points))),
+        points=tuple(table.outcome(i) for i in range(len(table.plan.points))),
     )
 
 
@@ -226,25 +282,28 @@ def _loop(
     actions: list[str],
     backend: backends.Backend,
     table: SweepTable,
-    stop: dict[str, int],
+    stop: StopRequest,
     reporter: SweepReporter,
     done: list[PointOutcome],
 ) -> None:
     queue = deque(i for i, a in enumerate(actions) if a != "done")
     running: dict[Future, int] = {}
+    stamps: dict[int, tuple[int, int] | None] = {}  # each point's summary.json when it was submitted
     executor = backend.new_executor()
     reporter.begin(len(plan.points), done)
 
     def finish(index: int, result: dict[str, Any]) -> None:
+        if result["code"] >= 128:  # the point itself was interrupted (or not started): the sweep stops
+            stop.request(result["code"] - 128)
+        if result["status"] == "pending":  # not started, its directory untouched
+            return
         outcome = table.record(index, result["code"], result["status"], result["reason"])
-        if outcome.code >= 128:  # the point itself was interrupted
-            stop.setdefault("signum", outcome.code - 128)
         table.write()
         reporter.point(outcome)
 
     try:
-        while (queue or running) and "signum" not in stop:
-            while queue and len(running) < backend.workers and "signum" not in stop:
+        while (queue or running) and stop.signum is None:
+            while queue and len(running) < backend.workers and stop.signum is None:
                 index = queue.popleft()
                 job = {
                     "case": plan.points[index].case,
@@ -252,31 +311,71 @@ def _loop(
                     "action": actions[index],
                     "stop_event": backend.stop_event,
                 }
+                if backend.in_process:  # the point sees the sweep's stop request itself
+                    job["stop"] = stop
+                stamps[index] = _stamp(out_dir / names[index] / SUMMARY)
                 try:
                     running[executor.submit(run_point, job)] = index
                 except BrokenExecutor:
                     queue.appendleft(index)
                     executor = backend.new_executor()
             finished, _ = wait(list(running), timeout=0.2, return_when=FIRST_COMPLETED)
-            broken = False
+            broken = any(_broke(f) for f in finished)
+            if broken:  # the pool's other workers checkpoint their points and end: then all are done
+                backend.retire()
+                finished = {f for f in running if f.done()}
             for future in finished:
                 index = running.pop(future)
                 try:
                     result = future.result()
                 except BrokenExecutor as exc:
-                    broken = True
-                    result = {"code": 1, "status": "failed", "reason": one_line(f"worker process died ({exc})")}
+                    said = _said_since(table, index, stamps[index])
+                    if said == "interrupted" and stop.signum is None:
+                        actions[index] = "resume"  # stopped cleanly with its pool: continued in the next
+                        queue.appendleft(index)
+                        continue
+                    if said is not None:  # it ended (or checkpointed) before its pool broke: as it says
+                        code = {"finished": 0, "interrupted": 128 + signal.SIGTERM}.get(said, 3)
+                        result = {"code": code, "status": None, "reason": None}
+                    else:
+                        result = {"code": 1, "status": "failed", "reason": one_line(f"worker process died ({exc})")}
                 except Exception as exc:  # noqa: BLE001 - e.g. a task that could not be sent
                     result = {"code": 1, "status": "failed", "reason": one_line(f"{type(exc).__name__}: {exc}")}
                 finish(index, result)
-            if broken and "signum" not in stop:
+            if broken and stop.signum is None:
                 executor = backend.new_executor()
     finally:
         reporter.end()
-        if "signum" in stop or running:
+        if stop.signum is not None or running:
             backend.stop(list(running))
             for future, index in running.items():
-                _record_stopped(table, index, future, stop.get("signum", signal.SIGTERM))
+                _record_stopped(table, index, future, stop.signum or signal.SIGTERM)
+
+
+def _stamp(path: Path) -> tuple[int, int] | None:
+    """Which file ``path`` is (inode, modification time), None if absent: a rewrite changes it."""
+    try:
+        info = os.lstat(path)
+    except OSError:
+        return None
+    return info.st_ino, info.st_mtime_ns
+
+
+def _broke(future: Future) -> bool:
+    """Whether ``future`` (done) failed because its pool broke (a worker process died)."""
+    return not future.cancelled() and isinstance(future.exception(), BrokenExecutor)
+
+
+def _said_since(table: SweepTable, index: int, stamp: tuple[int, int] | None) -> str | None:
+    """The status of point ``index``'s ``summary.json`` if it was written (for its case) since the
+    point was submitted (``stamp``: the file then), else None; ``interrupted`` only with a checkpoint."""
+    directory = table.out / table.names[index]
+    if _stamp(directory / SUMMARY) == stamp:
+        return None
+    status = (point_summary(directory, table.plan.points[index].case) or {}).get("status")
+    if status == "interrupted" and not (directory / CHECKPOINT).is_file():
+        return None
+    return status if status in ("finished", "stopped", "interrupted") else None
 
 
 def _record_stopped(table: SweepTable, index: int, future: Future, signum: int) -> None:
@@ -304,6 +403,11 @@ def run_sweep_file(
     scheduler: str | None = None,
     reporter: SweepReporter | None = None,
 ) -> SweepResult:
-    """``shearband sweep``: load and validate the sweep (:func:`load_sweep_plan`), then run it."""
-    plan = load_sweep_plan(path, overrides)
-    return run_sweep(plan, out_dir, force=force, resume=resume, workers=workers, scheduler=scheduler, reporter=reporter)
+    """``shearband sweep``: load and validate the sweep (:func:`load_sweep_plan`), then run it.
+
+    A stop signal while the sweep is loaded is kept: the sweep then stops before it creates anything.
+    """
+    stop = StopRequest()
+    with _stop_on_signals(stop):
+        plan = load_sweep_plan(path, overrides)
+        return _run_sweep(plan, Path(out_dir), force, resume, workers, scheduler, reporter, stop)

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from sweep_helpers import alive, children, point_dir, table, wait_for
 
-from shearband.io.layout import CHECKPOINT
+from shearband.io.layout import CHECKPOINT, LOCK
 from shearband.sweep.execute import _record_stopped
 from shearband.sweep.plan import load_sweep_plan
 from shearband.sweep.table import SweepTable
@@ -120,3 +120,28 @@ def test_a_point_that_never_started_stays_pending(tmp_path: Path) -> None:
         _record_stopped(table, index, Future(), signal.SIGTERM)
     assert [table.outcome(i).status for i in (0, 1)] == ["pending", "interrupted"]
     assert table.outcome(1).code == 128 + signal.SIGTERM and table.outcome(1).resumable
+
+
+@pytest.mark.system
+def test_a_point_stopped_with_its_pool_continues_when_another_worker_dies(tmp_path: Path) -> None:
+    """kill -9 of the worker running point 0: the pool stops its other worker, whose point 1
+    checkpoints cleanly; that point continues in the next pool and finishes (it used to be
+    reported failed, "worker process died", with the killed one), point 0 alone fails."""
+    long = SLOW.replace("strain = 0.2", "strain = 0.8")  # some seconds a point: both run at the kill
+    path = tmp_path / "sweep.toml"
+    path.write_text(long + '[sweep]\n"loading.q" = [1e-3, 2e-3, 3e-3]\n', encoding="utf-8")
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "shearband", "sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"]
+    proc = subprocess.Popen(command, cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    locks = [out / f"p00{k}_q-{k + 1}e-3" / LOCK for k in (0, 1)]
+    assert wait_for(lambda: all(lock.is_file() for lock in locks) or proc.poll() is not None, 120)
+    assert wait_for(lambda: all(lock.read_text().strip() for lock in locks) or proc.poll() is not None, 30)
+    assert proc.poll() is None, "the sweep ended before its points ran"
+    os.kill(int(locks[0].read_text()), signal.SIGKILL)  # the worker running point 0
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 3, err
+    rows = table(out)
+    assert [r["status"] for r in rows] == ["failed", "finished", "finished"], err
+    assert rows[0]["reason"].startswith("worker process died")
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("shearband: sweep point loading.q=0.001 failed: worker process died")

@@ -148,8 +148,9 @@ def test_resume_reruns_only_what_is_missing(tmp_path: Path, capsys) -> None:
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGUSR2])
 def test_force_replaces_a_point_only_when_it_starts(tmp_path: Path, monkeypatch, signum: int) -> None:
     """A --force sweep stopped by a signal (SIGTERM, or any other that would end the process)
-    during its first point keeps the finished points it had not reached; --resume then reruns
-    nothing that is finished."""
+    as its first point starts keeps the finished points it had not reached, and the first point
+    stops at once (checkpointed, interrupted: it used to run to its end); --resume then continues
+    it and reruns nothing that is finished."""
     path = write(tmp_path, BASE + '[sweep]\n"loading.q" = [1e-4, 1e-3, 1e-2]\n')
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out)]) == 0
@@ -165,10 +166,14 @@ def test_force_replaces_a_point_only_when_it_starts(tmp_path: Path, monkeypatch,
     after = summaries(out)
     assert after["loading.q=0.001"] == before["loading.q=0.001"]
     assert after["loading.q=0.01"] == before["loading.q=0.01"]
-    assert after["loading.q=0.0001"] != before["loading.q=0.0001"]  # rerun from scratch
+    assert json.loads(after["loading.q=0.0001"])["status"] == "interrupted"  # started over, stopped at once
     monkeypatch.setattr(run_directory, "run_case", real)
     assert main(["sweep", str(path), "--out", str(out), "--resume"]) == 0
-    assert summaries(out) == after
+    resumed = summaries(out)
+    assert {k: v for k, v in resumed.items() if k != "loading.q=0.0001"} == {
+        k: v for k, v in after.items() if k != "loading.q=0.0001"
+    }
+    assert json.loads(resumed["loading.q=0.0001"])["status"] == "finished"
 
 
 #: Twelve one-value axes, each value a long decimal: the label is longer than a file name may be.
