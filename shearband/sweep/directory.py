@@ -89,7 +89,10 @@ def check_sweep_directory(out_dir: Path, force: bool, resume: bool) -> None:
 
 def sweep_point_names(plan: SweepPlan, out_dir: Path, resume: bool) -> list[str]:
     """Each point's directory name: :func:`~shearband.io.layout.point_names`, or with ``resume``
-    the name ``points.json`` gives the point's label (a new point: a name not taken there)."""
+    the name ``points.json`` gives the point's label (a new point: a name not taken there).
+
+    A resume whose plan lacks a point that ``points.json`` lists (another sweep file, other
+    ``--set``) is refused: it would drop that point from the sweep."""
     fresh = point_names(plan.keys, [p.values for p in plan.points])
     if not resume or not out_dir.is_dir():
         return fresh
@@ -109,6 +112,16 @@ def sweep_point_names(plan: SweepPlan, out_dir: Path, resume: bool) -> list[str]
                 source=str(out_dir),
             )
         return fresh
+    labels = {p.label for p in plan.points}
+    missing = [e.label for e in listed.points if e.label not in labels]
+    if missing:  # another sweep than the one started here: it would drop their points
+        started = f" (started from {listed.source})" if listed.source else ""
+        raise InputError(
+            f"--resume: {SWEEP_POINTS} lists {len(missing)} point{'s' if len(missing) != 1 else ''} "
+            f"this sweep does not have{started}, first {missing[0]}; resume with the sweep file and "
+            "--set it was started with, use --force to start over, or give another --out",
+            source=str(out_dir),
+        )
     by_label = {e.label: e.directory for e in listed.points}
     taken = set(by_label.values())
     names = []

@@ -61,3 +61,30 @@ def test_resume_of_a_whole_finished_sweep_reruns_nothing(tmp_path: Path) -> None
     assert main(["sweep", str(path), "--out", str(out), "--resume", "--quiet"]) == 0
     assert {p: p.read_bytes() for p in files} == files
     assert all(json.loads(v)["status"] == "finished" for v in _summaries(out).values())
+
+
+def test_resume_with_another_sweep_file_is_refused_and_changes_nothing(tmp_path: Path, capsys) -> None:
+    """Another sweep file (or --set of the axes) that lacks points the directory holds: --resume
+    used to re-index the directory silently, dropping the earlier points from points.json."""
+    first = write(tmp_path, BASE + AXIS)
+    out = tmp_path / "out"
+    assert main(["sweep", str(first), "--out", str(out), "--quiet"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    other = write(tmp_path, BASE + '[sweep]\n"initial.chi" = [0.1, 0.12]\n', "other.toml")
+    capsys.readouterr()
+    for argv in (
+        ["sweep", str(other), "--out", str(out), "--resume"],
+        ["sweep", str(first), "--out", str(out), "--resume", "--set", "sweep.loading.q=[1e-4, 1e-3]"],
+    ):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1, err
+        assert f"{out}: --resume: points.json lists " in err and f"(started from {first})" in err, err
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["p000_q-1e-4", "p001_q-1e-3", "p002_q-0.01"]
+    # a sweep extended by a value resumes: its earlier points are kept, the new one runs
+    wider = ["--set", "sweep.loading.q=[1e-4, 1e-3, 1e-2, 2e-2]"]
+    assert main(["sweep", str(first), "--out", str(out), "--resume", "--quiet", *wider]) == 0
+    points = json.loads((out / "points.json").read_text())["points"]
+    assert [p["label"] for p in points][:3] == ["loading.q=0.0001", "loading.q=0.001", "loading.q=0.01"]
+    assert [r["status"] for r in table(out)] == ["finished"] * 4
