@@ -242,11 +242,11 @@ def _check(args: argparse.Namespace) -> int:
     from .run.forecast import projected_steps_warning
 
     if "sweep" in read_toml(args.case) or any(text.strip().startswith("sweep.") for text in args.set):
-        from .sweep.plan import load_sweep_plan
+        from .sweep.plan import load_sweep_plan, strains_text
 
         plan = load_sweep_plan(args.case, args.set)
         n = len(plan.points)
-        extract = f"; extract strains {', '.join(f'{e:g}' for e in plan.extract)}" if plan.extract else ""
+        extract = f"; extract strains {strains_text(plan.extract)}" if plan.extract else ""
         print(f"{args.case}: ok (sweep of {n} point{'s' if n != 1 else ''} over {', '.join(plan.keys)}{extract})")
         for point in plan.points:
             warning = projected_steps_warning(point.case)

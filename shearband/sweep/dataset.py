@@ -40,7 +40,7 @@ import numpy as np
 from .. import __version__
 from ..io import atomic
 from ..io.layout import FIELDS_NC, SWEEP_DATASET, SWEEP_TABLE, SweepPoints, read_sweep_points
-from ..io.netcdf import netcdf4_module, read_fields
+from ..io.netcdf import netcdf4_module
 from ..io.units import attributes
 
 #: The per-point text columns of ``sweep.csv`` (not observables).
@@ -51,13 +51,17 @@ PROFILE_FIELDS = ("chi", "log10_q")
 STRAIN_TOLERANCE = 1e-9
 
 
-def _read_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+def _read_table(path: Path) -> dict[str, list[str]]:
+    """``sweep.csv`` as its columns (each a list of cells, in the rows' order); {} if absent."""
     try:
         text = atomic.read_own_text(path)
     except FileNotFoundError:
-        return [], []
-    reader = csv.DictReader(io.StringIO(text))
-    return list(reader.fieldnames or []), list(reader)
+        return {}
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:
+        return {}
+    header, body = rows[0], rows[1:]
+    return {name: [row[i] if i < len(row) else "" for row in body] for i, name in enumerate(header)}
 
 
 def _number(text: str | None) -> float:
@@ -70,6 +74,18 @@ def _number(text: str | None) -> float:
         return float(text)
     except ValueError:
         return math.nan
+
+
+#: Cells that :func:`_numbers` reads as numbers before numpy parses the rest.
+_SPELLED = {"": "nan", "true": "1", "false": "0"}
+
+
+def _numbers(cells: Sequence[str]) -> np.ndarray:
+    """A column of ``sweep.csv`` as numbers (:func:`_number` of each cell), parsed at once."""
+    try:
+        return np.array([_SPELLED.get(c.strip(), c) for c in cells], dtype=float)
+    except ValueError:  # a cell that is no number: NaN, as _number says
+        return np.array([_number(c) for c in cells], dtype=float)
 
 
 class Grid:
@@ -97,11 +113,32 @@ class Grid:
         return tuple(len(self.axes[k]) for k in self.keys) if self.product else (len(self.values),)
 
 
-def _strains(points: SweepPoints, table: list[dict[str, str]]) -> list[float]:
+def _strains(points: SweepPoints, table: dict[str, list[str]]) -> list[float]:
     if points.extract_strains:
         return list(points.extract_strains)
-    finals = sorted({_number(row.get("strain")) for row in table} - {math.nan})
+    finals = sorted({e for e in _numbers(table.get("strain", [])).tolist() if not math.isnan(e)})
     return finals[:1] if len(finals) == 1 else [math.nan]
+
+
+def match_strains(strains: Any, targets: Any, last: bool = False) -> np.ndarray:
+    """For each of ``targets``, the index in ``strains`` (increasing: the frames' strains) of the
+    first frame at it (``last``: the last), within :data:`STRAIN_TOLERANCE` of it; -1 where none.
+
+    One sorted search for all of them: O((frames + targets) log frames).
+    """
+    strains = np.asarray(strains, dtype=float)
+    targets = np.asarray(targets, dtype=float)
+    if not strains.size:
+        return np.full(targets.shape, -1, dtype=np.int64)
+    order = np.argsort(strains, kind="stable")
+    ordered = strains[order]
+    with np.errstate(invalid="ignore"):
+        tolerance = STRAIN_TOLERANCE * np.maximum(np.abs(targets), 1e-12)
+        low = np.searchsorted(ordered, targets - tolerance, side="left")
+        high = np.searchsorted(ordered, targets + tolerance, side="right")
+    found = high > low
+    pick = np.where(found, high - 1 if last else low, 0)
+    return np.where(found, order[np.minimum(pick, strains.size - 1)], -1)
 
 
 def fields_fingerprint(path: Path) -> str | None:
@@ -118,36 +155,67 @@ def fields_fingerprint(path: Path) -> str | None:
     return value if isinstance(value, str) else None
 
 
-def _profiles(
-    sweep_dir: Path, points: SweepPoints, strains: list[float], fingerprints: Mapping[str, str]
-) -> tuple[np.ndarray | None, dict[int, dict[str, np.ndarray]], str]:
-    """``(y, {point: {field: (extract, y)}}, note)`` from the points' ``fields.nc`` (each only
-    if it was written by the point's case, where ``fingerprints`` gives the point's)."""
-    y: np.ndarray | None = None
-    found: dict[int, dict[str, np.ndarray]] = {}
-    for k, entry in enumerate(points.points):
-        path = sweep_dir / entry.directory / FIELDS_NC
-        if not path.is_file() or atomic.is_link(path):
-            continue
-        expected = fingerprints.get(entry.directory)
-        if expected is not None and fields_fingerprint(path) != expected:
-            continue  # another case's run: not this point's profile
+class _Profiles:
+    """Where the profiles come from: per point (its index) the ``fields.nc`` of its case and its
+    frames at the extract strains; ``y`` the points' cells (None with ``note`` saying why)."""
+
+    def __init__(self, sweep_dir: Path, points: SweepPoints, strains: list[float], fingerprints: Mapping[str, str]):
+        self.y: np.ndarray | None = None
+        self.note = ""
+        self.sources: dict[int, tuple[Path, np.ndarray]] = {}
+        netCDF4 = netcdf4_module()
+        for k, entry in enumerate(points.points):
+            path = sweep_dir / entry.directory / FIELDS_NC
+            if not path.is_file() or atomic.is_link(path):
+                continue
+            expected = fingerprints.get(entry.directory)
+            try:
+                ds = netCDF4.Dataset(path, "r")
+            except (OSError, RuntimeError):
+                continue
+            try:
+                ds.set_auto_mask(False)
+                if expected is not None and _attribute(ds, "case_fingerprint") != expected:
+                    continue  # another case's run: not this point's profiles
+                y, strain = np.array(ds.variables["y"][:]), np.array(ds.variables["strain"][:])
+            except (KeyError, IndexError, OSError, RuntimeError):
+                continue
+            finally:
+                ds.close()
+            if self.y is None:
+                self.y = y
+            elif y.shape != self.y.shape or not np.array_equal(y, self.y):
+                self.y, self.note, self.sources = None, "omitted: the points' cells differ", {}
+                return
+            self.sources[k] = (path, match_strains(strain, strains, last=True))
+        if self.y is None:
+            self.note = "omitted: no point has a fields.nc"
+
+    def of(self, k: int, names: Sequence[str]) -> dict[str, np.ndarray]:
+        """Point ``k``'s ``names`` fields at the extract strains, ``(extract, y)`` (NaN where it has
+        no frame), read from its ``fields.nc``: those frames only."""
+        path, frames = self.sources[k]
+        assert self.y is not None
+        hit = frames >= 0
+        wanted = np.unique(frames[hit])
+        out = {name: np.full((frames.size, self.y.size), np.nan) for name in names}
         try:
-            data = read_fields(path)
-        except (OSError, ValueError):
-            continue
-        if y is None:
-            y = data["y"]
-        elif data["y"].shape != y.shape or not np.array_equal(data["y"], y):
-            return None, {}, "omitted: the points' cells differ"
-        grids = {name: np.full((len(strains), y.size), np.nan) for name in PROFILE_FIELDS if name in data}
-        for j, strain in enumerate(strains):
-            hits = np.flatnonzero(np.abs(data["strain"] - strain) <= STRAIN_TOLERANCE * max(abs(strain), 1e-12))
-            if hits.size:
-                for name, grid in grids.items():
-                    grid[j] = data[name][hits[-1]]
-        found[k] = grids
-    return y, found, "" if y is not None else "omitted: no point has a fields.nc"
+            ds = netcdf4_module().Dataset(path, "r")
+        except (OSError, RuntimeError):
+            return out
+        try:
+            ds.set_auto_mask(False)
+            for name in names:
+                if name in ds.variables and wanted.size:
+                    values = np.array(ds.variables[name][wanted, :])
+                    out[name][hit] = values[np.searchsorted(wanted, frames[hit])]
+        finally:
+            ds.close()
+        return out
+
+
+def _attribute(ds: Any, name: str) -> Any:
+    return ds.getncattr(name) if name in ds.ncattrs() else None
 
 
 def _coordinate(ds: Any, key: str, values: list[Any]) -> None:
@@ -209,42 +277,44 @@ def sweep_dataset_bytes(sweep_dir: Path, fingerprints: Mapping[str, str] | None 
     points = read_sweep_points(sweep_dir)
     if points is None:
         return None
-    columns, table = _read_table(sweep_dir / SWEEP_TABLE)
+    table = _read_table(sweep_dir / SWEEP_TABLE)
     keys = [k for k in points.keys if k]
     grid = Grid(keys, [p.values for p in points.points])
     strains = _strains(points, table)
-    y, profiles, note = _profiles(sweep_dir, points, strains, fingerprints or {})
-    observables = [c for c in columns if c not in (*keys, *TEXT_COLUMNS)]
+    profiles = _Profiles(sweep_dir, points, strains, fingerprints or {})
+    observables = [c for c in table if c not in (*keys, *TEXT_COLUMNS)]
+    # each row's place: its point (its spot in the grid) and its extract strain
     index = {p.directory: k for k, p in enumerate(points.points)}
-    numbers = {c: np.full((*grid.shape, len(strains)), np.nan) for c in observables}
-    texts = {c: np.full(grid.shape, "", dtype=object) for c in TEXT_COLUMNS}
-    flags = {
-        c
-        for c in observables
-        if table
-        and all(r.get(c) in ("true", "false", "") for r in table)
-        and any(r.get(c) in ("true", "false") for r in table)
-    }
+    ks = [index.get(name, -1) for name in table.get("directory", [])]
+    rows = np.array([i for i, k in enumerate(ks) if k >= 0], dtype=np.int64)
     seen: dict[int, int] = {}
-    for row in table:
-        k = index.get(row.get("directory", ""))
-        if k is None:
-            continue
-        spot = grid.spots[k]
-        j = seen.get(k, 0)
-        seen[k] = j + 1
-        for c in TEXT_COLUMNS:
-            texts[c][spot] = row.get(c) or ""
-        strain = _number(row.get("strain"))
-        at = next((i for i, e in enumerate(strains) if math.isclose(e, strain, rel_tol=STRAIN_TOLERANCE)), j)
-        if at < len(strains):
-            for c in observables:
-                numbers[c][(*spot, at)] = _number(row.get(c))
+    order = []  # a row without its strain is placed by its order among its point's rows
+    for i in rows:
+        order.append(seen.get(ks[i], 0))
+        seen[ks[i]] = order[-1] + 1
+    places = match_strains(strains, _numbers(table.get("strain", []))[rows]) if rows.size else rows
+    at = np.where(places >= 0, places, np.array(order, dtype=np.int64))
+    spots = np.array([grid.spots[ks[i]] for i in rows], dtype=np.int64).reshape(rows.size, len(grid.shape))
+    inside = at < len(strains)
+    cell = tuple(spots.T)
+    place = (*spots[inside].T, at[inside])
+    texts = {c: np.full(grid.shape, "", dtype=object) for c in TEXT_COLUMNS}
+    for c in TEXT_COLUMNS:
+        if c in table and rows.size:
+            texts[c][cell] = np.array([table[c][i] for i in rows], dtype=object)
+    numbers = {c: np.full((*grid.shape, len(strains)), np.nan) for c in observables}
+    flags = set()
+    for c in observables:
+        cells = table[c]
+        if cells and set(cells) <= {"true", "false", ""} and set(cells) & {"true", "false"}:
+            flags.add(c)
+        if rows.size:
+            numbers[c][place] = _numbers(cells)[rows][inside]
     with tempfile.TemporaryDirectory(prefix="shearband-nc-") as scratch:
         path = Path(scratch) / SWEEP_DATASET
         ds = netCDF4.Dataset(path, "w", format="NETCDF4")
         try:
-            _define(ds, grid, points, strains, y, note)
+            _define(ds, grid, points, strains, profiles.y, profiles.note)
             dims = (*grid.dims, "extract_strain")
             for c in TEXT_COLUMNS:
                 var = ds.createVariable(c, str, grid.dims)
@@ -261,15 +331,14 @@ def sweep_dataset_bytes(sweep_dir: Path, fingerprints: Mapping[str, str] | None 
                     var = ds.createVariable(c, "f8", dims, fill_value=np.nan)
                     var[...] = numbers[c]
                     var.setncatts(attributes(c))
-            if y is not None:
+            if profiles.y is not None:
+                variables = {}
                 for name in PROFILE_FIELDS:
-                    grid_values = np.full((*grid.shape, len(strains), y.size), np.nan)
-                    for k, fields in profiles.items():
-                        if name in fields:
-                            grid_values[grid.spots[k]] = fields[name]
-                    var = ds.createVariable(name, "f8", (*dims, "y"), fill_value=np.nan, zlib=True)
-                    var[...] = grid_values
-                    var.setncatts(attributes(name))
+                    variables[name] = ds.createVariable(name, "f8", (*dims, "y"), fill_value=np.nan, zlib=True)
+                    variables[name].setncatts(attributes(name))
+                for k in profiles.sources:  # one point's profiles in memory at a time
+                    for name, values in profiles.of(k, PROFILE_FIELDS).items():
+                        variables[name][grid.spots[k]] = values
         finally:
             ds.close()
         return path.read_bytes()

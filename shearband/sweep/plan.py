@@ -82,6 +82,14 @@ class SweepPlan:
     extract: tuple[float, ...] = ()
 
 
+def strains_text(strains: Iterable[float], most: int = 8) -> str:
+    """Strains as a message lists them: all of a few, else the first ones, the last and the count."""
+    values = [f"{e:g}" for e in strains]
+    if len(values) <= most:
+        return ", ".join(values)
+    return f"{', '.join(values[: most - 2])}, ..., {values[-1]} ({len(values)} strains)"
+
+
 # ----------------------------------------------------------------------------- the [sweep] table
 
 

@@ -24,7 +24,7 @@ from ..errors import one_line
 from ..io.atomic import atomic_write_text, is_link
 from ..io.history import read_history
 from ..io.layout import FIELDS_NC, HISTORY, SUMMARY, SWEEP_TABLE, read_summary
-from .dataset import fields_fingerprint
+from .dataset import fields_fingerprint, match_strains
 from .plan import SweepPlan, SweepPoint
 from .result import PointOutcome
 
@@ -94,15 +94,13 @@ def _history(directory: Path) -> dict[str, np.ndarray]:
         return {}
 
 
-def _row_at(history: dict[str, np.ndarray], strain: float) -> dict[str, float]:
-    """The history row at ``strain`` (frames fall on extract strains exactly), or {}."""
-    strains = history.get("strain")
-    if strains is None or not len(strains):
-        return {}
-    hits = np.flatnonzero(np.abs(strains - strain) <= 1e-9 * max(abs(strain), 1e-12))
-    if not len(hits):
-        return {}
-    return {name: float(column[hits[0]]) for name, column in history.items()}
+def _rows_at(history: dict[str, np.ndarray], strains: tuple[float, ...]) -> list[dict[str, float]]:
+    """The history row at each of ``strains`` (frames fall on extract strains exactly), or {}."""
+    column = history.get("strain")
+    if column is None or not len(column):
+        return [{} for _ in strains]
+    frames = match_strains(column, strains)
+    return [{name: float(values[i]) for name, values in history.items()} if i >= 0 else {} for i in frames]
 
 
 def _history_cell(name: str, value: float | None) -> Any:
@@ -132,7 +130,8 @@ class SweepTable:
         self.plan, self.out, self.names = plan, out_dir, names
         self.outcomes: dict[int, PointOutcome] = {}
         self.columns = [*plan.keys, *OBSERVABLES, *TRAILER]
-        self._done_rows: dict[int, list[dict[str, Any]]] = {}  # a point's files are read once
+        #: each point's rows as sweep.csv text: a point's files are read, and its rows written, once
+        self._lines: dict[int, str] = {}
 
     @property
     def path(self) -> Path:
@@ -166,7 +165,7 @@ class SweepTable:
             resumable=resumable,
         )
         self.outcomes[index] = outcome
-        self._done_rows[index] = self._rows(point, outcome, summary)
+        self._lines[index] = self._text(self._rows(point, outcome, summary))
         return outcome
 
     def outcome(self, index: int) -> PointOutcome:
@@ -184,8 +183,7 @@ class SweepTable:
         reason = outcome.reason if outcome is not None else ""
         strains = self.plan.extract or (point.case.loading.strain,)
         rows = []
-        for strain in strains:
-            found = _row_at(history, strain)
+        for strain, found in zip(strains, _rows_at(history, strains)):
             row: dict[str, Any] = {**point.values, "strain": strain}
             row.update({k: _history_cell(k, found.get(k)) for k in HISTORY_OBSERVABLES})
             row.update({k: _dig(summary, "band", k) for k in BAND_KEYS})
@@ -203,15 +201,23 @@ class SweepTable:
             rows.append(row)
         return rows
 
-    def write(self) -> None:
-        """Write ``sweep.csv`` atomically (never through a link)."""
+    def _text(self, rows: list[dict[str, Any]] | None = None) -> str:
+        """``rows`` as lines of sweep.csv (None: its header line)."""
         buffer = io.StringIO()
         writer = csv.DictWriter(buffer, self.columns, lineterminator="\n", extrasaction="ignore")
-        writer.writeheader()
+        if rows is None:
+            writer.writeheader()
+        for row in rows or ():
+            writer.writerow({k: _cell(v) for k, v in row.items()})
+        return buffer.getvalue()
+
+    def write(self) -> None:
+        """Write ``sweep.csv`` atomically (never through a link)."""
         for point in self.plan.points:
-            for row in self._done_rows.get(point.index) or self._rows(point, None, None):
-                writer.writerow({k: _cell(v) for k, v in row.items()})
-        atomic_write_text(self.path, buffer.getvalue(), follow=False)
+            if point.index not in self._lines:  # pending: its rows change only when it is recorded
+                self._lines[point.index] = self._text(self._rows(point, None, None))
+        text = self._text() + "".join(self._lines[p.index] for p in self.plan.points)
+        atomic_write_text(self.path, text, follow=False)
 
 
 def _cell(value: Any) -> str:
