@@ -171,7 +171,7 @@ class StopWatch(Progress):
             self._check()
 
 
-def warm_up(cases: Sequence[Case] = ()) -> int:
+def warm_up(cases: Sequence[Case] = (), stop: StopRequest | None = None) -> int:
     """Pay in this process what a point pays on the first run of its process only.
 
     A run of :data:`WARM_CASE` (into a temporary directory, removed after)
@@ -180,7 +180,8 @@ def warm_up(cases: Sequence[Case] = ()) -> int:
     :class:`~shearband.physics.params.Parameters`), its chihat table and the
     homogeneous theory at its first point's ``q_b``.  Never raises: what
     fails here is left for the point to pay (and report).  Returns the
-    number of materials warmed.
+    number of materials warmed.  A stop signal that the warm-up's run takes
+    is kept in ``stop`` (the warm-up then ends there).
     """
     from ..case.validation import case_from_dict
     from ..physics.chihat_table import chihat_table
@@ -190,11 +191,11 @@ def warm_up(cases: Sequence[Case] = ()) -> int:
     try:
         with tempfile.TemporaryDirectory(prefix="shearband-warm-") as tmp:
             outcome = run_case(case_from_dict(WARM_CASE, "warm-up"), Path(tmp) / "run")
-        if outcome.status == "interrupted":  # a stop signal, caught by the warm-up's run: kept
-            _worker_stop.request(outcome.exit_code - 128)
+        if outcome.status == "interrupted" and stop is not None:  # a stop signal its run took: kept
+            stop.request(outcome.exit_code - 128)
     except Exception:  # noqa: BLE001 - a warm-up that fails costs the first point its set-up, no more
         pass
-    if _worker_stop.signum is not None:
+    if stop is not None and stop.signum is not None:
         return 0
     warmed: set[Any] = set()
     for case in cases:
@@ -228,7 +229,7 @@ def worker_init(parent: int, warm: Sequence[Case] = (), threads: int | None = No
         except (OSError, AttributeError):
             pass  # the watcher below still notices
     threading.Thread(target=_watch_parent, args=(parent,), name="shearband-parent-watch", daemon=True).start()
-    warm_up(warm)
+    warm_up(warm, _worker_stop)
     if _orphaned.is_set():  # the sweep died while this worker warmed up
         os._exit(128 + signal.SIGTERM)
     if _worker_stop.signum is not None:  # told to stop while it warmed up: it takes no point
