@@ -80,7 +80,7 @@ import threading
 import warnings
 from collections import deque
 from collections.abc import Iterator
-from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Future, wait
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Executor, Future, wait
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -288,6 +288,7 @@ def _loop(
 ) -> None:
     queue = deque(i for i, a in enumerate(actions) if a != "done")
     running: dict[Future, int] = {}
+    pools: dict[Future, Executor] = {}  # the executor each running point was given to
     stamps: dict[int, tuple[int, int] | None] = {}  # each point's summary.json when it was submitted
     executor = backend.new_executor()
     reporter.begin(len(plan.points), done)
@@ -315,17 +316,21 @@ def _loop(
                     job["stop"] = stop
                 stamps[index] = _stamp(out_dir / names[index] / SUMMARY)
                 try:
-                    running[executor.submit(run_point, job)] = index
+                    future = executor.submit(run_point, job)
                 except BrokenExecutor:
                     queue.appendleft(index)
                     executor = backend.new_executor()
+                else:
+                    running[future], pools[future] = index, executor
             finished, _ = wait(list(running), timeout=0.2, return_when=FIRST_COMPLETED)
-            broken = any(_broke(f) for f in finished)
+            broken = any(_broke(f) and pools[f] is executor for f in finished)
             if broken:  # the pool's other workers checkpoint their points and end: then all are done
                 backend.retire()
+                wait([f for f in running if pools[f] is executor], timeout=backends.GRACE_S)
                 finished = {f for f in running if f.done()}
             for future in finished:
                 index = running.pop(future)
+                pools.pop(future)
                 try:
                     result = future.result()
                 except BrokenExecutor as exc:
