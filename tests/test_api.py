@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import shearband
+from shearband.api import ArgumentError
 from shearband.errors import InputError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -134,7 +135,7 @@ def test_a_wrong_type_is_one_line_naming_the_argument(tmp_path, monkeypatch, cal
     TypeError from deep inside (``overrides="a=b"`` used to be read letter by letter, a bytes
     ``out`` to fail in pathlib); nothing is created."""
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(shearband.api.ArgumentError) as caught:
+    with pytest.raises(ArgumentError) as caught:
         call()
     text = str(caught.value)
     assert isinstance(caught.value, InputError) and isinstance(caught.value, TypeError)
