@@ -2,6 +2,7 @@
 package exports them (imported on first use, so that ``import shearband`` stays light)."""
 
 API: tuple[str, ...] = (
+    "ArgumentError",
     "Case",
     "FitResult",
     "LinearPrediction",

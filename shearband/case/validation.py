@@ -223,8 +223,9 @@ def _sections(data: Any) -> dict[str, dict[str, Any]]:
 def _parameters(values: dict[str, dict[str, Any]]) -> Parameters:
     overrides = {k: values["material"][k] for k in MATERIAL_KEYS if values["material"][k] is not None}
     overrides.update({k: values["tapping"][k] for k in TAPPING_KEYS if values["tapping"][k] is not None})
+    material, tapping = values["material"]["preset"], values["tapping"]["preset"]
     try:
-        return make_parameters(values["material"]["preset"], values["tapping"]["preset"], overrides)
+        return make_parameters(material, tapping, overrides)
     except ParameterError as err:
         name = err.key or ""
         if name in ("material", "tapping"):
@@ -233,7 +234,19 @@ def _parameters(values: dict[str, dict[str, Any]]) -> Parameters:
             key = f"tapping.{name}"
         else:
             key = f"material.{name}"
-        raise ParameterError(err.message, key=key) from None
+        if name in overrides and not _valid_alone(material, tapping, name, overrides[name]):
+            raise ParameterError(err.message, key=key) from None
+        # a rule between parameters (theta < chihat0, ...): it reads every one of them
+        raise CrossKeyError(err.message, key=key, involved=(key, "material", "tapping")) from None
+
+
+def _valid_alone(material: str, tapping: str, name: str, value: Any) -> bool:
+    """Whether the presets with only ``name = value`` changed are valid parameters."""
+    try:
+        make_parameters(material, tapping, {name: value})
+    except ParameterError:
+        return False
+    return True
 
 
 def _loading(
@@ -270,11 +283,15 @@ def _loading(
         experiment = ExperimentSpec(**values["experiment"])
         q = experiment.q_from_omega(omega)
         if not MIN_RATE <= q < params.q0:
+            if q >= params.q0:
+                bound = f"must be < q0 = {params.q0:g} (material.q0: at and above it eq:vft has no chihat)"
+            else:
+                bound = (
+                    f"must be >= {MIN_RATE:g} (slower, t = strain/q_b outgrows the steps the clock "
+                    "resolves in double precision)"
+                )
             raise CrossKeyError(
-                f"gives q = tau*cell_radius*omega/band_height = {q:.4g} "
-                f"(tau = {experiment.tau:.4g} s), which must be in [{MIN_RATE:g}, q0 = "
-                f"{params.q0:g}) (slower, t = strain/q_b outgrows the steps the clock "
-                "resolves in double precision)",
+                f"gives q = tau*cell_radius*omega/band_height = {q:.4g} (tau = {experiment.tau:.4g} s), which {bound}",
                 key="loading.omega",
                 involved=("loading.omega", "experiment", "material.q0", "material.preset"),
             )

@@ -21,9 +21,10 @@ import numpy as np
 
 from ..case.validation import Case
 from ..errors import one_line
-from ..io.atomic import atomic_write_text
+from ..io.atomic import atomic_write_text, is_link
 from ..io.history import read_history
-from ..io.layout import HISTORY, SWEEP_TABLE, read_summary
+from ..io.layout import FIELDS_NC, HISTORY, SUMMARY, SWEEP_TABLE, read_summary
+from .dataset import fields_fingerprint, match_strains
 from .plan import SweepPlan, SweepPoint
 from .result import PointOutcome
 
@@ -65,6 +66,22 @@ def point_summary(directory: Path, case: Case) -> dict[str, Any] | None:
     return summary
 
 
+def foreign_files(directory: Path, case: Case) -> str:
+    """What in a point's directory was written by another case than the point's (its
+    ``summary.json``, its ``fields.nc``: ``"summary.json and fields.nc"``), or ""."""
+    fingerprint = case.fingerprint()
+    foreign = []
+    summary = read_summary(directory)
+    if summary is not None and summary.get("fingerprint") != fingerprint:
+        foreign.append(SUMMARY)
+    fields = directory / FIELDS_NC
+    if fields.is_file() and not is_link(fields):
+        written_by = fields_fingerprint(fields)
+        if written_by is not None and written_by != fingerprint:
+            foreign.append(FIELDS_NC)
+    return " and ".join(foreign)
+
+
 def stop_reason(summary: dict[str, Any]) -> str:
     """Why a run ended early, from its summary (``reason: detail``), or ""."""
     return one_line(": ".join(str(summary[k]) for k in ("reason", "detail") if summary.get(k)))
@@ -77,15 +94,13 @@ def _history(directory: Path) -> dict[str, np.ndarray]:
         return {}
 
 
-def _row_at(history: dict[str, np.ndarray], strain: float) -> dict[str, float]:
-    """The history row at ``strain`` (frames fall on extract strains exactly), or {}."""
-    strains = history.get("strain")
-    if strains is None or not len(strains):
-        return {}
-    hits = np.flatnonzero(np.abs(strains - strain) <= 1e-9 * max(abs(strain), 1e-12))
-    if not len(hits):
-        return {}
-    return {name: float(column[hits[0]]) for name, column in history.items()}
+def _rows_at(history: dict[str, np.ndarray], strains: tuple[float, ...]) -> list[dict[str, float]]:
+    """The history row at each of ``strains`` (frames fall on extract strains exactly), or {}."""
+    column = history.get("strain")
+    if column is None or not len(column):
+        return [{} for _ in strains]
+    frames = match_strains(column, strains)
+    return [{name: float(values[i]) for name, values in history.items()} if i >= 0 else {} for i in frames]
 
 
 def _history_cell(name: str, value: float | None) -> Any:
@@ -115,7 +130,8 @@ class SweepTable:
         self.plan, self.out, self.names = plan, out_dir, names
         self.outcomes: dict[int, PointOutcome] = {}
         self.columns = [*plan.keys, *OBSERVABLES, *TRAILER]
-        self._done_rows: dict[int, list[dict[str, Any]]] = {}  # a point's files are read once
+        #: each point's rows as sweep.csv text: a point's files are read, and its rows written, once
+        self._lines: dict[int, str] = {}
 
     @property
     def path(self) -> Path:
@@ -130,6 +146,11 @@ class SweepTable:
         point = self.plan.points[index]
         directory = self.out / self.names[index]
         summary = point_summary(directory, point.case)
+        if status is None and summary is None:  # the run ended without a summary of this case
+            status = "failed"
+            if reason is None:
+                other = read_summary(directory) is not None
+                reason = f"its {SUMMARY} is another case's" if other else f"it left no {SUMMARY}"
         status = status or _dig(summary, "status") or "failed"
         if reason is None:
             reason = stop_reason(summary) if summary is not None and status == "stopped" else ""
@@ -144,7 +165,7 @@ class SweepTable:
             resumable=resumable,
         )
         self.outcomes[index] = outcome
-        self._done_rows[index] = self._rows(point, outcome, summary)
+        self._lines[index] = self._text(self._rows(point, outcome, summary))
         return outcome
 
     def outcome(self, index: int) -> PointOutcome:
@@ -162,8 +183,7 @@ class SweepTable:
         reason = outcome.reason if outcome is not None else ""
         strains = self.plan.extract or (point.case.loading.strain,)
         rows = []
-        for strain in strains:
-            found = _row_at(history, strain)
+        for strain, found in zip(strains, _rows_at(history, strains)):
             row: dict[str, Any] = {**point.values, "strain": strain}
             row.update({k: _history_cell(k, found.get(k)) for k in HISTORY_OBSERVABLES})
             row.update({k: _dig(summary, "band", k) for k in BAND_KEYS})
@@ -181,15 +201,23 @@ class SweepTable:
             rows.append(row)
         return rows
 
-    def write(self) -> None:
-        """Write ``sweep.csv`` atomically (never through a link)."""
+    def _text(self, rows: list[dict[str, Any]] | None = None) -> str:
+        """``rows`` as lines of sweep.csv (None: its header line)."""
         buffer = io.StringIO()
         writer = csv.DictWriter(buffer, self.columns, lineterminator="\n", extrasaction="ignore")
-        writer.writeheader()
+        if rows is None:
+            writer.writeheader()
+        for row in rows or ():
+            writer.writerow({k: _cell(v) for k, v in row.items()})
+        return buffer.getvalue()
+
+    def write(self) -> None:
+        """Write ``sweep.csv`` atomically (never through a link)."""
         for point in self.plan.points:
-            for row in self._done_rows.get(point.index) or self._rows(point, None, None):
-                writer.writerow({k: _cell(v) for k, v in row.items()})
-        atomic_write_text(self.path, buffer.getvalue(), follow=False)
+            if point.index not in self._lines:  # pending: its rows change only when it is recorded
+                self._lines[point.index] = self._text(self._rows(point, None, None))
+        text = self._text() + "".join(self._lines[p.index] for p in self.plan.points)
+        atomic_write_text(self.path, text, follow=False)
 
 
 def _cell(value: Any) -> str:
