@@ -62,7 +62,7 @@ ROWS = "omega [rad/s],thickness_change [mm],sigma [mm]\n0.01,0.0,0.001\n"
         (
             ROWS + "1e6,0.01,0.001\n",
             "row 2 (line 3), column omega: gives q = tau*cell_radius*omega/band_height = 1590 (tau = 0.0001673 s), "
-            "which must be in [1e-12, q0 = 2)",
+            "which must be < q0 = 2",
         ),
     ],
     ids=[

@@ -144,4 +144,4 @@ def test_a_point_stopped_with_its_pool_continues_when_another_worker_dies(tmp_pa
     assert [r["status"] for r in rows] == ["failed", "finished", "finished"], err
     assert rows[0]["reason"].startswith("worker process died")
     lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("shearband: sweep point loading.q=0.001 failed: worker process died")
+    assert len(lines) == 1 and lines[0].startswith("shearband: error: sweep point loading.q=0.001 failed: worker process died")
