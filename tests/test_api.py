@@ -39,6 +39,7 @@ def test_the_examples_of_docs_api_run(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "runs" / "band_life_short" / "sweep.csv").is_file()
 
 
+@pytest.mark.system
 def test_import_is_light():
     """``import shearband`` alone does not import the solver (the interface loads on first use)."""
     import subprocess

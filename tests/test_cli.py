@@ -66,6 +66,7 @@ def test_a_signal_during_homogeneous_out_leaves_no_temporary_file(tmp_path: Path
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.system
 def test_view_is_a_command_with_its_help(capsys):
     """``shearband view`` is listed by ``--help`` and says what it writes and its options."""
     with pytest.raises(SystemExit) as stop:

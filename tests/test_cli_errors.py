@@ -83,6 +83,7 @@ def test_homogeneous_streams_its_rows(tmp_path: Path, capsys) -> None:
     assert capsys.readouterr().out.splitlines() == rows
 
 
+@pytest.mark.system
 @pytest.mark.parametrize(
     "args",
     [
@@ -135,6 +136,7 @@ def test_a_case_file_over_the_size_limit_is_refused_before_parsing(tmp_path: Pat
     capsys.readouterr()
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom"])
 def test_an_endless_device_as_case_file_ends_at_once(device: str) -> None:
     """``check /dev/zero`` read forever with growing memory; now at most the limit + 1 bytes are read."""
@@ -181,6 +183,7 @@ def test_lengths_whose_grid_or_seed_overflow_are_refused_with_the_key(capsys, ov
     assert f"--set: {key}: must be" in err and "1e+06 grain diameters" in err, err
 
 
+@pytest.mark.slow
 def test_lengths_at_the_bounds_run(tmp_path: Path) -> None:
     """The extremes of the accepted lengths run to the end (no overflow in the grid or the seed)."""
     for n, sets in enumerate(

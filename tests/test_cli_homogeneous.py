@@ -180,6 +180,7 @@ def test_bad_set_names_the_parameter(capsys):
         assert code == 2 and name in err and "--set" in err
 
 
+@pytest.mark.system
 def test_console_script(tmp_path: Path):
     """The installed console script runs, writes the CSV, and fails with exit 2 and one line."""
     script = Path(sys.executable).with_name("shearband")

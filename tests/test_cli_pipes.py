@@ -7,7 +7,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from run_helpers import SMALL, cli, write_case
+
+pytestmark = pytest.mark.system
 
 SWEEP = SMALL.replace("strain = 0.02", "strain = 0.004") + '\n[sweep]\n"loading.q" = [1e-3, 2e-3]\n'
 

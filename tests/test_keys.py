@@ -41,6 +41,7 @@ def test_the_units_agree_with_the_written_quantities_table() -> None:
         assert SCHEMA[section][key].units == quantity.units, dotted
 
 
+@pytest.mark.system
 def test_the_command_prints_the_listing() -> None:
     result = cli("keys")
     assert result.returncode == 0 and result.stderr == ""

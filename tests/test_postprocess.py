@@ -85,6 +85,7 @@ def test_the_import_check_can_fail(tmp_path):
     assert not imports(script) <= PUBLIC
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("script", SCRIPTS, ids=[p.stem for p in SCRIPTS])
 def test_help_prints_usage_and_runs_nothing(script, tmp_path):
     """``python postprocess/X.py --help`` exits 0 at once with its usage, and writes no file."""
@@ -223,6 +224,7 @@ def run_script(name: str, *args: str) -> str:
     return result.stdout
 
 
+@pytest.mark.system
 def test_runs_are_read_from_fields_nc(common, sweep):
     """A point read through _common equals the same run in memory (the files hold what the run computed)."""
     run = common.Run(common.run_directory(sweep, "tapping.preset=off,loading.q=1e-2"))
@@ -236,6 +238,7 @@ def test_runs_are_read_from_fields_nc(common, sweep):
     assert run.band == dict(again.band)
 
 
+@pytest.mark.system
 def test_band_figures_and_study_draw_from_the_sweep(sweep, tmp_path):
     """band_figures.py prints W/L at the extract strains from sweep.nc (nan: no band) and draws its figures."""
     out = run_script("band_figures.py", str(sweep), "--out", str(tmp_path), "--format", "svg")
@@ -265,6 +268,7 @@ def test_band_figures_widths_match_the_points(common, sweep, tmp_path):
     assert checked >= 4
 
 
+@pytest.mark.system
 def test_run_figures_draw_one_point(sweep, tmp_path):
     """kymograph, profiles and the layer strip draw one point found by its swept values."""
     point = ["--point", "tapping.preset=off,loading.q=0.001"]

@@ -72,6 +72,7 @@ _SETTINGS = dict(
 
 
 # No shrinking by default: a hang found costs its watchdog once, not once per shrink step.
+@pytest.mark.slow
 @settings(max_examples=150, phases=(Phase.explicit, Phase.generate), **_SETTINGS)
 @given(sets=overrides)
 def test_random_overrides_keep_the_promises(workspace: Path, sets: list[str]) -> None:

@@ -143,6 +143,7 @@ def _pyvista_renders() -> bool:
 needs_pyvista_rendering = pytest.mark.skipif(not _pyvista_renders(), reason="pyvista cannot render off screen here")
 
 
+@pytest.mark.system
 @needs_pyvista_rendering
 def test_pyvista_renders_the_four_panels(run_dir: Path, tmp_path: Path) -> None:
     png = tmp_path / "view.png"

@@ -53,6 +53,7 @@ def test_a_case_file_below_the_rate_names_the_file(capsys, tmp_path):
     assert err.count("\n") == 1 and f"{case}: loading.q: must be >= 1e-12" in err, err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("setting", [f"loading.q={MIN_RATE!r}", f"loading.omega={1.0001 * MIN_RATE / Q_PER_OMEGA!r}"])
 def test_the_slowest_rate_runs_to_the_end(capsys, tmp_path, setting):
     """At the bound the small layer runs to its strain (t = 2e10 tau): exit 0, status finished."""

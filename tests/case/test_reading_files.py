@@ -25,6 +25,7 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("command", ["check", "run", "sweep"])
 def test_a_fifo_is_refused_without_waiting(tmp_path, command):
     fifo = tmp_path / "f.toml"
@@ -57,6 +58,7 @@ def test_a_link_to_a_case_file_is_read(tmp_path):
     assert read_toml(link) == read_toml(CASE)
 
 
+@pytest.mark.system
 def test_an_empty_name_is_named(tmp_path):
     result = _cli("check", "", cwd=tmp_path)
     assert result.returncode == 2

@@ -44,6 +44,8 @@ from shearband.solvers.fipy import FipyBDF2, FipyStepper
 from shearband.solvers.implicit import BackwardEuler
 from shearband.solvers.settings import SolverSettings, Sweeps
 
+pytestmark = pytest.mark.system
+
 #: The default tolerance-relative stop of adaptive FiPy sweeps (``numerics.sweep_fraction``).
 SWEEP_FRACTION = Sweeps().sweep_fraction
 #: Relative agreement asked of FiPy against native backward Euler and BDF2 (see module docstring).

@@ -138,7 +138,10 @@ def test_spatial_order_native_bdf2(overburden):
 
 
 @pytest.mark.parametrize("overburden", [0.0, OVERBURDEN], ids=["uniform", "overburden"])
-@pytest.mark.parametrize("backend,mode", [("native", "elastic"), ("native", "rigid"), ("fipy", "elastic")])
+@pytest.mark.parametrize(
+    "backend,mode",
+    [("native", "elastic"), ("native", "rigid"), pytest.param("fipy", "elastic", marks=pytest.mark.system)],
+)
 def test_spatial_order_backward_euler_time_discrete(backend, mode, overburden):
     """Second order in dy with no time error at all (time-discrete MMS).
 

@@ -65,7 +65,11 @@ def references() -> dict[str, np.ndarray]:
     return {mode: advance("native", "bdf2", mode, rtol=1e-9, atol=1e-12) for mode in ("elastic", "rigid")}
 
 
-@pytest.mark.parametrize("backend, name, mode", ENTRIES, ids=[f"{b}-{n}-{m}" for b, n, m in ENTRIES])
+@pytest.mark.parametrize(
+    "backend, name, mode",
+    [pytest.param(*e, marks=pytest.mark.system) if e[0] == "fipy" else e for e in ENTRIES],
+    ids=[f"{b}-{n}-{m}" for b, n, m in ENTRIES],
+)
 def test_every_entry_advances_a_small_layer(backend, name, mode, references):
     """The integrator of each entry carries the banded layer to t = 2 within 1e-3 of the reference."""
     u = advance(backend, name, mode)

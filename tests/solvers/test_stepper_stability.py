@@ -235,6 +235,7 @@ def fipy_flow_case(dt: float | None = None, dt_initial: float | None = None):
     )
 
 
+@pytest.mark.system
 def test_fipy_sweeps_fail_at_too_large_a_step():
     """FiPy's sweeps stall at a large step: a fixed step stops, an adaptive one is retried.
 

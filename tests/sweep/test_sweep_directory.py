@@ -153,6 +153,7 @@ def test_run_sweep_returns_a_result_and_prints_nothing(tmp_path: Path, capsys) -
     assert "failed" not in line
 
 
+@pytest.mark.system
 def test_bad_arguments_raise_input_errors(tmp_path: Path) -> None:
     path = write(tmp_path)
     with pytest.raises(InputError, match="--workers"):

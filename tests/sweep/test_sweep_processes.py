@@ -19,6 +19,8 @@ from shearband.sweep.execute import _record_stopped
 from shearband.sweep.plan import load_sweep_plan
 from shearband.sweep.table import SweepTable
 
+pytestmark = pytest.mark.system
+
 ROOT = Path(__file__).resolve().parents[2]
 #: Points long enough to be caught running (41 frames, about 0.7 s each on an idle core with
 #: the compiled kernel).
@@ -144,4 +146,6 @@ def test_a_point_stopped_with_its_pool_continues_when_another_worker_dies(tmp_pa
     assert [r["status"] for r in rows] == ["failed", "finished", "finished"], err
     assert rows[0]["reason"].startswith("worker process died")
     lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("shearband: error: sweep point loading.q=0.001 failed: worker process died")
+    assert len(lines) == 1 and lines[0].startswith(
+        "shearband: error: sweep point loading.q=0.001 failed: worker process died"
+    )

@@ -36,6 +36,7 @@ def summaries(out: Path) -> dict[str, bytes]:
     }
 
 
+@pytest.mark.system
 def test_two_workers_run_every_point(tmp_path: Path) -> None:
     """The 6-point rate x tapping sweep (shortened) on two workers: each point's summary
     records its own q_b and tapping state, and sweep.csv has a finished row per point."""
@@ -145,6 +146,7 @@ def test_resume_reruns_only_what_is_missing(tmp_path: Path, capsys) -> None:
     assert "another case" in capsys.readouterr().err
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGUSR2])
 def test_force_replaces_a_point_only_when_it_starts(tmp_path: Path, monkeypatch, signum: int) -> None:
     """A --force sweep stopped by a signal (SIGTERM, or any other that would end the process)
@@ -214,6 +216,7 @@ def test_directory_names_of_values_that_clean_alike_stay_distinct() -> None:
     assert point_names(["loading.q"], [{"loading.q": 0.1}, {"loading.q": 0.2}]) == ["p000_q-0.1", "p001_q-0.2"]
 
 
+@pytest.mark.system
 def test_workers_capped_at_the_cores(tmp_path: Path, capsys, monkeypatch) -> None:
     monkeypatch.setattr(sweep_module, "cores_available", lambda: 1)
     path = write(tmp_path, BASE + '[sweep]\n"loading.q" = [1e-3]\n')
@@ -222,6 +225,7 @@ def test_workers_capped_at_the_cores(tmp_path: Path, capsys, monkeypatch) -> Non
     assert err == ["shearband: --workers 8 capped at 1, the cores available"]
 
 
+@pytest.mark.system
 def test_dask_local_cluster(tmp_path: Path) -> None:
     """The same points on a one-worker Dask LocalCluster give the same results as in-process."""
     pytest.importorskip("distributed")
@@ -235,6 +239,7 @@ def test_dask_local_cluster(tmp_path: Path) -> None:
     ]
 
 
+@pytest.mark.system
 def test_unreachable_scheduler(tmp_path: Path, capsys, monkeypatch) -> None:
     pytest.importorskip("distributed")
     monkeypatch.setattr(sweep_module, "CONNECT_TIMEOUT_S", 1.0)
@@ -250,6 +255,7 @@ def test_unreachable_scheduler(tmp_path: Path, capsys, monkeypatch) -> None:
 # ---------------------------------------------------------------- signals (a real process)
 
 
+@pytest.mark.system
 def test_sigterm_stops_the_workers_and_resume_finishes(tmp_path: Path) -> None:
     path = write(
         tmp_path,
@@ -283,6 +289,7 @@ def test_sigterm_stops_the_workers_and_resume_finishes(tmp_path: Path) -> None:
     assert [r["status"] for r in table(out)] == ["finished"] * 4
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("quiet", [False, True])
 def test_progress_bar_on_a_terminal_unless_quiet(tmp_path: Path, quiet: bool) -> None:
     """On a terminal the sweep shows a progress bar (tqdm, unit "point"); ``--quiet`` turns it off."""

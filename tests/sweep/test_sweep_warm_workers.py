@@ -14,6 +14,8 @@ from shearband.sweep.backend import Backend
 from shearband.sweep.plan import load_sweep_plan
 from shearband.sweep.point import warm_up
 
+pytestmark = pytest.mark.system
+
 #: Counters that a point which builds nothing leaves as they were.
 BUILT = ("chihat_tables", "kernel_signatures", "kernel_compiled", "steady_tables")
 
