@@ -54,8 +54,9 @@ def _default(section: str, key: str, field: Field) -> str:
 
 def _accepted(section: str, key: str, field: Field) -> str:
     """The accepted values of one key on its own."""
-    if field.choices:
-        return " | ".join(f'"{c}"' for c in field.choices)
+    named = " | ".join(f'"{c}"' for c in field.choices)
+    if field.choices and field.kind == "str":
+        return named
     if section in ("material", "tapping") and key in RANGES:
         low, high = RANGES[key]
         extra = f" (0, or at least {MIN_TAPPING:g})" if key == "rho" else ""
@@ -69,6 +70,8 @@ def _accepted(section: str, key: str, field: Field) -> str:
         return "each " + ", ".join(bounds)
     if field.kind == "tables":
         return "see docs/model.md"
+    if named:  # named values beside the numbers
+        return " | ".join([named, ", ".join(bounds)]) if bounds else named
     return ", ".join(bounds) if bounds else "any"
 
 

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import InputError
-from ..model.layer import KERNELS
+from ..model.kernel import AUTO_THREAD_CELLS
+from ..model.layer import AUTO_THREADS, KERNELS
 from ..model.loading import LOADINGS, ElasticLoading
 from ..model.overburden import MAX_OVERBURDEN
 from ..physics.params import MATERIALS, PARAMETER_NAMES, TAPPING
@@ -75,6 +76,13 @@ LENGTH_HINT = f"accepted: {MIN_LENGTH:g} to {MAX_LENGTH:g} grain diameters"
 MAX_NESTING = 32
 #: Largest case file read (bytes): a case is a few kB; anything larger is refused before parsing.
 MAX_CASE_BYTES = 10**6
+#: What ``numerics.kernel = "numpy"`` (an evaluation that no longer exists) is told.
+KERNEL_HINT = (
+    "the numpy evaluation was removed: the compiled kernel gives its numbers to rounding; "
+    'drop the key or say "compiled"'
+)
+#: What a ``numerics.threads`` below 1 is told.
+THREADS_HINT = f'"auto": one thread below {AUTO_THREAD_CELLS} cells, every thread numba has from there on'
 #: The stepper used when ``numerics.stepper`` is absent (per back end).
 DEFAULT_STEPPER: dict[str, str] = {b: registry.default_stepper(b) for b in BACKENDS}
 
@@ -136,8 +144,11 @@ class Field:
                 raise InputError(f"must be a finite number, got {show(value)}", key=key)
             return number
         if self.kind == "int":
+            if isinstance(value, str) and value in self.choices:  # a named value beside the integers
+                return value
             if is_bool(value) or not isinstance(value, numbers.Integral):
-                raise InputError(f"must be an integer, got {describe(value)}", key=key)
+                named = "".join(f"{c!r} or " for c in self.choices)
+                raise InputError(f"must be {named}an integer, got {describe(value)}", key=key)
             return int(value)
         if self.kind == "bool":
             if not is_bool(value):
@@ -148,13 +159,13 @@ class Field:
         if self.choices and value not in self.choices:
             options = ", ".join(repr(c) for c in self.choices)
             near = suggest(value, self.choices)
-            hint = f" (did you mean {near!r}?)" if near else ""
+            hint = f" ({self.hint})" if self.hint else f" (did you mean {near!r}?)" if near else ""
             raise InputError(f"must be one of {options}, got {show(value)}{hint}", key=key)
         return value
 
     def check_range(self, value: Any, key: str) -> None:
         """Raise if a (coerced, not None) numeric ``value`` is out of range."""
-        if value is None or self.kind not in ("float", "int", "floats"):
+        if value is None or self.kind not in ("float", "int", "floats") or isinstance(value, str):
             return
         if self.kind == "floats":
             for v in value:
@@ -232,9 +243,12 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "numerics": {
         "backend": Field("str", "native", choices=BACKENDS),
         "stepper": Field("str", None, choices=KNOWN_STEPPERS),
-        # how the native rate and Jacobian are evaluated: the compiled kernel (numpy where numba
-        # cannot be imported; summary.json run.kernel says which ran) or the numpy reference
-        "kernel": Field("str", "compiled", choices=KERNELS),
+        # how the native rate and Jacobian are evaluated: the compiled kernel, the one evaluation
+        "kernel": Field("str", "compiled", choices=KERNELS, hint=KERNEL_HINT),
+        # threads of the kernel's cell pass: "auto" is one thread below AUTO_THREAD_CELLS cells and
+        # every thread numba has from there on (NUMBA_NUM_THREADS, a sweep worker's share); a number
+        # is clipped to those; summary.json run.threads says how many ran
+        "threads": _i(AUTO_THREADS, ge=1, choices=(AUTO_THREADS,), hint=THREADS_HINT),
         "rtol": _f(Tolerances.rtol, gt=0.0, lt=1.0),
         "atol": _f(Tolerances.atol, gt=0.0),
         "dt": _f(None, gt=0.0),  # fixed step (no adaptation)

@@ -106,8 +106,10 @@ class NumericsSpec:
     max_retries: int
     #: wall-clock seconds a run or resume may take before it stops, resumable (None: no limit)
     max_wall: float | None = None
-    #: the rate's evaluation asked for: ``"compiled"`` (numpy where numba is missing) or ``"numpy"``
+    #: the rate's evaluation: ``"compiled"``, the one there is
     kernel: str = "compiled"
+    #: threads of the kernel's cell pass: ``"auto"`` (chosen from N at set-up) or a number
+    threads: int | str = "auto"
 
     @property
     def adaptive(self) -> bool:

@@ -1,34 +1,16 @@
-"""The compiled layer kernel: the chi rows of ``F`` and the Jacobian blocks (a pass over the cells, one over the faces).
+"""The compiled layer kernel: the chi rows of ``F`` and the Jacobian blocks, in two passes.
 
-The same equations as the numpy reference, cell by cell, compiled by numba
-(``@njit(cache=True)``): the local rheology of
-:func:`~shearband.physics.rheology.local_state` (``eq:Lambda_eq`` .. ``eq:xi``,
-both branches of ``m_eq``), ``w = 1/chihat(|q|)`` from the table of
-:func:`~shearband.physics.chihat_table.chihat_table` (Newton's method where the table
-does not hold, as :func:`~shearband.physics.vft.reciprocal_chihat_flow`),
-the source of :func:`~shearband.physics.source.chi_source`, each cell at its
-own pressure (:mod:`shearband.model.overburden`: ``q = R q_loc(s/P, chi)``,
-``S = R S_loc``, ``d/dchi`` times ``R``, ``d/ds`` times ``R/P``), and the
-face diffusivities, fluxes and their derivatives of
-:meth:`~shearband.model.layer.LayerModel.rate_and_jacobian`.  The stress row
-(the loading) and a manufactured forcing stay with the caller: the kernel
-returns ``sum_i q_i``, ``dq_i/dchi_i`` and ``sum_i dq_i/ds`` for it.
-
-Every expression keeps the reference's order of operations, so the two agree
-to rounding: they differ only where numpy's vectorized ``exp, log, tanh``
-and the C library's round differently in the last place, and in the order
-of the layer sum ``<q>`` (sequential here, pairwise in numpy).
-
-The scalar constants travel as one float vector (:func:`constants`, indexed
-by the names below) and the table as its arrays, so the compiled functions
-take plain floats and arrays only.  Importing this module imports numba; the
-layer model falls back to the numpy reference where that fails.
-
-Two passes: the cells, each on its own (on one thread, or shared among
-numba's threads: :mod:`shearband.model.threads` picks by measured cost),
-then the faces in order on one thread.  The per-cell functions are inlined
-into the cell pass (``inline="always"``: 1.25x faster than calls, measured
-at N = 3200 in ``docs/performance.md``).
+The cell pass is :func:`~shearband.physics.cell.cell_pass` (each cell on its
+own: the rheology, ``w = 1/chihat``, the source, at the cell's pressure; the
+equations of :mod:`shearband.physics.cell`), on one thread, or
+:func:`~shearband.physics.cell.cell_pass_threaded` with the cells shared
+among numba's threads (``numerics.threads``: :func:`resolve_threads`).  The
+face pass then walks the faces in order on one thread: the diffusivities,
+fluxes and their derivatives of
+:meth:`~shearband.model.layer.LayerModel.rate_and_jacobian`, and the sums
+``sum_i q_i``, ``sum_i dq_i/ds`` of the stress row, which the caller fills
+(with a manufactured forcing).  So the result does not depend on the number
+of threads, and each entry point is compiled only when a run calls it.
 """
 
 from __future__ import annotations
@@ -36,296 +18,87 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import config, get_num_threads, njit, prange, set_num_threads
 
-from ..physics.chihat_table import ChihatTable, chihat_table
-from ..physics.params import Parameters
-from ..physics.vft_inversion import _NEWTON_ITERATIONS, _Z_RANGE
+from ..errors import InputError
+from ..physics import cell
+from ..physics.cell import cell_pass, cell_pass_threaded, signum
+from ..physics.jit import config, get_num_threads, jit, source_file
 
-# Indices of the constants vector (compile-time constants in the kernel).
-S0, C0, XI0, BETA, CHIHAT0, CHIHAT1, CHIHATA, A, Q0, LOG_Q0 = range(10)
-EPS0, EPSZ, RHO, THETA, FRICTIONAL, SOURCE, DIFFUSIVITY, ELL2, HALF_ELL2, INV_DY2 = range(10, 20)
-U_LO, U_HI, INV_SEG_WIDTH = range(20, 23)
-SIZE = 23
+# The layer's constants, after the physics' own (cell.constants).
+DIFFUSIVITY, ELL2, HALF_ELL2, INV_DY2 = range(cell.SIZE, cell.SIZE + 4)
+SIZE = cell.SIZE + 4
+#: Rows of the cell pass the faces read.
+ROWS = cell.ROWS[cell.SOURCE]
 
-_jit = njit(cache=True, error_model="numpy", nogil=True)
-#: The per-cell functions, inlined where they are called (numba IR inlining).
-_inline = njit(cache=True, error_model="numpy", nogil=True, inline="always")
-#: The cells' pass on every thread numba has (``parallel=True``), for large layers.
-_parallel_jit = njit(cache=True, error_model="numpy", nogil=True, parallel=True)
+#: ``numerics.threads = "auto"``: the cells are shared among threads from this many cells on.
+AUTO_THREAD_CELLS = 2000
 
-
-def threads() -> int:
-    """How many threads the parallel cell pass has (``NUMBA_NUM_THREADS``, by default the cores)."""
-    return int(get_num_threads())
+_limit: int | None = None
+_depends = (source_file("shearband.physics.cell"),)
+_inline = jit(inline="always", error_model="numpy")
+_jit = jit(depends=_depends, error_model="numpy", nogil=True)
 
 
-def limit_threads(count: int) -> None:
-    """Give the parallel cell pass at most ``count`` threads (at least one) from this thread on."""
-    set_num_threads(max(1, min(int(count), int(config.NUMBA_NUM_THREADS))))  # type: ignore[attr-defined]
+def constants(c: np.ndarray, ell: float, dy: float, diffusivity: float | None) -> np.ndarray:
+    """The kernel's scalar inputs: the cell constants ``c``, then the transport (``ell``, a
+    constant ``D`` or NaN) and ``1/dy^2`` (read-only)."""
+    k = np.empty(SIZE)
+    k[: cell.SIZE] = c
+    k[DIFFUSIVITY] = np.nan if diffusivity is None else float(diffusivity)
+    k[ELL2] = ell**2
+    k[HALF_ELL2] = 0.5 * ell**2
+    k[INV_DY2] = 1.0 / dy**2
+    k.flags.writeable = False
+    return k
 
 
-def constants(
-    p: Parameters, ell: float, dy: float, source: bool, diffusivity: float | None, table: ChihatTable | None = None
-) -> np.ndarray:
-    """The kernel's scalar inputs: ``p``, the transport (``ell``, a constant ``D`` or NaN),
-    ``1/dy^2``, the source switch and the table's range."""
-    t = chihat_table(p) if table is None else table
-    c = np.empty(SIZE)
-    c[S0], c[C0], c[XI0], c[BETA] = p.s0, p.C0, p.xi0, p.beta
-    c[CHIHAT0], c[CHIHAT1], c[CHIHATA], c[A] = p.chihat0, p.chihat1, p.chihatA, p.A
-    c[Q0], c[LOG_Q0] = p.q0, np.log(p.q0)
-    c[EPS0], c[EPSZ], c[RHO], c[THETA] = p.eps0, p.epsZ, p.rho, p.theta
-    c[FRICTIONAL] = 1.0 if p.frictional else 0.0
-    c[SOURCE] = 1.0 if source else 0.0
-    c[DIFFUSIVITY] = np.nan if diffusivity is None else float(diffusivity)
-    c[ELL2] = ell**2
-    c[HALF_ELL2] = 0.5 * ell**2
-    c[INV_DY2] = 1.0 / dy**2
-    c[U_LO], c[U_HI], c[INV_SEG_WIDTH] = t.u_lo, t.u_hi, 1.0 / t.seg_width
-    return c
+def available_threads() -> int:
+    """The threads a cell pass may have in this process: numba's (``NUMBA_NUM_THREADS``, by
+    default the cores) within :func:`limit_kernel_threads`."""
+    count = int(config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+    return count if _limit is None else max(1, min(count, _limit))
 
 
-@_inline
-def _sign(v: float) -> float:
-    if v > 0.0:
-        return 1.0
-    if v < 0.0:
-        return -1.0
-    return v  # 0 (of its sign) and NaN, as np.sign
+def limit_kernel_threads(count: int) -> None:
+    """At most ``count`` threads (at least one) for every cell pass of this process from now on
+    (a sweep worker's share of the cores): ``numerics.threads`` is clipped to it."""
+    global _limit
+    _limit = max(1, int(count))
 
 
-@_inline
-def _rheology(s: float, chi: float, c: np.ndarray) -> tuple:
-    """``local_state`` at one cell: ``lam, q, dq/ds, dq/dchi, Gamma, dGamma/ds, dGamma/dchi, xi, dxi/dGamma``."""
-    sign = _sign(s)
-    a = abs(s)
-    lam = 2.0 * math.exp(-1.0 / chi)
-    x = c[EPS0] * a / (c[EPSZ] * chi)
-    t = math.tanh(x)
-    sech2 = 1.0 - t * t
-    dt_ds = sech2 * c[EPS0] / (c[EPSZ] * chi)
-    dt_dchi = -sech2 * x / chi
-    u = a / c[S0]
-    if c[RHO] == 0.0:  # the yield branch of m_eq
-        if u * t >= 1.0:
-            phi = (u - 1.0) / u - 2.0 / (math.exp(2.0 * x) + 1.0)
-            dm_dt = 0.0
-            dm_du = -1.0 / u**2
-        else:
-            phi, dm_dt, dm_du = 0.0, 1.0, 0.0
+def resolve_threads(setting: int | str, cells: int) -> int:
+    """The threads of a layer of ``cells`` cells under ``numerics.threads = setting``.
+
+    ``"auto"``: one thread below :data:`AUTO_THREAD_CELLS` cells, where a cell
+    pass is too short for threads to pay for waking up (on a busy machine they
+    cost more than they save), and every available thread
+    (:func:`available_threads`) from there on; a number is clipped to the
+    available threads.  More than one thread starts numba's threading layer
+    here, so a layer it cannot load is said at set-up (:class:`InputError`
+    naming ``NUMBA_THREADING_LAYER``), not in a step.
+    """
+    available = available_threads()
+    if setting == "auto":
+        threads = 1 if cells < AUTO_THREAD_CELLS else available
     else:
-        r = c[RHO] / (2.0 * c[C0])
-        b = 1.0 + u * t + r
-        root = math.sqrt((1.0 - u * t + r) ** 2 + 4.0 * r * u * t)
-        den = b + root
-        excess = b - 2.0 + root if b >= 2.0 else 4.0 * r / (root - b + 2.0)
-        phi = t * excess / den
-        droot_dt = u * (b - 2.0) / root
-        droot_du = t * (b - 2.0) / root
-        dm_dt = (2.0 * den - 2.0 * t * (u + droot_dt)) / den**2
-        dm_du = -2.0 * t * (t + droot_du) / den**2
-    dphi_ds = dt_ds * (1.0 - dm_dt) - dm_du / c[S0]
-    dphi_dchi = dt_dchi * (1.0 - dm_dt)
-    rate = 2.0 * c[EPS0] * c[C0]
-    q = rate * lam * phi
-    dq_ds = rate * lam * dphi_ds
-    dq_dchi = rate * (lam / chi**2 * phi + lam * dphi_dchi)
-    gamma = 2.0 * c[C0] * u * phi
-    dgamma_ds = 2.0 * c[C0] * (phi / c[S0] + u * dphi_ds) * sign
-    dgamma_dchi = 2.0 * c[C0] * u * dphi_dchi
-    xi = 0.0
-    dxi = 0.0
-    if c[FRICTIONAL] != 0.0:
-        th = math.tanh(c[BETA] * gamma * gamma)
-        xi = c[XI0] * th
-        dxi = c[XI0] * (1.0 - th * th) * 2.0 * c[BETA] * gamma
-    return lam, sign * q, dq_ds, sign * dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi
+        threads = max(1, min(int(setting), available))
+    if threads > 1:
+        try:
+            get_num_threads()
+        except (ValueError, ImportError, RuntimeError) as err:
+            raise InputError(
+                f"numba cannot start its threads ({' '.join(str(err).split())})",
+                key="NUMBA_THREADING_LAYER",
+                source="environment",
+            ) from None
+    return threads
 
 
 @_inline
-def _g(x: float, c: np.ndarray) -> tuple:
-    """``g`` and ``dg/dchihat`` of ``eq:vft`` at ``x = chihat - chihat0`` (vft_inversion._g)."""
-    width = c[CHIHATA] - c[CHIHAT0]
-    alpha = c[CHIHAT1] / x * math.exp(-3.0 * x / width)
-    ch = c[CHIHAT0] + x
-    return c[A] / ch + alpha, -c[A] / ch**2 - alpha * (1.0 / x + 3.0 / width)
-
-
-@_jit
-def _exact_excess(lr: float, c: np.ndarray) -> tuple:
-    """``x`` and ``dz/du`` by the safeguarded Newton iteration of vft_inversion._invert, for one ``L > 0``."""
-    b = lr * c[CHIHAT0] - c[A] - c[CHIHAT1]
-    guess = (-b + math.sqrt(b * b + 4.0 * lr * c[CHIHAT1] * c[CHIHAT0])) / (2.0 * lr)
-    target = math.log(lr)
-    lo, hi = _Z_RANGE[0], _Z_RANGE[1]
-    z = min(max(math.log(guess), lo), hi)
-    old_step = hi - lo
-    step = old_step
-    for _ in range(_NEWTON_ITERATIONS):
-        g, dg = _g(math.exp(z), c)
-        f = math.log(g) - target
-        newton = -f * g / (dg * math.exp(z))
-        if f > 0.0:  # F decreases with z: the root lies at larger z
-            lo = z
-        elif f <= 0.0:
-            hi = z
-        z_newton = z + newton
-        slow = abs(newton) > 0.5 * abs(old_step)
-        if z_newton <= lo or z_newton >= hi or not math.isfinite(z_newton) or slow:
-            z_new = 0.5 * (lo + hi)
-        else:
-            z_new = z_newton
-        if f == 0.0:
-            z_new = z
-        old_step, step = step, z_new - z
-        z = z_new
-        if abs(step) <= 1e-15 * max(1.0, abs(z)):
-            break
-    x = math.exp(z)
-    _, dg = _g(x, c)
-    return x, lr / (dg * x)
-
-
-@_inline
-def _reciprocal_chihat(
-    q: float, c: np.ndarray, rows: np.ndarray, seg_scale: np.ndarray, seg_base: np.ndarray, exact: np.ndarray
-) -> tuple:
-    """``w = 1/chihat(|q|)`` and ``dw/dln|q|`` (vft.reciprocal_chihat_flow) at one cell."""
-    aq = abs(q)
-    if aq > 0.0:
-        lr = c[LOG_Q0] - math.log(aq)
-    elif aq <= 0.0:
-        lr = math.inf
-    else:
-        lr = math.nan
-    if 0.5 * c[Q0] < aq < 2.0 * c[Q0]:
-        lr = math.log1p((c[Q0] - aq) / aq)
-    if not (lr > 0.0 and lr < math.inf):
-        if lr > 0.0:
-            return 1.0 / c[CHIHAT0], 0.0  # nothing flows: the limit chihat0
-        if lr <= 0.0:
-            return 0.0, 0.0  # at or past q0: no steady state
-        return math.nan, math.nan
-    u = math.log(lr)
-    inside = u >= c[U_LO] and u <= c[U_HI]
-    if inside:
-        j = int((u - c[U_LO]) * c[INV_SEG_WIDTH])
-        inside = not exact[j]
-    if inside:
-        k = min(int(u * seg_scale[j] + seg_base[j]), rows.shape[0] - 1)
-        d = u - rows[k, 0]
-        z = rows[k, 1] + d * (rows[k, 2] + d * (rows[k, 3] + d * rows[k, 4]))
-        dz = rows[k, 2] + d * (rows[k, 5] + d * rows[k, 6])
-        x = math.exp(z)
-    else:
-        x, dz = _exact_excess(lr, c)
-    w = 1.0 / (c[CHIHAT0] + x)
-    return w, w * w * x * dz / lr
-
-
-@_inline
-def _cell(
-    s: float,
-    chi: float,
-    ratio: float,
-    root: float,
-    c: np.ndarray,
-    rows: np.ndarray,
-    seg_scale: np.ndarray,
-    seg_base: np.ndarray,
-    exact: np.ndarray,
-) -> tuple:
-    """One cell in wall units: ``S, dS/dchi, dS/ds, q, dq/dchi, dq/ds`` (overburden.source, .to_wall)."""
-    lam, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi = _rheology(s / ratio, chi, c)
-    value, d_chi, d_s = 0.0, 0.0, 0.0
-    if c[SOURCE] != 0.0:
-        w, dw_dlnq = _reciprocal_chihat(q, c, rows, seg_scale, seg_base, exact)
-        dw_dq = dw_dlnq / q if q != 0.0 else 0.0
-        dw_dchi = dw_dq * dq_dchi
-        dw_ds = dw_dq * dq_ds
-        theta = c[THETA]
-        noise = xi + c[RHO]
-        num = gamma * (1.0 - chi * w) - noise * (chi - theta) * w
-        den = 1.0 - theta * w
-        rate = c[EPS0] * lam
-        dgamma_factor = 1.0 - chi * w - dxi * (chi - theta) * w
-        dw_factor = gamma * chi + noise * (chi - theta)
-        dnum_dchi = dgamma_dchi * dgamma_factor - dw_factor * dw_dchi - (gamma + noise) * w
-        dnum_ds = dgamma_ds * dgamma_factor - dw_factor * dw_ds
-        value = root * (rate * num / den)
-        d_chi = root * (c[EPS0] * lam / chi**2 * num / den + rate * (dnum_dchi * den + num * theta * dw_dchi) / den**2)
-        d_s = root * (rate * (dnum_ds * den + num * theta * dw_ds) / den**2) / ratio
-    return value, d_chi, d_s, root * q, root * dq_dchi, root * dq_ds / ratio
-
-
-@_inline
-def _fill_cell(
-    i: int,
+def _faces(
     chi: np.ndarray,
-    s: float,
-    ratio: np.ndarray,
-    root: np.ndarray,
     c: np.ndarray,
-    rows: np.ndarray,
-    seg_scale: np.ndarray,
-    seg_base: np.ndarray,
-    exact: np.ndarray,
     cells: np.ndarray,
-) -> None:
-    """``cells[:, i] = _cell(...)``: cell ``i`` of the cell pass (the body of both variants)."""
-    (cells[0, i], cells[1, i], cells[2, i], cells[3, i], cells[4, i], cells[5, i]) = _cell(
-        s, chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact
-    )
-
-
-@_jit
-def _cells_serial(
-    chi: np.ndarray,
-    s: float,
-    ratio: np.ndarray,
-    root: np.ndarray,
-    c: np.ndarray,
-    rows: np.ndarray,
-    seg_scale: np.ndarray,
-    seg_base: np.ndarray,
-    exact: np.ndarray,
-    cells: np.ndarray,
-) -> None:
-    """The cell pass on one thread, the cells in turn."""
-    for i in range(chi.size):
-        _fill_cell(i, chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
-
-
-@_parallel_jit
-def _cells_parallel(
-    chi: np.ndarray,
-    s: float,
-    ratio: np.ndarray,
-    root: np.ndarray,
-    c: np.ndarray,
-    rows: np.ndarray,
-    seg_scale: np.ndarray,
-    seg_base: np.ndarray,
-    exact: np.ndarray,
-    cells: np.ndarray,
-) -> None:
-    """The cell pass with the cells shared among numba's threads (each cell on its own)."""
-    for i in prange(chi.size):
-        _fill_cell(i, chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
-
-
-@_jit
-def layer_kernel(
-    chi: np.ndarray,
-    s: float,
-    ratio: np.ndarray,
-    root: np.ndarray,
-    c: np.ndarray,
-    rows: np.ndarray,
-    seg_scale: np.ndarray,
-    seg_base: np.ndarray,
-    exact: np.ndarray,
     f: np.ndarray,
     jacobian: bool,
     lower: np.ndarray,
@@ -333,24 +106,10 @@ def layer_kernel(
     upper: np.ndarray,
     column: np.ndarray,
     dq_dchi: np.ndarray,
-    parallel: bool,
 ) -> tuple:
-    """Fill ``f`` (the chi rows of ``F``) and, with ``jacobian``, the blocks; return the sums.
-
-    ``f, lower, diag, upper, column, dq_dchi`` have N entries (the blocks are
-    not touched without ``jacobian``); returns ``(sum_i q_i, sum_i dq_i/ds)``.
-    Two passes: the cells (each on its own, so with ``parallel`` they are
-    shared among numba's threads), then the faces in order, the face
-    ``i+1/2`` completing cell ``i``.  The sums of ``div``, ``diag``,
-    ``column`` and ``q`` are taken in the reference's order, on one thread:
-    the result does not depend on the number of threads.
-    """
+    """The face pass: the face ``i+1/2`` completes cell ``i``; the sums of ``div``, ``diag``,
+    ``column`` and ``q`` in order, on one thread."""
     n = chi.size
-    cells = np.empty((6, n))
-    if parallel:
-        _cells_parallel(chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
-    else:
-        _cells_serial(chi, s, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
     const_d = c[DIFFUSIVITY]
     constant = not math.isnan(const_d)
     inv_dy2 = c[INV_DY2]
@@ -364,18 +123,12 @@ def layer_kernel(
     p_col = 0.0  # its column term from the left face
     for i in range(n + 1):
         if i < n:
-            value, d_chi, d_s, q, dqc, dqs = (
-                cells[0, i],
-                cells[1, i],
-                cells[2, i],
-                cells[3, i],
-                cells[4, i],
-                cells[5, i],
-            )
+            value, d_chi, d_s = cells[cell.VALUE, i], cells[cell.D_CHI, i], cells[cell.D_S, i]
+            q, dqc, dqs = cells[cell.Q, i], cells[cell.DQ_DCHI, i], cells[cell.DQ_DS, i]
             sum_q += q
             sum_dq_ds += dqs
             aq = abs(q)
-            sign = 0.0 if constant else _sign(q)
+            sign = 0.0 if constant else signum(q)
             a = c[ELL2] * sign * dqc
             b = c[ELL2] * sign * dqs
             if jacobian:
@@ -407,3 +160,63 @@ def layer_kernel(
         if i < n:
             p_value, p_dchi, p_ds, p_aq, p_a, p_b = value, d_chi, d_s, aq, a, b
     return sum_q, sum_dq_ds
+
+
+@_jit
+def layer_kernel(
+    mode: int,
+    chi: np.ndarray,
+    s: float,
+    ratio: np.ndarray,
+    root: np.ndarray,
+    c: np.ndarray,
+    rows: np.ndarray,
+    seg_scale: np.ndarray,
+    seg_base: np.ndarray,
+    exact: np.ndarray,
+    cells: np.ndarray,
+    f: np.ndarray,
+    jacobian: bool,
+    lower: np.ndarray,
+    diag: np.ndarray,
+    upper: np.ndarray,
+    column: np.ndarray,
+    dq_dchi: np.ndarray,
+) -> tuple:
+    """Fill ``f`` (the chi rows of ``F``) and, with ``jacobian``, the blocks; return the sums.
+
+    ``mode``: ``cell.SOURCE``, or ``cell.RHEOLOGY`` without the source (whose rows
+    of ``cells``, ``(ROWS, N)``, must then hold zeros).  ``f, lower, diag, upper,
+    column, dq_dchi`` have N entries (the blocks are not touched without
+    ``jacobian``); returns ``(sum_i q_i, sum_i dq_i/ds)``.  The cells on one thread.
+    """
+    cell_pass(mode, np.full(chi.size, s), chi, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
+    return _faces(chi, c, cells, f, jacobian, lower, diag, upper, column, dq_dchi)
+
+
+@_jit
+def layer_kernel_threaded(
+    mode: int,
+    chi: np.ndarray,
+    s: float,
+    ratio: np.ndarray,
+    root: np.ndarray,
+    c: np.ndarray,
+    rows: np.ndarray,
+    seg_scale: np.ndarray,
+    seg_base: np.ndarray,
+    exact: np.ndarray,
+    cells: np.ndarray,
+    f: np.ndarray,
+    jacobian: bool,
+    lower: np.ndarray,
+    diag: np.ndarray,
+    upper: np.ndarray,
+    column: np.ndarray,
+    dq_dchi: np.ndarray,
+) -> tuple:
+    """:func:`layer_kernel` with the cells shared among numba's threads (as many as
+    :func:`numba.set_num_threads` gave the calling thread)."""
+    s_cells = np.full(chi.size, s)
+    cell_pass_threaded(mode == cell.SOURCE, s_cells, chi, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
+    return _faces(chi, c, cells, f, jacobian, lower, diag, upper, column, dq_dchi)

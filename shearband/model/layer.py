@@ -28,49 +28,39 @@ for bit.
 An optional ``forcing(t) -> (f_chi, f_s)`` is added to ``F``; it is how the
 method of manufactured solutions makes a chosen field exact.
 
-Two evaluations of the same ``F`` and ``dF/du``: the compiled kernel of
-:mod:`shearband.model.kernel` (``kernel="compiled"``, the default: a
-pass over the cells, on one thread or on numba's, whichever
-:mod:`shearband.model.threads` measures cheaper, then one over the faces)
-and the numpy functions of :mod:`shearband.physics` (``kernel="numpy"``,
-the readable reference the kernel is tested against, and the fallback
-where numba cannot be imported).  :meth:`LayerModel.rate`
-alone computes no derivative.
+``F`` and ``dF/du`` come from the compiled kernel of :mod:`shearband.model.kernel`
+(the cells on one thread or shared among ``threads``, then the faces);
+:meth:`LayerModel.flow`, :meth:`~LayerModel.rates` and
+:meth:`~LayerModel.source_terms` from the same compiled cell functions over
+arrays (:mod:`shearband.physics.arrays`).
 """
 
 from __future__ import annotations
 
-import importlib
-import time
 from collections.abc import Callable
-from types import ModuleType
 
 import numpy as np
 
 from ..errors import StepFailed
+from ..physics import cell
 from ..physics.chihat_table import chihat_table
+from ..physics.jit import set_num_threads
 from ..physics.params import Parameters
-from ..physics.rheology import LocalState, local_rate
-from ..physics.source import SourceTerms, source_value
+from ..physics.rheology import LocalState
+from ..physics.source import SourceTerms
+from . import kernel as compiled
 from .bordered import BorderedMatrix
 from .grid import Grid
 from .loading import Loading
 from .overburden import Overburden
-from .threads import chooser_for
 
 Forcing = Callable[[float], tuple[np.ndarray, float]]
 
-#: How ``F`` and ``dF/du`` are evaluated (``numerics.kernel``): the compiled kernel or numpy.
-KERNELS: tuple[str, ...] = ("compiled", "numpy")
+#: How ``F`` and ``dF/du`` are evaluated (``numerics.kernel``): the compiled kernel, the one there is.
+KERNELS: tuple[str, ...] = ("compiled",)
+#: ``numerics.threads`` that lets the layer's size decide (:func:`~shearband.model.kernel.resolve_threads`).
+AUTO_THREADS = "auto"
 _NO_BLOCK = np.empty(0)
-
-
-def compiled_kernel() -> ModuleType | None:
-    """:mod:`shearband.model.kernel`, or None where numba cannot be imported."""
-    try:
-        return importlib.import_module(".kernel", __package__)
-    except ImportError:
-        return None
 
 
 class LayerModel:
@@ -96,8 +86,11 @@ class LayerModel:
         ``G``: the pressure grows from ``p_w`` at the moving wall ``y = L`` to
         ``p_w (1 + G)`` at ``y = 0`` (0: uniform).
     kernel : str
-        ``"compiled"`` (the numba kernel; numpy where numba is missing) or
-        ``"numpy"``; :attr:`kernel` says which one runs.
+        ``"compiled"``, the one evaluation (:data:`KERNELS`).
+    threads : int or "auto"
+        Threads the kernel's cell pass shares the cells among
+        (:func:`~shearband.model.kernel.resolve_threads`); :attr:`threads` is the
+        number resolved at set-up.
     """
 
     def __init__(
@@ -112,11 +105,15 @@ class LayerModel:
         diffusivity: float | None = None,
         overburden: float = 0.0,
         kernel: str = "compiled",
+        threads: int | str = AUTO_THREADS,
     ):
         if not isinstance(loading, Loading):
             raise TypeError(f"loading must be a Loading, got {type(loading).__name__}")
         if kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
+        counted = isinstance(threads, int) and not isinstance(threads, bool) and threads >= 1
+        if not (threads == AUTO_THREADS or counted):
+            raise ValueError(f"threads must be {AUTO_THREADS!r} or an integer >= 1, got {threads!r}")
         self.params = params
         self.grid = grid
         self.loading = loading
@@ -134,13 +131,12 @@ class LayerModel:
         self.differential = self.mass > 0.0
         self.rate_evaluations = 0
         self.jacobian_evaluations = 0
-        self._compiled = compiled_kernel() if kernel == "compiled" else None
-        #: the evaluation in use: ``"compiled"``, or ``"numpy"`` (asked for, or numba missing)
-        self.kernel = "compiled" if self._compiled is not None else "numpy"
+        #: the evaluation in use (summary.json ``run.kernel``)
+        self.kernel = "compiled"
+        #: threads of the kernel's cell pass, resolved once from ``threads`` and N
+        self.threads = compiled.resolve_threads(threads, n)
         self._packed: tuple | None = None
-        #: one thread or all of numba's for the kernel's cells, by measured cost (rate, rate_and_jacobian)
-        threads = self._compiled.threads() if self._compiled is not None else 1
-        self.threads = {False: chooser_for(n, threads), True: chooser_for(n, threads)}
+        self._cells = np.zeros((compiled.ROWS, n))
 
     @property
     def q_b(self) -> float:
@@ -172,8 +168,8 @@ class LayerModel:
         return self.pressure.flow(s, chi, self.params)
 
     def rates(self, s: float, chi: np.ndarray) -> np.ndarray:
-        """``q`` of every cell per ``tau_w``, no derivative: the ``q`` of :meth:`flow`, bit for bit."""
-        return self.pressure.root * local_rate(self.pressure.local_stress(s), chi, self.params).q
+        """``q`` of every cell per ``tau_w``: the ``q`` of :meth:`flow`."""
+        return self.flow(s, chi).q
 
     def source_terms(self, s: float, chi: np.ndarray) -> SourceTerms:
         """The noise-coupling source and its derivatives (zero when ``source`` is off)."""
@@ -189,33 +185,6 @@ class LayerModel:
             return np.full(aq.size - 1, self.diffusivity)
         return 0.5 * self.ell**2 * (aq[:-1] + aq[1:])
 
-    def values(self, s: float, chi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The source ``S`` and the rate ``q`` of every cell, no derivative (the numpy path):
-        ``S = R S_loc(s/P, chi)``, ``q = R q_loc(s/P, chi)`` as :class:`Overburden` has them."""
-        s_loc = self.pressure.local_stress(s)
-        root = self.pressure.root
-        if self.source_on:
-            value, st = source_value(s_loc, chi, self.params)
-            return root * value, root * st.q
-        return np.zeros_like(chi), root * local_rate(s_loc, chi, self.params).q
-
-    def _assemble(
-        self, u: np.ndarray, t: float, value: np.ndarray, q: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``F`` from the source and the rates, with the face diffusivities and differences."""
-        chi = u[:-1]
-        d_face = self.face_diffusivity(np.abs(q))
-        grad = np.diff(chi)
-        flux = d_face * grad
-        div = np.zeros_like(chi)
-        div[:-1] += flux
-        div[1:] -= flux
-        out = np.empty(self.size)
-        out[:-1] = value + div * (1.0 / self.grid.dy**2)
-        out[-1] = self.loading.stress_rate(float(np.mean(q)))
-        self._force(out, t)
-        return out, d_face, grad
-
     def _force(self, out: np.ndarray, t: float) -> None:
         if self.forcing is not None:
             f_chi, f_s = self.forcing(t)
@@ -224,12 +193,11 @@ class LayerModel:
 
     def _kernel_inputs(self) -> tuple:
         """The kernel's constants and table for the current parameters (rebuilt when they change)."""
-        key = (self.params, self.ell, self.grid.dy, self.source_on, self.diffusivity)
+        key = (self.params, self.ell, self.grid.dy, self.diffusivity)
         packed = self._packed
         if packed is None or packed[0][0] is not key[0] or packed[0][1:] != key[1:]:
-            assert self._compiled is not None
             table = chihat_table(self.params)
-            c = self._compiled.constants(self.params, self.ell, self.grid.dy, self.source_on, self.diffusivity, table)
+            c = compiled.constants(cell.constants(self.params), self.ell, self.grid.dy, self.diffusivity)
             packed = (key, (c, table.rows, table.seg_scale, table.seg_base, table.exact))
             self._packed = packed
         return packed[1]
@@ -238,24 +206,26 @@ class LayerModel:
         self, chi: np.ndarray, s: float, f: np.ndarray, jacobian: bool, blocks: tuple[np.ndarray, ...]
     ) -> tuple[float, float]:
         """The compiled kernel into ``f`` (and ``blocks``: lower, diag, upper, column, dq/dchi),
-        its cells on the variant the chooser picks, timed for it; returns the kernel's sums."""
-        assert self._compiled is not None
+        its cells on :attr:`threads`; returns the kernel's sums."""
+        if not (chi.flags.c_contiguous and chi.flags.writeable and chi.dtype == np.float64):
+            chi = cell.column(chi)
+        cells = self._cells
+        if self.source_on:
+            mode = cell.SOURCE
+        else:
+            mode = cell.RHEOLOGY
+            cells[cell.VALUE :] = 0.0
         inputs = self._kernel_inputs()
-        chooser = self.threads[jacobian]
-        variant = chooser.pick()
-        start = time.perf_counter()
-        sums = self._compiled.layer_kernel(
-            chi, s, self.pressure.ratio, self.pressure.root, *inputs, f, jacobian, *blocks, variant == 1
-        )
-        chooser.record(variant, time.perf_counter() - start)
-        return sums
+        ratio, root = self.pressure.ratio, self.pressure.root
+        if self.threads == 1:
+            return compiled.layer_kernel(mode, chi, s, ratio, root, *inputs, cells, f, jacobian, *blocks)
+        set_num_threads(self.threads)
+        return compiled.layer_kernel_threaded(mode, chi, s, ratio, root, *inputs, cells, f, jacobian, *blocks)
 
     def rate(self, u: np.ndarray, t: float) -> np.ndarray:
         """``F(u, t)``: the right-hand side of ``M du/dt = F`` (no derivative is computed)."""
         self.rate_evaluations += 1
         chi, s = self.split(u)
-        if self._compiled is None:
-            return self._assemble(u, t, *self.values(s, chi))[0]
         out = np.empty(self.size)
         sum_q, _ = self._run_kernel(chi, s, out[:-1], False, (_NO_BLOCK,) * 5)
         out[-1] = self.loading.stress_rate(sum_q / chi.size)
@@ -281,36 +251,12 @@ class LayerModel:
         chi, s = self.split(u)
         n = chi.size
         scale = self.loading.scale
-        if self._compiled is not None:
-            out = np.empty(self.size)
-            lower, diag, upper, column, dq_dchi = np.empty((5, n))
-            sum_q, sum_dq_ds = self._run_kernel(chi, s, out[:-1], True, (lower, diag, upper, column, dq_dchi))
-            out[-1] = self.loading.stress_rate(sum_q / n)
-            self._force(out, t)
-            return out, BorderedMatrix(lower, diag, upper, column, -scale * dq_dchi / n, -scale * (sum_dq_ds / n))
-        src = self.source_terms(s, chi)
-        st = src.local
-        out, d_face, grad = self._assemble(u, t, src.value, st.q)
-        sign = np.sign(st.q) if self.diffusivity is None else np.zeros(n)
-        inv_dy2 = 1.0 / self.grid.dy**2
-        a = self.ell**2 * sign * st.dq_dchi
-        b = self.ell**2 * sign * st.dq_ds
-
-        diag = src.d_chi.copy()
-        upper = np.zeros(n)  # upper[i] = dF_i/dchi_{i+1}
-        lower = np.zeros(n)  # lower[i] = dF_i/dchi_{i-1}
-        upper[:-1] = (0.5 * a[1:] * grad + d_face) * inv_dy2
-        lower[1:] = (d_face - 0.5 * a[:-1] * grad) * inv_dy2
-        diag[:-1] += (0.5 * a[:-1] * grad - d_face) * inv_dy2
-        diag[1:] += (-0.5 * a[1:] * grad - d_face) * inv_dy2
-        face_b = 0.5 * (b[:-1] + b[1:]) * grad * inv_dy2
-        column = src.d_s.copy()
-        column[:-1] += face_b
-        column[1:] -= face_b
-
-        row = -scale * st.dq_dchi / n
-        corner = -scale * float(np.mean(st.dq_ds))
-        return out, BorderedMatrix(lower, diag, upper, column, row, corner)
+        out = np.empty(self.size)
+        lower, diag, upper, column, dq_dchi = np.empty((5, n))
+        sum_q, sum_dq_ds = self._run_kernel(chi, s, out[:-1], True, (lower, diag, upper, column, dq_dchi))
+        out[-1] = self.loading.stress_rate(sum_q / n)
+        self._force(out, t)
+        return out, BorderedMatrix(lower, diag, upper, column, -scale * dq_dchi / n, -scale * (sum_dq_ds / n))
 
     # -- the stress row solved at fixed chi ----------------------------------
     def stress_of_step(self, chi: np.ndarray, s_old: float, s_guess: float, h: float, t: float) -> float:

@@ -9,8 +9,8 @@ Every quantity of the layer stays in units of ``p_w`` and of the wall's
 inertial time ``tau_w = a sqrt(rho_G / p_w)``.  A cell at depth is the
 paper's material at its own pressure: its rheology sees ``s/P`` (``P =
 p(y)/p_w``) and runs on its own inertial time ``tau(y) = tau_w / sqrt(P)``.
-With ``R = sqrt(P)`` and the local functions ``q_loc``, ``S_loc`` of
-:mod:`shearband.physics.rheology` and :mod:`shearband.physics.source`::
+With ``R = sqrt(P)`` and the local ``q_loc``, ``S_loc`` (the scaling is
+written once, in :func:`shearband.physics.cell.wall_cell`)::
 
     q(s, chi)   = R q_loc(s/P, chi)          the plastic rate in units of 1/tau_w
     S(s, chi)   = R S_loc(s/P, chi)          the source per tau_w (chihat of q_loc)
@@ -23,13 +23,15 @@ so every product and quotient is the uniform model's, bit for bit.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
+from ..physics import cell
+from ..physics.arrays import evaluate
 from ..physics.params import Parameters
-from ..physics.rheology import LocalState, local_state, max_plastic_rate
-from ..physics.source import SourceTerms, chi_source
+from ..physics.rheology import LocalState
+from ..physics.source import SourceTerms
 from .grid import Grid
 
 #: Largest overburden ``G`` a case may ask for: ``p`` then grows a thousandfold across the layer
@@ -67,32 +69,17 @@ class Overburden:
         """``s/P``: the stress each cell's rheology sees, in units of its own pressure."""
         return np.asarray(s, dtype=float) / self.ratio
 
-    def to_wall(self, st: LocalState) -> LocalState:
-        """A local state in wall units: ``q`` and its derivatives per ``tau_w`` and per ``s/p_w``.
-
-        ``q -> R q``, ``dq/dchi -> R dq/dchi``, ``dq/ds -> (R/P) dq/ds``; ``Gamma`` and ``xi``
-        stay local rates (per ``tau(y)``), ``dGamma/ds -> dGamma/ds / P``.
-        """
-        r, p = self.root, self.ratio
-        return replace(st, q=r * st.q, dq_ds=r * st.dq_ds / p, dq_dchi=r * st.dq_dchi, dgamma_ds=st.dgamma_ds / p)
-
     def flow(self, s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> LocalState:
-        """The local rheology of every cell at the wall stress ``s``, in wall units (:meth:`to_wall`)."""
-        return self.to_wall(local_state(self.local_stress(s), chi, p))
+        """The local rheology of every cell at the wall stress ``s``, in wall units: ``q -> R q``,
+        ``dq/dchi -> R dq/dchi``, ``dq/ds -> (R/P) dq/ds``; ``Gamma`` and ``xi`` stay local rates
+        (per ``tau(y)``), ``dGamma/ds -> dGamma/ds / P``."""
+        return LocalState.of_rows(evaluate(cell.RHEOLOGY, p, s, chi, (self.ratio, self.root)))
 
     def source(self, s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> SourceTerms:
         """The source per ``tau_w``: ``R S_loc(s/P, chi)``, with ``dS/dchi = R S_loc,chi`` and
         ``dS/ds = (R/P) S_loc,s``; ``chihat`` is that of the local rate."""
-        src = chi_source(self.local_stress(s), chi, p)
-        r = self.root
-        return SourceTerms(
-            value=r * src.value,
-            d_chi=r * src.d_chi,
-            d_s=r * src.d_s / self.ratio,
-            chihat=src.chihat,
-            local=self.to_wall(src.local),
-        )
+        return SourceTerms.of_rows(evaluate(cell.SOURCE, p, s, chi, (self.ratio, self.root)))
 
     def capacity(self, chi: np.ndarray, p: Parameters) -> np.ndarray:
         """The most each cell can flow, per ``tau_w``: ``R 2 eps0 C0 Lambda(chi)``."""
-        return self.root * max_plastic_rate(chi, p)
+        return evaluate(cell.RHEOLOGY, p, 0.0, chi, (self.ratio, self.root))[cell.CAPACITY]

@@ -2,7 +2,7 @@
 
 The table holds ``z = ln(chihat - chihat0)`` against ``u = ln L = ln
 ln(q0/q)``, with values and slopes at its nodes from the Newton iteration
-of :mod:`shearband.physics.vft_inversion`, built once per set of VFT
+:func:`shearband.physics.cell.excess_newton`, built once per set of VFT
 constants and cached.  It covers ``u`` in ``[-37, ln 760]``: every
 floating-point q in (0, q0) for ``q0 < e^15`` (the smallest positive ``L``
 is ~2e-16, the largest ``ln q0 + 745``).  Each of its segments is refined
@@ -17,8 +17,8 @@ seconds (docs/model.md, "Parameter ranges").
 ``z(u)`` is smooth with slope ``-1`` at both ends (``chihat ~ A/L`` near
 q0, ``chihat - chihat0 ~ chihat1/L`` as q -> 0); its one sharp feature is
 where ``alpha_eff`` switches on, near ``L = A/chihat0``, where the segments
-are finest.  :mod:`shearband.physics.vft` reads it for ``chihat(q)``, and
-the compiled kernel (:mod:`shearband.model.kernel`) reads its arrays.
+are finest.  It is read by :func:`shearband.physics.cell.excess`, the one
+evaluation of the interpolant.
 """
 
 from __future__ import annotations
@@ -28,13 +28,11 @@ from functools import lru_cache
 
 import numpy as np
 
+from . import cell
+from .cell import TABLE_SEGMENTS, TABLE_U_RANGE
 from .params import Parameters
-from .vft_inversion import _exact_excess
 
-#: Range of ``u = ln ln(q0/q)`` the table covers.
-TABLE_U_RANGE = (-37.0, float(np.log(760.0)))
-#: Number of equal segments of that range; each holds ``2^k`` intervals.
-TABLE_SEGMENTS = 64
+__all__ = ["TABLE_SEGMENTS", "TABLE_TOLERANCE", "TABLE_U_RANGE", "ChihatTable", "chihat_table"]
 #: Largest absolute error in ``z`` the refinement accepts.
 TABLE_TOLERANCE = 1e-13
 #: A segment stops refining at 2^14 intervals (Table I needs at most 2^12).
@@ -75,22 +73,6 @@ class ChihatTable:
         """Whether every segment meets the tolerance (no rate needs Newton's method)."""
         return not bool(np.any(self.exact))
 
-    def covers(self, u: np.ndarray) -> np.ndarray:
-        """Where the interpolant holds: u in ``[u_lo, u_hi]`` outside the ``exact`` segments."""
-        inside = (u >= self.u_lo) & (u <= self.u_hi)
-        j = ((np.where(inside, u, self.u_lo) - self.u_lo) * (1.0 / self.seg_width)).astype(np.intp)
-        return inside & ~self.exact[j]
-
-    def evaluate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``z(u)`` and ``dz/du`` of the interpolant for u in ``[u_lo, u_hi]``."""
-        j = ((u - self.u_lo) * (1.0 / self.seg_width)).astype(np.intp)
-        k = (u * self.seg_scale[j] + self.seg_base[j]).astype(np.intp)
-        row = self.rows[k]
-        d = u - row[..., 0]
-        z = row[..., 1] + d * (row[..., 2] + d * (row[..., 3] + d * row[..., 4]))
-        dz = row[..., 2] + d * (row[..., 5] + d * row[..., 6])
-        return z, dz
-
 
 def _hermite(z0, z1, d0, d1) -> np.ndarray:
     """Coefficients of the cubic in s on [0, 1] with values z0, z1 and slopes d0, d1."""
@@ -100,7 +82,7 @@ def _hermite(z0, z1, d0, d1) -> np.ndarray:
 @lru_cache(maxsize=16)
 def _build_table(chihat0: float, chihat1: float, chihatA: float, A: float) -> ChihatTable:
     """Refine every segment (doubling its intervals) until the check points pass."""
-    p = _VftConstants(chihat0, chihat1, chihatA, A)
+    vft = cell.vft_constants(chihat0, chihat1, chihatA, A)
     u_lo, u_hi = TABLE_U_RANGE
     width = (u_hi - u_lo) / TABLE_SEGMENTS
     starts = u_lo + width * np.arange(TABLE_SEGMENTS)
@@ -118,7 +100,7 @@ def _build_table(chihat0: float, chihat1: float, chihatA: float, A: float) -> Ch
         seg_c = np.repeat(todo, n * checks.size)
         local_c = np.concatenate([(np.arange(k)[:, None] + checks).ravel() / k for k in n])
         u_checks = starts[seg_c] + width * local_c
-        x, dz = _exact_excess(np.exp(np.concatenate([u_nodes, u_checks])), p)
+        x, dz = cell.run(cell.NEWTON, vft, cell.column(np.exp(np.concatenate([u_nodes, u_checks]))))
         z = np.log(x)
         z_nodes, dz_nodes, z_checks = z[: u_nodes.size], dz[: u_nodes.size], z[u_nodes.size :]
         first, first_c = 0, 0
@@ -165,16 +147,6 @@ def _assemble(
     return ChihatTable(
         u_lo=u_lo, u_hi=u_hi, seg_width=width, seg_scale=seg_scale, seg_base=seg_base, rows=rows, exact=exact
     )
-
-
-@dataclass(frozen=True)
-class _VftConstants:
-    """The constants of ``g`` alone (what :func:`_g` and :func:`_invert` read)."""
-
-    chihat0: float
-    chihat1: float
-    chihatA: float
-    A: float
 
 
 def chihat_table(p: Parameters) -> ChihatTable:

@@ -94,6 +94,7 @@ class Simulation:
             forcing,
             overburden=case.layer.overburden,
             kernel=case.numerics.kernel,
+            threads=case.numerics.threads,
         )
         n = case.numerics
         self.integrator: Integrator = make_integrator(n.backend, n.stepper, self.model, n.settings())

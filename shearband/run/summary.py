@@ -126,7 +126,8 @@ def summary(
             "run": {
                 "backend": case.numerics.backend,
                 "stepper": case.numerics.stepper,
-                "kernel": model.kernel,  # the evaluation that ran (numpy where numba is missing)
+                "kernel": model.kernel,  # the evaluation that ran
+                "threads": model.threads,  # the threads of its cell pass (numerics.threads resolved)
                 **stats,
                 "rate_evaluations": model.rate_evaluations,
                 "jacobian_evaluations": model.jacobian_evaluations,

@@ -147,7 +147,7 @@ def worker_init(parent: int, warm: Sequence[Case] = (), threads: int | None = No
     workers' share of the cores), then :func:`warm_up` for the sweep's cases ``warm``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if threads is not None:
-        from ..model.threads import limit_kernel_threads
+        from ..model.kernel import limit_kernel_threads
 
         limit_kernel_threads(threads)
     if sys.platform.startswith("linux"):

@@ -39,7 +39,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from shearband.model import overburden as ob
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
 from shearband.model.loading import ElasticLoading, Loading, RigidLoading
@@ -72,10 +71,8 @@ class Switch:
     amplitude: float = 0.12
     cells: int = CELLS
 
-    def model(self, kernel: str = "compiled") -> LayerModel:
-        return LayerModel(
-            self.params, Grid(WIDTH, self.cells), self.loading, c0=1.3, ell=ELL, kernel=kernel, **self.options
-        )
+    def model(self) -> LayerModel:
+        return LayerModel(self.params, Grid(WIDTH, self.cells), self.loading, c0=1.3, ell=ELL, **self.options)
 
     def state(self, model: LayerModel) -> np.ndarray:
         return np.append(banded_chi(model.grid, self.amplitude), self.s)
@@ -162,18 +159,16 @@ def jacobian_mismatch(model: LayerModel, u: np.ndarray, t: float) -> dict[str, f
     return {name: float(np.max(ratio[mask], initial=0.0)) for name, mask in block_masks(u.size - 1).items()}
 
 
-@pytest.mark.parametrize("kernel", ["compiled", "numpy"])
 @pytest.mark.parametrize("name", list(SWITCHES))
-def test_jacobian_matches_central_differences_in_every_block(name, kernel):
-    """Every entry of ``rate_and_jacobian``'s matrix equals the central difference of ``rate``,
-    with either evaluation (the compiled kernel, the numpy reference).
+def test_jacobian_matches_central_differences_in_every_block(name):
+    """Every entry of ``rate_and_jacobian``'s matrix equals the central difference of ``rate``.
 
     The per-block ratio error/tolerance is reported, so a failure names the
     block (lower, diag, upper, column, row, corner, or an entry outside the
     bordered pattern that F depends on).
     """
     sw = SWITCHES[name]
-    model = sw.model(kernel)
+    model = sw.model()
     u = sw.state(model)
     mismatch = jacobian_mismatch(model, u, T_EVAL)
     bad = {block: ratio for block, ratio in mismatch.items() if ratio > 1.0}
@@ -262,26 +257,26 @@ def test_overburden_states_flow_as_described():
 @pytest.mark.parametrize("drop", ["rate factor", "stress chain rule", "source factor"])
 def test_jacobian_test_catches_a_missing_overburden_term(drop, monkeypatch):
     """Leaving out any one factor of the chain rule through ``s/P`` and ``sqrt(P)`` in the
-    Jacobian (the rate left as it is) fails the finite-difference comparison.  The numpy
-    evaluation, which the patches reach (the compiled kernel is held against it elsewhere)."""
-    to_wall, source = ob.Overburden.to_wall, ob.Overburden.source
-
-    def wrong_to_wall(self, st):
-        out = to_wall(self, st)
-        if drop == "rate factor":  # dq/dchi without sqrt(P)
-            return replace(out, dq_dchi=st.dq_dchi)
-        return replace(out, dq_ds=out.dq_ds * self.ratio)  # dq/ds without 1/P
-
-    def wrong_source(self, s, chi, p):
-        out = source(self, s, chi, p)
-        return replace(out, d_s=out.d_s * self.ratio)  # dS/ds without 1/P
-
+    Jacobian (the rate left as it is) fails the finite-difference comparison: the model's
+    matrix with ``dq/dchi`` lacking ``sqrt(P)`` in the stress row, ``dq/ds`` lacking ``1/P`` in
+    the corner, or ``dS/ds`` lacking ``1/P`` in the column."""
     sw = SWITCHES["overburden"]
-    model = sw.model("numpy")
+    model = sw.model()
     u = sw.state(model)
-    if drop == "source factor":
-        monkeypatch.setattr(ob.Overburden, "source", wrong_source)
-    else:
-        monkeypatch.setattr(ob.Overburden, "to_wall", wrong_to_wall)
-    mismatch = jacobian_mismatch(model, u, T_EVAL)  # the patches leave F (q, S) as it is
+    chi, s = model.split(u)
+    p = model.pressure
+    st, src = model.flow(s, chi), model.source_terms(s, chi)
+    right = model.rate_and_jacobian
+
+    def wrong(u: np.ndarray, t: float):
+        f, jac = right(u, t)
+        if drop == "rate factor":
+            return f, replace(jac, row=jac.row / p.root)
+        if drop == "stress chain rule":
+            return f, replace(jac, corner=-model.loading.scale * float(np.mean(st.dq_ds * p.ratio)))
+        return f, replace(jac, column=jac.column + src.d_s * (p.ratio - 1.0))
+
+    assert jacobian_mismatch(model, u, T_EVAL)["corner"] <= 1.0
+    monkeypatch.setattr(model, "rate_and_jacobian", wrong)
+    mismatch = jacobian_mismatch(model, u, T_EVAL)  # F (q, S) as it is
     assert max(mismatch.values()) > 10.0, mismatch

@@ -1,101 +1,144 @@
-"""The chooser between the kernel's cells on one thread and on numba's threads.
+"""``numerics.threads``: how many threads the kernel's cell pass shares a layer's cells among.
 
-Problem: :class:`FasterOf` is fed wall times and must run the cheaper
-variant, keep trying the other so that it follows a change of load, probe
-less often while the other keeps losing, and drop each variant's first
-timing (it pays for starting the threads).  Small layers and one-thread
-machines never try threads.  The timings here are made up, so each check
-is exact.
+Problem: the setting is ``"auto"`` (one thread below
+:data:`~shearband.model.kernel.AUTO_THREAD_CELLS` cells, every available thread
+from there on) or a number, clipped to the threads numba has and to a sweep
+worker's share (:func:`~shearband.model.kernel.limit_kernel_threads`); it is
+resolved once, when the model is set up, and a run on one thread never calls
+(so never compiles) the threaded variant.  The numbers do not depend on it
+(``tests/model/test_kernel.py``).
 """
 
 from __future__ import annotations
 
-from shearband.model.threads import MIN_PARALLEL_CELLS, FasterOf, Serial, chooser_for
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from shearband.case.validation import case_from_dict
+from shearband.errors import InputError
+from shearband.model import kernel
+from shearband.model.grid import Grid
+from shearband.model.layer import LayerModel
+from shearband.model.loading import ElasticLoading
+from shearband.physics.params import make_parameters
+
+SAND = make_parameters("sand", "off")
+LOADING = {"q": 1e-3, "strain": 0.01}
 
 
-def drive(chooser: FasterOf, cost: dict[int, float], calls: int) -> list[int]:
-    """Run ``calls`` picks with the made-up cost of each variant; the variants picked."""
-    picked = []
-    for _ in range(calls):
-        v = chooser.pick()
-        chooser.record(v, cost[v])
-        picked.append(v)
-    return picked
+def layer(cells: int, threads: int | str = "auto") -> LayerModel:
+    return LayerModel(SAND, Grid(50.0, cells), ElasticLoading(1e-3, 100.0), threads=threads)
 
 
-def test_the_cheaper_variant_runs_and_the_other_is_probed():
-    c = FasterOf(probe_every=8, longest=8)
-    picked = drive(c, {0: 2.0, 1: 1.0}, 400)
-    assert picked[:4] == [0, 0, 1, 1]  # two timings of each first
-    assert c.choice == 1 and picked[4:].count(0) == len(picked[4:]) // 8
+@pytest.fixture
+def unlimited(monkeypatch):
+    """No sweep-worker limit in this process for the test (and none left after it)."""
+    monkeypatch.setattr(kernel, "_limit", None)
 
 
-def test_a_probe_that_loses_doubles_the_interval_up_to_the_longest():
-    c = FasterOf(probe_every=4, longest=32)
-    picked = drive(c, {0: 1.0, 1: 3.0}, 2000)
-    probes = [i for i, v in enumerate(picked) if v == 1][2:]
-    gaps = [b - a for a, b in zip(probes, probes[1:])]
-    assert gaps[:3] == [8, 16, 32] and set(gaps[3:]) == {32}
+def test_auto_is_one_thread_for_small_layers_and_every_thread_for_large(unlimited):
+    available = kernel.available_threads()
+    assert layer(kernel.AUTO_THREAD_CELLS - 1).threads == 1
+    assert layer(kernel.AUTO_THREAD_CELLS).threads == available
+    assert kernel.resolve_threads("auto", 10**6) == available
 
 
-def test_the_choice_follows_a_change_of_load():
-    c = FasterOf(probe_every=4, longest=16)
-    drive(c, {0: 2.0, 1: 1.0}, 100)
-    assert c.choice == 1
-    drive(c, {0: 2.0, 1: 6.0}, 100)  # the other core got busy: threads now cost more
-    assert c.choice == 0
-    drive(c, {0: 2.0, 1: 1.0}, 200)
-    assert c.choice == 1
+def test_a_number_is_clipped_to_the_available_threads(unlimited):
+    available = kernel.available_threads()
+    assert layer(16, 1).threads == 1
+    assert layer(16, 10**4).threads == available
+    if available >= 2:
+        assert layer(16, 2).threads == 2  # even on a small layer, when asked for
 
 
-def test_the_first_timing_of_each_variant_is_dropped():
-    c = FasterOf()
-    c.record(1, 100.0)  # starting the threads
-    c.record(1, 1.0)
-    c.record(0, 50.0)
-    c.record(0, 2.0)
-    assert c.cost == [2.0, 1.0] and c.choice == 1
+def test_a_worker_s_share_limits_auto_and_numbers(unlimited):
+    kernel.limit_kernel_threads(1)
+    assert layer(4 * kernel.AUTO_THREAD_CELLS).threads == 1
+    assert layer(16, 8).threads == 1
+    kernel.limit_kernel_threads(0)  # at least one
+    assert kernel.available_threads() == 1
 
 
-def test_one_slow_call_does_not_turn_the_choice():
-    """A call that lost its core (ten times the others) is left out of the cost, and the choice stays;
-    slow calls that keep coming (a busy machine) count."""
-    c = FasterOf(probe_every=8, longest=8)
-    drive(c, {0: 2.0, 1: 1.0}, 40)
-    assert c.choice == 1
-    c.record(1, 10.0)
-    assert c.choice == 1 and c.cost[1] == 1.0
-    for _ in range(3):
-        c.record(1, 10.0)
-    assert c.choice == 0
+@pytest.mark.parametrize("bad", [0, -1, True, 1.5, "two", "AUTO"])
+def test_bad_threads_setting_is_refused_by_the_model(bad):
+    with pytest.raises(ValueError, match="threads must be 'auto' or an integer >= 1"):
+        layer(16, bad)
 
 
-def test_small_layers_and_single_threads_stay_serial():
-    assert isinstance(chooser_for(MIN_PARALLEL_CELLS - 1, 4), Serial)
-    assert isinstance(chooser_for(4 * MIN_PARALLEL_CELLS, 1), Serial)
-    assert isinstance(chooser_for(MIN_PARALLEL_CELLS, 2), FasterOf)
-    s = Serial()
-    assert [s.pick() for _ in range(5)] == [0] * 5
+@pytest.mark.parametrize("given, resolved", [(None, 1), ("auto", 1), (1, 1)])
+def test_the_key_reaches_the_model_and_the_summary(given, resolved, unlimited):
+    from shearband.run.simulation import Simulation
+    from shearband.run.summary import summary
+
+    numerics = {} if given is None else {"threads": given}
+    case = case_from_dict({"layer": {"width": 10.0, "cells": 8}, "loading": LOADING, "numerics": numerics})
+    assert case.numerics.threads == ("auto" if given is None else given)
+    sim = Simulation(case)
+    assert sim.model.threads == resolved
+    out = summary(case, sim, sim.initial_state(), {"status": "finished"}, 0.0, 0)
+    assert out["run"]["threads"] == resolved
 
 
-def test_a_sweep_worker_s_share_of_the_cores_reaches_the_chooser():
-    """``limit_kernel_threads(1)`` (a pool worker of a sweep with as many workers as cores) leaves
-    the kernel one thread, and a large layer's chooser then never tries threads (run in a child
-    process: the limit holds for the rest of the process)."""
-    import subprocess
-    import sys
+@pytest.mark.parametrize("bad", [0, -2, True, 1.5, "two", [2]])
+def test_a_bad_threads_key_is_one_line_naming_the_key(bad):
+    with pytest.raises(InputError) as err:
+        case_from_dict({"loading": LOADING, "numerics": {"threads": bad}})
+    text = str(err.value)
+    assert "numerics.threads" in text and "\n" not in text
+    assert isinstance(bad, list) or "auto" in text
 
+
+def test_a_run_on_one_thread_never_calls_the_threaded_variant(monkeypatch, tmp_path):
+    """A whole run (frames, trackers, summary) of a small layer on one thread: the threaded entry
+    point is never called, so numba never compiles it."""
+    from shearband.run.directory import run_case
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the threaded cell pass was called")
+
+    monkeypatch.setattr(kernel, "layer_kernel_threaded", refuse)
+    case = case_from_dict({"layer": {"width": 10.0, "cells": 16}, "loading": LOADING, "numerics": {"threads": 1}})
+    outcome = run_case(case, tmp_path / "run")
+    assert outcome.status == "finished", outcome
+
+
+def test_threads_above_one_run_the_threaded_variant(unlimited):
+    if kernel.available_threads() < 2:
+        pytest.skip("numba has one thread here")
+    m = layer(64, 2)
+    u = np.append(np.full(64, 0.12), 0.5)
+    calls = []
+    threaded = kernel.layer_kernel_threaded
+
+    def counted(*args):
+        calls.append(1)
+        return threaded(*args)
+
+    kernel.layer_kernel_threaded = counted
+    try:
+        m.rate(u, 0.0)
+    finally:
+        kernel.layer_kernel_threaded = threaded
+    assert calls == [1]
+
+
+def test_a_sweep_worker_s_share_of_the_cores_reaches_the_model():
+    """A pool worker of a sweep with as many workers as cores (``worker_init(threads=1)``) sets its
+    large layers up on one thread (in a child process: the limit holds for the rest of the process)."""
     code = (
-        "from shearband.model.threads import limit_kernel_threads, Serial\n"
-        "from shearband.model import kernel\n"
+        "import os\n"
+        "from shearband.sweep.point import worker_init\n"
         "from shearband.model.grid import Grid\n"
         "from shearband.model.layer import LayerModel\n"
         "from shearband.model.loading import ElasticLoading\n"
         "from shearband.physics.params import make_parameters\n"
-        "before = kernel.threads()\n"
-        "limit_kernel_threads(1)\n"
-        "m = LayerModel(make_parameters('sand', 'off'), Grid(50.0, 1000), ElasticLoading(1e-3, 100.0))\n"
-        "print(before, kernel.threads(), type(m.threads[True]).__name__)\n"
+        "big = lambda: LayerModel(make_parameters('sand', 'off'), Grid(50.0, 4000), ElasticLoading(1e-3, 100.0))\n"
+        "before = big().threads\n"
+        "worker_init(os.getppid(), (), 1)\n"
+        "print(before, big().threads)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out[1:] == ["1", "Serial"] and int(out[0]) >= 1
+    assert out[1] == "1" and int(out[0]) >= 1

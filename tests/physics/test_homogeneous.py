@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import SCENES
+from reference.physics import steady_balance
 
 from shearband import cli
 from shearband.physics.homogeneous import steady_state, steady_states, stress_for_rate
 from shearband.physics.params import make_parameters
 from shearband.physics.rheology import local_state, plastic_rate
-from shearband.physics.source import steady_balance
 from shearband.physics.vft import chihat
 
 #: The rate range of the paper's figures.

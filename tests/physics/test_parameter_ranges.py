@@ -15,10 +15,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference import physics as ref
 
 from shearband import cli
 from shearband.errors import ParameterError
-from shearband.physics import chihat_table, vft, vft_inversion
+from shearband.physics import cell, chihat_table
 from shearband.physics.params import MIN_TAPPING, MIN_VFT_WIDTH, PARAMETER_NAMES, RANGES, make_parameters
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -150,8 +151,9 @@ def test_table_at_the_corners_is_bounded_and_accurate(chihat0, chihat1, width, a
     table = chihat_table.chihat_table(p)
     assert table.nodes <= MAX_NODES
     u = np.random.default_rng(5).uniform(*chihat_table.TABLE_U_RANGE, 4000)
-    x, _ = vft._excess(np.exp(u), p)
-    x_ref, _ = vft_inversion._exact_excess(np.exp(u), p)
+    c, arrays = cell.constants(p), (table.rows, table.seg_scale, table.seg_base, table.exact)
+    x = np.array([cell.excess(lr, c, *arrays)[0] for lr in np.exp(u)])
+    x_ref = cell.run(cell.NEWTON, c, cell.column(np.exp(u)))[cell.NEWTON_X]
     assert np.all(np.abs(np.log(x) - np.log(x_ref)) <= 1.2e-13)
-    g = vft_inversion._g(x_ref, p)[0]
+    g = ref._g(x_ref, p)[0]
     np.testing.assert_allclose(g, np.exp(u), rtol=1e-13)

@@ -17,7 +17,6 @@ from shearband.physics import homogeneous
 from shearband.physics.params import PARAMETER_NAMES, Parameters, make_parameters
 from shearband.physics.rheology import (
     frictional_noise,
-    local_rate,
     local_state,
     max_plastic_rate,
     mechanical_noise,
@@ -562,19 +561,6 @@ def test_parameters_frozen():
     p = make_parameters("sand", "off")
     with pytest.raises(AttributeError):
         p.theta = 0.1  # type: ignore[misc]
-
-
-# --- the values alone ------------------------------------------------------------
-def test_local_rate_is_local_state_without_derivatives(scene):
-    """``local_rate`` (no derivative) gives the values of ``local_state`` to the last bit, over
-    both signs of s, s = 0, both sides of the jammed yield stress and chi from 1e-3 to 20."""
-    s, chi = stress_grid(scene)
-    s = np.concatenate([s, [0.0, -0.0, 3.0, 30.0]])
-    chi = np.concatenate([chi, [0.1, 1e-3, 2.0, 20.0]])
-    full, values = local_state(s, chi, scene), local_rate(s, chi, scene)
-    for name in ("lam", "m", "q", "gamma", "xi"):
-        np.testing.assert_array_equal(getattr(values, name), getattr(full, name), err_msg=name)
-    assert np.any(full.q == 0.0) and np.any(full.q < 0.0) and np.any(full.q > 0.0)
 
 
 def test_stress_for_rate_stops_where_the_rate_is_flat_to_rounding(monkeypatch):

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference.physics import steady_balance
 
 from shearband.case.validation import case_from_dict, load_case
 from shearband.model.grid import Grid
@@ -23,7 +24,7 @@ from shearband.model.loading import ElasticLoading
 from shearband.physics.homogeneous import stress_for_rate
 from shearband.physics.params import make_parameters
 from shearband.physics.rheology import local_state, plastic_rate
-from shearband.physics.source import chi_source, source_value, steady_balance
+from shearband.physics.source import chi_source
 from shearband.physics.vft import chihat
 from shearband.run.simulation import Simulation
 
@@ -237,18 +238,3 @@ def test_rate_sweep_of_the_default_scene():
     before w = 1/chihat the four fastest stopped (non-finite residual) as a cell reached q0."""
     peaks = [sweep_point(float(q_b), 100, 1.0) for q_b in np.geomspace(1e-6, 0.5, 12)]
     assert sum(p > 1.0 for p in peaks) >= 4
-
-
-def test_source_value_is_chi_source_without_derivatives(scene):
-    """``source_value`` (no derivative) is the ``value`` of ``chi_source`` to the last bit, from
-    nothing flowing (s = 0) through q0 and past it (w = 0), at both signs of s."""
-    chi = np.concatenate([np.linspace(0.05, 0.5, 10), HOT_CHI])
-    s, c = (
-        a.ravel()
-        for a in np.meshgrid(np.concatenate([-np.geomspace(1e-3, 50.0, 12), [0.0], np.geomspace(1e-3, 50.0, 12)]), chi)
-    )
-    value, st = source_value(s, c, scene)
-    ref = chi_source(s, c, scene)
-    np.testing.assert_array_equal(value, ref.value)
-    np.testing.assert_array_equal(st.q, ref.local.q)
-    assert np.any(np.abs(st.q) > scene.q0) and np.any(st.q == 0.0) and np.any(st.q < 0.0)

@@ -169,9 +169,10 @@ def test_every_rate_lies_in_the_table_and_newton_serves_beyond():
     """With q0 at the top of its range (1e3) every float rate in (0, q0), down to the smallest
     subnormal, has u = ln ln(q0/q) inside the table; a log-rate beyond it (as from a q0 above
     the range) goes to the Newton inversion, bit for bit."""
+    from reference.physics import table_covers
+
+    from shearband.physics import cell
     from shearband.physics.params import RANGES
-    from shearband.physics.vft import _excess
-    from shearband.physics.vft_inversion import _exact_excess
 
     p = TABLE_I.with_values(q0=RANGES["q0"][1])
     q = np.array([5e-324, 1e-310, 1e-3, 1.0, p.q0 * (1.0 - 2.0**-52)])
@@ -179,11 +180,11 @@ def test_every_rate_lies_in_the_table_and_newton_serves_beyond():
     assert np.all((u >= TABLE_U_RANGE[0]) & (u <= TABLE_U_RANGE[1]))
     np.testing.assert_allclose(chihat(q, p), chihat_exact(q, p), rtol=ACCURACY)
     beyond = np.array([1e10, 100.0, 1e-20])
-    assert np.sum(~chihat_table(p).covers(np.log(beyond))) == 2
-    x, dz = _excess(beyond, p)
-    x_ref, dz_ref = _exact_excess(beyond, p)
-    np.testing.assert_array_equal(x[[0, 2]], x_ref[[0, 2]])
-    np.testing.assert_array_equal(dz[[0, 2]], dz_ref[[0, 2]])
+    table = chihat_table(p)
+    assert np.sum(~table_covers(table, np.log(beyond))) == 2
+    c, arrays = cell.constants(p), (table.rows, table.seg_scale, table.seg_base, table.exact)
+    for lr in beyond[[0, 2]]:
+        assert cell.excess(lr, c, *arrays) == cell.excess_newton(lr, c)
 
 
 def test_log_rate_keeps_its_digits_near_q0():
