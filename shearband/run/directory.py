@@ -60,6 +60,7 @@ from ..io.layout import (
 )
 from ..io.netcdf import FieldsDataset, Layout, check_fields
 from ..io.vtk import FieldWriter, check_series
+from ..physics.jit import reporting
 from ..solvers.controller import SolverState
 from .band import BandTracker
 from .files import (
@@ -387,6 +388,19 @@ def run_case(
     """
     out_dir = Path(out_dir)
     progress = progress if progress is not None else Progress()
+    with reporting(progress.warn, progress.note):  # the compiler's lines: a first compile, an unusable cache
+        return _run_case(case, out_dir, force, resume, max_wall, progress, overrides)
+
+
+def _run_case(
+    case: Case,
+    out_dir: Path,
+    force: bool,
+    resume: bool,
+    max_wall: float | None,
+    progress: Progress,
+    overrides: Sequence[str],
+) -> RunOutcome:
     run = RunDirectory(case, out_dir, max_wall=max_wall, progress=progress, overrides=overrides)
     check_directory(out_dir, force, resume)
     warning = projected_steps_warning(case)
