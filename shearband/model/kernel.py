@@ -1,4 +1,4 @@
-"""The compiled layer kernel: the chi rows of ``F`` and the Jacobian blocks, in two passes.
+"""The layer kernel: the chi rows of ``F`` and the Jacobian blocks, in two compiled passes.
 
 The cell pass is :func:`~shearband.physics.cell.cell_pass` (each cell on its
 own: the rheology, ``w = 1/chihat``, the source, at the cell's pressure; the
@@ -10,7 +10,7 @@ fluxes and their derivatives of
 :meth:`~shearband.model.layer.LayerModel.rate_and_jacobian`, and the sums
 ``sum_i q_i``, ``sum_i dq_i/ds`` of the stress row, which the caller fills
 (with a manufactured forcing).  So the result does not depend on the number
-of threads, and each entry point is compiled only when a run calls it.
+of threads, and each pass is compiled only when a run calls it.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import InputError
 from ..physics import cell
 from ..physics.cell import cell_pass, cell_pass_threaded, signum
-from ..physics.jit import config, get_num_threads, jit, source_file
+from ..physics.jit import config, get_num_threads, jit, set_num_threads, source_file
 
 # The layer's constants, after the physics' own (cell.constants).
 DIFFUSIVITY, ELL2, HALF_ELL2, INV_DY2 = range(cell.SIZE, cell.SIZE + 4)
@@ -35,7 +35,6 @@ AUTO_THREAD_CELLS = 2000
 
 _limit: int | None = None
 _depends = (source_file("shearband.physics.cell"),)
-_inline = jit(inline="always", error_model="numpy")
 _jit = jit(depends=_depends, error_model="numpy", nogil=True)
 
 
@@ -94,8 +93,8 @@ def resolve_threads(setting: int | str, cells: int) -> int:
     return threads
 
 
-@_inline
-def _faces(
+@_jit
+def faces(
     chi: np.ndarray,
     c: np.ndarray,
     cells: np.ndarray,
@@ -107,12 +106,12 @@ def _faces(
     column: np.ndarray,
     dq_dchi: np.ndarray,
 ) -> tuple:
-    """The face pass: the face ``i+1/2`` completes cell ``i``; the sums of ``div``, ``diag``,
-    ``column`` and ``q`` in order, on one thread."""
+    """The face pass over the rows of the cell pass, ``cells``: the face ``i+1/2`` completes
+    cell ``i``; the sums of ``div``, ``diag``, ``column`` and ``q`` in order, on one thread."""
     n = chi.size
     const_d = c[DIFFUSIVITY]
     constant = not math.isnan(const_d)
-    inv_dy2 = c[INV_DY2]
+    inv_dy2, ell2, half_ell2 = c[INV_DY2], c[ELL2], c[HALF_ELL2]
     sum_q = 0.0
     sum_dq_ds = 0.0
     # cell i-1 (previous) carried into the next iteration
@@ -129,15 +128,15 @@ def _faces(
             sum_dq_ds += dqs
             aq = abs(q)
             sign = 0.0 if constant else signum(q)
-            a = c[ELL2] * sign * dqc
-            b = c[ELL2] * sign * dqs
+            a = ell2 * sign * dqc
+            b = ell2 * sign * dqs
             if jacobian:
                 dq_dchi[i] = dqc
         if i == 0:
             pass
         elif i < n:  # the face between cells i-1 and i completes cell i-1
             grad = chi[i] - chi[i - 1]
-            d_face = const_d if constant else c[HALF_ELL2] * (p_aq + aq)
+            d_face = const_d if constant else half_ell2 * (p_aq + aq)
             flux = d_face * grad
             f[i - 1] = p_value + (p_div + flux) * inv_dy2
             if jacobian:
@@ -162,61 +161,32 @@ def _faces(
     return sum_q, sum_dq_ds
 
 
-@_jit
 def layer_kernel(
+    threads: int,
     mode: int,
     chi: np.ndarray,
-    s: float,
+    s: np.ndarray,
     ratio: np.ndarray,
     root: np.ndarray,
     c: np.ndarray,
-    rows: np.ndarray,
-    seg_scale: np.ndarray,
-    seg_base: np.ndarray,
-    exact: np.ndarray,
+    table: tuple[np.ndarray, ...],
     cells: np.ndarray,
     f: np.ndarray,
     jacobian: bool,
-    lower: np.ndarray,
-    diag: np.ndarray,
-    upper: np.ndarray,
-    column: np.ndarray,
-    dq_dchi: np.ndarray,
-) -> tuple:
-    """Fill ``f`` (the chi rows of ``F``) and, with ``jacobian``, the blocks; return the sums.
+    blocks: tuple[np.ndarray, ...],
+) -> tuple[float, float]:
+    """Fill ``f`` (the chi rows of ``F``) and, with ``jacobian``, the ``blocks`` (lower, diag,
+    upper, column, dq/dchi: N entries each, not touched without ``jacobian``); return
+    ``(sum_i q_i, sum_i dq_i/ds)``.
 
-    ``mode``: ``cell.SOURCE``, or ``cell.RHEOLOGY`` without the source (whose rows
-    of ``cells``, ``(ROWS, N)``, must then hold zeros).  ``f, lower, diag, upper,
-    column, dq_dchi`` have N entries (the blocks are not touched without
-    ``jacobian``); returns ``(sum_i q_i, sum_i dq_i/ds)``.  The cells on one thread.
+    ``s``: the stress of every cell (N entries); ``mode``: ``cell.SOURCE``, or
+    ``cell.RHEOLOGY`` without the source (whose rows of ``cells``, ``(ROWS, N)``, must
+    then hold zeros); ``threads``: one (:func:`~shearband.physics.cell.cell_pass`) or more
+    (:func:`~shearband.physics.cell.cell_pass_threaded`, on as many of numba's threads).
     """
-    cell_pass(mode, np.full(chi.size, s), chi, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
-    return _faces(chi, c, cells, f, jacobian, lower, diag, upper, column, dq_dchi)
-
-
-@_jit
-def layer_kernel_threaded(
-    mode: int,
-    chi: np.ndarray,
-    s: float,
-    ratio: np.ndarray,
-    root: np.ndarray,
-    c: np.ndarray,
-    rows: np.ndarray,
-    seg_scale: np.ndarray,
-    seg_base: np.ndarray,
-    exact: np.ndarray,
-    cells: np.ndarray,
-    f: np.ndarray,
-    jacobian: bool,
-    lower: np.ndarray,
-    diag: np.ndarray,
-    upper: np.ndarray,
-    column: np.ndarray,
-    dq_dchi: np.ndarray,
-) -> tuple:
-    """:func:`layer_kernel` with the cells shared among numba's threads (as many as
-    :func:`numba.set_num_threads` gave the calling thread)."""
-    s_cells = np.full(chi.size, s)
-    cell_pass_threaded(mode == cell.SOURCE, s_cells, chi, ratio, root, c, rows, seg_scale, seg_base, exact, cells)
-    return _faces(chi, c, cells, f, jacobian, lower, diag, upper, column, dq_dchi)
+    if threads == 1:
+        cell_pass(mode, s, chi, ratio, root, c, *table, cells)
+    else:
+        set_num_threads(threads)
+        cell_pass_threaded(mode == cell.SOURCE, s, chi, ratio, root, c, *table, cells)
+    return faces(chi, c, cells, f, jacobian, *blocks)

@@ -44,7 +44,6 @@ import numpy as np
 from ..errors import StepFailed
 from ..physics import cell
 from ..physics.chihat_table import chihat_table
-from ..physics.jit import set_num_threads
 from ..physics.params import Parameters
 from ..physics.rheology import LocalState
 from ..physics.source import SourceTerms
@@ -137,6 +136,7 @@ class LayerModel:
         self.threads = compiled.resolve_threads(threads, n)
         self._packed: tuple | None = None
         self._cells = np.zeros((compiled.ROWS, n))
+        self._s_cells = np.empty(n)
 
     @property
     def q_b(self) -> float:
@@ -198,7 +198,7 @@ class LayerModel:
         if packed is None or packed[0][0] is not key[0] or packed[0][1:] != key[1:]:
             table = chihat_table(self.params)
             c = compiled.constants(cell.constants(self.params), self.ell, self.grid.dy, self.diffusivity)
-            packed = (key, (c, table.rows, table.seg_scale, table.seg_base, table.exact))
+            packed = (key, (c, (table.rows, table.seg_scale, table.seg_base, table.exact)))
             self._packed = packed
         return packed[1]
 
@@ -215,12 +215,13 @@ class LayerModel:
         else:
             mode = cell.RHEOLOGY
             cells[cell.VALUE :] = 0.0
-        inputs = self._kernel_inputs()
-        ratio, root = self.pressure.ratio, self.pressure.root
-        if self.threads == 1:
-            return compiled.layer_kernel(mode, chi, s, ratio, root, *inputs, cells, f, jacobian, *blocks)
-        set_num_threads(self.threads)
-        return compiled.layer_kernel_threaded(mode, chi, s, ratio, root, *inputs, cells, f, jacobian, *blocks)
+        c, table = self._kernel_inputs()
+        s_cells = self._s_cells
+        s_cells.fill(s)
+        p = self.pressure
+        return compiled.layer_kernel(
+            self.threads, mode, chi, s_cells, p.ratio, p.root, c, table, cells, f, jacobian, blocks
+        )
 
     def rate(self, u: np.ndarray, t: float) -> np.ndarray:
         """``F(u, t)``: the right-hand side of ``M du/dt = F`` (no derivative is computed)."""

@@ -142,6 +142,36 @@ def run(
 
 
 @_inline
+def held(v: np.ndarray) -> tuple:
+    """The constants vector as a tuple of its values: held in registers through a pass, where
+    array reads would be repeated after every store (numba cannot tell the arrays apart)."""
+    return (
+        v[0],
+        v[1],
+        v[2],
+        v[3],
+        v[4],
+        v[5],
+        v[6],
+        v[7],
+        v[8],
+        v[9],
+        v[10],
+        v[11],
+        v[12],
+        v[13],
+        v[14],
+        v[15],
+        v[16],
+        v[17],
+        v[18],
+        v[19],
+        v[20],
+        v[21],
+    )
+
+
+@_inline
 def signum(v: float) -> float:
     if v > 0.0:
         return 1.0
@@ -428,54 +458,74 @@ def volume(chi: float, eta: float, c: np.ndarray) -> float:
 
 
 @_inline
+def to_wall(ratio: float, root: float, local: tuple) -> tuple:
+    """The rows of :func:`rheology` at pressure ``P = ratio`` (``R = root = sqrt(P)``) in wall
+    units (``docs/model.md``, "Overburden"): ``q`` and ``dq/dchi`` take the factor ``R``, ``dq/ds``
+    ``R/P``, ``dGamma/ds`` ``1/P``; ``Gamma``, ``xi``, ``Lambda``, ``T``, ``m`` stay local; the
+    capacity takes ``R``."""
+    return (
+        local[LAM],
+        local[T],
+        local[M],
+        root * local[Q],
+        root * local[DQ_DS] / ratio,
+        root * local[DQ_DCHI],
+        local[GAMMA],
+        local[DGAMMA_DS] / ratio,
+        local[DGAMMA_DCHI],
+        local[XI],
+        local[DXI],
+        root * local[CAPACITY],
+    )
+
+
+@_inline
+def wall_rheology(s: float, chi: float, ratio: float, root: float, c: np.ndarray) -> tuple:
+    """One cell at pressure ``P = ratio`` under the wall stress ``s``: its rheology sees ``s/P``,
+    in wall units (:func:`to_wall`): the rows of :data:`RHEOLOGY`."""
+    return to_wall(ratio, root, rheology(s / ratio, chi, c))
+
+
+@_inline
 def wall_cell(
     s: float,
     chi: float,
     ratio: float,
     root: float,
-    with_source: bool,
     c: np.ndarray,
     rows: np.ndarray,
     seg_scale: np.ndarray,
     seg_base: np.ndarray,
     exact: np.ndarray,
 ) -> tuple:
-    """One cell at pressure ``P = ratio`` (``R = root = sqrt(P)``) under the wall stress ``s``, in
-    wall units (``docs/model.md``, "Overburden"): the rows of :data:`SOURCE`.
+    """:func:`wall_rheology` and the source, ``S = R S_loc`` with ``dS/dchi`` times ``R`` and
+    ``dS/ds`` times ``R/P``, and ``w`` of the local rate: the rows of :data:`SOURCE`."""
+    local = rheology(s / ratio, chi, c)
+    lam, q, dq_ds, dq_dchi = local[LAM], local[Q], local[DQ_DS], local[DQ_DCHI]
+    w, dw_dlnq = reciprocal_chihat(q, c, rows, seg_scale, seg_base, exact)
+    value, d_chi, d_s = source(
+        chi, lam, q, dq_ds, dq_dchi, local[GAMMA], local[DGAMMA_DS], local[DGAMMA_DCHI], local[XI], local[DXI], w,
+        dw_dlnq, c,
+    )  # fmt: skip
+    return to_wall(ratio, root, local) + (root * value, root * d_chi, root * d_s / ratio, w)
 
-    The rheology sees ``s/P``; ``q``, ``S`` and their derivatives in chi take the factor ``R``,
-    those in s ``R/P``; ``Gamma``, ``xi``, ``Lambda``, ``T``, ``m`` stay local, ``dGamma/ds`` takes
-    ``1/P``; ``w`` is that of the local rate.  Without ``with_source``, ``S`` and ``w`` are 0.
-    """
-    lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap = rheology(s / ratio, chi, c)
-    value, d_chi, d_s, w = 0.0, 0.0, 0.0, 0.0
-    if with_source:
-        w, dw_dlnq = reciprocal_chihat(q, c, rows, seg_scale, seg_base, exact)
-        value, d_chi, d_s = source(chi, lam, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, w, dw_dlnq, c)
-    return (
-        lam,
-        t,
-        m,
-        root * q,
-        root * dq_ds / ratio,
-        root * dq_dchi,
-        gamma,
-        dgamma_ds / ratio,
-        dgamma_dchi,
-        xi,
-        dxi,
-        root * cap,
-        root * value,
-        root * d_chi,
-        root * d_s / ratio,
-        w,
+
+@_inline
+def _fill_rheology(
+    i: int, s: np.ndarray, chi: np.ndarray, ratio: np.ndarray, root: np.ndarray, c: np.ndarray, out: np.ndarray
+) -> None:
+    """Column ``i`` of ``out``: :func:`wall_rheology` of cell ``i``."""
+    (lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap) = wall_rheology(
+        s[i], chi[i], ratio[i], root[i], c
     )
+    out[LAM, i], out[T, i], out[M, i], out[Q, i] = lam, t, m, q
+    out[DQ_DS, i], out[DQ_DCHI, i], out[GAMMA, i], out[DGAMMA_DS, i] = dq_ds, dq_dchi, gamma, dgamma_ds
+    out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i] = dgamma_dchi, xi, dxi, cap
 
 
 @_inline
 def _fill(
     i: int,
-    with_source: bool,
     s: np.ndarray,
     chi: np.ndarray,
     ratio: np.ndarray,
@@ -487,15 +537,14 @@ def _fill(
     exact: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """Column ``i`` of ``out``: :func:`wall_cell` of cell ``i`` (the one body of both cell passes)."""
+    """Column ``i`` of ``out``: :func:`wall_cell` of cell ``i``."""
     (lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap, value, d_chi, d_s, w) = wall_cell(
-        s[i], chi[i], ratio[i], root[i], with_source, c, rows, seg_scale, seg_base, exact
+        s[i], chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact
     )
     out[LAM, i], out[T, i], out[M, i], out[Q, i] = lam, t, m, q
     out[DQ_DS, i], out[DQ_DCHI, i], out[GAMMA, i], out[DGAMMA_DS, i] = dq_ds, dq_dchi, gamma, dgamma_ds
     out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i] = dgamma_dchi, xi, dxi, cap
-    if with_source:
-        out[VALUE, i], out[D_CHI, i], out[D_S, i], out[W, i] = value, d_chi, d_s, w
+    out[VALUE, i], out[D_CHI, i], out[D_S, i], out[W, i] = value, d_chi, d_s, w
 
 
 @_jit
@@ -505,7 +554,7 @@ def cell_pass(
     b: np.ndarray,
     ratio: np.ndarray,
     root: np.ndarray,
-    c: np.ndarray,
+    constants: np.ndarray,
     rows: np.ndarray,
     seg_scale: np.ndarray,
     seg_base: np.ndarray,
@@ -514,18 +563,21 @@ def cell_pass(
 ) -> None:
     """Fill ``out`` (``ROWS[mode]`` rows, one column per entry of ``a`` or ``b``) on one thread.
 
-    ``RHEOLOGY``, ``SOURCE``: :func:`wall_cell` at ``s = a``, ``chi = b``, pressures
-    ``ratio``/``root``.  ``INVERT``: at the rates ``a``: ``L``, ``x``, ``dz/du``,
+    ``RHEOLOGY``, ``SOURCE``: :func:`wall_rheology`, :func:`wall_cell` at ``s = a``,
+    ``chi = b``, pressures ``ratio``/``root``.  ``INVERT``: at the rates ``a``: ``L``, ``x``, ``dz/du``,
     ``dw/dln|q|``, ``chihat`` (``chihat0`` at q = 0, inf at and past q0),
     ``dchihat/dln|q|``, ``dchihat/dq`` and ``w`` (``exact`` all True: Newton
     everywhere).  ``NEWTON``: ``x`` and ``dz/du`` at ``L = a``.  ``YIELD``: the
     yield stress at ``chi = b``.  ``NOISE``: ``xi``, ``dxi/dGamma`` at ``Gamma = a``.
     ``VFT``: ``g``, ``dg/dchihat`` at ``chihat = a``.  ``VOLUME``: ``eta``, ``V/V0`` at ``chi = b``.
     """
-    if mode == RHEOLOGY or mode == SOURCE:
-        with_source = mode == SOURCE
+    c = held(constants)
+    if mode == RHEOLOGY:
         for i in range(b.size):
-            _fill(i, with_source, a, b, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+            _fill_rheology(i, a, b, ratio, root, c, out)
+    elif mode == SOURCE:
+        for i in range(b.size):
+            _fill(i, a, b, ratio, root, c, rows, seg_scale, seg_base, exact, out)
     elif mode == INVERT:
         for i in range(a.size):
             q = a[i]
@@ -565,7 +617,7 @@ def cell_pass_threaded(
     chi: np.ndarray,
     ratio: np.ndarray,
     root: np.ndarray,
-    c: np.ndarray,
+    constants: np.ndarray,
     rows: np.ndarray,
     seg_scale: np.ndarray,
     seg_base: np.ndarray,
@@ -574,5 +626,10 @@ def cell_pass_threaded(
 ) -> None:
     """:func:`cell_pass` ``RHEOLOGY``/``SOURCE`` with the cells shared among numba's threads (each on
     its own: the numbers of one thread, to the last bit); compiled only where a run uses threads."""
-    for i in prange(chi.size):
-        _fill(i, with_source, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+    c = held(constants)
+    if with_source:
+        for i in prange(chi.size):
+            _fill(i, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+    else:
+        for i in prange(chi.size):
+            _fill_rheology(i, s, chi, ratio, root, c, out)

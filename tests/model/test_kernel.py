@@ -227,9 +227,9 @@ def test_every_entry_point_is_compiled_once():
     rheology.frictional_noise(0.3, p), rheology.yield_stress(frozen, p), source.chi_source(0.5, 0.2, p)
     vft.chihat(1e-3, p), vft.chihat_exact(frozen * 1e-3, p), vft.vft_exponent(0.5, p), volume.volume(frozen, p)
     homogeneous.steady_state(1e-3, p)
-    for entry in (cell.cell_pass, cell.excess_newton, compiled.layer_kernel):  # (a callee of a cached
+    for entry in (cell.cell_pass, cell.excess_newton, compiled.faces):  # (a callee of a cached
         assert len(entry.signatures) <= 1, (entry.__name__, entry.signatures)  # function is not compiled)
-    assert len(cell.cell_pass.signatures) == len(compiled.layer_kernel.signatures) == 1
+    assert len(cell.cell_pass.signatures) == len(compiled.faces.signatures) == 1
 
 
 def test_unknown_kernel_is_refused():

@@ -99,7 +99,7 @@ def test_a_run_on_one_thread_never_calls_the_threaded_variant(monkeypatch, tmp_p
     def refuse(*args, **kwargs):
         raise AssertionError("the threaded cell pass was called")
 
-    monkeypatch.setattr(kernel, "layer_kernel_threaded", refuse)
+    monkeypatch.setattr(kernel, "cell_pass_threaded", refuse)
     case = case_from_dict({"layer": {"width": 10.0, "cells": 16}, "loading": LOADING, "numerics": {"threads": 1}})
     outcome = run_case(case, tmp_path / "run")
     assert outcome.status == "finished", outcome
@@ -111,17 +111,17 @@ def test_threads_above_one_run_the_threaded_variant(unlimited):
     m = layer(64, 2)
     u = np.append(np.full(64, 0.12), 0.5)
     calls = []
-    threaded = kernel.layer_kernel_threaded
+    threaded = kernel.cell_pass_threaded
 
     def counted(*args):
         calls.append(1)
         return threaded(*args)
 
-    kernel.layer_kernel_threaded = counted
+    kernel.cell_pass_threaded = counted
     try:
         m.rate(u, 0.0)
     finally:
-        kernel.layer_kernel_threaded = threaded
+        kernel.cell_pass_threaded = threaded
     assert calls == [1]
 
 

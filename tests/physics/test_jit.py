@@ -153,19 +153,20 @@ def test_only_the_compiler_module_imports_numba() -> None:
 
 
 def test_a_function_s_cache_is_stamped_with_the_files_it_inlines(tmp_path: Path) -> None:
-    """The layer kernel inlines the cell physics of another file, so its cache must go stale
-    when that file changes (numba stamps the function's own file only); no process is started."""
+    """The face pass reads the cell pass's rows by the indices of another file, so its cache must
+    go stale when that file changes (numba stamps the function's own file only); no process is
+    started."""
     from shearband.model import kernel
     from shearband.physics import jit
 
-    stamp = kernel.layer_kernel._cache._cache_file._source_stamp
+    stamp = kernel.faces._cache._cache_file._source_stamp
     cell_file = Path(jit.source_file("shearband.physics.cell"))
     assert stamp[-1] == jit._file_hash(str(cell_file))
     other = tmp_path / "other.py"
     other.write_text("x = 1\n")
-    before = jit._Cache(kernel.layer_kernel.py_func, (str(other),))._cache_file._source_stamp
+    before = jit._Cache(kernel.faces.py_func, (str(other),))._cache_file._source_stamp
     other.write_text("x = 2\n")
-    after = jit._Cache(kernel.layer_kernel.py_func, (str(other),))._cache_file._source_stamp
+    after = jit._Cache(kernel.faces.py_func, (str(other),))._cache_file._source_stamp
     assert before[0] == after[0] and before != after
 
 
@@ -181,7 +182,7 @@ def test_the_compiler_s_lines_reach_the_caller_once(monkeypatch) -> None:
     monkeypatch.setattr(jit, "_said", set())
     monkeypatch.setattr(jit, "_pending", [])
     jit._tell("no-cache", "no writable kernel cache")
-    compile_starts = SimpleNamespace(data={"dispatcher": kernel.layer_kernel})
+    compile_starts = SimpleNamespace(data={"dispatcher": kernel.faces})
     warned: list[str] = []
     noted: list[str] = []
     with jit.reporting(warned.append, noted.append):
