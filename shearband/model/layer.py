@@ -165,7 +165,7 @@ class LayerModel:
     # -- the pieces of F ---------------------------------------------------
     def flow(self, s: float, chi: np.ndarray) -> LocalState:
         """The local rheology of each cell at the stress ``s``, ``q`` in units of ``1/tau_w``."""
-        return self.pressure.flow(s, chi, self.params)
+        return self.pressure.flow(s, chi, self.params, self.threads)
 
     def rates(self, s: float, chi: np.ndarray) -> np.ndarray:
         """``q`` of every cell per ``tau_w``: the ``q`` of :meth:`flow`."""
@@ -173,7 +173,7 @@ class LayerModel:
 
     def source_terms(self, s: float, chi: np.ndarray) -> SourceTerms:
         """The noise-coupling source and its derivatives (zero when ``source`` is off)."""
-        src = self.pressure.source(s, chi, self.params)
+        src = self.pressure.source(s, chi, self.params, self.threads)
         if self.source_on:
             return src
         zero = np.zeros_like(chi)

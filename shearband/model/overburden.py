@@ -69,16 +69,16 @@ class Overburden:
         """``s/P``: the stress each cell's rheology sees, in units of its own pressure."""
         return np.asarray(s, dtype=float) / self.ratio
 
-    def flow(self, s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> LocalState:
+    def flow(self, s: np.ndarray | float, chi: np.ndarray, p: Parameters, threads: int = 1) -> LocalState:
         """The local rheology of every cell at the wall stress ``s``, in wall units: ``q -> R q``,
         ``dq/dchi -> R dq/dchi``, ``dq/ds -> (R/P) dq/ds``; ``Gamma`` and ``xi`` stay local rates
-        (per ``tau(y)``), ``dGamma/ds -> dGamma/ds / P``."""
-        return LocalState.of_rows(evaluate(cell.RHEOLOGY, p, s, chi, (self.ratio, self.root)))
+        (per ``tau(y)``), ``dGamma/ds -> dGamma/ds / P`` (on ``threads`` of numba's threads)."""
+        return LocalState.of_rows(evaluate(cell.RHEOLOGY, p, s, chi, (self.ratio, self.root), threads=threads))
 
-    def source(self, s: np.ndarray | float, chi: np.ndarray, p: Parameters) -> SourceTerms:
+    def source(self, s: np.ndarray | float, chi: np.ndarray, p: Parameters, threads: int = 1) -> SourceTerms:
         """The source per ``tau_w``: ``R S_loc(s/P, chi)``, with ``dS/dchi = R S_loc,chi`` and
         ``dS/ds = (R/P) S_loc,s``; ``chihat`` is that of the local rate."""
-        return SourceTerms.of_rows(evaluate(cell.SOURCE, p, s, chi, (self.ratio, self.root)))
+        return SourceTerms.of_rows(evaluate(cell.SOURCE, p, s, chi, (self.ratio, self.root), threads=threads))
 
     def capacity(self, chi: np.ndarray, p: Parameters) -> np.ndarray:
         """The most each cell can flow, per ``tau_w``: ``R 2 eps0 C0 Lambda(chi)``."""

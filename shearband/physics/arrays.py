@@ -28,12 +28,14 @@ def evaluate(
     b: np.ndarray | float | None = None,
     pressure: tuple[np.ndarray, np.ndarray] | None = None,
     newton: bool = False,
+    threads: int = 1,
 ) -> np.ndarray:
     """The ``cell.ROWS[mode]`` rows of ``mode`` at the broadcast inputs, shape ``(rows, *shape)``.
 
     ``a``, ``b`` as :func:`~shearband.physics.cell.cell_pass` reads them (``s`` and ``chi``
     for the rheology and the source); ``pressure``: ``(P, sqrt(P))`` of each cell (None:
-    ``P = 1``); ``newton``: invert eq:vft by Newton's method everywhere (not the table).
+    ``P = 1``); ``newton``: invert eq:vft by Newton's method everywhere (not the table);
+    ``threads``: the rheology and the source on that many of numba's threads (the same numbers).
     """
     given = [np.asarray(x, dtype=float) for x in (a, b) if x is not None]
     if pressure is not None:
@@ -51,5 +53,5 @@ def evaluate(
         t = chihat_table(p)
         table = (t.rows, t.seg_scale, t.seg_base, t.exact)
     ratio, root = (None, None) if pressure is None else pressure
-    out = cell.run(mode, cell.constants(p), col(a), col(b), col(ratio), col(root), table)
+    out = cell.run(mode, cell.constants(p), col(a), col(b), col(ratio), col(root), table, threads)
     return out.reshape((out.shape[0], *shape))

@@ -34,7 +34,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .jit import jit, prange
+from .jit import jit, prange, set_num_threads
 from .params import Parameters
 
 # Indices of the constants vector.
@@ -128,8 +128,10 @@ def run(
     ratio: np.ndarray = EMPTY,
     root: np.ndarray = EMPTY,
     table: tuple[np.ndarray, ...] = NO_TABLE,
+    threads: int = 1,
 ) -> np.ndarray:
-    """:func:`cell_pass` of ``mode`` over the (1-D, :func:`column`) inputs: its ``ROWS[mode]`` rows."""
+    """:func:`cell_pass` of ``mode`` over the (1-D, :func:`column`) inputs: its ``ROWS[mode]`` rows
+    (the rheology and the source on ``threads`` of numba's threads, :func:`cell_pass_threaded`)."""
     n = max(a.size, b.size)
     if mode == RHEOLOGY or mode == SOURCE:
         if ratio.size == 0:
@@ -137,7 +139,11 @@ def run(
         if not a.size == b.size == ratio.size == root.size:
             raise ValueError(f"s, chi and the pressures differ in size: {a.size}, {b.size}, {ratio.size}")
     out = np.empty((ROWS[mode], n))
-    cell_pass(mode, a, b, ratio, root, c, *table, out)
+    if threads > 1 and (mode == RHEOLOGY or mode == SOURCE):
+        set_num_threads(threads)
+        cell_pass_threaded(mode == SOURCE, a, b, ratio, root, c, *table, out)
+    else:
+        cell_pass(mode, a, b, ratio, root, c, *table, out)
     return out
 
 

@@ -146,9 +146,9 @@ def test_rate_without_derivatives_is_the_rate_of_the_jacobian_evaluation(scene):
 @pytest.mark.parametrize("option", ["plain", "source-off", "overburden"])
 @pytest.mark.parametrize("scene", SCENES, ids=[f"{m}-{t}" for m, t in SCENES])
 def test_cells_on_threads_give_the_serial_numbers_to_the_last_bit(scene, option):
-    """The cell pass shared among numba's threads gives ``F`` and every block bit for bit as on
-    one thread, on every state, on a layer long enough to be split (a run's numbers must not
-    depend on ``numerics.threads``)."""
+    """The cell pass shared among numba's threads gives ``F``, every block and the cell fields bit
+    for bit as on one thread, on every state, on a layer long enough to be split (a run's
+    numbers must not depend on ``numerics.threads``)."""
     if compiled.available_threads() < 2:
         pytest.skip("numba has one thread here")
     runs = {t: model(scene, OPTIONS[option], cells=300, threads=t) for t in (1, 2)}
@@ -160,6 +160,12 @@ def test_cells_on_threads_give_the_serial_numbers_to_the_last_bit(scene, option)
         np.testing.assert_array_equal(runs[2].rate(u, 0.0), runs[1].rate(u, 0.0), err_msg=name)
         for b in BLOCKS:
             np.testing.assert_array_equal(getattr(j2, b), getattr(j1, b), err_msg=f"{name} {b}")
+        st1, st2 = (runs[t].flow(s, chi) for t in (1, 2))
+        src1, src2 = (runs[t].source_terms(s, chi) for t in (1, 2))
+        for k in FIELDS:
+            np.testing.assert_array_equal(getattr(st2, k), getattr(st1, k), err_msg=f"{name} {k}")
+        for k in ("value", "d_chi", "d_s", "chihat"):
+            np.testing.assert_array_equal(getattr(src2, k), getattr(src1, k), err_msg=f"{name} {k}")
 
 
 def test_states_reach_every_branch():
