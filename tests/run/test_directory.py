@@ -27,7 +27,7 @@ from shearband.run.lock import RunLock
 
 FRAMES = len(frame_strains(0.02, 0.002))  # 11
 #: SMALL with a step cap: thousands of steps, long enough for a second process to meet it.
-SLOW = SMALL.replace("[output]", "[numerics]\ndt_max = 0.005\n\n[output]")
+SLOW = SMALL.replace("[output]", "[numerics]\ndt_max = 0.002\n\n[output]")
 
 
 def run(case: Path, out: Path, *extra: str) -> int:
