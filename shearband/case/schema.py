@@ -82,7 +82,7 @@ KERNEL_HINT = (
     'drop the key or say "compiled"'
 )
 #: What a ``numerics.threads`` below 1 is told.
-THREADS_HINT = f'"auto": one thread below {AUTO_THREAD_CELLS} cells, every thread numba has from there on'
+THREADS_HINT = f'"auto": one thread below {AUTO_THREAD_CELLS} cells, from there on the idle cores numba may use'
 #: The stepper used when ``numerics.stepper`` is absent (per back end).
 DEFAULT_STEPPER: dict[str, str] = {b: registry.default_stepper(b) for b in BACKENDS}
 
@@ -246,8 +246,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         # how the native rate and Jacobian are evaluated: the compiled kernel, the one evaluation
         "kernel": Field("str", "compiled", choices=KERNELS, hint=KERNEL_HINT),
         # threads of the kernel's cell pass: "auto" is one thread below AUTO_THREAD_CELLS cells and
-        # every thread numba has from there on (NUMBA_NUM_THREADS, a sweep worker's share); a number
-        # is clipped to those; summary.json run.threads says how many ran
+        # from there on the threads numba has (NUMBA_NUM_THREADS, a sweep worker's share) that are
+        # idle at set-up (cores less the load average); a number is clipped to those numba has;
+        # summary.json run.threads says how many ran
         "threads": _i(AUTO_THREADS, ge=1, choices=(AUTO_THREADS,), hint=THREADS_HINT),
         "rtol": _f(Tolerances.rtol, gt=0.0, lt=1.0),
         "atol": _f(Tolerances.atol, gt=0.0),

@@ -16,6 +16,7 @@ of threads, and each pass is compiled only when a run calls it.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
@@ -58,6 +59,20 @@ def available_threads() -> int:
     return count if _limit is None else max(1, min(count, _limit))
 
 
+def idle_cores() -> int:
+    """Cores this process may use that no other process kept busy over the last minute: the
+    cores less the 1-minute load average, rounded (all of them where the system gives no load)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return cores
+    return max(1, min(cores, int(cores - load + 0.5)))
+
+
 def limit_kernel_threads(count: int) -> None:
     """At most ``count`` threads (at least one) for every cell pass of this process from now on
     (a sweep worker's share of the cores): ``numerics.threads`` is clipped to it."""
@@ -69,16 +84,17 @@ def resolve_threads(setting: int | str, cells: int) -> int:
     """The threads of a layer of ``cells`` cells under ``numerics.threads = setting``.
 
     ``"auto"``: one thread below :data:`AUTO_THREAD_CELLS` cells, where a cell
-    pass is too short for threads to pay for waking up (on a busy machine they
-    cost more than they save), and every available thread
-    (:func:`available_threads`) from there on; a number is clipped to the
+    pass is too short for threads to pay for waking up, and from there on the
+    available threads (:func:`available_threads`) that are idle at set-up
+    (:func:`idle_cores`): a thread waiting for a core another process holds
+    makes the pass cost more than one thread would.  A number is clipped to the
     available threads.  More than one thread starts numba's threading layer
     here, so a layer it cannot load is said at set-up (:class:`InputError`
     naming ``NUMBA_THREADING_LAYER``), not in a step.
     """
     available = available_threads()
     if setting == "auto":
-        threads = 1 if cells < AUTO_THREAD_CELLS else available
+        threads = 1 if cells < AUTO_THREAD_CELLS else min(available, idle_cores())
     else:
         threads = max(1, min(int(setting), available))
     if threads > 1:

@@ -1,8 +1,8 @@
 """``numerics.threads``: how many threads the kernel's cell pass shares a layer's cells among.
 
 Problem: the setting is ``"auto"`` (one thread below
-:data:`~shearband.model.kernel.AUTO_THREAD_CELLS` cells, every available thread
-from there on) or a number, clipped to the threads numba has and to a sweep
+:data:`~shearband.model.kernel.AUTO_THREAD_CELLS` cells, from there on the
+available threads whose cores are idle at set-up) or a number, clipped to the threads numba has and to a sweep
 worker's share (:func:`~shearband.model.kernel.limit_kernel_threads`); it is
 resolved once, when the model is set up, and a run on one thread never calls
 (so never compiles) the threaded variant.  The numbers do not depend on it
@@ -11,6 +11,7 @@ resolved once, when the model is set up, and a run on one thread never calls
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -35,15 +36,29 @@ def layer(cells: int, threads: int | str = "auto") -> LayerModel:
 
 @pytest.fixture
 def unlimited(monkeypatch):
-    """No sweep-worker limit in this process for the test (and none left after it)."""
+    """No sweep-worker limit in this process for the test (and none left after it), on a machine
+    whose cores are idle (the load average is that of the test's machine otherwise)."""
     monkeypatch.setattr(kernel, "_limit", None)
+    monkeypatch.setattr(kernel.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
 
 
-def test_auto_is_one_thread_for_small_layers_and_every_thread_for_large(unlimited):
+def test_auto_is_one_thread_for_small_layers_and_every_idle_thread_for_large(unlimited):
     available = kernel.available_threads()
     assert layer(kernel.AUTO_THREAD_CELLS - 1).threads == 1
-    assert layer(kernel.AUTO_THREAD_CELLS).threads == available
-    assert kernel.resolve_threads("auto", 10**6) == available
+    assert layer(kernel.AUTO_THREAD_CELLS).threads == min(available, kernel.idle_cores())
+    assert kernel.idle_cores() == len(os.sched_getaffinity(0))
+
+
+def test_auto_leaves_busy_cores_alone(unlimited, monkeypatch):
+    """Beside other processes that keep the cores busy, a large layer's "auto" is one thread (a
+    thread waiting for a core costs the pass more than it saves); a number is taken as asked."""
+    cores = len(os.sched_getaffinity(0))
+    monkeypatch.setattr(kernel.os, "getloadavg", lambda: (3.0 * cores, 0.0, 0.0))
+    assert kernel.idle_cores() == 1
+    assert layer(4 * kernel.AUTO_THREAD_CELLS).threads == 1
+    assert layer(16, 2).threads == min(2, kernel.available_threads())
+    monkeypatch.setattr(kernel.os, "getloadavg", lambda: (cores - 1.0, 0.0, 0.0))
+    assert kernel.idle_cores() == 1
 
 
 def test_a_number_is_clipped_to_the_available_threads(unlimited):
@@ -127,7 +142,8 @@ def test_threads_above_one_run_the_threaded_variant(unlimited):
 
 def test_a_sweep_worker_s_share_of_the_cores_reaches_the_model():
     """A pool worker of a sweep with as many workers as cores (``worker_init(threads=1)``) sets its
-    large layers up on one thread (in a child process: the limit holds for the rest of the process)."""
+    layers up on one thread, whatever they ask (in a child process: the limit holds for the rest
+    of the process)."""
     code = (
         "import os\n"
         "from shearband.sweep.point import worker_init\n"
@@ -135,10 +151,11 @@ def test_a_sweep_worker_s_share_of_the_cores_reaches_the_model():
         "from shearband.model.layer import LayerModel\n"
         "from shearband.model.loading import ElasticLoading\n"
         "from shearband.physics.params import make_parameters\n"
-        "big = lambda: LayerModel(make_parameters('sand', 'off'), Grid(50.0, 4000), ElasticLoading(1e-3, 100.0))\n"
+        "big = lambda: LayerModel(make_parameters('sand', 'off'), Grid(50.0, 4000), ElasticLoading(1e-3, 100.0), "
+        "threads=2)\n"
         "before = big().threads\n"
         "worker_init(os.getppid(), (), 1)\n"
         "print(before, big().threads)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out[1] == "1" and int(out[0]) >= 1
+    assert out[1] == "1" and out[0] == str(min(2, kernel.available_threads()))
