@@ -14,11 +14,16 @@ raise the project's errors (:mod:`shearband.errors`) instead of printing::
 A run in memory and a run into a directory give the same history (the
 directory's is read back from ``history.csv``).  Floating-point errors raise
 inside a run whatever numpy's global settings are: the simulation sets its
-own policy.  See ``docs/api.md``.
+own policy.  The arguments are checked as the command line checks its own:
+a wrong type raises :class:`ArgumentError` (an ``InputError`` and a
+``TypeError``), a bad value (an empty path, a negative ``max_wall``) an
+``InputError``, each one line naming the argument.  See ``docs/api.md``.
 """
 
 from __future__ import annotations
 
+import math
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,8 +31,13 @@ from typing import Any
 
 import numpy as np
 
+from ._public import API
+from .case.messages import describe
 from .case.validation import Case, case_from_dict
 from .case.validation import load_case as _load_case
+from .errors import InputError
+from .inference.fit import run_fit
+from .inference.result import FitResult as FitResult
 from .io.history import read_history
 from .io.layout import frame_path
 from .model.grid import Grid
@@ -39,22 +49,72 @@ from .run.files import history_columns
 from .run.frames import Frame
 from .run.outcome import RunOutcome
 from .run.simulation import Simulation
+from .run.steady import SteadyTracker, wants_steady
 from .run.trackers import FrameCollector
 from .sweep.execute import run_sweep as _run_sweep
 from .sweep.plan import SweepPlan, load_sweep_plan
 from .sweep.result import SweepResult
 
-__all__ = [
-    "Case",
-    "Run",
-    "SteadyStates",
-    "case_from_dict",
-    "load_case",
-    "load_sweep",
-    "run_case",
-    "run_sweep",
-    "steady_state",
-]
+__all__ = list(API)
+
+#: ``shearband.fit(...)``: a fit file to a :class:`FitResult` (:mod:`shearband.inference`, docs/fitting.md).
+fit = run_fit
+
+
+class ArgumentError(InputError, TypeError):
+    """An argument of the wrong type: one line naming it, as the command line's errors."""
+
+
+def _file_name(value: Any, name: str) -> Path:
+    """A path argument: a non-empty ``str`` or ``os.PathLike`` of one."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if not isinstance(value, str):
+        raise ArgumentError(f"must be a file name (str or pathlib.Path), got {describe(value)}", source=name)
+    if not value.strip():
+        raise InputError("is empty: give a directory (or file) name", source=name)
+    return Path(value)
+
+
+def _overrides(overrides: Iterable[str] | None) -> list[str]:
+    """``--set``-style texts: a list (or other iterable) of ``"section.key=VALUE"`` strings."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, (str, bytes)) or not isinstance(overrides, Iterable):
+        raise ArgumentError(
+            f"must be a list of 'section.key=VALUE' strings, got {describe(overrides)}", source="overrides"
+        )
+    texts = list(overrides)
+    for text in texts:
+        if not isinstance(text, str):
+            raise ArgumentError(
+                f"must be a list of 'section.key=VALUE' strings, got {describe(text)} among them", source="overrides"
+            )
+    return texts
+
+
+def _flag(value: Any, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise ArgumentError(f"must be True or False, got {describe(value)}", source=name)
+    return value
+
+
+def _seconds(value: Any, name: str) -> float | None:
+    """A wall-time limit: None, or a positive finite number of seconds (as ``--max-wall``)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ArgumentError(f"must be a number of seconds, got {describe(value)}", source=name)
+    if not (math.isfinite(value) and value > 0.0):
+        raise InputError(f"must be a positive finite number of seconds, got {value!r}", source=name)
+    return float(value)
+
+
+def _directory_modes(force: Any, resume: Any) -> tuple[bool, bool]:
+    force, resume = _flag(force, "force"), _flag(resume, "resume")
+    if force and resume:
+        raise InputError("force and resume exclude each other: give one")
+    return force, resume
 
 
 def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:
@@ -63,7 +123,15 @@ def load_case(path: str | Path, overrides: Iterable[str] = ()) -> Case:
     Raises :class:`~shearband.errors.InputError` (one line naming the file
     and the key) for a case that ``shearband check`` would refuse.
     """
-    return _load_case(str(path), list(overrides))
+    return _load_case(str(_file_name(path, "path")), _overrides(overrides))
+
+
+def _load_sweep(path: Any, texts: list[str], name: str) -> SweepPlan:
+    if isinstance(path, Mapping):
+        return load_sweep_plan(path, texts)
+    if not isinstance(path, (str, os.PathLike)):
+        raise ArgumentError(f"must be a sweep file's name or a dict of sections, got {describe(path)}", source=name)
+    return load_sweep_plan(_file_name(path, name), texts)
 
 
 @dataclass(frozen=True)
@@ -143,29 +211,43 @@ def run_case(
 ) -> Run:
     """Run a case, in memory (``out=None``) or into a run directory, as ``shearband run`` does.
 
-    ``case`` is a validated :class:`Case` or the path of a case file (with
-    ``overrides``).  A run that stops (a solver failure, the wall-time
-    limit) returns with ``status == "stopped"`` and what it computed; bad
-    input or an unusable directory raise :class:`~shearband.errors.InputError`.
+    ``case`` is a validated :class:`Case`, the path of a case file (with
+    ``overrides``) or a case as a dict of sections (:func:`case_from_dict`).
+    A run that stops (a solver failure, the wall-time limit) returns with
+    ``status == "stopped"`` and what it computed; bad input or an unusable
+    directory raise :class:`~shearband.errors.InputError`.
     """
-    if not isinstance(case, Case):
-        case = load_case(case, overrides)
-    elif tuple(overrides):
-        raise TypeError("overrides apply to a case file; a Case is already resolved")
-    if out is None:
-        if force or resume or max_wall is not None:
-            raise TypeError("force, resume and max_wall apply to a run directory (give out=...)")
+    texts = _overrides(overrides)
+    force, resume = _directory_modes(force, resume)
+    limit = _seconds(max_wall, "max_wall")
+    directory = None if out is None else _file_name(out, "out")
+    if directory is None and (force or resume or limit is not None):
+        raise ArgumentError("force, resume and max_wall apply to a run directory (give out=...)", source="out")
+    if isinstance(case, Mapping):
+        if texts:
+            raise ArgumentError("apply to a case file; a dict is given whole", source="overrides")
+        case = case_from_dict(case)
+    elif not isinstance(case, Case):
+        if not isinstance(case, (str, os.PathLike)):
+            raise ArgumentError(
+                f"must be a Case, a case file's name or a dict of sections, got {describe(case)}", source="case"
+            )
+        case = _load_case(str(_file_name(case, "case")), texts)
+    elif texts:
+        raise ArgumentError("apply to a case file; a Case is already resolved", source="overrides")
+    if directory is None:
         return _run_in_memory(case)
-    outcome = _run_into(case, Path(out), force=force, resume=resume, max_wall=max_wall)
+    outcome = _run_into(case, directory, force=force, resume=resume, max_wall=limit)
     history = read_history(outcome.history_path)
     y = Grid(case.layer.width, case.layer.cells).centres
-    return Run(case, outcome.status, history, outcome.band, y, outcome.reason, Path(out), outcome)
+    return Run(case, outcome.status, history, outcome.band, y, outcome.reason, directory, outcome)
 
 
 def _run_in_memory(case: Case) -> Run:
     sim = Simulation(case)
     frames, band = FrameCollector(), BandTracker()
-    result = sim.run([frames, band])
+    steady = [SteadyTracker()] if wants_steady(sim.schedule) else []  # (numerics.stop_when_steady)
+    result = sim.run([*steady, frames, band])
     return Run(
         case,
         result.status,
@@ -178,8 +260,8 @@ def _run_in_memory(case: Case) -> Run:
 
 
 def load_sweep(path: str | Path | Mapping[str, Any], overrides: Iterable[str] = ()) -> SweepPlan:
-    """A sweep file (a case with a ``[sweep]`` table) to its validated points."""
-    return load_sweep_plan(path, list(overrides))
+    """A sweep file (a case with a ``[sweep]`` table, or such a case as a dict) to its validated points."""
+    return _load_sweep(path, _overrides(overrides), "path")
 
 
 def run_sweep(
@@ -192,10 +274,24 @@ def run_sweep(
     resume: bool = False,
     scheduler: str | None = None,
 ) -> SweepResult:
-    """Run every point of a sweep into ``out/<point>/``, as ``shearband sweep`` does (``sweep.csv`` included)."""
+    """Run every point of a sweep into ``out/<point>/``, as ``shearband sweep`` does (``sweep.csv`` included).
+
+    ``plan`` is a :class:`SweepPlan` or what :func:`load_sweep` takes (with ``overrides``).
+    """
+    texts = _overrides(overrides)
+    force, resume = _directory_modes(force, resume)
+    if isinstance(workers, bool) or not isinstance(workers, int):
+        raise ArgumentError(f"must be an integer, got {describe(workers)}", source="workers")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise ArgumentError(
+            f"must be a Dask scheduler's address (a str) or None, got {describe(scheduler)}", source="scheduler"
+        )
+    directory = _file_name(out, "out")
     if not isinstance(plan, SweepPlan):
-        plan = load_sweep(plan, overrides)
-    return _run_sweep(plan, Path(out), force=force, resume=resume, workers=workers, scheduler=scheduler)
+        plan = _load_sweep(plan, texts, "plan")
+    elif texts:
+        raise ArgumentError("apply to a sweep file; a SweepPlan is already resolved", source="overrides")
+    return _run_sweep(plan, directory, force=force, resume=resume, workers=workers, scheduler=scheduler)
 
 
 @dataclass(frozen=True)
@@ -228,3 +324,82 @@ def steady_state(
         np.array([s.gamma for s in states]),
         np.array([s.v_over_v0 for s in states]),
     )
+
+
+def yield_stress(chi: float | Sequence[float], material: str = "sand", **parameters: float) -> np.ndarray:
+    """The yield stress ``s_y/p`` of the jammed material (no tapping) at compactivity ``chi``.
+
+    The root of ``(s_y/s0) T(s_y, chi) = 1`` (eq:Ts); below it a cell does not
+    flow.  ``parameters`` override Table I.
+    """
+    from .physics.rheology import yield_stress as _yield_stress
+
+    return np.asarray(_yield_stress(np.asarray(chi, dtype=float), make_parameters(material, "off", **parameters)))
+
+
+@dataclass(frozen=True)
+class LinearPrediction:
+    """The linearized prediction of a case's band along its homogeneous (0D) path.
+
+    ``strain`` samples the path (every accepted step of the 0D run); ``banded``
+    is True where the case's initial perturbation, carried by the linear
+    growth rates of its cosine modes, gives a rate profile of band contrast
+    >= 2 (or has grown past the linear range).
+    """
+
+    strain: np.ndarray
+    banded: np.ndarray
+
+    @property
+    def start(self) -> float | None:
+        """The first strain with a band, or None."""
+        return float(self.strain[np.argmax(self.banded)]) if self.banded.any() else None
+
+    @property
+    def end(self) -> float | None:
+        """The first strain after :attr:`start` without a band, or None (the band lasts)."""
+        start = self.start
+        if start is None:
+            return None
+        after = np.flatnonzero(~self.banded & (self.strain > start))
+        return float(self.strain[after[0]]) if after.size else None
+
+    @property
+    def kind(self) -> str:
+        """``"uniform"`` (no band), ``"transient"`` (a band that ends) or ``"persistent"``."""
+        if self.start is None:
+            return "uniform"
+        return "transient" if self.end is not None else "persistent"
+
+
+def linear_prediction(case: Case) -> LinearPrediction:
+    """The linearized prediction for ``case`` (``shearband.physics.stability``).
+
+    The homogeneous path is the case run as one uniform cell at the mean of
+    its initial profile; ``q`` of the perturbed profile is the local rheology
+    at the path's stress.
+    """
+    from .model.initial import initial_profile
+    from .physics.observables import BAND_CONTRAST, contrast
+    from .physics.rheology import local_state
+    from .physics.stability import linear_perturbation
+
+    grid = Grid(case.layer.width, case.layer.cells)
+    chi0 = initial_profile(case.initial, grid.centres)
+    uniform = Simulation(
+        case.updated({"initial.chi": float(np.mean(chi0)), "initial.perturbation": 0.0, "layer.resolve": False})
+    )
+    path = [(0.0, float(uniform.initial_u()[-1]), float(np.mean(chi0)))]
+    uniform.run_in_memory(lambda st: path.append((st.t, float(st.u[-1]), float(st.u[0]))))
+    t, s, chi = map(np.array, zip(*path))
+    p, transport = case.params, case.transport
+    with np.errstate(over="ignore", invalid="ignore"):
+        delta = linear_perturbation(t, s, chi, chi0, grid.centres, grid.dy, p, transport.ell, transport.c0)
+    banded = []
+    for s_n, chi_n, d in zip(s, chi, delta):
+        if not np.all(np.isfinite(d)) or np.max(np.abs(d)) > 0.5 * chi_n:
+            banded.append(True)  # grown past the linear range: localized
+            continue
+        q = np.abs(local_state(s_n, chi_n + d, p).q)
+        banded.append(bool(q.max() > 0.0 and contrast(float(q.min()), float(q.max())) >= BAND_CONTRAST))
+    return LinearPrediction(t * case.loading.q, np.array(banded))

@@ -32,6 +32,7 @@ from typing import Any
 
 from ..errors import CrossKeyError, InputError, ParameterError
 from ..model.overburden import MAX_OVERBURDEN
+from ..model.schedule import Schedule
 from ..physics.params import Parameters, make_parameters
 from ..solvers import registry
 from .limits import check_duration, check_rigid, check_size, check_steps, frame_count
@@ -44,7 +45,7 @@ from .reading import (
     parse_override,
     read_toml,
 )
-from .schedule import Schedule, build_schedule, schedule_raw
+from .schedule import build_schedule, schedule_raw
 from .schema import (
     DEFAULT_STEPPER,
     KNOWN_STEPPERS,
@@ -222,8 +223,9 @@ def _sections(data: Any) -> dict[str, dict[str, Any]]:
 def _parameters(values: dict[str, dict[str, Any]]) -> Parameters:
     overrides = {k: values["material"][k] for k in MATERIAL_KEYS if values["material"][k] is not None}
     overrides.update({k: values["tapping"][k] for k in TAPPING_KEYS if values["tapping"][k] is not None})
+    material, tapping = values["material"]["preset"], values["tapping"]["preset"]
     try:
-        return make_parameters(values["material"]["preset"], values["tapping"]["preset"], overrides)
+        return make_parameters(material, tapping, overrides)
     except ParameterError as err:
         name = err.key or ""
         if name in ("material", "tapping"):
@@ -232,7 +234,19 @@ def _parameters(values: dict[str, dict[str, Any]]) -> Parameters:
             key = f"tapping.{name}"
         else:
             key = f"material.{name}"
-        raise ParameterError(err.message, key=key) from None
+        if name in overrides and not _valid_alone(material, tapping, name, overrides[name]):
+            raise ParameterError(err.message, key=key) from None
+        # a rule between parameters (theta < chihat0, ...): it reads every one of them
+        raise CrossKeyError(err.message, key=key, involved=(key, "material", "tapping")) from None
+
+
+def _valid_alone(material: str, tapping: str, name: str, value: Any) -> bool:
+    """Whether the presets with only ``name = value`` changed are valid parameters."""
+    try:
+        make_parameters(material, tapping, {name: value})
+    except ParameterError:
+        return False
+    return True
 
 
 def _loading(
@@ -269,11 +283,15 @@ def _loading(
         experiment = ExperimentSpec(**values["experiment"])
         q = experiment.q_from_omega(omega)
         if not MIN_RATE <= q < params.q0:
+            if q >= params.q0:
+                bound = f"must be < q0 = {params.q0:g} (material.q0: at and above it eq:vft has no chihat)"
+            else:
+                bound = (
+                    f"must be >= {MIN_RATE:g} (slower, t = strain/q_b outgrows the steps the clock "
+                    "resolves in double precision)"
+                )
             raise CrossKeyError(
-                f"gives q = tau*cell_radius*omega/band_height = {q:.4g} "
-                f"(tau = {experiment.tau:.4g} s), which must be in [{MIN_RATE:g}, q0 = "
-                f"{params.q0:g}) (slower, t = strain/q_b outgrows the steps the clock "
-                "resolves in double precision)",
+                f"gives q = tau*cell_radius*omega/band_height = {q:.4g} (tau = {experiment.tau:.4g} s), which {bound}",
                 key="loading.omega",
                 involved=("loading.omega", "experiment", "material.q0", "material.preset"),
             )
@@ -424,7 +442,11 @@ def _output(values: dict[str, dict[str, Any]], loading: LoadingSpec) -> OutputSp
             involved=("output.every", "loading.strain", "output.strains"),
         )
     return OutputSpec(
-        every=every, checkpoint_every=checkpoint_every, checkpoint_wall=ov["checkpoint_wall"], strains=strains
+        every=every,
+        checkpoint_every=checkpoint_every,
+        checkpoint_wall=ov["checkpoint_wall"],
+        strains=strains,
+        vtk=ov["vtk"],
     )
 
 
@@ -456,7 +478,7 @@ def validate(data: Any, source: str = "<dict>") -> Case:
         "initial": asdict(initial),
         "transport": asdict(transport),
         "numerics": asdict(numerics),
-        "output": asdict(output),
+        "output": {k: v for k, v in asdict(output).items() if k != "vtk" or not v},  # (the default: unsaid)
     }
     if experiment is not None:
         raw["experiment"] = {**asdict(experiment), "tau": experiment.tau}

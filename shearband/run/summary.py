@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .._version import __version__
 from ..case.validation import Case
 from ..physics.observables import theory_at
 from ..solvers.controller import NUMERICAL_ERRORS, SolverState
@@ -129,8 +129,7 @@ def summary(
                 "kernel": model.kernel,  # the evaluation that ran
                 "threads": model.threads,  # the threads of its cell pass (numerics.threads resolved)
                 **stats,
-                "rate_evaluations": model.rate_evaluations,
-                "jacobian_evaluations": model.jacobian_evaluations,
+                **sim.evaluations(),
                 "frames": n_frames,
                 "wall_time_s": wall_time,
             },

@@ -109,6 +109,25 @@ def test_segments_combine_both_schedules(tmp_path: Path) -> None:
     )
 
 
+def test_the_case_builds_the_model_s_schedule(tmp_path: Path) -> None:
+    """The case layer builds it from the file; the schedule itself is the model's (the run asks it)."""
+    from shearband.model.schedule import Schedule, Segment
+
+    schedule = stepped_case(tmp_path).schedule
+    assert type(schedule) is Schedule and all(type(s) is Segment for s in schedule.segments)
+
+
+@pytest.mark.parametrize("name", ["Schedule", "Segment"])
+def test_the_old_path_of_the_schedule_warns(name: str) -> None:
+    import shearband.case.schedule as old
+    import shearband.model.schedule as new
+
+    with pytest.warns(DeprecationWarning, match=f"shearband.case.schedule.{name} is deprecated"):
+        assert getattr(old, name) is getattr(new, name)
+    with pytest.raises(AttributeError):
+        old.NoSuchName  # noqa: B018
+
+
 def test_time_and_strain_are_inverse(tmp_path: Path) -> None:
     schedule = stepped_case(tmp_path).schedule
     for e in np.linspace(0.0, 0.02, 37):
@@ -200,15 +219,15 @@ def interrupt_after(monkeypatch, steps: int | None = None, frame: int | None = N
     """The run is interrupted (as by SIGTERM) after accepted step ``steps`` or after frame ``frame``."""
     original_step, original_frame = trackers.InterruptFlag.step, trackers.InterruptFlag.frame
 
-    def step(self, state):
-        if steps is not None and state.steps == steps:
+    def step(self, sample):
+        if steps is not None and sample.state.steps == steps:
             raise trackers.Interrupted(signal.SIGTERM)
-        original_step(self, state)
+        return original_step(self, sample)
 
-    def on_frame(self, fr, state):
+    def on_frame(self, fr, sample):
         if frame is not None and fr.index == frame:
             raise trackers.Interrupted(signal.SIGTERM)
-        original_frame(self, fr, state)
+        return original_frame(self, fr, sample)
 
     monkeypatch.setattr(trackers.InterruptFlag, "step", step)
     monkeypatch.setattr(trackers.InterruptFlag, "frame", on_frame)
@@ -268,6 +287,22 @@ def test_resume_from_a_checkpoint_inside_a_later_segment(tmp_path: Path, monkeyp
     same_run(out, reference)
 
 
+@pytest.mark.parametrize("stepper", ["rodas4p", "scipy_bdf"])
+def test_a_finished_run_that_lost_its_summary_gets_its_own_back(tmp_path: Path, stepper: str) -> None:
+    """Killed between the last checkpoint and summary.json: --resume writes the summary the run
+    wrote, the segments' settling and the steps' response included (all but the wall time)."""
+    case = write_case(tmp_path, STEPPED.replace("[output]", f'[numerics]\nstepper = "{stepper}"\n\n[output]'))
+    out = tmp_path / "out"
+    assert run_dir(case, out) == 0
+    expected = json.loads((out / "summary.json").read_text())
+    (out / "summary.json").unlink()
+    assert run_dir(case, out, "--resume") == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for data in (expected, summary):
+        data["run"].pop("wall_time_s")
+    assert summary == expected and summary["segments"]["by_segment"][-1]["final_stress"] is not None
+
+
 def test_a_step_no_rigid_stress_can_carry_is_a_named_stop(tmp_path: Path) -> None:
     """Rigid drive, a compact layer stepped to a rate above its capacity: stop (exit 3), one line,
     the frames before the step kept."""
@@ -323,8 +358,8 @@ def test_the_absurd_step_warning_counts_every_segment(tmp_path: Path) -> None:
     from shearband.run.forecast import ABSURD_STEPS, projected_steps_warning
 
     slow_end = SMALL.replace("strain = 0.02\n", "strain = 0.02\nschedule = [{ strain = 0.001, q = 1e-6 }]\n")
-    case = load_case(write_case(tmp_path, slow_end), ["numerics.dt_max=1e-3"])
-    assert 0.02 / 1e-3 / 1e-3 < ABSURD_STEPS < case.schedule.duration / 1e-3
+    case = load_case(write_case(tmp_path, slow_end), ["numerics.dt_max=1e-2"])
+    assert 0.02 / 1e-3 / 1e-2 < ABSURD_STEPS < case.schedule.duration / 1e-2
     warning = projected_steps_warning(case)
     assert warning is not None and "the run's time" in warning
-    assert projected_steps_warning(load_case(write_case(tmp_path, SMALL), ["numerics.dt_max=1e-3"])) is None
+    assert projected_steps_warning(load_case(write_case(tmp_path, SMALL), ["numerics.dt_max=1e-2"])) is None
