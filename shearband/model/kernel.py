@@ -195,14 +195,15 @@ def layer_kernel(
     upper, column, dq/dchi: N entries each, not touched without ``jacobian``); return
     ``(sum_i q_i, sum_i dq_i/ds)``.
 
-    ``s``: the stress of every cell (N entries); ``mode``: ``cell.SOURCE``, or
+    ``s``: the stress of every cell (N entries); ``mode``: ``cell.LAYER``, or
     ``cell.RHEOLOGY`` without the source (whose rows of ``cells``, ``(ROWS, N)``, must
     then hold zeros); ``threads``: one (:func:`~shearband.physics.cell.cell_pass`) or more
     (:func:`~shearband.physics.cell.cell_pass_threaded`, on as many of numba's threads).
     """
     if threads == 1:
         cell_pass(mode, s, chi, ratio, root, c, *table, cells)
-    else:
+        return faces(chi, c, cells, f, jacobian, *blocks)
+    if get_num_threads() != threads:  # (numba's count is the calling thread's; reading it is cheaper)
         set_num_threads(threads)
-        cell_pass_threaded(mode == cell.SOURCE, s, chi, ratio, root, c, *table, cells)
+    cell_pass_threaded(mode, s, chi, ratio, root, c, *table, cells)
     return faces(chi, c, cells, f, jacobian, *blocks)

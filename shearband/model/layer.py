@@ -211,7 +211,7 @@ class LayerModel:
             chi = cell.column(chi)
         cells = self._cells
         if self.source_on:
-            mode = cell.SOURCE
+            mode = cell.LAYER
         else:
             mode = cell.RHEOLOGY
             cells[cell.VALUE :] = 0.0

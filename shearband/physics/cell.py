@@ -34,7 +34,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .jit import jit, prange, set_num_threads
+from .jit import get_num_threads, jit, prange, set_num_threads
 from .params import Parameters
 
 # Indices of the constants vector.
@@ -52,7 +52,7 @@ Z_RANGE = (-750.0, 50.0)
 NEWTON_ITERATIONS = 200
 
 # What cell_pass computes (``mode``) and the rows of its output.
-RHEOLOGY, SOURCE, INVERT, NEWTON, YIELD, NOISE, VFT, VOLUME = range(8)
+RHEOLOGY, SOURCE, INVERT, NEWTON, YIELD, NOISE, VFT, VOLUME, LAYER = range(9)
 LAM, T, M, Q, DQ_DS, DQ_DCHI, GAMMA, DGAMMA_DS, DGAMMA_DCHI, XI, DXI, CAPACITY = range(12)  # RHEOLOGY
 VALUE, D_CHI, D_S, W = range(12, 16)  # and these four: SOURCE
 INV_L, INV_X, INV_DZ, INV_W, INV_DW, INV_CH, INV_DCH, INV_DCH_DQ = range(8)  # INVERT
@@ -62,7 +62,9 @@ NOISE_XI, NOISE_DXI = range(2)  # NOISE
 VFT_G, VFT_DG = range(2)  # VFT
 VOLUME_ETA, VOLUME_V = range(2)  # VOLUME
 #: Rows of each mode's output.
-ROWS = {RHEOLOGY: 12, SOURCE: 16, INVERT: 8, NEWTON: 2, YIELD: 1, NOISE: 2, VFT: 2, VOLUME: 2}
+ROWS = {RHEOLOGY: 12, SOURCE: 16, INVERT: 8, NEWTON: 2, YIELD: 1, NOISE: 2, VFT: 2, VOLUME: 2, LAYER: 16}
+#: The rows a ``LAYER`` pass fills (those of ``SOURCE`` the layer kernel's face pass reads).
+LAYER_ROWS = (Q, DQ_DS, DQ_DCHI, VALUE, D_CHI, D_S)
 
 _inline = jit(inline="always", error_model="numpy")
 _jit = jit(error_model="numpy", nogil=True)
@@ -133,15 +135,16 @@ def run(
     """:func:`cell_pass` of ``mode`` over the (1-D, :func:`column`) inputs: its ``ROWS[mode]`` rows
     (the rheology and the source on ``threads`` of numba's threads, :func:`cell_pass_threaded`)."""
     n = max(a.size, b.size)
-    if mode == RHEOLOGY or mode == SOURCE:
+    if mode == RHEOLOGY or mode == SOURCE or mode == LAYER:
         if ratio.size == 0:
             ratio = root = np.ones(n)
         if not a.size == b.size == ratio.size == root.size:
             raise ValueError(f"s, chi and the pressures differ in size: {a.size}, {b.size}, {ratio.size}")
     out = np.empty((ROWS[mode], n))
     if threads > 1 and (mode == RHEOLOGY or mode == SOURCE):
-        set_num_threads(threads)
-        cell_pass_threaded(mode == SOURCE, a, b, ratio, root, c, *table, out)
+        if get_num_threads() != threads:
+            set_num_threads(threads)
+        cell_pass_threaded(mode, a, b, ratio, root, c, *table, out)
     else:
         cell_pass(mode, a, b, ratio, root, c, *table, out)
     return out
@@ -532,6 +535,7 @@ def _fill_rheology(
 @_inline
 def _fill(
     i: int,
+    all_rows: bool,
     s: np.ndarray,
     chi: np.ndarray,
     ratio: np.ndarray,
@@ -543,14 +547,16 @@ def _fill(
     exact: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """Column ``i`` of ``out``: :func:`wall_cell` of cell ``i``."""
+    """Column ``i`` of ``out``: :func:`wall_cell` of cell ``i`` (:data:`LAYER_ROWS` alone without
+    ``all_rows``: the stores the layer kernel does not read cost it a tenth)."""
     (lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap, value, d_chi, d_s, w) = wall_cell(
         s[i], chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact
     )
-    out[LAM, i], out[T, i], out[M, i], out[Q, i] = lam, t, m, q
-    out[DQ_DS, i], out[DQ_DCHI, i], out[GAMMA, i], out[DGAMMA_DS, i] = dq_ds, dq_dchi, gamma, dgamma_ds
-    out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i] = dgamma_dchi, xi, dxi, cap
-    out[VALUE, i], out[D_CHI, i], out[D_S, i], out[W, i] = value, d_chi, d_s, w
+    out[Q, i], out[DQ_DS, i], out[DQ_DCHI, i] = q, dq_ds, dq_dchi
+    out[VALUE, i], out[D_CHI, i], out[D_S, i] = value, d_chi, d_s
+    if all_rows:
+        out[LAM, i], out[T, i], out[M, i], out[GAMMA, i], out[DGAMMA_DS, i] = lam, t, m, gamma, dgamma_ds
+        out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i], out[W, i] = dgamma_dchi, xi, dxi, cap, w
 
 
 @_jit
@@ -570,7 +576,8 @@ def cell_pass(
     """Fill ``out`` (``ROWS[mode]`` rows, one column per entry of ``a`` or ``b``) on one thread.
 
     ``RHEOLOGY``, ``SOURCE``: :func:`wall_rheology`, :func:`wall_cell` at ``s = a``,
-    ``chi = b``, pressures ``ratio``/``root``.  ``INVERT``: at the rates ``a``: ``L``, ``x``, ``dz/du``,
+    ``chi = b``, pressures ``ratio``/``root``; ``LAYER``: ``SOURCE``'s :data:`LAYER_ROWS`.
+    ``INVERT``: at the rates ``a``: ``L``, ``x``, ``dz/du``,
     ``dw/dln|q|``, ``chihat`` (``chihat0`` at q = 0, inf at and past q0),
     ``dchihat/dln|q|``, ``dchihat/dq`` and ``w`` (``exact`` all True: Newton
     everywhere).  ``NEWTON``: ``x`` and ``dz/du`` at ``L = a``.  ``YIELD``: the
@@ -581,9 +588,10 @@ def cell_pass(
     if mode == RHEOLOGY:
         for i in range(b.size):
             _fill_rheology(i, a, b, ratio, root, c, out)
-    elif mode == SOURCE:
+    elif mode == SOURCE or mode == LAYER:
+        all_rows = mode == SOURCE
         for i in range(b.size):
-            _fill(i, a, b, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+            _fill(i, all_rows, a, b, ratio, root, c, rows, seg_scale, seg_base, exact, out)
     elif mode == INVERT:
         for i in range(a.size):
             q = a[i]
@@ -618,7 +626,7 @@ def cell_pass(
 
 @jit(error_model="numpy", nogil=True, parallel=True)
 def cell_pass_threaded(
-    with_source: bool,
+    mode: int,
     s: np.ndarray,
     chi: np.ndarray,
     ratio: np.ndarray,
@@ -633,9 +641,10 @@ def cell_pass_threaded(
     """:func:`cell_pass` ``RHEOLOGY``/``SOURCE`` with the cells shared among numba's threads (each on
     its own: the numbers of one thread, to the last bit); compiled only where a run uses threads."""
     c = held(constants)
-    if with_source:
+    if mode == SOURCE or mode == LAYER:
+        all_rows = mode == SOURCE
         for i in prange(chi.size):
-            _fill(i, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+            _fill(i, all_rows, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
     else:
         for i in prange(chi.size):
             _fill_rheology(i, s, chi, ratio, root, c, out)

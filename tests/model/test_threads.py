@@ -24,6 +24,7 @@ from shearband.model import kernel
 from shearband.model.grid import Grid
 from shearband.model.layer import LayerModel
 from shearband.model.loading import ElasticLoading
+from shearband.physics import cell
 from shearband.physics.params import make_parameters
 
 SAND = make_parameters("sand", "off")
@@ -115,6 +116,7 @@ def test_a_run_on_one_thread_never_calls_the_threaded_variant(monkeypatch, tmp_p
         raise AssertionError("the threaded cell pass was called")
 
     monkeypatch.setattr(kernel, "cell_pass_threaded", refuse)
+    monkeypatch.setattr(cell, "cell_pass_threaded", refuse)
     case = case_from_dict({"layer": {"width": 10.0, "cells": 16}, "loading": LOADING, "numerics": {"threads": 1}})
     outcome = run_case(case, tmp_path / "run")
     assert outcome.status == "finished", outcome
@@ -126,18 +128,22 @@ def test_threads_above_one_run_the_threaded_variant(unlimited):
     m = layer(64, 2)
     u = np.append(np.full(64, 0.12), 0.5)
     calls = []
-    threaded = kernel.cell_pass_threaded
+    passes, fields = kernel.cell_pass_threaded, cell.cell_pass_threaded
 
-    def counted(*args):
-        calls.append(1)
-        return threaded(*args)
+    def counted(original):
+        def call(*args):
+            calls.append(original.__name__)
+            return original(*args)
 
-    kernel.cell_pass_threaded = counted
+        return call
+
+    kernel.cell_pass_threaded, cell.cell_pass_threaded = counted(passes), counted(fields)
     try:
         m.rate(u, 0.0)
+        m.flow(0.5, u[:-1])
     finally:
-        kernel.cell_pass_threaded = threaded
-    assert calls == [1]
+        kernel.cell_pass_threaded, cell.cell_pass_threaded = passes, fields
+    assert calls == ["cell_pass_threaded", "cell_pass_threaded"]
 
 
 def test_a_sweep_worker_s_share_of_the_cores_reaches_the_model():
