@@ -3,8 +3,7 @@
 **Cost per evaluation** (``kernel`` records, a table in docs/performance.md):
 ``LayerModel.rate`` and ``rate_and_jacobian`` of the benchmark scene's model
 on a banded state (``chi = 0.08 + 0.12 exp(-(y - 25)^2 / 8)`` at ``s = 0.46``,
-every cell flowing), with the compiled kernel and with numpy
-(``numerics.kernel``), at N = 200 and 3200 (``--full``: 200, 800, 3200, 12800);
+every cell flowing), with the compiled kernel, at N = 200 and 3200 (``--full``: 200, 800, 3200, 12800);
 pytest-benchmark calibrates the rounds.
 
 **Goal 4** (``kernel_share``): the default numerics on the scene at N = 200 to
@@ -31,7 +30,7 @@ import pytest
 
 from shearband.run.simulation import Simulation
 
-KERNELS = ("compiled", "numpy")
+KERNELS = ("compiled",)
 CALLS = ("rate", "rate_and_jacobian")
 
 

@@ -180,13 +180,11 @@ def test_every_verdict_has_a_table(report, harness):
 
 @pytest.mark.parametrize("sets", [[], ["layer.overburden=0.5", 'material.preset="glass"']])
 def test_the_scipy_peer_solves_the_same_equations(sets):
-    """scipy_mol's rate is the layer's rate with the numpy kernel, chi rows and stress row, overburden too."""
+    """scipy_mol's rate is the layer's rate, chi rows and stress row, overburden too."""
     scipy_mol = load("scipy_mol", BENCHMARKS / "peers" / "scipy_mol.py")
     from shearband.run.simulation import Simulation
 
-    case = shearband.load_case(
-        ROOT / "cases" / "benchmark_scene.toml", ["layer.cells=40", 'numerics.kernel="numpy"', *sets]
-    )
+    case = shearband.load_case(ROOT / "cases" / "benchmark_scene.toml", ["layer.cells=40", *sets])
     layer = scipy_mol.Layer(case)
     sim = Simulation(case)
     u = np.append(0.08 + 0.12 * np.exp(-((layer.y - 25.0) ** 2) / 8.0), 0.46)

@@ -24,7 +24,7 @@ BASE = ("errors", "_version", "_deprecated", "_public")
 TOP = ("api", "cli")
 #: Circles known to be under removal, each as the set of its modules; a new circle, or one of
 #: these that has gone (so its entry must go too), fails.
-KNOWN_CIRCLES: tuple[frozenset[str], ...] = (frozenset({"model.layer", "model.threads"}),)
+KNOWN_CIRCLES: tuple[frozenset[str], ...] = ()
 
 
 def module_name(path: Path) -> str:

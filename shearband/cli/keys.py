@@ -60,8 +60,9 @@ def _default(section: str, key: str, field: Field) -> str:
 
 def _accepted(section: str, key: str, field: Field) -> str:
     """The accepted values of one key on its own."""
-    if field.choices:
-        return " | ".join(f'"{c}"' for c in field.choices)
+    named = " | ".join(f'"{c}"' for c in field.choices)
+    if field.choices and field.kind == "str":
+        return named
     if section in ("material", "tapping") and key in RANGES:
         low, high = RANGES[key]
         extra = f" (0, or at least {MIN_TAPPING:g})" if key == "rho" else ""
@@ -75,6 +76,8 @@ def _accepted(section: str, key: str, field: Field) -> str:
         return "each " + ", ".join(bounds)
     if field.kind == "tables":
         return "see docs/model.md"
+    if named:  # named values beside the numbers
+        return " | ".join([named, ", ".join(bounds)]) if bounds else named
     return ", ".join(bounds) if bounds else "any"
 
 
@@ -175,6 +178,8 @@ def property_schema(section: str, key: str, field: Field) -> dict[str, Any]:
         out = {"type": "number", **_bounds(section, key, field)}
     elif field.kind == "int":
         out = {"type": "integer", **_bounds(section, key, field)}
+        if field.choices:  # named values beside the integers
+            out = {"anyOf": [out, {"type": "string", "enum": list(field.choices)}]}
     elif field.kind == "bool":
         out = {"type": "boolean"}
     elif field.kind == "str":

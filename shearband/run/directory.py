@@ -56,6 +56,7 @@ from ..io.checkpoint import Checkpoint, check_fits, read_checkpoint
 from ..io.layout import CHECKPOINT, FIELDS_NC, FRAMES_DIR, MANIFEST, RUN_FILES, SUMMARY, read_summary
 from ..io.netcdf import FieldsDataset, check_fields
 from ..io.record import Export, Layout
+from ..physics.jit import reporting
 from ..solvers.controller import SolverState
 from .band import BandTracker
 from .files import (
@@ -373,6 +374,20 @@ def run_case(
     """
     out_dir = Path(out_dir)
     progress = progress if progress is not None else Progress()
+    with reporting(progress.warn, progress.note):  # the compiler's lines: a first compile, an unusable cache
+        return _run_case(case, out_dir, force, resume, max_wall, progress, overrides, sweep_point)
+
+
+def _run_case(
+    case: Case,
+    out_dir: Path,
+    force: bool,
+    resume: bool,
+    max_wall: float | None,
+    progress: Progress,
+    overrides: Sequence[str],
+    sweep_point: bool,
+) -> RunOutcome:
     run = RunDirectory(case, out_dir, max_wall=max_wall, progress=progress, overrides=overrides)
     check_directory(out_dir, force, resume)
     if not sweep_point:

@@ -143,6 +143,7 @@ class Simulation:
             self.forcing if forced else None,
             overburden=case.layer.overburden,
             kernel=case.numerics.kernel,
+            threads=case.numerics.threads,
         )
 
     @property

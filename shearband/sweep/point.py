@@ -219,7 +219,7 @@ def worker_init(parent: int, warm: Sequence[Case] = (), threads: int | None = No
         if signum != signal.SIGINT:
             signal.signal(signum, _on_stop_signal)
     if threads is not None:
-        from ..model.threads import limit_kernel_threads
+        from ..model.kernel import limit_kernel_threads
 
         limit_kernel_threads(threads)
     if sys.platform.startswith("linux"):
