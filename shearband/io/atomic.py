@@ -241,31 +241,50 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, follow: boo
 def write_at(target: Path, data: bytes, offset: int) -> None:
     """Write ``data`` into the existing regular file ``target`` at byte ``offset``, truncate after it, fsync.
 
-    ``target`` is opened without following a link.
+    ``target`` is opened without following a link.  A write that fails (a
+    full disk, the file size limit) puts back the bytes that were there from
+    ``offset`` on, so the file is as it was (an ``OSError`` is raised).
     """
-    fd = os.open(target, os.O_WRONLY | _OWN)
+    fd = os.open(target, os.O_RDWR | _OWN)
     try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
             raise OSError(errno.EINVAL, "is not a regular file", str(target))
-        view, position = memoryview(data), offset
-        while view:
-            written = os.pwrite(fd, view, position)
-            position += written
-            view = view[written:]
-        os.ftruncate(fd, position)
-        os.fsync(fd)
+        old = os.pread(fd, max(info.st_size - offset, 0), offset) if info.st_size > offset else b""
+        try:
+            write_all(fd, data, offset)
+            os.ftruncate(fd, offset + len(data))
+            os.fsync(fd)
+        except OSError:
+            with contextlib.suppress(OSError):  # (the old tail is no longer than what it held)
+                write_all(fd, old, offset)
+                os.ftruncate(fd, offset + len(old))
+                os.fsync(fd)
+            raise
     finally:
         os.close(fd)
+
+
+def write_all(fd: int, data: bytes, offset: int) -> None:
+    """Write all of ``data`` at ``offset`` of ``fd`` (a short write goes on until it fails)."""
+    view, position = memoryview(data), offset
+    while view:
+        written = os.pwrite(fd, view, position)
+        if written <= 0:
+            raise OSError(errno.EIO, "wrote no byte")
+        position += written
+        view = view[written:]
 
 
 def durable_write_at(path: str | os.PathLike[str], data: bytes, offset: int, *, follow: bool = True) -> None:
     """Overwrite the tail of an existing regular file from ``offset`` with ``data``, durably.
 
-    Not atomic: a kill in the middle leaves a torn tail.  It serves files
-    that grow by a record per frame (``history.csv``, ``fields.pvd``), whose
-    complete records before ``offset`` stay untouched, so a frame costs the
-    same however many came before; a resume rewrites such a file whole from
-    what its checkpoint counts, dropping a torn tail.
+    Not atomic: a kill in the middle leaves a torn tail (a failed write does
+    not: :func:`write_at` puts the old tail back).  It serves files that grow
+    by a record per frame (``history.csv``, ``fields.pvd``), whose complete
+    records before ``offset`` stay untouched, so a frame costs the same
+    however many came before; a resume rewrites such a file whole from what
+    its checkpoint counts, dropping a torn tail.
     """
     target = writable_target(path, follow)
     try:

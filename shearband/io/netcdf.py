@@ -16,16 +16,23 @@ What a record holds is :class:`~shearband.io.record.Layout` and
 
 Format and crash safety
 -----------------------
-netCDF-3 64-bit offset (``NETCDF3_64BIT_OFFSET``), written through the
-netCDF4 library: the header, the fixed variables, then one record per frame,
-each of the same size, at the end of the file.
+netCDF-3 64-bit offset (``NETCDF3_64BIT_OFFSET``): the header, the fixed
+variables, then one record per frame, each of the same size, at the end of
+the file.  The netCDF4 library makes the file (its header and fixed
+variables, in a private temporary directory); a record is appended as the
+bytes the library lays out for it (:func:`record_bytes`: each variable's
+values big-endian, padded to 4 bytes), checked against the library's own
+records each time a file is made or continued.  The library does not append
+to ``fields.nc`` itself: it raises the record count with no sync after the
+data, and a write it cannot finish (a full disk) leaves its dataset unable
+to close, which crashes the process when the dataset is collected.
 
 * A new file (header, ``y``, no record) is made aside and installed atomically.
-* :meth:`FieldsDataset.append` writes a record through the library, which
-  writes the record's bytes before it rewrites the header's record count (at
-  close): a reader never sees a count that covers a record not yet written.
-  The file is then cut to its last record (the library may pad it to a page)
-  and fsynced; a failed append is undone (the file cut back, its count restored).
+* :meth:`FieldsDataset.append` writes the record's bytes at the end of the
+  file and fsyncs them, and only then raises the header's record count (4
+  bytes) and fsyncs again: a reader never sees a count that covers a record
+  not wholly on disk.  A failed append (a full disk, the file size limit) is
+  undone: the file is cut back to its records, the count unchanged.
 * :meth:`FieldsDataset.digest`, ``[records, begin, record size, crc32]``
   (the CRC-32 of the file up to its last record, the count read as zero), is
   what a checkpoint records; :meth:`FieldsDataset.reopen` (a resume) checks
@@ -112,6 +119,45 @@ def put(ds: Any, layout: Layout, index: int, record: Record) -> None:
         ds[name][index, :] = record.fields[name]
 
 
+def record_variables(layout: Layout) -> tuple[str, ...]:
+    """The record variables of ``fields.nc`` in the order :func:`define` makes them (the order
+    of their values in a record): ``strain``, the fields, the other columns."""
+    return ("strain", *layout.fields, *(name for name in layout.columns if name != "strain"))
+
+
+def record_bytes(layout: Layout, record: Record) -> bytes:
+    """``record`` as it lies in ``fields.nc``: each record variable's values in
+    :func:`record_variables` order, big-endian, padded with zeros to 4 bytes (netCDF-3).
+
+    :func:`_made` checks these bytes against the library's own record of the
+    same values each time a file is made or continued (but for the padding,
+    which the library leaves as its buffer held it: zeros here, so that a
+    file's bytes depend on its values alone).
+    """
+    parts = []
+    for name in record_variables(layout):
+        if name in layout.columns:
+            kind = layout.columns[name]
+            value = np.asarray(record.values[name], dtype=np.float64 if kind == "f8" else None).astype(kind)
+            data = value.astype(f">{kind}").tobytes()
+        else:
+            data = np.asarray(record.fields[name], dtype=">f8").tobytes()
+        parts.append(data + bytes(-len(data) % 4))
+    return b"".join(parts)
+
+
+def _padding(layout: Layout) -> list[tuple[int, int]]:
+    """Where a record's padding lies: ``(start, end)`` of each, from the record's first byte."""
+    spans, offset = [], 0
+    for name in record_variables(layout):
+        size = np.dtype(layout.columns.get(name, "f8")).itemsize * (1 if name in layout.columns else layout.cells)
+        offset += size
+        if size % 4:
+            spans.append((offset, offset + (-size % 4)))
+            offset += -size % 4
+    return spans
+
+
 #: Strains of two marker records, whose big-endian bytes occur nowhere else in a file: where
 #: they lie is where the records begin and how long one is.
 _MARKERS = (-1.2345678901234567e-300, -7.654321098765433e-299)
@@ -119,42 +165,74 @@ _MARKERS = (-1.2345678901234567e-300, -7.654321098765433e-299)
 
 def _made(layout: Layout) -> tuple[bytes, int, int]:
     """``(bytes, begin, record size)`` of a new ``fields.nc`` of ``layout`` (no record), made by the
-    library in a private temporary directory.
+    library in a private temporary directory; ``OSError`` if it cannot be made there.
 
     The file is made with two marker records (``strain``, the first record
     variable, holds :data:`_MARKERS`), whose bytes are searched for: that tells
     where the records begin and how long one is, which the file's size would
     not (the library may end a file short of where its records begin, or pad
-    it to a page).  The bytes returned end where the records begin.
+    it to a page).  Both must be the bytes :func:`record_bytes` makes of the
+    same values, so a record appended is what the library would write.  The
+    bytes returned end where the records begin.
     """
     blank = {name: np.full(layout.cells, np.nan) for name in layout.fields}
+    markers = [make_record(layout, {"strain": strain}, blank) for strain in _MARKERS]
     with tempfile.TemporaryDirectory(prefix="shearband-nc-") as scratch:
         path = Path(scratch) / "fields.nc"
         ds = netcdf4_module().Dataset(path, "w", format=FORMAT)
         try:
             define(ds, layout)
-            for index, strain in enumerate(_MARKERS):
-                put(ds, layout, index, make_record(layout, {"strain": strain}, blank))
-        finally:
+            for index, marker in enumerate(markers):
+                put(ds, layout, index, marker)
+        except (OSError, RuntimeError) as exc:
+            _abandon(ds)
+            raise _io_error(exc) from None
+        try:
             ds.close()
+        except (OSError, RuntimeError) as exc:
+            _abandon(ds)
+            raise _io_error(exc) from None
         data = path.read_bytes()
     found = [data.find(np.array(m, dtype=">f8").tobytes()) for m in _MARKERS]
     begin, size = found[0], found[1] - found[0]
-    if begin <= NUMRECS.stop or size != layout.record_size:
+    if begin <= NUMRECS.stop or size != layout.record_size or len(data) < begin + 2 * size:
         raise RuntimeError(f"fields.nc: unexpected layout ({len(data)} bytes, records of {size} from {begin})")
+    library = bytearray(data[begin : begin + 2 * size])
+    for start, end in _padding(layout):  # (bytes the library leaves as its buffer had them)
+        library[start:end] = library[size + start : size + end] = bytes(end - start)
+    if bytes(library) != b"".join(record_bytes(layout, m) for m in markers):
+        raise RuntimeError("fields.nc: the library lays out a record otherwise than record_bytes")
     return data[: NUMRECS.start] + b"\0\0\0\0" + data[NUMRECS.stop : begin], begin, size
+
+
+def _abandon(ds: Any) -> None:
+    """Give up a dataset whose writes failed: close it if it can be, else mark it closed.
+
+    A close that fails (a full disk, the file size limit) leaves the library's
+    state of the file freed; the dataset's finalizer would close it again and
+    crash the process, so it is told the file is closed.
+    """
+    try:
+        ds.close()
+    except Exception:  # noqa: BLE001 - the write's own error is the one raised
+        with contextlib.suppress(Exception):
+            type(ds)._isopen.__set__(ds, 0)
+
+
+def _io_error(exc: Exception) -> OSError:
+    """A netCDF library error as an ``OSError`` (its errno kept, else ``EIO``)."""
+    if isinstance(exc, OSError) and exc.errno and exc.errno > 0:
+        return OSError(exc.errno, exc.strerror or str(exc))
+    text = str(exc)
+    for code in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):  # (the library gives the C error's text)
+        if os.strerror(code) in text:
+            return OSError(code, os.strerror(code))
+    return OSError(errno.EIO, f"netCDF: {text}")
 
 
 def _blank_count(data: bytes) -> bytes:
     """``data`` (a file's first bytes) with its record count read as zero."""
     return data[: NUMRECS.start] + b"\0\0\0\0" + data[NUMRECS.stop :]
-
-
-def _io_error(exc: Exception, path: Path) -> OSError:
-    """A netCDF library error as an ``OSError`` naming ``path`` (so the run stops as an I/O error)."""
-    if isinstance(exc, OSError) and exc.errno and exc.errno > 0:
-        return type(exc)(exc.errno, exc.strerror or str(exc), str(path))
-    return OSError(errno.EIO, f"netCDF: {exc}", str(path))
 
 
 class FieldsDataset:
@@ -166,7 +244,10 @@ class FieldsDataset:
 
     def __init__(self, path: Path, layout: Layout):
         self.path, self.layout = Path(path), layout
-        data, self.begin, self.record_size = _made(layout)
+        try:
+            data, self.begin, self.record_size = _made(layout)
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
         atomic.atomic_write_bytes(self.path, data, follow=False)
         self.records, self.writable = 0, True
         self._crc = zlib.crc32(data)
@@ -182,6 +263,12 @@ class FieldsDataset:
         """
         path = Path(path)
         records, begin, size, crc = check_fields(path, n_frames, digest)
+        try:
+            _, made_begin, made_size = _made(layout)  # (the library's layout, checked against record_bytes)
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
+        if (made_begin, made_size) != (begin, size):
+            raise ValueError(f"{path}: its records ({size} bytes from {begin}) are not the case's")
         fd = atomic.open_own(path, os.O_WRONLY)
         try:
             _cut(fd, begin + records * size, records)
@@ -215,30 +302,28 @@ class FieldsDataset:
         """Append one record (a frame's columns and fields) at the end of the file, durably, and
         return it as stored.
 
-        ``ValueError`` (nothing written) if the values do not fit the layout;
-        ``OSError`` naming the file if it cannot be written or did not grow by
-        one record, after which the file is as it was before the call.
+        The record's bytes are written and fsynced before the record count is
+        raised.  ``ValueError`` (nothing written) if the values do not fit the
+        layout; ``OSError`` naming the file (its ``errno`` the cause: ``ENOSPC``,
+        ``EFBIG``, ...) if it cannot be written, after which the file is as it
+        was before the call.
         """
         if not self.writable:
             raise ValueError(f"{self.path} was opened to be read")
         record = make_record(self.layout, values, fields)
+        data = record_bytes(self.layout, record)
         start = self.begin + self.records * self.record_size
-        end = start + self.record_size
-        fd = atomic.open_own(self.path, os.O_RDWR)  # a regular file, not a link
+        try:
+            fd = atomic.open_own(self.path, os.O_RDWR)  # a regular file, not a link
+        except OSError as exc:
+            raise atomic.named(exc, self.path) from None
         try:
             try:
-                self._library_append(record)
-                length = os.fstat(fd).st_size
-                if length < end:
-                    raise OSError(
-                        errno.EIO,
-                        f"did not grow by one record ({length - start} bytes, not {self.record_size})",
-                        str(self.path),
-                    )
-                if length > end:  # the library pads to its page: cut back to the record
-                    os.ftruncate(fd, end)
-                os.fsync(fd)
-                data = os.pread(fd, self.record_size, start)
+                atomic.write_all(fd, data, start)
+                os.ftruncate(fd, start + len(data))
+                os.fsync(fd)  # the record on disk ...
+                os.pwrite(fd, (self.records + 1).to_bytes(4, "big"), NUMRECS.start)
+                os.fsync(fd)  # ... before the count that covers it
             except OSError as exc:
                 with contextlib.suppress(OSError):  # the append undone: the records before it alone
                     _cut(fd, start, self.records)
@@ -248,21 +333,6 @@ class FieldsDataset:
         self._crc = zlib.crc32(data, self._crc)
         self.records += 1
         return record
-
-    def _library_append(self, record: Record) -> None:
-        netcdf4 = netcdf4_module()
-        try:
-            ds = netcdf4.Dataset(self.path, "a")
-        except (OSError, RuntimeError) as exc:
-            raise _io_error(exc, self.path) from None
-        try:
-            try:
-                ds.set_fill_off()
-                put(ds, self.layout, self.records, record)
-            finally:
-                ds.close()
-        except (OSError, RuntimeError) as exc:
-            raise _io_error(exc, self.path) from None
 
     # -- reading (the exports' source) ---------------------------------------------
     def values(self, count: int) -> list[dict[str, Any]]:

@@ -10,6 +10,7 @@ it (exit code, message, warnings), and where its files are.
 
 from __future__ import annotations
 
+import errno
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,9 +65,21 @@ class RunResult:
         return {"status": self.status}
 
 
+#: What an ``errno`` of a failed write means for the user, said after its text.
+CAUSES = {
+    errno.ENOSPC: "the disk is full",
+    errno.EDQUOT: "the disk quota is used up",
+    errno.EFBIG: "the file would pass the file size limit, ulimit -f",
+}
+
+
 def output_failure(exc: OSError) -> OutputFailed:
-    """An OS error as a stop that names the user's file (never a temporary one)."""
+    """An OS error as a stop that names the user's file (never a temporary one) and, for a full
+    disk or the file size limit, the cause."""
     what = exc.strerror or type(exc).__name__
+    cause = CAUSES.get(exc.errno) if exc.errno is not None else None
+    if cause and cause not in what:
+        what = f"{what} ({cause})"
     if exc.filename is None:
         return OutputFailed(what)
     path = user_path(exc.filename)

@@ -3,6 +3,7 @@ frames), appends that leave the bytes before them alone, exact resume, torn file
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -186,35 +187,101 @@ def test_a_record_read_back_is_the_one_stored(tmp_path: Path, cells: int) -> Non
         other.append(store_values(4), store_fields(4, cells))
 
 
-def test_a_failed_append_is_undone(tmp_path: Path, monkeypatch) -> None:
-    """The library fails halfway through a record (some variables written, the file closed with
-    the new count): the file is cut back and its count restored, byte for byte; the next append
-    makes the file an uninterrupted writer makes."""
-    from shearband.io import netcdf
+def _full_disk_in(monkeypatch, name: str, after: int, errno_: int = errno.ENOSPC) -> None:
+    """``os.pwrite`` to a file called ``name`` past byte ``after`` writes what fits and then
+    fails with ``errno_`` (ENOSPC: a full disk)."""
+    original = os.pwrite
 
+    def pwrite(fd, data, offset):
+        if os.readlink(f"/proc/self/fd/{fd}").endswith(name) and offset + len(data) > after:
+            if offset < after:
+                return original(fd, bytes(data)[: after - offset], offset)
+            raise OSError(errno_, os.strerror(errno_))
+        return original(fd, data, offset)
+
+    monkeypatch.setattr(os, "pwrite", pwrite)
+
+
+@pytest.mark.parametrize("cause", [errno.ENOSPC, errno.EFBIG])
+def test_a_failed_append_is_undone(tmp_path: Path, monkeypatch, cause: int) -> None:
+    """The disk fills halfway through a record (part of it written, then ENOSPC; or the file
+    size limit, EFBIG): the file is cut back, its count unchanged, byte for byte; the error
+    names the file and its cause; the next append makes the file an uninterrupted writer makes."""
     path, whole = tmp_path / FIELDS_NC, tmp_path / "whole.nc"
     writer, other = FieldsDataset(path, _layout()), FieldsDataset(whole, _layout())
     for k in range(3):
         writer.append(*_record(k))
         other.append(*_record(k))
     before, digest = path.read_bytes(), writer.digest()
-    original = netcdf.put
-
-    def failing(ds, layout, index, record):
-        ds["chi"][index, :] = record.fields["chi"]
-        ds["time"][index] = record.values["time"]
-        raise RuntimeError("NetCDF: Disk quota exceeded")
-
-    monkeypatch.setattr(netcdf, "put", failing)
-    with pytest.raises(OSError, match=FIELDS_NC):
-        writer.append(*_record(3))
-    monkeypatch.setattr(netcdf, "put", original)
+    with pytest.MonkeyPatch.context() as patch:
+        _full_disk_in(patch, FIELDS_NC, len(before) + writer.record_size // 2, cause)
+        with pytest.raises(OSError) as err:
+            writer.append(*_record(3))
+    assert err.value.errno == cause and err.value.filename == str(path)
     assert path.read_bytes() == before and int.from_bytes(before[NUMRECS], "big") == 3
     np.testing.assert_array_equal(writer.digest(), digest)
+    assert read_fields(path)["frame"].tolist() == [0, 1, 2]
     for k in range(3, 5):
         writer.append(*_record(k))
         other.append(*_record(k))
     assert path.read_bytes() == whole.read_bytes()
+
+
+def test_the_count_is_raised_only_after_the_record_is_on_disk(tmp_path: Path, monkeypatch) -> None:
+    """An append's writes to the file, in order: the record's bytes, an fsync, then the record
+    count (4 bytes at its place in the header), then an fsync: at no instant does the count
+    cover bytes not yet written and synced."""
+    path = tmp_path / FIELDS_NC
+    writer = FieldsDataset(path, _layout())
+    writer.append(*_record(0))
+    calls: list[tuple] = []
+    pwrite, fsync = os.pwrite, os.fsync
+
+    def ours(fd: int) -> bool:
+        return os.readlink(f"/proc/self/fd/{fd}") == str(path)
+
+    def tracing_pwrite(fd, data, offset):
+        if ours(fd):
+            calls.append(("pwrite", offset, len(data)))
+        return pwrite(fd, data, offset)
+
+    def tracing_fsync(fd):
+        if ours(fd):
+            calls.append(("fsync",))
+        return fsync(fd)
+
+    monkeypatch.setattr(os, "pwrite", tracing_pwrite)
+    monkeypatch.setattr(os, "fsync", tracing_fsync)
+    writer.append(*_record(1))
+    start = writer.begin + writer.record_size
+    assert calls == [("pwrite", start, writer.record_size), ("fsync",), ("pwrite", NUMRECS.start, 4), ("fsync",)]
+
+
+def test_a_record_is_the_library_s(tmp_path: Path) -> None:
+    """The bytes an append writes are those the netCDF library writes for the same record (its
+    padding aside, which it leaves as its buffer held it): records of every kind of column,
+    NaN, odd cell counts."""
+    from shearband.io.netcdf import FORMAT, _padding, define, netcdf4_module, put, record_bytes
+    from shearband.io.record import make_record
+
+    for cells in (1, 3, 40):
+        path, library = tmp_path / f"ours{cells}.nc", tmp_path / f"library{cells}.nc"
+        store = small_store(path, 4, np.linspace(0.0, 3.0, cells + 1))
+        ds = netcdf4_module().Dataset(library, "w", format=FORMAT)
+        define(ds, store.layout)
+        records = [make_record(store.layout, store_values(k), store_fields(k, cells)) for k in range(4)]
+        for k, record in enumerate(records):
+            put(ds, store.layout, k, record)
+        ds.close()
+        ours, theirs = path.read_bytes(), bytearray(library.read_bytes())
+        size = store.record_size
+        assert len(ours) == store.begin + 4 * size and theirs[: store.begin] == ours[: store.begin]
+        for k in range(4):
+            for start, end in _padding(store.layout):
+                at = store.begin + k * size
+                theirs[at + start : at + end] = bytes(end - start)
+            assert record_bytes(store.layout, records[k]) == ours[store.begin + k * size : store.begin + (k + 1) * size]
+        assert bytes(theirs[: len(ours)]) == ours
 
 
 def test_a_reader_never_sees_a_torn_record(tmp_path: Path) -> None:
