@@ -101,6 +101,9 @@ def read_checkpoint(out_dir: Path) -> Checkpoint:
                 for prefix, entries in (("history_", history), ("tracker_", trackers)):
                     if key.startswith(prefix):
                         value = data[key]
+                        if value.dtype.kind not in "biuf":
+                            what = "stepper history" if prefix == "history_" else "tracker"
+                            raise ValueError(f"{what} entry {key[len(prefix) :]!r} is not numeric ({value.dtype})")
                         entries[key[len(prefix) :]] = float(value) if value.ndim == 0 else value.copy()
             steps, rejected, newton, n_frames = (int(x) for x in data["counters"])
             state = SolverState(

@@ -34,7 +34,7 @@ import numpy as np
 from ..physics.observables import band_observables
 from .context import RunContext
 from .context import Sample as StepSample
-from .trackers import Tracker
+from .trackers import Entry, Tracker
 
 #: the band's measures kept at its narrowest instant
 NARROWEST_KEYS = ("band_width", "band_rate", "band_chi", "band_v", "stress", "dilation")
@@ -176,6 +176,25 @@ class BandTracker(Tracker):
         arrays["length"] = math.nan if self.length is None else float(self.length)
         arrays["zero_d"] = float(self.zero_d)
         return arrays
+
+    def state_spec(self, context: RunContext) -> dict[str, Entry]:
+        """Every entry of :meth:`state_arrays`: the peak and the last sample seen (finite), the
+        band's crossings and narrowest instant (NaN until they happen; the width +inf)."""
+        strain = Entry(least=0.0)
+        return {
+            "peak_stress": Entry(),
+            "peak_stress_strain": strain,
+            "band_start_strain": Entry(missing=True, least=0.0),
+            "band_end_strain": Entry(missing=True, least=0.0),
+            "narrowest_width": Entry(infinite=True, least=0.0),
+            "narrowest_strain": Entry(missing=True, least=0.0),
+            "last_strain": strain,
+            "last_margin": Entry(least=-1.0, most=1.0),
+            "episodes": Entry(whole=True, least=0.0),
+            "narrowest": Entry(shape=(len(NARROWEST_KEYS),), missing=True),
+            "length": Entry(least=0.0),
+            "zero_d": Entry(whole=True, least=0.0, most=1.0),
+        }
 
     def restore(self, arrays: dict[str, Any]) -> None:
         """Take back :meth:`state_arrays`; arrays without them (a checkpoint

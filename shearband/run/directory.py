@@ -81,7 +81,7 @@ from .ownership import write_manifest as _write_manifest
 from .simulation import Simulation
 from .steady import SteadyTracker
 from .summary import summary
-from .trackers import InterruptFlag, Progress, Tracker, WallTimeLimit
+from .trackers import BadEntry, InterruptFlag, Progress, Tracker, WallTimeLimit, check_state
 
 __all__ = ["RESUMABLE", "RunDirectory", "run_case", "run_case_file"]
 
@@ -163,6 +163,14 @@ class RunDirectory:
             )
         if ck.state.u.shape != (self.sim.grid.cells + 1,):
             raise InputError("cannot resume: the checkpoint does not fit the case", source=where)
+        analysis = self.analysis_trackers()
+        states = {name: _entries(ck, name) for name in [*(t.name for t in analysis), StoreTracker.name]}
+        try:
+            for tracker in analysis:
+                check_state(tracker.name, states[tracker.name], tracker.state_spec(self.sim.context))
+            check_state(StoreTracker.name, states[StoreTracker.name], StoreTracker.STATE)
+        except BadEntry as exc:
+            raise InputError(f"cannot resume: not a valid checkpoint: {exc}", source=where) from None
         self._check_store(ck)
         try:
             _write_manifest(self.out, run_manifest(len(self.sim.times), self.overrides))
@@ -171,10 +179,8 @@ class RunDirectory:
         self._remove_leftovers()
         self.sim.count_evaluations_from(ck.evaluations)
         self.clock = Clock(ck.wall_time)
-        analysis = self.analysis_trackers()
         for tracker in analysis:
-            prefix = f"{tracker.name}."
-            tracker.restore({k[len(prefix) :]: v for k, v in ck.trackers.items() if k.startswith(prefix)})
+            tracker.restore(states[tracker.name])
         n, layout = ck.n_frames, self.layout()
         try:
             if n == 0:
@@ -337,6 +343,12 @@ class RunDirectory:
         except OSError as exc:
             return f" ({output_failure(exc).detail}: {SUMMARY} not written)"
         return ""
+
+
+def _entries(ck: Checkpoint, name: str) -> dict[str, Any]:
+    """Tracker ``name``'s entries of checkpoint ``ck`` (its ``name.`` prefix taken off)."""
+    prefix = f"{name}."
+    return {k[len(prefix) :]: v for k, v in ck.trackers.items() if k.startswith(prefix)}
 
 
 def rebuilt_text(names: Sequence[str]) -> str:

@@ -33,7 +33,7 @@ from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
 from .context import RunContext, Sample
 from .frames import Frame
-from .trackers import Tracker
+from .trackers import Entry, Tracker
 
 #: Columns of ``history.csv`` that come before the frame's observables.
 HISTORY_LEAD = list(LEAD)
@@ -104,6 +104,8 @@ class StoreTracker(Tracker):
     """
 
     name = "netcdf"
+    #: what a checkpoint holds of it: the store's digest, four whole numbers
+    STATE = {"digest": Entry(shape=(4,), whole=True, least=0.0)}
 
     def __init__(self, store: FieldsDataset, exports: list[Export]):
         self.store = store

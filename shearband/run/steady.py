@@ -39,7 +39,7 @@ from ..model.loading import RigidLoading
 from ..model.schedule import Schedule, Segment
 from ..solvers.controller import NUMERICAL_ERRORS
 from .context import EndSegment, RunContext, Sample, Signal
-from .trackers import Tracker
+from .trackers import Entry, Tracker
 
 if TYPE_CHECKING:
     from .frames import Frame
@@ -173,6 +173,18 @@ class SteadyTracker(Tracker):
             "samples": np.asarray(self.samples, float).reshape(-1, 4),
             "by_segment": self.segments.copy(),
             "steps": self.steps.copy(),
+        }
+
+    def state_spec(self, context: RunContext) -> dict[str, Entry]:
+        """Every entry of :meth:`state_arrays`, for the segments of ``context``'s schedule: the
+        segment sampled, the samples (strain, stress, dilation, width: finite), and per segment
+        and per step what has been found (NaN until it is)."""
+        n = len(context.schedule.segments)
+        return {
+            "current": Entry(whole=True, least=0.0, most=n - 1),
+            "samples": Entry(shape=(None, 4)),
+            "by_segment": Entry(shape=(n, len(SEGMENT_KEYS)), missing=True),
+            "steps": Entry(shape=(n, len(STEP_KEYS)), missing=True),
         }
 
     def restore(self, arrays: dict[str, Any]) -> None:

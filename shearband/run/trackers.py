@@ -19,16 +19,19 @@ state frame by frame and calls every tracker with the read-only
 :class:`~shearband.errors.SolverStopped` or :class:`Interrupted` to end the run.
 A tracker whose state must survive a resume exposes it as ``state_arrays()``
 (numeric arrays and floats, which a checkpoint takes when it is written) and
-takes it back in ``restore(arrays)``.  ``summary()`` returns the tracker's
-section of ``summary.json`` (or None).
+takes it back in ``restore(arrays)``; ``state_spec(context)`` says what each
+entry may hold (:class:`Entry`), and a resume checks a checkpoint's entries
+against it (:func:`check_state`) before it writes anything.  ``summary()``
+returns the tracker's section of ``summary.json`` (or None).
 """
 
 from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -106,6 +109,69 @@ class Interrupted(Exception):
         super().__init__(signal_name(self.signum))
 
 
+@dataclass(frozen=True)
+class Entry:
+    """What one entry of a tracker's checkpointed state may hold.
+
+    ``shape``: its shape (``None`` for an axis of any length); its values are
+    finite, but NaN where ``missing`` (a value not seen yet) and ``+inf``
+    where ``infinite`` (an extreme not met yet); ``whole``: whole numbers;
+    ``least``/``most``: bounds of its finite values.
+    """
+
+    shape: tuple[int | None, ...] = ()
+    missing: bool = False
+    infinite: bool = False
+    whole: bool = False
+    least: float | None = None
+    most: float | None = None
+
+    def problem(self, value: Any) -> str | None:
+        """What is wrong with ``value`` (None: nothing)."""
+        array = np.asarray(value)
+        if array.dtype.kind not in "biuf":
+            return f"is not numeric ({array.dtype})"
+        if array.ndim != len(self.shape) or any(n is not None and n != m for n, m in zip(self.shape, array.shape)):
+            dims = ", ".join("n" if n is None else str(n) for n in self.shape)
+            expected = "a number" if not self.shape else f"shape ({dims}{',' if len(self.shape) == 1 else ''})"
+            return f"has shape {array.shape}, not {expected}"
+        x = array.astype(np.float64)
+        finite = np.isfinite(x)
+        if not np.all(finite | (np.isnan(x) & self.missing) | ((x == np.inf) & self.infinite)):
+            bad = float(x[~finite][0])
+            return f"holds {bad!r}, not a finite number"
+        values = x[finite]
+        if self.whole and not np.all(values == np.round(values)):
+            return "holds a value that is not a whole number"
+        if self.least is not None and np.any(values < self.least):
+            return f"holds {float(values[values < self.least][0])!r}, below {self.least:g}"
+        if self.most is not None and np.any(values > self.most):
+            return f"holds {float(values[values > self.most][0])!r}, above {self.most:g}"
+        return None
+
+
+class BadEntry(ValueError):
+    """A checkpointed entry of a tracker's state that the tracker could not have written."""
+
+    def __init__(self, key: str, problem: str):
+        self.key, self.problem = key, problem
+        super().__init__(f"tracker entry {key!r} {problem}")
+
+
+def check_state(name: str, arrays: Mapping[str, Any], spec: Mapping[str, Entry]) -> None:
+    """Check tracker ``name``'s checkpointed ``arrays`` against its ``spec``: none at all (a
+    checkpoint of the initial state) or every entry of it, each as :class:`Entry` says;
+    :class:`BadEntry` naming the first that is not (entries not in ``spec`` are ignored)."""
+    if not arrays or not spec:
+        return
+    for key, entry in spec.items():
+        if key not in arrays:
+            raise BadEntry(f"{name}.{key}", "is missing")
+        problem = entry.problem(arrays[key])
+        if problem:
+            raise BadEntry(f"{name}.{key}", problem)
+
+
 class Tracker:
     """Base class: every hook does nothing."""
 
@@ -129,7 +195,11 @@ class Tracker:
         return {}
 
     def restore(self, arrays: dict[str, Any]) -> None:
-        """Take back what :meth:`state_arrays` returned."""
+        """Take back what :meth:`state_arrays` returned (checked first: :meth:`state_spec`)."""
+
+    def state_spec(self, context: RunContext) -> dict[str, Entry]:
+        """What each entry of :meth:`state_arrays` may hold in a run of ``context``."""
+        return {}
 
     def summary(self) -> dict[str, Any] | None:
         """This tracker's section of ``summary.json`` (None: no section)."""
