@@ -103,12 +103,12 @@ class Run:
             if name not in self._frames[0].fields:
                 raise KeyError(f"no field {name!r}; the fields are {', '.join(self._frames[0].fields)}")
             return np.array([frame.fields[name] for frame in self._frames])
-        import meshio
+        from .io.vtk import read_vtu
 
         assert self.out_dir is not None
         rows = []
         for index in range(len(self.history["frame"])):
-            mesh = meshio.read(frame_path(self.out_dir, index))
+            mesh = read_vtu(frame_path(self.out_dir, index))
             if name not in mesh.cell_data:
                 raise KeyError(f"no field {name!r}; the fields are {', '.join(mesh.cell_data)}")
             rows.append(np.asarray(mesh.cell_data[name][0], dtype=float))

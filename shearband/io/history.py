@@ -74,6 +74,7 @@ class HistoryWriter:
     """
 
     at_end = False
+    key = "history"
 
     def __init__(self, path: Path, columns: list[str], missing: Collection[str] = MISSING_COLUMNS):
         self._setup(path, columns, missing)
@@ -94,9 +95,9 @@ class HistoryWriter:
         self.missing = frozenset(missing)
         self._size = 0  # bytes written (set by _write, kept by append)
 
-    def sync(self, source: RecordSource, count: int, force: bool = False) -> list[str]:
+    def sync(self, source: RecordSource, count: int, force: bool = False, known: Any = None) -> list[str]:
         """Make the file hold the first ``count`` records of ``source`` (rewritten whole, atomically,
-        unless it holds exactly them); returns ``[path name]`` if it was written."""
+        unless it holds exactly them, byte for byte); returns ``[path name]`` if it was written."""
         text = self._text(source.values(count))
         atomic.remove_temp_files(self.path.parent, [self.path.name])
         try:
@@ -123,6 +124,9 @@ class HistoryWriter:
 
     def finish(self, source: RecordSource, count: int) -> None:
         """Nothing is left to write when a run ends."""
+
+    def state(self) -> None:
+        """Nothing: :meth:`sync` compares the whole file with the records."""
 
     def _line(self, row: Mapping[str, Any]) -> bytes:
         unknown = set(row) - set(self.columns)

@@ -22,14 +22,14 @@ import re
 import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
-import meshio
 import numpy as np
 
 from . import atomic
 from .layout import FIELDS_NC, KYMOGRAPH, PVD
 from .record import Record, RecordSource
-from .vtk import read_pvd
+from .vtk import read_pvd, read_vtu
 
 #: The fields a kymograph holds.
 KYMOGRAPH_FIELDS = ("chi", "log10_q")
@@ -91,15 +91,16 @@ def kymograph_xml(
 
 def read_frame(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, float]]:
     """``(y_faces, cell arrays, field data)`` of one frame file (a strip or, from older runs, a
-    line mesh: its first N + 1 points are the faces); a link is refused (``ValueError``)."""
-    path = Path(path)
-    if atomic.is_link(path) or not path.is_file():
-        raise ValueError(f"{path} is not a frame file")
-    mesh = meshio.read(path, file_format="vtu")
-    n_cells = len(mesh.cells[0].data)
-    faces = np.asarray(mesh.points[: n_cells + 1, 1], dtype=np.float64)
-    cells = {k: np.asarray(v[0], dtype=np.float64) for k, v in mesh.cell_data.items()}
-    scalars = {k: float(np.asarray(v).ravel()[0]) for k, v in mesh.field_data.items()}
+    line mesh: its first N + 1 points are the faces); ``ValueError`` if it is missing, a link
+    or not a readable frame (:func:`~shearband.io.vtk.read_vtu`)."""
+    mesh = read_vtu(path)
+    try:
+        n_cells = len(mesh.cells[0].data)
+        faces = np.asarray(mesh.points[: n_cells + 1, 1], dtype=np.float64)
+        cells = {k: np.asarray(v[0], dtype=np.float64) for k, v in mesh.cell_data.items()}
+        scalars = {k: float(np.asarray(v).ravel()[0]) for k, v in mesh.field_data.items()}
+    except (IndexError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path} is not a frame file of a run ({type(exc).__name__}: {exc})") from None
     return faces, cells, scalars
 
 
@@ -166,18 +167,27 @@ def kymograph_frames(path: Path) -> int | None:
 
 class KymographWriter:
     """``kymograph.vtr`` as an export of the store: written when the run ends (:meth:`finish`) from
-    the records the run made, and by :meth:`sync` when it is not of the records counted."""
+    the records the run made, and by :meth:`sync` when it is not, byte for byte, the kymograph
+    of the records counted."""
 
     at_end = True
+    key = "kymograph"
 
     def __init__(self, run_dir: Path):
         self.path = Path(run_dir) / KYMOGRAPH
 
-    def sync(self, source: RecordSource, count: int, force: bool = False) -> list[str]:
-        if count <= 0 or (not force and kymograph_frames(self.path) == count):
+    def sync(self, source: RecordSource, count: int, force: bool = False, known: Any = None) -> list[str]:
+        if count <= 0:
             return []
+        text = kymograph_text(source, count)
+        if not force and kymograph_frames(self.path) == count:
+            try:
+                if atomic.read_own_bytes(self.path) == text.encode("utf-8"):
+                    return []
+            except OSError:
+                pass
         atomic.remove_temp_files(self.path.parent, [KYMOGRAPH])
-        self.finish(source, count)
+        atomic.atomic_write_text(self.path, text, follow=False)
         return [KYMOGRAPH]
 
     def append(self, record: Record) -> None:
@@ -185,6 +195,9 @@ class KymographWriter:
 
     def finish(self, source: RecordSource, count: int) -> None:
         write_kymograph(self.path.parent, source, count)
+
+    def state(self) -> None:
+        """Nothing: :meth:`sync` compares the whole file with the records' kymograph."""
 
 
 def _decoded(text: str) -> np.ndarray:

@@ -159,14 +159,20 @@ class Export(Protocol):
     ``force``), and returns the names it wrote; ``append(record)`` adds the
     next record; ``finish(source, count)`` is called when the run ends (an
     export written at the end, ``at_end``, the kymograph, is written then).
+    ``state()`` is what a checkpoint keeps of it (None: nothing) under
+    ``key``, which ``sync`` takes back as ``known`` to check its files by.
     A failed write raises ``OSError`` naming the file.
     """
 
     #: written when a run ends (a failure to write it is a warning, not a stop)
     at_end: bool
+    #: the name of its state in a checkpoint
+    key: str
 
-    def sync(self, source: RecordSource, count: int, force: bool = False) -> list[str]: ...
+    def sync(self, source: RecordSource, count: int, force: bool = False, known: Any = None) -> list[str]: ...
 
     def append(self, record: Record) -> None: ...
 
     def finish(self, source: RecordSource, count: int) -> None: ...
+
+    def state(self) -> np.ndarray | None: ...

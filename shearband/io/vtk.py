@@ -37,6 +37,7 @@ import errno
 import math
 import os
 import re
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -101,6 +102,8 @@ class FieldWriter:
     """
 
     at_end = False
+    #: the name of its entry in the store tracker's checkpointed state
+    key = "frames"
 
     def __init__(self, out_dir: Path, y_faces: np.ndarray, limit: int | None = None):
         self._setup(out_dir, y_faces, limit)
@@ -132,6 +135,9 @@ class FieldWriter:
                 str(self.frames_dir),
             )
         self._frames: list[tuple[int, float, str]] = []
+        #: the frame files the last :meth:`sync` found to be links (and replaced, the links alone)
+        self.replaced_links: list[str] = []
+        self._crcs = np.zeros(64, dtype=np.uint32)  # the CRC-32 of each frame file written
         self._points, self._quads = strip_mesh(y)
         self.n_cells = self._quads.shape[0]
 
@@ -150,23 +156,34 @@ class FieldWriter:
         return self.frames_dir / frame_name(index)
 
     # -- the export interface (shearband.io.record.Export) --------------------------------
-    def sync(self, source: RecordSource, count: int, force: bool = False) -> list[str]:
+    def sync(self, source: RecordSource, count: int, force: bool = False, known: np.ndarray | None = None) -> list[str]:
         """Make the series hold the first ``count`` records of ``source``: a frame file that is
-        missing, not a regular file, incomplete or not of its record's time, strain and stress
-        is written again (every one with ``force``); later frames of the run's (below
-        ``limit``), unlisted and temporary files go; ``fields.pvd`` is rewritten unless it lists
-        exactly those frames.  Returns the files written (relative to ``out_dir``)."""
+        missing, a link, not a regular file, or not byte for byte its record's frame is written
+        again (every one with ``force``); later frames of the run's (below ``limit``), unlisted
+        and temporary files go; ``fields.pvd`` is rewritten unless it lists exactly those frames.
+
+        ``known``: the CRC-32 of each frame file as written (:meth:`state`, from a
+        checkpoint), which a file is checked against; without it each frame is made
+        again from its record and compared.  Returns the files written (relative to
+        ``out_dir``); those of them that were links are :attr:`replaced_links`."""
         values = source.values(count)
         self._frames = [(k, float(v["strain"]), frame_entry(k)) for k, v in enumerate(values)]
         self._remove_unlisted()
-        written = []
+        written: list[str] = []
+        self.replaced_links = []
+        crcs = np.asarray(known).ravel() if known is not None and np.size(known) >= count else None
         for k, v in enumerate(values):
-            if force or not _is_frame_of(self.frame_path(k), v):
-                if atomic.is_link(self.frame_path(k)):
-                    self.frame_path(k).unlink()  # (the link, never its target)
-                r = source.record(k)
-                self._write_file(k, r.time, r.strain, r.stress, r.fields, r.observables)
-                written.append(frame_entry(k))
+            path = self.frame_path(k)
+            link = atomic.is_link(path)
+            if not force and not link and self._intact(k, v, source, None if crcs is None else int(crcs[k])):
+                continue
+            if link:
+                path.unlink()  # (the link, never its target)
+            r = source.record(k)
+            self._write_file(k, r.time, r.strain, r.stress, r.fields, r.observables)
+            written.append(frame_entry(k))
+            if link:
+                self.replaced_links.append(frame_entry(k))
         text = self._pvd_text()
         try:
             same = not force and atomic.read_own_bytes(self.pvd_path) == text.encode("utf-8")
@@ -178,6 +195,33 @@ class FieldWriter:
             self._write_pvd()
             written.append(PVD)
         return written
+
+    def _intact(self, index: int, values: Mapping[str, Any], source: RecordSource, crc: int | None) -> bool:
+        """Whether frame ``index``'s file is what it was written as (its CRC-32 ``crc``), or else
+        (no ``crc``) the frame its record makes, byte for byte; its CRC kept if so."""
+        try:
+            data = atomic.read_own_bytes(self.frame_path(index))
+        except OSError:
+            return False
+        if crc is None:
+            if not _is_frame_of(self.frame_path(index), values):
+                return False
+            r = source.record(index)
+            if data != self._frame_bytes(index, r.time, r.strain, r.stress, r.fields, r.observables):
+                return False
+        elif zlib.crc32(data) != crc:
+            return False
+        self._keep_crc(index, zlib.crc32(data))
+        return True
+
+    def state(self) -> np.ndarray:
+        """The CRC-32 of each frame file listed (uint32), for a checkpoint to check them by."""
+        return self._crcs[: self.n_frames].copy()
+
+    def _keep_crc(self, index: int, crc: int) -> None:
+        if index >= self._crcs.size:
+            self._crcs = np.concatenate([self._crcs, np.zeros(max(index + 1, 2 * self._crcs.size), np.uint32)])
+        self._crcs[index] = crc
 
     def append(self, record: Record) -> None:
         """Write the record's frame and list it (:meth:`write_frame`)."""
@@ -232,7 +276,7 @@ class FieldWriter:
         return target
 
     # -- internals ----------------------------------------------------------
-    def _write_file(
+    def _mesh(
         self,
         index: int,
         time: float,
@@ -240,8 +284,8 @@ class FieldWriter:
         stress: float,
         cell_data: Mapping[str, np.ndarray],
         scalars: Mapping[str, float] | None,
-    ) -> Path:
-        """Check a frame's numbers (``ValueError``, nothing written) and write its file."""
+    ) -> tuple[meshio.Mesh, dict[str, float]]:
+        """A frame's mesh and field data, its numbers checked (``ValueError``)."""
         fields = dict(zip(FIELD_NAMES, (time, strain, stress)))
         for name, value in fields.items():
             if not math.isfinite(float(value)):
@@ -267,18 +311,47 @@ class FieldWriter:
             arrays[name] = [np.ascontiguousarray(array)]
         n_points = self._points.shape[0]
         point_data = {name: np.full(n_points, value) for name, value in point_values.items()}
-        mesh = meshio.Mesh(self._points, [("quad", self._quads)], point_data=point_data, cell_data=arrays)
+        return meshio.Mesh(self._points, [("quad", self._quads)], point_data=point_data, cell_data=arrays), fields
+
+    def _write_file(
+        self,
+        index: int,
+        time: float,
+        strain: float,
+        stress: float,
+        cell_data: Mapping[str, np.ndarray],
+        scalars: Mapping[str, float] | None,
+    ) -> Path:
+        """Check a frame's numbers (``ValueError``, nothing written) and write its file."""
+        mesh, fields = self._mesh(index, time, strain, stress, cell_data, scalars)
         target = self.frame_path(index)
-        self._write_vtu(target, mesh, fields)
+        self._keep_crc(index, zlib.crc32(self._write_vtu(target, mesh, fields)))
         return target
 
-    def _write_vtu(self, target: Path, mesh: meshio.Mesh, fields: Mapping[str, float]) -> None:
-        """Write one frame file atomically."""
+    def _frame_bytes(
+        self,
+        index: int,
+        time: float,
+        strain: float,
+        stress: float,
+        cell_data: Mapping[str, np.ndarray],
+        scalars: Mapping[str, float] | None,
+    ) -> bytes:
+        """The bytes :meth:`_write_file` would write for this frame (nothing written)."""
+        mesh, fields = self._mesh(index, time, strain, stress, cell_data, scalars)
+        fd, tmp = atomic.make_temp(self.frame_path(index))
+        os.close(fd)
+        try:
+            return self._vtu_bytes(tmp, mesh, fields)
+        finally:
+            atomic.drop_temp(tmp)
+
+    def _write_vtu(self, target: Path, mesh: meshio.Mesh, fields: Mapping[str, float]) -> bytes:
+        """Write one frame file atomically; returns its bytes."""
         fd, tmp = atomic.make_temp(target)
         os.close(fd)
         try:
-            meshio.write(tmp, mesh, file_format="vtu", binary=True, compression="zlib")
-            data = _insert_field_data(atomic.read_own_bytes(tmp), fields)
+            data = self._vtu_bytes(tmp, mesh, fields)
             atomic.write_and_replace(tmp, data, target)
         except OSError as exc:  # (a write error may carry no file name, or the temporary one)
             atomic.drop_temp(tmp)
@@ -286,6 +359,13 @@ class FieldWriter:
         except BaseException:
             atomic.drop_temp(tmp)
             raise
+        return data
+
+    @staticmethod
+    def _vtu_bytes(tmp: Path, mesh: meshio.Mesh, fields: Mapping[str, float]) -> bytes:
+        """A frame file's bytes: meshio's VTU of ``mesh`` (written to ``tmp``) with the field data."""
+        meshio.write(tmp, mesh, file_format="vtu", binary=True, compression="zlib")
+        return _insert_field_data(atomic.read_own_bytes(tmp), fields)
 
     def _pvd_text(self) -> str:
         return PVD_HEAD + "".join(_pvd_entry(time, name) for _, time, name in self._frames) + PVD_TAIL
@@ -340,6 +420,21 @@ def _is_frame_of(path: Path, values: Mapping[str, Any]) -> bool:
     match = _HEAD_RE.search(head)
     expected = tuple(repr(float(values[k])).encode("ascii") for k in FIELD_NAMES)
     return tail == _VTU_TAIL and match is not None and match.groups() == expected
+
+
+def read_vtu(path: Path) -> meshio.Mesh:
+    """A VTU file read through meshio's VTU reader, not followed if a link; ``ValueError`` naming
+    the file if it is not a readable VTU file (meshio's ``read`` would print and exit the
+    process on one: never called here)."""
+    path = Path(path)
+    if atomic.is_link(path):
+        raise ValueError(f"{path} is a symbolic link (shearband does not follow links in a run directory)")
+    if not path.is_file():
+        raise ValueError(f"{path} is missing" if not path.exists() else f"{path} is not a regular file")
+    try:
+        return meshio.vtu.read(str(path))
+    except Exception as exc:  # noqa: BLE001 - a damaged file fails anywhere in the reader
+        raise ValueError(f"{path} is not a readable VTU file ({type(exc).__name__}: {exc})") from None
 
 
 def strip_mesh(y_faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -188,7 +188,14 @@ class RunDirectory:
             else:
                 store = FieldsDataset.reopen(self.out / FIELDS_NC, layout, n, ck.trackers.get("netcdf.digest"))
             chosen = self.exports(layout)
-            rebuilt = [name for e in chosen if not e.at_end for name in e.sync(store, n)]
+            known = states[StoreTracker.name]
+            rebuilt = [name for e in chosen if not e.at_end for name in e.sync(store, n, known=known.get(e.key))]
+            links = [name for e in chosen for name in getattr(e, "replaced_links", ())]
+            if links:
+                self._warn(
+                    f"warning: {self.out}: {', '.join(links)} {'was a link' if len(links) == 1 else 'were links'} "
+                    f"(not followed, the target left alone): rebuilt from {FIELDS_NC}"
+                )
         except ValueError as exc:  # (checked above: only if the file changed since)
             raise InputError(f"cannot resume: {one_line(str(exc))}", source=str(self.out)) from None
         except OSError as exc:

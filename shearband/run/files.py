@@ -98,14 +98,19 @@ class StoreTracker(Tracker):
     A checkpoint records the store's digest (``netcdf.digest``: records, where
     they begin, their size, CRC-32), which a resume checks ``fields.nc``
     against before cutting it to the checkpoint's frames and bringing the
-    exports to them.  A failure to write an export at the end (the
+    exports to them, and each export's own state (``netcdf.frames``: the
+    CRC-32 of each frame file), which the export checks its files by.  A failure to write an export at the end (the
     kymograph) does not stop or fail the run: it is kept in :attr:`warning`
     (one line), which the run reports.
     """
 
     name = "netcdf"
-    #: what a checkpoint holds of it: the store's digest, four whole numbers
-    STATE = {"digest": Entry(shape=(4,), whole=True, least=0.0)}
+    #: what a checkpoint holds of it: the store's digest, four whole numbers, and the frame files'
+    #: CRC-32s (left out by a run without them)
+    STATE = {
+        "digest": Entry(shape=(4,), whole=True, least=0.0),
+        "frames": Entry(shape=(None,), whole=True, least=0.0, most=2.0**32 - 1, optional=True),
+    }
 
     def __init__(self, store: FieldsDataset, exports: list[Export]):
         self.store = store
@@ -116,7 +121,8 @@ class StoreTracker(Tracker):
         self.warning: str | None = None
 
     def state_arrays(self) -> dict[str, np.ndarray | float]:
-        return {"digest": self.digest}
+        states = {e.key: state for e in self.exports if (state := e.state()) is not None}
+        return {"digest": self.digest, **states}
 
     def frame(self, frame: Frame, sample: Sample) -> None:
         record = self.store.append(frame_row(frame), frame.fields)

@@ -116,7 +116,8 @@ class Entry:
     ``shape``: its shape (``None`` for an axis of any length); its values are
     finite, but NaN where ``missing`` (a value not seen yet) and ``+inf``
     where ``infinite`` (an extreme not met yet); ``whole``: whole numbers;
-    ``least``/``most``: bounds of its finite values.
+    ``least``/``most``: bounds of its finite values; ``optional``: it may be
+    left out (its tracker then checks what it stands for otherwise).
     """
 
     shape: tuple[int | None, ...] = ()
@@ -125,6 +126,7 @@ class Entry:
     whole: bool = False
     least: float | None = None
     most: float | None = None
+    optional: bool = False
 
     def problem(self, value: Any) -> str | None:
         """What is wrong with ``value`` (None: nothing)."""
@@ -166,6 +168,8 @@ def check_state(name: str, arrays: Mapping[str, Any], spec: Mapping[str, Entry])
         return
     for key, entry in spec.items():
         if key not in arrays:
+            if entry.optional:
+                continue
             raise BadEntry(f"{name}.{key}", "is missing")
         problem = entry.problem(arrays[key])
         if problem:

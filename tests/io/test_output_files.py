@@ -347,3 +347,25 @@ def test_atomic_write_json_and_text(tmp_path: Path, monkeypatch: pytest.MonkeyPa
         atomic_write_text(path, "new content")
     assert path.read_bytes() == before
     assert listing(tmp_path) == ["state.json"]
+
+
+@pytest.mark.parametrize("known", [True, False])
+def test_sync_finds_a_byte_flipped_anywhere_in_a_frame(tmp_path: Path, known: bool) -> None:
+    """A byte flipped in the middle of frame 1 (its head and end intact): found by the CRC-32 the
+    writer kept of each file (its state, as a checkpoint holds it) or, without one, by making
+    the frame again from its record; only that frame is written again."""
+    store = small_store(tmp_path / "fields.nc", 4, Y_FACES)
+    writer = FieldWriter(tmp_path, Y_FACES)
+    for k in range(4):
+        writer.append(store.record(k))
+    state = writer.state()
+    assert state.dtype == np.uint32 and state.shape == (4,)
+    frames = tmp_path / "frames"
+    expected = {name: (frames / name).read_bytes() for name in listing(frames)}
+    data = bytearray(expected["frame_00001.vtu"])
+    data[len(data) // 2] ^= 0x04
+    (frames / "frame_00001.vtu").write_bytes(bytes(data))
+    again = FieldWriter.attach(tmp_path, Y_FACES)
+    assert again.sync(store, 4, known=state if known else None) == ["frames/frame_00001.vtu"]
+    assert {name: (frames / name).read_bytes() for name in listing(frames)} == expected
+    np.testing.assert_array_equal(again.state(), state)
