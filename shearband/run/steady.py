@@ -4,8 +4,9 @@
 ``window/200`` of nominal strain) and on every frame, segment by segment
 (:mod:`shearband.case.schedule`; a run without a schedule is one segment).
 A segment has *settled* at the first sample ``e`` (at least ``window`` of
-strain into the segment) such that over ``[e - window, e]`` each of stress
-``s``, dilation and band width changed by at most ::
+strain into the segment) such that over ``[e - window, e]`` (from the last
+sample at or before ``e - window``) each of stress ``s``, dilation and band
+width changed by at most ::
 
     range(X) <= tolerance * window * max(|X(e)|, floor_X)
 
@@ -53,6 +54,8 @@ STRESS_FLOOR = 1e-3
 DILATION_FLOOR = 1e-3
 #: Samples between frames are at least this fraction of the window apart.
 SAMPLE_SPACING = 1.0 / 200.0
+#: Strains closer than this fraction of the window count as one (rounding of e - window).
+WINDOW_SLACK = 1e-9
 #: Fraction of the dilation's change that defines its transient.
 DILATION_FRACTION = 0.9
 
@@ -94,11 +97,17 @@ def settled_at(
     tolerance: float = TOLERANCE,
 ) -> bool:
     """Whether the samples (``strains`` ascending, ``values`` one column per quantity) have
-    settled at their last sample, counting from the segment start ``start``."""
+    settled at their last sample ``e``, counting from the segment start ``start``.
+
+    The window runs from the last sample at or before ``e - window`` (to a
+    rounding step: ``29 * 0.05 - 0.2`` lies just above ``25 * 0.05``), so it
+    spans at least ``window`` of strain whatever the samples' spacing.
+    """
     e = float(strains[-1])
-    if e - window < start:
+    slack = WINDOW_SLACK * window
+    if e - start < window - slack:
         return False
-    first = bisect.bisect_left(strains.tolist(), e - window)
+    first = max(bisect.bisect_right(strains.tolist(), e - window + slack) - 1, 0)
     block = values[first:]
     change = block.max(axis=0) - block.min(axis=0)
     scale = np.maximum(np.abs(values[-1]), floors)
@@ -233,12 +242,13 @@ class SteadyTracker(Tracker):
             return
         self.samples.append(row)
         self._follow_peak(seg, row)
-        if row[0] - WINDOW < seg.start:
+        slack = WINDOW_SLACK * WINDOW
+        if row[0] - seg.start < WINDOW - slack:
             return
         first = len(self.samples) - 1  # the window's samples only (the check stays O(window))
-        while first > 0 and self.samples[first - 1][0] >= row[0] - WINDOW:
-            first -= 1
-        window = np.asarray(self.samples[max(first - 1, 0) :])
+        while first > 0 and self.samples[first][0] > row[0] - WINDOW + slack:
+            first -= 1  # (down to the last sample at or before e - WINDOW)
+        window = np.asarray(self.samples[first:])
         floors = np.array([STRESS_FLOOR, DILATION_FLOOR, self.width_floor])
         if settled_at(window[:, 0], window[:, 1:], floors, seg.start):
             self._settle(seg, np.asarray(self.samples))

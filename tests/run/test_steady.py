@@ -150,3 +150,70 @@ def test_the_settled_stress_is_the_homogeneous_steady_state(full_and_stopped) ->
     up = result.segments["steps"][0]
     s_slow, s_fast = theory_at(1e-3, case.params)[1], theory_at(1e-2, case.params)[1]
     assert up["a_minus_b"] == pytest.approx((s_fast - s_slow) / math.log(10.0), rel=1e-2)
+
+
+def _samples(spacing: float, end: float) -> np.ndarray:
+    """Sample strains ``k * spacing`` up to ``end``, as a run's frames are made."""
+    return np.array([k * spacing for k in range(int(round(end / spacing)) + 1)])
+
+
+@pytest.mark.parametrize("spacing", [0.03, 0.05, 0.07, 0.15, 0.3])
+def test_the_window_reaches_back_to_the_last_sample_at_or_before_e_minus_w(spacing: float) -> None:
+    """At each sample e, a jump between the last sample at or before e - W and the next one is
+    inside the window (not settled), one just before that sample is not (settled): the window
+    spans at least W whatever the spacing, also where e - W rounds just above a sample
+    (29 * 0.05 - 0.2 > 25 * 0.05)."""
+    strains = _samples(spacing, 3.0)
+    floors = np.array([STRESS_FLOOR])
+    checked = 0
+    for k in range(len(strains)):
+        e = strains[k]
+        if e < WINDOW:
+            continue
+        i0 = max(j for j in range(k + 1) if strains[j] <= e - WINDOW + 1e-12)
+        inside = np.where(np.arange(k + 1) <= i0, 1.0, 1.1)[:, None]  # jump after sample i0
+        assert not settled_at(strains[: k + 1], inside, floors, 0.0), (spacing, e)
+        if i0 > 0:
+            before = np.where(np.arange(k + 1) < i0, 1.0, 1.1)[:, None]  # jump before sample i0
+            assert settled_at(strains[: k + 1], before, floors, 0.0), (spacing, e)
+        assert e - strains[i0] >= WINDOW - 1e-12
+        checked += 1
+    assert checked >= 9
+
+
+@pytest.mark.parametrize(
+    ("spacing", "lam"), [(0.05, 0.0839), (0.05, 0.1269), (0.05, 0.1608), (0.05, 0.1925), (0.03, 0.1), (0.07, 0.1)]
+)
+def test_a_relaxation_once_settled_stays_settled(spacing: float, lam: float) -> None:
+    """X = 1 + exp(-e/lam) sampled at ``k * spacing``: the decision, once true, stays true at every
+    later sample (rates ``lam`` whose first settling falls where e - W rounds just above a
+    sample, 0.85, 1.2, 1.45, 1.7 at spacing 0.05: the window never shrinks to let it pass early)."""
+    strains = _samples(spacing, 4.0)
+    x = 1.0 + np.exp(-strains / lam)
+    decisions = [
+        settled_at(strains[: k + 1], x[: k + 1, None], np.array([STRESS_FLOOR]), 0.0) for k in range(len(strains))
+    ]
+    first = decisions.index(True)
+    assert all(decisions[first:]) and not any(decisions[:first])
+
+
+def test_the_overburden_case_is_not_settled_before_its_dilation_is(tmp_path: Path) -> None:
+    """cases/sand_overburden.toml: at strain 1.45 its dilation still changes by more than the
+    tolerance over the window [1.25, 1.45] (frames every 0.05); the run settles later, at a
+    strain where the frames' own window is quiet."""
+    from shearband.io.history import read_history
+
+    case = Path(__file__).resolve().parents[2] / "cases" / "sand_overburden.toml"
+    out = tmp_path / "run"
+    assert run_dir(case, out, "--set", "output.vtk=false") == 0
+    seg = json.loads((out / "summary.json").read_text())["segments"]["by_segment"][0]
+    h = read_history(out / "history.csv")
+    strains = h["strain"]
+    quiet = np.column_stack([h["stress"], h["dilation"], h["band_width"]])
+    floors = np.array([STRESS_FLOOR, 1e-3, 50.0 / 400])
+    k145 = int(np.argmin(np.abs(strains - 1.45)))
+    assert not settled_at(strains[: k145 + 1], quiet[: k145 + 1], floors, 0.0)
+    assert seg["settled"] and seg["detected_strain"] > 1.45 + 1e-9
+    k = int(np.argmin(np.abs(strains - seg["detected_strain"])))
+    assert strains[k] == pytest.approx(seg["detected_strain"], abs=1e-12)
+    assert settled_at(strains[: k + 1], quiet[: k + 1], floors, 0.0)
