@@ -44,6 +44,12 @@ LOADING_ENTRY_KEYS = ("strain", "q", "omega")
 TAPPING_ENTRY_KEYS = ("strain", "preset", "rho", "theta")
 #: Most entries a schedule may hold.
 MAX_ENTRIES = 1000
+#: Strains within this fraction of ``output.every`` of each other are one frame (run/frames.py),
+#: but for a step's: each step is a frame of its own.
+FRAME_TOLERANCE = 1e-9
+#: A segment must last more than this fraction of the time at its end (its end and start must be
+#: two times the run's clock tells apart): steps a rounding step apart are refused.
+TIME_RESOLUTION = 1e-12
 
 
 def _entries(value: Any, key: str) -> tuple[dict[str, Any], ...]:
@@ -154,14 +160,17 @@ def _tapping_states(entries: tuple[dict[str, Any], ...], params: Parameters, bas
 def build_schedule(
     values: dict[str, dict[str, Any]], loading: LoadingSpec, params: Parameters, experiment: ExperimentSpec | None
 ) -> _model.Schedule:
-    """The segments of a case from its ``loading.schedule`` and ``tapping.schedule``."""
+    """The segments of a case from its ``loading.schedule`` and ``tapping.schedule``; a segment
+    too short for the run's clock (steps a rounding step apart) is refused (:func:`_check_lengths`)."""
     total = loading.strain
     rate_entries = _entries(values["loading"].get("schedule"), "loading.schedule")
     tap_entries = _entries(values["tapping"].get("schedule"), "tapping.schedule")
     rates = _rates(rate_entries, loading, params, experiment)
     taps = _tapping_states(tap_entries, params, values["tapping"]["preset"])
-    rate_at = dict(zip(_strains(rate_entries, "loading.schedule", total), rates, strict=True))
-    tap_at = dict(zip(_strains(tap_entries, "tapping.schedule", total), taps, strict=True))
+    rate_strains = _strains(rate_entries, "loading.schedule", total)
+    tap_strains = _strains(tap_entries, "tapping.schedule", total)
+    rate_at = dict(zip(rate_strains, rates, strict=True))
+    tap_at = dict(zip(tap_strains, taps, strict=True))
     stop = bool(values["numerics"].get("stop_when_steady", False))
     q, omega, p = loading.q, loading.omega, params
     segments: list[_model.Segment] = []
@@ -179,7 +188,34 @@ def build_schedule(
     segments.append(_model.Segment(len(segments), start, total, t_start, q, p, changed, omega))
     if not all(math.isfinite(s.t_start) for s in segments):
         raise InputError("the schedule's times overflow", key="loading.schedule")
-    return _model.Schedule(tuple(segments), stop)
+    schedule = _model.Schedule(tuple(segments), stop)
+    _check_lengths(schedule, rate_strains, tap_strains)
+    return schedule
+
+
+def _check_lengths(schedule: _model.Schedule, rate_strains: list[float], tap_strains: list[float]) -> None:
+    """Refuse a segment whose end the run's clock cannot tell from its start: one lasting no more
+    than :data:`TIME_RESOLUTION` of the time at its end (steps a rounding step apart, or a step
+    that near ``loading.strain``).  Each step is a frame, at its step's time; such a segment would
+    be a frame the run cannot place."""
+    keys = {e: f"tapping.schedule[{i}].strain" for i, e in enumerate(tap_strains)}
+    keys.update({e: f"loading.schedule[{i}].strain" for i, e in enumerate(rate_strains)})
+    ends = [s.t_start for s in schedule.segments[1:]] + [schedule.duration]
+    for seg, t_end in zip(schedule.segments, ends, strict=True):
+        if seg.index == 0 or t_end - seg.t_start > TIME_RESOLUTION * t_end:
+            continue
+        after = (
+            f"the next step ({keys[seg.end]} = {show(seg.end)})"
+            if seg.end in keys
+            else f"loading.strain = {show(seg.end)}"
+        )
+        raise CrossKeyError(
+            f"is {show(seg.start)}, {seg.end - seg.start:.3g} of strain before {after}: a segment "
+            f"that short ({t_end - seg.t_start:.3g} tau at t = {t_end:.6g}) is not a time step of "
+            "the run's clock; give the two one strain, or move them apart",
+            key=keys[seg.start],
+            involved=(keys.get(seg.end, "loading.strain"),),
+        )
 
 
 def schedule_raw(schedule: _model.Schedule) -> dict[str, Any] | None:

@@ -12,7 +12,7 @@ frame; :mod:`shearband.case.schedule` builds it from a case's
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from ..physics.params import Parameters
@@ -58,6 +58,13 @@ class Schedule:
 
     segments: tuple[Segment, ...]
     stop_when_steady: bool = False
+    #: the segments' start strains and start times, for the lookups (a bisection each)
+    _starts: tuple[float, ...] = field(init=False, repr=False, compare=False)
+    _t_starts: tuple[float, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_starts", tuple(s.start for s in self.segments))
+        object.__setattr__(self, "_t_starts", tuple(s.t_start for s in self.segments))
 
     @property
     def stepped(self) -> bool:
@@ -78,7 +85,7 @@ class Schedule:
 
     def _by_strain(self, strain: float) -> Segment:
         """The segment whose interval ``(start, end]`` holds ``strain`` (the first for 0)."""
-        k = max(bisect.bisect_left([s.start for s in self.segments], strain) - 1, 0)
+        k = max(bisect.bisect_left(self._starts, strain) - 1, 0)
         return self.segments[k]
 
     def segment_at_time(self, t: float) -> Segment:
@@ -86,7 +93,7 @@ class Schedule:
 
         A state exactly at a step's time belongs to the segment that ends there.
         """
-        k = max(bisect.bisect_left([s.t_start for s in self.segments], t) - 1, 0)
+        k = max(bisect.bisect_left(self._t_starts, t) - 1, 0)
         return self.segments[k]
 
     def time_at(self, strain: float) -> float:

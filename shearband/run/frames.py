@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..case.schedule import FRAME_TOLERANCE
 from ..case.schema import MAX_FRAMES
 from ..model.layer import LayerModel
 from ..physics.observables import finite_or_missing
@@ -43,38 +44,53 @@ class Frame:
         )
 
 
-def frame_strains(strain: float, every: float, extra: tuple[float, ...] = ()) -> list[float]:
-    """Nominal strains of the frames: 0, every, 2 every, ..., the final strain, and ``extra``.
+def frame_strains(
+    strain: float, every: float, extra: tuple[float, ...] = (), steps: tuple[float, ...] = ()
+) -> list[float]:
+    """Nominal strains of the frames: 0, every, 2 every, ..., the final strain, ``extra`` and the
+    schedule's ``steps``.
 
-    ``extra`` is taken in ascending order; an extra strain within ``1e-9
-    every`` of the nearest frame so far (a regular one other than 0, or the
-    previous extra) replaces that frame.  O(n log n) in the frames; more than
-    :data:`~shearband.case.schema.MAX_FRAMES` frames are refused before any
-    list is built (``ValueError``; validation refuses such a case first).
+    ``extra`` and ``steps`` are taken in ascending order; one within
+    :data:`~shearband.case.schedule.FRAME_TOLERANCE` ``every`` of the nearest
+    frame so far (a regular one other than 0, or the previous extra) replaces
+    that frame, but each step has a frame of its own, at its strain: an extra
+    strain that near a step is the step's frame, two steps are two frames, and
+    the final frame stays at the final strain beside a step.  O(n log n) in the
+    frames; more than :data:`~shearband.case.schema.MAX_FRAMES` frames are
+    refused before any list is built (``ValueError``; validation refuses such
+    a case first).
     """
     ratio = strain / every
-    if not ratio <= MAX_FRAMES or len(extra) > MAX_FRAMES:
-        raise ValueError(f"{ratio:.3g} regular and {len(extra)} extra frames: more than {MAX_FRAMES}")
+    if not ratio <= MAX_FRAMES or len(extra) + len(steps) > MAX_FRAMES:
+        raise ValueError(f"{ratio:.3g} regular and {len(extra) + len(steps)} extra frames: more than {MAX_FRAMES}")
     count = int(math.floor(ratio * (1.0 + 1e-12)))
     regular = [k * every for k in range(count + 1)]
     if strain - regular[-1] > 1e-9 * every:
         regular.append(strain)
     else:
         regular[-1] = strain
+    tol = FRAME_TOLERANCE * every
+    stepped = set(steps)
+    fixed = [False] * len(regular)  # a step's frame (and the final one, for a step): kept where it is
     added: list[float] = []
-    tol = 1e-9 * every
-    for e in sorted(extra):
+    added_step: list[bool] = []
+    for e in sorted({*extra, *steps}):
+        step = e in stepped
         i = bisect.bisect_left(regular, e)
         k = min((j for j in (i - 1, i) if 0 <= j < len(regular)), key=lambda j: abs(regular[j] - e))
         if added and abs(added[-1] - e) < abs(regular[k] - e):
-            if abs(added[-1] - e) <= tol:
-                added[-1] = e
+            if abs(added[-1] - e) <= tol and not (step and added_step[-1]):
+                if not added_step[-1]:  # (an extra next to a step: the step's frame)
+                    added[-1], added_step[-1] = e, step
             else:
                 added.append(e)
-        elif k > 0 and abs(regular[k] - e) <= tol:
-            regular[k] = e
+                added_step.append(step)
+        elif k > 0 and abs(regular[k] - e) <= tol and not (step and (fixed[k] or k == len(regular) - 1)):
+            if not fixed[k]:
+                regular[k], fixed[k] = e, step
         else:
             added.append(e)
+            added_step.append(step)
     return sorted(regular + added)
 
 

@@ -98,9 +98,9 @@ class Simulation:
         assert case.schedule is not None, "a validated case has its schedule"
         #: the run's segments (rate and tapping schedules): each step is a frame
         self.schedule: Schedule = case.schedule
-        steps = self.schedule.step_strains
-        extra = tuple(sorted({*case.output.strains, *steps})) if steps else case.output.strains
-        self.strains = frame_strains(case.loading.strain, case.output.every, extra)
+        self.strains = frame_strains(
+            case.loading.strain, case.output.every, case.output.strains, self.schedule.step_strains
+        )
         self.times = [self.schedule.time_at(e) for e in self.strains]
         #: the segment each frame's interval (times[i-1], times[i]] lies in
         self.frame_segments = [self.schedule.segment_at_time(t).index for t in self.times]

@@ -18,6 +18,7 @@ from shearband.cli import main
 from shearband.errors import InputError
 from shearband.io.checkpoint import read_checkpoint
 from shearband.run import trackers
+from shearband.run.frames import frame_strains
 from shearband.run.simulation import Simulation
 from shearband.solvers.registry import make_integrator
 
@@ -363,3 +364,127 @@ def test_the_absurd_step_warning_counts_every_segment(tmp_path: Path) -> None:
     warning = projected_steps_warning(case)
     assert warning is not None and "the run's time" in warning
     assert projected_steps_warning(load_case(write_case(tmp_path, SMALL), ["numerics.dt_max=1e-3"])) is None
+
+
+# --- steps a rounding step apart -----------------------------------------------------------
+ULP = math.nextafter(0.01, 1.0)  # 0.010000000000000002
+
+
+@pytest.mark.parametrize(
+    ("loading", "tapping", "key", "words"),
+    [
+        (
+            "[{ strain = 0.01, q = 3e-3 }]",
+            f'[{{ strain = {ULP!r}, preset = "on" }}]',
+            "loading.schedule[0].strain",
+            "tapping.schedule[0].strain",
+        ),
+        (
+            f"[{{ strain = 0.01, q = 3e-3 }}, {{ strain = {ULP!r}, q = 1e-3 }}]",
+            None,
+            "loading.schedule[0].strain",
+            "loading.schedule[1].strain",
+        ),
+        (
+            f"[{{ strain = {math.nextafter(0.02, 0.0)!r}, q = 3e-3 }}]",
+            None,
+            "loading.schedule[0].strain",
+            "before loading.strain",
+        ),
+        (
+            "[{ strain = 0.01, q = 3e-3 }]",
+            '[{ strain = 0.01000000000001, preset = "on" }]',
+            "loading.schedule[0].strain",
+            "tapping.schedule[0].strain",
+        ),
+    ],
+)
+def test_steps_a_rounding_step_apart_are_refused_in_one_line(
+    tmp_path: Path, capsys, loading: str, tapping: str | None, key: str, words: str
+) -> None:
+    """Two steps so close (or a step so close to the end) that the segment between them lasts no
+    time the run's clock can tell (1e-12 of the time there): refused at validation, one line
+    naming both entries (exit 2), never merged into one frame."""
+    text = SMALL.replace("strain = 0.02\n", f"strain = 0.02\nschedule = {loading}\n")
+    if tapping:
+        text += f"\n[tapping]\nschedule = {tapping}\n"
+    case = write_case(tmp_path, text)
+    assert main(["check", str(case)]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and key in lines[0] and words in lines[0] and "run's clock" in lines[0], lines
+    assert main(["run", str(case), "--out", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out").exists()
+
+
+def test_steps_closer_than_the_frames_tolerance_are_frames_of_their_own(tmp_path: Path) -> None:
+    """Steps 1e-13 apart at output.every = 0.002 (within the frames' tolerance, 2e-12; a segment of
+    3e-11 tau): two frames, three segments, each frame at its step's strain and time; it runs."""
+    e2 = 0.01 + 1e-13
+    text = SMALL.replace("strain = 0.02\n", "strain = 0.02\nschedule = [{ strain = 0.01, q = 3e-3 }]\n")
+    text += f'\n[tapping]\nschedule = [{{ strain = {e2!r}, preset = "on" }}]\n'
+    sim = Simulation(load_case(write_case(tmp_path, text)))
+    segments = sim.schedule.segments
+    assert len(segments) == 3 and len(sim.strains) == 12
+    for seg in segments[1:]:
+        k = sim.strains.index(seg.start)
+        assert sim.times[k] == seg.t_start and sim.frame_segments[k] == seg.index - 1
+        assert sim.frame_segments[k + 1] == seg.index
+    frames, result = sim.run_frames()
+    assert result.finished and [f.strain for f in frames] == sim.strains
+
+
+def test_an_output_strain_next_to_a_step_leaves_the_step_its_frame(tmp_path: Path) -> None:
+    """An output.strains entry 1e-12 after a step (within the frames' tolerance): one frame, at the
+    step's strain and time, so the new segment begins at its step, not a frame early."""
+    text = SMALL.replace("strain = 0.02\n", "strain = 0.02\nschedule = [{ strain = 0.0101, q = 3e-3 }]\n")
+    text = text.replace("every = 0.002\n", "every = 0.002\nstrains = [0.0101000000000001]\n")
+    sim = Simulation(load_case(write_case(tmp_path, text)))
+    step = sim.schedule.segments[1]
+    assert 0.0101 in sim.strains and 0.0101000000000001 not in sim.strains
+    k = sim.strains.index(0.0101)
+    assert sim.times[k] == step.t_start and sim.frame_segments[k] == 0 and sim.frame_segments[k + 1] == 1
+
+
+def test_frame_strains_keep_each_step_at_its_strain() -> None:
+    every, tol = 0.002, 1e-9 * 0.002
+    # a step next to a regular frame replaces it; an extra next to that step is the step's frame
+    assert 0.004 + 0.5 * tol in frame_strains(0.02, every, (0.004 + 0.9 * tol,), (0.004 + 0.5 * tol,))
+    assert 0.004 + 0.9 * tol not in frame_strains(0.02, every, (0.004 + 0.9 * tol,), (0.004 + 0.5 * tol,))
+    # an extra before a step, within the tolerance: the step's strain is the frame
+    frames = frame_strains(0.02, every, (0.0051,), (0.0051 + 0.5 * tol,))
+    assert 0.0051 + 0.5 * tol in frames and 0.0051 not in frames
+    # two steps within the tolerance: two frames; a step next to the final strain: its own frame
+    assert {0.0051, 0.0051 + 0.5 * tol} <= set(frame_strains(0.02, every, (), (0.0051, 0.0051 + 0.5 * tol)))
+    assert frame_strains(0.02, every, (), (0.02 - 0.5 * tol,))[-2:] == [0.02 - 0.5 * tol, 0.02]
+    assert frame_strains(0.02, every, (0.005,)) == frame_strains(0.02, every, (), (0.005,))
+
+
+def test_the_schedule_finds_a_segment_without_scanning_them() -> None:
+    """2001 segments: a lookup (time_at, strain_at, segment_at_time) reads a few of them, not all
+    (a run asks at every step and frame)."""
+    from dataclasses import dataclass
+
+    from shearband.model.schedule import Schedule, Segment
+    from shearband.physics.params import make_parameters
+
+    reads = [0]
+
+    @dataclass(frozen=True)
+    class Counted(Segment):
+        def __getattribute__(self, name):
+            if name in ("start", "t_start", "q_b", "end"):
+                reads[0] += 1
+            return object.__getattribute__(self, name)
+
+    p = make_parameters("sand", "off")
+    segments = tuple(Counted(k, 0.001 * k, 0.001 * (k + 1), 1.0 * k, 1e-3, p) for k in range(2001))
+    schedule = Schedule(segments)
+    reads[0] = 0
+    for k in range(1000):
+        t = 1.7 * k + 0.3
+        assert schedule.segment_at_time(t).index == min(int(math.ceil(t)) - 1, 2000)
+        assert schedule.strain_at(t) == pytest.approx(
+            segments[int(math.ceil(t)) - 1].start + (t - int(math.ceil(t)) + 1) * 1e-3
+        )
+        schedule.time_at(0.001 * k + 0.0005)
+    assert reads[0] < 20 * 1000
