@@ -224,8 +224,23 @@ def _name_max(path: Path) -> int:
     return 255
 
 
+def current_directory() -> Path | None:
+    """The current directory, or None if it no longer exists (deleted while the process was in it)."""
+    try:
+        return Path.cwd()
+    except FileNotFoundError:
+        return None
+
+
 def check_out_path(out_dir: Path) -> None:
-    """Refuse an output path the file system cannot hold (a name too long), before anything runs."""
+    """Refuse an output path the file system cannot hold (a name too long, or relative to a current
+    directory that was deleted), before anything runs."""
+    if not out_dir.is_absolute() and current_directory() is None:
+        raise InputError(
+            "is relative to the current directory, which no longer exists (deleted while this "
+            "shell was in it); cd to an existing directory or give --out as an absolute path",
+            source=str(out_dir),
+        )
     limit = _name_max(out_dir.absolute())
     for part in out_dir.parts:
         if len(os.fsencode(part)) > limit:
@@ -236,7 +251,11 @@ def check_out_path(out_dir: Path) -> None:
 
 
 def _holds_cwd(directory: Path) -> bool:
-    """Whether ``directory`` is the current directory or one above it."""
+    """Whether ``directory`` is the current directory or one above it (a current directory that
+    was deleted is inside no directory: no)."""
+    cwd = current_directory()
+    if cwd is None and directory.is_absolute():
+        return False
     try:
         here, there = Path.cwd().resolve(), directory.resolve()
     except OSError:

@@ -405,3 +405,39 @@ def test_a_numerical_failure_in_the_observables_still_writes_the_summary(tmp_pat
     summary = json.loads((out / SUMMARY).read_text())
     assert summary["status"] == "stopped" and summary["reason"] == "numerical failure"
     assert summary["run"]["frames"] >= 1 and summary["final"]["time"] > 0
+
+
+# --- a current directory that was deleted -------------------------------------------------------
+@pytest.fixture
+def in_a_deleted_directory(tmp_path: Path, monkeypatch) -> Path:
+    """The process's current directory, deleted while it is in it (as a shell left in a removed
+    directory); the test's own paths are absolute."""
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    gone.rmdir()
+    return gone
+
+
+def test_force_from_a_deleted_current_directory_runs(finished: Path, tmp_path: Path, in_a_deleted_directory) -> None:
+    """--force of a run directory given by an absolute path: the deleted current directory is
+    inside no directory, so nothing forbids the deletion; the run is the uninterrupted one."""
+    out = tmp_path / "run"
+    shutil.copytree(finished, out)
+    case = write_case(tmp_path)
+    assert main(["run", str(case), "--out", str(out), "--force", "--quiet"]) == 0
+    assert history_rows(out) == history_rows(finished)
+    assert main(["run", str(case), "--out", str(out), "--resume", "--quiet"]) == 0
+
+
+@pytest.mark.parametrize("out", ["run", "../run", "sub/run"])
+@pytest.mark.parametrize("extra", [(), ("--force",), ("--resume",)])
+def test_a_relative_out_from_a_deleted_current_directory_is_one_line(
+    tmp_path: Path, in_a_deleted_directory, capsys, out: str, extra: tuple[str, ...]
+) -> None:
+    case = write_case(tmp_path)
+    capsys.readouterr()
+    assert main(["run", str(case), "--out", out, *extra]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and "current directory, which no longer exists" in lines[0], lines
+    assert "absolute path" in lines[0] and "Traceback" not in lines[0]
