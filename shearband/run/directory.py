@@ -44,6 +44,7 @@ what a caller wants to show goes to the
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -233,7 +234,11 @@ class RunDirectory:
         trackers = [*analysis, stored, checkpoints, self.progress, self.interrupts]
         if self.max_wall is not None:
             trackers.append(WallTimeLimit(self.max_wall))
-        result = self.sim.run(trackers, state, first)
+        try:
+            result = self.sim.run(trackers, state, first)
+        except Exception as exc:  # a programming error: the summary still says how far the run got
+            self._summarize_failure(exc, state, checkpoints, analysis)
+            raise
         state, status = result.state, result.as_status()
         final = state
         if result.bad_frame:  # report the last frame's state, with the run's counters
@@ -267,6 +272,21 @@ class RunDirectory:
                 message=f"interrupted by {status['reason']}; continue with --resume",
             )
         return outcome
+
+    def _summarize_failure(
+        self, exc: Exception, state: SolverState, checkpoints: CheckpointTracker, analysis: list[Tracker]
+    ) -> None:
+        """``summary.json`` of a run an unexpected error ended: stopped, reason ``internal error``,
+        its frames and wall time so far (resumable from the last checkpoint); best effort."""
+        kept = checkpoints.kept_state() if hasattr(checkpoints, "accepted") else state
+        status = {
+            "status": "stopped",
+            "reason": "internal error",
+            "detail": one_line(f"{type(exc).__name__}: {exc}"),
+            "resumable": True,
+        }
+        with contextlib.suppress(Exception):  # (the error that ended the run is the one to tell)
+            self._write_summary(kept, status, checkpoints.n_frames, analysis)
 
     def _outcome(
         self, status: dict[str, Any], n_frames: int, state: SolverState, analysis: list[Tracker]

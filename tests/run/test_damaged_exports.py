@@ -199,3 +199,47 @@ def test_no_library_code_exits_the_process() -> None:
             if name == "meshio.read" or exits or (name == "os._exit" and path not in workers):
                 found.append(f"{path.relative_to(package)}:{node.lineno} {name}")
     assert found == []
+
+
+def test_a_resume_an_unexpected_error_ends_leaves_a_summary_of_how_far_it_got(
+    tmp_path: Path, reference: Path, stopped: Path, monkeypatch
+) -> None:
+    """A programming error (here a tracker raising at frame 9) ends a resume that has integrated
+    frames 7 and 8: the error propagates, and summary.json says so (stopped, internal error) with
+    the frames stored and this process's wall time, not the interrupted run's summary; a
+    resume then finishes as the uninterrupted run."""
+    import json
+
+    from shearband.run.band import BandTracker
+
+    out = tmp_path / "run"
+    shutil.copytree(stopped, out)
+    before = json.loads((out / "summary.json").read_text())
+    wall = read_checkpoint(out).wall_time
+    original = BandTracker.frame
+
+    def failing(self, frame, sample):
+        if frame.index == 9:
+            raise RuntimeError("a bug in a tracker")
+        return original(self, frame, sample)
+
+    case = write_case(tmp_path)
+    with monkeypatch.context() as patch:
+        patch.setattr(BandTracker, "frame", failing)
+        with pytest.raises(RuntimeError, match="a bug in a tracker"):
+            run_case(load_case(case), out, resume=True)
+    summary = json.loads((out / "summary.json").read_text())
+    assert before["status"] == "interrupted" and before["run"]["frames"] == 7
+    assert summary["status"] == "stopped" and summary["reason"] == "internal error"
+    assert "RuntimeError: a bug in a tracker" in summary["detail"] and summary["resumable"]
+    assert summary["run"]["frames"] == 9 == len(read_fields_frames(out))  # (frame 9 not stored)
+    assert summary["run"]["wall_time_s"] > wall
+    assert run(case, out, "--resume") == 0
+    assert tree(out / "frames") == tree(reference / "frames")
+    assert (out / FIELDS_NC).read_bytes() == (reference / FIELDS_NC).read_bytes()
+
+
+def read_fields_frames(out: Path) -> list[int]:
+    from shearband.io.netcdf import read_fields
+
+    return [int(k) for k in read_fields(out / FIELDS_NC)["frame"]]

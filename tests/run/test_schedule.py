@@ -304,6 +304,78 @@ def test_a_finished_run_that_lost_its_summary_gets_its_own_back(tmp_path: Path, 
     assert summary == expected and summary["segments"]["by_segment"][-1]["final_stress"] is not None
 
 
+class Killed(BaseException):
+    """A kill -9, as far as the process's own code can tell: nothing after it runs."""
+
+
+RATE_STEPS = Path(__file__).resolve().parents[2] / "cases" / "sand_rate_steps.toml"
+
+
+def _killed_before_the_summary(case: Path, out: Path, monkeypatch, *extra: str) -> None:
+    """Run ``case`` into ``out``, killed as summary.json is about to be written (the last
+    checkpoint and the kymograph written)."""
+    from shearband.run import directory
+
+    original = directory.atomic_write_json
+
+    def write(path, obj, **kwargs):
+        if Path(path).name == "summary.json":
+            raise Killed
+        return original(path, obj, **kwargs)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(directory, "atomic_write_json", write)
+        with pytest.raises(Killed):
+            run_dir(case, out, *extra)
+    assert not (out / "summary.json").exists() and (out / "kymograph.vtr").exists()
+
+
+def _masked(path: Path) -> str:
+    """summary.json's text with its one line that differs between processes, the wall time, blanked."""
+    import re
+
+    text = path.read_text()
+    assert len(re.findall(r'"wall_time_s": [0-9.e+-]+', text)) == 1
+    return re.sub(r'"wall_time_s": [0-9.e+-]+', '"wall_time_s": -', text)
+
+
+@pytest.mark.parametrize(
+    ("which", "stepper", "extra"),
+    [
+        ("stepped", "rodas4p", ()),
+        ("stepped", "scipy_bdf", ()),
+        ("rate steps", "rodas4p", ("--set", "numerics.stop_when_steady=true")),
+        ("rate steps", "scipy_bdf", ("--set", "numerics.stop_when_steady=true")),
+    ],
+)
+def test_a_run_killed_before_its_summary_gets_the_uninterrupted_one_byte_for_byte(
+    tmp_path: Path, monkeypatch, which: str, stepper: str, extra: tuple[str, ...]
+) -> None:
+    """Killed between the last checkpoint and summary.json (a rate and a tapping schedule; a run
+    that stops its settled segments, tapping switched on in the last): --resume writes, byte
+    for byte, the summary the uninterrupted run wrote but for its wall time, which counts the
+    resume's own seconds (the time spent on the run: the checkpoint's, then this process's)."""
+    if which == "stepped":
+        text = STEPPED
+    else:
+        text = RATE_STEPS.read_text().replace(
+            'preset = "off"', 'preset = "off"\nschedule = [{ strain = 3.5, preset = "on" }]'
+        )
+    case = write_case(tmp_path, text.replace("[output]", f'[numerics]\nstepper = "{stepper}"\n\n[output]', 1))
+    reference, out = tmp_path / "reference", tmp_path / "out"
+    assert run_dir(case, reference, *extra) == 0
+    _killed_before_the_summary(case, out, monkeypatch, *extra)
+    assert run_dir(case, out, "--resume") == 0
+    assert _masked(out / "summary.json") == _masked(reference / "summary.json")
+    summary = json.loads((out / "summary.json").read_text())
+    segments = summary["segments"]["by_segment"]
+    assert all(s["final_stress"] is not None for s in segments) and summary["final"]["participation_width"] > 0
+    if extra:
+        stopped = [s["stopped_when_steady"] for s in segments]
+        assert len(segments) == 4 and stopped[0], stopped  # (a settled segment cut short)
+    assert summary["run"]["wall_time_s"] >= read_checkpoint(out).wall_time
+
+
 def test_a_step_no_rigid_stress_can_carry_is_a_named_stop(tmp_path: Path) -> None:
     """Rigid drive, a compact layer stepped to a rate above its capacity: stop (exit 3), one line,
     the frames before the step kept."""
