@@ -38,7 +38,7 @@ import math
 import os
 import re
 import zlib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -138,6 +138,7 @@ class FieldWriter:
         #: the frame files the last :meth:`sync` found to be links (and replaced, the links alone)
         self.replaced_links: list[str] = []
         self._crcs = np.zeros(64, dtype=np.uint32)  # the CRC-32 of each frame file written
+        self._series = 0  # the CRC-32 of the listed frames' CRC-32s (:meth:`state`)
         self._points, self._quads = strip_mesh(y)
         self.n_cells = self._quads.shape[0]
 
@@ -162,20 +163,24 @@ class FieldWriter:
         again (every one with ``force``); later frames of the run's (below ``limit``), unlisted
         and temporary files go; ``fields.pvd`` is rewritten unless it lists exactly those frames.
 
-        ``known``: the CRC-32 of each frame file as written (:meth:`state`, from a
-        checkpoint), which a file is checked against; without it each frame is made
-        again from its record and compared.  Returns the files written (relative to
-        ``out_dir``); those of them that were links are :attr:`replaced_links`."""
+        ``known`` is :meth:`state` as a checkpoint kept it: when the files' CRC-32s
+        give it, every frame is as written and none is made again; otherwise each
+        frame is made again from its record and compared.  Returns the files written
+        (relative to ``out_dir``); those of them that were links are :attr:`replaced_links`."""
         values = source.values(count)
         self._frames = [(k, float(v["strain"]), frame_entry(k)) for k, v in enumerate(values)]
         self._remove_unlisted()
         written: list[str] = []
         self.replaced_links = []
-        crcs = np.asarray(known).ravel() if known is not None and np.size(known) >= count else None
+        files = [self._file_crc(k) for k in range(count)]
+        found = [c for c in files if c is not None]
+        trusted = not force and len(found) == count and _same_state(known, count, _series_crc(found))
         for k, v in enumerate(values):
             path = self.frame_path(k)
             link = atomic.is_link(path)
-            if not force and not link and self._intact(k, v, source, None if crcs is None else int(crcs[k])):
+            crc = files[k]
+            if not force and crc is not None and (trusted or self._made_again(k, v, source)):
+                self._keep_crc(k, crc)
                 continue
             if link:
                 path.unlink()  # (the link, never its target)
@@ -184,6 +189,7 @@ class FieldWriter:
             written.append(frame_entry(k))
             if link:
                 self.replaced_links.append(frame_entry(k))
+        self._series = _series_crc(self._crcs[:count].tolist())
         text = self._pvd_text()
         try:
             same = not force and atomic.read_own_bytes(self.pvd_path) == text.encode("utf-8")
@@ -196,27 +202,28 @@ class FieldWriter:
             written.append(PVD)
         return written
 
-    def _intact(self, index: int, values: Mapping[str, Any], source: RecordSource, crc: int | None) -> bool:
-        """Whether frame ``index``'s file is what it was written as (its CRC-32 ``crc``), or else
-        (no ``crc``) the frame its record makes, byte for byte; its CRC kept if so."""
+    def _file_crc(self, index: int) -> int | None:
+        """The CRC-32 of frame ``index``'s file (None: missing, a link or not a regular file)."""
         try:
-            data = atomic.read_own_bytes(self.frame_path(index))
+            return zlib.crc32(atomic.read_own_bytes(self.frame_path(index)))
+        except OSError:
+            return None
+
+    def _made_again(self, index: int, values: Mapping[str, Any], source: RecordSource) -> bool:
+        """Whether frame ``index``'s file is, byte for byte, the frame its record makes."""
+        if not _is_frame_of(self.frame_path(index), values):
+            return False
+        r = source.record(index)
+        made = self._frame_bytes(index, r.time, r.strain, r.stress, r.fields, r.observables)
+        try:
+            return atomic.read_own_bytes(self.frame_path(index)) == made
         except OSError:
             return False
-        if crc is None:
-            if not _is_frame_of(self.frame_path(index), values):
-                return False
-            r = source.record(index)
-            if data != self._frame_bytes(index, r.time, r.strain, r.stress, r.fields, r.observables):
-                return False
-        elif zlib.crc32(data) != crc:
-            return False
-        self._keep_crc(index, zlib.crc32(data))
-        return True
 
     def state(self) -> np.ndarray:
-        """The CRC-32 of each frame file listed (uint32), for a checkpoint to check them by."""
-        return self._crcs[: self.n_frames].copy()
+        """``[frames listed, CRC-32 of their files' CRC-32s in order]`` (int64): what a checkpoint
+        keeps to check the series by, of a size that does not grow with the frames."""
+        return np.array([self.n_frames, self._series], dtype=np.int64)
 
     def _keep_crc(self, index: int, crc: int) -> None:
         if index >= self._crcs.size:
@@ -273,6 +280,7 @@ class FieldWriter:
             raise
         self._pvd_body += len(tail) - len(PVD_TAIL)
         self._frames.append(entry)
+        self._series = _series_crc([int(self._crcs[index])], self._series)
         return target
 
     # -- internals ----------------------------------------------------------
@@ -401,6 +409,19 @@ _HEAD_RE = re.compile(
     rb'<DataArray type="Float64" Name="stress" NumberOfTuples="1" format="ascii">([^<]*)</DataArray>\n'
 )
 _VTU_TAIL = b"</VTKFile>\n"
+
+
+def _series_crc(crcs: Sequence[int], start: int = 0) -> int:
+    """The CRC-32 of ``crcs`` (each as 4 big-endian bytes), continued from ``start``."""
+    return zlib.crc32(b"".join(int(c).to_bytes(4, "big") for c in crcs), start)
+
+
+def _same_state(known: Any, count: int, series: int) -> bool:
+    """Whether ``known`` (a checkpoint's :meth:`FieldWriter.state`) is ``[count, series]``."""
+    if known is None:
+        return False
+    values = np.asarray(known).ravel()
+    return values.size == 2 and int(values[0]) == count and int(values[1]) == series
 
 
 def _is_frame_of(path: Path, values: Mapping[str, Any]) -> bool:

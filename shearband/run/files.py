@@ -99,17 +99,18 @@ class StoreTracker(Tracker):
     they begin, their size, CRC-32), which a resume checks ``fields.nc``
     against before cutting it to the checkpoint's frames and bringing the
     exports to them, and each export's own state (``netcdf.frames``: the
-    CRC-32 of each frame file), which the export checks its files by.  A failure to write an export at the end (the
+    frames listed and the CRC-32 of their files' CRC-32s), which the export
+    checks its files by.  A failure to write an export at the end (the
     kymograph) does not stop or fail the run: it is kept in :attr:`warning`
     (one line), which the run reports.
     """
 
     name = "netcdf"
-    #: what a checkpoint holds of it: the store's digest, four whole numbers, and the frame files'
-    #: CRC-32s (left out by a run without them)
+    #: what a checkpoint holds of it: the store's digest and the frame files' (four and two whole
+    #: numbers; the frames' left out by a run without them)
     STATE = {
         "digest": Entry(shape=(4,), whole=True, least=0.0),
-        "frames": Entry(shape=(None,), whole=True, least=0.0, most=2.0**32 - 1, optional=True),
+        "frames": Entry(shape=(2,), whole=True, least=0.0, optional=True),
     }
 
     def __init__(self, store: FieldsDataset, exports: list[Export]):

@@ -350,16 +350,17 @@ def test_atomic_write_json_and_text(tmp_path: Path, monkeypatch: pytest.MonkeyPa
 
 
 @pytest.mark.parametrize("known", [True, False])
-def test_sync_finds_a_byte_flipped_anywhere_in_a_frame(tmp_path: Path, known: bool) -> None:
-    """A byte flipped in the middle of frame 1 (its head and end intact): found by the CRC-32 the
-    writer kept of each file (its state, as a checkpoint holds it) or, without one, by making
-    the frame again from its record; only that frame is written again."""
+def test_sync_finds_a_byte_flipped_anywhere_in_a_frame(tmp_path: Path, monkeypatch, known: bool) -> None:
+    """A byte flipped in the middle of frame 1 (its head and end intact): found with the writer's
+    state (the CRC-32 of its files' CRC-32s, as a checkpoint holds it) or without, by making
+    each frame again from its record; only that frame is written again.  With the state and no
+    damage, no frame is made again."""
     store = small_store(tmp_path / "fields.nc", 4, Y_FACES)
     writer = FieldWriter(tmp_path, Y_FACES)
     for k in range(4):
         writer.append(store.record(k))
     state = writer.state()
-    assert state.dtype == np.uint32 and state.shape == (4,)
+    assert state.dtype == np.int64 and state.shape == (2,) and state[0] == 4
     frames = tmp_path / "frames"
     expected = {name: (frames / name).read_bytes() for name in listing(frames)}
     data = bytearray(expected["frame_00001.vtu"])
@@ -369,3 +370,11 @@ def test_sync_finds_a_byte_flipped_anywhere_in_a_frame(tmp_path: Path, known: bo
     assert again.sync(store, 4, known=state if known else None) == ["frames/frame_00001.vtu"]
     assert {name: (frames / name).read_bytes() for name in listing(frames)} == expected
     np.testing.assert_array_equal(again.state(), state)
+    if known:
+        made: list[int] = []
+        original = FieldWriter._frame_bytes
+        monkeypatch.setattr(
+            FieldWriter, "_frame_bytes", lambda self, *args: made.append(args[0]) or original(self, *args)
+        )
+        assert FieldWriter.attach(tmp_path, Y_FACES).sync(store, 4, known=state) == []
+        assert made == []
