@@ -44,6 +44,7 @@ what a caller wants to show goes to the
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -83,7 +84,7 @@ from .ownership import write_manifest as _write_manifest
 from .simulation import Simulation
 from .steady import SteadyTracker
 from .summary import summary
-from .trackers import InterruptFlag, Progress, Tracker, WallTimeLimit
+from .trackers import BadEntry, InterruptFlag, Progress, Tracker, WallTimeLimit, check_state
 
 __all__ = ["RESUMABLE", "RunDirectory", "run_case", "run_case_file"]
 
@@ -165,6 +166,14 @@ class RunDirectory:
             )
         if ck.state.u.shape != (self.sim.grid.cells + 1,):
             raise InputError("cannot resume: the checkpoint does not fit the case", source=where)
+        analysis = self.analysis_trackers()
+        states = {name: _entries(ck, name) for name in [*(t.name for t in analysis), StoreTracker.name]}
+        try:
+            for tracker in analysis:
+                check_state(tracker.name, states[tracker.name], tracker.state_spec(self.sim.context))
+            check_state(StoreTracker.name, states[StoreTracker.name], StoreTracker.STATE)
+        except BadEntry as exc:
+            raise InputError(f"cannot resume: not a valid checkpoint: {exc}", source=where) from None
         self._check_store(ck)
         try:
             _write_manifest(self.out, run_manifest(len(self.sim.times), self.overrides))
@@ -173,10 +182,8 @@ class RunDirectory:
         self._remove_leftovers()
         self.sim.count_evaluations_from(ck.evaluations)
         self.clock = Clock(ck.wall_time)
-        analysis = self.analysis_trackers()
         for tracker in analysis:
-            prefix = f"{tracker.name}."
-            tracker.restore({k[len(prefix) :]: v for k, v in ck.trackers.items() if k.startswith(prefix)})
+            tracker.restore(states[tracker.name])
         n, layout = ck.n_frames, self.layout()
         try:
             if n == 0:
@@ -184,7 +191,14 @@ class RunDirectory:
             else:
                 store = FieldsDataset.reopen(self.out / FIELDS_NC, layout, n, ck.trackers.get("netcdf.digest"))
             chosen = self.exports(layout)
-            rebuilt = [name for e in chosen if not e.at_end for name in e.sync(store, n)]
+            known = states[StoreTracker.name]
+            rebuilt = [name for e in chosen if not e.at_end for name in e.sync(store, n, known=known.get(e.key))]
+            links = [name for e in chosen for name in getattr(e, "replaced_links", ())]
+            if links:
+                self._warn(
+                    f"warning: {self.out}: {', '.join(links)} {'was a link' if len(links) == 1 else 'were links'} "
+                    f"(not followed, the target left alone): rebuilt from {FIELDS_NC}"
+                )
         except ValueError as exc:  # (checked above: only if the file changed since)
             raise InputError(f"cannot resume: {one_line(str(exc))}", source=str(self.out)) from None
         except OSError as exc:
@@ -222,7 +236,11 @@ class RunDirectory:
         trackers = [*analysis, stored, checkpoints, self.progress, self.interrupts]
         if self.max_wall is not None:
             trackers.append(WallTimeLimit(self.max_wall))
-        result = self.sim.run(trackers, state, first)
+        try:
+            result = self.sim.run(trackers, state, first)
+        except Exception as exc:  # a programming error: the summary still says how far the run got
+            self._summarize_failure(exc, state, checkpoints, analysis)
+            raise
         state, status = result.state, result.as_status()
         final = state
         if result.bad_frame:  # report the last frame's state, with the run's counters
@@ -256,6 +274,21 @@ class RunDirectory:
                 message=f"interrupted by {status['reason']}; continue with --resume",
             )
         return outcome
+
+    def _summarize_failure(
+        self, exc: Exception, state: SolverState, checkpoints: CheckpointTracker, analysis: list[Tracker]
+    ) -> None:
+        """``summary.json`` of a run an unexpected error ended: stopped, reason ``internal error``,
+        its frames and wall time so far (resumable from the last checkpoint); best effort."""
+        kept = checkpoints.kept_state() if hasattr(checkpoints, "accepted") else state
+        status = {
+            "status": "stopped",
+            "reason": "internal error",
+            "detail": one_line(f"{type(exc).__name__}: {exc}"),
+            "resumable": True,
+        }
+        with contextlib.suppress(Exception):  # (the error that ended the run is the one to tell)
+            self._write_summary(kept, status, checkpoints.n_frames, analysis)
 
     def _outcome(
         self, status: dict[str, Any], n_frames: int, state: SolverState, analysis: list[Tracker]
@@ -339,6 +372,12 @@ class RunDirectory:
         except OSError as exc:
             return f" ({output_failure(exc).detail}: {SUMMARY} not written)"
         return ""
+
+
+def _entries(ck: Checkpoint, name: str) -> dict[str, Any]:
+    """Tracker ``name``'s entries of checkpoint ``ck`` (its ``name.`` prefix taken off)."""
+    prefix = f"{name}."
+    return {k[len(prefix) :]: v for k, v in ck.trackers.items() if k.startswith(prefix)}
 
 
 def rebuilt_text(names: Sequence[str]) -> str:

@@ -33,7 +33,7 @@ from ..io.vtk import FieldWriter
 from ..solvers.controller import SolverState
 from .context import RunContext, Sample
 from .frames import Frame
-from .trackers import Tracker
+from .trackers import Entry, Tracker
 
 #: Columns of ``history.csv`` that come before the frame's observables.
 HISTORY_LEAD = list(LEAD)
@@ -98,12 +98,20 @@ class StoreTracker(Tracker):
     A checkpoint records the store's digest (``netcdf.digest``: records, where
     they begin, their size, CRC-32), which a resume checks ``fields.nc``
     against before cutting it to the checkpoint's frames and bringing the
-    exports to them.  A failure to write an export at the end (the
+    exports to them, and each export's own state (``netcdf.frames``: the
+    frames listed and the CRC-32 of their files' CRC-32s), which the export
+    checks its files by.  A failure to write an export at the end (the
     kymograph) does not stop or fail the run: it is kept in :attr:`warning`
     (one line), which the run reports.
     """
 
     name = "netcdf"
+    #: what a checkpoint holds of it: the store's digest and the frame files' (four and two whole
+    #: numbers; the frames' left out by a run without them)
+    STATE = {
+        "digest": Entry(shape=(4,), whole=True, least=0.0),
+        "frames": Entry(shape=(2,), whole=True, least=0.0, optional=True),
+    }
 
     def __init__(self, store: FieldsDataset, exports: list[Export]):
         self.store = store
@@ -114,7 +122,8 @@ class StoreTracker(Tracker):
         self.warning: str | None = None
 
     def state_arrays(self) -> dict[str, np.ndarray | float]:
-        return {"digest": self.digest}
+        states = {e.key: state for e in self.exports if (state := e.state()) is not None}
+        return {"digest": self.digest, **states}
 
     def frame(self, frame: Frame, sample: Sample) -> None:
         record = self.store.append(frame_row(frame), frame.fields)
