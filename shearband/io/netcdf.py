@@ -6,13 +6,15 @@ Layout (docs/data.md)::
     coordinates: strain(strain), y(y) with bounds y_bounds(y, nv)
     fields:      chi(strain, y), q(strain, y), ...   the frame's cell fields
     scalars:     time(strain), stress(strain), ...   the history columns
-    attributes:  Conventions = "CF-1.10", the resolved case (JSON) and its key scalars
+    attributes:  Conventions = "CF-1.10", history, references, the resolved case (JSON) and its
+                 key scalars
 
 What a record holds is :class:`~shearband.io.record.Layout` and
-:class:`~shearband.io.record.Record`.  Every variable has ``units`` and
-``long_name`` from :mod:`shearband.io.units`; a float with no value is NaN
-(``_FillValue = NaN``), a boolean column is ``int8`` with ``flag_values``
-(xarray reads it back as bool).
+:class:`~shearband.io.record.Record`.  Every variable has ``long_name``,
+``units`` (UDUNITS; ``model_units`` names the model's scale) and ``comment``
+from :mod:`shearband.io.units`; a float with no value is NaN (``_FillValue =
+NaN``), a boolean column is ``int8`` with ``flag_values`` (xarray reads it
+back as bool).
 
 Format and crash safety
 -----------------------
@@ -49,9 +51,10 @@ from typing import Any
 
 import numpy as np
 
+from .._version import __version__
 from . import atomic
 from .record import LEAD, Layout, Record, make_record
-from .units import COORDINATES, attributes
+from .units import attributes
 
 __all__ = ["FORMAT", "NUMRECS", "FieldsDataset", "Layout", "check_fields", "netcdf4_module", "read_fields"]
 
@@ -76,19 +79,39 @@ def netcdf4_module() -> Any:
     return netCDF4
 
 
+#: The paper the model follows (docs/model.md), the ``references`` of every file a run writes.
+REFERENCES = (
+    "C. K. C. Lieou, A. E. Elbanna, J. S. Langer and J. M. Carlson, Shear flow of angular grains: "
+    "acoustic effects and non-monotonic rate dependence of volume, Phys. Rev. E 90, 032204 (2014), "
+    "doi:10.1103/PhysRevE.90.032204; the model as solved: shearband's docs/model.md"
+)
+#: The global attributes :func:`define` writes before a layout's own.
+GLOBALS = {
+    "Conventions": "CF-1.10",
+    "history": f"shearband {__version__}: shearband run, one record per frame as the run went",
+    "references": REFERENCES,
+}
+
+
 def define(ds: Any, layout: Layout) -> None:
-    """Dimensions, variables and attributes of a new dataset (``strain`` first: the coordinate)."""
+    """Dimensions, variables and attributes of a new dataset (``strain`` first: the coordinate).
+
+    CF-1.10: ``strain`` and ``y`` are plain coordinates (no ``axis``: the
+    strain is no time, the layer's ``y`` no latitude), ``y_bounds`` their
+    boundary variable (no attribute of its own: ``y``'s are its), every other variable has the
+    attributes of :func:`~shearband.io.units.attributes`.
+    """
     ds.set_fill_off()
-    for key, value in {"Conventions": "CF-1.10", **layout.attributes}.items():
+    for key, value in {**GLOBALS, **layout.attributes}.items():
         ds.setncattr(key, value)
     ds.createDimension("strain", None)
     ds.createDimension("y", layout.cells)
     ds.createDimension("nv", 2)
     strain = ds.createVariable("strain", layout.columns["strain"], ("strain",))
-    strain.setncatts({**attributes("strain"), "axis": "T"})
+    strain.setncatts(attributes("strain"))
     y = ds.createVariable("y", "f8", ("y",))
-    y.setncatts({**attributes("y"), "axis": "Y", "bounds": "y_bounds"})
-    ds.createVariable("y_bounds", "f8", ("y", "nv")).setncatts({"units": COORDINATES["y_bounds"].units})
+    y.setncatts({**attributes("y"), "bounds": "y_bounds"})
+    ds.createVariable("y_bounds", "f8", ("y", "nv"))
     for name in layout.fields:
         ds.createVariable(name, "f8", ("strain", "y"), fill_value=np.nan).setncatts(attributes(name))
     for name, kind in layout.columns.items():
@@ -331,7 +354,7 @@ def _layout_of(ds: Any, path: Path) -> Layout:
     if not set(columns.values()) <= {"i1", "i4", "f8"}:
         raise ValueError(f"{path} is not a fields.nc of shearband (a column of type {columns})")
     faces = np.append(bounds[:, 0], bounds[-1, 1])
-    attrs = {k: ds.getncattr(k) for k in ds.ncattrs() if k != "Conventions"}
+    attrs = {k: ds.getncattr(k) for k in ds.ncattrs() if k not in GLOBALS}
     return Layout(faces, fields, columns, attrs)
 
 

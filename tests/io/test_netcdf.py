@@ -62,14 +62,19 @@ def test_xarray_opens_fields_nc_with_cf_attributes(reference: Path) -> None:
     for name in ("chi", "log10_q", "q"):
         assert ds[name].dims == ("strain", "y")
     for name, var in ds.variables.items():
-        if name == "y_bounds":
-            assert var.attrs["units"] == "grain_diameter"
+        if name == "y_bounds":  # (a boundary variable: y's attributes are its own)
+            assert not var.attrs, var.attrs
             continue
-        assert var.attrs["long_name"], name
-        assert "units" in var.attrs, name
-    assert ds["chi"].attrs["units"] == FIELDS["chi"].units == "1"
-    assert ds["time"].attrs["units"] == COLUMNS["time"].units == "tau"
+        assert 0 < len(var.attrs["long_name"]) <= 40, name  # a short label (xarray's axis label)
+        assert var.attrs["comment"], name
+        assert "axis" not in var.attrs, name  # strain is no time, y no latitude
+        assert var.attrs["units"] == "1", name  # UDUNITS: the model's scales are written "1"
+    assert ds["chi"].attrs["units"] == FIELDS["chi"].units == "1" and "model_units" not in ds["chi"].attrs
+    assert ds["time"].attrs["model_units"] == COLUMNS["time"].units == "tau"
+    assert ds["q"].attrs["model_units"] == "1/tau" and ds["y"].attrs["model_units"] == "grain_diameter"
+    assert "grain diameters" in ds["y"].attrs["long_name"] and "tau" in ds["time"].attrs["long_name"]
     assert ds["y"].attrs["bounds"] == "y_bounds"
+    assert ds.attrs["history"].startswith("shearband ") and "Phys. Rev. E 90, 032204" in ds.attrs["references"]
     case = json.loads(ds.attrs["case"])
     assert case["layer"]["cells"] == 40 and case["loading"]["q"] == 1e-3
     assert ds.attrs["q_b"] == 1e-3 and ds.attrs["cells"] == 40 and ds.attrs["layer_width"] == 20.0
