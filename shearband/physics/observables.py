@@ -19,16 +19,16 @@ extremes of ``|q|`` over the layer.
 * **A band exists** while ``band_contrast = q_max / q_min >= 2``: the
   boolean ``band``.  ``q_min = 0 < q_max`` (a layer jammed outside its band)
   gives ``band_contrast = CONTRAST_UNBOUNDED`` (1e300, a finite stand-in for
-  inf); nothing flowing (``q_max = 0``) gives ``band_contrast = 1`` (uniform:
-  every cell at rest).
+  inf); nothing flowing (``q_max = 0``, frame 0 of a run at rest) leaves
+  ``band_contrast`` and ``participation_width`` undefined: NaN (no band).
 * **No band** (``band`` false): the band's measures have no value, NaN
   (:data:`MISSING`; an empty cell in history.csv and sweep.csv, null in
   summary.json): ``band_width, band_extent, band_center, band_rate,
   band_chi, band_v, band_flow_fraction`` and the theory at ``band_rate``;
-  ``band_count = 0``.  ``band_contrast``, ``participation_width``,
-  ``mean_chi`` and ``dilation`` are defined in every state.
-  :data:`MISSING_COLUMNS` lists the columns that may hold NaN; no other
-  observable may.
+  ``band_count = 0``.  ``band_contrast`` and ``participation_width`` are
+  defined in every state where something flows (:data:`UNDEFINED_AT_REST`),
+  ``mean_chi`` and ``dilation`` in every state.  :data:`MISSING_COLUMNS`
+  lists the columns that may hold NaN; no other observable may.
 
 Every measure of the profile's shape (the region, its edges, the contrast,
 the participation width, the flow fraction) is computed on ``|q| / q_max``,
@@ -38,7 +38,7 @@ is "nothing flows".
 
 Other measures::
 
-    participation_width = (sum |q| dy)^2 / sum q^2 dy      (0 when nothing flows)
+    participation_width = (sum |q| dy)^2 / sum q^2 dy      (NaN when nothing flows)
     band_flow_fraction  = sum_region |q| / sum |q|
     band_rate, band_chi, band_v = means of |q|, chi, V/V0 over the region's cells
     dilation            = sum (v - v_initial) dy             grain diameters
@@ -71,8 +71,10 @@ MISSING = math.nan
 BAND_MEASURES = ("band_width", "band_flow_fraction", "band_rate", "band_center", "band_chi", "band_v", "band_extent")
 #: The homogeneous theory at band_rate.
 THEORY_COLUMNS = ("hom_chi_qband", "hom_s_qband", "hom_v_qband")
+#: The measures of the profile's shape that have no value while nothing flows (q = 0 in every cell).
+UNDEFINED_AT_REST = ("participation_width", "band_contrast")
 #: The observables that may be missing (NaN); every other one is finite.
-MISSING_COLUMNS = frozenset(BAND_MEASURES + THEORY_COLUMNS)
+MISSING_COLUMNS = frozenset(BAND_MEASURES + THEORY_COLUMNS + UNDEFINED_AT_REST)
 
 
 @dataclass(frozen=True)
@@ -113,9 +115,10 @@ class BandRegion:
 
 
 def contrast(q_min: float, q_max: float) -> float:
-    """``q_max / q_min``; ``CONTRAST_UNBOUNDED`` if ``q_min = 0 < q_max``; 1 if nothing flows."""
+    """``q_max / q_min``; ``CONTRAST_UNBOUNDED`` if ``q_min = 0 < q_max``; NaN (:data:`MISSING`) if
+    nothing flows."""
     if q_max <= 0.0:
-        return 1.0
+        return MISSING
     if q_min <= 0.0 or q_max >= q_min * CONTRAST_UNBOUNDED:
         return CONTRAST_UNBOUNDED
     return q_max / q_min
@@ -178,14 +181,14 @@ def half_maximum_region(y: np.ndarray, dy: float, q: np.ndarray) -> BandRegion:
 
 
 def participation_width(q: np.ndarray, dy: float) -> float:
-    """``(sum |q| dy)^2 / sum q^2 dy``: L for uniform flow, 0 when nothing flows.
+    """``(sum |q| dy)^2 / sum q^2 dy``: L for uniform flow, NaN (:data:`MISSING`) when nothing flows.
 
     Computed on ``|q| / q_max`` (the ratio does not change), so that it stays
     defined when ``q^2`` underflows.
     """
     a, q_max = _relative(q)
     if q_max == 0.0:
-        return 0.0
+        return MISSING
     return float(np.sum(a) ** 2 * dy / np.sum(a * a))
 
 

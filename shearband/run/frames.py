@@ -34,12 +34,16 @@ class Frame:
 
     def is_finite(self) -> bool:
         """Whether every number of the frame is finite, NaN allowed only in the observables'
-        MISSING_COLUMNS (no band, no theory; nothing else non-finite may reach the files)."""
+        MISSING_COLUMNS (no band, no theory) and in ``log10_q`` where ``q = 0`` (nothing else
+        non-finite may reach the files)."""
         numbers = [self.time, self.strain, self.stress]
+        fields = dict(self.fields)
+        log10_q = fields.pop("log10_q", None)
         return (
             all(math.isfinite(float(x)) for x in numbers)
             and finite_or_missing(self.observables)
-            and all(bool(np.all(np.isfinite(v))) for v in self.fields.values())
+            and all(bool(np.all(np.isfinite(v))) for v in fields.values())
+            and (log10_q is None or bool(np.all(np.isfinite(log10_q) | (fields.get("q") == 0.0))))
         )
 
 
@@ -78,15 +82,24 @@ def frame_strains(strain: float, every: float, extra: tuple[float, ...] = ()) ->
     return sorted(regular + added)
 
 
+def log10_rate(q: np.ndarray) -> np.ndarray:
+    """``log10 |q|``, NaN where ``q = 0`` (a subnormal rate keeps its finite logarithm)."""
+    a = np.abs(np.asarray(q, dtype=np.float64))
+    out = np.full(a.shape, np.nan)
+    np.log10(a, out=out, where=a > 0.0)
+    return out
+
+
 def cell_fields(model: LayerModel, u: np.ndarray) -> dict[str, np.ndarray]:
-    """Cell arrays of a frame: chi, q, log10_q, v, eta, m, Lambda."""
+    """Cell arrays of a frame: chi, q, log10_q (NaN where q = 0: no rate to take the log of), v,
+    eta, m, Lambda."""
     chi, s = model.split(u)
     p = model.params
     st = model.flow(s, chi)
     return {
         "chi": chi.copy(),
         "q": st.q,
-        "log10_q": np.log10(np.maximum(np.abs(st.q), 1e-30)),
+        "log10_q": log10_rate(st.q),
         "v": volume(chi, p),
         "eta": misalignment_bias(chi, p) if p.misalignment else np.zeros_like(chi),
         "m": st.m,

@@ -139,14 +139,14 @@ def test_contrast_two_is_a_band():
 
 def test_nothing_flowing():
     """q = 0 everywhere (frame 0 of a run at rest): no band, its measures missing, participation
-    0, contrast 1, mean chi the layer's."""
+    width and contrast undefined (NaN), mean chi the layer's."""
     chi = np.linspace(0.1, 0.2, 8)
     v = np.linspace(0.8, 0.85, 8)
     obs = observe(np.zeros(8), chi, v, dy=0.5)
     assert obs["band"] is False and obs["band_count"] == 0
     assert all(math.isnan(obs[k]) for k in BAND_MEASURES)
-    assert obs["participation_width"] == 0.0
-    assert obs["band_contrast"] == 1.0
+    assert math.isnan(obs["participation_width"]) and math.isnan(obs["band_contrast"])
+    assert finite_or_missing(obs)
     assert obs["mean_chi"] == pytest.approx(chi.mean())
     assert band_margin(0.0, 0.0) == -1.0
 
@@ -251,11 +251,11 @@ def test_frame_observables_theory_at_the_band_rate():
 
 def test_missing_values_only_in_the_missing_columns():
     """finite_or_missing accepts NaN in MISSING_COLUMNS only, never inf; MISSING_COLUMNS are
-    the band measures and the theory at band_rate."""
-    assert MISSING_COLUMNS == set(BAND_MEASURES) | set(THEORY_COLUMNS)
+    the band measures, the theory at band_rate and the measures undefined at rest."""
+    assert MISSING_COLUMNS == set(BAND_MEASURES) | set(THEORY_COLUMNS) | {"band_contrast", "participation_width"}
     obs = observe(np.full(6, 1e-3))
     assert finite_or_missing(obs)
-    for key in ("band_contrast", "participation_width", "mean_chi"):
+    for key in ("mean_chi", "dilation", "band_count"):
         assert not finite_or_missing({**obs, key: math.nan}), key
     assert not finite_or_missing({**obs, "band_width": math.inf})
     assert finite_or_missing({**obs, "band_width": 2.0})

@@ -102,7 +102,7 @@ def test_a_state_without_a_band_has_null_band_measures(ran):
     assert final["band"] is False and final["band_count"] == 0
     for key in MISSING_COLUMNS:
         assert final[key] is None, key
-    for key in ("participation_width", "band_contrast", "mean_chi", "dilation"):
+    for key in ("mean_chi", "dilation"):  # (participation width and contrast: null at rest)
         assert isinstance(final[key], float), key
     assert out["homogeneous_theory"]["at_band_rate"] is None
     assert out["homogeneous_theory"]["at_q_b"] is not None
