@@ -8,7 +8,8 @@ A frame is the layer as a strip ParaView shows at once: N quads, cell ``j``
 spanning ``y_j .. y_{j+1}`` across the layer and ``x = 0 .. STRIP_WIDTH L``
 (points ``(0, y_j, 0)`` for ``j = 0..N`` first, then ``(w, y_j, 0)``), in
 the xy plane, so that ParaView's camera looks at it face on.  The cell
-arrays are the fields (``chi``, ``log10_q``, ...); the frame's scalars
+arrays are the fields (``chi``, ``log10_q``, ...; ``chi`` the active scalars, which ParaView
+colours by when the series is opened and applied); the frame's scalars
 (``time``, ``strain``, ``stress`` and the observables of ``history.csv``
 given as ``scalars``) are point arrays, constant over the strip, which
 ParaView's *Plot Data Over Time* (point association, its default) plots
@@ -49,6 +50,8 @@ from .layout import FRAMES_DIR, PVD, frame_entry, frame_index, frame_name
 from .record import Record, RecordSource
 
 FIELD_NAMES = ("time", "strain", "stress")
+#: The cell array a frame names its active scalars (the first one if it has no such array).
+ACTIVE_SCALARS = "chi"
 #: Width of the strip, as a fraction of the layer's thickness L.
 STRIP_WIDTH = 0.25
 PVD_HEAD = '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n<Collection>\n'
@@ -68,13 +71,16 @@ def _field_data_xml(values: Mapping[str, float]) -> bytes:
     return ("\n".join(lines) + "\n").encode("ascii")
 
 
-def _insert_field_data(vtu: bytes, values: Mapping[str, float]) -> bytes:
-    """Insert a ``<FieldData>`` block right after the ``<UnstructuredGrid>`` tag."""
+def _insert_field_data(vtu: bytes, values: Mapping[str, float], scalars: str) -> bytes:
+    """Insert a ``<FieldData>`` block right after the ``<UnstructuredGrid>`` tag, and name the
+    cell array ``scalars`` the active scalars (what ParaView colours by on *Apply*)."""
     matches = list(re.finditer(rb"<UnstructuredGrid\b[^>]*>\n?", vtu))
-    if len(matches) != 1:
+    cells = vtu.count(b"<CellData>")
+    if len(matches) != 1 or cells != 1:
         raise RuntimeError("unexpected VTU layout: cannot place the field data")
     end = matches[0].end()
-    return vtu[:end] + _field_data_xml(values) + vtu[end:]
+    body = vtu[end:].replace(b"<CellData>", f'<CellData Scalars="{scalars}">'.encode("ascii"))
+    return vtu[:end] + _field_data_xml(values) + body
 
 
 class FieldWriter:
@@ -205,13 +211,16 @@ class FieldWriter:
         ``history.csv``; NaN allowed), constant point arrays of the frame;
         ``timestep`` (default ``strain``) is its time value in ``fields.pvd``;
         ``cell_data`` holds the cell arrays, each of length N, stored as
-        float64.  Returns the frame's VTU file.
+        float64 (NaN: no value, e.g. ``log10_q`` where ``q = 0``); ``chi``
+        (:data:`ACTIVE_SCALARS`) is named the active scalars.  Returns the
+        frame's VTU file.
 
         Raises
         ------
         ValueError
             If ``index`` is not the next one, an array has a wrong shape or
-            name, or any value is not finite; nothing is written then.
+            name, or a value is infinite (or a field datum not finite);
+            nothing is written then.
         """
         if int(index) != index or index != self.n_frames:
             raise ValueError(f"frame index {index} is not the next one ({self.n_frames})")
@@ -262,23 +271,23 @@ class FieldWriter:
             if array.shape != (self.n_cells,):
                 shape = f"has shape {array.shape}, expected ({self.n_cells},)"
                 raise ValueError(f"frame {index}: cell array {name!r} {shape}")
-            if not np.all(np.isfinite(array)):
-                raise ValueError(f"frame {index}: cell array {name!r} has non-finite values")
+            if np.any(np.isinf(array)):  # NaN allowed: no value (log10_q where q = 0)
+                raise ValueError(f"frame {index}: cell array {name!r} has infinite values")
             arrays[name] = [np.ascontiguousarray(array)]
         n_points = self._points.shape[0]
         point_data = {name: np.full(n_points, value) for name, value in point_values.items()}
         mesh = meshio.Mesh(self._points, [("quad", self._quads)], point_data=point_data, cell_data=arrays)
         target = self.frame_path(index)
-        self._write_vtu(target, mesh, fields)
+        self._write_vtu(target, mesh, fields, ACTIVE_SCALARS if ACTIVE_SCALARS in arrays else next(iter(arrays)))
         return target
 
-    def _write_vtu(self, target: Path, mesh: meshio.Mesh, fields: Mapping[str, float]) -> None:
+    def _write_vtu(self, target: Path, mesh: meshio.Mesh, fields: Mapping[str, float], scalars: str) -> None:
         """Write one frame file atomically."""
         fd, tmp = atomic.make_temp(target)
         os.close(fd)
         try:
             meshio.write(tmp, mesh, file_format="vtu", binary=True, compression="zlib")
-            data = _insert_field_data(atomic.read_own_bytes(tmp), fields)
+            data = _insert_field_data(atomic.read_own_bytes(tmp), fields, scalars)
             atomic.write_and_replace(tmp, data, target)
         except OSError as exc:  # (a write error may carry no file name, or the temporary one)
             atomic.drop_temp(tmp)

@@ -105,8 +105,8 @@ def test_non_finite_refused_and_nothing_written(tmp_path: Path, bad: str) -> Non
     files_before = listing(tmp_path / "frames")
     scalars = dict(zip(("time", "strain", "stress"), frame_scalars(1)))
     data = frame_data(1)
-    if bad == "cell":
-        data["q"][3] = np.nan
+    if bad == "cell":  # (NaN is a cell's "no value", as log10_q where q = 0; an infinity never is)
+        data["q"][3] = np.inf
     else:
         scalars[bad] = float("inf")
     name = "'q'" if bad == "cell" else bad

@@ -96,17 +96,18 @@ def test_vtu_frame_scalars_are_constant_point_arrays(vtus, history):
 def test_vtu_holds_the_cell_arrays_and_field_data_of_its_history_row(vtus, history):
     for mesh, row in zip(vtus, history):
         assert set(ARRAYS) <= set(mesh.cell_data)
+        q = mesh.cell_data["q"][0]
         for name in ARRAYS:
             values = mesh.cell_data[name][0]
-            assert values.shape == (CELLS,) and np.all(np.isfinite(values))
+            assert values.shape == (CELLS,) and np.all(np.isfinite(values) | ((name == "log10_q") & (q == 0.0)))
         for name in ("time", "strain", "stress"):
             assert mesh.field_data[name].size == 1
             assert float(mesh.field_data[name][0]) == row[name]  # written with repr: exact
         chi = mesh.cell_data["chi"][0]
         assert float(np.mean(chi)) == pytest.approx(row["mean_chi"], rel=1e-12)
-        np.testing.assert_allclose(
-            mesh.cell_data["log10_q"][0], np.log10(np.maximum(np.abs(mesh.cell_data["q"][0]), 1e-30)), rtol=1e-12
-        )
+        flowing = q != 0.0  # log10_q is NaN where q = 0 (nothing flows: no rate to take the log of)
+        np.testing.assert_allclose(mesh.cell_data["log10_q"][0][flowing], np.log10(np.abs(q[flowing])), rtol=1e-12)
+        assert np.all(np.isnan(mesh.cell_data["log10_q"][0][~flowing]))
 
 
 def test_vtu_fields_are_those_of_the_in_memory_run(vtus):
