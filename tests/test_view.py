@@ -54,8 +54,8 @@ def test_prepare_gathers_the_whole_run_s_ranges_and_writes_the_kymograph(run_dir
     assert (run_dir / "kymograph.vtr").is_file()
     chi, log10_q = frame_values(run_dir, "chi"), frame_values(run_dir, "log10_q")
     assert setup.chi_range == (chi.min(), chi.max())
-    high = log10_q.max()
-    assert setup.log10_q_range == (max(log10_q.min(), high - view.LOG10_Q_DECADES), high)
+    high = np.nanmax(log10_q)  # (NaN where q = 0)
+    assert setup.log10_q_range == (max(np.nanmin(log10_q), high - view.LOG10_Q_DECADES), high)
     history = read_history(run_dir / "history.csv")
     assert list(setup.strains) == list(history["strain"])
     assert setup.strain in setup.strains and setup.length == 20.0

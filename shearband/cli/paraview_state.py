@@ -5,8 +5,8 @@ Render:  pvbatch paraview_view.py --screenshot view.png [--strain S] [--size 160
 
 Four views: chi and log10 q across the layer at the strain of the time slider (the series' time
 value is the nominal strain); chi and log10 q over y at that strain; the kymograph (log10 q over
-strain and y, the strain axis stretched for display only); the stress s/p and the band width W/L
-against strain (no band: a gap).  A line marks the strain shown on the kymograph and on the
+strain and y: its x is the strain times the file's strain_scale, labelled in strain); the stress
+s/p and the band width W/L against strain (no band: a gap).  A line marks the strain shown on the kymograph and on the
 curves, and follows the time slider.  Colour ranges are the whole run's, fixed.
 
 This file is the state's code, shipped with the package; ``shearband view`` appends the run's
@@ -146,9 +146,11 @@ def main(settings: dict[str, Any], args: list[str], script: str | None = None) -
         bar.TitleFontFamily = bar.LabelFontFamily = FONT
         bar.WindowLocation, bar.Position, bar.ScalarBarLength = "Any Location", [x, 0.1], 0.7
 
-    def fixed_colours(name: str, value_range: list[float], preset: str) -> None:
+    def fixed_colours(name: str, value_range: list[float], preset: str, nan_low: bool = False) -> None:
         lut = pv.GetColorTransferFunction(name)
         lut.ApplyPreset(preset, True)
+        if nan_low:  # NaN (log10 q where q = 0: nothing flows) drawn as the lowest rate's colour
+            lut.NanColor = list(lut.RGBPoints[1:4])
         lut.AutomaticRescaleRangeMode = "Never"
         lut.RescaleTransferFunction(*value_range)
         pv.GetOpacityTransferFunction(name).RescaleTransferFunction(*value_range)
@@ -262,15 +264,14 @@ def main(settings: dict[str, Any], args: list[str], script: str | None = None) -
     pv.AssignViewToLayout(view=image, layout=layout, hint=5)
     image.OrientationAxesVisibility = 0
     image.InteractionMode = "2D"
-    image_display = pv.Show(kymograph, image)
-    image_display.Scale = [scale, 1.0, 1.0]
+    image_display = pv.Show(kymograph, image)  # (its x is already the strain times `scale`)
     colour(image_display, image, "POINTS", "log10_q", "log10 q", 0.8)
     grid = image_display.DataAxesGrid
     grid.GridAxesVisibility = 1
     grid.FacesToRender, grid.AxesToLabel = 0x04, 0x01  # the x-y face; y labelled on its low-x edge
     grid.YTitle, grid.YTitleFontSize, grid.YLabelFontSize = "y", 13, 12
     grid.YTitleFontFamily = grid.YLabelFontFamily = FONT
-    # the grid would label the stretched coordinate: the strain is labelled in the image's plane
+    # the grid would label the scaled coordinate: the strain is labelled in the image's plane
     height = LABEL_HEIGHT * length
     for tick in nice_ticks(first, last):
         words(image, f"{tick:g}", tick * scale, y_low - 1.2 * height, height)
@@ -303,7 +304,7 @@ def main(settings: dict[str, Any], args: list[str], script: str | None = None) -
     curves.BottomAxisRangeMinimum, curves.BottomAxisRangeMaximum = first, last
 
     fixed_colours("chi", chi_range, "Viridis (matplotlib)")
-    fixed_colours("log10_q", log10_q_range, "Inferno (matplotlib)")
+    fixed_colours("log10_q", log10_q_range, "Inferno (matplotlib)", nan_low=True)
     scene = pv.GetAnimationScene()
     scene.UpdateAnimationUsingDataTimeSteps()
     scene.AnimationTime = strain

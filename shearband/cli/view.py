@@ -7,14 +7,15 @@ later: ``paraview --script=DIR/paraview_view.py``, or *File > Load State*, or
 * the layer as two strips, coloured by ``chi`` and by ``log10_q``, at the
   strain of the time slider (the series' time value is the nominal strain);
 * ``chi`` (left axis) and ``log10_q`` (right axis) over ``y`` at that strain;
-* the kymograph ``kymograph.vtr`` (``log10_q`` over strain and ``y``; the
-  strain axis stretched to the layer's thickness for display);
+* the kymograph ``kymograph.vtr`` (``log10_q`` over strain and ``y``; its x
+  is the strain times the file's ``strain_scale``, labelled in strain);
 * the stress ``s/p`` and the band width ``W/L`` against strain, from
   ``history.csv`` (no band: a gap).
 
 The colour ranges are fixed to the whole run's range of each field, so a
 frame is never saturated (``log10_q``'s spans at most :data:`LOG10_Q_DECADES`
-below the run's highest rate: a rate of exactly 0 is written as -30).  ``--screenshot PNG`` renders the view with
+below the run's highest rate; where ``q = 0`` it is NaN, no colour of the range).  ``--screenshot PNG`` renders the
+view with
 ``pvbatch`` (under ``xvfb-run`` without a display) where ParaView is
 installed, else with pyvista off screen (:func:`render_pyvista`: the strips,
 the kymograph, ``chi`` over ``y`` and the stress against strain).  A
@@ -39,7 +40,8 @@ import numpy as np
 from ..errors import InputError
 from ..io import atomic
 from ..io.history import read_history
-from ..io.kymograph import read_frame, read_kymograph, write_kymograph
+from ..io.kymograph import ASPECT, read_frame, read_kymograph, write_kymograph
+from ..io.kymograph import kymograph_scale as file_scale
 from ..io.layout import HISTORY, KYMOGRAPH, PVD, frame_entry
 from ..io.vtk import STRIP_WIDTH, read_pvd
 from .paraview_state import RESOLUTION
@@ -50,8 +52,8 @@ SCRIPT = "paraview_view.py"
 STATE = "paraview_state.py"
 #: Decades of ``log10_q`` the colour range spans at most (below: the low colour).
 LOG10_Q_DECADES = 8.0
-#: The kymograph's drawn width over its height (the layer's thickness).
-KYMOGRAPH_WIDTH = 0.8
+#: The kymograph's drawn width over its height (the layer's thickness): the file's own.
+KYMOGRAPH_WIDTH = ASPECT
 
 
 @dataclass(frozen=True)
@@ -69,8 +71,8 @@ class ViewSetup:
 
 
 def _range(values: np.ndarray, decades: float | None = None) -> tuple[float, float]:
-    """The range of the finite ``values``; with ``decades``, its low end at most that far below
-    the high end (a rate that is exactly 0 is written as ``log10_q = -30``)."""
+    """The range of the finite ``values`` (``log10_q`` is NaN where ``q = 0``); with ``decades``, its
+    low end at most that far below the high end (a subnormal rate's log10 is below -300)."""
     finite = values[np.isfinite(values)]
     if finite.size == 0:
         return 0.0, 1.0
@@ -203,10 +205,14 @@ def script_text(setup: ViewSetup, resolution: tuple[int, int] = RESOLUTION) -> s
 
 
 def kymograph_scale(setup: ViewSetup) -> float:
-    """The factor the kymograph's strain is drawn times, so that it is drawn :data:`KYMOGRAPH_WIDTH`
-    as wide as the layer is thick (for display only: its axis is labelled in strain)."""
-    span = max(setup.strains[-1] - setup.strains[0], 1e-12)
-    return float(KYMOGRAPH_WIDTH * setup.length / span)
+    """The factor the kymograph's x is its strain times (its ``strain_scale``: drawn
+    :data:`KYMOGRAPH_WIDTH` as wide as the layer is thick; its axis is labelled in strain)."""
+    scale = file_scale(setup.run_dir / KYMOGRAPH)
+    if scale is None:
+        raise InputError(
+            "is not a kymograph this version wrote (no strain_scale)", source=str(setup.run_dir / KYMOGRAPH)
+        )
+    return scale
 
 
 def write_script(setup: ViewSetup, resolution: tuple[int, int] = RESOLUTION) -> Path:
@@ -381,6 +387,7 @@ def render_pyvista(setup: ViewSetup, png: Path, size: tuple[int, int] = RESOLUTI
         scalars="log10_q",
         preference="cell",
         cmap="inferno",
+        nan_color="black",
         clim=setup.log10_q_range,
         scalar_bar_args=_bar("log10 q"),
     )
@@ -390,7 +397,14 @@ def render_pyvista(setup: ViewSetup, png: Path, size: tuple[int, int] = RESOLUTI
     scale = kymograph_scale(setup)
     grid = pv.RectilinearGrid(strains * scale, y, [0.0])
     grid.point_data["log10_q"] = fields["log10_q"].T.ravel()
-    plotter.add_mesh(grid, scalars="log10_q", cmap="inferno", clim=setup.log10_q_range, scalar_bar_args=_bar("log10 q"))
+    plotter.add_mesh(
+        grid,
+        scalars="log10_q",
+        cmap="inferno",
+        nan_color="black",
+        clim=setup.log10_q_range,
+        scalar_bar_args=_bar("log10 q"),
+    )
     plotter.add_text("kymograph: log10 q over strain and y", font_size=12)
     plotter.show_bounds(  # labelled in strain (the grid is drawn stretched)
         grid="back",

@@ -1,12 +1,17 @@
 """The kymograph of a run: its fields over (strain, y) as one ParaView dataset.
 
 ``kymograph.vtr`` is a VTK XML rectilinear grid (``vtkRectilinearGrid``):
-x is the frames' nominal strain (one grid line per frame, as ``fields.pvd``
-lists them), y the centres of the layer's cells, z = 0.  Its point arrays
-are the frames' cell fields (``chi``, ``log10_q``, ...): the value at node
-``(strain_k, y_j)`` is cell ``j`` of frame ``k``, unchanged (float64).  The
-point array ``time`` holds each frame's time (tau).  Field data
-``run_frames`` is how many frames the run had written when it was made.
+one grid line in x per frame (as ``fields.pvd`` lists them), y the centres of
+the layer's cells (grain diameters), z = 0.  x is the frame's nominal strain
+times ``strain_scale`` (field data), chosen so that the image is
+:data:`ASPECT` times as wide as the layer is thick: opened by hand, it shows
+as the layer's shape, not as a sliver of strain 0..1 against y = 0..L.  Its
+point arrays are the frames' cell fields (``chi``, the active scalars,
+``log10_q``, NaN where ``q = 0``): the value at node ``(x_k, y_j)`` is cell
+``j`` of frame ``k``, unchanged (float64); ``strain`` and ``time`` hold each
+frame's strain and time (tau), so a probe reads the strain itself.  Field
+data: ``run_frames``, how many frames the run had written when it was made,
+and ``strain_scale`` (``x = strain_scale * strain``).
 
 It is an export of the store: written when a run ends, however it ended,
 from the records of ``fields.nc`` (:class:`KymographWriter`), atomically.
@@ -17,6 +22,7 @@ header), which VTK, ParaView and pyvista read.
 from __future__ import annotations
 
 import base64
+import math
 import os
 import re
 import zlib
@@ -35,6 +41,15 @@ from .vtk import read_pvd
 KYMOGRAPH_FIELDS = ("chi", "log10_q")
 #: Values per array above which a kymograph holds fewer frames than the run (evenly spread).
 MAX_VALUES = 4_000_000
+#: The kymograph's width (its frames' strains, scaled) over its height (the layer's thickness).
+ASPECT = 0.8
+
+
+def strain_scale(strains: Sequence[float], thickness: float) -> float:
+    """``x / strain`` of a kymograph of frames at ``strains`` of a layer ``thickness`` thick:
+    the strains' span drawn :data:`ASPECT` times the thickness (1 for a single strain)."""
+    span = float(max(strains) - min(strains)) if len(strains) else 0.0
+    return float(ASPECT * thickness / span) if span > 0.0 else 1.0
 
 
 def _encoded(values: np.ndarray) -> str:
@@ -55,13 +70,17 @@ def kymograph_xml(
     y_centres: np.ndarray,
     fields: Mapping[str, np.ndarray],
     run_frames: int | None = None,
+    scale: float = 1.0,
 ) -> str:
-    """The ``.vtr`` text of fields ``fields[name][k, j]`` (frame ``k``, cell ``j``)."""
-    x = np.asarray(strains, dtype=np.float64)
+    """The ``.vtr`` text of fields ``fields[name][k, j]`` (frame ``k``, cell ``j``), x the
+    strains times ``scale``."""
+    strain = np.asarray(strains, dtype=np.float64)
     y = np.asarray(y_centres, dtype=np.float64)
-    nx, ny = x.size, y.size
+    nx, ny = strain.size, y.size
     if nx < 1 or ny < 1:
         raise ValueError("a kymograph needs at least one frame and one cell")
+    if not (math.isfinite(scale) and scale > 0.0):
+        raise ValueError(f"a kymograph's strain scale must be positive and finite, got {scale!r}")
     extent = f"0 {nx - 1} 0 {ny - 1} 0 0"
     parts = [
         '<?xml version="1.0"?>\n',
@@ -70,10 +89,13 @@ def kymograph_xml(
         f'<RectilinearGrid WholeExtent="{extent}">\n<FieldData>\n',
         f'<DataArray type="Int64" Name="run_frames" NumberOfTuples="1" format="ascii">'
         f"{nx if run_frames is None else int(run_frames)}</DataArray>\n",
+        f'<DataArray type="Float64" Name="strain_scale" NumberOfTuples="1" format="ascii">{float(scale)!r}'
+        "</DataArray>\n",
         f'</FieldData>\n<Piece Extent="{extent}">\n<PointData Scalars="chi">\n',
     ]
-    column = np.broadcast_to(np.asarray(times, dtype=np.float64), (ny, nx))
-    parts.append(_array("time", column.ravel()))
+    for name, values in (("strain", strain), ("time", times)):
+        column = np.broadcast_to(np.asarray(values, dtype=np.float64), (ny, nx))
+        parts.append(_array(name, column.ravel()))
     for name, values in fields.items():
         grid = np.asarray(values, dtype=np.float64)
         if grid.shape != (nx, ny):
@@ -81,7 +103,7 @@ def kymograph_xml(
         parts.append(_array(name, grid.T.ravel()))  # x (strain) fastest
     parts += [
         "</PointData>\n<CellData>\n</CellData>\n<Coordinates>\n",
-        _array("strain", x),
+        _array("x", strain * scale),
         _array("y", y),
         _array("z", np.zeros(1)),
         "</Coordinates>\n</Piece>\n</RectilinearGrid>\n</VTKFile>\n",
@@ -120,7 +142,8 @@ def kymograph_text(source: RecordSource, count: int) -> str:
     strains = [float(values[k]["strain"]) for k in picks]
     times = [float(values[k]["time"]) for k in picks]
     fields = {name: source.rows(name, picks) for name in KYMOGRAPH_FIELDS}
-    return kymograph_xml(strains, times, layout.y_centres, fields, count)
+    thickness = float(layout.y_faces[-1] - layout.y_faces[0])
+    return kymograph_xml(strains, times, layout.y_centres, fields, count, strain_scale(strains, thickness))
 
 
 def write_kymograph(run_dir: Path, source: RecordSource | None = None, count: int | None = None) -> Path | None:
@@ -148,20 +171,35 @@ def write_kymograph(run_dir: Path, source: RecordSource | None = None, count: in
 
 
 _FRAMES_RE = re.compile(r'<DataArray type="Int64" Name="run_frames" NumberOfTuples="1" format="ascii">(\d+)<')
+_SCALE_RE = re.compile(r'<DataArray type="Float64" Name="strain_scale" NumberOfTuples="1" format="ascii">([^<]+)<')
+
+
+def _head(path: Path) -> str:
+    """The first bytes of ``path`` as text ("" if it cannot be read; not followed if a link)."""
+    try:
+        fd = atomic.open_own(path)
+    except OSError:
+        return ""
+    try:
+        return os.pread(fd, 1024, 0).decode("ascii", "replace")
+    finally:
+        os.close(fd)
 
 
 def kymograph_frames(path: Path) -> int | None:
     """How many frames of its run ``kymograph.vtr`` was made of (None: no such file of ours)."""
-    try:
-        fd = atomic.open_own(path)
-    except OSError:
-        return None
-    try:
-        head = os.pread(fd, 1024, 0).decode("ascii", "replace")
-    finally:
-        os.close(fd)
-    match = _FRAMES_RE.search(head)
+    match = _FRAMES_RE.search(_head(path))
     return int(match[1]) if match else None
+
+
+def kymograph_scale(path: Path) -> float | None:
+    """The ``strain_scale`` of ``kymograph.vtr`` (its ``x = strain_scale * strain``; None: no such
+    file of ours)."""
+    match = _SCALE_RE.search(_head(path))
+    try:
+        return float(match[1]) if match else None
+    except ValueError:
+        return None
 
 
 class KymographWriter:
@@ -199,20 +237,22 @@ def _decoded(text: str) -> np.ndarray:
 
 def read_kymograph(path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], int]:
     """``(strains, y_centres, fields, run_frames)`` of a ``kymograph.vtr`` this module wrote;
-    ``fields[name][k, j]`` is cell ``j`` of column ``k``.  ``ValueError`` if it is not one."""
+    ``fields[name][k, j]`` is cell ``j`` of column ``k`` (the point arrays but ``strain``).
+    ``ValueError`` if it is not one."""
     import xml.etree.ElementTree as ET
 
     path = Path(path)
     try:
         root = ET.fromstring(atomic.read_own_text(path))
         coords = [_decoded(a.text or "") for a in root.iter("Coordinates") for a in a.iter("DataArray")]
-        strains, y = coords[0], coords[1]
+        nx, y = coords[0].size, coords[1]
         fields = {
-            a.get("Name", ""): _decoded(a.text or "").reshape(y.size, strains.size).T
+            a.get("Name", ""): _decoded(a.text or "").reshape(y.size, nx).T
             for p in root.iter("PointData")
             for a in p.iter("DataArray")
         }
+        strains = fields.pop("strain")[:, 0].copy()
         run_frames = int(next(a for a in root.iter("DataArray") if a.get("Name") == "run_frames").text or 0)
-    except (ET.ParseError, UnicodeDecodeError, IndexError, StopIteration, ValueError, zlib.error) as exc:
+    except (ET.ParseError, UnicodeDecodeError, IndexError, KeyError, StopIteration, ValueError, zlib.error) as exc:
         raise ValueError(f"{path} is not a kymograph this version wrote ({type(exc).__name__})") from None
     return strains, y, fields, run_frames

@@ -1,4 +1,5 @@
-"""``kymograph.vtr``: the store's fields over (strain, y), read back with pyvista and meshio."""
+"""``kymograph.vtr``: the store's fields over (strain, y), its strain axis scaled to the layer's aspect,
+read back with pyvista and meshio."""
 
 from __future__ import annotations
 
@@ -33,13 +34,17 @@ def grid_values(grid: pv.RectilinearGrid, name: str) -> np.ndarray:
     return np.asarray(grid.point_data[name]).reshape(grid.dimensions[1], grid.dimensions[0]).T
 
 
+def strains(frames) -> np.ndarray:
+    return np.array([store_values(k)["strain"] for k in frames])
+
+
 def test_values_equal_the_store(tmp_path: Path) -> None:
     target = write_kymograph(run_dir(tmp_path, 5))
     assert target == tmp_path / "kymograph.vtr"
     grid = pv.read(target)
     assert isinstance(grid, pv.RectilinearGrid)
     assert tuple(grid.dimensions) == (5, N, 1)
-    np.testing.assert_array_equal(grid.x, [store_values(k)["strain"] for k in range(5)])
+    np.testing.assert_array_equal(grid_values(grid, "strain")[:, 0], strains(range(5)))
     np.testing.assert_array_equal(grid.y, CENTRES)
     for name in KYMOGRAPH_FIELDS:
         expected = np.array([store_fields(k, N)[name] for k in range(5)])
@@ -47,7 +52,33 @@ def test_values_equal_the_store(tmp_path: Path) -> None:
     np.testing.assert_array_equal(grid_values(grid, "time")[:, 0], [store_values(k)["time"] for k in range(5)])
     assert "q" not in grid.point_data
     assert int(np.asarray(grid.field_data["run_frames"])[0]) == 5
+    assert grid.point_data.active_scalars_name == "chi"
 
+
+def test_its_strain_axis_is_scaled_to_the_layer_s_aspect(tmp_path: Path) -> None:
+    """Opened by hand, the image is ASPECT times as wide as the layer is thick (not a sliver of
+    strain 0..0.04 against y = 0..3); field data strain_scale says x = strain_scale * strain."""
+    grid = pv.read(write_kymograph(run_dir(tmp_path, 5)))
+    scale = float(np.asarray(grid.field_data["strain_scale"])[0])
+    thickness = Y_FACES[-1] - Y_FACES[0]
+    assert scale == kymograph.strain_scale(strains(range(5)), thickness)
+    np.testing.assert_array_equal(grid.x, strains(range(5)) * scale)
+    assert (grid.x[-1] - grid.x[0]) == pytest.approx(kymograph.ASPECT * thickness, rel=1e-12)
+    assert kymograph.kymograph_scale(tmp_path / "kymograph.vtr") == scale
+    assert kymograph.strain_scale([0.5], thickness) == 1.0  # one frame: no span to scale
+    assert kymograph.kymograph_scale(tmp_path / "missing.vtr") is None
+
+
+def test_log10_q_is_nan_where_nothing_flows(tmp_path: Path) -> None:
+    """A frame at rest (q = 0: log10_q NaN in the store) is NaN in the kymograph too, which
+    ParaView draws in its NaN colour instead of stretching the colour range to a floor."""
+    store = small_store(tmp_path / FIELDS_NC, 0, Y_FACES)
+    fields = store_fields(0, N)
+    store.append(store_values(0), {**fields, "q": np.zeros(N), "log10_q": np.full(N, np.nan)})
+    store.append(store_values(1), store_fields(1, N))
+    grid = pv.read(write_kymograph(tmp_path, store, 2))
+    values = grid_values(grid, "log10_q")
+    assert np.all(np.isnan(values[0])) and np.all(np.isfinite(values[1]))
 
 def test_by_default_it_holds_the_frames_the_index_lists(tmp_path: Path) -> None:
     """A store one record ahead of fields.pvd (a kill between them): the kymograph of a run
@@ -72,7 +103,7 @@ def test_frames_thinned_above_max_values(tmp_path: Path, monkeypatch: pytest.Mon
     kept = columns(9, N)
     assert kept == [0, 3, 5, 8]  # evenly spread, first and last kept
     assert tuple(grid.dimensions) == (len(kept), N, 1)
-    np.testing.assert_array_equal(grid.x, [store_values(k)["strain"] for k in kept])
+    np.testing.assert_array_equal(grid_values(grid, "strain")[:, 0], strains(kept))
     np.testing.assert_array_equal(grid_values(grid, "chi"), [store_fields(k, N)["chi"] for k in kept])
     assert int(np.asarray(grid.field_data["run_frames"])[0]) == 9
 
@@ -114,7 +145,7 @@ def test_read_kymograph_round_trips(tmp_path: Path) -> None:
     np.testing.assert_array_equal(strains, [store_values(k)["strain"] for k in range(3)])
     np.testing.assert_array_equal(y, CENTRES)
     np.testing.assert_array_equal(fields["log10_q"], [store_fields(k, N)["log10_q"] for k in range(3)])
-    assert run_frames == 3
+    assert set(fields) == {"time", *KYMOGRAPH_FIELDS} and run_frames == 3
     (tmp_path / "kymograph.vtr").write_text("<VTKFile>")
     with pytest.raises(ValueError, match="kymograph.vtr"):
         read_kymograph(tmp_path / "kymograph.vtr")
