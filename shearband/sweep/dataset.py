@@ -5,23 +5,30 @@ Written when a sweep invocation ends (:func:`write_sweep_dataset`, from
 directory alone: ``points.json`` (where each point is and its swept values,
 :func:`~shearband.io.layout.read_sweep_points`), ``sweep.csv`` (the
 observables) and each point's ``fields.nc`` (the profiles).  Layout
-(docs/data.md)::
+(docs/data.md), CF-1.10::
 
-    dimensions:  one per swept key, named by its dotted key (loading.q, tapping.preset, ...),
-                 extract_strain, y (cell centres)
-    coordinates: the keys' values, extract_strain, y
-    per point:   status, reason, directory (text), wall_time       (keys...)
-    observables: every sweep.csv observable                         (keys..., extract_strain)
-    profiles:    chi, log10_q at the extract strains                (keys..., extract_strain, y)
+    dimensions:  one per swept key, its dotted key with "_" for "." (loading_q, tapping_preset,
+                 ...: :func:`dimension_name`), strain (the extract strains), y (cell centres)
+    coordinates: the keys' values (each with its dotted key as attribute case_key), strain, y
+    per point:   status, reason, directory (text); wall_time, peak_stress, the band's start
+                 and end, the theory at q_b (:data:`POINT_COLUMNS`)          (keys...)
+    observables: every other sweep.csv observable                          (keys..., strain)
+    profiles:    chi, log10_q at the extract strains                       (keys..., strain, y)
 
-When the points are not every combination of the keys' values (axes zipped
-together), the keys share one dimension ``point`` instead, each key a
-coordinate along it.  A value a point does not have (not run, stopped
-before that strain, no band) is NaN; a boolean column is ``int8`` with
-``flag_values``.  Profiles are kept when every point with a ``fields.nc``
-has the same cells (else the global attribute ``profiles`` says why not);
-a ``fields.nc`` written by another case than its point's (its
-``case_fingerprint``) is not gathered.
+``strain`` is named as ``sweep.csv``'s column and ``fields.nc``'s
+dimension.  Text (a preset, the status) is a ``char`` array with
+``_Encoding = "utf-8"``, which xarray reads as strings and a text key as
+an index (``sel(tapping_preset="off")``).  When the points are not every
+combination of the keys' values (axes zipped together), the keys share one
+dimension ``point`` instead, each key an auxiliary coordinate along it.
+Without ``[sweep.extract]`` the one strain is the final strain, or, when
+the points end at different strains, ``strain`` has no coordinate and
+``final_strain (keys...)`` holds each point's.  A value a point does not
+have (not run, stopped before that strain, no band) is NaN; ``band`` is an
+``int8`` flag (``flag_values = 0, 1``) with ``_FillValue = -1``.  Profiles
+are kept when every point with a ``fields.nc`` has the same cells (else the
+global attribute ``profiles`` says why not); a ``fields.nc`` written by
+another case than its point's (its ``case_fingerprint``) is not gathered.
 """
 
 from __future__ import annotations
@@ -40,15 +47,34 @@ import numpy as np
 from .._version import __version__
 from ..io import atomic
 from ..io.layout import FIELDS_NC, SWEEP_DATASET, SWEEP_TABLE, SweepPoints, read_sweep_points
-from ..io.netcdf import netcdf4_module
+from ..io.netcdf import REFERENCES, netcdf4_module
 from ..io.units import attributes
 
 #: The per-point text columns of ``sweep.csv`` (not observables).
 TEXT_COLUMNS = ("status", "reason", "directory")
+#: The boolean columns of ``sweep.csv`` (``true``/``false``): ``int8`` flags in ``sweep.nc``.
+FLAG_COLUMNS = ("band",)
 #: The fields a sweep keeps as profiles at its extract strains.
 PROFILE_FIELDS = ("chi", "log10_q")
 #: Relative tolerance of a frame's strain against an extract strain.
 STRAIN_TOLERANCE = 1e-9
+#: The ``sweep.csv`` columns that are the point's, not its frame's: the same at every extract
+#: strain (from ``summary.json``, and the run's wall time), so ``sweep.nc`` holds them once.
+POINT_COLUMNS = (
+    "peak_stress",
+    "band_start_strain",
+    "band_end_strain",
+    "hom_chi_qb",
+    "hom_s_qb",
+    "hom_v_qb",
+    "wall_time",
+)
+
+
+def dimension_name(key: str) -> str:
+    """The netCDF name of a swept key (CF 2.3: letters, digits and ``_``): ``loading.q`` ->
+    ``loading_q``."""
+    return key.replace(".", "_")
 
 
 def _read_table(path: Path) -> dict[str, list[str]]:
@@ -106,7 +132,7 @@ class Grid:
 
     @property
     def dims(self) -> tuple[str, ...]:
-        return self.keys if self.product else ("point",)
+        return tuple(dimension_name(k) for k in self.keys) if self.product else ("point",)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -218,22 +244,50 @@ def _attribute(ds: Any, name: str) -> Any:
     return ds.getncattr(name) if name in ds.ncattrs() else None
 
 
-def _coordinate(ds: Any, key: str, values: list[Any]) -> None:
+def _text(value: Any) -> str:
+    """A swept value as text: itself if text, else its JSON."""
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+def _char_variable(ds: Any, name: str, dims: tuple[str, ...], values: np.ndarray) -> Any:
+    """Variable ``name`` of the strings ``values`` (shape of ``dims``): a ``char`` array over
+    ``dims`` and ``name_strlen``, UTF-8 (``_Encoding``, which netCDF4 and xarray decode)."""
+    encoded = np.vectorize(lambda v: str(v).encode("utf-8"), otypes=[object])(values) if values.size else values
+    width = max([1, *(len(v) for v in encoded.ravel())])
+    ds.createDimension(f"{name}_strlen", width)
+    var = ds.createVariable(name, "S1", (*dims, f"{name}_strlen"))
+    var.set_auto_chartostring(False)
+    chars = netcdf4_module().stringtochar(np.array(encoded.tolist(), dtype=f"S{width}").reshape(values.shape))
+    var[...] = chars
+    var.setncattr("_Encoding", "utf-8")
+    return var
+
+
+def _coordinate(ds: Any, key: str, dim: str, values: list[Any]) -> Any:
+    """The values of swept ``key`` along ``dim`` (numbers, else their text); its dotted key
+    kept as ``case_key``."""
     if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
         kind = "i8" if all(isinstance(v, int) for v in values) else "f8"
-        var = ds.createVariable(key, kind, (key,))
+        var = ds.createVariable(dimension_name(key), kind, (dim,))
         var[:] = np.array(values, dtype=kind)
     else:
-        var = ds.createVariable(key, str, (key,))
-        var[:] = np.array([v if isinstance(v, str) else json.dumps(v) for v in values], dtype=object)
-    var.setncatts(attributes(key))
+        var = _char_variable(ds, dimension_name(key), (dim,), np.array([_text(v) for v in values], dtype=object))
+    var.setncatts({**attributes(key), "case_key": key})
+    return var
 
 
-def _define(ds: Any, grid: Grid, points: SweepPoints, strains: list[float], y: np.ndarray | None, note: str) -> None:
+def _define(
+    ds: Any, grid: Grid, points: SweepPoints, strains: list[float], y: np.ndarray | None, note: str
+) -> list[str]:
+    """The dimensions, coordinates and global attributes; returns the auxiliary coordinates the
+    variables list (CF 5: the keys along ``point``).  A text key's ``char`` array named as its
+    dimension is its coordinate as xarray writes one (a string index), not listed."""
     ds.setncatts(
         {
             "Conventions": "CF-1.10",
             "title": "shearband sweep: observables and profiles over the swept keys",
+            "history": f"shearband {__version__}: shearband sweep, from sweep.csv and the points' fields.nc",
+            "references": REFERENCES,
             "source": f"shearband {__version__}",
             "sweep_file": points.source,
             "swept_keys": json.dumps(list(grid.keys)),
@@ -241,28 +295,33 @@ def _define(ds: Any, grid: Grid, points: SweepPoints, strains: list[float], y: n
             "profiles": note or "chi, log10_q over y at the extract strains",
         }
     )
+    auxiliary: list[str] = []
     if grid.product:
-        for key in grid.keys:
-            ds.createDimension(key, len(grid.axes[key]))
-            _coordinate(ds, key, grid.axes[key])
+        for key, dim in zip(grid.keys, grid.dims):
+            ds.createDimension(dim, len(grid.axes[key]))
+            _coordinate(ds, key, dim, grid.axes[key])
     else:
         ds.createDimension("point", len(grid.values))
+        auxiliary = [dimension_name(k) for k in grid.keys]
         for key in grid.keys:
-            var = ds.createVariable(key, str, ("point",))
-            var[:] = np.array(
-                [json.dumps(p.get(key)) if not isinstance(p.get(key), str) else p.get(key) for p in grid.values],
-                dtype=object,
+            var = _coordinate(ds, key, "point", [p.get(key) for p in grid.values])
+            var.setncattr(
+                "comment",
+                f"{var.getncattr('comment')}; the point's value" if "comment" in var.ncattrs() else "the point's value",
             )
-            var.setncatts({**attributes(key), "note": "the point's value (JSON text unless text)"})
-    ds.createDimension("extract_strain", len(strains))
-    var = ds.createVariable("extract_strain", "f8", ("extract_strain",))
-    var[:] = np.array(strains)
-    var.setncatts(attributes("extract_strain"))
+    ds.createDimension("strain", len(strains))
+    if all(math.isfinite(e) for e in strains):
+        var = ds.createVariable("strain", "f8", ("strain",))
+        var[:] = np.array(strains)
+        var.setncatts(
+            {**attributes("strain"), "comment": "the extract strains: where the sweep keeps rows and profiles"}
+        )
     if y is not None:
         ds.createDimension("y", y.size)
         var = ds.createVariable("y", "f8", ("y",))
         var[:] = y
-        var.setncatts({**attributes("y"), "axis": "Y"})
+        var.setncatts(attributes("y"))
+    return auxiliary
 
 
 def sweep_dataset_bytes(sweep_dir: Path, fingerprints: Mapping[str, str] | None = None) -> bytes | None:
@@ -282,7 +341,7 @@ def sweep_dataset_bytes(sweep_dir: Path, fingerprints: Mapping[str, str] | None 
     grid = Grid(keys, [p.values for p in points.points])
     strains = _strains(points, table)
     profiles = _Profiles(sweep_dir, points, strains, fingerprints or {})
-    observables = [c for c in table if c not in (*keys, *TEXT_COLUMNS)]
+    observables = [c for c in table if c not in (*keys, *TEXT_COLUMNS, "strain")]
     # each row's place: its point (its spot in the grid) and its extract strain
     index = {p.directory: k for k, p in enumerate(points.points)}
     ks = [index.get(name, -1) for name in table.get("directory", [])]
@@ -302,40 +361,42 @@ def sweep_dataset_bytes(sweep_dir: Path, fingerprints: Mapping[str, str] | None 
     for c in TEXT_COLUMNS:
         if c in table and rows.size:
             texts[c][cell] = np.array([table[c][i] for i in rows], dtype=object)
-    numbers = {c: np.full((*grid.shape, len(strains)), np.nan) for c in observables}
-    flags = set()
+    if not all(math.isfinite(e) for e in strains):  # the points end at different strains
+        observables = ["final_strain", *observables]
+        table = {**table, "final_strain": table.get("strain", [])}
+    numbers: dict[str, np.ndarray] = {}
     for c in observables:
-        cells = table[c]
-        if cells and set(cells) <= {"true", "false", ""} and set(cells) & {"true", "false"}:
-            flags.add(c)
-        if rows.size:
-            numbers[c][place] = _numbers(cells)[rows][inside]
+        once = c in POINT_COLUMNS or c == "final_strain"
+        numbers[c] = np.full(grid.shape if once else (*grid.shape, len(strains)), np.nan)
+        if rows.size:  # (a point's value: the same on each of its rows)
+            values = _numbers(table[c])[rows]
+            numbers[c][cell if once else place] = values if once else values[inside]
     with tempfile.TemporaryDirectory(prefix="shearband-nc-") as scratch:
         path = Path(scratch) / SWEEP_DATASET
         ds = netCDF4.Dataset(path, "w", format="NETCDF4")
         try:
-            _define(ds, grid, points, strains, profiles.y, profiles.note)
-            dims = (*grid.dims, "extract_strain")
+            auxiliary = _define(ds, grid, points, strains, profiles.y, profiles.note)
+            labels = {"coordinates": " ".join(auxiliary)} if auxiliary else {}
+            dims = (*grid.dims, "strain")
             for c in TEXT_COLUMNS:
-                var = ds.createVariable(c, str, grid.dims)
-                var[...] = texts[c]
-                var.setncatts({"long_name": f"the point's {c} (sweep.csv)"})
+                var = _char_variable(ds, c, grid.dims, texts[c])
+                var.setncatts({"long_name": f"point {c}", "comment": f"the point's {c} (sweep.csv)", **labels})
             for c in observables:
-                if c in flags:
-                    var = ds.createVariable(c, "i1", dims, fill_value=np.int8(-1))
+                where = grid.dims if numbers[c].ndim == len(grid.dims) else dims
+                if c in FLAG_COLUMNS:
+                    var = ds.createVariable(c, "i1", where, fill_value=np.int8(-1))
                     var[...] = np.where(np.isnan(numbers[c]), -1, numbers[c]).astype(np.int8)
-                    var.setncatts(
-                        {**attributes(c), "flag_values": np.array([0, 1], dtype=np.int8), "flag_meanings": "false true"}
-                    )
+                    flags = {"flag_values": np.array([0, 1], dtype=np.int8), "flag_meanings": "false true"}
+                    var.setncatts({**attributes(c), **flags, **labels})
                 else:
-                    var = ds.createVariable(c, "f8", dims, fill_value=np.nan)
+                    var = ds.createVariable(c, "f8", where, fill_value=np.nan)
                     var[...] = numbers[c]
-                    var.setncatts(attributes(c))
+                    var.setncatts({**attributes(c), **labels})
             if profiles.y is not None:
                 variables = {}
                 for name in PROFILE_FIELDS:
                     variables[name] = ds.createVariable(name, "f8", (*dims, "y"), fill_value=np.nan, zlib=True)
-                    variables[name].setncatts(attributes(name))
+                    variables[name].setncatts({**attributes(name), **labels})
                 for k in profiles.sources:  # one point's profiles in memory at a time
                     for name, values in profiles.of(k, PROFILE_FIELDS).items():
                         variables[name][grid.spots[k]] = values
