@@ -80,6 +80,7 @@ def test_log10_q_is_nan_where_nothing_flows(tmp_path: Path) -> None:
     values = grid_values(grid, "log10_q")
     assert np.all(np.isnan(values[0])) and np.all(np.isfinite(values[1]))
 
+
 def test_by_default_it_holds_the_frames_the_index_lists(tmp_path: Path) -> None:
     """A store one record ahead of fields.pvd (a kill between them): the kymograph of a run
     directory is the index's frames; the export of a given count, that count's."""

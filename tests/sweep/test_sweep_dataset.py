@@ -14,8 +14,8 @@ from sweep_helpers import BASE, point_dir, table, write
 from shearband.io.layout import FIELDS_NC, SWEEP_DATASET
 from shearband.io.netcdf import read_fields
 from shearband.sweep.dataset import POINT_COLUMNS, TEXT_COLUMNS, dimension_name, write_sweep_dataset
-from shearband.sweep.table import BAND_KEYS, THEORY_COLUMNS, TRAILER
 from shearband.sweep.execute import run_sweep_file
+from shearband.sweep.table import BAND_KEYS, THEORY_COLUMNS, TRAILER
 
 xr = pytest.importorskip("xarray")
 
