@@ -8,6 +8,7 @@ raise the project's errors (:mod:`shearband.errors`) instead of printing::
     case = shearband.load_case("cases/sand_localizing.toml", ["loading.strain=0.1"])
     result = shearband.run_case(case)                   # in memory, no files
     result.history["band_width"]                        # one numpy array per history.csv column
+    result.to_xarray()                                  # the Dataset fields.nc holds (the [data] extra)
     result = shearband.run_case(case, out="runs/sand")  # the run directory of ``shearband run``
     shearband.steady_state("sand", "off", [1e-4, 1e-3]).chi_ss
 
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,13 +41,16 @@ from .errors import InputError
 from .inference.fit import run_fit
 from .inference.result import FitResult as FitResult
 from .io.history import read_history
-from .io.layout import frame_path
+from .io.labelled import open_dataset, xarray_module
+from .io.layout import FIELDS_NC, frame_path
+from .io.netcdf import FieldsDataset
+from .io.record import Layout
 from .model.grid import Grid
 from .physics.homogeneous import steady_state as _steady_state
 from .physics.params import make_parameters
 from .run.band import BandTracker
 from .run.directory import run_case as _run_into
-from .run.files import history_columns
+from .run.files import dataset_layout, frame_row, history_columns
 from .run.frames import Frame
 from .run.outcome import RunOutcome
 from .run.simulation import Simulation
@@ -143,6 +148,7 @@ class Run:
     column (``docs/model.md``, "Band observables"), one entry per frame;
     ``band`` is the band's life (``summary.json["band"]``); ``y`` the cell
     centres.  ``out_dir`` is the run directory, or None for a run in memory.
+    :meth:`to_xarray` is the run's ``fields.nc`` as an ``xarray.Dataset``.
     """
 
     case: Case
@@ -154,6 +160,7 @@ class Run:
     out_dir: Path | None = None
     outcome: RunOutcome | None = None
     _frames: list[Frame] | None = field(default=None, repr=False)
+    _layout: Layout | None = field(default=None, repr=False)
 
     @property
     def finished(self) -> bool:
@@ -184,6 +191,26 @@ class Run:
                 raise KeyError(f"no field {name!r}; the fields are {', '.join(mesh.cell_data)}")
             rows.append(np.asarray(mesh.cell_data[name][0], dtype=float))
         return np.array(rows)
+
+    def to_xarray(self) -> Any:
+        """The run's ``fields.nc`` as an ``xarray.Dataset`` in memory: every frame's fields over
+        ``(strain, y)`` and its columns over ``strain``, with the file's units and attributes.
+
+        A run in memory gives the Dataset its ``fields.nc`` would hold (its frames are written
+        to a scratch file and read back).  ``ImportError`` naming the ``[data]`` extra without
+        xarray.
+        """
+        if self.outcome is not None:
+            return self.outcome.to_xarray()
+        xarray_module()  # (before anything is written)
+        if not self._frames or self._layout is None:
+            raise ValueError("the run saved no frame: it has no Dataset")
+        with tempfile.TemporaryDirectory(prefix="shearband-") as scratch:
+            path = Path(scratch) / FIELDS_NC
+            store = FieldsDataset(path, self._layout)
+            for frame in self._frames:
+                store.append(frame_row(frame), frame.fields)
+            return open_dataset(path)
 
 
 def _history(frames: Sequence[Frame]) -> dict[str, np.ndarray]:
@@ -248,6 +275,7 @@ def _run_in_memory(case: Case) -> Run:
     frames, band = FrameCollector(), BandTracker()
     steady = [SteadyTracker()] if wants_steady(sim.schedule) else []  # (numerics.stop_when_steady)
     result = sim.run([*steady, frames, band])
+    layout = dataset_layout(case, sim.output_grid.faces, frames.frames[0], len(sim.times)) if frames.frames else None
     return Run(
         case,
         result.status,
@@ -256,6 +284,7 @@ def _run_in_memory(case: Case) -> Run:
         sim.output_grid.centres,
         result.reason,
         _frames=frames.frames,
+        _layout=layout,
     )
 
 

@@ -69,6 +69,63 @@ def test_memory_and_directory_runs_agree(tmp_path):
         memory.field("nope")
 
 
+def test_to_xarray_is_fields_nc_for_a_run_in_memory_too(tmp_path):
+    """Run.to_xarray(): the Dataset of the run's fields.nc; a run in memory gives the same one
+    (values, coordinates, attributes: identical) as the same run into a directory."""
+    xr = pytest.importorskip("xarray")
+    case = shearband.load_case(ROOT / "cases" / "sand_localizing.toml", SHORT)
+    memory, disk = shearband.run_case(case), shearband.run_case(case, out=tmp_path / "run")
+    ds = memory.to_xarray()
+    assert ds.identical(disk.to_xarray())
+    assert ds.identical(xr.open_dataset(tmp_path / "run" / "fields.nc", decode_times=False).load())
+    np.testing.assert_array_equal(ds["chi"].values, memory.field("chi"))
+    np.testing.assert_array_equal(ds["strain"].values, memory.strain)
+    for name, column in memory.history.items():
+        np.testing.assert_array_equal(ds[name].values.astype(float), column.astype(float), err_msg=name)
+    assert ds.attrs["Conventions"] == "CF-1.10" and ds["y"].attrs["model_units"] == "grain_diameter"
+
+
+def test_sweep_result_to_xarray_and_to_dataframe(tmp_path):
+    """SweepResult.to_xarray() is sweep.nc; to_dataframe() its table of observables, one row per
+    point and extract strain, band a nullable boolean, text as strings (an empty reason too)."""
+    pytest.importorskip("xarray")
+    swept = shearband.run_sweep(
+        ROOT / "cases" / "sweeps" / "band_life.toml",
+        tmp_path / "sweep",
+        overrides=["loading.strain=0.004", "output.every=0.002", "layer.cells=30"],
+    )
+    assert swept.exit_code == 0
+    ds = swept.to_xarray()
+    assert ds["tapping_preset"].values.tolist() == ["off", "on"] and ds.sizes["strain"] == 1
+    table = swept.to_dataframe()
+    assert list(table.index.names) == ["tapping_preset", "strain"] and len(table) == 2
+    assert str(table["band"].dtype) == "boolean" and str(table["band_count"].dtype) == "Int64"
+    assert table["reason"].tolist() == ["", ""] and table["status"].tolist() == ["finished"] * 2
+    assert "chi" not in table.columns and "y" not in table.index.names
+    np.testing.assert_array_equal(table["stress"].values, ds["stress"].values.ravel())
+
+
+@pytest.mark.parametrize("call", ["run", "sweep_xarray", "sweep_dataframe", "outcome"])
+def test_without_xarray_one_import_error_names_the_extra(tmp_path, monkeypatch, call):
+    import sys
+
+    from shearband.run.outcome import RunOutcome
+    from shearband.sweep.result import SweepResult
+
+    monkeypatch.setitem(sys.modules, "xarray", None)  # (import xarray raises ImportError)
+    sweep = SweepResult(tmp_path, tmp_path / "sweep.csv", ())
+    calls = {
+        "run": lambda: shearband.run_case(shearband.load_case(ROOT / "cases" / "sand_localizing.toml", SHORT)),
+        "sweep_xarray": sweep.to_xarray,
+        "sweep_dataframe": sweep.to_dataframe,
+        "outcome": lambda: RunOutcome("finished", 0, tmp_path, 0, None, 0.0).to_xarray(),  # type: ignore[arg-type]
+    }
+    target = calls[call]() if call == "run" else None
+    with pytest.raises(ImportError, match=r"shearband\[data\]") as caught:
+        target.to_xarray() if target is not None else calls[call]()
+    assert "\n" not in str(caught.value)
+
+
 def test_a_stopped_run_returns_what_it_computed():
     """A run that cannot go on (forward Euler far above its limit) is a result, not an exception."""
     case = shearband.load_case(

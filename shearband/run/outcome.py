@@ -5,7 +5,8 @@
 tracker writes its files ends it as the stop :func:`output_failure` makes
 of it, which names the user's file.  :func:`~shearband.run.directory.run_case`
 returns a :class:`RunOutcome`: how the run ended as the command line tells
-it (exit code, message, warnings), and where its files are.
+it (exit code, message, warnings), and where its files are
+(:meth:`RunOutcome.to_xarray`: ``fields.nc`` as an ``xarray.Dataset``).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 from ..errors import OutputFailed, SolverStopped
 from ..io.atomic import user_path
 from ..io.history import read_history
+from ..io.labelled import open_dataset
 from ..io.layout import CHECKPOINT, FIELDS_NC, HISTORY, KYMOGRAPH, PVD, SUMMARY, frame_path, read_summary
 from ..solvers.controller import SolverState
 
@@ -144,3 +146,8 @@ class RunOutcome:
     def summary(self) -> dict[str, Any] | None:
         """``summary.json`` (None if it could not be written)."""
         return read_summary(self.out_dir)
+
+    def to_xarray(self) -> Any:
+        """``fields.nc`` as an ``xarray.Dataset`` in memory (``ImportError`` naming the ``[data]``
+        extra without xarray)."""
+        return open_dataset(self.dataset_path)

@@ -3,7 +3,8 @@
 :class:`SweepResult` is the value of :func:`~shearband.sweep.execute.run_sweep`:
 one :class:`PointOutcome` per point (in the plan's order), the path of
 ``sweep.csv``, the signal that stopped the sweep (if any) and the exit code
-the command line gives for it.  A :class:`SweepReporter` is told each event
+the command line gives for it; :meth:`SweepResult.to_xarray` and
+:meth:`SweepResult.to_dataframe` read ``sweep.nc`` (the ``[data]`` extra).  A :class:`SweepReporter` is told each event
 (the default tells nobody: the library prints nothing; the command line
 passes :class:`~shearband.sweep.report.ConsoleReporter`).
 """
@@ -12,6 +13,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+from ..io.labelled import open_dataset
+from ..io.layout import SWEEP_DATASET
 
 #: Statuses of a point that has run to an end (the others: ``interrupted``, ``pending``).
 ENDED = ("finished", "stopped", "failed")
@@ -61,6 +66,33 @@ class SweepResult:
     points: tuple[PointOutcome, ...]
     signal: int | None = None
     workers: int = 1
+
+    @property
+    def dataset(self) -> Path:
+        """``sweep.nc``."""
+        return self.directory / SWEEP_DATASET
+
+    def to_xarray(self) -> Any:
+        """``sweep.nc`` as an ``xarray.Dataset`` (in memory): the observables over the swept keys'
+        dimensions (``loading_q``, ``tapping_preset``, ...) and ``strain``, the profiles over ``y``.
+
+        ``ImportError`` naming the ``[data]`` extra without xarray.
+        """
+        return open_dataset(self.dataset)
+
+    def to_dataframe(self) -> Any:
+        """``sweep.nc`` without its profiles as a ``pandas.DataFrame``: one row per point and
+        extract strain, indexed by the swept keys' dimensions and ``strain`` (a point's own values
+        repeated on its rows); ``band`` a nullable boolean, ``band_count`` a nullable integer (NA:
+        no value), the text columns strings (``reason`` ``""`` where there is none).
+
+        ``ImportError`` naming the ``[data]`` extra without xarray (which brings pandas).
+        """
+        ds = self.to_xarray()
+        table = ds.drop_dims("y") if "y" in ds.dims else ds
+        frame = table.to_dataframe()
+        kinds = {"band": "boolean", "band_count": "Int64"}
+        return frame.astype({name: kind for name, kind in kinds.items() if name in frame.columns})
 
     @property
     def done(self) -> int:
