@@ -167,3 +167,43 @@ def test_frame_scalars_and_timestep_of_a_writer(tmp_path):
     with pytest.raises(ValueError, match="timestep"):
         writer.write_frame(2, 7.0, 0.007, 0.7, {"chi": np.zeros(3)}, timestep=float("inf"))
     assert writer.n_frames == 2
+
+
+#: Opens a file in pvbatch as a user does (File > Open, Apply) and says what it is coloured by.
+APPLY = """
+import sys
+from paraview import simple as pv
+for path in sys.argv[1:]:
+    reader = pv.OpenDataFile(path)
+    view = pv.CreateRenderView()
+    display = pv.Show(reader, view)  # what Apply does: show with the file's active scalars
+    print("COLOUR", path, repr(list(display.ColorArrayName)))
+    print("BOUNDS", path, repr(reader.GetDataInformation().GetBounds()))
+"""
+
+
+def _pvbatch() -> list[str] | None:
+    from shearband.cli.view import display_prefix, paraview_tools
+
+    tools = paraview_tools()
+    prefix = display_prefix(tools) if tools["pvbatch"] else None
+    return None if prefix is None else [*prefix, str(tools["pvbatch"])]
+
+
+@pytest.mark.system
+@pytest.mark.skipif(_pvbatch() is None, reason="ParaView's pvbatch (and a display or xvfb-run) not installed")
+def test_paraview_colours_the_frames_and_the_kymograph_on_apply(out, tmp_path):
+    """Opened in ParaView and applied, fields.pvd is coloured by chi (not Solid Color), and so is
+    kymograph.vtr, whose x spans 0.8 times the layer's thickness (not a sliver of strain)."""
+    import subprocess
+
+    script = tmp_path / "apply.py"
+    script.write_text(APPLY)
+    command = [*(_pvbatch() or []), str(script), str(out / "fields.pvd"), str(out / "kymograph.vtr")]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    said = {tuple(line.split(" ", 2)[:2]): eval(line.split(" ", 2)[2]) for line in done.stdout.splitlines()}
+    assert said[("COLOUR", str(out / "fields.pvd"))] == ["CELLS", "chi"]
+    assert said[("COLOUR", str(out / "kymograph.vtr"))] == ["POINTS", "chi"]
+    x0, x1, y0, y1 = said[("BOUNDS", str(out / "kymograph.vtr"))][:4]
+    assert x1 - x0 == pytest.approx(0.8 * WIDTH, rel=1e-12) and (y0, y1) == pytest.approx((0.25, WIDTH - 0.25))
