@@ -52,7 +52,7 @@ def test_values_equal_the_store(tmp_path: Path) -> None:
     np.testing.assert_array_equal(grid_values(grid, "time")[:, 0], [store_values(k)["time"] for k in range(5)])
     assert "q" not in grid.point_data
     assert int(np.asarray(grid.field_data["run_frames"])[0]) == 5
-    assert grid.point_data.active_scalars_name == "chi"
+    assert grid.active_scalars_name == "chi"
 
 
 def test_its_strain_axis_is_scaled_to_the_layer_s_aspect(tmp_path: Path) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 from sweep_helpers import BASE, history, table, write
 
 from shearband.cli import main
-from shearband.physics.observables import MISSING_COLUMNS
+from shearband.physics.observables import MISSING_COLUMNS, UNDEFINED_AT_REST
 from shearband.sweep.table import HISTORY_OBSERVABLES, OBSERVABLES, _cell, _history_cell
 
 
@@ -32,9 +32,10 @@ def test_sweep_rows_with_and_without_a_band(tmp_path: Path) -> None:
     assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
     uniform, banded = table(out)
     assert uniform["band"] == "false" and uniform["band_count"] == "0"
-    for column in MISSING_COLUMNS & set(uniform):
+    for column in (MISSING_COLUMNS - set(UNDEFINED_AT_REST)) & set(uniform):
         assert uniform[column] == "", column
-    assert float(uniform["band_contrast"]) == 1.0
+    assert float(uniform["band_contrast"]) == 1.0  # (it flows: contrast and participation are defined)
+    assert float(uniform["participation_width"]) == 100.0
     assert banded["band"] == "true" and int(banded["band_count"]) >= 1
     assert all(banded[c] != "" for c in MISSING_COLUMNS if c in banded)
     for row in (uniform, banded):
