@@ -101,13 +101,15 @@ def make_temp(target: Path) -> tuple[int, Path]:
     ext = ".vtu" if target.suffix == ".vtu" else ""
     for _ in range(100):
         tmp = target.parent / temp_name(target.name, ext)
+        _OWN_TEMPS.add(str(tmp))  # (named before it exists: a signal after os.open still removes it)
         try:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _OWN, 0o600)
         except FileExistsError:
+            _OWN_TEMPS.discard(str(tmp))
             continue
         except OSError as exc:  # cannot create a file in the directory: name the directory
+            _OWN_TEMPS.discard(str(tmp))
             raise type(exc)(exc.errno, exc.strerror or str(exc), str(target.parent)) from None
-        _OWN_TEMPS.add(str(tmp))
         return fd, tmp
     raise FileExistsError(errno.EEXIST, "no free temporary name", str(target.parent))
 
