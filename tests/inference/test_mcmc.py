@@ -19,6 +19,7 @@ from shearband.inference.spec import load_fit
 pytest.importorskip("emcee")
 
 
+@pytest.mark.slow
 def test_a_chain_from_the_optimum_writes_its_posterior(tmp_path, capsys):
     keys = ("material.eps1", "material.eps_a")
     parameters = {
@@ -26,9 +27,11 @@ def test_a_chain_from_the_optimum_writes_its_posterior(tmp_path, capsys):
         "material.eps_a": {"start": 0.12, "bounds": [0.01, 0.3]},
     }
     # (eps_a's optimum is narrow: eq:V4's misalignment term switches off at chi_c = 2 eps_a / epsZ;
-    # from (0.25, 0.12) least squares alone stops in a local minimum, so four starts)
-    method = {"name": "mcmc", "walkers": 8, "steps": 200, "burn": 50, "seed": 4, "min_ess": 50, "max_rhat": 1.1}
-    method["starts"] = 4
+    # from (0.25, 0.12) least squares alone stops in a local minimum, so twelve starts: with
+    # four, seeds 1-3 ended at the local one, eps1 ~ 0.54)
+    # (a chain long enough that R-hat < 1.1 holds for any random stream, not one seed's luck)
+    method = {"name": "mcmc", "walkers": 16, "steps": 600, "burn": 100, "seed": 4, "min_ess": 50, "max_rhat": 1.1}
+    method["starts"] = 12
     spec = load_fit(write_fit(tmp_path, tapping_sets("sand")[:1], parameters, method=method))
     spec = fill_with_model(spec, {k: TABLE_I[k] for k in keys}, 8)
     out = tmp_path / "out"
@@ -36,7 +39,7 @@ def test_a_chain_from_the_optimum_writes_its_posterior(tmp_path, capsys):
     assert "posterior" in capsys.readouterr().out
     fit = json.loads((out / "fit.json").read_text())
     assert fit["status"] == "converged" and fit["mcmc"]["converged"]
-    assert fit["mcmc"]["samples"] == 8 * 150 and fit["mcmc"]["evaluations"] == 8 * 201  # (and the start)
+    assert fit["mcmc"]["samples"] == 16 * 500 and fit["mcmc"]["evaluations"] == 16 * 601  # (and the start)
     for key in keys:
         entry = fit["parameters"][key]
         post = entry["posterior"]
@@ -46,7 +49,7 @@ def test_a_chain_from_the_optimum_writes_its_posterior(tmp_path, capsys):
         assert post["interval_95"][0] < TABLE_I[key] < post["interval_95"][1]
     with open(out / "chain.csv") as f:
         rows = list(csv.reader(f))
-    assert rows[0] == [*keys, "log_posterior"] and len(rows) == 1 + 8 * 150
+    assert rows[0] == [*keys, "log_posterior"] and len(rows) == 1 + 16 * 500
     assert (out / "corner.png").read_bytes()[:4] == b"\x89PNG"
 
 
