@@ -304,7 +304,10 @@ def output_problems(run_dir: Path) -> list[str]:
             break
         mesh = meshio.read(frame)
         arrays = {"points": mesh.points}
-        arrays.update({f"cell {k}": np.concatenate([np.ravel(b) for b in v]) for k, v in mesh.cell_data.items()})
+        cells = {k: np.concatenate([np.ravel(b) for b in v]) for k, v in mesh.cell_data.items()}
+        if "log10_q" in cells and "q" in cells:  # (NaN where q = 0: no rate to take the log of)
+            cells["log10_q"] = np.where(cells["q"] == 0.0, 0.0, cells["log10_q"])
+        arrays.update({f"cell {k}": v for k, v in cells.items()})
         # the frame's scalars as point arrays: NaN only where a value may be missing (no band, no theory)
         arrays.update(
             {f"point {k}": v for k, v in mesh.point_data.items() if not (k in MISSING_COLUMNS and np.all(np.isnan(v)))}

@@ -406,6 +406,7 @@ def _fake_paraview(monkeypatch, display: str | None) -> list:
     return started
 
 
+@pytest.mark.system
 def test_view_without_a_display_says_why_paraview_did_not_open(run_dir: Path, monkeypatch, capsys) -> None:
     started = _fake_paraview(monkeypatch, None)
     assert main(["view", str(run_dir)]) == 0
@@ -413,6 +414,7 @@ def test_view_without_a_display_says_why_paraview_did_not_open(run_dir: Path, mo
     assert not started and err.count("\n") == 0 and "no display" in err and "DISPLAY" in err
 
 
+@pytest.mark.system
 def test_opening_paraview_explains_its_welcome_dialog(run_dir: Path, monkeypatch, capsys) -> None:
     started = _fake_paraview(monkeypatch, ":0")
     assert main(["view", str(run_dir)]) == 0

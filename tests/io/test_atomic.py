@@ -24,6 +24,7 @@ def test_a_special_file_is_refused_and_left_alone(tmp_path: Path) -> None:
     assert os.listdir(tmp_path) == ["pipe"]  # no temporary file left
 
 
+@pytest.mark.system
 def test_homogeneous_out_onto_a_special_file_is_one_line_exit_2(tmp_path: Path) -> None:
     fifo = tmp_path / "pipe.csv"
     os.mkfifo(fifo)

@@ -289,6 +289,7 @@ def test_a_record_is_the_library_s(tmp_path: Path) -> None:
         assert bytes(theirs[: len(ours)]) == ours
 
 
+@pytest.mark.system
 def test_a_reader_never_sees_a_torn_record(tmp_path: Path) -> None:
     """xarray opening fields.nc again and again while a run appends to it: every record it
     sees is whole (chi > 0 in every cell, the strains increasing, the record's time and
@@ -298,11 +299,12 @@ def test_a_reader_never_sees_a_torn_record(tmp_path: Path) -> None:
     proc = _spawn(case, out)
     seen = 0
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 300  # (a first compile of the kernel included)
         while proc.poll() is None and time.monotonic() < deadline:
             try:
                 ds = xr.open_dataset(out / FIELDS_NC, decode_times=False, cache=False).load()
             except (OSError, ValueError, RuntimeError):  # not made yet, or mid-install
+                time.sleep(0.01)
                 continue
             n = ds.sizes["strain"]
             if n:
@@ -390,6 +392,7 @@ def _stop_after_frames(out: Path, proc: subprocess.Popen, signum: int, count: in
     proc.communicate(timeout=120)
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("signum", [signal.SIGKILL, pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
 def test_a_killed_or_interrupted_run_resumes_to_the_same_file(
     tmp_path: Path, slow_reference: Path, signum: int
@@ -408,6 +411,7 @@ def test_a_killed_or_interrupted_run_resumes_to_the_same_file(
     assert resumed.identical(whole)
 
 
+@pytest.mark.system
 def test_a_resume_refuses_a_torn_fields_nc_with_one_line(tmp_path: Path, slow_reference: Path) -> None:
     case = write_case(tmp_path, SLOW)
     out = tmp_path / "run"

@@ -146,6 +146,7 @@ def test_threads_above_one_run_the_threaded_variant(unlimited):
     assert calls == ["cell_pass_threaded", "cell_pass_threaded"]
 
 
+@pytest.mark.system
 def test_a_sweep_worker_s_share_of_the_cores_reaches_the_model():
     """A pool worker of a sweep with as many workers as cores (``worker_init(threads=1)``) sets its
     layers up on one thread, whatever they ask (in a child process: the limit holds for the rest

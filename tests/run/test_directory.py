@@ -82,6 +82,7 @@ def test_force_never_deletes_the_current_directory_or_above(tmp_path: Path, wher
     assert tree(out) == before
 
 
+@pytest.mark.system
 def test_empty_out_is_refused(tmp_path: Path, monkeypatch) -> None:
     case = write_case(tmp_path)
     work = tmp_path / "cwd"
@@ -116,6 +117,7 @@ def _wait_for_frames(out: Path, proc: subprocess.Popen, count: int = 2) -> None:
     raise AssertionError(f"the first run made no frames (exit {proc.poll()})")
 
 
+@pytest.mark.system
 def test_a_second_writer_is_refused_while_a_run_is_live(tmp_path: Path) -> None:
     case = write_case(tmp_path, SLOW)
     out = tmp_path / "run"
@@ -139,6 +141,7 @@ def test_a_second_writer_is_refused_while_a_run_is_live(tmp_path: Path) -> None:
     assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
 
 
+@pytest.mark.system
 def test_a_held_lock_refuses_a_run_in_another_process(tmp_path: Path, reference: Path) -> None:
     out = tmp_path / "run"
     shutil.copytree(reference, out)
@@ -269,6 +272,7 @@ def test_numerical_errors_in_the_solver_are_step_failures(
     assert data["status"] == "stopped" and data["resumable"] is False
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("stepper", ["bdf2", "crank_nicolson", "rodas4p"])
 def test_tiny_rate_is_a_named_stop_not_a_traceback(tmp_path: Path, stepper: str) -> None:
     """q = 1e-300 (steps of 1e292 overflowed the predictor of bdf2) is refused before anything runs:
@@ -308,6 +312,7 @@ def test_wall_time_limit_stops_resumably_and_the_resume_is_exact(tmp_path: Path,
     assert (out / FIELDS_NC).read_bytes() == (reference / FIELDS_NC).read_bytes()
 
 
+@pytest.mark.system
 def test_case_key_max_wall_and_the_absurd_step_warning(tmp_path: Path) -> None:
     text = SMALL.replace("[output]", "[numerics]\ndt_max = 1e-5\nmax_wall = 0.5\n\n[output]")
     result = cli("run", write_case(tmp_path, text), "--out", tmp_path / "run", "--quiet")

@@ -353,6 +353,7 @@ def test_a_corrupt_manifest_is_called_corrupt(finished: Path, tmp_path: Path, ca
     assert tree(out) == before
 
 
+@pytest.mark.system
 def test_a_dangling_link_out_is_one_clear_line(tmp_path: Path) -> None:
     out = tmp_path / "out"
     out.symlink_to(tmp_path / "nowhere")
@@ -362,6 +363,7 @@ def test_a_dangling_link_out_is_one_clear_line(tmp_path: Path) -> None:
     assert not (tmp_path / "nowhere").exists()
 
 
+@pytest.mark.system
 def test_an_over_long_path_component_is_exit_2_before_anything_runs(tmp_path: Path) -> None:
     out = tmp_path / ("x" * 300) / "run"
     result = cli("run", write_case(tmp_path), "--out", out)

@@ -109,8 +109,9 @@ def assert_consistent(out: Path, n_frames: int | None = None) -> int:
     for strain, name in entries:
         mesh = meshio.read(out / name)  # complete (a partial file does not parse)
         assert float(mesh.field_data["strain"][0]) == strain  # the series' time value is the strain
-        for array in mesh.cell_data.values():
-            assert np.all(np.isfinite(array[0]))
+        q = mesh.cell_data["q"][0]
+        for name, array in mesh.cell_data.items():  # (log10_q is NaN where q = 0: no rate to take the log of)
+            assert np.all(np.isfinite(array[0]) | ((name == "log10_q") & (q == 0.0))), name
     text = (out / "history.csv").read_text()
     assert text.endswith("\n")
     rows = history_rows(out)
@@ -198,6 +199,7 @@ def small_ref(tmp_path_factory) -> Path:
 
 
 # --- SIGKILL and resume --------------------------------------------------------------
+@pytest.mark.system
 def test_sigkill_then_resume_equals_uninterrupted_run(tmp_path: Path, big_ref: Path) -> None:
     case, out = write_case(tmp_path, BIG), tmp_path / "out"
     with spawn(case, out) as proc:
@@ -215,6 +217,7 @@ def test_sigkill_then_resume_equals_uninterrupted_run(tmp_path: Path, big_ref: P
     assert_same_run(out, big_ref)
 
 
+@pytest.mark.system
 def test_sigkill_after_a_checkpoint_between_frames_resumes_exactly(tmp_path: Path, big_ref: Path) -> None:
     """Freeze the run (SIGSTOP) until its checkpoint lies between two frames, then SIGKILL."""
     case, out = write_case(tmp_path, BIG + WALL), tmp_path / "out"
@@ -288,6 +291,7 @@ _SIGNALS = [
 ]
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("signum, code", [(s, 128 + s) for s in _SIGNALS], ids=[signal_name(s) for s in _SIGNALS])
 def test_signal_ends_the_run_cleanly_and_it_resumes(tmp_path: Path, big_ref: Path, signum, code) -> None:
     case, out = write_case(tmp_path, BIG), tmp_path / "out"
@@ -324,6 +328,7 @@ def test_a_signal_the_process_handles_itself_is_left_to_it() -> None:
     assert signal.SIGPIPE not in stop_signals() and signal.SIGQUIT not in stop_signals()
 
 
+@pytest.mark.system
 @pytest.mark.parametrize("stepper", ["bdf2", "scipy_bdf"])
 def test_signal_in_process_between_frames_resumes_exactly(tmp_path: Path, monkeypatch, stepper: str) -> None:
     """SIGINT in the middle of a step.  bdf2 keeps the last accepted step; scipy_bdf,
@@ -361,6 +366,7 @@ def test_signal_in_process_between_frames_resumes_exactly(tmp_path: Path, monkey
 
 
 # --- runs that cannot succeed ------------------------------------------------------------
+@pytest.mark.system
 def test_unstable_explicit_run_stops_with_named_reason(tmp_path: Path) -> None:
     """Forward Euler with a fixed step far above the diffusion limit blows up."""
     case = write_case(tmp_path, BIG + '\n[numerics]\nstepper = "forward_euler"\ndt = 0.5\n')
@@ -440,6 +446,7 @@ def test_non_finite_fields_stop_the_run_and_keep_the_last_good_frame(tmp_path: P
 
 
 # --- refused resumes ---------------------------------------------------------------
+@pytest.mark.system
 def test_resume_with_changed_case_file_is_refused(tmp_path: Path) -> None:
     case, out = write_case(tmp_path, SMALL), tmp_path / "out"
     assert main(["run", str(case), "--out", str(out), "--quiet"]) == 0

@@ -44,8 +44,11 @@ COLUMNS = [
 ]
 
 CASE = SMALL
-#: Columns that may be empty (no band, no theory at the band's rate): NaN when read.
+#: Columns that may be empty (no band, no theory at the band's rate, nothing flowing at frame 0):
+#: NaN when read.
 MAY_BE_EMPTY = {
+    "participation_width",
+    "band_contrast",
     "band_width",
     "band_flow_fraction",
     "band_rate",
@@ -222,6 +225,7 @@ def test_a_kymograph_that_cannot_be_written_is_a_warning_not_a_lost_run(tmp_path
     assert not (out / "kymograph.vtr").exists() and (out / "fields.nc").is_file()
 
 
+@pytest.mark.system
 def test_no_progress_bar_but_one_final_line_when_not_a_tty(tmp_path: Path) -> None:
     case, out = write_case(tmp_path), tmp_path / "out"
     result = cli("run", case, "--out", out, "--set", "output.every=0.01")
@@ -234,6 +238,7 @@ def test_no_progress_bar_but_one_final_line_when_not_a_tty(tmp_path: Path) -> No
 
 
 # --- existing directories ------------------------------------------------------------
+@pytest.mark.system
 def test_existing_directory_is_refused_and_untouched(finished) -> None:
     case, out = finished
     before = tree(out)
@@ -295,6 +300,7 @@ def test_check_refuses_a_bad_case(tmp_path: Path, capsys) -> None:
     assert_one_line_error(capsys.readouterr().err, str(case), "layer.cells")
 
 
+@pytest.mark.system
 def test_bad_case_in_a_fresh_process_is_one_line_exit_2_no_directory(tmp_path: Path) -> None:
     case = write_case(tmp_path, CASE.replace("cells = 40", "cels = 40"))
     out = tmp_path / "out"
@@ -324,6 +330,7 @@ def test_bad_case_is_one_line_exit_2_no_directory(tmp_path: Path, name: str, cap
     assert not out.exists()
 
 
+@pytest.mark.system
 def test_toml_syntax_error_names_the_file(tmp_path: Path) -> None:
     case = write_case(tmp_path, CASE.replace("q = 1e-3", "q = = 1e-3"))
     out = tmp_path / "out"
