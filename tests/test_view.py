@@ -161,6 +161,21 @@ def test_bad_run_directories_are_one_line_errors(tmp_path: Path, capsys) -> None
     assert err.count("\n") == 0 and "missing" in err and "not a run directory" in err
 
 
+def test_a_run_without_vtk_output_is_told_how_to_export_it(tmp_path: Path, capsys) -> None:
+    """A run with output.vtk = false has the store and no fields.pvd: view names the export
+    that writes it, and after `shearband export --vtk` it writes the state."""
+    out = tmp_path / "run"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(os, "fsync", lambda fd: None)
+        run_case(case_from_dict({**CASE, "output": {"every": 0.0025, "vtk": False}}), out)
+    assert main(["view", str(out), "--no-open"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "output.vtk = false" in err and f"shearband export {out} --vtk" in err
+    assert main(["export", str(out), "--vtk"]) == 0
+    assert main(["view", str(out), "--no-open"]) == 0
+    assert (out / "paraview_view.py").is_file()
+
+
 def test_a_strain_outside_the_run_is_refused(run_dir: Path, capsys) -> None:
     assert main(["view", str(run_dir), "--strain", "5", "--no-open"]) == 2
     err = capsys.readouterr().err.strip()

@@ -42,7 +42,7 @@ from ..io import atomic
 from ..io.history import read_history
 from ..io.kymograph import ASPECT, read_frame, read_kymograph, write_kymograph
 from ..io.kymograph import kymograph_scale as file_scale
-from ..io.layout import HISTORY, KYMOGRAPH, PVD, frame_entry
+from ..io.layout import FIELDS_NC, HISTORY, KYMOGRAPH, PVD, frame_entry
 from ..io.vtk import STRIP_WIDTH, read_pvd
 from .paraview_state import RESOLUTION
 
@@ -129,6 +129,11 @@ def prepare(run_dir: Path, strain: float | None = None) -> ViewSetup:
     try:
         entries, whole = read_pvd(pvd)
     except FileNotFoundError:
+        if (run_dir / FIELDS_NC).is_file():  # a run with output.vtk = false: the store, no frames
+            raise InputError(
+                f"no fields.pvd (a run with output.vtk = false): `shearband export {run_dir} --vtk` writes it",
+                source=str(run_dir),
+            ) from None
         raise InputError("no fields.pvd: not a run directory", source=str(run_dir)) from None
     except ValueError as exc:
         raise InputError(str(exc), source=str(pvd)) from None
