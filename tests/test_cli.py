@@ -134,6 +134,24 @@ def test_a_ctrl_c_before_the_command_starts_is_one_line(monkeypatch, capsys) -> 
     assert code == 130 and capsys.readouterr().err == "shearband: error: interrupted\n"
 
 
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_a_stop_signal_while_the_command_line_is_set_up_is_one_line(monkeypatch, capsys, signum) -> None:
+    """SIGTERM or SIGHUP while the command line imports its modules (here: while it builds its
+    parser) is held until the imports end, then ends the command: exit 128 + N, one line."""
+    import shearband.cli as cli
+
+    built = cli.build_parser
+
+    def signalled():
+        os.kill(os.getpid(), signum)
+        return built()
+
+    monkeypatch.setattr(cli, "build_parser", signalled)
+    assert main(["keys"]) == 128 + signum
+    assert capsys.readouterr().err == f"shearband: error: interrupted by {signal.Signals(signum).name}\n"
+    assert signal.getsignal(signum) is signal.SIG_DFL
+
+
 def _closed(stream: str, *args: str) -> subprocess.CompletedProcess:
     """``shearband ARGS`` started with its stdout (``>&-``) or stderr (``2>&-``) closed."""
     redirect = ">&-" if stream == "stdout" else "2>&-"

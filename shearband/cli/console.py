@@ -85,22 +85,26 @@ def stdout_named(command: str) -> Iterator[None]:
 
 @contextlib.contextmanager
 def interrupts_deferred() -> Iterator[None]:
-    """A Ctrl-C (SIGINT) while the command line imports its modules is held until they are imported,
-    then raised as ``KeyboardInterrupt`` (a signal that lands inside a C extension's import, numpy's,
-    turns into an ``ImportError`` there)."""
+    """A Ctrl-C (SIGINT), SIGTERM or SIGHUP while the command line imports its modules is held
+    until they are imported, then raised as ``KeyboardInterrupt`` or :class:`Signalled` (a signal
+    that lands inside a C extension's import, numpy's, turns into an ``ImportError`` there)."""
     if threading.current_thread() is not threading.main_thread() or (
         signal.getsignal(signal.SIGINT) is not signal.default_int_handler
     ):
         yield
         return
     held: list[int] = []
-    signal.signal(signal.SIGINT, lambda signum, _frame: held.append(signum))
+    others = [s for s in (signal.SIGTERM, signal.SIGHUP) if signal.getsignal(s) is signal.SIG_DFL]
+    previous = {s: signal.signal(s, lambda signum, _frame: held.append(signum)) for s in (signal.SIGINT, *others)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        for s, h in previous.items():
+            signal.signal(s, h)
     if held:
-        raise KeyboardInterrupt
+        if held[0] == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise Signalled(held[0])
 
 
 def drop_stdout() -> None:
