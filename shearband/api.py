@@ -53,6 +53,7 @@ from .run.directory import run_case as _run_into
 from .run.files import dataset_layout, frame_row, history_columns
 from .run.frames import Frame
 from .run.outcome import RunOutcome
+from .run.ownership import resume_overrides
 from .run.simulation import Simulation
 from .run.steady import SteadyTracker, wants_steady
 from .run.trackers import FrameCollector
@@ -242,7 +243,8 @@ def run_case(
     ``overrides``) or a case as a dict of sections (:func:`case_from_dict`).
     A run that stops (a solver failure, the wall-time limit) returns with
     ``status == "stopped"`` and what it computed; bad input or an unusable
-    directory raise :class:`~shearband.errors.InputError`.
+    directory raise :class:`~shearband.errors.InputError`.  A resume applies the
+    overrides the run was started with, as ``shearband run --resume`` does.
     """
     texts = _overrides(overrides)
     force, resume = _directory_modes(force, resume)
@@ -259,12 +261,14 @@ def run_case(
             raise ArgumentError(
                 f"must be a Case, a case file's name or a dict of sections, got {describe(case)}", source="case"
             )
+        if resume and directory is not None:  # (the overrides the run was started with, as --resume)
+            texts = resume_overrides(directory, texts)
         case = _load_case(str(_file_name(case, "case")), texts)
     elif texts:
         raise ArgumentError("apply to a case file; a Case is already resolved", source="overrides")
     if directory is None:
         return _run_in_memory(case)
-    outcome = _run_into(case, directory, force=force, resume=resume, max_wall=limit)
+    outcome = _run_into(case, directory, force=force, resume=resume, max_wall=limit, overrides=texts)
     history = read_history(outcome.history_path)
     y = Grid(case.layer.width, case.layer.cells).centres
     return Run(case, outcome.status, history, outcome.band, y, outcome.reason, directory, outcome)

@@ -144,6 +144,18 @@ def test_a_stopped_run_returns_what_it_computed():
     assert len(result.strain) >= 1 and np.isfinite(result.history["stress"]).all()
 
 
+def test_a_resume_applies_the_overrides_the_run_was_started_with(tmp_path):
+    """As ``shearband run --resume``: a run started with overrides and stopped by its wall-time
+    limit resumes from the case file alone (no overrides given), to the uninterrupted run's end."""
+    path, out = ROOT / "cases" / "sand_localizing.toml", tmp_path / "run"
+    stopped = shearband.run_case(path, out, overrides=SHORT, max_wall=1e-9)
+    assert stopped.status == "stopped"
+    resumed = shearband.run_case(path, out, resume=True)
+    whole = shearband.run_case(path, tmp_path / "whole", overrides=SHORT)
+    assert resumed.status == whole.status == "finished"
+    np.testing.assert_array_equal(resumed.history["stress"], whole.history["stress"])
+
+
 def test_bad_input_raises_one_line():
     with pytest.raises(InputError) as caught:
         shearband.load_case(ROOT / "cases" / "sand_localizing.toml", ["loading.q=-1"])
