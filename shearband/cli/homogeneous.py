@@ -18,6 +18,8 @@ from ..errors import InputError, one_line
 if TYPE_CHECKING:
     import numpy as np
 
+    from ..physics.params import Parameters
+
 
 def _parse_parameter(text: str) -> tuple[str, float]:
     name, sep, value = text.partition("=")
@@ -88,7 +90,7 @@ def _rates(args: argparse.Namespace, q0: float) -> list[float] | np.ndarray:
     return rates
 
 
-def _rows(q, p) -> Iterator[str]:
+def _rows(q: list[float] | np.ndarray, p: Parameters) -> Iterator[str]:
     """The CSV rows of ``homogeneous``, computed a chunk of rates at a time."""
     import numpy as np
 

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from .layer import Interrupted
+from .result import FitResult
 
 DESCRIPTION = """\
 Fit the free parameters of a fit file (material.xi0, tapping.theta, ... with bounds and
@@ -90,7 +91,7 @@ def main(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
-def summary_text(result) -> str:  # noqa: ANN001 - a FitResult
+def summary_text(result: FitResult) -> str:
     """The parameters and the chi-square, as the command prints them."""
     lines = [f"shearband: {result.out_dir}: fit {result.status} ({result.spec.model}, {result.spec.method.name})"]
     width = max(len(p.key) for p in result.spec.parameters)
