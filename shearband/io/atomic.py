@@ -121,6 +121,20 @@ def drop_temp(tmp: Path) -> None:
         os.unlink(tmp)
 
 
+@contextlib.contextmanager
+def dropped_on_failure(tmp: Path, target: Path) -> Iterator[None]:
+    """Remove the temporary file ``tmp`` if the block fails; an ``OSError`` is re-raised naming
+    ``target`` (a write error may carry no file name, or the temporary one)."""
+    try:
+        yield
+    except OSError as exc:
+        drop_temp(tmp)
+        raise named(exc, target) from None
+    except BaseException:
+        drop_temp(tmp)
+        raise
+
+
 def remove_own_temps() -> None:
     """Remove every temporary file this process made and did not move (at exit, on a signal)."""
     for name in list(_OWN_TEMPS):
@@ -230,14 +244,8 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, follow: boo
     target = writable_target(path, follow)
     fd, tmp = make_temp(target)
     os.close(fd)
-    try:
+    with dropped_on_failure(tmp, target):
         write_and_replace(tmp, data, target)
-    except OSError as exc:
-        drop_temp(tmp)
-        raise named(exc, target) from None
-    except BaseException:
-        drop_temp(tmp)
-        raise
 
 
 def write_at(target: Path, data: bytes, offset: int) -> None:
@@ -310,18 +318,12 @@ def atomic_text_stream(path: str | os.PathLike[str]) -> Iterator[io.TextIOBase]:
     target = writable_target(path)
     mode = _existing_mode(target)
     fd, tmp = make_temp(target)
-    try:
+    with dropped_on_failure(tmp, target):
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
             yield handle
             handle.flush()
             os.fsync(handle.fileno())
         _install(tmp, target, mode)
-    except OSError as exc:
-        drop_temp(tmp)
-        raise named(exc, target) from None
-    except BaseException:
-        drop_temp(tmp)
-        raise
 
 
 def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, follow: bool = True) -> None:

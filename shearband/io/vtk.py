@@ -367,15 +367,9 @@ class FieldWriter:
         """Write one frame file atomically; returns its bytes."""
         fd, tmp = atomic.make_temp(target)
         os.close(fd)
-        try:
+        with atomic.dropped_on_failure(tmp, target):
             data = self._vtu_bytes(tmp, mesh, fields)
             atomic.write_and_replace(tmp, data, target)
-        except OSError as exc:  # (a write error may carry no file name, or the temporary one)
-            atomic.drop_temp(tmp)
-            raise atomic.named(exc, target) from None
-        except BaseException:
-            atomic.drop_temp(tmp)
-            raise
         return data
 
     @staticmethod
