@@ -200,7 +200,10 @@ def test_paraview_colours_the_frames_and_the_kymograph_on_apply(out, tmp_path):
     script = tmp_path / "apply.py"
     script.write_text(APPLY)
     command = [*(_pvbatch() or []), str(script), str(out / "fields.pvd"), str(out / "kymograph.vtr")]
-    done = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
+    for _ in range(2):  # (a second try where Xvfb was not up in time on a loaded machine)
+        done = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
+        if done.returncode == 0 or "OpenGLRenderWindow" not in done.stderr:
+            break
     assert done.returncode == 0, done.stderr[-2000:]
     said = {tuple(line.split(" ", 2)[:2]): eval(line.split(" ", 2)[2]) for line in done.stdout.splitlines()}
     assert said[("COLOUR", str(out / "fields.pvd"))] == ["CELLS", "chi"]
