@@ -176,6 +176,30 @@ def test_a_run_without_vtk_output_is_told_how_to_export_it(tmp_path: Path, capsy
     assert (out / "paraview_view.py").is_file()
 
 
+def test_pvbatch_that_aborts_opening_its_window_is_started_once_more(tmp_path: Path, monkeypatch) -> None:
+    """An abort inside vtkXOpenGLRenderWindow (the X server not up yet) is retried once; any other
+    failure is reported at once, with pvbatch's last line."""
+    png, calls = tmp_path / "s.png", []
+    tools = {"pvbatch": "/usr/bin/pvbatch", "xvfb-run": "/usr/bin/xvfb-run"}
+    aborted = "5 vtkXOpenGLRenderWindow::WindowInitialize() + 37\nAborted"
+
+    def fake_run(command, **_):
+        calls.append(command)
+        if len(calls) == 2:
+            png.write_bytes(b"\x89PNG")
+            return subprocess.CompletedProcess(command, 0, "", "")
+        return subprocess.CompletedProcess(command, 134, "", aborted)
+
+    monkeypatch.setattr(view.subprocess, "run", fake_run)
+    assert view.render_paraview(tmp_path / "v.py", png, tools) is None and len(calls) == 2
+    calls.clear()
+    png.unlink()
+    monkeypatch.setattr(
+        view.subprocess, "run", lambda c, **_: calls.append(c) or subprocess.CompletedProcess(c, 1, "", "bad")
+    )
+    assert view.render_paraview(tmp_path / "v.py", png, tools) == "pvbatch exited with 1: bad" and len(calls) == 1
+
+
 def test_a_strain_outside_the_run_is_refused(run_dir: Path, capsys) -> None:
     assert main(["view", str(run_dir), "--strain", "5", "--no-open"]) == 2
     err = capsys.readouterr().err.strip()

@@ -337,14 +337,20 @@ def render_screenshot(
 def render_paraview(
     script: Path, png: Path, tools: dict[str, str | None], size: tuple[int, int] = RESOLUTION
 ) -> str | None:
-    """Render with pvbatch into ``png`` (a new path); None if done, else why not (one line)."""
+    """Render with pvbatch into ``png`` (a new path); None if done, else why not (one line).
+
+    A pvbatch that aborts while it opens its window (an X server from xvfb-run not up in time
+    on a loaded machine) is started once more."""
     command = batch_command(script, png, tools, size)
     if command is None:
         return "pvbatch (or, without a display, xvfb-run) not found"
-    try:
-        done = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"pvbatch failed ({type(exc).__name__})"
+    for _ in range(2):
+        try:
+            done = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return f"pvbatch failed ({type(exc).__name__})"
+        if done.returncode == 0 or "OpenGLRenderWindow" not in done.stderr:
+            break
     if done.returncode != 0 or not png.is_file():
         last = (done.stderr.strip().splitlines() or ["no output"])[-1]
         return f"pvbatch exited with {done.returncode}: {last}"
