@@ -5,7 +5,7 @@ Sand without tapping, the thickness change relative to the lowest rate at 20 rat
 new noise draw (seeded), fitted from the truth.  Least squares: 200 data sets, free
 xi0 and eps_a, the interval ``v +- t sigma`` with the covariance scaled by the reduced
 chi-square.  MCMC: 40 data sets, free eps1 and eps_a (the parameters of eq:V4 alone:
-each of the 32 000 samples of a chain costs eq:V4 at the steady state kept for the
+each of the 48 000 samples of a chain costs eq:V4 at the steady state kept for the
 other parameters, not a root search), the 2.5-97.5 percentile interval, each chain
 converged (ArviZ's R-hat <= 1.01, ESS >= 400).  With 200 (40) data sets a true
 coverage of 95 % falls in 90-99 % with probability 0.998 (0.93).  Slow tier: some
@@ -41,6 +41,7 @@ def coverage(tmp_path, keys, bounds, sets, seed, method=None):
         assert result.converged, result.message
         interval = result.posterior.interval if result.posterior is not None else result.uncertainty.interval
         hits += [interval[i, 0] <= truth[k] <= interval[i, 1] for i, k in enumerate(keys)]
+    print(f"coverage of {', '.join(keys)} over {sets} data sets: {hits / sets}")  # (docs/fitting.md)
     return hits / sets
 
 
@@ -51,6 +52,7 @@ def test_least_squares_intervals_cover_the_truth(tmp_path):
 
 def test_mcmc_intervals_cover_the_truth(tmp_path):
     pytest.importorskip("emcee")
-    method = {"name": "mcmc", "walkers": 16, "steps": 2000, "burn": 400, "seed": 3}
+    # (3000 steps: at 2000 one chain of the 40 ended at R-hat 1.011)
+    method = {"name": "mcmc", "walkers": 16, "steps": 3000, "burn": 600, "seed": 3}
     fractions = coverage(tmp_path, ("material.eps1", "material.eps_a"), ([0.05, 1.0], [0.01, 0.3]), 40, 27, method)
     assert np.all((fractions >= 0.90) & (fractions <= 0.99)), fractions
