@@ -25,6 +25,15 @@ def one_line(text: object) -> str:
     return " ".join(s.splitlines()) if ("\n" in s or "\r" in s) else s
 
 
+def import_failure(module: str, extra: str, error: ImportError) -> str:
+    """The one line said when ``module``, of the package's ``[extra]``, cannot be imported: not
+    installed, or installed and failing with its own error (a library it loads missing, say)."""
+    install = f"pip install 'shearband[{extra}]'"
+    if isinstance(error, ModuleNotFoundError) and error.name == module:
+        return f"{module} is not installed ({install})"
+    return f"{module} cannot be imported ({type(error).__name__}: {one_line(error)}; it comes with {install})"
+
+
 class ShearbandError(Exception):
     """Base class: an error with a one-line message and an exit code."""
 

@@ -1,7 +1,8 @@
 """The package's metadata: what each install brings, the oldest versions CI proves, the files beside it.
 
-``pip install shearband`` brings the solver and its writers; the FiPy backend,
-the figures and the Dask cluster are extras.  Every lower bound in
+``pip install shearband`` brings the solver and its writers; the FiPy backend, the figures, the
+renderer and the Dask cluster are extras, and every message that names an
+extra names one that brings what it asks for.  Every lower bound in
 ``pyproject.toml`` is pinned in ``.ci/min-constraints.txt``, with which
 ``.ci/run`` installs the package a second time and runs the suite.
 """
@@ -197,7 +198,9 @@ def test_every_lazy_import_is_in_an_extra():
     "extra, brings",
     [
         ("fipy", {"fipy"}),
-        ("viz", {"matplotlib", "pyvista"}),
+        ("viz", {"matplotlib"}),
+        ("render", {"pyvista"}),
+        ("data", {"xarray", "matplotlib"}),
         ("dask", {"distributed"}),
         ("cvode", {"scikit-sundae"}),
         ("fit", {"emcee", "arviz"}),
@@ -207,6 +210,39 @@ def test_the_heavy_packages_are_extras(extra, brings):
     """FiPy, the plotting stack, Dask and scikit-sundae are not in the base install but in their extra."""
     assert not brings & resolved()
     assert brings <= resolved(extra)
+
+
+def test_the_figures_need_no_vtk():
+    """``[viz]`` is matplotlib alone: pyvista (and the VTK it brings) is ``[render]``'s."""
+    assert resolved("viz") - resolved() == {"matplotlib"}
+    assert "pyvista" not in resolved("data")
+
+
+#: Where the package, its scripts and its pages name extras (``pip install 'shearband[NAME]'``, ``".[NAME]"``).
+NAMED_IN = [*PACKAGE.rglob("*.py"), *(ROOT / "postprocess").glob("*.py"), ROOT / "README.md"]
+NAMED_IN += [*(ROOT / "docs").glob("*.md"), *(ROOT / "postprocess").glob("*.md")]
+
+
+def test_every_extra_named_in_a_message_or_page_exists():
+    named = {
+        (path.name, extra)
+        for path in NAMED_IN
+        for group in re.findall(r"(?:shearband|\.)\[([a-z,]+)\]", path.read_text())
+        for extra in group.split(",")
+    }
+    assert {extra for _, extra in named} >= {"data", "fipy", "test", "viz"}, "the search finds nothing"
+    unknown = sorted((where, extra) for where, extra in named if extra not in PYPROJECT["optional-dependencies"])
+    assert not unknown
+
+
+def test_the_extras_the_import_messages_name_bring_the_modules():
+    """xarray's message names ``[data]`` (xarray, and matplotlib for ``.plot()``); the renderer's
+    names ``[render]`` (pyvista)."""
+    from shearband.cli import view
+    from shearband.io import labelled
+
+    assert {"xarray", "matplotlib"} <= resolved(labelled.EXTRA)
+    assert {"pyvista"} <= resolved(view.RENDER_EXTRA)
 
 
 def test_all_and_test_bring_every_extra():
@@ -274,3 +310,66 @@ def test_the_paraview_state_ships_with_the_package_and_imports_paraview_only_ins
     eager, lazy = imports(PACKAGE / "cli" / "paraview_state.py")
     assert name == state.__name__ and "paraview" not in third_party(eager) and "paraview" in third_party(lazy)
     assert resources.files("shearband.cli").joinpath(view.STATE).is_file()
+
+
+# --- a failing optional import -----------------------------------------------------------------
+
+
+def failing_import(monkeypatch, module: str, error: ImportError) -> None:
+    """``import module`` raises ``error`` (as a module that is installed but cannot load would)."""
+    import builtins
+
+    real_import = builtins.__import__
+
+    def fail(name, *args, **kwargs):
+        if name == module or name.startswith(f"{module}."):
+            raise error
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.delitem(sys.modules, module, raising=False)
+    monkeypatch.setattr(builtins, "__import__", fail)
+
+
+def test_an_import_failure_says_not_installed_only_when_the_module_is_missing() -> None:
+    from shearband.errors import import_failure
+
+    missing = ModuleNotFoundError("No module named 'pyvista'", name="pyvista")
+    assert import_failure("pyvista", "render", missing) == "pyvista is not installed (pip install 'shearband[render]')"
+    inner = ModuleNotFoundError("No module named 'vtkmodules'", name="vtkmodules")
+    line = import_failure("pyvista", "render", inner)
+    assert line.startswith("pyvista cannot be imported (ModuleNotFoundError: No module named 'vtkmodules'")
+    broken = import_failure("xarray", "data", ImportError("libfoo.so: cannot open\nshared object"))
+    assert "\n" not in broken and "libfoo.so: cannot open shared object" in broken and "shearband[data]" in broken
+
+
+def test_xarray_failing_to_import_is_named_with_its_own_error(monkeypatch) -> None:
+    from shearband.io import labelled
+
+    failing_import(monkeypatch, "xarray", ImportError("libX11 missing"))
+    with pytest.raises(ImportError) as caught:
+        labelled.xarray_module()
+    text = str(caught.value)
+    assert "libX11 missing" in text and "not installed" not in text and "pip install 'shearband[data]'" in text
+
+
+def test_pyvista_failing_to_import_is_named_with_its_own_error(monkeypatch, tmp_path: Path, capsys) -> None:
+    """``shearband view --screenshot`` without ParaView and with a pyvista whose VTK cannot load:
+    one line that carries VTK's error and the ``[render]`` extra, and no image."""
+    from shearband.case.validation import case_from_dict
+    from shearband.cli import main, view
+    from shearband.run.directory import run_case
+
+    case = {
+        "layer": {"width": 10.0, "cells": 10},
+        "loading": {"q": 1e-3, "strain": 0.002},
+        "initial": {"chi": 0.1, "perturbation": 0.1, "center": 5.0, "width": 2.0},
+        "output": {"every": 0.001},
+    }
+    assert run_case(case_from_dict(case), tmp_path / "run").status == "finished"
+    monkeypatch.setattr(view.shutil, "which", lambda name: None)
+    failing_import(monkeypatch, "pyvista", ImportError("libX11 missing"))
+    assert main(["view", str(tmp_path / "run"), "--screenshot", str(tmp_path / "x.png")]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()[-1:]
+    assert line.startswith("shearband: error: --screenshot: cannot render: ")
+    assert "pyvista cannot be imported (ImportError: libX11 missing" in line and "shearband[render]" in line
+    assert not (tmp_path / "x.png").exists()

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, import_failure
 from ..io import atomic
 from ..io.history import read_history
 from ..io.kymograph import ASPECT, read_frame, read_kymograph, write_kymograph
@@ -48,6 +48,8 @@ from .paraview_state import RESOLUTION
 
 #: The state's file name, beside the run's files.
 SCRIPT = "paraview_view.py"
+#: The extra that installs pyvista (and VTK), the renderer where ParaView is missing.
+RENDER_EXTRA = "render"
 #: The state's code, package data beside this module (the run's settings are appended to it).
 STATE = "paraview_state.py"
 #: Decades of ``log10_q`` the colour range spans at most (below: the low colour).
@@ -313,8 +315,7 @@ def render_screenshot(
                 render_pyvista(setup, tmp, size)
             except ImportError as exc:
                 raise InputError(
-                    f"cannot render: {why}, and pyvista cannot be imported ({exc}; pip install 'shearband[viz]')",
-                    source="--screenshot",
+                    f"cannot render: {why}, and {import_failure('pyvista', RENDER_EXTRA, exc)}", source="--screenshot"
                 ) from None
             how = f"pyvista, off screen: {why}"
         if not _is_png(tmp) or tmp.stat().st_size == 0:

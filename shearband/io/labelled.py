@@ -2,8 +2,9 @@
 
 :func:`open_dataset` reads ``fields.nc`` or ``sweep.nc`` into memory (the
 file closed after), as ``xarray.open_dataset`` reads it: the same variables,
-coordinates and attributes, NaN where a value is missing.  Without xarray it
-raises one :class:`ImportError` that names the extra.
+coordinates and attributes, NaN where a value is missing.  Without xarray, or
+with one that fails to import, it raises one :class:`ImportError` that names
+the extra (and carries the failure's own text).
 """
 
 from __future__ import annotations
@@ -12,18 +13,20 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-#: What to install for :func:`open_dataset`.
-EXTRA = "pip install 'shearband[data]'"
+from ..errors import import_failure
+
+#: The extra that installs xarray (with pandas, and matplotlib for its ``.plot()``).
+EXTRA = "data"
 
 
 def xarray_module() -> Any:
-    """The xarray module; ``ImportError`` naming the ``[data]`` extra if it is not installed."""
+    """The xarray module; ``ImportError`` naming the ``[data]`` extra if it cannot be imported."""
     try:
         with warnings.catch_warnings():  # (its netCDF4 and cftime built against another numpy)
             warnings.filterwarnings("ignore", message="numpy.ndarray size changed", category=RuntimeWarning)
             import xarray
     except ImportError as exc:
-        raise ImportError(f"xarray is not installed ({exc}): {EXTRA} for xarray and pandas") from None
+        raise ImportError(import_failure("xarray", EXTRA, exc)) from None
     return xarray
 
 
