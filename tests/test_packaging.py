@@ -1,6 +1,7 @@
 """The package's metadata: what each install brings, the oldest versions CI proves, the files beside it.
 
-``pip install shearband`` brings the solver and its writers; the FiPy backend, the figures, the
+``pip install shearband`` brings the solver and its writers and the case files
+of ``cases/`` (as ``shearband.cases``); the FiPy backend, the figures, the
 renderer and the Dask cluster are extras, and every message that names an
 extra names one that brings what it asks for.  Every lower bound in
 ``pyproject.toml`` is pinned in ``.ci/min-constraints.txt``, with which
@@ -23,6 +24,7 @@ import shearband
 
 ROOT = Path(__file__).resolve().parent.parent
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+SETUPTOOLS = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
 CONSTRAINTS = ROOT / ".ci" / "min-constraints.txt"
 PACKAGE = ROOT / "shearband"
 
@@ -310,6 +312,48 @@ def test_the_paraview_state_ships_with_the_package_and_imports_paraview_only_ins
     eager, lazy = imports(PACKAGE / "cli" / "paraview_state.py")
     assert name == state.__name__ and "paraview" not in third_party(eager) and "paraview" in third_party(lazy)
     assert resources.files("shearband.cli").joinpath(view.STATE).is_file()
+
+
+def test_the_packages_installed_are_the_tree_s_and_the_case_files() -> None:
+    """pyproject.toml lists every package of shearband/ (a new one missing from the list would be
+    left out of the wheel) and installs cases/ as shearband.cases, every file of it."""
+    tree = {module_name(p.parent) if p.parent != PACKAGE else "shearband" for p in PACKAGE.rglob("__init__.py")}
+    assert set(SETUPTOOLS["packages"]) == tree | {"shearband.cases"}
+    assert SETUPTOOLS["package-dir"] == {"shearband.cases": "cases"}
+    cases = ROOT / "cases"
+    globs = SETUPTOOLS["package-data"]["shearband.cases"]
+    data = {p for pattern in globs for p in cases.glob(pattern)}
+    every = {p for p in cases.rglob("*") if p.is_file() and "__pycache__" not in p.parts and p.name != "__init__.py"}
+    assert every and data == every
+
+
+def test_the_installed_case_files_are_the_repository_s() -> None:
+    """Imported as installed (editable here), shearband.cases is the directory cases/."""
+    from importlib import resources
+
+    assert Path(str(resources.files("shearband.cases"))).resolve() == (ROOT / "cases").resolve()
+
+
+@pytest.mark.slow
+def test_the_wheel_holds_the_case_files(tmp_path: Path) -> None:
+    """``pip wheel .`` (an isolated build, as from PyPI) puts every case file under shearband/cases/."""
+    import subprocess
+    import zipfile
+
+    done = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(ROOT)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    (wheel,) = tmp_path.glob("shearband-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    cases = ROOT / "cases"
+    files = {f"shearband/cases/{p.relative_to(cases).as_posix()}" for p in cases.rglob("*.toml")}
+    files |= {f"shearband/cases/{p.relative_to(cases).as_posix()}" for p in cases.rglob("*.csv")}
+    assert len(files) > 10 and files <= names
+    assert "shearband/cases/__init__.py" in names and "shearband/py.typed" in names
 
 
 # --- a failing optional import -----------------------------------------------------------------

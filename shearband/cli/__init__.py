@@ -10,11 +10,15 @@
     shearband check CASE_OR_SWEEP.toml [--set section.key=VALUE ...]
     shearband keys [--markdown]
     shearband schema
+    shearband cases
     shearband sweep SWEEP.toml --out DIR [--set ...] [--workers N] [--force | --resume]
                     [--scheduler ADDRESS|local]
     shearband view DIR [--screenshot PATH] [--size WIDTHxHEIGHT] [--strain S] [--no-open]
     shearband export DIR [--vtk] [--csv]
     shearband fit FIT.toml --out DIR [--force | --resume] [--workers N] [--scheduler ADDRESS] [--quiet]
+
+CASE, CASE_OR_SWEEP and SWEEP are a file, or the name of a case file shipped
+with the package (``shearband cases`` lists them: ``shearband run sand_steady_band``).
 
 Errors in the input are one line on stderr and exit code 2; a run that stops
 early exits with code 3, an I/O error with code 4 (see :mod:`shearband.errors`);
@@ -176,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
         "A progress bar on a terminal; one line on stdout when the run finished.",
         (0, 2, 3, 4, 130),
     )
-    run.add_argument("case", metavar="CASE", help="a case file (TOML)")
+    run.add_argument("case", metavar="CASE", help="a case file (TOML), or the name of a shipped one (shearband cases)")
     _add_overrides(run)
     run.add_argument("--out", required=True, metavar="DIR", help="the run directory")
     mode = run.add_mutually_exclusive_group()
@@ -202,7 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument(
         "case",
         metavar="CASE_OR_SWEEP",
-        help="a case file (TOML), or a sweep file (a case file with a [sweep] table)",
+        help="a case file (TOML), or a sweep file (a case file with a [sweep] table), or the name of a "
+        "shipped one (shearband cases)",
     )
     _add_overrides(check)
     check.set_defaults(handler=_check)
@@ -232,6 +237,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     schema.set_defaults(handler=_schema)
 
+    cases = _command(
+        commands,
+        "cases",
+        "the case and sweep files shipped with the package, each with what it shows",
+        "List the case files and the sweep files installed with the package, each with the\n"
+        "first line of its comment, and the directory that holds them. run and check take a\n"
+        "case's name for its file (shearband run sand_steady_band --out DIR), sweep and check\n"
+        "a sweep's; copy a file from the directory to change it.",
+        (0, 4),
+        keys=False,
+    )
+    cases.set_defaults(handler=_cases)
+
     sweep = _command(
         commands,
         "sweep",
@@ -241,7 +259,10 @@ def build_parser() -> argparse.ArgumentParser:
         (0, 2, 3, 4, 130),
     )
     sweep.add_argument(
-        "case", metavar="SWEEP", help="a sweep file: a case file (TOML) with a [sweep] table (docs/model.md)"
+        "case",
+        metavar="SWEEP",
+        help="a sweep file: a case file (TOML) with a [sweep] table (docs/model.md), or the name of a shipped "
+        "one (shearband cases)",
     )
     _add_overrides(sweep)
     sweep.add_argument("--out", required=True, metavar="DIR", help="one run directory per point, sweep.csv")
@@ -345,13 +366,14 @@ def _run(args: argparse.Namespace) -> int:
     """``shearband run``: a line on stderr if the run did not finish; else, unless ``--quiet``, one
     line on stdout (the directory, the frames, the band's life), on a terminal or not.  The
     progress bar is only drawn on a terminal."""
+    from ..case.shipped import find_case
     from ..run.band import band_life_line
     from ..run.directory import run_case_file
     from ..run.trackers import Progress
 
     progress = Progress(enabled=not args.quiet and sys.stderr.isatty(), report=_say, verbose=not args.quiet)
     outcome = run_case_file(
-        args.case,
+        find_case(args.case, ("case",)),
         Path(args.out),
         args.set,
         force=args.force,
@@ -384,9 +406,11 @@ def _check(args: argparse.Namespace) -> int:
     """``shearband check``: validate a case file, or a sweep file and every one of its points,
     without running anything; one ``ok`` line (and one line per point of a sweep) on stdout."""
     from ..case.reading import read_toml
+    from ..case.shipped import find_case
     from ..case.validation import load_case
     from ..run.forecast import projected_steps_warning
 
+    args.case = find_case(args.case, ("case", "sweep"))
     if "sweep" in read_toml(args.case) or any(text.strip().startswith("sweep.") for text in args.set):
         from ..sweep.plan import load_sweep_plan, strains_text
 
@@ -426,15 +450,30 @@ def _schema(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cases(args: argparse.Namespace) -> int:
+    """``shearband cases``: the shipped case and sweep files, by kind, each with its description."""
+    from ..case.shipped import directory, shipped_cases
+
+    found = shipped_cases()
+    width = max(len(case.name) for case in found)
+    lines = [f"The case files shipped with shearband, in {directory()}:"]
+    for kind, how in (("case", "shearband run NAME --out DIR"), ("sweep", "shearband sweep NAME --out DIR")):
+        lines += ["", f"{kind} files ({how}):"]
+        lines += [f"  {case.name:<{width}}  {case.description}" for case in found if case.kind == kind]
+    print("\n".join(lines))
+    return 0
+
+
 def _sweep(args: argparse.Namespace) -> int:
     """``shearband sweep``: a line per point that did not finish, a bar on a terminal, the result's code."""
+    from ..case.shipped import find_case
     from ..run.trackers import signal_name
     from ..sweep.execute import run_sweep_file
     from ..sweep.report import ConsoleReporter
 
     reporter = ConsoleReporter(bar=not args.quiet and sys.stderr.isatty())
     result = run_sweep_file(
-        args.case,
+        find_case(args.case, ("sweep",)),
         Path(args.out),
         args.set,
         force=args.force,

@@ -40,7 +40,7 @@ def final_line(text: str) -> None:
 
 
 #: Commands whose output on stdout is their result (their errors writing it name stdout).
-PRINTING = ("homogeneous", "check", "keys", "schema")
+PRINTING = ("homogeneous", "check", "keys", "schema", "cases")
 #: What starts every line of a command that fails.
 ERROR_PREFIX = "shearband: error: "
 
