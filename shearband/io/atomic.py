@@ -101,13 +101,15 @@ def make_temp(target: Path) -> tuple[int, Path]:
     ext = ".vtu" if target.suffix == ".vtu" else ""
     for _ in range(100):
         tmp = target.parent / temp_name(target.name, ext)
+        _OWN_TEMPS.add(str(tmp))  # (named before it exists: a signal after os.open still removes it)
         try:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _OWN, 0o600)
         except FileExistsError:
+            _OWN_TEMPS.discard(str(tmp))
             continue
         except OSError as exc:  # cannot create a file in the directory: name the directory
+            _OWN_TEMPS.discard(str(tmp))
             raise type(exc)(exc.errno, exc.strerror or str(exc), str(target.parent)) from None
-        _OWN_TEMPS.add(str(tmp))
         return fd, tmp
     raise FileExistsError(errno.EEXIST, "no free temporary name", str(target.parent))
 
@@ -117,6 +119,20 @@ def drop_temp(tmp: Path) -> None:
     _OWN_TEMPS.discard(str(tmp))
     with contextlib.suppress(OSError):
         os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def dropped_on_failure(tmp: Path, target: Path) -> Iterator[None]:
+    """Remove the temporary file ``tmp`` if the block fails; an ``OSError`` is re-raised naming
+    ``target`` (a write error may carry no file name, or the temporary one)."""
+    try:
+        yield
+    except OSError as exc:
+        drop_temp(tmp)
+        raise named(exc, target) from None
+    except BaseException:
+        drop_temp(tmp)
+        raise
 
 
 def remove_own_temps() -> None:
@@ -228,14 +244,8 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, follow: boo
     target = writable_target(path, follow)
     fd, tmp = make_temp(target)
     os.close(fd)
-    try:
+    with dropped_on_failure(tmp, target):
         write_and_replace(tmp, data, target)
-    except OSError as exc:
-        drop_temp(tmp)
-        raise named(exc, target) from None
-    except BaseException:
-        drop_temp(tmp)
-        raise
 
 
 def write_at(target: Path, data: bytes, offset: int) -> None:
@@ -308,18 +318,12 @@ def atomic_text_stream(path: str | os.PathLike[str]) -> Iterator[io.TextIOBase]:
     target = writable_target(path)
     mode = _existing_mode(target)
     fd, tmp = make_temp(target)
-    try:
+    with dropped_on_failure(tmp, target):
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
             yield handle
             handle.flush()
             os.fsync(handle.fileno())
         _install(tmp, target, mode)
-    except OSError as exc:
-        drop_temp(tmp)
-        raise named(exc, target) from None
-    except BaseException:
-        drop_temp(tmp)
-        raise
 
 
 def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, follow: bool = True) -> None:
