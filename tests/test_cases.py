@@ -44,7 +44,7 @@ def assert_close_to_refined(case):
 def test_cases_are_found():
     """The glob sees the case directory (a wrong path would test nothing)."""
     names = {p.stem for p in CASE_FILES}
-    assert "sand_localizing" in names  # the README's default case
+    assert "sand_localizing" in names and "sand_steady_band" in names  # the README's examples
     assert len(names) >= 6
 
 

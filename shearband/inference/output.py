@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from .._version import __version__
-from ..errors import InputError
+from ..errors import InputError, import_failure
 from ..io.atomic import atomic_write_bytes, atomic_write_json, atomic_write_text, is_link
 from ..io.layout import LOCK, CorruptFile, read_manifest
 from ..run.ownership import check_out_dir, own_entries, refuse_links, write_manifest
@@ -254,8 +254,8 @@ def write_outputs(result: FitResult, out_dir: Path, curves: list[tuple[np.ndarra
         atomic_write_text(out_dir / CHAIN, chain_table(result), follow=False)
     try:
         import matplotlib  # noqa: F401
-    except ImportError:
-        notes.append("figures skipped: matplotlib is not installed (pip install 'shearband[viz]')")
+    except ImportError as exc:
+        notes.append(f"figures skipped: {import_failure('matplotlib', 'viz', exc)}")
     else:
         atomic_write_bytes(out_dir / FIGURE, figure(result, curves), follow=False)
         if result.posterior is not None:

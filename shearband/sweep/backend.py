@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future, wait
 from typing import TYPE_CHECKING, Any
 
-from ..errors import InputError, one_line
+from ..errors import InputError, import_failure, one_line
 from .point import warm_up, worker_init
 
 if TYPE_CHECKING:
@@ -123,8 +123,8 @@ class Backend:
             import logging
 
             from distributed import Client, LocalCluster
-        except ImportError:
-            raise InputError("needs dask.distributed (pip install 'shearband[dask]')", key="--scheduler") from None
+        except ImportError as exc:
+            raise InputError(import_failure("distributed", "dask", exc), key="--scheduler") from None
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
         try:
             if address == "local":

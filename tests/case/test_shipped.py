@@ -34,6 +34,7 @@ def test_the_shipped_files_are_the_repository_s_cases_and_sweeps() -> None:
     assert [c.name for c in found if c.kind == "sweep"] == sweeps and "rheometer" in sweeps
     for case in found:
         assert case.description and case.description == first_line(case.path), case.name
+        assert case.description.endswith((".", ")")), f"{case.name}: not a whole sentence: {case.description!r}"
 
 
 def test_shearband_cases_lists_each_file_with_its_description(capsys) -> None:
