@@ -251,6 +251,7 @@ def test_band_figures_and_study_draw_from_the_sweep(sweep, tmp_path):
     assert (tmp_path / "dilation_on.pdf").is_file()
 
 
+@pytest.mark.system
 def test_band_figures_widths_match_the_points(common, sweep, tmp_path):
     """The widths band_figures.py reads from sweep.nc are those of each point's fields.nc."""
     spec = importlib.util.spec_from_file_location("band_figures", POSTPROCESS / "band_figures.py")

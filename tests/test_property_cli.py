@@ -5,8 +5,8 @@ Every numeric key of the schema gets ordinary values, extremes (1e-300,
 type (strings, booleans, arrays, dates, nan/inf).  Whatever the value, the
 CLI keeps the README's promises (see :func:`property_helpers.attack`): exit
 0, 2 or 3 only; one stderr line on 2; no NaN/inf in the outputs of a 0;
-``summary.json`` after a 3.  The default run draws 150 examples; ``-m slow``
-draws many more and tries every numeric key at every boundary value.
+``summary.json`` after a 3.  All in the slow tier: 150 examples, 2000 in the long
+variant, and every numeric key at every boundary value.
 """
 
 from __future__ import annotations

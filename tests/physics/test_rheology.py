@@ -563,6 +563,7 @@ def test_parameters_frozen():
         p.theta = 0.1  # type: ignore[misc]
 
 
+@pytest.mark.slow
 def test_stress_for_rate_stops_where_the_rate_is_flat_to_rounding(monkeypatch):
     """Just above the jammed yield stress (q down to 1e-300) q(s) is flat to rounding: each
     root still ends within the rounding of q(s), in far fewer than the 200 iterations allowed

@@ -215,6 +215,7 @@ def test_fast_compact_layer_runs_past_q0():
     assert 0.5 < frames[-1].stress < 0.65
 
 
+@pytest.mark.slow
 def test_fast_compact_layer_runs_past_q0_refined():
     """The same at N = 800: it finishes, with the stress peak of N = 200 to 1e-4."""
     _, coarse = check_fast_run(200)
