@@ -18,7 +18,7 @@ Stress in units of p, rates in 1/tau; the rheology is odd in s.  Equations
     reciprocal_chihat  w = 1/chihat(|q|): 0 at and past q0, 1/chihat0 at q = 0
     source          S = eps0 Lambda [Gamma (1 - chi w) - (xi + rho)(chi - theta) w] / (1 - theta w)
                     (eq:X_ss2's entropy balance with A = B/(chihat - theta), B = eps0 Lambda)
-    wall_cell       overburden: q = R q_loc(s/P, chi), S = R S_loc; d/dchi times R, d/ds times R/P
+    wall_source     overburden: q = R q_loc(s/P, chi), S = R S_loc; d/dchi times R, d/ds times R/P
     volume          V/V0 = 1 - eta^2 eps_a + eps1 (chi - chihat0),  eta = tanh(2 eta eps_a/(epsZ chi))
                                                                         eq:V4, eq:eta_eq
 
@@ -489,53 +489,34 @@ def to_wall(ratio: float, root: float, local: tuple) -> tuple:
 
 
 @_inline
-def wall_rheology(s: float, chi: float, ratio: float, root: float, c: np.ndarray) -> tuple:
-    """One cell at pressure ``P = ratio`` under the wall stress ``s``: its rheology sees ``s/P``,
-    in wall units (:func:`to_wall`): the rows of :data:`RHEOLOGY`."""
-    return to_wall(ratio, root, rheology(s / ratio, chi, c))
-
-
-@_inline
-def wall_cell(
-    s: float,
+def wall_source(
     chi: float,
     ratio: float,
     root: float,
+    local: tuple,
     c: np.ndarray,
     rows: np.ndarray,
     seg_scale: np.ndarray,
     seg_base: np.ndarray,
     exact: np.ndarray,
 ) -> tuple:
-    """:func:`wall_rheology` and the source, ``S = R S_loc`` with ``dS/dchi`` times ``R`` and
-    ``dS/ds`` times ``R/P``, and ``w`` of the local rate: the rows of :data:`SOURCE`."""
-    local = rheology(s / ratio, chi, c)
-    lam, q, dq_ds, dq_dchi = local[LAM], local[Q], local[DQ_DS], local[DQ_DCHI]
+    """The source of a cell whose rheology at ``s/P`` is ``local`` (:func:`rheology`), ``S = R S_loc``
+    with ``dS/dchi`` times ``R`` and ``dS/ds`` times ``R/P``, and ``w`` of the local rate."""
+    q = local[Q]
     w, dw_dlnq = reciprocal_chihat(q, c, rows, seg_scale, seg_base, exact)
     value, d_chi, d_s = source(
-        chi, lam, q, dq_ds, dq_dchi, local[GAMMA], local[DGAMMA_DS], local[DGAMMA_DCHI], local[XI], local[DXI], w,
-        dw_dlnq, c,
+        chi, local[LAM], q, local[DQ_DS], local[DQ_DCHI], local[GAMMA], local[DGAMMA_DS], local[DGAMMA_DCHI],
+        local[XI], local[DXI], w, dw_dlnq, c,
     )  # fmt: skip
-    return to_wall(ratio, root, local) + (root * value, root * d_chi, root * d_s / ratio, w)
-
-
-@_inline
-def _fill_rheology(
-    i: int, s: np.ndarray, chi: np.ndarray, ratio: np.ndarray, root: np.ndarray, c: np.ndarray, out: np.ndarray
-) -> None:
-    """Column ``i`` of ``out``: :func:`wall_rheology` of cell ``i``."""
-    (lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap) = wall_rheology(
-        s[i], chi[i], ratio[i], root[i], c
-    )
-    out[LAM, i], out[T, i], out[M, i], out[Q, i] = lam, t, m, q
-    out[DQ_DS, i], out[DQ_DCHI, i], out[GAMMA, i], out[DGAMMA_DS, i] = dq_ds, dq_dchi, gamma, dgamma_ds
-    out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i] = dgamma_dchi, xi, dxi, cap
+    return root * value, root * d_chi, root * d_s / ratio, w
 
 
 @_inline
 def _fill(
     i: int,
-    all_rows: bool,
+    rheology_rows: bool,
+    source_rows: bool,
+    w_row: bool,
     s: np.ndarray,
     chi: np.ndarray,
     ratio: np.ndarray,
@@ -547,16 +528,23 @@ def _fill(
     exact: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """Column ``i`` of ``out``: :func:`wall_cell` of cell ``i`` (:data:`LAYER_ROWS` alone without
-    ``all_rows``: the stores the layer kernel does not read cost it a tenth)."""
-    (lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap, value, d_chi, d_s, w) = wall_cell(
-        s[i], chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact
-    )
+    """Column ``i`` of ``out``, cell ``i`` at pressure ``P = ratio[i]`` under the wall stress
+    ``s[i]``: its rheology sees ``s/P``, in wall units (:func:`to_wall`), the rows of
+    ``RHEOLOGY``; with :func:`wall_source`, those of ``SOURCE``; ``LAYER``: :data:`LAYER_ROWS`
+    alone (the stores the layer kernel does not read cost it a tenth).  One body for the three
+    modes: the rheology is compiled once."""
+    x, p, r = chi[i], ratio[i], root[i]  # read before any store (numba cannot tell the arrays apart)
+    local = rheology(s[i] / p, x, c)
+    (lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap) = to_wall(p, r, local)
+    if source_rows:
+        value, d_chi, d_s, w = wall_source(x, p, r, local, c, rows, seg_scale, seg_base, exact)
+        out[VALUE, i], out[D_CHI, i], out[D_S, i] = value, d_chi, d_s
+        if w_row:
+            out[W, i] = w
     out[Q, i], out[DQ_DS, i], out[DQ_DCHI, i] = q, dq_ds, dq_dchi
-    out[VALUE, i], out[D_CHI, i], out[D_S, i] = value, d_chi, d_s
-    if all_rows:
+    if rheology_rows:
         out[LAM, i], out[T, i], out[M, i], out[GAMMA, i], out[DGAMMA_DS, i] = lam, t, m, gamma, dgamma_ds
-        out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i], out[W, i] = dgamma_dchi, xi, dxi, cap, w
+        out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i] = dgamma_dchi, xi, dxi, cap
 
 
 @_jit
@@ -575,7 +563,7 @@ def cell_pass(
 ) -> None:
     """Fill ``out`` (``ROWS[mode]`` rows, one column per entry of ``a`` or ``b``) on one thread.
 
-    ``RHEOLOGY``, ``SOURCE``: :func:`wall_rheology`, :func:`wall_cell` at ``s = a``,
+    ``RHEOLOGY``, ``SOURCE``: :func:`_fill` (the rheology, its source) at ``s = a``,
     ``chi = b``, pressures ``ratio``/``root``; ``LAYER``: ``SOURCE``'s :data:`LAYER_ROWS`.
     ``INVERT``: at the rates ``a``: ``L``, ``x``, ``dz/du``,
     ``dw/dln|q|``, ``chihat`` (``chihat0`` at q = 0, inf at and past q0),
@@ -585,13 +573,10 @@ def cell_pass(
     ``VFT``: ``g``, ``dg/dchihat`` at ``chihat = a``.  ``VOLUME``: ``eta``, ``V/V0`` at ``chi = b``.
     """
     c = held(constants)
-    if mode == RHEOLOGY:
+    if mode == RHEOLOGY or mode == SOURCE or mode == LAYER:
+        rheology_rows, source_rows, w_row = mode != LAYER, mode != RHEOLOGY, mode == SOURCE
         for i in range(b.size):
-            _fill_rheology(i, a, b, ratio, root, c, out)
-    elif mode == SOURCE or mode == LAYER:
-        all_rows = mode == SOURCE
-        for i in range(b.size):
-            _fill(i, all_rows, a, b, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+            _fill(i, rheology_rows, source_rows, w_row, a, b, ratio, root, c, rows, seg_scale, seg_base, exact, out)
     elif mode == INVERT:
         for i in range(a.size):
             q = a[i]
@@ -638,13 +623,9 @@ def cell_pass_threaded(
     exact: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """:func:`cell_pass` ``RHEOLOGY``/``SOURCE`` with the cells shared among numba's threads (each on
+    """:func:`cell_pass` ``RHEOLOGY``, ``SOURCE``, ``LAYER`` with the cells shared among numba's threads (each on
     its own: the numbers of one thread, to the last bit); compiled only where a run uses threads."""
     c = held(constants)
-    if mode == SOURCE or mode == LAYER:
-        all_rows = mode == SOURCE
-        for i in prange(chi.size):
-            _fill(i, all_rows, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
-    else:
-        for i in prange(chi.size):
-            _fill_rheology(i, s, chi, ratio, root, c, out)
+    rheology_rows, source_rows, w_row = mode != LAYER, mode != RHEOLOGY, mode == SOURCE
+    for i in prange(chi.size):
+        _fill(i, rheology_rows, source_rows, w_row, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
