@@ -14,8 +14,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from .layer import Interrupted
-
 DESCRIPTION = """\
 Fit the free parameters of a fit file (material.xi0, tapping.theta, ... with bounds and
 optional priors) to measured data (CSV or netCDF: omega in rad/s or q, an observable
@@ -65,6 +63,7 @@ def main(args: argparse.Namespace) -> int:
     """Run the fit of ``args``; returns the exit code."""
     from ..sweep.report import ConsoleReporter
     from .fit import run_fit
+    from .layer import Interrupted
 
     try:
         result = run_fit(

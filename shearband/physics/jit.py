@@ -11,11 +11,16 @@
   compiled from, so an edit of the physics it inlines invalidates it.
 * :func:`reporting`: the one-line notes of all this (a compile starting, a
   cache that cannot be used), passed to the caller; the library prints nothing.
+* At exit every live object is frozen (``gc.freeze``): the interpreter's last
+  collections would otherwise walk numba's compiler objects, a large part of
+  every short run's wall time, to free memory the process gives back anyway.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import gc
 import hashlib
 import os
 import sys
@@ -56,6 +61,7 @@ def check_environment(environ: dict[str, str] | os._Environ[str] = os.environ) -
 
 
 check_environment()
+atexit.register(gc.freeze)  # (registered before numba's handlers: runs after them)
 
 import numba  # noqa: E402  (after the check: numba reads these variables on import)
 from numba import config, get_num_threads, prange, set_num_threads  # noqa: E402

@@ -196,3 +196,17 @@ def test_the_compiler_s_lines_reach_the_caller_once(monkeypatch) -> None:
         jit._Listener().on_start(compile_starts)
         jit._Listener().on_start(SimpleNamespace(data={"dispatcher": object()}))  # not ours
     assert noted == [jit.COMPILING] and warned == ["no writable kernel cache"]
+
+
+def test_the_heap_is_frozen_at_exit_after_numba_s_handlers() -> None:
+    """At exit the compiler's module freezes the heap (``gc.freeze``), so the interpreter's last
+    collections do not walk numba's objects; a handler registered before the import runs after
+    it and sees the heap frozen (one process, no timing)."""
+    code = (
+        "import atexit, gc\n"
+        "atexit.register(lambda: print('frozen', gc.get_freeze_count() > 0))\n"
+        "import shearband.physics.jit\n"
+        "print('before exit', gc.get_freeze_count() > 0)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.split() == ["before", "exit", "False", "frozen", "True"]
