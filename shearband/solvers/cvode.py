@@ -51,8 +51,8 @@ from .state import SolverState
 
 #: CVODE's linear solvers here: GMRES preconditioned by the bordered LU, or SuperLU_MT.
 LINEAR_SOLVERS = ("bordered", "sparse")
-#: The linear solver of a :class:`Cvode` built without one (``postprocess/benchmark_peers.py``
-#: sets ``"sparse"`` to time what a user of CVODE would write).
+#: The linear solver of a :class:`Cvode` built without one (``benchmarks/bench_integration.py``
+#: also times ``"sparse"``, what a user of CVODE would write).
 LINEAR = "bordered"
 #: CVODE's return status when the step reached the stop time
 _TSTOP_RETURN = 1
