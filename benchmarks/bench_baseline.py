@@ -1,4 +1,4 @@
-"""Keep: the default numerics (and CVODE on the numpy rate) no slower than a baseline tree, side by side.
+"""Keep: the default numerics (and CVODE on the same rate) no slower than a baseline tree, side by side.
 
 Needs ``--baseline PATH``, a checkout of the older code (e.g. ``git worktree
 add /tmp/base b6c9021``; its kernel compiles into its own ``__pycache__`` on
@@ -7,7 +7,7 @@ the first round).  For each scene (N = 200 to strain 1 and N = 800 to 0.5;
 memory by ``peers/integrate.py`` under each tree's code (``PYTHONPATH``),
 alternately, three rounds each, the least wall time kept.  Verdict: this tree
 / baseline at most 1.05 (the noise allowed) for the default numerics; CVODE
-on the numpy rate (bordered GMRES, rtol 1e-5) is recorded beside it, so that
+on the project's rate (bordered GMRES, rtol 1e-5) is recorded beside it, so that
 the ratio default / CVODE of each tree can be compared.
 """
 
@@ -20,7 +20,7 @@ import harness
 import pytest
 
 RUNNER = harness.ROOT / "benchmarks" / "peers" / "integrate.py"
-METHODS = {"default": {}, "cvode numpy bordered": {"stepper": "cvode", "kernel": "numpy", "rtol": 1e-5}}
+METHODS = {"default": {}, "cvode bordered": {"stepper": "cvode", "rtol": 1e-5}}
 
 
 def pytest_generate_tests(metafunc):

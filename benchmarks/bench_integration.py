@@ -8,17 +8,17 @@ at the first rung with W within 0.3 % of a time-converged run on the same grid
 under 2 s.  The methods, each a benchmark of its own:
 
 * ``default``: the default numerics (no ``[numerics]``);
-* ``cvode numpy sparse``: SUNDIALS CVODE (scikit-sundae) on the project's numpy
-  rate with its exact sparse Jacobian factored by SuperLU_MT, what a user of
-  CVODE would write (not above 1600 cells: SuperLU_MT aborted the process at
-  N = 3200, "Storage for U columns exceeded");
-* ``cvode numpy bordered``: CVODE on the numpy rate, GMRES preconditioned by the
-  O(N) bordered LU (the peer above 1600 cells);
-* ``cvode kernel``: ``numerics.stepper = "cvode"`` on the compiled kernel;
+* ``cvode sparse``: SUNDIALS CVODE (scikit-sundae, ``numerics.stepper = "cvode"``)
+  on the project's rate (the compiled kernel, the one evaluation there is) with
+  its exact sparse Jacobian factored by SuperLU_MT, what a user of CVODE would
+  write (not above 1600 cells: SuperLU_MT aborted the process at N = 3200,
+  "Storage for U columns exceeded");
+* ``cvode bordered``: CVODE on the same rate, GMRES preconditioned by the O(N)
+  bordered LU (the peer above 1600 cells);
 * ``scipy_mol``: the plain scipy script, ``peers/scipy_mol.py``.
 
-Verdicts: scipy_mol / default at least 20 (wall); default / CVODE on the numpy
-rate at most 0.5, in wall and in CPU time.
+Verdicts: scipy_mol / default at least 20 (wall); default / CVODE on the
+project's rate at most 0.5, in wall and in CPU time.
 """
 
 from __future__ import annotations
@@ -32,9 +32,8 @@ from shearband.run.simulation import Simulation
 LADDER = (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5)
 METHODS: dict[str, tuple[dict[str, object], str | None, tuple[float | None, ...]]] = {
     "default": ({}, None, (1e-2, 3e-3, 1e-3, 3e-4, None)),
-    "cvode numpy sparse": ({"stepper": "cvode", "kernel": "numpy"}, "sparse", LADDER),
-    "cvode numpy bordered": ({"stepper": "cvode", "kernel": "numpy"}, "bordered", LADDER),
-    "cvode kernel": ({"stepper": "cvode", "kernel": "compiled"}, "bordered", LADDER),
+    "cvode sparse": ({"stepper": "cvode"}, "sparse", LADDER),
+    "cvode bordered": ({"stepper": "cvode"}, "bordered", LADDER),
     "scipy_mol": ({}, None, (3e-3, 1e-3, 3e-4, 1e-4, 1e-5, 1e-6)),
 }
 SPARSE_MAX_CELLS = 1600
@@ -87,8 +86,8 @@ def run_method(scene, method: str, cells: int, strain: float, rtol: float | None
 
 @pytest.fixture(scope="session")
 def warm(scene):
-    """The compiled kernel and the numpy path, each called once before anything is timed."""
-    for method in ("default", "cvode numpy bordered", "cvode kernel"):
+    """The compiled kernel and CVODE, each called once before anything is timed."""
+    for method in ("default", "cvode bordered"):
         run_method(scene, method, 20, 0.1, None)
 
 
@@ -117,8 +116,8 @@ def reference(scene, full, request):
 @pytest.mark.parametrize("method", list(METHODS))
 def bench_integration(benchmark, record, scene, warm, reference, cells_strain, method):
     cells, strain = cells_strain
-    if method == "cvode numpy sparse" and cells > SPARSE_MAX_CELLS:
-        pytest.skip("SuperLU_MT aborted the process at N = 3200; cvode numpy bordered is the peer there")
+    if method == "cvode sparse" and cells > SPARSE_MAX_CELLS:
+        pytest.skip("SuperLU_MT aborted the process at N = 3200; cvode bordered is the peer there")
     ref = reference(cells, strain)
     ladder = []
     chosen = None

@@ -184,9 +184,9 @@ def against_scipy(records: dict[str, Any]) -> Verdict:
 
 
 def against_cvode(records: dict[str, Any]) -> Verdict:
-    """Goal 3b: the default at most half of CVODE's time on the project's numpy rate, wall and CPU.
+    """Goal 3b: the default at most half of CVODE's time on the project's rate, wall and CPU.
 
-    The peer is the faster of CVODE's two linear solvers on the numpy rate (SuperLU_MT, where it
+    The peer is the faster of CVODE's two linear solvers on the compiled rate (SuperLU_MT, where it
     runs, and the bordered-LU GMRES).
     """
     ratios = {}
@@ -194,14 +194,14 @@ def against_cvode(records: dict[str, Any]) -> Verdict:
         scene, _, method = key.partition(" ")
         if method != "default":
             continue
-        peers = [_cheapest(records, scene, m) for m in ("cvode numpy sparse", "cvode numpy bordered")]
+        peers = [_cheapest(records, scene, m) for m in ("cvode sparse", "cvode bordered")]
         peers = [p for p in peers if p and "wall" in p]
         if peers:
             peer = min(peers, key=lambda p: p["wall"])
             ratios[f"{scene} wall"] = ours["wall"] / peer["wall"]
             ratios[f"{scene} CPU"] = ours["cpu"] / peer["cpu"]
     return _ratio_line(
-        "integration, default / the faster CVODE on the numpy rate (within 0.3 % in W)", ratios, 0.5, True
+        "integration, default / the faster CVODE on the same rate (within 0.3 % in W)", ratios, 0.5, True
     )
 
 
@@ -252,7 +252,7 @@ GOALS: dict[str, tuple[str, Callable[[dict[str, Any]], Verdict]]] = {
     "first_run": ("first run on an empty kernel cache against a warm one", first_run),
     "fixed_cost": ("fixed cost of a run against importing numpy and scipy", fixed_cost),
     "peers": ("integration against scipy_mol at equal accuracy", against_scipy),
-    "peers_cvode": ("integration against CVODE on the numpy rate at equal accuracy", against_cvode),
+    "peers_cvode": ("integration against CVODE on the same rate at equal accuracy", against_cvode),
     "kernel_share": ("integration against its time in kernel evaluations and solves", kernel_share),
     "rheometer": ("the rheometer sweep against scipy_mol on 2 processes", rheometer),
     "baseline": ("the default numerics against a baseline tree", baseline),

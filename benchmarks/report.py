@@ -106,7 +106,7 @@ def files(results: list[tuple[str, dict[str, Any]]]) -> str:
 def kernel(name: str, data: dict[str, Any]) -> str:
     records = data["measurements"]["kernel"]
     cells = sorted({int(k.split()[0].split("=")[1]) for k in records})
-    columns = [(k, c) for k in ("compiled", "numpy") for c in ("rate", "rate_and_jacobian")]
+    columns = [(k, c) for k in ("compiled",) for c in ("rate", "rate_and_jacobian")]
     rows = []
     for n in cells:
         row = [str(n)]

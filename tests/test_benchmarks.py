@@ -144,12 +144,12 @@ def test_verdicts_are_ratios_and_say_when_a_goal_is_not_met(harness):
     peers = {
         "N=200,strain=1 default": {"wall": 0.2, "cpu": 0.4},
         "N=200,strain=1 scipy_mol": {"wall": 5.0, "cpu": 5.0},
-        "N=200,strain=1 cvode numpy sparse": {"wall": 0.5, "cpu": 0.6},
+        "N=200,strain=1 cvode sparse": {"wall": 0.5, "cpu": 0.6},
     }
     assert harness.against_scipy(peers).met is True  # 25x
     cvode = harness.against_cvode(peers)
     assert cvode.met is False and cvode.ratios["N=200,strain=1 CPU"] == pytest.approx(0.4 / 0.6)
-    peers["N=200,strain=1 cvode numpy bordered"] = {"wall": 0.3, "cpu": 0.9}  # the faster peer is the one
+    peers["N=200,strain=1 cvode bordered"] = {"wall": 0.3, "cpu": 0.9}  # the faster peer is the one
     assert harness.against_cvode(peers).ratios["N=200,strain=1 wall"] == pytest.approx(0.2 / 0.3)
     share = harness.kernel_share(
         {"N=200,strain=2": {"wall": 2.9, "kernel_wall": 1.0}, "N=3200,strain=1": {"wall": 1.6, "kernel_wall": 1.0}}
