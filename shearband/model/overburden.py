@@ -10,8 +10,7 @@ inertial time ``tau_w = a sqrt(rho_G / p_w)``.  A cell at depth is the
 paper's material at its own pressure: its rheology sees ``s/P`` (``P =
 p(y)/p_w``) and runs on its own inertial time ``tau(y) = tau_w / sqrt(P)``.
 With ``R = sqrt(P)`` and the local ``q_loc``, ``S_loc`` (the scaling is
-written once, in :func:`shearband.physics.cell.to_wall` and
-:func:`~shearband.physics.cell.wall_source`)::
+written once, in :func:`shearband.physics.cell.wall_cell`)::
 
     q(s, chi)   = R q_loc(s/P, chi)          the plastic rate in units of 1/tau_w
     S(s, chi)   = R S_loc(s/P, chi)          the source per tau_w (chihat of q_loc)

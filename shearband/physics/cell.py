@@ -18,7 +18,7 @@ Stress in units of p, rates in 1/tau; the rheology is odd in s.  Equations
     reciprocal_chihat  w = 1/chihat(|q|): 0 at and past q0, 1/chihat0 at q = 0
     source          S = eps0 Lambda [Gamma (1 - chi w) - (xi + rho)(chi - theta) w] / (1 - theta w)
                     (eq:X_ss2's entropy balance with A = B/(chihat - theta), B = eps0 Lambda)
-    wall_source     overburden: q = R q_loc(s/P, chi), S = R S_loc; d/dchi times R, d/ds times R/P
+    wall_cell       overburden: q = R q_loc(s/P, chi), S = R S_loc; d/dchi times R, d/ds times R/P
     volume          V/V0 = 1 - eta^2 eps_a + eps1 (chi - chihat0),  eta = tanh(2 eta eps_a/(epsZ chi))
                                                                         eq:V4, eq:eta_eq
 
@@ -140,14 +140,14 @@ def run(
             ratio = root = np.ones(n)
         if not a.size == b.size == ratio.size == root.size:
             raise ValueError(f"s, chi and the pressures differ in size: {a.size}, {b.size}, {ratio.size}")
-    out = np.empty((ROWS[mode], n))
+    out = np.empty((ROWS[SOURCE if mode == RHEOLOGY else mode], n))  # (the rheology's pass is the source's)
     if threads > 1 and (mode == RHEOLOGY or mode == SOURCE):
         if get_num_threads() != threads:
             set_num_threads(threads)
         cell_pass_threaded(mode, a, b, ratio, root, c, *table, out)
     else:
         cell_pass(mode, a, b, ratio, root, c, *table, out)
-    return out
+    return out[: ROWS[mode]]
 
 
 @_inline
@@ -489,34 +489,34 @@ def to_wall(ratio: float, root: float, local: tuple) -> tuple:
 
 
 @_inline
-def wall_source(
+def wall_cell(
+    s: float,
     chi: float,
     ratio: float,
     root: float,
-    local: tuple,
     c: np.ndarray,
     rows: np.ndarray,
     seg_scale: np.ndarray,
     seg_base: np.ndarray,
     exact: np.ndarray,
 ) -> tuple:
-    """The source of a cell whose rheology at ``s/P`` is ``local`` (:func:`rheology`), ``S = R S_loc``
-    with ``dS/dchi`` times ``R`` and ``dS/ds`` times ``R/P``, and ``w`` of the local rate."""
-    q = local[Q]
+    """One cell at pressure ``P = ratio`` under the wall stress ``s``: its rheology sees ``s/P``,
+    in wall units (:func:`to_wall`), and the source, ``S = R S_loc`` with ``dS/dchi`` times ``R``
+    and ``dS/ds`` times ``R/P``, and ``w`` of the local rate: the rows of :data:`SOURCE`."""
+    local = rheology(s / ratio, chi, c)
+    lam, q, dq_ds, dq_dchi = local[LAM], local[Q], local[DQ_DS], local[DQ_DCHI]
     w, dw_dlnq = reciprocal_chihat(q, c, rows, seg_scale, seg_base, exact)
     value, d_chi, d_s = source(
-        chi, local[LAM], q, local[DQ_DS], local[DQ_DCHI], local[GAMMA], local[DGAMMA_DS], local[DGAMMA_DCHI],
-        local[XI], local[DXI], w, dw_dlnq, c,
+        chi, lam, q, dq_ds, dq_dchi, local[GAMMA], local[DGAMMA_DS], local[DGAMMA_DCHI], local[XI], local[DXI], w,
+        dw_dlnq, c,
     )  # fmt: skip
-    return root * value, root * d_chi, root * d_s / ratio, w
+    return to_wall(ratio, root, local) + (root * value, root * d_chi, root * d_s / ratio, w)
 
 
 @_inline
 def _fill(
     i: int,
-    rheology_rows: bool,
-    source_rows: bool,
-    w_row: bool,
+    all_rows: bool,
     s: np.ndarray,
     chi: np.ndarray,
     ratio: np.ndarray,
@@ -528,23 +528,16 @@ def _fill(
     exact: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """Column ``i`` of ``out``, cell ``i`` at pressure ``P = ratio[i]`` under the wall stress
-    ``s[i]``: its rheology sees ``s/P``, in wall units (:func:`to_wall`), the rows of
-    ``RHEOLOGY``; with :func:`wall_source`, those of ``SOURCE``; ``LAYER``: :data:`LAYER_ROWS`
-    alone (the stores the layer kernel does not read cost it a tenth).  One body for the three
-    modes: the rheology is compiled once."""
-    x, p, r = chi[i], ratio[i], root[i]  # read before any store (numba cannot tell the arrays apart)
-    local = rheology(s[i] / p, x, c)
-    (lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap) = to_wall(p, r, local)
-    if source_rows:
-        value, d_chi, d_s, w = wall_source(x, p, r, local, c, rows, seg_scale, seg_base, exact)
-        out[VALUE, i], out[D_CHI, i], out[D_S, i] = value, d_chi, d_s
-        if w_row:
-            out[W, i] = w
+    """Column ``i`` of ``out``: :func:`wall_cell` of cell ``i`` (:data:`LAYER_ROWS` alone without
+    ``all_rows``: the stores the layer kernel does not read cost it a tenth)."""
+    (lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap, value, d_chi, d_s, w) = wall_cell(
+        s[i], chi[i], ratio[i], root[i], c, rows, seg_scale, seg_base, exact
+    )
     out[Q, i], out[DQ_DS, i], out[DQ_DCHI, i] = q, dq_ds, dq_dchi
-    if rheology_rows:
+    out[VALUE, i], out[D_CHI, i], out[D_S, i] = value, d_chi, d_s
+    if all_rows:
         out[LAM, i], out[T, i], out[M, i], out[GAMMA, i], out[DGAMMA_DS, i] = lam, t, m, gamma, dgamma_ds
-        out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i] = dgamma_dchi, xi, dxi, cap
+        out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i], out[W, i] = dgamma_dchi, xi, dxi, cap, w
 
 
 @_jit
@@ -563,8 +556,9 @@ def cell_pass(
 ) -> None:
     """Fill ``out`` (``ROWS[mode]`` rows, one column per entry of ``a`` or ``b``) on one thread.
 
-    ``RHEOLOGY``, ``SOURCE``: :func:`_fill` (the rheology, its source) at ``s = a``,
-    ``chi = b``, pressures ``ratio``/``root``; ``LAYER``: ``SOURCE``'s :data:`LAYER_ROWS`.
+    ``SOURCE``: :func:`wall_cell` at ``s = a``, ``chi = b``, pressures ``ratio``/``root``;
+    ``LAYER``: its :data:`LAYER_ROWS`; ``RHEOLOGY``: the same pass, the source's rows zeroed
+    (``out`` has ``SOURCE``'s rows: one loop body for the three, so the rheology is compiled once).
     ``INVERT``: at the rates ``a``: ``L``, ``x``, ``dz/du``,
     ``dw/dln|q|``, ``chihat`` (``chihat0`` at q = 0, inf at and past q0),
     ``dchihat/dln|q|``, ``dchihat/dq`` and ``w`` (``exact`` all True: Newton
@@ -574,9 +568,11 @@ def cell_pass(
     """
     c = held(constants)
     if mode == RHEOLOGY or mode == SOURCE or mode == LAYER:
-        rheology_rows, source_rows, w_row = mode != LAYER, mode != RHEOLOGY, mode == SOURCE
+        all_rows = mode != LAYER
         for i in range(b.size):
-            _fill(i, rheology_rows, source_rows, w_row, a, b, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+            _fill(i, all_rows, a, b, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+        if mode == RHEOLOGY:
+            out[VALUE:, :] = 0.0  # (no source: the rows the layer kernel reads as its source)
     elif mode == INVERT:
         for i in range(a.size):
             q = a[i]
@@ -626,6 +622,8 @@ def cell_pass_threaded(
     """:func:`cell_pass` ``RHEOLOGY``, ``SOURCE``, ``LAYER`` with the cells shared among numba's threads (each on
     its own: the numbers of one thread, to the last bit); compiled only where a run uses threads."""
     c = held(constants)
-    rheology_rows, source_rows, w_row = mode != LAYER, mode != RHEOLOGY, mode == SOURCE
+    all_rows = mode != LAYER
     for i in prange(chi.size):
-        _fill(i, rheology_rows, source_rows, w_row, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+        _fill(i, all_rows, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+    if mode == RHEOLOGY:
+        out[VALUE:, :] = 0.0
