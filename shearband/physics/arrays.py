@@ -17,8 +17,8 @@ from . import cell
 from .chihat_table import chihat_table
 from .params import Parameters
 
-#: Modes that read the chihat table (the rheology's pass is the source's).
-_TABLED = (cell.RHEOLOGY, cell.SOURCE, cell.INVERT)
+#: Modes that read the chihat table.
+_TABLED = (cell.SOURCE, cell.INVERT)
 
 
 def evaluate(

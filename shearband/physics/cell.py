@@ -140,14 +140,14 @@ def run(
             ratio = root = np.ones(n)
         if not a.size == b.size == ratio.size == root.size:
             raise ValueError(f"s, chi and the pressures differ in size: {a.size}, {b.size}, {ratio.size}")
-    out = np.empty((ROWS[SOURCE if mode == RHEOLOGY else mode], n))  # (the rheology's pass is the source's)
+    out = np.empty((ROWS[mode], n))
     if threads > 1 and (mode == RHEOLOGY or mode == SOURCE):
         if get_num_threads() != threads:
             set_num_threads(threads)
         cell_pass_threaded(mode, a, b, ratio, root, c, *table, out)
     else:
         cell_pass(mode, a, b, ratio, root, c, *table, out)
-    return out[: ROWS[mode]]
+    return out
 
 
 @_inline
@@ -489,6 +489,13 @@ def to_wall(ratio: float, root: float, local: tuple) -> tuple:
 
 
 @_inline
+def wall_rheology(s: float, chi: float, ratio: float, root: float, c: np.ndarray) -> tuple:
+    """One cell at pressure ``P = ratio`` under the wall stress ``s``: its rheology sees ``s/P``,
+    in wall units (:func:`to_wall`): the rows of :data:`RHEOLOGY`."""
+    return to_wall(ratio, root, rheology(s / ratio, chi, c))
+
+
+@_inline
 def wall_cell(
     s: float,
     chi: float,
@@ -500,9 +507,8 @@ def wall_cell(
     seg_base: np.ndarray,
     exact: np.ndarray,
 ) -> tuple:
-    """One cell at pressure ``P = ratio`` under the wall stress ``s``: its rheology sees ``s/P``,
-    in wall units (:func:`to_wall`), and the source, ``S = R S_loc`` with ``dS/dchi`` times ``R``
-    and ``dS/ds`` times ``R/P``, and ``w`` of the local rate: the rows of :data:`SOURCE`."""
+    """:func:`wall_rheology` and the source, ``S = R S_loc`` with ``dS/dchi`` times ``R`` and
+    ``dS/ds`` times ``R/P``, and ``w`` of the local rate: the rows of :data:`SOURCE`."""
     local = rheology(s / ratio, chi, c)
     lam, q, dq_ds, dq_dchi = local[LAM], local[Q], local[DQ_DS], local[DQ_DCHI]
     w, dw_dlnq = reciprocal_chihat(q, c, rows, seg_scale, seg_base, exact)
@@ -511,6 +517,19 @@ def wall_cell(
         dw_dlnq, c,
     )  # fmt: skip
     return to_wall(ratio, root, local) + (root * value, root * d_chi, root * d_s / ratio, w)
+
+
+@_inline
+def _fill_rheology(
+    i: int, s: np.ndarray, chi: np.ndarray, ratio: np.ndarray, root: np.ndarray, c: np.ndarray, out: np.ndarray
+) -> None:
+    """Column ``i`` of ``out``: :func:`wall_rheology` of cell ``i``."""
+    (lam, t, m, q, dq_ds, dq_dchi, gamma, dgamma_ds, dgamma_dchi, xi, dxi, cap) = wall_rheology(
+        s[i], chi[i], ratio[i], root[i], c
+    )
+    out[LAM, i], out[T, i], out[M, i], out[Q, i] = lam, t, m, q
+    out[DQ_DS, i], out[DQ_DCHI, i], out[GAMMA, i], out[DGAMMA_DS, i] = dq_ds, dq_dchi, gamma, dgamma_ds
+    out[DGAMMA_DCHI, i], out[XI, i], out[DXI, i], out[CAPACITY, i] = dgamma_dchi, xi, dxi, cap
 
 
 @_inline
@@ -556,9 +575,8 @@ def cell_pass(
 ) -> None:
     """Fill ``out`` (``ROWS[mode]`` rows, one column per entry of ``a`` or ``b``) on one thread.
 
-    ``SOURCE``: :func:`wall_cell` at ``s = a``, ``chi = b``, pressures ``ratio``/``root``;
-    ``LAYER``: its :data:`LAYER_ROWS`; ``RHEOLOGY``: the same pass, the source's rows zeroed
-    (``out`` has ``SOURCE``'s rows: one loop body for the three, so the rheology is compiled once).
+    ``RHEOLOGY``, ``SOURCE``: :func:`wall_rheology`, :func:`wall_cell` at ``s = a``,
+    ``chi = b``, pressures ``ratio``/``root``; ``LAYER``: ``SOURCE``'s :data:`LAYER_ROWS`.
     ``INVERT``: at the rates ``a``: ``L``, ``x``, ``dz/du``,
     ``dw/dln|q|``, ``chihat`` (``chihat0`` at q = 0, inf at and past q0),
     ``dchihat/dln|q|``, ``dchihat/dq`` and ``w`` (``exact`` all True: Newton
@@ -567,12 +585,13 @@ def cell_pass(
     ``VFT``: ``g``, ``dg/dchihat`` at ``chihat = a``.  ``VOLUME``: ``eta``, ``V/V0`` at ``chi = b``.
     """
     c = held(constants)
-    if mode == RHEOLOGY or mode == SOURCE or mode == LAYER:
-        all_rows = mode != LAYER
+    if mode == RHEOLOGY:
+        for i in range(b.size):
+            _fill_rheology(i, a, b, ratio, root, c, out)
+    elif mode == SOURCE or mode == LAYER:
+        all_rows = mode == SOURCE
         for i in range(b.size):
             _fill(i, all_rows, a, b, ratio, root, c, rows, seg_scale, seg_base, exact, out)
-        if mode == RHEOLOGY:
-            out[VALUE:, :] = 0.0  # (no source: the rows the layer kernel reads as its source)
     elif mode == INVERT:
         for i in range(a.size):
             q = a[i]
@@ -619,11 +638,13 @@ def cell_pass_threaded(
     exact: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """:func:`cell_pass` ``RHEOLOGY``, ``SOURCE``, ``LAYER`` with the cells shared among numba's threads (each on
+    """:func:`cell_pass` ``RHEOLOGY``/``SOURCE`` with the cells shared among numba's threads (each on
     its own: the numbers of one thread, to the last bit); compiled only where a run uses threads."""
     c = held(constants)
-    all_rows = mode != LAYER
-    for i in prange(chi.size):
-        _fill(i, all_rows, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
-    if mode == RHEOLOGY:
-        out[VALUE:, :] = 0.0
+    if mode == SOURCE or mode == LAYER:
+        all_rows = mode == SOURCE
+        for i in prange(chi.size):
+            _fill(i, all_rows, s, chi, ratio, root, c, rows, seg_scale, seg_base, exact, out)
+    else:
+        for i in prange(chi.size):
+            _fill_rheology(i, s, chi, ratio, root, c, out)
