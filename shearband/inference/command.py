@@ -13,9 +13,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .layer import Interrupted
-from .result import FitResult
+if TYPE_CHECKING:
+    from .result import FitResult
 
 DESCRIPTION = """\
 Fit the free parameters of a fit file (material.xi0, tapping.theta, ... with bounds and
@@ -66,6 +67,7 @@ def main(args: argparse.Namespace) -> int:
     """Run the fit of ``args``; returns the exit code."""
     from ..sweep.report import ConsoleReporter
     from .fit import run_fit
+    from .layer import Interrupted
 
     try:
         result = run_fit(
