@@ -74,7 +74,7 @@ class ChihatTable:
         return not bool(np.any(self.exact))
 
 
-def _hermite(z0, z1, d0, d1) -> np.ndarray:
+def _hermite(z0: np.ndarray, z1: np.ndarray, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
     """Coefficients of the cubic in s on [0, 1] with values z0, z1 and slopes d0, d1."""
     return np.stack([z0, d0, 3.0 * (z1 - z0) - 2.0 * d0 - d1, 2.0 * (z0 - z1) + d0 + d1], axis=-1)
 

@@ -113,7 +113,9 @@ def mechanical_noise_at_rate(q: np.ndarray, s: np.ndarray, chi: np.ndarray, p: P
     return (s / p.s0) * (q / (p.eps0 * stz_density(chi)))
 
 
-def _balance(q: np.ndarray, chi: np.ndarray, ch: np.ndarray, p: Parameters):
+def _balance(
+    q: np.ndarray, chi: np.ndarray, ch: np.ndarray, p: Parameters
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``r = R / (Gamma + xi + rho)`` at fixed q, with Gamma, xi and the stress.
 
     ``R = Gamma (chihat - chi) - (xi + rho)(chi - theta)`` divided by the
@@ -134,7 +136,15 @@ def _balance(q: np.ndarray, chi: np.ndarray, ch: np.ndarray, p: Parameters):
     return r, s, gamma, xi
 
 
-def _illinois(q, ch, a, b, fa, fb, p: Parameters) -> np.ndarray:
+def _illinois(
+    q: np.ndarray,
+    ch: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    fa: np.ndarray,
+    fb: np.ndarray,
+    p: Parameters,
+) -> np.ndarray:
     """Refine bracketed roots of r(chi) by the Illinois (modified regula falsi) method.
 
     Each root stops when its bracket is within 2 ulps or r is exactly 0.

@@ -31,13 +31,15 @@ def source_slope(s: np.ndarray | float, chi: np.ndarray | float, params: Paramet
     return src.d_chi.reshape(s.shape), np.abs(src.local.q).reshape(s.shape)
 
 
-def growth_rate(s, chi, params: Parameters, ell: float, c0: float, k2: float) -> np.ndarray:
+def growth_rate(
+    s: np.ndarray | float, chi: np.ndarray | float, params: Parameters, ell: float, c0: float, k2: float
+) -> np.ndarray:
     """``sigma = (dS/dchi|_s - ell^2 |q| k^2) / c0`` of the mode with wavenumber^2 ``k2``."""
     slope, q = source_slope(s, chi, params)
     return (slope - ell**2 * q * k2) / c0
 
 
-def critical_wavenumber(s, chi, params: Parameters, ell: float) -> np.ndarray:
+def critical_wavenumber(s: np.ndarray | float, chi: np.ndarray | float, params: Parameters, ell: float) -> np.ndarray:
     """``k_c = sqrt(dS/dchi / (ell^2 |q|))`` (0 where dS/dchi <= 0, inf where q = 0 < dS/dchi)."""
     slope, q = source_slope(s, chi, params)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -50,7 +52,15 @@ def longest_mode_k2(length: float) -> float:
     return (np.pi / length) ** 2
 
 
-def path_growth(t, s, chi, params: Parameters, ell: float, c0: float, k2: float) -> np.ndarray:
+def path_growth(
+    t: np.ndarray | float,
+    s: np.ndarray | float,
+    chi: np.ndarray | float,
+    params: Parameters,
+    ell: float,
+    c0: float,
+    k2: float,
+) -> np.ndarray:
     """``int_0^t sigma dt`` along a homogeneous path (trapezoid over the samples)."""
     t = np.asarray(t, float)
     sigma = growth_rate(s, chi, params, ell, c0, k2)
@@ -70,7 +80,15 @@ def discrete_k2(k: np.ndarray, dy: float) -> np.ndarray:
 
 
 def linear_perturbation(
-    t, s, chi, delta0: np.ndarray, y: np.ndarray, dy: float, params: Parameters, ell: float, c0: float
+    t: np.ndarray | float,
+    s: np.ndarray | float,
+    chi: np.ndarray | float,
+    delta0: np.ndarray,
+    y: np.ndarray,
+    dy: float,
+    params: Parameters,
+    ell: float,
+    c0: float,
 ) -> np.ndarray:
     """``delta(t_n, y_i)``: a zero-mean perturbation ``delta0`` carried by the linear rates.
 

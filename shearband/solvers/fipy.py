@@ -84,6 +84,8 @@ pysparse needed).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from fipy import (
     CellVariable,
@@ -192,7 +194,7 @@ class FipyStepper(BackwardEuler):
         self.s_exp.setValue(s_exp)
         self.d_face.setValue(d_face)
 
-    def _sweep_residual(self, var, matrix, rhs) -> float:
+    def _sweep_residual(self, var: Any, matrix: Any, rhs: Any) -> float:  # (FiPy's objects: untyped)
         """FiPy's residual ``L x - b`` (before the solve) as a relative defect in chi.
 
         Row i of the system is ``V_i [c0 (x_i - x_old,i)/h - S_i - div_i]``
