@@ -294,7 +294,9 @@ def test_a_reader_never_sees_a_torn_record(tmp_path: Path) -> None:
     """xarray opening fields.nc again and again while a run appends to it: every record it
     sees is whole (chi > 0 in every cell, the strains increasing, the record's time and
     strain those of its frame)."""
-    case = write_case(tmp_path, SMALL.replace("every = 0.002", "every = 0.0005").replace("cells = 40", "cells = 200"))
+    # (500 frames: the run appends for seconds after its first compile, whatever the machine)
+    text = SMALL.replace("strain = 0.02", "strain = 0.25").replace("every = 0.002", "every = 0.0005")
+    case = write_case(tmp_path, text.replace("cells = 40", "cells = 200"))
     out = tmp_path / "run"
     proc = _spawn(case, out)
     seen = 0

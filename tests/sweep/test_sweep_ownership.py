@@ -113,13 +113,14 @@ def test_a_point_whose_files_were_replaced_fails_and_is_not_gathered(tmp_path: P
 @pytest.mark.system
 def test_the_command_line_run_between_points_is_refused(tmp_path: Path) -> None:
     """The attack itself: a sweep in one process, the run in another between its points."""
-    slow = CASE.replace("strain = 0.004", "strain = 0.5")  # the second point runs for seconds
-    path = write(tmp_path, slow + '[sweep]\n"initial.chi" = [0.08, 0.09]\n', "sweep.toml")
+    slow = CASE.replace("strain = 0.004", "strain = 0.5")
+    # (the second point runs far longer than the intruder takes to start; SIGTERM ends it)
+    path = write(tmp_path, slow + '[sweep]\n"loading.strain" = [0.5, 30.0]\n', "sweep.toml")
     out = tmp_path / "out"
     command = [sys.executable, "-m", "shearband", "sweep", str(path), "--out", str(out), "--quiet"]
     sweep = subprocess.Popen(command, cwd=ROOT, stderr=subprocess.PIPE, text=True)
     try:
-        first = out / "p000_chi-0.08"
+        first = out / "p000_strain-0.5"
         assert wait_for(lambda: (first / SUMMARY).is_file() or sweep.poll() is not None, 120)
         assert sweep.poll() is None, "the sweep ended before the run could be tried"
         case = write(tmp_path, slow, "case.toml")
