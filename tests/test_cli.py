@@ -152,6 +152,30 @@ def test_a_stop_signal_while_the_command_line_is_set_up_is_one_line(monkeypatch,
     assert signal.getsignal(signum) is signal.SIG_DFL
 
 
+def test_a_stop_signal_a_callback_swallowed_still_ends_homogeneous(tmp_path, monkeypatch, capsys) -> None:
+    """A stop signal whose exception is swallowed where it was raised (inside a C callback:
+    numba's compiler calling back into Python) still ends ``homogeneous --out`` before its file
+    is installed: exit 128 + N, one line, no file and no temporary file."""
+    from shearband.cli.console import Signalled
+    from shearband.physics import homogeneous
+
+    solve = homogeneous.steady_states
+
+    def swallowing(*args, **kwargs):
+        try:
+            os.kill(os.getpid(), signal.SIGUSR1)
+            time.sleep(0.05)
+        except Signalled:
+            pass  # (what ctypes does with an exception raised in a callback)
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(homogeneous, "steady_states", swallowing)
+    target = tmp_path / "theory.csv"
+    assert main(["homogeneous", "--q-range", "1e-4", "1e-2", "5", "--out", str(target)]) == 128 + signal.SIGUSR1
+    assert capsys.readouterr().err == "shearband: error: interrupted by SIGUSR1\n"
+    assert os.listdir(tmp_path) == []
+
+
 def _closed(stream: str, *args: str) -> subprocess.CompletedProcess:
     """``shearband ARGS`` started with its stdout (``>&-``) or stderr (``2>&-``) closed."""
     redirect = ">&-" if stream == "stdout" else "2>&-"

@@ -566,6 +566,13 @@ def _check_out(args: argparse.Namespace) -> None:
         raise InputError("is empty: give a directory (or file) name", source="--out")
 
 
+def _quiet_teardown() -> None:
+    """After a signal ended the command, the objects it interrupted mid-construction (numba's
+    compiler's, say) may fail in their ``__del__`` as the interpreter ends: the command's one line
+    has been said, so those reports are dropped."""
+    sys.unraisablehook = lambda _info: None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code.
 
@@ -610,11 +617,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 3
     except KeyboardInterrupt:
         _fail("interrupted")
+        _quiet_teardown()
         return 130
     except Signalled as stop:
         from ..run.trackers import signal_name
 
         _fail(f"interrupted by {signal_name(stop.signum)}")
+        _quiet_teardown()
         return 128 + stop.signum
     finally:
         from ..io.atomic import remove_own_temps

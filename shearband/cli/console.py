@@ -19,6 +19,7 @@ import signal
 import sys
 import threading
 from collections.abc import Iterator
+from typing import Any
 
 
 def final_line(text: str) -> None:
@@ -134,11 +135,37 @@ def signals_end(command: str) -> Iterator[None]:
     from ..run.trackers import stop_signals
 
     def handler(signum: int, _frame: object) -> None:
-        raise Signalled(signum)
+        _RECEIVED.append(signum)
+        jit = sys.modules.get("shearband.physics.jit")  # (not imported: nothing compiles)
+        if jit is None or not jit.compiling():  # (while numba compiles: raised when it is done)
+            raise Signalled(signum)
 
+    hook = sys.unraisablehook
+
+    def unraisable(info: Any) -> None:  # (a Signalled swallowed by a callback or a __del__: no report)
+        if not isinstance(info.exc_value, Signalled):
+            hook(info)
+
+    _RECEIVED.clear()
     previous = {s: signal.signal(s, handler) for s in stop_signals() if s != signal.SIGINT}
+    sys.unraisablehook = unraisable
     try:
         yield
+        raise_received()  # (a signal whose exception was swallowed ends the command here)
     finally:
+        sys.unraisablehook = hook
         for s, h in previous.items():
             signal.signal(s, h)
+        _RECEIVED.clear()
+
+
+#: The stop signals :func:`signals_end`'s handler has received during the command.
+_RECEIVED: list[int] = []
+
+
+def raise_received() -> None:
+    """Raise :class:`Signalled` for a stop signal already received: its exception, raised inside a
+    C callback or a ``__del__`` (numba's compiler runs both), is swallowed there; a loop that
+    writes a command's output calls this between its pieces."""
+    if _RECEIVED:
+        raise Signalled(_RECEIVED[0])

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import InputError, one_line
+from .console import raise_received
 
 if TYPE_CHECKING:
     import numpy as np
@@ -106,6 +107,7 @@ def _rows(q: list[float] | np.ndarray, p: Parameters) -> Iterator[str]:
                 f"({type(err).__name__}: {one_line(str(err))})",
                 key="--q",
             ) from None
+        raise_received()  # (a stop signal during the solve: before any of its rows is written)
         for value, states in zip(chunk, solved):
             stable = [st for st in states if st.stable]
             if not stable:

@@ -112,6 +112,16 @@ def reporting(warn: Callable[[str], None], note: Callable[[str], None] | None = 
         _report, _note_report = before
 
 
+#: How many holds of numba's compiler and LLVM locks are under way: see :func:`compiling`.
+_depth = [0]
+
+
+def compiling() -> bool:
+    """Whether numba is compiling now: an exception raised into its compiler (a signal handler's)
+    can leave LLVM's objects half made, to fail or crash later, so handlers defer while it is."""
+    return _depth[0] > 0
+
+
 class _Listener(event.Listener):
     """Announces the first compile of one of our functions in this process."""
 
@@ -124,7 +134,19 @@ class _Listener(event.Listener):
         pass
 
 
+class _Busy(event.Listener):
+    """Counts the holds of numba's compiler and LLVM locks (a compile, a cache load)."""
+
+    def on_start(self, ev: Any) -> None:
+        _depth[0] += 1
+
+    def on_end(self, ev: Any) -> None:
+        _depth[0] -= 1
+
+
 event.register("numba:compile", _Listener())
+for _kind in ("numba:compiler_lock", "numba:llvm_lock"):
+    event.register(_kind, _Busy())
 
 
 def _file_hash(path: str) -> str:
