@@ -274,13 +274,7 @@ def test_pvbatch_reads_the_run_and_renders_the_view(run_dir: Path, tmp_path: Pat
     check.write_text(CHECK)
     prefix = _batch_prefix()
     assert prefix is not None
-    done = subprocess.run(
-        [*prefix, shutil.which("pvbatch") or "pvbatch", str(check), str(script), str(png)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
+    done = view.run_batch([*prefix, shutil.which("pvbatch") or "pvbatch", str(check), str(script), str(png)])
     assert done.returncode == 0, done.stderr[-2000:]
     lines = {line.split(" ", 1)[0]: line.split(" ", 1)[1] for line in done.stdout.splitlines() if " " in line}
     history = read_history(run_dir / "history.csv")

@@ -335,23 +335,28 @@ def render_screenshot(
     return how
 
 
+def run_batch(command: list[str], timeout: float = 600) -> subprocess.CompletedProcess:
+    """Run a pvbatch ``command`` (:func:`batch_command`), its output captured.  A pvbatch that
+    aborts while it opens its window (the X server xvfb-run started not ready for it, seen now
+    and then on an idle machine too) is started once more."""
+    for _ in range(2):
+        done = subprocess.run(command, capture_output=True, text=True, timeout=timeout, check=False)
+        if done.returncode == 0 or "OpenGLRenderWindow" not in done.stderr:
+            break
+    return done
+
+
 def render_paraview(
     script: Path, png: Path, tools: dict[str, str | None], size: tuple[int, int] = RESOLUTION
 ) -> str | None:
-    """Render with pvbatch into ``png`` (a new path); None if done, else why not (one line).
-
-    A pvbatch that aborts while it opens its window (an X server from xvfb-run not up in time
-    on a loaded machine) is started once more."""
+    """Render with pvbatch into ``png`` (a new path); None if done, else why not (one line)."""
     command = batch_command(script, png, tools, size)
     if command is None:
         return "pvbatch (or, without a display, xvfb-run) not found"
-    for _ in range(2):
-        try:
-            done = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            return f"pvbatch failed ({type(exc).__name__})"
-        if done.returncode == 0 or "OpenGLRenderWindow" not in done.stderr:
-            break
+    try:
+        done = run_batch(command)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"pvbatch failed ({type(exc).__name__})"
     if done.returncode != 0 or not png.is_file():
         last = (done.stderr.strip().splitlines() or ["no output"])[-1]
         return f"pvbatch exited with {done.returncode}: {last}"

@@ -195,15 +195,12 @@ def _pvbatch() -> list[str] | None:
 def test_paraview_colours_the_frames_and_the_kymograph_on_apply(out, tmp_path):
     """Opened in ParaView and applied, fields.pvd is coloured by chi (not Solid Color), and so is
     kymograph.vtr, whose x spans 0.8 times the layer's thickness (not a sliver of strain)."""
-    import subprocess
+    from shearband.cli.view import run_batch
 
     script = tmp_path / "apply.py"
     script.write_text(APPLY)
     command = [*(_pvbatch() or []), str(script), str(out / "fields.pvd"), str(out / "kymograph.vtr")]
-    for _ in range(2):  # (a second try where Xvfb was not up in time on a loaded machine)
-        done = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
-        if done.returncode == 0 or "OpenGLRenderWindow" not in done.stderr:
-            break
+    done = run_batch(command, timeout=300)  # (started twice if it aborts opening its window)
     assert done.returncode == 0, done.stderr[-2000:]
     said = {tuple(line.split(" ", 2)[:2]): eval(line.split(" ", 2)[2]) for line in done.stdout.splitlines()}
     assert said[("COLOUR", str(out / "fields.pvd"))] == ["CELLS", "chi"]
