@@ -191,13 +191,23 @@ def test_pvbatch_that_aborts_opening_its_window_is_started_once_more(tmp_path: P
         return subprocess.CompletedProcess(command, 134, "", aborted)
 
     monkeypatch.setattr(view.subprocess, "run", fake_run)
+    monkeypatch.delenv("DISPLAY", raising=False)
     assert view.render_paraview(tmp_path / "v.py", png, tools) is None and len(calls) == 2
+    first, second = (int(c[c.index("-n") + 1]) for c in calls)  # (the second on another display)
+    assert second > first and calls[0][calls[0].index("-n") + 2 :] == calls[1][calls[1].index("-n") + 2 :]
     calls.clear()
     png.unlink()
     monkeypatch.setattr(
         view.subprocess, "run", lambda c, **_: calls.append(c) or subprocess.CompletedProcess(c, 1, "", "bad")
     )
     assert view.render_paraview(tmp_path / "v.py", png, tools) == "pvbatch exited with 1: bad" and len(calls) == 1
+
+
+def test_a_display_with_a_dead_server_s_socket_is_not_taken(monkeypatch) -> None:
+    """xvfb-run -a skips displays with a lock file only; a socket left without one is skipped too."""
+    taken = {"/tmp/.X500-lock", "/tmp/.X11-unix/X501"}
+    monkeypatch.setattr(view.os.path, "exists", lambda path: path in taken)
+    assert view._free_display(500) == 502 and view._free_display(503) == 503
 
 
 def test_a_strain_outside_the_run_is_refused(run_dir: Path, capsys) -> None:

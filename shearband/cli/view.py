@@ -248,9 +248,18 @@ def display_prefix(tools: dict[str, str | None], size: tuple[int, int] = RESOLUT
         return []
     if tools.get("xvfb-run") is None:
         return None
-    start = 99 + os.getpid() % 4000
     screen = f"-screen 0 {max(1920, size[0] + 64)}x{max(1200, size[1] + 64)}x24"
-    return [str(tools["xvfb-run"]), "-a", "-n", str(start), "-s", screen]
+    return [str(tools["xvfb-run"]), "-a", "-n", str(_free_display(99 + os.getpid() % 4000)), "-s", screen]
+
+
+def _free_display(start: int) -> int:
+    """The first X display number from ``start`` with neither a lock file nor a socket: xvfb-run's
+    ``-a`` looks at the lock files only, and a socket left by a server that died makes the new
+    server fail to start while xvfb-run runs pvbatch all the same (it then aborts)."""
+    for number in range(start, start + 1000):
+        if not os.path.exists(f"/tmp/.X{number}-lock") and not os.path.exists(f"/tmp/.X11-unix/X{number}"):
+            return number
+    return start
 
 
 def batch_command(
@@ -343,6 +352,9 @@ def run_batch(command: list[str], timeout: float = 600) -> subprocess.CompletedP
         done = subprocess.run(command, capture_output=True, text=True, timeout=timeout, check=False)
         if done.returncode == 0 or "OpenGLRenderWindow" not in done.stderr:
             break
+        if "-n" in command:  # (the second time on another display: the first may be a dead one's)
+            at = command.index("-n") + 1
+            command = [*command[:at], str(_free_display(int(command[at]) + 1)), *command[at + 1 :]]
     return done
 
 
