@@ -196,3 +196,17 @@ def small_store(path: Path, records: int, y_faces: Any = None, attributes: dict 
     for k in range(records):
         store.append(store_values(k), store_fields(k, layout.cells))
     return store
+
+
+def run_quiet(case: Path, out: Path, *extra: str) -> int:
+    """``shearband run CASE --out OUT --quiet EXTRA...`` in this process; its exit code."""
+    from shearband.cli import main
+
+    return main(["run", str(case), "--out", str(out), "--quiet", *extra])
+
+
+def reference_run(base: Path) -> Path:
+    """SMALL run whole into ``base/run`` (the run every resume is compared with)."""
+    out = base / "run"
+    assert run_quiet(write_case(base), out) == 0
+    return out

@@ -16,9 +16,19 @@ from pathlib import Path
 import meshio
 import numpy as np
 import pytest
-from run_helpers import SMALL, STORE_COLUMNS, cli, pvd_entries, small_store, store_fields, store_values, write_case
+from run_helpers import (
+    SMALL,
+    STORE_COLUMNS,
+    cli,
+    pvd_entries,
+    reference_run,
+    small_store,
+    store_fields,
+    store_values,
+    write_case,
+)
+from run_helpers import run_quiet as run
 
-from shearband.cli import main
 from shearband.io.checkpoint import read_checkpoint
 from shearband.io.history import read_history
 from shearband.io.layout import FIELDS_NC, HISTORY, frame_path
@@ -31,15 +41,9 @@ xr = pytest.importorskip("xarray")
 SLOW = SMALL.replace("[output]", "[numerics]\ndt_max = 0.005\n\n[output]")
 
 
-def run(case: Path, out: Path, *extra: str) -> int:
-    return main(["run", str(case), "--out", str(out), "--quiet", *extra])
-
-
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("ref")
-    assert run(write_case(base), base / "run") == 0
-    return base / "run"
+    return reference_run(tmp_path_factory.mktemp("ref"))
 
 
 @pytest.fixture(scope="module")

@@ -11,26 +11,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import tree, write_case
+from run_helpers import reference_run, tree, write_case
+from run_helpers import run_quiet as run
 
 import shearband
 from shearband.case.validation import load_case
-from shearband.cli import main
 from shearband.io.checkpoint import read_checkpoint
 from shearband.io.layout import FIELDS_NC, HISTORY, KYMOGRAPH, PVD, frame_path
 from shearband.run import trackers
 from shearband.run.directory import run_case
 
 
-def run(case: Path, out: Path, *extra: str) -> int:
-    return main(["run", str(case), "--out", str(out), "--quiet", *extra])
-
-
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("ref")
-    assert run(write_case(base), base / "run") == 0
-    return base / "run"
+    return reference_run(tmp_path_factory.mktemp("ref"))
 
 
 @pytest.fixture(scope="module")

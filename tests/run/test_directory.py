@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import SMALL, cli, history_rows, pvd_entries, tree, write_case
+from run_helpers import SMALL, cli, history_rows, pvd_entries, reference_run, tree, write_case
+from run_helpers import run_quiet as run
 
-from shearband.cli import main
 from shearband.io import atomic, vtk
 from shearband.io.checkpoint import read_checkpoint
 from shearband.io.layout import FIELDS_NC, LOCK, MANIFEST
@@ -29,16 +29,9 @@ FRAMES = len(frame_strains(0.02, 0.002))  # 11
 SLOW = SMALL.replace("[output]", "[numerics]\ndt_max = 0.001\n\n[output]")
 
 
-def run(case: Path, out: Path, *extra: str) -> int:
-    return main(["run", str(case), "--out", str(out), "--quiet", *extra])
-
-
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("ref")
-    out = base / "run"
-    assert run(write_case(base), out) == 0
-    return out
+    return reference_run(tmp_path_factory.mktemp("ref"))
 
 
 # --- --force -----------------------------------------------------------------------

@@ -13,24 +13,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import SMALL, write_case
+from run_helpers import SMALL, reference_run, write_case
+from run_helpers import run_quiet as run
 
-from shearband.cli import main
 from shearband.io.checkpoint import read_checkpoint
 from shearband.io.layout import FIELDS_NC, HISTORY
 from shearband.io.netcdf import NUMRECS, read_fields
 
 
-def run(case: Path, out: Path, *extra: str) -> int:
-    return main(["run", str(case), "--out", str(out), "--quiet", *extra])
-
-
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("ref")
-    out = base / "run"
-    assert run(write_case(base), out) == 0
-    return out
+    return reference_run(tmp_path_factory.mktemp("ref"))
 
 
 def _store_shape(reference: Path) -> tuple[int, int]:
