@@ -220,7 +220,7 @@ class FieldWriter:
         if not _is_frame_of(self.frame_path(index), values):
             return False
         r = source.record(index)
-        made = self._frame_bytes(index, r.time, r.strain, r.stress, r.fields, r.observables)
+        made = self._frame_bytes(index, *self._mesh(index, r.time, r.strain, r.stress, r.fields, r.observables))
         try:
             return atomic.read_own_bytes(self.frame_path(index)) == made
         except OSError:
@@ -345,17 +345,9 @@ class FieldWriter:
         self._keep_crc(index, zlib.crc32(self._write_vtu(target, mesh, fields)))
         return target
 
-    def _frame_bytes(
-        self,
-        index: int,
-        time: float,
-        strain: float,
-        stress: float,
-        cell_data: Mapping[str, np.ndarray],
-        scalars: Mapping[str, float] | None,
-    ) -> bytes:
-        """The bytes :meth:`_write_file` would write for this frame (nothing written)."""
-        mesh, fields = self._mesh(index, time, strain, stress, cell_data, scalars)
+    def _frame_bytes(self, index: int, mesh: meshio.Mesh, fields: Mapping[str, float]) -> bytes:
+        """The bytes :meth:`_write_file` would write for frame ``index`` of :meth:`_mesh`'s ``mesh``
+        and ``fields`` (nothing written)."""
         fd, tmp = atomic.make_temp(self.frame_path(index))
         os.close(fd)
         try:
